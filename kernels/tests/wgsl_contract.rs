@@ -1,0 +1,169 @@
+//! The contract between the WGSL and the Rust twins: every module parses and validates with
+//! naga, every WGSL struct has a Rust Pod type of the same name with the same size and field
+//! offsets, and constants written on both sides agree.
+
+use std::collections::BTreeMap;
+use std::mem::{offset_of, size_of};
+
+use bel_kernels::{KERNELS, LIBRARIES, gauss_logpdf, logsumexp, philox, resample, rng};
+
+/// (size, [(field, offset)]) of a Rust struct.
+type RustLayout = (usize, Vec<(&'static str, usize)>);
+
+macro_rules! layout {
+    ($map:ident, $ty:path, $name:literal { $($field:ident),* $(,)? }) => {
+        $map.insert($name, (size_of::<$ty>(), vec![$((stringify!($field), offset_of!($ty, $field))),*]));
+    };
+}
+
+fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
+    let mut m = BTreeMap::new();
+    layout!(m, rng::RngParams, "RngParams" {
+        key_lo, key_hi, stream, counter_lo, counter_hi, first_block, blocks, len
+    });
+    layout!(m, gauss_logpdf::GaussParams, "GaussParams" { count, dim, pad0, pad1 });
+    layout!(m, gauss_logpdf::GaussLogPdf, "GaussLogPdf" { logpdf, status });
+    layout!(m, logsumexp::LseParams, "LseParams" { count, pad0, pad1, pad2 });
+    layout!(m, logsumexp::LseState, "LseState" { max, sum, sum_sq, invalid });
+    layout!(m, logsumexp::NormalizeParams, "NormalizeParams" { count, log_total, pad0, pad1 });
+    layout!(m, resample::ScanParams, "ScanParams" { count, pad0, pad1, pad2 });
+    layout!(m, resample::SearchParams, "SearchParams" {
+        count, first_output, step_hi, step_lo, key_lo, key_hi, stream, counter_lo, counter_hi,
+        stratified, cum_len, cum_base, particle_base, pad0, pad1, pad2
+    });
+    m
+}
+
+fn parse_and_validate(name: &str, source: &str) -> naga::Module {
+    let module = naga::front::wgsl::parse_str(source)
+        .unwrap_or_else(|e| panic!("{name}: WGSL parse error:\n{}", e.emit_to_string(source)));
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| {
+        panic!(
+            "{name}: naga validation error:\n{}",
+            e.emit_to_string(source)
+        )
+    });
+    module
+}
+
+#[test]
+fn every_module_parses_and_validates() {
+    for lib in LIBRARIES {
+        parse_and_validate(lib.name, lib.source);
+    }
+    for k in KERNELS {
+        let module = parse_and_validate(k.name, &k.source());
+        let entries: Vec<&str> = module
+            .entry_points
+            .iter()
+            .map(|e| e.name.as_str())
+            .collect();
+        assert_eq!(
+            entries, k.entry_points,
+            "{}: entry points in the table vs the WGSL",
+            k.name
+        );
+    }
+}
+
+#[test]
+fn every_wgsl_struct_matches_its_rust_twin() {
+    let rust = rust_layouts();
+    let mut seen = Vec::new();
+    for k in KERNELS {
+        let module = parse_and_validate(k.name, &k.source());
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).expect("layout");
+        for (handle, ty) in module.types.iter() {
+            let naga::TypeInner::Struct { members, span } = &ty.inner else {
+                continue;
+            };
+            let name = ty.name.clone().expect("named struct");
+            let (size, fields) = rust
+                .get(name.as_str())
+                .unwrap_or_else(|| panic!("{}: WGSL struct {name} has no Rust layout", k.name));
+            assert_eq!(*span as usize, *size, "{name}: WGSL span vs Rust size");
+            assert_eq!(layouter[handle].size as usize, *size, "{name}: naga size");
+            let wgsl: Vec<(String, usize)> = members
+                .iter()
+                .map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize))
+                .collect();
+            let rust_fields: Vec<(String, usize)> =
+                fields.iter().map(|(f, o)| (f.to_string(), *o)).collect();
+            assert_eq!(wgsl, rust_fields, "{name}: field names and offsets");
+            seen.push(name);
+        }
+    }
+    for name in rust.keys() {
+        assert!(
+            seen.iter().any(|s| s == name),
+            "Rust layout {name} has no WGSL struct"
+        );
+    }
+}
+
+/// Integer constants in a WGSL `const NAME ... = ...;` declaration, in order.
+fn wgsl_integers(source: &str, name: &str) -> Vec<i64> {
+    let start = source
+        .find(&format!("const {name}"))
+        .unwrap_or_else(|| panic!("no const {name}"));
+    let decl = &source[start..start + source[start..].find(';').unwrap()];
+    let value = &decl[decl.find('=').unwrap() + 1..];
+    let value = value.find('(').map_or(value, |p| &value[p + 1..]);
+    value
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|t| !t.is_empty() && t.chars().next().unwrap().is_ascii_digit())
+        .map(|t| {
+            let t = t.trim_end_matches(['u', 'i']);
+            match t.strip_prefix("0x") {
+                Some(h) => i64::from_str_radix(h, 16).unwrap(),
+                None => t.parse().unwrap(),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn constants_agree_across_the_two_sides() {
+    let src = bel_kernels::PHILOX_WGSL.source;
+    let atan: Vec<i64> = philox::CORDIC_ATAN.iter().map(|&v| i64::from(v)).collect();
+    assert_eq!(wgsl_integers(src, "CORDIC_ATAN"), atan);
+    assert_eq!(
+        wgsl_integers(src, "CORDIC_K_Q30"),
+        vec![i64::from(philox::CORDIC_K_Q30)]
+    );
+    assert_eq!(
+        wgsl_integers(src, "TWO_LN2_Q30"),
+        vec![i64::from(philox::TWO_LN2_Q30)]
+    );
+    assert_eq!(
+        wgsl_integers(src, "PHILOX_M0"),
+        vec![i64::from(philox::PHILOX_M0)]
+    );
+    assert_eq!(
+        wgsl_integers(src, "PHILOX_M1"),
+        vec![i64::from(philox::PHILOX_M1)]
+    );
+    assert_eq!(
+        wgsl_integers(src, "PHILOX_W0"),
+        vec![i64::from(philox::PHILOX_W0)]
+    );
+    assert_eq!(
+        wgsl_integers(src, "PHILOX_W1"),
+        vec![i64::from(philox::PHILOX_W1)]
+    );
+    assert_eq!(
+        wgsl_integers(gauss_logpdf_src(), "STATUS_NONFINITE"),
+        vec![16]
+    );
+    assert_eq!(gauss_logpdf::STATUS_NONFINITE, 16);
+}
+
+fn gauss_logpdf_src() -> &'static str {
+    bel_kernels::GAUSS_LOGPDF.file.source
+}
