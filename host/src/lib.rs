@@ -1,1 +1,7 @@
-pub fn x() {}
+//! bel's host side: the runtime that runs each kernel on the CPU twin or the GPU behind one
+//! call ([`runtime`]), the kernel operations algorithms use ([`ops`]), and the algorithms.
+
+pub mod ops;
+pub mod runtime;
+
+pub use runtime::{Backend, BelError, Engine, GpuOptions, Result};

@@ -59,7 +59,7 @@ pub fn gauss_logpdf_item(dim: usize, resid: &[f32], cov: &[f32]) -> GaussLogPdf 
         for k in 0..j {
             s -= l[jj + k] * l[jj + k];
         }
-        if !(s > 0.0) || !s.is_finite() {
+        if !(s.is_finite() && s > 0.0) {
             return GaussLogPdf {
                 logpdf: 0.0,
                 status: j as u32 + 1,

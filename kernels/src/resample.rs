@@ -62,7 +62,7 @@ pub enum Scheme {
 /// q = floor(min(w, 1) 2^31), zero for w <= 0 or NaN.
 #[inline]
 pub fn quantize(w: f32) -> u32 {
-    if !(w > 0.0) {
+    if w.is_nan() || w <= 0.0 {
         return 0;
     }
     (w.min(1.0) * 2_147_483_648.0).floor() as u32
@@ -152,14 +152,17 @@ pub fn output_position(p: &SearchParams, j: u32) -> u32 {
 }
 
 /// Twin of `search` over one window: `cum` is the bound prefix-sum window, `ancestors` the
-/// bound output window.
+/// bound output window; outputs whose position lies outside `cum` are left untouched.
 pub fn search_cpu(p: &SearchParams, cum: &[u32], ancestors: &mut [u32]) {
+    let cum = &cum[..p.cum_len as usize];
+    let owned_total = cum[cum.len() - 1];
     ancestors[..p.count as usize]
         .par_iter_mut()
         .enumerate()
         .for_each(|(t, a)| {
-            let pos = output_position(p, p.first_output + t as u32) - p.cum_base;
-            let i = cum[..p.cum_len as usize].partition_point(|&c| c <= pos);
-            *a = p.particle_base + i.min(p.cum_len as usize - 1) as u32;
+            let pos = output_position(p, p.first_output + t as u32).wrapping_sub(p.cum_base);
+            if pos < owned_total {
+                *a = p.particle_base + cum.partition_point(|&c| c <= pos) as u32;
+            }
         });
 }

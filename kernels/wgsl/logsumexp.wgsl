@@ -86,6 +86,10 @@ fn lse_partial(@builtin(workgroup_id) wid: vec3<u32>,
                @builtin(local_invocation_index) lane: u32,
                @builtin(num_workgroups) nwg: vec3<u32>) {
     let base = workgroup_index(wid, nwg) * WG * PER_THREAD;
+    // Workgroups past the end exist when the grid is folded into two dimensions.
+    if base >= params.count {
+        return;
+    }
     var s = identity();
     for (var k = 0u; k < PER_THREAD; k++) {
         let i = base + lane + k * WG;
@@ -104,6 +108,10 @@ fn lse_combine(@builtin(workgroup_id) wid: vec3<u32>,
                @builtin(local_invocation_index) lane: u32,
                @builtin(num_workgroups) nwg: vec3<u32>) {
     let base = workgroup_index(wid, nwg) * WG * PER_THREAD;
+    // Workgroups past the end exist when the grid is folded into two dimensions.
+    if base >= params.count {
+        return;
+    }
     var s = identity();
     for (var k = 0u; k < PER_THREAD; k++) {
         let i = base + lane + k * WG;

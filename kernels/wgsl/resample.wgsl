@@ -101,6 +101,10 @@ fn scan_weights(@builtin(workgroup_id) wid: vec3<u32>,
                 @builtin(local_invocation_index) lane: u32,
                 @builtin(num_workgroups) nwg: vec3<u32>) {
     let b = block_index(wid, nwg);
+    // Workgroups past the end exist when the grid is folded into two dimensions.
+    if b * WG * PER_THREAD >= scan_params.count {
+        return;
+    }
     let base = b * WG * PER_THREAD + lane * PER_THREAD;
     var items = vec4<u32>(0u);
     for (var k = 0u; k < PER_THREAD; k++) {
@@ -116,6 +120,10 @@ fn scan_u32(@builtin(workgroup_id) wid: vec3<u32>,
             @builtin(local_invocation_index) lane: u32,
             @builtin(num_workgroups) nwg: vec3<u32>) {
     let b = block_index(wid, nwg);
+    // Workgroups past the end exist when the grid is folded into two dimensions.
+    if b * WG * PER_THREAD >= scan_params.count {
+        return;
+    }
     let base = b * WG * PER_THREAD + lane * PER_THREAD;
     var items = vec4<u32>(0u);
     for (var k = 0u; k < PER_THREAD; k++) {
@@ -131,7 +139,7 @@ fn scan_add(@builtin(workgroup_id) wid: vec3<u32>,
             @builtin(local_invocation_index) lane: u32,
             @builtin(num_workgroups) nwg: vec3<u32>) {
     let b = block_index(wid, nwg);
-    if b == 0u {
+    if b == 0u || b * WG * PER_THREAD >= scan_params.count {
         return;
     }
     let offset = block_offsets[b - 1u];
@@ -175,8 +183,13 @@ fn search(@builtin(global_invocation_id) gid: vec3<u32>,
         return;
     }
     let j = p.first_output + t;
+    // Position relative to this prefix-sum window; outputs outside it belong to another window
+    // (wrapping subtraction sends positions below cum_base out of range too).
     let pos = position(j, offset_bits(j), p.step_hi, p.step_lo) - p.cum_base;
-    // Smallest i with cum_in[i] > pos; the host guarantees pos < cum_in[cum_len - 1].
+    if pos >= cum_in[p.cum_len - 1u] {
+        return;
+    }
+    // Smallest i with cum_in[i] > pos.
     var lo = 0u;
     var hi = p.cum_len - 1u;
     while lo < hi {

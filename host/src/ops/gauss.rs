@@ -1,0 +1,116 @@
+use bel_kernels::GAUSS_LOGPDF;
+use bel_kernels::gauss_logpdf::{
+    GaussLogPdf, GaussParams, MAX_DIM, STATUS_NONFINITE, gauss_logpdf_cpu, packed_len,
+};
+
+use crate::runtime::{BelError, Binding, Engine, Result, dispatch, invalid};
+
+/// Items per window granule: keeps every binding's offset a multiple of 256 bytes.
+const GRANULE: usize = 256;
+
+/// Why an item's density could not be evaluated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GaussFailure {
+    /// The covariance is not positive definite: the Cholesky pivot at this 0-based index.
+    NotPositiveDefinite { pivot: usize },
+    /// A residual or covariance entry is NaN or infinite.
+    NonFinite,
+}
+
+impl GaussFailure {
+    /// The failure an item's status code stands for; `None` for success.
+    pub fn from_status(status: u32) -> Option<GaussFailure> {
+        match status {
+            0 => None,
+            STATUS_NONFINITE => Some(GaussFailure::NonFinite),
+            s => Some(GaussFailure::NotPositiveDefinite {
+                pivot: s as usize - 1,
+            }),
+        }
+    }
+}
+
+impl Engine {
+    /// log N(r_i; 0, S_i) for a batch of residuals of dimension `dim` (1..=4) with per-item
+    /// covariances packed as lower triangles row by row. Items whose covariance is not positive
+    /// definite get a status (see [`GaussFailure::from_status`]), never a NaN.
+    pub fn gauss_logpdf(&self, dim: usize, resid: &[f32], cov: &[f32]) -> Result<Vec<GaussLogPdf>> {
+        if !(1..=MAX_DIM).contains(&dim) {
+            return Err(invalid(format!(
+                "Gaussian dimension {dim} is outside 1..={MAX_DIM}"
+            )));
+        }
+        let tri = packed_len(dim);
+        if !resid.len().is_multiple_of(dim) || cov.len() != resid.len() / dim * tri {
+            return Err(invalid(format!(
+                "{} residual floats and {} covariance floats do not make whole items of dimension {dim}",
+                resid.len(),
+                cov.len()
+            )));
+        }
+        let n = resid.len() / dim;
+        let Some(gpu) = self.device() else {
+            let mut out = vec![GaussLogPdf::default(); n];
+            self.on_cpu(|| gauss_logpdf_cpu(dim, resid, cov, &mut out));
+            return Ok(out);
+        };
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        if n > u32::MAX as usize {
+            return Err(BelError::TooLarge {
+                what: "Gaussian batch".into(),
+                needed: n as u64,
+                limit: u32::MAX.into(),
+            });
+        }
+        gpu.scoped(|| {
+            let r = gpu.upload(resid);
+            let c = gpu.upload(cov);
+            let out = gpu.storage(8 * n as u64);
+            let mut enc = gpu.encoder();
+            let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4 * tri.max(2), GRANULE);
+            for (s, e) in dispatch::windows(n, per, GRANULE) {
+                let m = (e - s) as u64;
+                let (s64, d, t) = (s as u64, dim as u64, tri as u64);
+                let params = GaussParams {
+                    count: m as u32,
+                    dim: dim as u32,
+                    pad0: 0,
+                    pad1: 0,
+                };
+                let bindings = [
+                    Binding {
+                        index: 1,
+                        buffer: &r,
+                        offset: 4 * s64 * d,
+                        size: 4 * m * d,
+                    },
+                    Binding {
+                        index: 2,
+                        buffer: &c,
+                        offset: 4 * s64 * t,
+                        size: 4 * m * t,
+                    },
+                    Binding {
+                        index: 3,
+                        buffer: &out,
+                        offset: 8 * s64,
+                        size: 8 * m,
+                    },
+                ];
+                gpu.record(
+                    &mut enc,
+                    (&GAUSS_LOGPDF, "gauss_logpdf"),
+                    0,
+                    &params,
+                    &bindings,
+                    (m as u32).div_ceil(64),
+                )?;
+            }
+            let mut read = gpu.submit_and_read::<GaussLogPdf>(enc, &[(&out, 0, 8 * n as u64)])?;
+            gpu.recycle([r, c, out]);
+            Ok(read.remove(0))
+        })
+    }
+}

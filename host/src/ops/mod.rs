@@ -1,0 +1,13 @@
+//! Kernel operations on an [`Engine`](crate::Engine): slices in, vectors out, the same result
+//! (within each kernel's documented tolerance) on either backend.
+
+mod gauss;
+mod resample;
+mod rng;
+mod weights;
+
+pub use bel_kernels::gauss_logpdf::GaussLogPdf;
+pub use bel_kernels::logsumexp::LseState;
+pub use bel_kernels::resample::Scheme;
+pub use gauss::GaussFailure;
+pub use weights::Normalized;
