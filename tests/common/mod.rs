@@ -1,5 +1,8 @@
 //! Shared test helpers: the GPU engine every equivalence test uses, and seeded inputs.
 
+// Each test binary uses a subset of the helpers.
+#![allow(dead_code)]
+
 use std::sync::OnceLock;
 
 use bel::{Engine, GpuOptions};
@@ -50,7 +53,6 @@ pub const SIZES: &[usize] = &[1, 2, 63, 64, 65, 255, 1023, 1024, 1025, 4097, 100
 
 /// Seeded uniforms for building test inputs (CPU Philox, independent of the code under test's
 /// backend).
-#[allow(dead_code, reason = "each test binary uses a subset of the helpers")]
 pub fn uniforms(seed: u64, n: usize) -> Vec<f32> {
     Engine::cpu().uniforms(seed, 0, 0, n).unwrap()
 }

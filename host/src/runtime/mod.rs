@@ -11,6 +11,8 @@ pub use backend::Backend;
 pub use error::{BelError, Result, invalid};
 pub use gpu::{AdapterSummary, Binding, Gpu, GpuOptions, hardware_adapter_present, list_adapters};
 pub use pool::BufferPool;
+/// wgpu itself, for embedders that report on or hand in devices.
+pub use wgpu;
 pub use wgpu::DeviceType;
 
 use std::sync::Arc;

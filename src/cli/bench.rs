@@ -1,0 +1,256 @@
+//! `bel bench`: throughput figures written as JSON and CSV, with the machine and adapter.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::{Args, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use bel::ops::Scheme;
+use bel::{Backend, Engine};
+
+use super::{CliError, CliResult, io_error};
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    what: BenchWhat,
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchWhat {
+    /// Items per second of each foundation kernel, per backend and size.
+    Kernels(KernelArgs),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Which {
+    Cpu,
+    Gpu,
+    All,
+}
+
+#[derive(Args, Debug)]
+struct KernelArgs {
+    /// Backends to measure (gpu uses BEL_ADAPTER, e.g. BEL_ADAPTER=llvmpipe for lavapipe).
+    #[arg(long, value_enum, default_value = "all")]
+    backend: Which,
+    /// CPU thread counts to measure.
+    #[arg(long, value_delimiter = ',', default_values_t = default_threads())]
+    threads: Vec<usize>,
+    /// Batch sizes (items per call).
+    #[arg(long, value_delimiter = ',', default_values_t = [1_000usize, 100_000, 10_000_000])]
+    sizes: Vec<usize>,
+    /// Minimum measured seconds per case (after one warm-up call).
+    #[arg(long, default_value_t = 0.5)]
+    min_seconds: f64,
+    /// JSON output; a CSV with the same stem is written beside it.
+    #[arg(long, default_value = "results/bench_kernels.json")]
+    out: PathBuf,
+}
+
+fn default_threads() -> Vec<usize> {
+    let all = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if all > 1 { vec![1, all] } else { vec![1] }
+}
+
+const KERNELS: &[&str] = &[
+    "uniforms",
+    "normals",
+    "gauss_logpdf_d2",
+    "normalize_log_weights",
+    "resample_systematic",
+];
+
+#[derive(Serialize)]
+struct Row {
+    kernel: String,
+    backend: String,
+    threads: Option<usize>,
+    size: usize,
+    runs: usize,
+    median_seconds: f64,
+    items_per_second: f64,
+}
+
+/// What the inputs of one size are.
+struct Inputs {
+    resid: Vec<f32>,
+    cov: Vec<f32>,
+    logw: Vec<f32>,
+    weights: Vec<f32>,
+}
+
+fn inputs(n: usize) -> bel::Result<Inputs> {
+    let cpu = Engine::cpu();
+    let z = cpu.normals(1, 0, 0, 2 * n)?;
+    let cov = (0..n)
+        .flat_map(|i| [1.0 + 0.5 * (i % 7) as f32, 0.3, 2.0])
+        .collect();
+    let logw: Vec<f32> = cpu
+        .uniforms(2, 0, 0, n)?
+        .into_iter()
+        .map(|u| 10.0 * u)
+        .collect();
+    let weights = cpu.normalize_log_weights(&logw)?.weights;
+    Ok(Inputs {
+        resid: z,
+        cov,
+        logw,
+        weights,
+    })
+}
+
+fn call(engine: &Engine, kernel: &str, n: usize, inp: &Inputs, rep: u64) -> bel::Result<()> {
+    match kernel {
+        "uniforms" => engine.uniforms(rep, 0, 0, n).map(drop),
+        "normals" => engine.normals(rep, 0, 0, n).map(drop),
+        "gauss_logpdf_d2" => engine.gauss_logpdf(2, &inp.resid, &inp.cov).map(drop),
+        "normalize_log_weights" => engine.normalize_log_weights(&inp.logw).map(drop),
+        "resample_systematic" => engine
+            .resample(&inp.weights, Scheme::Systematic, rep, 0, 0)
+            .map(drop),
+        other => unreachable!("kernel table lists {other}"),
+    }
+}
+
+fn measure(
+    engine: &Engine,
+    kernel: &str,
+    n: usize,
+    inp: &Inputs,
+    min_seconds: f64,
+) -> bel::Result<(usize, f64)> {
+    call(engine, kernel, n, inp, 0)?;
+    let mut times = Vec::new();
+    let start = Instant::now();
+    while times.len() < 3 || (start.elapsed().as_secs_f64() < min_seconds && times.len() < 100) {
+        let t = Instant::now();
+        call(engine, kernel, n, inp, times.len() as u64 + 1)?;
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((times.len(), times[times.len() / 2]))
+}
+
+pub fn run(args: BenchArgs) -> CliResult<()> {
+    match args.what {
+        BenchWhat::Kernels(a) => kernels(a),
+    }
+}
+
+fn kernels(a: KernelArgs) -> CliResult<()> {
+    let mut engines: Vec<(Engine, Option<usize>)> = Vec::new();
+    if a.backend != Which::Gpu {
+        for &t in &a.threads {
+            engines.push((Engine::cpu_with_threads(t)?, Some(t)));
+        }
+    }
+    let mut gpu_error = None;
+    if a.backend != Which::Cpu {
+        match Engine::new(Backend::Gpu) {
+            Ok(e) => engines.push((e, None)),
+            Err(e) if a.backend == Which::All => {
+                eprintln!("bel bench: no GPU measured: {e}");
+                gpu_error = Some(e.to_string());
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    let cases = (engines.len() * a.sizes.len() * KERNELS.len()) as u64;
+    let bar = ProgressBar::new(cases)
+        .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}").expect("template"));
+    let mut rows = Vec::new();
+    for &n in &a.sizes {
+        let inp = inputs(n)?;
+        for (engine, threads) in &engines {
+            for kernel in KERNELS {
+                bar.set_message(format!("{kernel} n={n} on {}", engine.describe()));
+                let (runs, median) = measure(engine, kernel, n, &inp, a.min_seconds)?;
+                rows.push(Row {
+                    kernel: kernel.to_string(),
+                    backend: engine.describe(),
+                    threads: *threads,
+                    size: n,
+                    runs,
+                    median_seconds: median,
+                    items_per_second: n as f64 / median,
+                });
+                bar.inc(1);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    for r in &rows {
+        println!(
+            "{:<24} {:<40} n={:<10} {:>14.0} items/s",
+            r.kernel, r.backend, r.size, r.items_per_second
+        );
+    }
+    let doc = serde_json::json!({
+        "bench": "kernels",
+        "note": "end to end per call: host slices in, vectors out (GPU times include upload and readback)",
+        "machine": machine(),
+        "gpu_error": gpu_error,
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "results": rows,
+    });
+    write_outputs(&a.out, &doc, &rows)
+}
+
+/// CPU model, core count and OS, for the record.
+pub fn machine() -> serde_json::Value {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = cpuinfo
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("model name")
+                .map(|r| r.trim_start_matches([' ', '\t', ':']).to_string())
+        })
+        .unwrap_or_else(|| "unknown".into());
+    serde_json::json!({
+        "cpu": model,
+        "cores": std::thread::available_parallelism().map_or(1, |n| n.get()),
+        "os": std::env::consts::OS,
+        "arch": std::env::consts::ARCH,
+    })
+}
+
+/// Writes `doc` as JSON at `out` and `rows` as CSV beside it.
+pub fn write_outputs<R: Serialize>(
+    out: &Path,
+    doc: &serde_json::Value,
+    rows: &[R],
+) -> CliResult<()> {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    }
+    std::fs::write(out, serde_json::to_string_pretty(doc).expect("json")).map_err(io_error(out))?;
+    let csv_path = out.with_extension("csv");
+    let mut csv = String::new();
+    for (i, r) in rows.iter().enumerate() {
+        let v = serde_json::to_value(r).expect("row");
+        let obj = v
+            .as_object()
+            .ok_or_else(|| CliError::Usage("bench rows must be objects".into()))?;
+        if i == 0 {
+            csv.push_str(&obj.keys().cloned().collect::<Vec<_>>().join(","));
+            csv.push('\n');
+        }
+        let cells: Vec<String> = obj
+            .values()
+            .map(|v| match v {
+                serde_json::Value::String(s) if s.contains(',') => format!("\"{s}\""),
+                serde_json::Value::String(s) => s.clone(),
+                serde_json::Value::Null => String::new(),
+                other => other.to_string(),
+            })
+            .collect();
+        csv.push_str(&cells.join(","));
+        csv.push('\n');
+    }
+    std::fs::write(&csv_path, csv).map_err(io_error(&csv_path))?;
+    println!("wrote {} and {}", out.display(), csv_path.display());
+    Ok(())
+}

@@ -1,0 +1,55 @@
+//! Subcommands and their shared options.
+
+mod bench;
+mod info;
+
+use clap::{Parser, Subcommand};
+
+/// Errors of the command line: the library's, plus files.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    #[error(transparent)]
+    Bel(#[from] bel::BelError),
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Usage(String),
+}
+
+pub type CliResult<T> = Result<T, CliError>;
+
+pub fn io_error(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
+    move |source| CliError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "bel",
+    version,
+    about = "Probabilistic reasoning over sensor data on CPU and GPU"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Adapters, their features and limits, and what `--backend auto` picks.
+    Info(info::InfoArgs),
+    /// Benchmarks that write CSV and JSON.
+    Bench(bench::BenchArgs),
+}
+
+pub fn run(cli: Cli) -> CliResult<()> {
+    match cli.command {
+        Command::Info(a) => info::run(a),
+        Command::Bench(a) => bench::run(a),
+    }
+}
