@@ -21,6 +21,13 @@ impl Rigid2 {
     pub fn apply(&self, p: DVec2) -> DVec2 {
         DVec2::from_angle(self.theta).rotate(p) + self.t
     }
+
+    pub fn inverse(&self) -> Rigid2 {
+        Rigid2 {
+            theta: -self.theta,
+            t: -DVec2::from_angle(-self.theta).rotate(self.t),
+        }
+    }
 }
 
 #[derive(Debug, Error, PartialEq)]
@@ -97,6 +104,8 @@ mod tests {
         assert!((a.transform.theta - 2.5).abs() < 1e-12);
         assert!((a.transform.t - truth.t).length() < 1e-9);
         assert!(a.rms < 1e-9);
+        let back = truth.inverse().apply(truth.apply(DVec2::new(3.0, -4.0)));
+        assert!((back - DVec2::new(3.0, -4.0)).length() < 1e-12);
     }
 
     #[test]

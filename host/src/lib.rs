@@ -3,5 +3,6 @@
 
 pub mod ops;
 pub mod runtime;
+pub mod slam;
 
 pub use runtime::{Backend, BelError, Engine, GpuOptions, Result};

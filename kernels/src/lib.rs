@@ -5,11 +5,13 @@
 //! [`KERNELS`] is the table the runtime compiles from and the tests validate: a kernel's source
 //! is its library files (functions only) followed by its own file.
 
+pub mod fastslam;
 pub mod gauss_logpdf;
 pub mod logsumexp;
 pub mod philox;
 pub mod resample;
 pub mod rng;
+pub mod slam_model;
 
 /// A WGSL source file of the crate.
 #[derive(Clone, Copy, Debug)]
@@ -28,6 +30,7 @@ macro_rules! wgsl_file {
 }
 
 pub const PHILOX_WGSL: WgslFile = wgsl_file!("philox");
+pub const SLAM_MODEL_WGSL: WgslFile = wgsl_file!("slam_model");
 
 /// One kernel family: a shader module with several entry points.
 #[derive(Clone, Copy, Debug)]
@@ -80,8 +83,15 @@ pub const RESAMPLE: Kernel = Kernel {
     entry_points: &["scan_weights", "scan_u32", "scan_add", "search"],
 };
 
+pub const FASTSLAM: Kernel = Kernel {
+    name: "fastslam",
+    libraries: &[PHILOX_WGSL, SLAM_MODEL_WGSL],
+    file: wgsl_file!("fastslam"),
+    entry_points: &["predict", "observe"],
+};
+
 /// Every kernel, for the runtime's pipeline cache and the validation tests.
-pub const KERNELS: &[Kernel] = &[RNG, GAUSS_LOGPDF, LOGSUMEXP, RESAMPLE];
+pub const KERNELS: &[Kernel] = &[RNG, GAUSS_LOGPDF, LOGSUMEXP, RESAMPLE, FASTSLAM];
 
 /// Every library file (validated on its own as well).
-pub const LIBRARIES: &[WgslFile] = &[PHILOX_WGSL];
+pub const LIBRARIES: &[WgslFile] = &[PHILOX_WGSL, SLAM_MODEL_WGSL];

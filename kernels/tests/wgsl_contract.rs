@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::mem::{offset_of, size_of};
 
-use bel_kernels::{KERNELS, LIBRARIES, gauss_logpdf, logsumexp, philox, resample, rng};
+use bel_kernels::{KERNELS, LIBRARIES, fastslam, gauss_logpdf, logsumexp, philox, resample, rng};
 
 /// (size, [(field, offset)]) of a Rust struct.
 type RustLayout = (usize, Vec<(&'static str, usize)>);
@@ -31,6 +31,16 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
         count, first_output, step_hi, step_lo, key_lo, key_hi, stream, counter_lo, counter_hi,
         stratified, cum_len, cum_base, particle_base, pad0, pad1, pad2
     });
+    layout!(m, fastslam::SlamParams, "SlamParams" {
+        particles, first_particle, n_controls, n_obs, max_cand, model, algo, pad0, veh_l, veh_h,
+        veh_a, veh_b, sigma_u1, sigma_u2, sigma_r, sigma_b, new_loglik, pad1, pad2, pad3, key_lo,
+        key_hi, counter_lo, counter_hi
+    });
+    layout!(m, fastslam::SlamPose, "SlamPose" { x, y, theta, pad0, cov, pad1, pad2 });
+    layout!(m, fastslam::SlamControl, "SlamControl" { u1, u2, dt, pad0 });
+    layout!(m, fastslam::SlamObs, "SlamObs" { range, bearing, pad0, pad1 });
+    layout!(m, fastslam::SlamLandmark, "SlamLandmark" { x, y, cxx, cxy, cyy, id, pad0, pad1 });
+    layout!(m, fastslam::SlamAssoc, "SlamAssoc" { id, slot, loglik, x, y, cxx, cxy, cyy });
     m
 }
 
@@ -71,17 +81,37 @@ fn every_module_parses_and_validates() {
     }
 }
 
+/// Structs the host shares with a module: those of its bound (uniform or storage) globals,
+/// directly or as array elements. Function-local structs need no Rust twin.
+fn shared_structs(module: &naga::Module) -> Vec<naga::Handle<naga::Type>> {
+    let mut out = Vec::new();
+    for (_, var) in module.global_variables.iter() {
+        if var.binding.is_none() {
+            continue;
+        }
+        let mut ty = var.ty;
+        if let naga::TypeInner::Array { base, .. } = module.types[ty].inner {
+            ty = base;
+        }
+        if matches!(module.types[ty].inner, naga::TypeInner::Struct { .. }) && !out.contains(&ty) {
+            out.push(ty);
+        }
+    }
+    out
+}
+
 #[test]
-fn every_wgsl_struct_matches_its_rust_twin() {
+fn every_shared_wgsl_struct_matches_its_rust_twin() {
     let rust = rust_layouts();
     let mut seen = Vec::new();
     for k in KERNELS {
         let module = parse_and_validate(k.name, &k.source());
         let mut layouter = naga::proc::Layouter::default();
         layouter.update(module.to_ctx()).expect("layout");
-        for (handle, ty) in module.types.iter() {
+        for handle in shared_structs(&module) {
+            let ty = &module.types[handle];
             let naga::TypeInner::Struct { members, span } = &ty.inner else {
-                continue;
+                unreachable!("shared_structs returns structs")
             };
             let name = ty.name.clone().expect("named struct");
             let (size, fields) = rust

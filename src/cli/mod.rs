@@ -2,6 +2,8 @@
 
 mod bench;
 mod info;
+mod plot;
+mod slam;
 
 use clap::{Parser, Subcommand};
 
@@ -45,11 +47,14 @@ pub enum Command {
     Info(info::InfoArgs),
     /// Benchmarks that write CSV and JSON.
     Bench(bench::BenchArgs),
+    /// SLAM on Victoria Park (default: FastSLAM 2.0) or a simulated world.
+    Slam(slam::SlamArgs),
 }
 
 pub fn run(cli: Cli) -> CliResult<()> {
     match cli.command {
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Slam(a) => slam::run_cli(a),
     }
 }

@@ -1,0 +1,449 @@
+//! FastSLAM 1.0 and 2.0 (Montemerlo, Thrun, Koller, Wegbreit 2002, 2003) with unknown data
+//! association decided per particle, landmark existence counting, and resampling when the
+//! effective sample size falls below a threshold.
+//!
+//! Per scan: the `predict` kernel moves every particle through the scan's controls; the host
+//! gathers each particle's gated candidates (the `max_candidates` nearest landmarks within
+//! `gate_radius` of each observation projected from the particle's pose, from its persistent
+//! map); the `observe` kernel scores, associates and updates; the host writes the results back
+//! into the maps, counts existence and resamples with the foundation's kernels.
+
+use std::sync::Arc;
+
+use bel_kernels::fastslam::{
+    NEW_LANDMARK, SlamAssoc, SlamControl, SlamLandmark, SlamObs, SlamParams, SlamPose,
+};
+use bel_kernels::philox;
+use bel_kernels::slam_model::{MODEL_ACKERMANN, MODEL_VELOCITY, Motion};
+use rayon::prelude::*;
+
+use super::data::Observation;
+use super::filter::{Existence, LandmarkEstimate, Setup, SlamFilter};
+use super::map::{Key, Landmark, LandmarkMap};
+use crate::ops::Scheme;
+use crate::runtime::{Engine, Result, invalid};
+
+/// FastSLAM 1.0 (pose sampled from the motion model) or 2.0 (pose sampled from a proposal that
+/// includes the scan's observations).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Version {
+    One,
+    Two,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FastSlamConfig {
+    pub version: Version,
+    pub particles: usize,
+    pub seed: u64,
+    /// Candidate landmarks scored per observation.
+    pub max_candidates: usize,
+    /// Radius (m) around an observation's projected point within which landmarks are candidates.
+    pub gate_radius: f64,
+    /// An observation whose best candidate log-likelihood is below this starts a new landmark;
+    /// it is also the weight factor (log) such an observation contributes.
+    pub new_landmark_loglik: f64,
+    /// Resample when the effective sample size falls below this fraction of the particles.
+    pub resample_below: f64,
+    pub existence: Existence,
+}
+
+impl Default for FastSlamConfig {
+    fn default() -> Self {
+        FastSlamConfig {
+            version: Version::Two,
+            particles: 100,
+            seed: 1,
+            max_candidates: 8,
+            gate_radius: 6.0,
+            new_landmark_loglik: -9.0,
+            resample_below: 0.5,
+            existence: Existence::default(),
+        }
+    }
+}
+
+/// A particle's history, shared between descendants after resampling.
+struct PathNode {
+    t: f64,
+    pose: [f32; 3],
+    prev: Option<Arc<PathNode>>,
+}
+
+#[derive(Clone)]
+struct Particle {
+    pose: SlamPose,
+    map: LandmarkMap,
+    path: Option<Arc<PathNode>>,
+}
+
+pub struct FastSlam {
+    engine: Engine,
+    setup: Setup,
+    cfg: FastSlamConfig,
+    params: SlamParams,
+    particles: Vec<Particle>,
+    logw: Vec<f32>,
+    controls: Vec<SlamControl>,
+    scans: u64,
+    resamples: u64,
+}
+
+fn to_f32(v: [f64; 3]) -> [f32; 3] {
+    v.map(|x| x as f32)
+}
+
+impl FastSlam {
+    pub fn new(engine: Engine, setup: Setup, cfg: FastSlamConfig) -> Result<FastSlam> {
+        if cfg.particles == 0 || cfg.particles > u32::MAX as usize / 2 {
+            return Err(invalid(format!(
+                "FastSLAM needs between 1 and 2^31 particles, got {}",
+                cfg.particles
+            )));
+        }
+        if cfg.max_candidates == 0
+            || cfg.gate_radius.is_nan()
+            || cfg.gate_radius <= 0.0
+            || !cfg.new_landmark_loglik.is_finite()
+        {
+            return Err(invalid(
+                "FastSLAM needs max_candidates >= 1, gate_radius > 0 and a finite new-landmark threshold",
+            ));
+        }
+        let (model, veh) = match setup.motion {
+            Motion::Ackermann(a) => (MODEL_ACKERMANN, [a.l, a.h, a.a, a.b].map(|v| v as f32)),
+            Motion::Velocity => (MODEL_VELOCITY, [1.0; 4]),
+        };
+        let [key_lo, key_hi] = philox::key(cfg.seed);
+        let params = SlamParams {
+            particles: cfg.particles as u32,
+            max_cand: cfg.max_candidates as u32,
+            model,
+            algo: if cfg.version == Version::One { 1 } else { 2 },
+            veh_l: veh[0],
+            veh_h: veh[1],
+            veh_a: veh[2],
+            veh_b: veh[3],
+            sigma_u1: setup.control_noise[0] as f32,
+            sigma_u2: setup.control_noise[1] as f32,
+            sigma_r: setup.measurement_noise[0] as f32,
+            sigma_b: setup.measurement_noise[1] as f32,
+            new_loglik: cfg.new_landmark_loglik as f32,
+            key_lo,
+            key_hi,
+            ..SlamParams::default()
+        };
+        let [x, y, theta] = to_f32(setup.start_pose);
+        let p = Particle {
+            pose: SlamPose {
+                x,
+                y,
+                theta,
+                ..SlamPose::default()
+            },
+            map: LandmarkMap::new(cfg.gate_radius as f32),
+            path: None,
+        };
+        Ok(FastSlam {
+            engine,
+            setup,
+            cfg,
+            params,
+            particles: vec![p; cfg.particles],
+            logw: vec![0.0; cfg.particles],
+            controls: Vec::new(),
+            scans: 0,
+            resamples: 0,
+        })
+    }
+
+    pub fn resamples(&self) -> u64 {
+        self.resamples
+    }
+
+    fn best_index(&self) -> usize {
+        (0..self.logw.len())
+            .max_by(|&a, &b| self.logw[a].total_cmp(&self.logw[b]))
+            .unwrap_or(0)
+    }
+
+    /// Landmark count of the best particle.
+    pub fn landmark_count(&self) -> usize {
+        self.particles[self.best_index()].map.len()
+    }
+
+    /// The candidate slots of every (particle, observation) and the map keys behind them.
+    fn gather(&self, obs: &[SlamObs]) -> (Vec<SlamLandmark>, Vec<Key>) {
+        let k = self.cfg.max_candidates;
+        let per = obs.len() * k;
+        let r = self.cfg.gate_radius as f32;
+        let mut cands = vec![SlamLandmark::EMPTY; self.particles.len() * per];
+        let mut keys = vec![(0, 0, 0); self.particles.len() * per];
+        cands
+            .par_chunks_mut(per.max(1))
+            .zip(keys.par_chunks_mut(per.max(1)))
+            .zip(&self.particles)
+            .for_each(|((c, kk), p)| {
+                for (o, ob) in obs.iter().enumerate() {
+                    let a = p.pose.theta + ob.bearing;
+                    let (qx, qy) = (p.pose.x + ob.range * a.cos(), p.pose.y + ob.range * a.sin());
+                    let mut near: Vec<(f32, Key, SlamLandmark)> = p
+                        .map
+                        .near(qx, qy, r)
+                        .map(|(key, l)| {
+                            let d = (l.x - qx).powi(2) + (l.y - qy).powi(2);
+                            let s = SlamLandmark {
+                                x: l.x,
+                                y: l.y,
+                                cxx: l.cov[0],
+                                cxy: l.cov[1],
+                                cyy: l.cov[2],
+                                id: l.id,
+                                pad0: 0,
+                                pad1: 0,
+                            };
+                            (d, key, s)
+                        })
+                        .collect();
+                    near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                    for (slot, (_, key, s)) in near.into_iter().take(k).enumerate() {
+                        c[o * k + slot] = s;
+                        kk[o * k + slot] = key;
+                    }
+                }
+            });
+        (cands, keys)
+    }
+
+    /// Writes the kernel's decisions into the maps and counts existence.
+    fn apply(&mut self, t: f64, obs: &[SlamObs], assoc: &[SlamAssoc], keys: &[Key]) {
+        let (no, k) = (obs.len(), self.cfg.max_candidates);
+        let ex = self.cfg.existence;
+        let setup = self.setup;
+        self.particles
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, p)| {
+                // (id, current key) of every landmark this scan touched: a landmark updated twice
+                // in one scan is found under the key of its first update.
+                let mut touched: Vec<(u32, Key)> = Vec::with_capacity(no);
+                for (o, a) in assoc[i * no..(i + 1) * no].iter().enumerate() {
+                    let cov = [a.cxx, a.cxy, a.cyy];
+                    if a.id == NEW_LANDMARK {
+                        let id = p.map.insert_new(a.x, a.y, cov, ex.initial);
+                        touched.push((
+                            id,
+                            p.map.key_of(&Landmark {
+                                id,
+                                x: a.x,
+                                y: a.y,
+                                cov,
+                                count: 0,
+                            }),
+                        ));
+                        continue;
+                    }
+                    let seen = touched.iter().position(|(id, _)| *id == a.id);
+                    let key =
+                        seen.map_or(keys[(i * no + o) * k + a.slot as usize], |j| touched[j].1);
+                    let count = ex.hit(p.map.get(&key).map_or(ex.initial, |l| l.count));
+                    let lm = Landmark {
+                        id: a.id,
+                        x: a.x,
+                        y: a.y,
+                        cov,
+                        count,
+                    };
+                    p.map.update(key, lm);
+                    let new_key = p.map.key_of(&lm);
+                    match seen {
+                        Some(j) => touched[j].1 = new_key,
+                        None => touched.push((a.id, new_key)),
+                    }
+                }
+                let (x, y, th) = (p.pose.x as f64, p.pose.y as f64, p.pose.theta as f64);
+                let missed: Vec<(Key, Landmark)> = p
+                    .map
+                    .near(
+                        x as f32,
+                        y as f32,
+                        ex.visible_range.min(setup.max_range) as f32,
+                    )
+                    .filter(|(_, l)| !touched.iter().any(|(id, _)| *id == l.id))
+                    .filter(|(_, l)| {
+                        let (dx, dy) = (l.x as f64 - x, l.y as f64 - y);
+                        ex.in_view(
+                            &setup,
+                            dx.hypot(dy),
+                            bel_geometry::angle::wrap(dy.atan2(dx) - th),
+                        )
+                    })
+                    .map(|(kk, l)| (kk, *l))
+                    .collect();
+                for (key, mut l) in missed {
+                    l.count -= ex.miss;
+                    if l.count < 0 {
+                        p.map.remove(&key)
+                    } else {
+                        p.map.update(key, l)
+                    }
+                }
+                p.path = Some(Arc::new(PathNode {
+                    t,
+                    pose: [p.pose.x, p.pose.y, p.pose.theta],
+                    prev: p.path.take(),
+                }));
+            });
+    }
+
+    /// Normalises the weights and resamples when the effective sample size is low.
+    fn reweight(&mut self, dlogw: &[f32]) -> Result<()> {
+        for (l, d) in self.logw.iter_mut().zip(dlogw) {
+            *l += d;
+        }
+        let n = self.engine.normalize_log_weights(&self.logw)?;
+        if f64::from(n.ess) < self.cfg.resample_below * self.particles.len() as f64 {
+            let anc = self.engine.resample(
+                &n.weights,
+                Scheme::Systematic,
+                self.cfg.seed,
+                u32::MAX,
+                self.scans,
+            )?;
+            self.particles = anc
+                .iter()
+                .map(|&a| self.particles[a as usize].clone())
+                .collect();
+            self.logw.fill(0.0);
+            self.resamples += 1;
+        } else {
+            for l in &mut self.logw {
+                *l -= n.log_total;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl SlamFilter for FastSlam {
+    fn odometry(&mut self, u: [f64; 2], dt: f64) -> Result<()> {
+        if !(u.iter().all(|v| v.is_finite()) && dt.is_finite() && dt >= 0.0) {
+            return Err(invalid(format!(
+                "odometry u = {u:?}, dt = {dt} is not finite"
+            )));
+        }
+        self.controls.push(SlamControl {
+            u1: u[0] as f32,
+            u2: u[1] as f32,
+            dt: dt as f32,
+            pad0: 0.0,
+        });
+        Ok(())
+    }
+
+    fn scan(&mut self, t: f64, obs: &[Observation]) -> Result<()> {
+        if let Some(o) = obs
+            .iter()
+            .find(|o| !(o.range.is_finite() && o.bearing.is_finite() && o.range > 0.0))
+        {
+            return Err(invalid(format!(
+                "observation {o:?} at t = {t} is not a finite positive range and bearing"
+            )));
+        }
+        let [counter_lo, counter_hi] = philox::counter_words(self.scans);
+        let obs: Vec<SlamObs> = obs
+            .iter()
+            .map(|o| SlamObs {
+                range: o.range as f32,
+                bearing: o.bearing as f32,
+                pad0: 0.0,
+                pad1: 0.0,
+            })
+            .collect();
+        let mut params = SlamParams {
+            n_controls: self.controls.len() as u32,
+            n_obs: obs.len() as u32,
+            counter_lo,
+            counter_hi,
+            ..self.params
+        };
+        let mut poses: Vec<SlamPose> = self.particles.iter().map(|p| p.pose).collect();
+        self.engine
+            .fastslam_predict(&params, &self.controls, &mut poses)?;
+        self.controls.clear();
+        for (p, pose) in self.particles.iter_mut().zip(&poses) {
+            p.pose = *pose;
+        }
+        let m = self.particles.len();
+        let mut dlogw = vec![0f32; m];
+        let mut assoc = vec![SlamAssoc::default(); m * obs.len()];
+        let (cands, keys) = self.gather(&obs);
+        if !obs.is_empty() || self.cfg.version == Version::Two {
+            params.particles = m as u32;
+            self.engine
+                .fastslam_observe(&params, &obs, &cands, &mut poses, &mut assoc, &mut dlogw)?;
+            for (p, pose) in self.particles.iter_mut().zip(&poses) {
+                p.pose = *pose;
+            }
+        }
+        self.apply(t, &obs, &assoc, &keys);
+        if !obs.is_empty() {
+            self.reweight(&dlogw)?;
+        }
+        self.scans += 1;
+        Ok(())
+    }
+
+    fn pose(&self) -> ([f64; 3], [[f64; 3]; 3]) {
+        let n = self
+            .engine
+            .normalize_log_weights(&self.logw)
+            .map(|n| n.weights)
+            .unwrap_or_else(|_| vec![1.0 / self.logw.len() as f32; self.logw.len()]);
+        let (mut mx, mut my, mut ms, mut mc) = (0.0, 0.0, 0.0, 0.0);
+        for (p, &w) in self.particles.iter().zip(&n) {
+            let w = f64::from(w);
+            mx += w * f64::from(p.pose.x);
+            my += w * f64::from(p.pose.y);
+            ms += w * f64::from(p.pose.theta).sin();
+            mc += w * f64::from(p.pose.theta).cos();
+        }
+        let mean = [mx, my, ms.atan2(mc)];
+        let mut cov = [[0.0; 3]; 3];
+        for (p, &w) in self.particles.iter().zip(&n) {
+            let d = [
+                f64::from(p.pose.x) - mean[0],
+                f64::from(p.pose.y) - mean[1],
+                bel_geometry::angle::wrap(f64::from(p.pose.theta) - mean[2]),
+            ];
+            for i in 0..3 {
+                for j in 0..3 {
+                    cov[i][j] += f64::from(w) * d[i] * d[j];
+                }
+            }
+        }
+        (mean, cov)
+    }
+
+    fn trajectory(&self) -> Vec<(f64, [f64; 3])> {
+        let mut out = Vec::new();
+        let mut node = self.particles[self.best_index()].path.as_deref();
+        while let Some(n) = node {
+            out.push((n.t, n.pose.map(f64::from)));
+            node = n.prev.as_deref();
+        }
+        out.reverse();
+        out
+    }
+
+    fn landmarks(&self) -> Vec<LandmarkEstimate> {
+        self.particles[self.best_index()]
+            .map
+            .iter()
+            .map(|l| LandmarkEstimate {
+                xy: [l.x, l.y].map(f64::from),
+                cov: l.cov.map(f64::from),
+            })
+            .collect()
+    }
+}

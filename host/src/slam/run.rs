@@ -1,0 +1,135 @@
+//! Running a filter over a data set: the library form of `bel slam`.
+
+use std::str::FromStr;
+use std::time::Instant;
+
+use glam::DVec2;
+
+use super::data::{Dataset, Event};
+use super::ekf::{Ekf, EkfConfig};
+use super::fastslam::{FastSlam, FastSlamConfig, Version};
+use super::filter::{LandmarkEstimate, Setup, SlamFilter};
+use super::metrics::{GpsFit, fit_gps, pose_nees, rms_truth};
+use crate::runtime::{BelError, Engine, Result};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Algorithm {
+    Ekf,
+    FastSlam1,
+    FastSlam2,
+}
+
+impl Algorithm {
+    pub fn name(self) -> &'static str {
+        match self {
+            Algorithm::Ekf => "ekf",
+            Algorithm::FastSlam1 => "fastslam1",
+            Algorithm::FastSlam2 => "fastslam2",
+        }
+    }
+}
+
+impl FromStr for Algorithm {
+    type Err = BelError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "ekf" => Ok(Algorithm::Ekf),
+            "fastslam1" => Ok(Algorithm::FastSlam1),
+            "fastslam2" => Ok(Algorithm::FastSlam2),
+            _ => Err(BelError::InvalidInput(format!(
+                "unknown SLAM algorithm {s:?}: expected ekf, fastslam1 or fastslam2"
+            ))),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct RunConfig {
+    pub algorithm: Algorithm,
+    /// FastSLAM settings (`version` is set from `algorithm`).
+    pub fastslam: FastSlamConfig,
+    pub ekf: EkfConfig,
+}
+
+/// What a run produced and how well it did.
+#[derive(Clone, Debug)]
+pub struct RunResult {
+    pub algorithm: Algorithm,
+    pub particles: usize,
+    pub trajectory: Vec<(f64, [f64; 3])>,
+    pub landmarks: Vec<LandmarkEstimate>,
+    pub gps: Vec<(f64, DVec2)>,
+    pub gps_fit: Option<GpsFit>,
+    pub rms_truth_m: Option<f64>,
+    /// Mean pose NEES over the scans (simulated data only).
+    pub mean_nees: Option<f64>,
+    pub scans: usize,
+    pub seconds: f64,
+}
+
+/// Runs the configured filter over `ds`, calling `progress(scans_done, scans_total)`.
+pub fn run(
+    engine: &Engine,
+    ds: &Dataset,
+    cfg: &RunConfig,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<RunResult> {
+    let setup = Setup::of(ds);
+    let mut filter: Box<dyn SlamFilter> = match cfg.algorithm {
+        Algorithm::Ekf => Box::new(Ekf::new(setup, cfg.ekf)),
+        Algorithm::FastSlam1 | Algorithm::FastSlam2 => {
+            let version = if cfg.algorithm == Algorithm::FastSlam1 {
+                Version::One
+            } else {
+                Version::Two
+            };
+            Box::new(FastSlam::new(
+                engine.clone(),
+                setup,
+                FastSlamConfig {
+                    version,
+                    ..cfg.fastslam
+                },
+            )?)
+        }
+    };
+    let total = ds.scans();
+    let truth = ds.truth.as_ref();
+    let mut gps = Vec::new();
+    let mut nees = Vec::new();
+    let mut scans = 0;
+    let start = Instant::now();
+    for e in &ds.events {
+        match e {
+            Event::Odometry { u, dt, .. } => filter.odometry(*u, *dt)?,
+            Event::Gps { t, xy } => gps.push((*t, *xy)),
+            Event::Scan { t, obs } => {
+                filter.scan(*t, obs)?;
+                if let Some(tp) = truth.and_then(|tr| tr.poses.get(scans)) {
+                    let (est, cov) = filter.pose();
+                    nees.extend(pose_nees(est, cov, tp.1));
+                }
+                scans += 1;
+                progress(scans, total);
+            }
+        }
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let trajectory = filter.trajectory();
+    Ok(RunResult {
+        algorithm: cfg.algorithm,
+        particles: if cfg.algorithm == Algorithm::Ekf {
+            1
+        } else {
+            cfg.fastslam.particles
+        },
+        gps_fit: fit_gps(&trajectory, &gps).ok(),
+        rms_truth_m: truth.and_then(|tr| rms_truth(&trajectory, &tr.poses)),
+        mean_nees: (!nees.is_empty()).then(|| nees.iter().sum::<f64>() / nees.len() as f64),
+        landmarks: filter.landmarks(),
+        trajectory,
+        gps,
+        scans,
+        seconds,
+    })
+}

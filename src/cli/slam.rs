@@ -1,0 +1,215 @@
+//! `bel slam`: a SLAM filter over Victoria Park, a simulated world or a directory of CSVs, with
+//! the trajectory, map, metrics and a picture written to `--out`.
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use bel::slam::data::Dataset;
+use bel::slam::ekf::EkfConfig;
+use bel::slam::fastslam::FastSlamConfig;
+use bel::slam::run::{Algorithm, RunConfig, RunResult, run};
+use bel::slam::sim::{SimConfig, simulate};
+use bel::slam::victoria;
+use bel::{Backend, Engine};
+
+use super::plot::{LandmarkDraw, MapPicture, write_map};
+use super::{CliError, CliResult, io_error};
+
+#[derive(Args, Debug)]
+pub struct SlamArgs {
+    /// victoria-park (bundled), sim:<seed> (simulated world) or a directory holding the Victoria
+    /// Park CSV layout.
+    #[arg(long, default_value = "victoria-park")]
+    pub dataset: String,
+    /// fastslam2, fastslam1 or ekf.
+    #[arg(long, default_value = "fastslam2")]
+    pub algo: String,
+    #[arg(long, default_value_t = 1)]
+    pub particles: usize,
+    /// cpu, gpu or auto (default: BEL_BACKEND, else auto).
+    #[arg(long)]
+    pub backend: Option<Backend>,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Stop after this many scans.
+    #[arg(long)]
+    pub scans: Option<usize>,
+    /// Victoria Park laser forward offset a (m): 3.78 (literature) or 0.95 (the data's info.txt).
+    #[arg(long)]
+    pub laser_a: Option<f64>,
+    #[arg(long, default_value = "out/slam")]
+    pub out: PathBuf,
+}
+
+/// The bundled data directory: `data/` under the working directory, else under the checkout.
+pub fn data_dir(name: &str) -> PathBuf {
+    let here = Path::new("data").join(name);
+    if here.is_dir() {
+        here
+    } else {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data")
+            .join(name)
+    }
+}
+
+pub fn dataset(spec: &str, laser_a: Option<f64>) -> CliResult<Dataset> {
+    let mut vehicle = victoria::VEHICLE;
+    if let Some(a) = laser_a {
+        vehicle.a = a;
+    }
+    if let Some(seed) = spec.strip_prefix("sim:") {
+        let seed = seed.parse().map_err(|_| {
+            CliError::Usage(format!("sim:<seed> needs an integer seed, got {seed:?}"))
+        })?;
+        return Ok(simulate(&SimConfig {
+            seed,
+            ..SimConfig::default()
+        })?);
+    }
+    let dir = if spec == "victoria-park" {
+        data_dir("victoria-park")
+    } else {
+        PathBuf::from(spec)
+    };
+    Ok(victoria::load_with(&dir, vehicle)?)
+}
+
+pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
+    let algorithm: Algorithm = a.algo.parse()?;
+    let engine = Engine::new(match a.backend {
+        Some(b) => b,
+        None => Backend::from_env()?,
+    })?;
+    let mut ds = dataset(&a.dataset, a.laser_a)?;
+    if let Some(n) = a.scans {
+        ds = ds.first_scans(n);
+    }
+    let cfg = RunConfig {
+        algorithm,
+        fastslam: FastSlamConfig {
+            particles: a.particles,
+            seed: a.seed,
+            ..FastSlamConfig::default()
+        },
+        ekf: EkfConfig::default(),
+    };
+    let bar = ProgressBar::new(ds.scans() as u64).with_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} scans {elapsed} {msg}")
+            .expect("template"),
+    );
+    bar.set_message(format!("{} on {}", algorithm.name(), engine.describe()));
+    let result = run(&engine, &ds, &cfg, |done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    Ok((result, engine, ds))
+}
+
+pub fn run_cli(a: SlamArgs) -> CliResult<()> {
+    let (r, engine, ds) = run_args(&a)?;
+    std::fs::create_dir_all(&a.out).map_err(io_error(&a.out))?;
+    let mut traj = String::from("time,x,y,heading\n");
+    for (t, p) in &r.trajectory {
+        traj.push_str(&format!("{t:.3},{:.4},{:.4},{:.5}\n", p[0], p[1], p[2]));
+    }
+    let tp = a.out.join("trajectory.csv");
+    std::fs::write(&tp, traj).map_err(io_error(&tp))?;
+    let mut lms = String::from("x,y,cov_xx,cov_xy,cov_yy\n");
+    for l in &r.landmarks {
+        lms.push_str(&format!(
+            "{:.4},{:.4},{:.6},{:.6},{:.6}\n",
+            l.xy[0], l.xy[1], l.cov[0], l.cov[1], l.cov[2]
+        ));
+    }
+    let lp = a.out.join("landmarks.csv");
+    std::fs::write(&lp, lms).map_err(io_error(&lp))?;
+    let metrics = metrics_json(&r, &engine, &ds, a.laser_a);
+    let mp = a.out.join("metrics.json");
+    std::fs::write(&mp, serde_json::to_string_pretty(&metrics).expect("json"))
+        .map_err(io_error(&mp))?;
+    picture(&r, &ds, &a.out)?;
+    println!("{}", serde_json::to_string_pretty(&metrics).expect("json"));
+    println!(
+        "wrote trajectory.csv, landmarks.csv, metrics.json, map.svg and map.png in {}",
+        a.out.display()
+    );
+    Ok(())
+}
+
+pub fn metrics_json(
+    r: &RunResult,
+    engine: &Engine,
+    ds: &Dataset,
+    laser_a: Option<f64>,
+) -> serde_json::Value {
+    serde_json::json!({
+        "dataset": ds.name,
+        "algo": r.algorithm.name(),
+        "particles": r.particles,
+        "backend": engine.describe(),
+        "scans": r.scans,
+        "rms_gps_m": r.gps_fit.as_ref().map(|f| f.rms_m),
+        "gps_fixes_used": r.gps_fit.as_ref().map(|f| f.used),
+        "gps_fixes_rejected": r.gps_fit.as_ref().map(|f| f.rejected),
+        "gps_outlier_rule": format!(
+            "a fix is dropped when farther than {} m/s * dt + {} m from the last kept fix",
+            bel::slam::metrics::GPS_MAX_SPEED, bel::slam::metrics::GPS_SLACK_M),
+        "rms_truth_m": r.rms_truth_m,
+        "mean_nees": r.mean_nees,
+        "landmarks": r.landmarks.len(),
+        "seconds": r.seconds,
+        "steps_per_second": r.scans as f64 / r.seconds.max(1e-9),
+        "laser_a_m": laser_a,
+    })
+}
+
+fn picture(r: &RunResult, ds: &Dataset, out: &Path) -> CliResult<()> {
+    let path: Vec<[f64; 2]> = r.trajectory.iter().map(|(_, p)| [p[0], p[1]]).collect();
+    // GPS drawn in the map frame: the inverse of the fitted map-to-GPS transform.
+    let gps: Vec<[f64; 2]> = match &r.gps_fit {
+        Some(f) => bel::slam::metrics::gps_inliers(&r.gps)
+            .iter()
+            .map(|(_, g)| {
+                let p = f.transform.inverse().apply(*g);
+                [p.x, p.y]
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let landmarks: Vec<LandmarkDraw> = r
+        .landmarks
+        .iter()
+        .map(|l| LandmarkDraw {
+            xy: l.xy,
+            cov: l.cov,
+        })
+        .collect();
+    let truth_path: Option<Vec<[f64; 2]>> = ds
+        .truth
+        .as_ref()
+        .map(|t| t.poses.iter().map(|(_, p)| [p[0], p[1]]).collect());
+    let true_landmarks: Vec<[f64; 2]> = ds
+        .truth
+        .as_ref()
+        .map(|t| t.landmarks.iter().map(|l| [l.x, l.y]).collect())
+        .unwrap_or_default();
+    let title = format!(
+        "{} {} ({} particles): RMS vs GPS {}",
+        ds.name,
+        r.algorithm.name(),
+        r.particles,
+        r.gps_fit
+            .as_ref()
+            .map_or("n/a".into(), |f| format!("{:.2} m", f.rms_m))
+    );
+    let pic = MapPicture {
+        title: &title,
+        path: &path,
+        gps: &gps,
+        truth_path: truth_path.as_deref(),
+        landmarks: &landmarks,
+        true_landmarks: &true_landmarks,
+    };
+    write_map(&out.join("map.svg"), &out.join("map.png"), &pic)
+}
