@@ -17,9 +17,7 @@ fn batch(dim: usize, n: usize, seed: u64) -> (Vec<f32>, Vec<f32>) {
         let a = &item[dim..];
         for i in 0..dim {
             for j in 0..=i {
-                let mut s: f32 = (0..dim)
-                    .map(|k| (2.0 * a[i * dim + k] - 1.0) * (2.0 * a[j * dim + k] - 1.0))
-                    .sum();
+                let mut s: f32 = (0..dim).map(|k| (2.0 * a[i * dim + k] - 1.0) * (2.0 * a[j * dim + k] - 1.0)).sum();
                 if i == j {
                     s += 0.1;
                 }
@@ -55,11 +53,7 @@ fn cpu_and_gpu_agree_with_the_f64_reference() {
                 let g = gpu.gauss_logpdf(dim, &resid, &cov).unwrap();
                 for i in 0..n {
                     let tol = 1e-4 * (1.0 + want[i].abs());
-                    assert_eq!(
-                        (c[i].status, g[i].status),
-                        (0, 0),
-                        "dim {dim} n {n} item {i}"
-                    );
+                    assert_eq!((c[i].status, g[i].status), (0, 0), "dim {dim} n {n} item {i}");
                     assert!(
                         (f64::from(c[i].logpdf) - want[i]).abs() <= tol,
                         "cpu dim {dim} item {i}: {} vs {}",
@@ -87,21 +81,10 @@ fn bad_covariances_get_a_status_not_a_nan() {
     for engine in [&Engine::cpu(), common::gpu()] {
         let out = engine.gauss_logpdf(2, &resid, &cov).unwrap();
         let status: Vec<u32> = out.iter().map(|o| o.status).collect();
-        assert_eq!(
-            status,
-            vec![2, 1, STATUS_NONFINITE, 0],
-            "{}",
-            engine.describe()
-        );
+        assert_eq!(status, vec![2, 1, STATUS_NONFINITE, 0], "{}", engine.describe());
         assert!(out.iter().all(|o| o.logpdf.is_finite()));
-        assert_eq!(
-            GaussFailure::from_status(2),
-            Some(GaussFailure::NotPositiveDefinite { pivot: 1 })
-        );
-        assert_eq!(
-            GaussFailure::from_status(STATUS_NONFINITE),
-            Some(GaussFailure::NonFinite)
-        );
+        assert_eq!(GaussFailure::from_status(2), Some(GaussFailure::NotPositiveDefinite { pivot: 1 }));
+        assert_eq!(GaussFailure::from_status(STATUS_NONFINITE), Some(GaussFailure::NonFinite));
         let want = gauss_logpdf_f64(2, &[1.0, -1.0], &[2.0, 0.5, 1.0]).unwrap();
         assert!((f64::from(out[3].logpdf) - want).abs() < 1e-5);
     }
@@ -124,11 +107,8 @@ fn a_batch_past_one_dispatch_matches_the_cpu() {
     let c = Engine::cpu().gauss_logpdf(1, &resid, &cov).unwrap();
     let g = common::gpu().gauss_logpdf(1, &resid, &cov).unwrap();
     assert!(common::gpu().device().unwrap().max_workgroups_per_dim() < (n / 64) as u32);
-    let worst = c
-        .iter()
-        .zip(&g)
-        .map(|(a, b)| (a.logpdf - b.logpdf).abs() / (1.0 + a.logpdf.abs()))
-        .fold(0f32, f32::max);
+    let worst =
+        c.iter().zip(&g).map(|(a, b)| (a.logpdf - b.logpdf).abs() / (1.0 + a.logpdf.abs())).fold(0f32, f32::max);
     assert!(worst < 1e-5, "worst relative difference {worst}");
     assert!(g.iter().all(|o| o.status == 0));
 }

@@ -7,10 +7,7 @@ use bel::Engine;
 use bel::ops::Scheme;
 
 fn normalized(n: usize, seed: u64, spread: f32) -> Vec<f32> {
-    let logw: Vec<f32> = common::uniforms(seed, n)
-        .into_iter()
-        .map(|u| spread * u)
-        .collect();
+    let logw: Vec<f32> = common::uniforms(seed, n).into_iter().map(|u| spread * u).collect();
     Engine::cpu().normalize_log_weights(&logw).unwrap().weights
 }
 
@@ -46,11 +43,7 @@ fn offspring_counts_follow_the_weights() {
         anc.iter().for_each(|&a| count[a as usize] += 1);
         for i in 0..n {
             let expect = n as f64 * f64::from(w[i]);
-            let slack = if scheme == Scheme::Systematic {
-                1.0
-            } else {
-                2.0
-            };
+            let slack = if scheme == Scheme::Systematic { 1.0 } else { 2.0 };
             assert!(
                 (f64::from(count[i]) - expect).abs() < slack + 1e-3,
                 "{scheme:?} particle {i}: {} vs {expect}",
@@ -74,32 +67,12 @@ fn one_heavy_particle_takes_every_offspring() {
 fn bad_weights_are_errors() {
     for engine in [&Engine::cpu(), common::gpu()] {
         assert!(engine.resample(&[], Scheme::Systematic, 0, 0, 0).is_err());
+        assert!(engine.resample(&[0.5, f32::NAN], Scheme::Systematic, 0, 0, 0).is_err());
+        assert!(engine.resample(&[0.5, -0.1], Scheme::Systematic, 0, 0, 0).is_err());
+        assert!(engine.resample(&[3.0, 1.0], Scheme::Systematic, 0, 0, 0).is_err());
+        assert!(engine.resample(&[0.0, 0.0], Scheme::Systematic, 0, 0, 0).is_err());
         assert!(
-            engine
-                .resample(&[0.5, f32::NAN], Scheme::Systematic, 0, 0, 0)
-                .is_err()
-        );
-        assert!(
-            engine
-                .resample(&[0.5, -0.1], Scheme::Systematic, 0, 0, 0)
-                .is_err()
-        );
-        assert!(
-            engine
-                .resample(&[3.0, 1.0], Scheme::Systematic, 0, 0, 0)
-                .is_err()
-        );
-        assert!(
-            engine
-                .resample(&[0.0, 0.0], Scheme::Systematic, 0, 0, 0)
-                .is_err()
-        );
-        assert!(
-            engine
-                .resample(&[1e-12, 1e-12], Scheme::Systematic, 0, 0, 0)
-                .unwrap_err()
-                .to_string()
-                .contains("2^-31")
+            engine.resample(&[1e-12, 1e-12], Scheme::Systematic, 0, 0, 0).unwrap_err().to_string().contains("2^-31")
         );
     }
 }

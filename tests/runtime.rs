@@ -16,19 +16,11 @@ fn backends_parse_and_reject_unknown_names() {
 
 #[test]
 fn a_missing_adapter_is_a_typed_error_listing_what_exists() {
-    let opts = GpuOptions {
-        adapter: Some("no-such-adapter-xyz".into()),
-        ..GpuOptions::default()
-    };
+    let opts = GpuOptions { adapter: Some("no-such-adapter-xyz".into()), ..GpuOptions::default() };
     match Engine::gpu(&opts) {
         Err(BelError::NoAdapter { wanted, available }) => {
             assert!(wanted.contains("no-such-adapter-xyz"));
-            assert!(
-                available
-                    .to_lowercase()
-                    .contains(&common::adapter().to_lowercase()),
-                "{available}"
-            );
+            assert!(available.to_lowercase().contains(&common::adapter().to_lowercase()), "{available}");
         }
         Err(e) => panic!("wrong error {e}"),
         Ok(_) => panic!("found an adapter that does not exist"),
@@ -39,23 +31,10 @@ fn a_missing_adapter_is_a_typed_error_listing_what_exists() {
 fn auto_never_picks_a_software_adapter_unless_named() {
     let engine = Engine::with_options(Backend::Auto, &GpuOptions::default()).unwrap();
     if let Some(gpu) = engine.device() {
-        assert_ne!(
-            gpu.info().device_type,
-            bel::runtime::DeviceType::Cpu,
-            "auto chose {}",
-            gpu.info().name
-        );
+        assert_ne!(gpu.info().device_type, bel::runtime::DeviceType::Cpu, "auto chose {}", gpu.info().name);
     }
-    let named = GpuOptions {
-        adapter: Some(common::adapter()),
-        ..GpuOptions::default()
-    };
-    assert_eq!(
-        Engine::with_options(Backend::Auto, &named)
-            .unwrap()
-            .backend(),
-        Backend::Gpu
-    );
+    let named = GpuOptions { adapter: Some(common::adapter()), ..GpuOptions::default() };
+    assert_eq!(Engine::with_options(Backend::Auto, &named).unwrap().backend(), Backend::Gpu);
 }
 
 #[test]

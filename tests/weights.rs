@@ -6,10 +6,7 @@ mod common;
 use bel::Engine;
 
 fn log_weights(n: usize, seed: u64, spread: f32) -> Vec<f32> {
-    common::uniforms(seed, n)
-        .into_iter()
-        .map(|u| spread * (u - 0.5) - 300.0)
-        .collect()
+    common::uniforms(seed, n).into_iter().map(|u| spread * (u - 0.5) - 300.0).collect()
 }
 
 fn reference(logw: &[f32]) -> (f64, f64, Vec<f64>) {
@@ -30,21 +27,14 @@ fn check(engine: &Engine, logw: &[f32]) {
         "{what}: lse {} vs {lse}",
         got.log_total
     );
-    assert!(
-        (f64::from(got.ess) - ess).abs() <= 1e-4 * ess,
-        "{what}: ess {} vs {ess}",
-        got.ess
-    );
+    assert!((f64::from(got.ess) - ess).abs() <= 1e-4 * ess, "{what}: ess {} vs {ess}", got.ess);
     for (i, (&a, &b)) in got.weights.iter().zip(&w).enumerate() {
         if logw[i] == f32::NEG_INFINITY {
             assert_eq!(a, 0.0, "{what}: w[{i}] of a -inf log-weight");
             continue;
         }
         let rel = (f64::from(logw[i]) - lse).abs().max(1.0);
-        assert!(
-            (f64::from(a) - b).abs() <= 2e-5 * rel * b + 1e-30,
-            "{what}: w[{i}] {a} vs {b}"
-        );
+        assert!((f64::from(a) - b).abs() <= 2e-5 * rel * b + 1e-30, "{what}: w[{i}] {a} vs {b}");
     }
     let sum: f64 = got.weights.iter().map(|&x| f64::from(x)).sum();
     assert!((sum - 1.0).abs() < 1e-4, "{what}: weights sum to {sum}");
@@ -83,13 +73,7 @@ fn bad_log_weights_are_errors() {
         assert!(e.contains("1 of 3000"), "{e}");
         logw[2500] = f32::INFINITY;
         assert!(engine.log_sum_exp(&logw).is_err());
-        assert!(
-            engine
-                .log_sum_exp(&[f32::NEG_INFINITY; 7])
-                .unwrap_err()
-                .to_string()
-                .contains("zero")
-        );
+        assert!(engine.log_sum_exp(&[f32::NEG_INFINITY; 7]).unwrap_err().to_string().contains("zero"));
         assert!(engine.log_sum_exp(&[]).is_err());
     }
 }

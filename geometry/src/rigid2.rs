@@ -13,20 +13,14 @@ pub struct Rigid2 {
 }
 
 impl Rigid2 {
-    pub const IDENTITY: Rigid2 = Rigid2 {
-        theta: 0.0,
-        t: DVec2::ZERO,
-    };
+    pub const IDENTITY: Rigid2 = Rigid2 { theta: 0.0, t: DVec2::ZERO };
 
     pub fn apply(&self, p: DVec2) -> DVec2 {
         DVec2::from_angle(self.theta).rotate(p) + self.t
     }
 
     pub fn inverse(&self) -> Rigid2 {
-        Rigid2 {
-            theta: -self.theta,
-            t: -DVec2::from_angle(-self.theta).rotate(self.t),
-        }
+        Rigid2 { theta: -self.theta, t: -DVec2::from_angle(-self.theta).rotate(self.t) }
     }
 }
 
@@ -52,10 +46,7 @@ pub struct Alignment2 {
 /// is atan2 of the cross and dot sums of the centred sets).
 pub fn align_rigid_2d(src: &[DVec2], dst: &[DVec2]) -> Result<Alignment2, AlignError> {
     if src.len() != dst.len() {
-        return Err(AlignError::Mismatch {
-            src: src.len(),
-            dst: dst.len(),
-        });
+        return Err(AlignError::Mismatch { src: src.len(), dst: dst.len() });
     }
     if src.len() < 2 {
         return Err(AlignError::TooFew(src.len()));
@@ -75,15 +66,8 @@ pub fn align_rigid_2d(src: &[DVec2], dst: &[DVec2]) -> Result<Alignment2, AlignE
     let theta = cross.atan2(dot);
     let t = cd - DVec2::from_angle(theta).rotate(cs);
     let transform = Rigid2 { theta, t };
-    let sq: f64 = src
-        .iter()
-        .zip(dst)
-        .map(|(a, b)| transform.apply(*a).distance_squared(*b))
-        .sum();
-    Ok(Alignment2 {
-        transform,
-        rms: (sq / n).sqrt(),
-    })
+    let sq: f64 = src.iter().zip(dst).map(|(a, b)| transform.apply(*a).distance_squared(*b)).sum();
+    Ok(Alignment2 { transform, rms: (sq / n).sqrt() })
 }
 
 #[cfg(test)]
@@ -92,13 +76,8 @@ mod tests {
 
     #[test]
     fn recovers_a_known_transform_exactly() {
-        let src: Vec<DVec2> = (0..50)
-            .map(|i| DVec2::new(i as f64, (i as f64 * 0.3).sin() * 10.0))
-            .collect();
-        let truth = Rigid2 {
-            theta: 2.5,
-            t: DVec2::new(-70.0, 12.0),
-        };
+        let src: Vec<DVec2> = (0..50).map(|i| DVec2::new(i as f64, (i as f64 * 0.3).sin() * 10.0)).collect();
+        let truth = Rigid2 { theta: 2.5, t: DVec2::new(-70.0, 12.0) };
         let dst: Vec<DVec2> = src.iter().map(|&p| truth.apply(p)).collect();
         let a = align_rigid_2d(&src, &dst).unwrap();
         assert!((a.transform.theta - 2.5).abs() < 1e-12);
@@ -110,19 +89,9 @@ mod tests {
 
     #[test]
     fn residual_of_noisy_pairs_is_their_rms() {
-        let src = [
-            DVec2::new(0.0, 0.0),
-            DVec2::new(10.0, 0.0),
-            DVec2::new(0.0, 10.0),
-            DVec2::new(10.0, 10.0),
-        ];
+        let src = [DVec2::new(0.0, 0.0), DVec2::new(10.0, 0.0), DVec2::new(0.0, 10.0), DVec2::new(10.0, 10.0)];
         // Perturb symmetrically so the best fit stays the identity.
-        let d = [
-            DVec2::new(1.0, 0.0),
-            DVec2::new(-1.0, 0.0),
-            DVec2::new(-1.0, 0.0),
-            DVec2::new(1.0, 0.0),
-        ];
+        let d = [DVec2::new(1.0, 0.0), DVec2::new(-1.0, 0.0), DVec2::new(-1.0, 0.0), DVec2::new(1.0, 0.0)];
         let dst: Vec<DVec2> = src.iter().zip(d).map(|(a, b)| *a + b).collect();
         let a = align_rigid_2d(&src, &dst).unwrap();
         assert!(a.rms <= 1.0 + 1e-12);
@@ -130,17 +99,8 @@ mod tests {
 
     #[test]
     fn bad_input_is_an_error() {
-        assert_eq!(
-            align_rigid_2d(&[DVec2::ZERO], &[DVec2::ZERO]).unwrap_err(),
-            AlignError::TooFew(1)
-        );
-        assert!(matches!(
-            align_rigid_2d(&[DVec2::ZERO; 3], &[DVec2::ZERO; 2]),
-            Err(AlignError::Mismatch { .. })
-        ));
-        assert_eq!(
-            align_rigid_2d(&[DVec2::NAN; 2], &[DVec2::ZERO; 2]).unwrap_err(),
-            AlignError::NonFinite
-        );
+        assert_eq!(align_rigid_2d(&[DVec2::ZERO], &[DVec2::ZERO]).unwrap_err(), AlignError::TooFew(1));
+        assert!(matches!(align_rigid_2d(&[DVec2::ZERO; 3], &[DVec2::ZERO; 2]), Err(AlignError::Mismatch { .. })));
+        assert_eq!(align_rigid_2d(&[DVec2::NAN; 2], &[DVec2::ZERO; 2]).unwrap_err(), AlignError::NonFinite);
     }
 }

@@ -11,8 +11,8 @@ use rayon::prelude::*;
 
 use crate::philox;
 use crate::slam_model::{
-    Ackermann, MODEL_VELOCITY, Motion, gauss_loglik2, innovation, inverse_range_bearing, inverse2,
-    motion_step, range_bearing, wrap,
+    Ackermann, MODEL_VELOCITY, Motion, gauss_loglik2, innovation, inverse_range_bearing, inverse2, motion_step,
+    range_bearing, wrap,
 };
 
 /// Candidate slot without a landmark.
@@ -21,6 +21,10 @@ pub const EMPTY_SLOT: u32 = 0xFFFF_FFFF;
 pub const NEW_LANDMARK: u32 = 0xFFFF_FFFE;
 /// Philox draw index of FastSLAM 2.0's pose sample (controls use 0..n_controls).
 pub const SAMPLE_DRAW: u32 = 0x8000_0000;
+/// Controls one `predict` dispatch runs through. Longer runs are split: on lavapipe (Mesa 22.3)
+/// a thread looping over more than about 530 controls with Philox draws silently stopped
+/// advancing (found by `tests/slam.rs`'s long-run check, cause not diagnosed).
+pub const MAX_CONTROLS_PER_DISPATCH: usize = 64;
 const NEG_BIG: f32 = -3.0e38;
 
 /// WGSL `SlamParams`.
@@ -35,7 +39,8 @@ pub struct SlamParams {
     pub model: u32,
     /// 1: FastSLAM 1.0, 2: FastSLAM 2.0.
     pub algo: u32,
-    pub pad0: u32,
+    /// Index of the first control of this dispatch within the scan (its Philox draw index).
+    pub first_control: u32,
     pub veh_l: f32,
     pub veh_h: f32,
     pub veh_a: f32,
@@ -110,16 +115,8 @@ impl Default for SlamLandmark {
 }
 
 impl SlamLandmark {
-    pub const EMPTY: SlamLandmark = SlamLandmark {
-        x: 0.0,
-        y: 0.0,
-        cxx: 0.0,
-        cxy: 0.0,
-        cyy: 0.0,
-        id: EMPTY_SLOT,
-        pad0: 0,
-        pad1: 0,
-    };
+    pub const EMPTY: SlamLandmark =
+        SlamLandmark { x: 0.0, y: 0.0, cxx: 0.0, cxy: 0.0, cyy: 0.0, id: EMPTY_SLOT, pad0: 0, pad1: 0 };
 }
 
 /// WGSL `SlamAssoc`: the decision for one (particle, observation): the landmark id updated (or
@@ -192,14 +189,7 @@ fn sym3(c: [f32; 6]) -> M<3, 3> {
 }
 
 fn unsym3(m: M<3, 3>) -> [f32; 6] {
-    [
-        m[0][0],
-        0.5 * (m[0][1] + m[1][0]),
-        0.5 * (m[0][2] + m[2][0]),
-        m[1][1],
-        0.5 * (m[1][2] + m[2][1]),
-        m[2][2],
-    ]
+    [m[0][0], 0.5 * (m[0][1] + m[1][0]), 0.5 * (m[0][2] + m[2][0]), m[1][1], 0.5 * (m[1][2] + m[2][1]), m[2][2]]
 }
 
 fn sym_of(s: M<2, 2>) -> [f32; 3] {
@@ -214,12 +204,7 @@ fn motion(p: &SlamParams) -> Motion<f32> {
     if p.model == MODEL_VELOCITY {
         Motion::Velocity
     } else {
-        Motion::Ackermann(Ackermann {
-            l: p.veh_l,
-            h: p.veh_h,
-            a: p.veh_a,
-            b: p.veh_b,
-        })
+        Motion::Ackermann(Ackermann { l: p.veh_l, h: p.veh_h, a: p.veh_a, b: p.veh_b })
     }
 }
 
@@ -228,12 +213,7 @@ fn meas_noise(p: &SlamParams) -> M<2, 2> {
 }
 
 fn normals4(p: &SlamParams, t: u32, index: u32) -> [f32; 4] {
-    let w = philox::draw(
-        [p.key_lo, p.key_hi],
-        p.first_particle + t,
-        [p.counter_lo, p.counter_hi],
-        index,
-    );
+    let w = philox::draw([p.key_lo, p.key_hi], p.first_particle + t, [p.counter_lo, p.counter_hi], index);
     let a = philox::box_muller(w[0], w[1]);
     let b = philox::box_muller(w[2], w[3]);
     [a[0], a[1], b[0], b[1]]
@@ -243,12 +223,12 @@ fn normals4(p: &SlamParams, t: u32, index: u32) -> [f32; 4] {
 pub fn predict_particle(p: &SlamParams, t: u32, controls: &[SlamControl], pose: &mut SlamPose) {
     let m = motion(p);
     let mut x = [pose.x, pose.y, pose.theta];
-    let mut cov = [[0f32; 3]; 3];
+    let mut cov = sym3(pose.cov);
     let q = [p.sigma_u1 * p.sigma_u1, p.sigma_u2 * p.sigma_u2];
     for (i, c) in controls.iter().enumerate().take(p.n_controls as usize) {
         let mut u = [c.u1, c.u2];
         if p.algo == 1 {
-            let n = normals4(p, t, i as u32);
+            let n = normals4(p, t, p.first_control + i as u32);
             u = [u[0] + p.sigma_u1 * n[0], u[1] + p.sigma_u2 * n[1]];
         }
         let (nx, f, g) = motion_step(&m, x, u, c.dt);
@@ -258,13 +238,7 @@ pub fn predict_particle(p: &SlamParams, t: u32, controls: &[SlamControl], pose: 
             cov = add(mm(mm(f, cov), tr(f)), mm(gq, tr(g)));
         }
     }
-    *pose = SlamPose {
-        x: x[0],
-        y: x[1],
-        theta: x[2],
-        cov: unsym3(cov),
-        ..*pose
-    };
+    *pose = SlamPose { x: x[0], y: x[1], theta: x[2], cov: unsym3(cov), ..*pose };
 }
 
 /// Twin of `predict`: every particle through the scan's controls.
@@ -298,25 +272,8 @@ impl ParticleObs<'_> {
         [self.obs[o].range, self.obs[o].bearing]
     }
 
-    fn update_landmark(
-        &mut self,
-        o: usize,
-        c: SlamLandmark,
-        z: [f32; 2],
-        pose: [f32; 3],
-        loglik: f32,
-        slot: u32,
-    ) {
-        let mut a = SlamAssoc {
-            id: c.id,
-            slot,
-            loglik,
-            x: c.x,
-            y: c.y,
-            cxx: c.cxx,
-            cxy: c.cxy,
-            cyy: c.cyy,
-        };
+    fn update_landmark(&mut self, o: usize, c: SlamLandmark, z: [f32; 2], pose: [f32; 3], loglik: f32, slot: u32) {
+        let mut a = SlamAssoc { id: c.id, slot, loglik, x: c.x, y: c.y, cxx: c.cxx, cxy: c.cxy, cyy: c.cyy };
         let sigma = full2([c.cxx, c.cxy, c.cyy]);
         if let Some((h, _, hm)) = range_bearing(pose, [c.x, c.y]) {
             let s = add(mm(mm(hm, sigma), tr(hm)), meas_noise(self.p));
@@ -359,10 +316,7 @@ impl ParticleObs<'_> {
             let Some((h, hx, hm)) = range_bearing(x, [c.x, c.y]) else {
                 continue;
             };
-            let mut s = add(
-                mm(mm(hm, full2([c.cxx, c.cxy, c.cyy])), tr(hm)),
-                meas_noise(self.p),
-            );
+            let mut s = add(mm(mm(hm, full2([c.cxx, c.cxy, c.cyy])), tr(hm)), meas_noise(self.p));
             if let Some(cov) = cov {
                 s = add(mm(mm(hx, cov), tr(hx)), s);
             }
@@ -404,82 +358,39 @@ fn observe_2(v: &mut ParticleObs<'_>, t: u32, pose: &mut SlamPose) -> f32 {
     for o in 0..v.p.n_obs as usize {
         let z = v.z(o);
         let Some((k, ll)) = v.best(o, mu, Some(cov)) else {
-            v.assoc[o] = SlamAssoc {
-                id: NEW_LANDMARK,
-                slot: EMPTY_SLOT,
-                loglik: v.p.new_loglik,
-                ..SlamAssoc::default()
-            };
+            v.assoc[o] =
+                SlamAssoc { id: NEW_LANDMARK, slot: EMPTY_SLOT, loglik: v.p.new_loglik, ..SlamAssoc::default() };
             dlw += v.p.new_loglik;
             continue;
         };
         let c = v.current(o, k);
         let (h, hx, hm) = range_bearing(mu, [c.x, c.y]).expect("scored above");
-        let s = add(
-            add(
-                mm(mm(hx, cov), tr(hx)),
-                mm(mm(hm, full2([c.cxx, c.cxy, c.cyy])), tr(hm)),
-            ),
-            meas_noise(v.p),
-        );
+        let s = add(add(mm(mm(hx, cov), tr(hx)), mm(mm(hm, full2([c.cxx, c.cxy, c.cyy])), tr(hm))), meas_noise(v.p));
         let (inv, _) = inverse2(sym_of(s)).expect("scored above");
         let gain = mm(mm(cov, tr(hx)), full2(inv));
         let d = mv(gain, innovation(z, h));
         mu = [mu[0] + d[0], mu[1] + d[1], wrap(mu[2] + d[2])];
         cov = sym3(unsym3(sub(cov, mm(mm(gain, s), tr(gain)))));
-        v.assoc[o] = SlamAssoc {
-            id: c.id,
-            slot: k as u32,
-            loglik: ll,
-            x: c.x,
-            y: c.y,
-            cxx: c.cxx,
-            cxy: c.cxy,
-            cyy: c.cyy,
-        };
+        v.assoc[o] =
+            SlamAssoc { id: c.id, slot: k as u32, loglik: ll, x: c.x, y: c.y, cxx: c.cxx, cxy: c.cxy, cyy: c.cyy };
         dlw += ll;
     }
     let n = normals4(v.p, t, SAMPLE_DRAW);
     let l00 = cov[0][0].max(0.0).sqrt();
-    let (l10, l20) = if l00 > 1e-9 {
-        (cov[1][0] / l00, cov[2][0] / l00)
-    } else {
-        (0.0, 0.0)
-    };
+    let (l10, l20) = if l00 > 1e-9 { (cov[1][0] / l00, cov[2][0] / l00) } else { (0.0, 0.0) };
     let l11 = (cov[1][1] - l10 * l10).max(0.0).sqrt();
-    let l21 = if l11 > 1e-9 {
-        (cov[2][1] - l20 * l10) / l11
-    } else {
-        0.0
-    };
+    let l21 = if l11 > 1e-9 { (cov[2][1] - l20 * l10) / l11 } else { 0.0 };
     let l22 = (cov[2][2] - l20 * l20 - l21 * l21).max(0.0).sqrt();
-    let x = [
-        mu[0] + l00 * n[0],
-        mu[1] + l10 * n[0] + l11 * n[1],
-        wrap(mu[2] + l20 * n[0] + l21 * n[1] + l22 * n[2]),
-    ];
+    let x = [mu[0] + l00 * n[0], mu[1] + l10 * n[0] + l11 * n[1], wrap(mu[2] + l20 * n[0] + l21 * n[1] + l22 * n[2])];
     for o in 0..v.p.n_obs as usize {
         let a = v.assoc[o];
         if a.id == NEW_LANDMARK {
             v.new_landmark(o, v.z(o), x);
         } else {
-            v.update_landmark(
-                o,
-                v.current(o, a.slot as usize),
-                v.z(o),
-                x,
-                a.loglik,
-                a.slot,
-            );
+            v.update_landmark(o, v.current(o, a.slot as usize), v.z(o), x, a.loglik, a.slot);
         }
     }
-    *pose = SlamPose {
-        x: x[0],
-        y: x[1],
-        theta: x[2],
-        cov: [0.0; 6],
-        ..*pose
-    };
+    *pose = SlamPose { x: x[0], y: x[1], theta: x[2], cov: [0.0; 6], ..*pose };
     dlw
 }
 
@@ -492,17 +403,8 @@ pub fn observe_particle(
     pose: &mut SlamPose,
     assoc: &mut [SlamAssoc],
 ) -> f32 {
-    let mut v = ParticleObs {
-        p,
-        obs,
-        cands,
-        assoc,
-    };
-    if p.algo == 1 {
-        observe_1(&mut v, pose)
-    } else {
-        observe_2(&mut v, t, pose)
-    }
+    let mut v = ParticleObs { p, obs, cands, assoc };
+    if p.algo == 1 { observe_1(&mut v, pose) } else { observe_2(&mut v, t, pose) }
 }
 
 /// Twin of `observe`: `cands` holds n_obs * max_cand slots per particle, `assoc` n_obs per
@@ -523,13 +425,6 @@ pub fn observe_cpu(
         .zip(assoc.par_chunks_mut(no.max(1)).take(np))
         .enumerate()
         .for_each(|(t, ((pose, dw), a))| {
-            *dw = observe_particle(
-                p,
-                t as u32,
-                obs,
-                &cands[t * no * k..(t + 1) * no * k],
-                pose,
-                a,
-            );
+            *dw = observe_particle(p, t as u32, obs, &cands[t * no * k..(t + 1) * no * k], pose, a);
         });
 }

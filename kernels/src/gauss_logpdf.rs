@@ -47,10 +47,7 @@ pub fn gauss_logpdf_item(dim: usize, resid: &[f32], cov: &[f32]) -> GaussLogPdf 
     l[..tri].copy_from_slice(&cov[..tri]);
     z[..dim].copy_from_slice(&resid[..dim]);
     if !l[..tri].iter().chain(&z[..dim]).all(|v| v.is_finite()) {
-        return GaussLogPdf {
-            logpdf: 0.0,
-            status: STATUS_NONFINITE,
-        };
+        return GaussLogPdf { logpdf: 0.0, status: STATUS_NONFINITE };
     }
     let mut log_det_half = 0f32;
     for j in 0..dim {
@@ -60,10 +57,7 @@ pub fn gauss_logpdf_item(dim: usize, resid: &[f32], cov: &[f32]) -> GaussLogPdf 
             s -= l[jj + k] * l[jj + k];
         }
         if !(s.is_finite() && s > 0.0) {
-            return GaussLogPdf {
-                logpdf: 0.0,
-                status: j as u32 + 1,
-            };
+            return GaussLogPdf { logpdf: 0.0, status: j as u32 + 1 };
         }
         let pivot = s.sqrt();
         l[jj + j] = pivot;
@@ -87,10 +81,7 @@ pub fn gauss_logpdf_item(dim: usize, resid: &[f32], cov: &[f32]) -> GaussLogPdf 
         z[i] = v / l[ii + i];
         maha += z[i] * z[i];
     }
-    GaussLogPdf {
-        logpdf: -0.5 * (maha + dim as f32 * LN_2PI) - log_det_half,
-        status: 0,
-    }
+    GaussLogPdf { logpdf: -0.5 * (maha + dim as f32 * LN_2PI) - log_det_half, status: 0 }
 }
 
 /// Twin of the `gauss_logpdf` entry point over the same index space.

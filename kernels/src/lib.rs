@@ -22,10 +22,7 @@ pub struct WgslFile {
 
 macro_rules! wgsl_file {
     ($name:literal) => {
-        WgslFile {
-            name: $name,
-            source: include_str!(concat!("../wgsl/", $name, ".wgsl")),
-        }
+        WgslFile { name: $name, source: include_str!(concat!("../wgsl/", $name, ".wgsl")) }
     };
 }
 
@@ -62,12 +59,8 @@ pub const RNG: Kernel = Kernel {
     entry_points: &["fill_uniform", "fill_normal"],
 };
 
-pub const GAUSS_LOGPDF: Kernel = Kernel {
-    name: "gauss_logpdf",
-    libraries: &[],
-    file: wgsl_file!("gauss_logpdf"),
-    entry_points: &["gauss_logpdf"],
-};
+pub const GAUSS_LOGPDF: Kernel =
+    Kernel { name: "gauss_logpdf", libraries: &[], file: wgsl_file!("gauss_logpdf"), entry_points: &["gauss_logpdf"] };
 
 pub const LOGSUMEXP: Kernel = Kernel {
     name: "logsumexp",

@@ -47,28 +47,15 @@ pub struct LseState {
 }
 
 impl LseState {
-    pub const IDENTITY: LseState = LseState {
-        max: NEG_BIG,
-        sum: 0.0,
-        sum_sq: 0.0,
-        invalid: 0,
-    };
+    pub const IDENTITY: LseState = LseState { max: NEG_BIG, sum: 0.0, sum_sq: 0.0, invalid: 0 };
 
     pub fn leaf(l: f32) -> LseState {
         if l == f32::NEG_INFINITY {
             LseState::IDENTITY
         } else if !l.is_finite() {
-            LseState {
-                invalid: 1,
-                ..LseState::IDENTITY
-            }
+            LseState { invalid: 1, ..LseState::IDENTITY }
         } else {
-            LseState {
-                max: l.max(NEG_BIG),
-                sum: 1.0,
-                sum_sq: 1.0,
-                invalid: 0,
-            }
+            LseState { max: l.max(NEG_BIG), sum: 1.0, sum_sq: 1.0, invalid: 0 }
         }
     }
 
@@ -86,20 +73,12 @@ impl LseState {
 
     /// ln sum exp(l_i); -inf when every weight is zero.
     pub fn log_total(&self) -> f32 {
-        if self.sum > 0.0 {
-            self.max + self.sum.ln()
-        } else {
-            f32::NEG_INFINITY
-        }
+        if self.sum > 0.0 { self.max + self.sum.ln() } else { f32::NEG_INFINITY }
     }
 
     /// Effective sample size (sum w)^2 / sum w^2.
     pub fn ess(&self) -> f32 {
-        if self.sum > 0.0 {
-            self.sum * self.sum / self.sum_sq
-        } else {
-            0.0
-        }
+        if self.sum > 0.0 { self.sum * self.sum / self.sum_sq } else { 0.0 }
     }
 }
 
@@ -127,17 +106,12 @@ fn reduce_block(len: usize, item: impl Fn(usize) -> LseState) -> LseState {
 
 /// Twin of `lse_partial`: one state per workgroup of [`BLOCK`] log-weights.
 pub fn lse_partial_cpu(logw: &[f32]) -> Vec<LseState> {
-    logw.par_chunks(BLOCK)
-        .map(|c| reduce_block(c.len(), |i| LseState::leaf(c[i])))
-        .collect()
+    logw.par_chunks(BLOCK).map(|c| reduce_block(c.len(), |i| LseState::leaf(c[i]))).collect()
 }
 
 /// Twin of `lse_combine`.
 pub fn lse_combine_cpu(states: &[LseState]) -> Vec<LseState> {
-    states
-        .par_chunks(BLOCK)
-        .map(|c| reduce_block(c.len(), |i| c[i]))
-        .collect()
+    states.par_chunks(BLOCK).map(|c| reduce_block(c.len(), |i| c[i])).collect()
 }
 
 /// The whole reduction as the runtime runs it: partials, then combines down to one state.
@@ -151,15 +125,8 @@ pub fn lse_reduce_cpu(logw: &[f32]) -> LseState {
 
 /// Twin of `normalize`.
 pub fn normalize_cpu(logw: &[f32], log_total: f32, weights: &mut [f32]) {
-    weights
-        .par_iter_mut()
-        .zip(logw.par_iter())
-        .for_each(|(w, &l)| {
-            let s = LseState::leaf(l);
-            *w = if s.sum > 0.0 {
-                (s.max - log_total).exp()
-            } else {
-                0.0
-            };
-        });
+    weights.par_iter_mut().zip(logw.par_iter()).for_each(|(w, &l)| {
+        let s = LseState::leaf(l);
+        *w = if s.sum > 0.0 { (s.max - log_total).exp() } else { 0.0 };
+    });
 }

@@ -20,9 +20,8 @@ pub const PHILOX_W1: u32 = 0xBB67_AE85;
 
 /// atan(2^-i) in binary-angle units (2^32 = one turn), i = 0..29; the WGSL holds the same table.
 pub const CORDIC_ATAN: [i32; 30] = [
-    536870912, 316933406, 167458907, 85004756, 42667331, 21354465, 10679838, 5340245, 2670163,
-    1335087, 667544, 333772, 166886, 83443, 41722, 20861, 10430, 5215, 2608, 1304, 652, 326, 163,
-    81, 41, 20, 10, 5, 3, 1,
+    536870912, 316933406, 167458907, 85004756, 42667331, 21354465, 10679838, 5340245, 2670163, 1335087, 667544, 333772,
+    166886, 83443, 41722, 20861, 10430, 5215, 2608, 1304, 652, 326, 163, 81, 41, 20, 10, 5, 3, 1,
 ];
 /// CORDIC gain prod 1/sqrt(1 + 2^-2i), Q1.30.
 pub const CORDIC_K_Q30: i32 = 652032874;
@@ -138,11 +137,7 @@ pub fn cordic_cos_sin(b: u32) -> (i32, i32) {
 #[inline]
 pub fn exact_f32(x: u32) -> f32 {
     let lz = x.leading_zeros();
-    let keep = if lz < 8 {
-        x & !((1u32 << (8 - lz)) - 1)
-    } else {
-        x
-    };
+    let keep = if lz < 8 { x & !((1u32 << (8 - lz)) - 1) } else { x };
     keep as f32
 }
 
@@ -169,19 +164,10 @@ mod tests {
     /// Known-answer vectors from Random123's `kat_vectors` for philox4x32_10.
     #[test]
     fn philox_known_answers() {
+        assert_eq!(philox4x32_10([0; 4], [0; 2]), [0x6627e8d5, 0xe169c58d, 0xbc57ac4c, 0x9b00dbd8]);
+        assert_eq!(philox4x32_10([u32::MAX; 4], [u32::MAX; 2]), [0x408f276d, 0x41c83b0e, 0xa20bc7c6, 0x6d5451fd]);
         assert_eq!(
-            philox4x32_10([0; 4], [0; 2]),
-            [0x6627e8d5, 0xe169c58d, 0xbc57ac4c, 0x9b00dbd8]
-        );
-        assert_eq!(
-            philox4x32_10([u32::MAX; 4], [u32::MAX; 2]),
-            [0x408f276d, 0x41c83b0e, 0xa20bc7c6, 0x6d5451fd]
-        );
-        assert_eq!(
-            philox4x32_10(
-                [0x243f6a88, 0x85a308d3, 0x13198a2e, 0x03707344],
-                [0xa4093822, 0x299f31d0]
-            ),
+            philox4x32_10([0x243f6a88, 0x85a308d3, 0x13198a2e, 0x03707344], [0xa4093822, 0x299f31d0]),
             [0xd16cfe09, 0x94fdcceb, 0x5001e420, 0x24126ea1]
         );
     }
@@ -192,14 +178,9 @@ mod tests {
             let exact = (0.5f64.powi(i as i32)).atan() / std::f64::consts::TAU * 2f64.powi(32);
             assert_eq!(t, exact.round() as i32, "CORDIC_ATAN[{i}]");
         }
-        let k: f64 = (0..30)
-            .map(|i| 1.0 / (1.0 + 0.25f64.powi(i)).sqrt())
-            .product();
+        let k: f64 = (0..30).map(|i| 1.0 / (1.0 + 0.25f64.powi(i)).sqrt()).product();
         assert_eq!(CORDIC_K_Q30, (k * 2f64.powi(30)).round() as i32);
-        assert_eq!(
-            TWO_LN2_Q30,
-            (2.0 * std::f64::consts::LN_2 * 2f64.powi(30)).round() as u32
-        );
+        assert_eq!(TWO_LN2_Q30, (2.0 * std::f64::consts::LN_2 * 2f64.powi(30)).round() as u32);
         assert_eq!(TWO_POW_M24, 2f32.powi(-24));
         assert_eq!(TWO_POW_M59, 2f32.powi(-59));
     }

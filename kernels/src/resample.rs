@@ -88,13 +88,10 @@ pub fn scan_blocks_cpu(items: &[u32]) -> (Vec<u32>, Vec<u32>) {
 
 /// Twin of `scan_add`.
 pub fn scan_add_cpu(cum: &mut [u32], block_offsets: &[u32]) {
-    cum.par_chunks_mut(BLOCK)
-        .enumerate()
-        .skip(1)
-        .for_each(|(b, out)| {
-            let off = block_offsets[b - 1];
-            out.iter_mut().for_each(|c| *c = c.wrapping_add(off));
-        });
+    cum.par_chunks_mut(BLOCK).enumerate().skip(1).for_each(|(b, out)| {
+        let off = block_offsets[b - 1];
+        out.iter_mut().for_each(|c| *c = c.wrapping_add(off));
+    });
 }
 
 /// The full inclusive prefix sum as the runtime runs it (block scans, recursive on totals).
@@ -127,10 +124,7 @@ pub fn position(j: u32, u: u32, step_hi: u32, step_lo: u32) -> u32 {
     let (uu_hi, _) = philox::mul_wide(u, step_lo);
     let (f1, c1) = js_lo.overflowing_add(us_lo);
     let (_, c2) = f1.overflowing_add(uu_hi);
-    j.wrapping_mul(step_hi)
-        .wrapping_add(js_hi)
-        .wrapping_add(us_hi)
-        .wrapping_add(u32::from(c1) + u32::from(c2))
+    j.wrapping_mul(step_hi).wrapping_add(js_hi).wrapping_add(us_hi).wrapping_add(u32::from(c1) + u32::from(c2))
 }
 
 /// The random offset word of output j.
@@ -156,13 +150,10 @@ pub fn output_position(p: &SearchParams, j: u32) -> u32 {
 pub fn search_cpu(p: &SearchParams, cum: &[u32], ancestors: &mut [u32]) {
     let cum = &cum[..p.cum_len as usize];
     let owned_total = cum[cum.len() - 1];
-    ancestors[..p.count as usize]
-        .par_iter_mut()
-        .enumerate()
-        .for_each(|(t, a)| {
-            let pos = output_position(p, p.first_output + t as u32).wrapping_sub(p.cum_base);
-            if pos < owned_total {
-                *a = p.particle_base + cum.partition_point(|&c| c <= pos) as u32;
-            }
-        });
+    ancestors[..p.count as usize].par_iter_mut().enumerate().for_each(|(t, a)| {
+        let pos = output_position(p, p.first_output + t as u32).wrapping_sub(p.cum_base);
+        if pos < owned_total {
+            *a = p.particle_base + cum.partition_point(|&c| c <= pos) as u32;
+        }
+    });
 }

@@ -45,12 +45,7 @@ impl Distribution {
 /// The four outputs of one Philox block.
 #[inline]
 pub fn block_values(p: &RngParams, block: u32, dist: Distribution) -> [f32; 4] {
-    let w = philox::draw(
-        [p.key_lo, p.key_hi],
-        p.stream,
-        [p.counter_lo, p.counter_hi],
-        block,
-    );
+    let w = philox::draw([p.key_lo, p.key_hi], p.stream, [p.counter_lo, p.counter_hi], block);
     match dist {
         Distribution::Uniform => w.map(philox::uniform_from_bits),
         Distribution::Normal => {
@@ -64,11 +59,8 @@ pub fn block_values(p: &RngParams, block: u32, dist: Distribution) -> [f32; 4] {
 /// Twin of both entry points over the same index space: `out` is the bound window.
 pub fn fill_cpu(p: &RngParams, dist: Distribution, out: &mut [f32]) {
     let len = (p.len as usize).min(out.len());
-    out[..len]
-        .par_chunks_mut(4)
-        .enumerate()
-        .for_each(|(t, chunk)| {
-            let v = block_values(p, p.first_block + t as u32, dist);
-            chunk.copy_from_slice(&v[..chunk.len()]);
-        });
+    out[..len].par_chunks_mut(4).enumerate().for_each(|(t, chunk)| {
+        let v = block_values(p, p.first_block + t as u32, dist);
+        chunk.copy_from_slice(&v[..chunk.len()]);
+    });
 }

@@ -41,12 +41,7 @@ pub fn wrap<T: Float>(a: T) -> T {
 }
 
 /// One motion step: the new pose, dpose/dpose (3x3, row-major) and dpose/dcontrol (3x2).
-pub fn motion_step<T: Float>(
-    m: &Motion<T>,
-    pose: [T; 3],
-    u: [T; 2],
-    dt: T,
-) -> ([T; 3], [[T; 3]; 3], [[T; 2]; 3]) {
+pub fn motion_step<T: Float>(m: &Motion<T>, pose: [T; 3], u: [T; 2], dt: T) -> ([T; 3], [[T; 3]; 3], [[T; 2]; 3]) {
     let [x, y, th] = pose;
     let (s, co) = th.sin_cos();
     let (one, zero) = (T::one(), T::zero());
@@ -54,11 +49,7 @@ pub fn motion_step<T: Float>(
         Motion::Velocity => {
             let [v, w] = u;
             let p = [x + dt * v * co, y + dt * v * s, wrap(th + dt * w)];
-            let f = [
-                [one, zero, -dt * v * s],
-                [zero, one, dt * v * co],
-                [zero, zero, one],
-            ];
+            let f = [[one, zero, -dt * v * s], [zero, one, dt * v * co], [zero, zero, one]];
             let g = [[dt * co, zero], [dt * s, zero], [zero, dt]];
             (p, f, g)
         }
@@ -71,16 +62,8 @@ pub fn motion_step<T: Float>(
             let k = vc / l * t;
             let fwd = a * s + b * co;
             let side = a * co - b * s;
-            let p = [
-                x + dt * (vc * co - k * fwd),
-                y + dt * (vc * s + k * side),
-                wrap(th + dt * k),
-            ];
-            let f = [
-                [one, zero, dt * (-vc * s - k * side)],
-                [zero, one, dt * (vc * co - k * fwd)],
-                [zero, zero, one],
-            ];
+            let p = [x + dt * (vc * co - k * fwd), y + dt * (vc * s + k * side), wrap(th + dt * k)];
+            let f = [[one, zero, dt * (-vc * s - k * side)], [zero, one, dt * (vc * co - k * fwd)], [zero, zero, one]];
             let dt2 = one + t * t;
             let dvc = ve * (h / l) * dt2 / (denom * denom);
             let dk = (dvc * t + vc * dt2) / l;
@@ -98,10 +81,7 @@ pub fn motion_step<T: Float>(
 /// Predicted range and bearing of landmark `m` from `pose`, with d z / d pose (2x3) and
 /// d z / d m (2x2). `None` when the landmark sits on the sensor (range below 1e-6).
 #[allow(clippy::type_complexity)]
-pub fn range_bearing<T: Float>(
-    pose: [T; 3],
-    m: [T; 2],
-) -> Option<([T; 2], [[T; 3]; 2], [[T; 2]; 2])> {
+pub fn range_bearing<T: Float>(pose: [T; 3], m: [T; 2]) -> Option<([T; 2], [[T; 3]; 2], [[T; 2]; 2])> {
     let dx = m[0] - pose[0];
     let dy = m[1] - pose[1];
     let q = dx * dx + dy * dy;
@@ -154,8 +134,7 @@ pub fn inverse2<T: Float>(s: Sym2<T>) -> Option<(Sym2<T>, T)> {
 
 /// log N(v; 0, S) given S^-1 and ln det S.
 pub fn gauss_loglik2<T: Float>(v: [T; 2], s_inv: Sym2<T>, log_det: T) -> T {
-    let maha =
-        v[0] * (s_inv[0] * v[0] + s_inv[1] * v[1]) + v[1] * (s_inv[1] * v[0] + s_inv[2] * v[1]);
+    let maha = v[0] * (s_inv[0] * v[0] + s_inv[1] * v[1]) + v[1] * (s_inv[1] * v[0] + s_inv[2] * v[1]);
     c::<T>(-0.5) * (maha + log_det) - c(1.8378770664093453)
 }
 
@@ -163,19 +142,9 @@ pub fn gauss_loglik2<T: Float>(v: [T; 2], s_inv: Sym2<T>, log_det: T) -> T {
 mod tests {
     use super::*;
 
-    const VP: Motion<f64> = Motion::Ackermann(Ackermann {
-        l: 2.83,
-        h: 0.76,
-        a: 3.78,
-        b: 0.5,
-    });
+    const VP: Motion<f64> = Motion::Ackermann(Ackermann { l: 2.83, h: 0.76, a: 3.78, b: 0.5 });
 
-    fn numeric_jacobians(
-        m: &Motion<f64>,
-        p: [f64; 3],
-        u: [f64; 2],
-        dt: f64,
-    ) -> ([[f64; 3]; 3], [[f64; 2]; 3]) {
+    fn numeric_jacobians(m: &Motion<f64>, p: [f64; 3], u: [f64; 2], dt: f64) -> ([[f64; 3]; 3], [[f64; 2]; 3]) {
         let e = 1e-6;
         let mut f = [[0.0; 3]; 3];
         let mut g = [[0.0; 2]; 3];
@@ -203,28 +172,15 @@ mod tests {
     #[test]
     fn motion_jacobians_match_central_differences() {
         for m in [VP, Motion::Velocity] {
-            for (p, u) in [
-                ([1.0, -2.0, 0.7], [3.0, 0.2]),
-                ([-5.0, 4.0, -2.9], [1.5, -0.4]),
-            ] {
+            for (p, u) in [([1.0, -2.0, 0.7], [3.0, 0.2]), ([-5.0, 4.0, -2.9], [1.5, -0.4])] {
                 let (_, f, g) = motion_step(&m, p, u, 0.025);
                 let (nf, ng) = numeric_jacobians(&m, p, u, 0.025);
                 for i in 0..3 {
                     for j in 0..3 {
-                        assert!(
-                            (f[i][j] - nf[i][j]).abs() < 1e-7,
-                            "{m:?} F[{i}][{j}] {} vs {}",
-                            f[i][j],
-                            nf[i][j]
-                        );
+                        assert!((f[i][j] - nf[i][j]).abs() < 1e-7, "{m:?} F[{i}][{j}] {} vs {}", f[i][j], nf[i][j]);
                     }
                     for j in 0..2 {
-                        assert!(
-                            (g[i][j] - ng[i][j]).abs() < 1e-7,
-                            "{m:?} G[{i}][{j}] {} vs {}",
-                            g[i][j],
-                            ng[i][j]
-                        );
+                        assert!((g[i][j] - ng[i][j]).abs() < 1e-7, "{m:?} G[{i}][{j}] {} vs {}", g[i][j], ng[i][j]);
                     }
                 }
             }
@@ -250,27 +206,15 @@ mod tests {
             let (mut a, mut b) = (pose, pose);
             a[j] += e;
             b[j] -= e;
-            let d = innovation(
-                range_bearing(a, m).unwrap().0,
-                range_bearing(b, m).unwrap().0,
-            );
-            assert!(
-                (hx[0][j] - d[0] / (2.0 * e)).abs() < 1e-7
-                    && (hx[1][j] - d[1] / (2.0 * e)).abs() < 1e-7
-            );
+            let d = innovation(range_bearing(a, m).unwrap().0, range_bearing(b, m).unwrap().0);
+            assert!((hx[0][j] - d[0] / (2.0 * e)).abs() < 1e-7 && (hx[1][j] - d[1] / (2.0 * e)).abs() < 1e-7);
         }
         for j in 0..2 {
             let (mut a, mut b) = (m, m);
             a[j] += e;
             b[j] -= e;
-            let d = innovation(
-                range_bearing(pose, a).unwrap().0,
-                range_bearing(pose, b).unwrap().0,
-            );
-            assert!(
-                (hm[0][j] - d[0] / (2.0 * e)).abs() < 1e-7
-                    && (hm[1][j] - d[1] / (2.0 * e)).abs() < 1e-7
-            );
+            let d = innovation(range_bearing(pose, a).unwrap().0, range_bearing(pose, b).unwrap().0);
+            assert!((hm[0][j] - d[0] / (2.0 * e)).abs() < 1e-7 && (hm[1][j] - d[1] / (2.0 * e)).abs() < 1e-7);
         }
         assert!(range_bearing(pose, [2.0, -1.0]).is_none());
     }

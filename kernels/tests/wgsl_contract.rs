@@ -32,7 +32,7 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
         stratified, cum_len, cum_base, particle_base, pad0, pad1, pad2
     });
     layout!(m, fastslam::SlamParams, "SlamParams" {
-        particles, first_particle, n_controls, n_obs, max_cand, model, algo, pad0, veh_l, veh_h,
+        particles, first_particle, n_controls, n_obs, max_cand, model, algo, first_control, veh_l, veh_h,
         veh_a, veh_b, sigma_u1, sigma_u2, sigma_r, sigma_b, new_loglik, pad1, pad2, pad3, key_lo,
         key_hi, counter_lo, counter_hi
     });
@@ -47,17 +47,9 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
 fn parse_and_validate(name: &str, source: &str) -> naga::Module {
     let module = naga::front::wgsl::parse_str(source)
         .unwrap_or_else(|e| panic!("{name}: WGSL parse error:\n{}", e.emit_to_string(source)));
-    naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::all(),
-    )
-    .validate(&module)
-    .unwrap_or_else(|e| {
-        panic!(
-            "{name}: naga validation error:\n{}",
-            e.emit_to_string(source)
-        )
-    });
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{name}: naga validation error:\n{}", e.emit_to_string(source)));
     module
 }
 
@@ -68,16 +60,8 @@ fn every_module_parses_and_validates() {
     }
     for k in KERNELS {
         let module = parse_and_validate(k.name, &k.source());
-        let entries: Vec<&str> = module
-            .entry_points
-            .iter()
-            .map(|e| e.name.as_str())
-            .collect();
-        assert_eq!(
-            entries, k.entry_points,
-            "{}: entry points in the table vs the WGSL",
-            k.name
-        );
+        let entries: Vec<&str> = module.entry_points.iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(entries, k.entry_points, "{}: entry points in the table vs the WGSL", k.name);
     }
 }
 
@@ -114,34 +98,25 @@ fn every_shared_wgsl_struct_matches_its_rust_twin() {
                 unreachable!("shared_structs returns structs")
             };
             let name = ty.name.clone().expect("named struct");
-            let (size, fields) = rust
-                .get(name.as_str())
-                .unwrap_or_else(|| panic!("{}: WGSL struct {name} has no Rust layout", k.name));
+            let (size, fields) =
+                rust.get(name.as_str()).unwrap_or_else(|| panic!("{}: WGSL struct {name} has no Rust layout", k.name));
             assert_eq!(*span as usize, *size, "{name}: WGSL span vs Rust size");
             assert_eq!(layouter[handle].size as usize, *size, "{name}: naga size");
-            let wgsl: Vec<(String, usize)> = members
-                .iter()
-                .map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize))
-                .collect();
-            let rust_fields: Vec<(String, usize)> =
-                fields.iter().map(|(f, o)| (f.to_string(), *o)).collect();
+            let wgsl: Vec<(String, usize)> =
+                members.iter().map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize)).collect();
+            let rust_fields: Vec<(String, usize)> = fields.iter().map(|(f, o)| (f.to_string(), *o)).collect();
             assert_eq!(wgsl, rust_fields, "{name}: field names and offsets");
             seen.push(name);
         }
     }
     for name in rust.keys() {
-        assert!(
-            seen.iter().any(|s| s == name),
-            "Rust layout {name} has no WGSL struct"
-        );
+        assert!(seen.iter().any(|s| s == name), "Rust layout {name} has no WGSL struct");
     }
 }
 
 /// Integer constants in a WGSL `const NAME ... = ...;` declaration, in order.
 fn wgsl_integers(source: &str, name: &str) -> Vec<i64> {
-    let start = source
-        .find(&format!("const {name}"))
-        .unwrap_or_else(|| panic!("no const {name}"));
+    let start = source.find(&format!("const {name}")).unwrap_or_else(|| panic!("no const {name}"));
     let decl = &source[start..start + source[start..].find(';').unwrap()];
     let value = &decl[decl.find('=').unwrap() + 1..];
     let value = value.find('(').map_or(value, |p| &value[p + 1..]);
@@ -163,34 +138,13 @@ fn constants_agree_across_the_two_sides() {
     let src = bel_kernels::PHILOX_WGSL.source;
     let atan: Vec<i64> = philox::CORDIC_ATAN.iter().map(|&v| i64::from(v)).collect();
     assert_eq!(wgsl_integers(src, "CORDIC_ATAN"), atan);
-    assert_eq!(
-        wgsl_integers(src, "CORDIC_K_Q30"),
-        vec![i64::from(philox::CORDIC_K_Q30)]
-    );
-    assert_eq!(
-        wgsl_integers(src, "TWO_LN2_Q30"),
-        vec![i64::from(philox::TWO_LN2_Q30)]
-    );
-    assert_eq!(
-        wgsl_integers(src, "PHILOX_M0"),
-        vec![i64::from(philox::PHILOX_M0)]
-    );
-    assert_eq!(
-        wgsl_integers(src, "PHILOX_M1"),
-        vec![i64::from(philox::PHILOX_M1)]
-    );
-    assert_eq!(
-        wgsl_integers(src, "PHILOX_W0"),
-        vec![i64::from(philox::PHILOX_W0)]
-    );
-    assert_eq!(
-        wgsl_integers(src, "PHILOX_W1"),
-        vec![i64::from(philox::PHILOX_W1)]
-    );
-    assert_eq!(
-        wgsl_integers(gauss_logpdf_src(), "STATUS_NONFINITE"),
-        vec![16]
-    );
+    assert_eq!(wgsl_integers(src, "CORDIC_K_Q30"), vec![i64::from(philox::CORDIC_K_Q30)]);
+    assert_eq!(wgsl_integers(src, "TWO_LN2_Q30"), vec![i64::from(philox::TWO_LN2_Q30)]);
+    assert_eq!(wgsl_integers(src, "PHILOX_M0"), vec![i64::from(philox::PHILOX_M0)]);
+    assert_eq!(wgsl_integers(src, "PHILOX_M1"), vec![i64::from(philox::PHILOX_M1)]);
+    assert_eq!(wgsl_integers(src, "PHILOX_W0"), vec![i64::from(philox::PHILOX_W0)]);
+    assert_eq!(wgsl_integers(src, "PHILOX_W1"), vec![i64::from(philox::PHILOX_W1)]);
+    assert_eq!(wgsl_integers(gauss_logpdf_src(), "STATUS_NONFINITE"), vec![16]);
     assert_eq!(gauss_logpdf::STATUS_NONFINITE, 16);
 }
 

@@ -1,8 +1,9 @@
 // FastSLAM 1.0 and 2.0 per-particle steps with unknown data association. Needs philox.wgsl
 // and slam_model.wgsl. CPU twin: src/fastslam.rs.
 //
-// One thread per particle. `predict` moves the particle through the scan's controls (1.0:
-// sampling noisy controls; 2.0: propagating the mean and its covariance). `observe` scores each
+// One thread per particle. `predict` moves the particle through a run of the scan's controls
+// (1.0: sampling noisy controls; 2.0: propagating the mean and accumulating its covariance;
+// the host dispatches long runs in pieces of at most `MAX_CONTROLS_PER_DISPATCH`). `observe` scores each
 // observation against the particle's gated candidate landmarks (chosen by the host), picks the
 // maximum-likelihood one or declares a new landmark when the best log-likelihood is below
 // `new_loglik`, updates the landmark EKFs and returns the log-weight increment. FastSLAM 2.0
@@ -17,7 +18,7 @@ struct SlamParams {
     max_cand: u32,
     model: u32,
     algo: u32,
-    pad0: u32,
+    first_control: u32,
     veh_l: f32,
     veh_h: f32,
     veh_a: f32,
@@ -131,13 +132,13 @@ fn predict(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let veh = vehicle();
     let p0 = poses[t];
     var pose = vec3<f32>(p0.x, p0.y, p0.theta);
-    var cov = mat3x3<f32>();
+    var cov = sym3(p0.cov);
     let q = vec2<f32>(params.sigma_u1 * params.sigma_u1, params.sigma_u2 * params.sigma_u2);
     for (var i = 0u; i < params.n_controls; i++) {
         let c = controls[i];
         var u = vec2<f32>(c.u1, c.u2);
         if params.algo == 1u {
-            let n = normals4(t, i);
+            let n = normals4(t, params.first_control + i);
             u = u + vec2<f32>(params.sigma_u1 * n.x, params.sigma_u2 * n.y);
         }
         let st = motion_step(veh, pose, u, c.dt);

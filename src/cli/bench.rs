@@ -55,13 +55,7 @@ fn default_threads() -> Vec<usize> {
     if all > 1 { vec![1, all] } else { vec![1] }
 }
 
-const KERNELS: &[&str] = &[
-    "uniforms",
-    "normals",
-    "gauss_logpdf_d2",
-    "normalize_log_weights",
-    "resample_systematic",
-];
+const KERNELS: &[&str] = &["uniforms", "normals", "gauss_logpdf_d2", "normalize_log_weights", "resample_systematic"];
 
 #[derive(Serialize)]
 struct Row {
@@ -85,21 +79,10 @@ struct Inputs {
 fn inputs(n: usize) -> bel::Result<Inputs> {
     let cpu = Engine::cpu();
     let z = cpu.normals(1, 0, 0, 2 * n)?;
-    let cov = (0..n)
-        .flat_map(|i| [1.0 + 0.5 * (i % 7) as f32, 0.3, 2.0])
-        .collect();
-    let logw: Vec<f32> = cpu
-        .uniforms(2, 0, 0, n)?
-        .into_iter()
-        .map(|u| 10.0 * u)
-        .collect();
+    let cov = (0..n).flat_map(|i| [1.0 + 0.5 * (i % 7) as f32, 0.3, 2.0]).collect();
+    let logw: Vec<f32> = cpu.uniforms(2, 0, 0, n)?.into_iter().map(|u| 10.0 * u).collect();
     let weights = cpu.normalize_log_weights(&logw)?.weights;
-    Ok(Inputs {
-        resid: z,
-        cov,
-        logw,
-        weights,
-    })
+    Ok(Inputs { resid: z, cov, logw, weights })
 }
 
 fn call(engine: &Engine, kernel: &str, n: usize, inp: &Inputs, rep: u64) -> bel::Result<()> {
@@ -108,20 +91,12 @@ fn call(engine: &Engine, kernel: &str, n: usize, inp: &Inputs, rep: u64) -> bel:
         "normals" => engine.normals(rep, 0, 0, n).map(drop),
         "gauss_logpdf_d2" => engine.gauss_logpdf(2, &inp.resid, &inp.cov).map(drop),
         "normalize_log_weights" => engine.normalize_log_weights(&inp.logw).map(drop),
-        "resample_systematic" => engine
-            .resample(&inp.weights, Scheme::Systematic, rep, 0, 0)
-            .map(drop),
+        "resample_systematic" => engine.resample(&inp.weights, Scheme::Systematic, rep, 0, 0).map(drop),
         other => unreachable!("kernel table lists {other}"),
     }
 }
 
-fn measure(
-    engine: &Engine,
-    kernel: &str,
-    n: usize,
-    inp: &Inputs,
-    min_seconds: f64,
-) -> bel::Result<(usize, f64)> {
+fn measure(engine: &Engine, kernel: &str, n: usize, inp: &Inputs, min_seconds: f64) -> bel::Result<(usize, f64)> {
     call(engine, kernel, n, inp, 0)?;
     let mut times = Vec::new();
     let start = Instant::now();
@@ -183,10 +158,7 @@ fn kernels(a: KernelArgs) -> CliResult<()> {
     }
     bar.finish_and_clear();
     for r in &rows {
-        println!(
-            "{:<24} {:<40} n={:<10} {:>14.0} items/s",
-            r.kernel, r.backend, r.size, r.items_per_second
-        );
+        println!("{:<24} {:<40} n={:<10} {:>14.0} items/s", r.kernel, r.backend, r.size, r.items_per_second);
     }
     let doc = serde_json::json!({
         "bench": "kernels",
@@ -204,10 +176,7 @@ pub fn machine() -> serde_json::Value {
     let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
     let model = cpuinfo
         .lines()
-        .find_map(|l| {
-            l.strip_prefix("model name")
-                .map(|r| r.trim_start_matches([' ', '\t', ':']).to_string())
-        })
+        .find_map(|l| l.strip_prefix("model name").map(|r| r.trim_start_matches([' ', '\t', ':']).to_string()))
         .unwrap_or_else(|| "unknown".into());
     serde_json::json!({
         "cpu": model,
@@ -218,11 +187,7 @@ pub fn machine() -> serde_json::Value {
 }
 
 /// Writes `doc` as JSON at `out` and `rows` as CSV beside it.
-pub fn write_outputs<R: Serialize>(
-    out: &Path,
-    doc: &serde_json::Value,
-    rows: &[R],
-) -> CliResult<()> {
+pub fn write_outputs<R: Serialize>(out: &Path, doc: &serde_json::Value, rows: &[R]) -> CliResult<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io_error(dir))?;
     }
@@ -231,9 +196,7 @@ pub fn write_outputs<R: Serialize>(
     let mut csv = String::new();
     for (i, r) in rows.iter().enumerate() {
         let v = serde_json::to_value(r).expect("row");
-        let obj = v
-            .as_object()
-            .ok_or_else(|| CliError::Usage("bench rows must be objects".into()))?;
+        let obj = v.as_object().ok_or_else(|| CliError::Usage("bench rows must be objects".into()))?;
         if i == 0 {
             csv.push_str(&obj.keys().cloned().collect::<Vec<_>>().join(","));
             csv.push('\n');

@@ -16,9 +16,7 @@ pub struct InfoArgs {
 
 pub fn run(args: InfoArgs) -> CliResult<()> {
     let adapters = list_adapters();
-    let auto = Engine::new(Backend::Auto)
-        .map(|e| e.describe())
-        .unwrap_or_else(|e| format!("error: {e}"));
+    let auto = Engine::new(Backend::Auto).map(|e| e.describe()).unwrap_or_else(|e| format!("error: {e}"));
     let rows: Vec<serde_json::Value> = adapters
         .iter()
         .map(|a| {
@@ -59,11 +57,7 @@ pub fn run(args: InfoArgs) -> CliResult<()> {
             a.info.name,
             a.info.backend,
             a.info.device_type,
-            if a.is_software() {
-                ", software: used only when named by BEL_ADAPTER"
-            } else {
-                ""
-            },
+            if a.is_software() { ", software: used only when named by BEL_ADAPTER" } else { "" },
             a.info.driver,
             a.info.driver_info
         );
@@ -75,10 +69,7 @@ pub fn run(args: InfoArgs) -> CliResult<()> {
             l.max_compute_invocations_per_workgroup,
             l.max_compute_workgroup_storage_size >> 10
         );
-        println!(
-            "  features bel cares about: {}",
-            relevant_features(&a.features).join(", ")
-        );
+        println!("  features bel cares about: {}", relevant_features(&a.features).join(", "));
     }
     println!("auto picks: {auto}");
     Ok(())

@@ -13,10 +13,7 @@ pub enum CliError {
     #[error(transparent)]
     Bel(#[from] bel::BelError),
     #[error("{path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    Io { path: String, source: std::io::Error },
     #[error("{0}")]
     Usage(String),
 }
@@ -24,18 +21,11 @@ pub enum CliError {
 pub type CliResult<T> = Result<T, CliError>;
 
 pub fn io_error(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
-    move |source| CliError::Io {
-        path: path.display().to_string(),
-        source,
-    }
+    move |source| CliError::Io { path: path.display().to_string(), source }
 }
 
 #[derive(Parser, Debug)]
-#[command(
-    name = "bel",
-    version,
-    about = "Probabilistic reasoning over sensor data on CPU and GPU"
-)]
+#[command(name = "bel", version, about = "Probabilistic reasoning over sensor data on CPU and GPU")]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,

@@ -70,10 +70,7 @@ fn draw_error(e: impl std::fmt::Display) -> CliError {
 
 /// Points plotters can place: a NaN would otherwise become a stray line to a corner.
 fn finite(points: &[[f64; 2]]) -> impl Iterator<Item = (f64, f64)> + Clone + '_ {
-    points
-        .iter()
-        .filter(|p| p[0].is_finite() && p[1].is_finite())
-        .map(|p| (p[0], p[1]))
+    points.iter().filter(|p| p[0].is_finite() && p[1].is_finite()).map(|p| (p[0], p[1]))
 }
 
 fn render_svg(pic: &MapPicture) -> CliResult<String> {
@@ -101,9 +98,7 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
     {
         let root = SVGBackend::with_string(&mut text, (SIZE, SIZE)).into_drawing_area();
         root.fill(&WHITE).map_err(draw_error)?;
-        let area = root
-            .titled(pic.title, ("sans-serif", 28))
-            .map_err(draw_error)?;
+        let area = root.titled(pic.title, ("sans-serif", 28)).map_err(draw_error)?;
         let (w, h) = area.dim_in_pixel();
         let plot_w = w.saturating_sub(2 * MARGIN + Y_LABEL_AREA).max(1);
         let plot_h = h.saturating_sub(2 * MARGIN + X_LABEL_AREA).max(1);
@@ -128,11 +123,7 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
 
         // Drawn first so that the markers stay visible on top of the shading.
         chart
-            .draw_series(
-                ellipses
-                    .iter()
-                    .map(|e| Polygon::new(e.clone(), LANDMARK_COLOR.mix(0.10).filled())),
-            )
+            .draw_series(ellipses.iter().map(|e| Polygon::new(e.clone(), LANDMARK_COLOR.mix(0.10).filled())))
             .map_err(draw_error)?;
         chart
             .draw_series(ellipses.iter().map(|e| {
@@ -145,12 +136,7 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
         let mut labelled = false;
         if finite(truth).next().is_some() {
             chart
-                .draw_series(DashedLineSeries::new(
-                    finite(truth),
-                    8,
-                    6,
-                    BLACK.stroke_width(1),
-                ))
+                .draw_series(DashedLineSeries::new(finite(truth), 8, 6, BLACK.stroke_width(1)))
                 .map_err(draw_error)?
                 .label("true trajectory")
                 .legend(|(x, y)| DashedPathElement::new(vec![(x, y), (x + 20, y)], 5, 3, BLACK));
@@ -158,9 +144,7 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
         }
         if finite(pic.gps).next().is_some() {
             chart
-                .draw_series(
-                    finite(pic.gps).map(|p| Circle::new(p, 2, GPS_COLOR.mix(0.6).filled())),
-                )
+                .draw_series(finite(pic.gps).map(|p| Circle::new(p, 2, GPS_COLOR.mix(0.6).filled())))
                 .map_err(draw_error)?
                 .label("GPS")
                 .legend(|(x, y)| Circle::new((x + 10, y), 3, GPS_COLOR.filled()));
@@ -168,22 +152,15 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
         }
         if finite(pic.path).next().is_some() {
             chart
-                .draw_series(LineSeries::new(
-                    finite(pic.path),
-                    PATH_COLOR.stroke_width(2),
-                ))
+                .draw_series(LineSeries::new(finite(pic.path), PATH_COLOR.stroke_width(2)))
                 .map_err(draw_error)?
                 .label("estimated trajectory")
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], PATH_COLOR.stroke_width(2))
-                });
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PATH_COLOR.stroke_width(2)));
             labelled = true;
         }
         if finite(pic.true_landmarks).next().is_some() {
             chart
-                .draw_series(
-                    finite(pic.true_landmarks).map(|p| Circle::new(p, 6, BLACK.stroke_width(1))),
-                )
+                .draw_series(finite(pic.true_landmarks).map(|p| Circle::new(p, 6, BLACK.stroke_width(1))))
                 .map_err(draw_error)?
                 .label("true landmarks")
                 .legend(|(x, y)| Circle::new((x + 10, y), 6, BLACK.stroke_width(1)));
@@ -191,9 +168,7 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
         }
         if finite(&landmark_xy).next().is_some() {
             chart
-                .draw_series(
-                    finite(&landmark_xy).map(|p| Cross::new(p, 5, LANDMARK_COLOR.stroke_width(2))),
-                )
+                .draw_series(finite(&landmark_xy).map(|p| Cross::new(p, 5, LANDMARK_COLOR.stroke_width(2))))
                 .map_err(draw_error)?
                 .label("estimated landmarks (2-sigma)")
                 .legend(|(x, y)| Cross::new((x + 10, y), 5, LANDMARK_COLOR.stroke_width(2)));
@@ -227,11 +202,7 @@ fn bounds(points: impl Iterator<Item = (f64, f64)>) -> Option<[f64; 4]> {
 
 /// Axis ranges with the same metres per pixel on both axes for a plotting area of
 /// `plot_w` x `plot_h` pixels, so that distances and ellipse shapes on the map are true.
-fn equal_scale_ranges(
-    extent: Option<[f64; 4]>,
-    plot_w: u32,
-    plot_h: u32,
-) -> (Range<f64>, Range<f64>) {
+fn equal_scale_ranges(extent: Option<[f64; 4]>, plot_w: u32, plot_h: u32) -> (Range<f64>, Range<f64>) {
     let (w, h) = (f64::from(plot_w), f64::from(plot_h));
     let [x0, x1, y0, y1] = extent.unwrap_or([0.0, 0.0, 0.0, 0.0]);
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
@@ -281,22 +252,16 @@ fn svg_to_png(svg: &str) -> CliResult<Vec<u8>> {
 /// Takes the fonts as given, so that a machine without any can be tried: its PNG lacks the
 /// text but is still written.
 fn rasterize(svg: &str, fonts: usvg::fontdb::Database) -> CliResult<Vec<u8>> {
-    let opt = usvg::Options {
-        fontdb: std::sync::Arc::new(fonts),
-        ..usvg::Options::default()
-    };
-    let tree = usvg::Tree::from_str(svg, &opt)
-        .map_err(|e| CliError::Usage(format!("rendering the map to PNG: {e}")))?;
+    let opt = usvg::Options { fontdb: std::sync::Arc::new(fonts), ..usvg::Options::default() };
+    let tree =
+        usvg::Tree::from_str(svg, &opt).map_err(|e| CliError::Usage(format!("rendering the map to PNG: {e}")))?;
     let mut pixmap = tiny_skia::Pixmap::new(SIZE, SIZE)
         .ok_or_else(|| CliError::Usage("rendering the map to PNG: no pixmap".into()))?;
     pixmap.fill(tiny_skia::Color::WHITE);
     let size = tree.size();
-    let scale =
-        tiny_skia::Transform::from_scale(SIZE as f32 / size.width(), SIZE as f32 / size.height());
+    let scale = tiny_skia::Transform::from_scale(SIZE as f32 / size.width(), SIZE as f32 / size.height());
     resvg::render(&tree, scale, &mut pixmap.as_mut());
-    pixmap
-        .encode_png()
-        .map_err(|e| CliError::Usage(format!("encoding the map PNG: {e}")))
+    pixmap.encode_png().map_err(|e| CliError::Usage(format!("encoding the map PNG: {e}")))
 }
 
 /// usvg resolves "sans-serif" to Arial and falls back to Times New Roman only; where neither
@@ -305,12 +270,7 @@ fn rasterize(svg: &str, fonts: usvg::fontdb::Database) -> CliResult<Vec<u8>> {
 fn cover_generic_families(fonts: &mut usvg::fontdb::Database) {
     use usvg::fontdb::{Family, Query};
     let has = |fonts: &usvg::fontdb::Database, family: Family| {
-        fonts
-            .query(&Query {
-                families: &[family],
-                ..Query::default()
-            })
-            .is_some()
+        fonts.query(&Query { families: &[family], ..Query::default() }).is_some()
     };
     if has(fonts, Family::SansSerif) {
         return;
@@ -319,11 +279,7 @@ fn cover_generic_families(fonts: &mut usvg::fontdb::Database) {
         .iter()
         .find(|name| has(fonts, Family::Name(name)))
         .map(|name| name.to_string())
-        .or_else(|| {
-            fonts
-                .faces()
-                .find_map(|face| face.families.first().map(|(name, _)| name.clone()))
-        });
+        .or_else(|| fonts.faces().find_map(|face| face.families.first().map(|(name, _)| name.clone())));
     if let Some(name) = name {
         fonts.set_sans_serif_family(name.clone());
         if !has(fonts, Family::Serif) {
@@ -356,24 +312,12 @@ mod tests {
     fn writes_svg_and_png_into_new_folders() {
         let dir = scratch("full");
         let (svg, png) = (dir.join("a/map.svg"), dir.join("b/map.png"));
-        let path = [
-            [0.0, 0.0],
-            [1.0, 0.5],
-            [2.0, 1.5],
-            [f64::NAN, 1.0],
-            [3.0, 3.0],
-        ];
+        let path = [[0.0, 0.0], [1.0, 0.5], [2.0, 1.5], [f64::NAN, 1.0], [3.0, 3.0]];
         let truth = [[0.0, 0.1], [1.1, 0.4], [2.1, 1.6], [3.1, 2.9]];
         let gps = [[0.1, -0.1], [2.2, 1.4]];
         let landmarks = [
-            LandmarkDraw {
-                xy: [1.0, 2.0],
-                cov: [0.04, 0.01, 0.09],
-            },
-            LandmarkDraw {
-                xy: [2.5, 0.0],
-                cov: [1.0, 2.0, 1.0],
-            },
+            LandmarkDraw { xy: [1.0, 2.0], cov: [0.04, 0.01, 0.09] },
+            LandmarkDraw { xy: [2.5, 0.0], cov: [1.0, 2.0, 1.0] },
         ];
         let title = "bel map test";
         let pic = MapPicture {
@@ -387,13 +331,7 @@ mod tests {
         write_map(&svg, &png, &pic).unwrap();
         check_outputs(&svg, &png, title);
         let text = std::fs::read_to_string(&svg).unwrap();
-        for label in [
-            "x (m)",
-            "y (m)",
-            "estimated trajectory",
-            "GPS",
-            "true landmarks",
-        ] {
+        for label in ["x (m)", "y (m)", "estimated trajectory", "GPS", "true landmarks"] {
             assert!(text.contains(label), "{label} missing");
         }
         let _ = std::fs::remove_dir_all(dir);

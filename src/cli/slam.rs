@@ -39,6 +39,18 @@ pub struct SlamArgs {
     /// Victoria Park laser forward offset a (m): 3.78 (literature) or 0.95 (the data's info.txt).
     #[arg(long)]
     pub laser_a: Option<f64>,
+    /// Std of the two controls per odometry step (overrides the data set's).
+    #[arg(long, value_delimiter = ',', num_args = 1..)]
+    pub control_noise: Option<Vec<f64>>,
+    /// Std of range (m) and bearing (rad) (overrides the data set's).
+    #[arg(long, value_delimiter = ',', num_args = 1..)]
+    pub measurement_noise: Option<Vec<f64>>,
+    /// FastSLAM: log-likelihood below which an observation starts a new landmark.
+    #[arg(long)]
+    pub new_landmark_loglik: Option<f64>,
+    /// FastSLAM: candidate gate radius (m).
+    #[arg(long)]
+    pub gate_radius: Option<f64>,
     #[arg(long, default_value = "out/slam")]
     pub out: PathBuf,
 }
@@ -46,13 +58,7 @@ pub struct SlamArgs {
 /// The bundled data directory: `data/` under the working directory, else under the checkout.
 pub fn data_dir(name: &str) -> PathBuf {
     let here = Path::new("data").join(name);
-    if here.is_dir() {
-        here
-    } else {
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("data")
-            .join(name)
-    }
+    if here.is_dir() { here } else { Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(name) }
 }
 
 pub fn dataset(spec: &str, laser_a: Option<f64>) -> CliResult<Dataset> {
@@ -61,20 +67,19 @@ pub fn dataset(spec: &str, laser_a: Option<f64>) -> CliResult<Dataset> {
         vehicle.a = a;
     }
     if let Some(seed) = spec.strip_prefix("sim:") {
-        let seed = seed.parse().map_err(|_| {
-            CliError::Usage(format!("sim:<seed> needs an integer seed, got {seed:?}"))
-        })?;
-        return Ok(simulate(&SimConfig {
-            seed,
-            ..SimConfig::default()
-        })?);
+        let seed =
+            seed.parse().map_err(|_| CliError::Usage(format!("sim:<seed> needs an integer seed, got {seed:?}")))?;
+        return Ok(simulate(&SimConfig { seed, ..SimConfig::default() })?);
     }
-    let dir = if spec == "victoria-park" {
-        data_dir("victoria-park")
-    } else {
-        PathBuf::from(spec)
-    };
+    let dir = if spec == "victoria-park" { data_dir("victoria-park") } else { PathBuf::from(spec) };
     Ok(victoria::load_with(&dir, vehicle)?)
+}
+
+fn pair(v: &[f64], flag: &str) -> CliResult<[f64; 2]> {
+    match v {
+        [a, b] if a.is_finite() && b.is_finite() && *a > 0.0 && *b > 0.0 => Ok([*a, *b]),
+        _ => Err(CliError::Usage(format!("{flag} takes two positive numbers, e.g. 0.5,0.03"))),
+    }
 }
 
 pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
@@ -87,19 +92,22 @@ pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
     if let Some(n) = a.scans {
         ds = ds.first_scans(n);
     }
-    let cfg = RunConfig {
-        algorithm,
-        fastslam: FastSlamConfig {
-            particles: a.particles,
-            seed: a.seed,
-            ..FastSlamConfig::default()
-        },
-        ekf: EkfConfig::default(),
-    };
-    let bar = ProgressBar::new(ds.scans() as u64).with_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} scans {elapsed} {msg}")
-            .expect("template"),
-    );
+    if let Some(v) = &a.control_noise {
+        ds.control_noise = pair(v, "--control-noise")?;
+    }
+    if let Some(v) = &a.measurement_noise {
+        ds.measurement_noise = pair(v, "--measurement-noise")?;
+    }
+    let mut fastslam = FastSlamConfig { particles: a.particles, seed: a.seed, ..FastSlamConfig::default() };
+    if let Some(v) = a.new_landmark_loglik {
+        fastslam.new_landmark_loglik = v;
+    }
+    if let Some(v) = a.gate_radius {
+        fastslam.gate_radius = v;
+    }
+    let cfg = RunConfig { algorithm, fastslam, ekf: EkfConfig::default() };
+    let bar = ProgressBar::new(ds.scans() as u64)
+        .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} scans {elapsed} {msg}").expect("template"));
     bar.set_message(format!("{} on {}", algorithm.name(), engine.describe()));
     let result = run(&engine, &ds, &cfg, |done, _| bar.set_position(done as u64))?;
     bar.finish_and_clear();
@@ -117,32 +125,20 @@ pub fn run_cli(a: SlamArgs) -> CliResult<()> {
     std::fs::write(&tp, traj).map_err(io_error(&tp))?;
     let mut lms = String::from("x,y,cov_xx,cov_xy,cov_yy\n");
     for l in &r.landmarks {
-        lms.push_str(&format!(
-            "{:.4},{:.4},{:.6},{:.6},{:.6}\n",
-            l.xy[0], l.xy[1], l.cov[0], l.cov[1], l.cov[2]
-        ));
+        lms.push_str(&format!("{:.4},{:.4},{:.6},{:.6},{:.6}\n", l.xy[0], l.xy[1], l.cov[0], l.cov[1], l.cov[2]));
     }
     let lp = a.out.join("landmarks.csv");
     std::fs::write(&lp, lms).map_err(io_error(&lp))?;
     let metrics = metrics_json(&r, &engine, &ds, a.laser_a);
     let mp = a.out.join("metrics.json");
-    std::fs::write(&mp, serde_json::to_string_pretty(&metrics).expect("json"))
-        .map_err(io_error(&mp))?;
+    std::fs::write(&mp, serde_json::to_string_pretty(&metrics).expect("json")).map_err(io_error(&mp))?;
     picture(&r, &ds, &a.out)?;
     println!("{}", serde_json::to_string_pretty(&metrics).expect("json"));
-    println!(
-        "wrote trajectory.csv, landmarks.csv, metrics.json, map.svg and map.png in {}",
-        a.out.display()
-    );
+    println!("wrote trajectory.csv, landmarks.csv, metrics.json, map.svg and map.png in {}", a.out.display());
     Ok(())
 }
 
-pub fn metrics_json(
-    r: &RunResult,
-    engine: &Engine,
-    ds: &Dataset,
-    laser_a: Option<f64>,
-) -> serde_json::Value {
+pub fn metrics_json(r: &RunResult, engine: &Engine, ds: &Dataset, laser_a: Option<f64>) -> serde_json::Value {
     serde_json::json!({
         "dataset": ds.name,
         "algo": r.algorithm.name(),
@@ -177,31 +173,17 @@ fn picture(r: &RunResult, ds: &Dataset, out: &Path) -> CliResult<()> {
             .collect(),
         None => Vec::new(),
     };
-    let landmarks: Vec<LandmarkDraw> = r
-        .landmarks
-        .iter()
-        .map(|l| LandmarkDraw {
-            xy: l.xy,
-            cov: l.cov,
-        })
-        .collect();
-    let truth_path: Option<Vec<[f64; 2]>> = ds
-        .truth
-        .as_ref()
-        .map(|t| t.poses.iter().map(|(_, p)| [p[0], p[1]]).collect());
-    let true_landmarks: Vec<[f64; 2]> = ds
-        .truth
-        .as_ref()
-        .map(|t| t.landmarks.iter().map(|l| [l.x, l.y]).collect())
-        .unwrap_or_default();
+    let landmarks: Vec<LandmarkDraw> = r.landmarks.iter().map(|l| LandmarkDraw { xy: l.xy, cov: l.cov }).collect();
+    let truth_path: Option<Vec<[f64; 2]>> =
+        ds.truth.as_ref().map(|t| t.poses.iter().map(|(_, p)| [p[0], p[1]]).collect());
+    let true_landmarks: Vec<[f64; 2]> =
+        ds.truth.as_ref().map(|t| t.landmarks.iter().map(|l| [l.x, l.y]).collect()).unwrap_or_default();
     let title = format!(
         "{} {} ({} particles): RMS vs GPS {}",
         ds.name,
         r.algorithm.name(),
         r.particles,
-        r.gps_fit
-            .as_ref()
-            .map_or("n/a".into(), |f| format!("{:.2} m", f.rms_m))
+        r.gps_fit.as_ref().map_or("n/a".into(), |f| format!("{:.2} m", f.rms_m))
     );
     let pic = MapPicture {
         title: &title,

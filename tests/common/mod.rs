@@ -9,10 +9,7 @@ use bel::{Engine, GpuOptions};
 
 /// The adapter GPU tests run on: `BEL_ADAPTER` when set, else lavapipe ("llvmpipe").
 pub fn adapter() -> String {
-    std::env::var("BEL_ADAPTER")
-        .ok()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "llvmpipe".into())
+    std::env::var("BEL_ADAPTER").ok().filter(|s| !s.is_empty()).unwrap_or_else(|| "llvmpipe".into())
 }
 
 /// A GPU engine with `opts` on the test adapter. Panics (fails the test) with a clear message

@@ -1,7 +1,5 @@
 use bel_kernels::GAUSS_LOGPDF;
-use bel_kernels::gauss_logpdf::{
-    GaussLogPdf, GaussParams, MAX_DIM, STATUS_NONFINITE, gauss_logpdf_cpu, packed_len,
-};
+use bel_kernels::gauss_logpdf::{GaussLogPdf, GaussParams, MAX_DIM, STATUS_NONFINITE, gauss_logpdf_cpu, packed_len};
 
 use crate::runtime::{BelError, Binding, Engine, Result, dispatch, invalid};
 
@@ -23,9 +21,7 @@ impl GaussFailure {
         match status {
             0 => None,
             STATUS_NONFINITE => Some(GaussFailure::NonFinite),
-            s => Some(GaussFailure::NotPositiveDefinite {
-                pivot: s as usize - 1,
-            }),
+            s => Some(GaussFailure::NotPositiveDefinite { pivot: s as usize - 1 }),
         }
     }
 }
@@ -36,9 +32,7 @@ impl Engine {
     /// definite get a status (see [`GaussFailure::from_status`]), never a NaN.
     pub fn gauss_logpdf(&self, dim: usize, resid: &[f32], cov: &[f32]) -> Result<Vec<GaussLogPdf>> {
         if !(1..=MAX_DIM).contains(&dim) {
-            return Err(invalid(format!(
-                "Gaussian dimension {dim} is outside 1..={MAX_DIM}"
-            )));
+            return Err(invalid(format!("Gaussian dimension {dim} is outside 1..={MAX_DIM}")));
         }
         let tri = packed_len(dim);
         if !resid.len().is_multiple_of(dim) || cov.len() != resid.len() / dim * tri {
@@ -58,11 +52,7 @@ impl Engine {
             return Ok(Vec::new());
         }
         if n > u32::MAX as usize {
-            return Err(BelError::TooLarge {
-                what: "Gaussian batch".into(),
-                needed: n as u64,
-                limit: u32::MAX.into(),
-            });
+            return Err(BelError::TooLarge { what: "Gaussian batch".into(), needed: n as u64, limit: u32::MAX.into() });
         }
         gpu.scoped(|| {
             let r = gpu.upload(resid);
@@ -73,40 +63,13 @@ impl Engine {
             for (s, e) in dispatch::windows(n, per, GRANULE) {
                 let m = (e - s) as u64;
                 let (s64, d, t) = (s as u64, dim as u64, tri as u64);
-                let params = GaussParams {
-                    count: m as u32,
-                    dim: dim as u32,
-                    pad0: 0,
-                    pad1: 0,
-                };
+                let params = GaussParams { count: m as u32, dim: dim as u32, pad0: 0, pad1: 0 };
                 let bindings = [
-                    Binding {
-                        index: 1,
-                        buffer: &r,
-                        offset: 4 * s64 * d,
-                        size: 4 * m * d,
-                    },
-                    Binding {
-                        index: 2,
-                        buffer: &c,
-                        offset: 4 * s64 * t,
-                        size: 4 * m * t,
-                    },
-                    Binding {
-                        index: 3,
-                        buffer: &out,
-                        offset: 8 * s64,
-                        size: 8 * m,
-                    },
+                    Binding { index: 1, buffer: &r, offset: 4 * s64 * d, size: 4 * m * d },
+                    Binding { index: 2, buffer: &c, offset: 4 * s64 * t, size: 4 * m * t },
+                    Binding { index: 3, buffer: &out, offset: 8 * s64, size: 8 * m },
                 ];
-                gpu.record(
-                    &mut enc,
-                    (&GAUSS_LOGPDF, "gauss_logpdf"),
-                    0,
-                    &params,
-                    &bindings,
-                    (m as u32).div_ceil(64),
-                )?;
+                gpu.record(&mut enc, (&GAUSS_LOGPDF, "gauss_logpdf"), 0, &params, &bindings, (m as u32).div_ceil(64))?;
             }
             let mut read = gpu.submit_and_read::<GaussLogPdf>(enc, &[(&out, 0, 8 * n as u64)])?;
             gpu.recycle([r, c, out]);

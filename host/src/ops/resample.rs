@@ -1,6 +1,5 @@
 use bel_kernels::resample::{
-    BLOCK, ScanParams, Scheme, SearchParams, output_position, search_cpu, step_fixed,
-    weight_prefix_cpu,
+    BLOCK, ScanParams, Scheme, SearchParams, output_position, search_cpu, step_fixed, weight_prefix_cpu,
 };
 use bel_kernels::{RESAMPLE, philox};
 
@@ -16,25 +15,14 @@ fn validate(weights: &[f32]) -> Result<()> {
         return Err(invalid("no weights to resample"));
     }
     if weights.len() > u32::MAX as usize {
-        return Err(invalid(format!(
-            "{} particles exceed u32 indices",
-            weights.len()
-        )));
+        return Err(invalid(format!("{} particles exceed u32 indices", weights.len())));
     }
-    if let Some((i, w)) = weights
-        .iter()
-        .enumerate()
-        .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
-    {
-        return Err(invalid(format!(
-            "weight {i} is {w}: weights must be finite and non-negative"
-        )));
+    if let Some((i, w)) = weights.iter().enumerate().find(|(_, w)| !(w.is_finite() && **w >= 0.0)) {
+        return Err(invalid(format!("weight {i} is {w}: weights must be finite and non-negative")));
     }
     let sum: f64 = weights.iter().map(|&w| f64::from(w)).sum();
     if !(sum > 0.0 && sum <= 1.5) {
-        return Err(invalid(format!(
-            "weights sum to {sum}: resampling takes normalised weights"
-        )));
+        return Err(invalid(format!("weights sum to {sum}: resampling takes normalised weights")));
     }
     Ok(())
 }
@@ -43,14 +31,7 @@ fn zero_total() -> BelError {
     invalid("every weight is below 2^-31: nothing to resample")
 }
 
-fn search_params(
-    scheme: Scheme,
-    seed: u64,
-    stream: u32,
-    counter: u64,
-    total: u32,
-    n: usize,
-) -> SearchParams {
+fn search_params(scheme: Scheme, seed: u64, stream: u32, counter: u64, total: u32, n: usize) -> SearchParams {
     let [key_lo, key_hi] = philox::key(seed);
     let [counter_lo, counter_hi] = philox::counter_words(counter);
     let (step_hi, step_lo) = step_fixed(total, n as u32);
@@ -73,14 +54,7 @@ impl Engine {
     /// Ancestor indices for `weights.len()` offspring by systematic or stratified resampling of
     /// normalised `weights`; random offsets come from (seed, stream, counter). Identical on every
     /// backend for the same inputs.
-    pub fn resample(
-        &self,
-        weights: &[f32],
-        scheme: Scheme,
-        seed: u64,
-        stream: u32,
-        counter: u64,
-    ) -> Result<Vec<u32>> {
+    pub fn resample(&self, weights: &[f32], scheme: Scheme, seed: u64, stream: u32, counter: u64) -> Result<Vec<u32>> {
         validate(weights)?;
         let n = weights.len();
         let Some(gpu) = self.device() else {
@@ -91,21 +65,11 @@ impl Engine {
                     return Err(zero_total());
                 }
                 let mut anc = vec![0u32; n];
-                search_cpu(
-                    &search_params(scheme, seed, stream, counter, total, n),
-                    &cum,
-                    &mut anc,
-                );
+                search_cpu(&search_params(scheme, seed, stream, counter, total, n), &cum, &mut anc);
                 Ok(anc)
             });
         };
-        gpu.scoped(|| {
-            resample_gpu(
-                gpu,
-                weights,
-                search_params(scheme, seed, stream, counter, 0, n),
-            )
-        })
+        gpu.scoped(|| resample_gpu(gpu, weights, search_params(scheme, seed, stream, counter, 0, n)))
     }
 }
 
@@ -120,10 +84,7 @@ fn scan_u32(
     let blocks = count.div_ceil(BLOCK);
     let cum = gpu.storage(4 * count as u64);
     let sums = gpu.storage(4 * blocks as u64);
-    let p = ScanParams {
-        count: count as u32,
-        ..ScanParams::default()
-    };
+    let p = ScanParams { count: count as u32, ..ScanParams::default() };
     let b = [
         Binding::whole(2, values, 4 * count as u64),
         Binding::whole(3, &cum, 4 * count as u64),
@@ -151,17 +112,9 @@ fn add_block_offsets(
         return Ok(());
     }
     let offsets = scan_u32(gpu, enc, sums, blocks, spent)?;
-    let p = ScanParams {
-        count: count as u32,
-        ..ScanParams::default()
-    };
+    let p = ScanParams { count: count as u32, ..ScanParams::default() };
     let b = [
-        Binding {
-            index: 3,
-            buffer: cum,
-            offset: 4 * offset as u64,
-            size: 4 * count as u64,
-        },
+        Binding { index: 3, buffer: cum, offset: 4 * offset as u64, size: 4 * count as u64 },
         Binding::whole(5, &offsets, 4 * blocks as u64),
     ];
     gpu.record(enc, (&RESAMPLE, "scan_add"), 0, &p, &b, blocks as u32)?;
@@ -183,51 +136,24 @@ fn resample_gpu(gpu: &Gpu, weights: &[f32], mut params: SearchParams) -> Result<
         let m = e - s;
         let blocks = m.div_ceil(BLOCK);
         let sums = gpu.storage(4 * blocks as u64);
-        let p = ScanParams {
-            count: m as u32,
-            ..ScanParams::default()
-        };
+        let p = ScanParams { count: m as u32, ..ScanParams::default() };
         let b = [
-            Binding {
-                index: 1,
-                buffer: &w,
-                offset: 4 * s as u64,
-                size: 4 * m as u64,
-            },
-            Binding {
-                index: 3,
-                buffer: &cum,
-                offset: 4 * s as u64,
-                size: 4 * m as u64,
-            },
+            Binding { index: 1, buffer: &w, offset: 4 * s as u64, size: 4 * m as u64 },
+            Binding { index: 3, buffer: &cum, offset: 4 * s as u64, size: 4 * m as u64 },
             Binding::whole(4, &sums, 4 * blocks as u64),
         ];
-        gpu.record(
-            &mut enc,
-            (&RESAMPLE, "scan_weights"),
-            0,
-            &p,
-            &b,
-            blocks as u32,
-        )?;
+        gpu.record(&mut enc, (&RESAMPLE, "scan_weights"), 0, &p, &b, blocks as u32)?;
         add_block_offsets(gpu, &mut enc, &cum, s, m, &sums, &mut spent)?;
         spent.push(sums);
     }
-    let ranges: Vec<_> = wins
-        .iter()
-        .map(|&(_, e)| (&cum, 4 * (e as u64 - 1), 4u64))
-        .collect();
-    let totals: Vec<u32> = gpu
-        .submit_and_read::<u32>(enc, &ranges)?
-        .into_iter()
-        .map(|v| v[0])
-        .collect();
+    let ranges: Vec<_> = wins.iter().map(|&(_, e)| (&cum, 4 * (e as u64 - 1), 4u64)).collect();
+    let totals: Vec<u32> = gpu.submit_and_read::<u32>(enc, &ranges)?.into_iter().map(|v| v[0]).collect();
     let grand: u64 = totals.iter().map(|&t| u64::from(t)).sum();
     if grand == 0 {
         return Err(zero_total());
     }
-    let total = u32::try_from(grand)
-        .map_err(|_| invalid("quantised weights overflow u32: weights are not normalised"))?;
+    let total =
+        u32::try_from(grand).map_err(|_| invalid("quantised weights overflow u32: weights are not normalised"))?;
     (params.step_hi, params.step_lo) = step_fixed(total, n as u32);
 
     let anc = gpu.storage(4 * n as u64);
@@ -237,11 +163,7 @@ fn resample_gpu(gpu: &Gpu, weights: &[f32], mut params: SearchParams) -> Result<
         let (mut lo, mut hi) = (0usize, n);
         while lo < hi {
             let mid = (lo + hi) / 2;
-            if output_position(&params, mid as u32) >= base {
-                hi = mid
-            } else {
-                lo = mid + 1
-            }
+            if output_position(&params, mid as u32) >= base { hi = mid } else { lo = mid + 1 }
         }
         lo
     };
@@ -253,11 +175,7 @@ fn resample_gpu(gpu: &Gpu, weights: &[f32], mut params: SearchParams) -> Result<
             continue;
         }
         let j0 = first_output_at(base) / OUTPUT_ALIGN * OUTPUT_ALIGN;
-        let j1 = if k + 1 == wins.len() {
-            n
-        } else {
-            first_output_at(base + t).min(n)
-        };
+        let j1 = if k + 1 == wins.len() { n } else { first_output_at(base + t).min(n) };
         for (a, b) in dispatch::windows(j1 - j0, out_per, BLOCK) {
             let (a, b) = (j0 + a, j0 + b);
             let p = SearchParams {
@@ -269,27 +187,10 @@ fn resample_gpu(gpu: &Gpu, weights: &[f32], mut params: SearchParams) -> Result<
                 ..params
             };
             let bind = [
-                Binding {
-                    index: 7,
-                    buffer: &cum,
-                    offset: 4 * s as u64,
-                    size: 4 * (e - s) as u64,
-                },
-                Binding {
-                    index: 8,
-                    buffer: &anc,
-                    offset: 4 * a as u64,
-                    size: 4 * (b - a) as u64,
-                },
+                Binding { index: 7, buffer: &cum, offset: 4 * s as u64, size: 4 * (e - s) as u64 },
+                Binding { index: 8, buffer: &anc, offset: 4 * a as u64, size: 4 * (b - a) as u64 },
             ];
-            gpu.record(
-                &mut enc,
-                (&RESAMPLE, "search"),
-                6,
-                &p,
-                &bind,
-                ((b - a) as u32).div_ceil(64),
-            )?;
+            gpu.record(&mut enc, (&RESAMPLE, "search"), 6, &p, &bind, ((b - a) as u32).div_ceil(64))?;
         }
         base += t;
     }

@@ -18,18 +18,9 @@ impl Engine {
         self.fill(Distribution::Normal, seed, stream, counter, n)
     }
 
-    fn fill(
-        &self,
-        dist: Distribution,
-        seed: u64,
-        stream: u32,
-        counter: u64,
-        n: usize,
-    ) -> Result<Vec<f32>> {
+    fn fill(&self, dist: Distribution, seed: u64, stream: u32, counter: u64, n: usize) -> Result<Vec<f32>> {
         if n as u64 > 4 * u64::from(u32::MAX) {
-            return Err(invalid(format!(
-                "{n} random numbers exceed one stream (2^34)"
-            )));
+            return Err(invalid(format!("{n} random numbers exceed one stream (2^34)")));
         }
         let [key_lo, key_hi] = philox::key(seed);
         let [counter_lo, counter_hi] = philox::counter_words(counter);
@@ -57,20 +48,8 @@ impl Engine {
             let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4, GRANULE);
             for (s, e) in dispatch::windows(n, per, GRANULE) {
                 let p = params(s, e);
-                let binding = Binding {
-                    index: 1,
-                    buffer: &out,
-                    offset: 4 * s as u64,
-                    size: 4 * (e - s) as u64,
-                };
-                gpu.record(
-                    &mut enc,
-                    (&RNG, dist.entry_point()),
-                    0,
-                    &p,
-                    &[binding],
-                    p.blocks.div_ceil(64),
-                )?;
+                let binding = Binding { index: 1, buffer: &out, offset: 4 * s as u64, size: 4 * (e - s) as u64 };
+                gpu.record(&mut enc, (&RNG, dist.entry_point()), 0, &p, &[binding], p.blocks.div_ceil(64))?;
             }
             let mut read = gpu.submit_and_read::<f32>(enc, &[(&out, 0, 4 * n as u64)])?;
             gpu.recycle([out]);

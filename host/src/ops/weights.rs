@@ -1,7 +1,5 @@
 use bel_kernels::LOGSUMEXP;
-use bel_kernels::logsumexp::{
-    BLOCK, LseParams, LseState, NormalizeParams, lse_reduce_cpu, normalize_cpu,
-};
+use bel_kernels::logsumexp::{BLOCK, LseParams, LseState, NormalizeParams, lse_reduce_cpu, normalize_cpu};
 
 use crate::runtime::{Binding, Engine, Gpu, Result, dispatch, invalid};
 
@@ -22,15 +20,10 @@ pub struct Normalized {
 
 fn checked(state: LseState, n: usize) -> Result<LseState> {
     if state.invalid > 0 {
-        return Err(invalid(format!(
-            "{} of {n} log-weights are NaN or +inf",
-            state.invalid
-        )));
+        return Err(invalid(format!("{} of {n} log-weights are NaN or +inf", state.invalid)));
     }
     if state.sum <= 0.0 || state.sum.is_nan() {
-        return Err(invalid(format!(
-            "all {n} weights are zero (every log-weight is -inf)"
-        )));
+        return Err(invalid(format!("all {n} weights are zero (every log-weight is -inf)")));
     }
     Ok(state)
 }
@@ -64,11 +57,7 @@ impl Engine {
             let state = checked(self.on_cpu(|| lse_reduce_cpu(logw)), n)?;
             let mut weights = vec![0f32; n];
             self.on_cpu(|| normalize_cpu(logw, state.log_total(), &mut weights));
-            return Ok(Normalized {
-                log_total: state.log_total(),
-                ess: state.ess(),
-                weights,
-            });
+            return Ok(Normalized { log_total: state.log_total(), ess: state.ess(), weights });
         };
         gpu.scoped(|| {
             let l = gpu.upload(logw);
@@ -78,42 +67,16 @@ impl Engine {
             let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4, BLOCK);
             for (s, e) in dispatch::windows(n, per, BLOCK) {
                 let m = (e - s) as u64;
-                let p = NormalizeParams {
-                    count: m as u32,
-                    log_total: state.log_total(),
-                    pad0: 0,
-                    pad1: 0,
-                };
+                let p = NormalizeParams { count: m as u32, log_total: state.log_total(), pad0: 0, pad1: 0 };
                 let b = [
-                    Binding {
-                        index: 1,
-                        buffer: &l,
-                        offset: 4 * s as u64,
-                        size: 4 * m,
-                    },
-                    Binding {
-                        index: 5,
-                        buffer: &w,
-                        offset: 4 * s as u64,
-                        size: 4 * m,
-                    },
+                    Binding { index: 1, buffer: &l, offset: 4 * s as u64, size: 4 * m },
+                    Binding { index: 5, buffer: &w, offset: 4 * s as u64, size: 4 * m },
                 ];
-                gpu.record(
-                    &mut enc,
-                    (&LOGSUMEXP, "normalize"),
-                    4,
-                    &p,
-                    &b,
-                    (m as u32).div_ceil(256),
-                )?;
+                gpu.record(&mut enc, (&LOGSUMEXP, "normalize"), 4, &p, &b, (m as u32).div_ceil(256))?;
             }
             let mut read = gpu.submit_and_read::<f32>(enc, &[(&w, 0, 4 * n as u64)])?;
             gpu.recycle([l, w]);
-            Ok(Normalized {
-                log_total: state.log_total(),
-                ess: state.ess(),
-                weights: read.remove(0),
-            })
+            Ok(Normalized { log_total: state.log_total(), ess: state.ess(), weights: read.remove(0) })
         })
     }
 }
@@ -127,35 +90,13 @@ fn gpu_reduce(gpu: &Gpu, logw: &wgpu::Buffer, n: usize) -> Result<LseState> {
     let mut states = gpu.storage(16 * count as u64);
     for (s, e) in dispatch::windows(n, per_leaf, GRANULE) {
         let m = (e - s) as u64;
-        let p = LseParams {
-            count: m as u32,
-            pad0: 0,
-            pad1: 0,
-            pad2: 0,
-        };
+        let p = LseParams { count: m as u32, pad0: 0, pad1: 0, pad2: 0 };
         let blocks = m.div_ceil(BLOCK as u64);
         let b = [
-            Binding {
-                index: 1,
-                buffer: logw,
-                offset: 4 * s as u64,
-                size: 4 * m,
-            },
-            Binding {
-                index: 3,
-                buffer: &states,
-                offset: 16 * (s / BLOCK) as u64,
-                size: 16 * blocks,
-            },
+            Binding { index: 1, buffer: logw, offset: 4 * s as u64, size: 4 * m },
+            Binding { index: 3, buffer: &states, offset: 16 * (s / BLOCK) as u64, size: 16 * blocks },
         ];
-        gpu.record(
-            &mut enc,
-            (&LOGSUMEXP, "lse_partial"),
-            0,
-            &p,
-            &b,
-            blocks as u32,
-        )?;
+        gpu.record(&mut enc, (&LOGSUMEXP, "lse_partial"), 0, &p, &b, blocks as u32)?;
     }
     let mut spent = Vec::new();
     while count > 1 {
@@ -163,35 +104,13 @@ fn gpu_reduce(gpu: &Gpu, logw: &wgpu::Buffer, n: usize) -> Result<LseState> {
         let next = gpu.storage(16 * next_count as u64);
         for (s, e) in dispatch::windows(count, per_state, GRANULE) {
             let m = (e - s) as u64;
-            let p = LseParams {
-                count: m as u32,
-                pad0: 0,
-                pad1: 0,
-                pad2: 0,
-            };
+            let p = LseParams { count: m as u32, pad0: 0, pad1: 0, pad2: 0 };
             let blocks = m.div_ceil(BLOCK as u64);
             let b = [
-                Binding {
-                    index: 2,
-                    buffer: &states,
-                    offset: 16 * s as u64,
-                    size: 16 * m,
-                },
-                Binding {
-                    index: 3,
-                    buffer: &next,
-                    offset: 16 * (s / BLOCK) as u64,
-                    size: 16 * blocks,
-                },
+                Binding { index: 2, buffer: &states, offset: 16 * s as u64, size: 16 * m },
+                Binding { index: 3, buffer: &next, offset: 16 * (s / BLOCK) as u64, size: 16 * blocks },
             ];
-            gpu.record(
-                &mut enc,
-                (&LOGSUMEXP, "lse_combine"),
-                0,
-                &p,
-                &b,
-                blocks as u32,
-            )?;
+            gpu.record(&mut enc, (&LOGSUMEXP, "lse_combine"), 0, &p, &b, blocks as u32)?;
         }
         spent.push(std::mem::replace(&mut states, next));
         count = next_count;

@@ -26,9 +26,7 @@ pub fn grid(workgroups: u32, max_per_dim: u32) -> Result<[u32; 3]> {
 /// a multiple of `granule` (so every window's byte offset keeps the binding alignment).
 pub fn windows(n: usize, per_window: usize, granule: usize) -> Vec<(usize, usize)> {
     let per = (per_window / granule).max(1) * granule;
-    (0..n.div_ceil(per))
-        .map(|w| (w * per, ((w + 1) * per).min(n)))
-        .collect()
+    (0..n.div_ceil(per)).map(|w| (w * per, ((w + 1) * per).min(n))).collect()
 }
 
 /// Items per window when each item takes `bytes_per_item` in its largest binding.
@@ -47,10 +45,7 @@ mod tests {
         for (wg, max) in [(65536u32, 65535u32), (40, 7), (49, 7), (1, 1)] {
             let g = grid(wg, max).unwrap();
             assert!(g[0] <= max && g[1] <= max, "{wg} {max}: {g:?}");
-            assert!(
-                g[0] * g[1] >= wg && (g[0] * (g[1] - 1)) < wg,
-                "{wg} {max}: {g:?}"
-            );
+            assert!(g[0] * g[1] >= wg && (g[0] * (g[1] - 1)) < wg, "{wg} {max}: {g:?}");
         }
         assert!(grid(50, 7).is_err());
     }
@@ -58,16 +53,7 @@ mod tests {
     #[test]
     fn windows_are_aligned_and_cover_exactly() {
         let w = windows(10_000, 3000, 1024);
-        assert_eq!(
-            w,
-            vec![
-                (0, 2048),
-                (2048, 4096),
-                (4096, 6144),
-                (6144, 8192),
-                (8192, 10_000)
-            ]
-        );
+        assert_eq!(w, vec![(0, 2048), (2048, 4096), (4096, 6144), (6144, 8192), (8192, 10_000)]);
         assert_eq!(windows(5, 1 << 20, 256), vec![(0, 5)]);
         assert!(windows(0, 1024, 256).is_empty());
         assert_eq!(items_per_window(1 << 20, 40, 256), 26_112);

@@ -22,11 +22,7 @@ pub enum BelError {
     #[error("invalid input: {0}")]
     InvalidInput(String),
     #[error("{what} needs {needed} but the device allows {limit}")]
-    TooLarge {
-        what: String,
-        needed: u64,
-        limit: u64,
-    },
+    TooLarge { what: String, needed: u64, limit: u64 },
 }
 
 pub type Result<T> = std::result::Result<T, BelError>;

@@ -25,9 +25,7 @@ pub struct GpuOptions {
 impl GpuOptions {
     pub fn from_env() -> GpuOptions {
         GpuOptions {
-            adapter: std::env::var("BEL_ADAPTER")
-                .ok()
-                .filter(|s| !s.trim().is_empty()),
+            adapter: std::env::var("BEL_ADAPTER").ok().filter(|s| !s.trim().is_empty()),
             ..GpuOptions::default()
         }
     }
@@ -80,22 +78,14 @@ fn enumerate(instance: &wgpu::Instance, backends: wgpu::Backends) -> Vec<wgpu::A
 fn candidates() -> Vec<wgpu::Adapter> {
     let instance = instance();
     let primary = enumerate(&instance, wgpu::Backends::PRIMARY);
-    if primary.is_empty() {
-        enumerate(&instance, wgpu::Backends::GL)
-    } else {
-        primary
-    }
+    if primary.is_empty() { enumerate(&instance, wgpu::Backends::GL) } else { primary }
 }
 
 /// Every adapter wgpu finds, hardware first, Vulkan before GL.
 pub fn list_adapters() -> Vec<AdapterSummary> {
     let mut v: Vec<AdapterSummary> = enumerate(&instance(), wgpu::Backends::all())
         .iter()
-        .map(|a| AdapterSummary {
-            info: a.get_info(),
-            limits: a.limits(),
-            features: a.features(),
-        })
+        .map(|a| AdapterSummary { info: a.get_info(), limits: a.limits(), features: a.features() })
         .collect();
     v.sort_by_key(|s| (type_rank(s.info.device_type), backend_rank(s.info.backend)));
     v
@@ -122,13 +112,10 @@ fn choose(adapters: Vec<wgpu::Adapter>, wanted: Option<&str>) -> Result<wgpu::Ad
         let i = a.get_info();
         (type_rank(i.device_type), backend_rank(i.backend))
     });
-    candidates
-        .into_iter()
-        .next()
-        .ok_or_else(|| BelError::NoAdapter {
-            wanted: wanted.map_or("a hardware GPU".to_string(), |w| format!("{w:?}")),
-            available,
-        })
+    candidates.into_iter().next().ok_or_else(|| BelError::NoAdapter {
+        wanted: wanted.map_or("a hardware GPU".to_string(), |w| format!("{w:?}")),
+        available,
+    })
 }
 
 /// Whether any hardware adapter exists (what `Backend::Auto` asks).
@@ -146,12 +133,7 @@ pub struct Binding<'a> {
 
 impl<'a> Binding<'a> {
     pub fn whole(index: u32, buffer: &'a wgpu::Buffer, size: u64) -> Self {
-        Binding {
-            index,
-            buffer,
-            offset: 0,
-            size,
-        }
+        Binding { index, buffer, offset: 0, size }
     }
 }
 
@@ -197,16 +179,13 @@ impl Gpu {
         // Errors outside an error scope must not abort the process; they surface as Gpu errors
         // through the scopes every operation opens.
         device.on_uncaptured_error(Arc::new(|e| eprintln!("bel: uncaptured wgpu error: {e}")));
-        let max_workgroups_per_dim = opts
-            .max_workgroups_per_dim
-            .map_or(limits.max_compute_workgroups_per_dimension, |m| {
+        let max_workgroups_per_dim =
+            opts.max_workgroups_per_dim.map_or(limits.max_compute_workgroups_per_dimension, |m| {
                 m.min(limits.max_compute_workgroups_per_dimension)
             });
         let max_binding_bytes = opts
             .max_binding_bytes
-            .map_or(limits.max_storage_buffer_binding_size, |m| {
-                m.min(limits.max_storage_buffer_binding_size)
-            });
+            .map_or(limits.max_storage_buffer_binding_size, |m| m.min(limits.max_storage_buffer_binding_size));
         Ok(Gpu {
             device,
             queue,
@@ -280,24 +259,22 @@ impl Gpu {
             modules
                 .entry(kernel.name)
                 .or_insert_with(|| {
-                    self.device
-                        .create_shader_module(wgpu::ShaderModuleDescriptor {
-                            label: Some(kernel.name),
-                            source: wgpu::ShaderSource::Wgsl(kernel.source().into()),
-                        })
+                    let desc = wgpu::ShaderModuleDescriptor {
+                        label: Some(kernel.name),
+                        source: wgpu::ShaderSource::Wgsl(kernel.source().into()),
+                    };
+                    self.device.create_shader_module(desc)
                 })
                 .clone()
         };
-        let pipeline = self
-            .device
-            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: None,
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            });
+        let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry),
+            layout: None,
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        });
         self.pipelines.lock().unwrap().insert(key, pipeline.clone());
         pipeline
     }
@@ -314,9 +291,7 @@ impl Gpu {
 
     /// A pooled, uninitialised storage buffer of at least `size` bytes.
     pub fn storage(&self, size: u64) -> wgpu::Buffer {
-        let usage = wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_SRC
-            | wgpu::BufferUsages::COPY_DST;
+        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
         self.pool.acquire(&self.device, usage, size.max(4))
     }
 
@@ -326,8 +301,7 @@ impl Gpu {
     }
 
     pub fn encoder(&self) -> wgpu::CommandEncoder {
-        self.device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bel") })
+        self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("bel") })
     }
 
     /// Records one dispatch of a kernel entry point over `workgroups` workgroups (folded into a
@@ -355,17 +329,12 @@ impl Gpu {
             }
         }
         let pipeline = self.pipeline(kernel, entry);
-        let uniform = self
-            .device
-            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("bel params"),
-                contents: bytemuck::bytes_of(params),
-                usage: wgpu::BufferUsages::UNIFORM,
-            });
-        let mut entries = vec![wgpu::BindGroupEntry {
-            binding: params_binding,
-            resource: uniform.as_entire_binding(),
-        }];
+        let uniform = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("bel params"),
+            contents: bytemuck::bytes_of(params),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let mut entries = vec![wgpu::BindGroupEntry { binding: params_binding, resource: uniform.as_entire_binding() }];
         entries.extend(storage.iter().map(|b| wgpu::BindGroupEntry {
             binding: b.index,
             resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
@@ -379,10 +348,8 @@ impl Gpu {
             layout: &pipeline.get_bind_group_layout(0),
             entries: &entries,
         });
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some(entry),
-            timestamp_writes: None,
-        });
+        let mut pass =
+            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(entry), timestamp_writes: None });
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind_group, &[]);
         pass.dispatch_workgroups(grid[0], grid[1], grid[2]);
@@ -413,18 +380,14 @@ impl Gpu {
             let _ = tx.send(r);
         });
         self.device
-            .poll(wgpu::PollType::Wait {
-                submission_index: Some(index),
-                timeout: None,
-            })
+            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
             .map_err(|e| BelError::Gpu(format!("waiting for the device: {e}")))?;
         rx.recv()
             .map_err(|_| BelError::Gpu("readback callback dropped".into()))?
             .map_err(|e| BelError::Gpu(format!("mapping the readback buffer: {e}")))?;
         let out = {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| BelError::Gpu(format!("reading the readback buffer: {e}")))?;
+            let view =
+                slice.get_mapped_range().map_err(|e| BelError::Gpu(format!("reading the readback buffer: {e}")))?;
             let mut at = 0usize;
             ranges
                 .iter()

@@ -35,10 +35,7 @@ pub struct Engine {
 impl Engine {
     /// The CPU twins on rayon's global pool.
     pub fn cpu() -> Engine {
-        Engine {
-            exec: Exec::Cpu,
-            threads: None,
-        }
+        Engine { exec: Exec::Cpu, threads: None }
     }
 
     /// The CPU twins on a private pool of `threads` threads.
@@ -47,18 +44,12 @@ impl Engine {
             .num_threads(threads.max(1))
             .build()
             .map_err(|e| BelError::InvalidInput(format!("thread pool of {threads}: {e}")))?;
-        Ok(Engine {
-            exec: Exec::Cpu,
-            threads: Some(Arc::new(pool)),
-        })
+        Ok(Engine { exec: Exec::Cpu, threads: Some(Arc::new(pool)) })
     }
 
     /// A GPU engine with explicit options.
     pub fn gpu(opts: &GpuOptions) -> Result<Engine> {
-        Ok(Engine {
-            exec: Exec::Gpu(Arc::new(Gpu::new(opts)?)),
-            threads: None,
-        })
+        Ok(Engine { exec: Exec::Gpu(Arc::new(Gpu::new(opts)?)), threads: None })
     }
 
     /// Resolves `backend` with `BEL_ADAPTER` from the environment.
@@ -108,9 +99,7 @@ impl Engine {
     }
 
     pub fn cpu_threads(&self) -> usize {
-        self.threads
-            .as_ref()
-            .map_or_else(rayon::current_num_threads, |p| p.current_num_threads())
+        self.threads.as_ref().map_or_else(rayon::current_num_threads, |p| p.current_num_threads())
     }
 
     /// Runs a CPU twin inside this engine's thread pool.

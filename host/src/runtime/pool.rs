@@ -19,19 +19,9 @@ impl BufferPool {
     }
 
     /// A buffer of at least `size` bytes with exactly `usage`, pooled or new.
-    pub fn acquire(
-        &self,
-        device: &wgpu::Device,
-        usage: wgpu::BufferUsages,
-        size: u64,
-    ) -> wgpu::Buffer {
+    pub fn acquire(&self, device: &wgpu::Device, usage: wgpu::BufferUsages, size: u64) -> wgpu::Buffer {
         let class = Self::size_class(size);
-        let reused = self
-            .free
-            .lock()
-            .unwrap()
-            .get_mut(&(usage.bits(), class))
-            .and_then(Vec::pop);
+        let reused = self.free.lock().unwrap().get_mut(&(usage.bits(), class)).and_then(Vec::pop);
         reused.unwrap_or_else(|| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("bel pooled buffer"),

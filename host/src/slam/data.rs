@@ -57,10 +57,7 @@ pub struct Dataset {
 
 impl Dataset {
     pub fn scans(&self) -> usize {
-        self.events
-            .iter()
-            .filter(|e| matches!(e, Event::Scan { .. }))
-            .count()
+        self.events.iter().filter(|e| matches!(e, Event::Scan { .. })).count()
     }
 
     /// The stream cut after its first `n` scans (what tests and quick runs use).

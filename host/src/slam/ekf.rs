@@ -37,12 +37,7 @@ pub struct EkfConfig {
 
 impl Default for EkfConfig {
     fn default() -> Self {
-        EkfConfig {
-            gate_chi2: 9.21,
-            new_landmark_chi2: 25.0,
-            candidate_radius: 10.0,
-            existence: Existence::default(),
-        }
+        EkfConfig { gate_chi2: 9.21, new_landmark_chi2: 25.0, candidate_radius: 10.0, existence: Existence::default() }
     }
 }
 
@@ -78,14 +73,7 @@ pub struct Ekf {
 impl Ekf {
     /// Starts at `setup.start_pose`, which defines the map frame, hence with zero covariance.
     pub fn new(setup: Setup, cfg: EkfConfig) -> Ekf {
-        Ekf {
-            setup,
-            cfg,
-            x: setup.start_pose.to_vec(),
-            p: vec![0.0; 9],
-            counts: Vec::new(),
-            trajectory: Vec::new(),
-        }
+        Ekf { setup, cfg, x: setup.start_pose.to_vec(), p: vec![0.0; 9], counts: Vec::new(), trajectory: Vec::new() }
     }
 
     pub fn landmark_count(&self) -> usize {
@@ -122,44 +110,26 @@ impl Ekf {
     fn candidate(&self, pose: [f64; 3], j: usize, z: [f64; 2]) -> Option<Candidate> {
         let (zh, hx, hm) = range_bearing(pose, self.landmark(j))?;
         let nu = innovation(z, zh);
-        let h = [
-            [hx[0][0], hx[0][1], hx[0][2], hm[0][0], hm[0][1]],
-            [hx[1][0], hx[1][1], hx[1][2], hm[1][0], hm[1][1]],
-        ];
+        let h =
+            [[hx[0][0], hx[0][1], hx[0][2], hm[0][0], hm[0][1]], [hx[1][0], hx[1][1], hx[1][2], hm[1][0], hm[1][1]]];
         // S = H P H^T + R needs only the 5 x 5 block of P on these columns.
         let n = self.dim();
         let cols = Self::columns(j);
         let mut hp = [[0.0; 5]; 2];
         for (hpk, hk) in hp.iter_mut().zip(&h) {
             for (b, &cb) in cols.iter().enumerate() {
-                hpk[b] = cols
-                    .iter()
-                    .zip(hk)
-                    .map(|(&ca, &w)| w * self.p[ca * n + cb])
-                    .sum();
+                hpk[b] = cols.iter().zip(hk).map(|(&ca, &w)| w * self.p[ca * n + cb]).sum();
             }
         }
         let dot = |a: &[f64; 5], b: &[f64; 5]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         let [sr, sb] = self.setup.measurement_noise;
-        let s = [
-            dot(&hp[0], &h[0]) + sr * sr,
-            dot(&hp[0], &h[1]),
-            dot(&hp[1], &h[1]) + sb * sb,
-        ];
+        let s = [dot(&hp[0], &h[0]) + sr * sr, dot(&hp[0], &h[1]), dot(&hp[1], &h[1]) + sb * sb];
         let (s_inv, log_det) = inverse2(s)?;
-        let d2 = nu[0] * (s_inv[0] * nu[0] + s_inv[1] * nu[1])
-            + nu[1] * (s_inv[1] * nu[0] + s_inv[2] * nu[1]);
+        let d2 = nu[0] * (s_inv[0] * nu[0] + s_inv[1] * nu[1]) + nu[1] * (s_inv[1] * nu[0] + s_inv[2] * nu[1]);
         if !(d2.is_finite() && log_det.is_finite()) {
             return None;
         }
-        Some(Candidate {
-            landmark: j,
-            nu,
-            h,
-            s_inv,
-            d2,
-            score: -0.5 * (d2 + log_det),
-        })
+        Some(Candidate { landmark: j, nu, h, s_inv, d2, score: -0.5 * (d2 + log_det) })
     }
 
     /// The Kalman update for an accepted association. P -= K S K^T is written as
@@ -178,9 +148,8 @@ impl Ekf {
         }
         let [a0, a1] = &a;
         let [sxx, sxy, syy] = c.s_inv;
-        let reduction = |i: usize, j: usize| {
-            sxx * (a0[i] * a0[j]) + sxy * (a0[i] * a1[j] + a1[i] * a0[j]) + syy * (a1[i] * a1[j])
-        };
+        let reduction =
+            |i: usize, j: usize| sxx * (a0[i] * a0[j]) + sxy * (a0[i] * a1[j] + a1[i] * a0[j]) + syy * (a1[i] * a1[j]);
         // Checked before anything changes, so a failed update leaves the filter as it was.
         for i in 0..3 {
             let old = self.p[i * n + i];
@@ -254,20 +223,10 @@ impl Ekf {
     fn remove_lost(&mut self) {
         let n = self.dim();
         let keep: Vec<usize> = (0..3)
-            .chain(
-                self.counts
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, c)| **c >= 0)
-                    .flat_map(|(j, _)| [3 + 2 * j, 4 + 2 * j]),
-            )
+            .chain(self.counts.iter().enumerate().filter(|(_, c)| **c >= 0).flat_map(|(j, _)| [3 + 2 * j, 4 + 2 * j]))
             .collect();
         self.x = keep.iter().map(|&i| self.x[i]).collect();
-        self.p = keep
-            .iter()
-            .flat_map(|&i| keep.iter().map(move |&j| i * n + j))
-            .map(|k| self.p[k])
-            .collect();
+        self.p = keep.iter().flat_map(|&i| keep.iter().map(move |&j| i * n + j)).map(|k| self.p[k]).collect();
         self.counts.retain(|c| *c >= 0);
     }
 }
@@ -277,15 +236,11 @@ impl SlamFilter for Ekf {
     /// P_pp = F P_pp F^T + G Q G^T, P_pm = F P_pm.
     fn odometry(&mut self, u: [f64; 2], dt: f64) -> Result<()> {
         if !(u.iter().all(|v| v.is_finite()) && dt.is_finite() && dt >= 0.0) {
-            return Err(invalid(format!(
-                "EKF odometry: control {u:?} over dt {dt} is not finite"
-            )));
+            return Err(invalid(format!("EKF odometry: control {u:?} over dt {dt} is not finite")));
         }
         let (pose, f, g) = motion_step(&self.setup.motion, self.pose3(), u, dt);
         if !pose.iter().all(|v| v.is_finite()) {
-            return Err(invalid(format!(
-                "EKF odometry: control {u:?} over dt {dt} gives pose {pose:?}"
-            )));
+            return Err(invalid(format!("EKF odometry: control {u:?} over dt {dt} gives pose {pose:?}")));
         }
         let n = self.dim();
         let q = self.setup.control_noise.map(|s| s * s);
@@ -317,9 +272,7 @@ impl SlamFilter for Ekf {
         }
         self.x[..3].copy_from_slice(&pose);
         if !self.pose_variances_ok() {
-            return Err(invalid(format!(
-                "EKF odometry: control {u:?} over dt {dt} made the pose covariance invalid"
-            )));
+            return Err(invalid(format!("EKF odometry: control {u:?} over dt {dt} made the pose covariance invalid")));
         }
         Ok(())
     }
@@ -327,13 +280,8 @@ impl SlamFilter for Ekf {
     /// Sequential updates, one observation at a time against the map as updated so far, then
     /// existence counting against the pose after all of them.
     fn scan(&mut self, t: f64, obs: &[Observation]) -> Result<()> {
-        if let Some(o) = obs
-            .iter()
-            .find(|o| !(o.range.is_finite() && o.bearing.is_finite() && o.range >= 0.0))
-        {
-            return Err(invalid(format!(
-                "EKF scan at t = {t}: invalid observation {o:?}"
-            )));
+        if let Some(o) = obs.iter().find(|o| !(o.range.is_finite() && o.bearing.is_finite() && o.range >= 0.0)) {
+            return Err(invalid(format!("EKF scan at t = {t}: invalid observation {o:?}")));
         }
         let mut seen = vec![false; self.landmark_count()];
         for o in obs {
@@ -408,11 +356,7 @@ impl SlamFilter for Ekf {
                 let i = 3 + 2 * j;
                 LandmarkEstimate {
                     xy: self.landmark(j),
-                    cov: [
-                        self.p[i * n + i],
-                        self.p[i * n + i + 1],
-                        self.p[(i + 1) * n + i + 1],
-                    ],
+                    cov: [self.p[i * n + i], self.p[i * n + i + 1], self.p[(i + 1) * n + i + 1]],
                 }
             })
             .collect()
@@ -474,11 +418,7 @@ mod tests {
         (0..10)
             .map(|k| {
                 let a = TAU * k as f64 / 10.0 + 0.3;
-                let r = if k % 2 == 0 {
-                    CIRCLE - 3.5
-                } else {
-                    CIRCLE + 3.5
-                };
+                let r = if k % 2 == 0 { CIRCLE - 3.5 } else { CIRCLE + 3.5 };
                 [r * a.cos(), r * a.sin()]
             })
             .collect()
@@ -490,10 +430,7 @@ mod tests {
 
     /// Drives the circle with `extra` observations added at the given scan, calling `check`
     /// after every scan with the scan index and the true pose.
-    fn drive(
-        extra: Option<(usize, Observation)>,
-        mut check: impl FnMut(usize, &Ekf, [f64; 3]),
-    ) -> (Ekf, [f64; 3]) {
+    fn drive(extra: Option<(usize, Observation)>, mut check: impl FnMut(usize, &Ekf, [f64; 3])) -> (Ekf, [f64; 3]) {
         let setup = circle_setup();
         let world = circle_world();
         let mut rng = Rng(7);
@@ -501,10 +438,7 @@ mod tests {
         let mut truth = setup.start_pose;
         for step in 0..=STEPS {
             if step > 0 {
-                let u = [
-                    U[0] + ODO_NOISE[0] * rng.normal(),
-                    U[1] + ODO_NOISE[1] * rng.normal(),
-                ];
+                let u = [U[0] + ODO_NOISE[0] * rng.normal(), U[1] + ODO_NOISE[1] * rng.normal()];
                 ekf.odometry(u, DT).unwrap();
                 truth = motion_step(&Motion::Velocity, truth, U, DT).0;
             }
@@ -513,9 +447,7 @@ mod tests {
                 let mut obs: Vec<Observation> = world
                     .iter()
                     .filter_map(|&m| range_bearing(truth, m))
-                    .filter(|(z, _, _)| {
-                        z[0] < setup.max_range && z[1].abs() < 0.5 * setup.field_of_view
-                    })
+                    .filter(|(z, _, _)| z[0] < setup.max_range && z[1].abs() < 0.5 * setup.field_of_view)
                     .map(|(z, _, _)| Observation {
                         range: z[0] + OBS_NOISE[0] * rng.normal(),
                         bearing: z[1] + OBS_NOISE[1] * rng.normal(),
@@ -537,34 +469,16 @@ mod tests {
     fn a_lap_of_the_circle_maps_every_landmark_once() {
         let (ekf, truth) = drive(None, |_, _, _| {});
         let (pose, _) = ekf.pose();
-        assert!(
-            dist([pose[0], pose[1]], [truth[0], truth[1]]) < 0.5,
-            "pose {pose:?}, truth {truth:?}"
-        );
-        assert!(
-            wrap(pose[2] - truth[2]).abs() < 0.05,
-            "heading {} vs {}",
-            pose[2],
-            truth[2]
-        );
+        assert!(dist([pose[0], pose[1]], [truth[0], truth[1]]) < 0.5, "pose {pose:?}, truth {truth:?}");
+        assert!(wrap(pose[2] - truth[2]).abs() < 0.05, "heading {} vs {}", pose[2], truth[2]);
         assert_eq!(ekf.landmark_count(), 10);
         let est = ekf.landmarks();
         for m in circle_world() {
-            let near: Vec<f64> = est
-                .iter()
-                .map(|e| dist(e.xy, m))
-                .filter(|d| *d < 0.5)
-                .collect();
-            assert_eq!(
-                near.len(),
-                1,
-                "landmark {m:?}: estimates within 0.5 m at {near:?}"
-            );
+            let near: Vec<f64> = est.iter().map(|e| dist(e.xy, m)).filter(|d| *d < 0.5).collect();
+            assert_eq!(near.len(), 1, "landmark {m:?}: estimates within 0.5 m at {near:?}");
         }
         assert_eq!(ekf.trajectory().len(), STEPS / SCAN_EVERY + 1);
-        assert!(est.iter().all(|e| e.cov[0] > 0.0
-            && e.cov[2] > 0.0
-            && e.cov[0] * e.cov[2] > e.cov[1] * e.cov[1]));
+        assert!(est.iter().all(|e| e.cov[0] > 0.0 && e.cov[2] > 0.0 && e.cov[0] * e.cov[2] > e.cov[1] * e.cov[1]));
     }
 
     #[test]
@@ -572,17 +486,10 @@ mod tests {
         drive(None, |scan, ekf, _| {
             let n = ekf.dim();
             for i in 0..n {
-                assert!(
-                    ekf.p[i * n + i] >= 0.0,
-                    "scan {scan}: P[{i}][{i}] = {}",
-                    ekf.p[i * n + i]
-                );
+                assert!(ekf.p[i * n + i] >= 0.0, "scan {scan}: P[{i}][{i}] = {}", ekf.p[i * n + i]);
                 for j in 0..i {
                     let (a, b) = (ekf.p[i * n + j], ekf.p[j * n + i]);
-                    assert!(
-                        a.is_finite() && (a - b).abs() <= 1e-9,
-                        "scan {scan}: P[{i}][{j}] {a} vs {b}"
-                    );
+                    assert!(a.is_finite() && (a - b).abs() <= 1e-9, "scan {scan}: P[{i}][{j}] {a} vs {b}");
                 }
             }
             // Cholesky of the pose block with a tiny jitter.
@@ -592,13 +499,9 @@ mod tests {
             for i in 0..3 {
                 for j in 0..=i {
                     let jitter = if i == j { 1e-12 } else { 0.0 };
-                    let s = c[i * 3 + j] + jitter
-                        - (0..j).map(|k| l[i * 3 + k] * l[j * 3 + k]).sum::<f64>();
+                    let s = c[i * 3 + j] + jitter - (0..j).map(|k| l[i * 3 + k] * l[j * 3 + k]).sum::<f64>();
                     if i == j {
-                        assert!(
-                            s > 0.0,
-                            "scan {scan}: pose block {cov:?} not positive definite"
-                        );
+                        assert!(s > 0.0, "scan {scan}: pose block {cov:?} not positive definite");
                         l[i * 3 + i] = s.sqrt();
                     } else {
                         l[i * 3 + j] = s / l[j * 3 + j];
@@ -611,10 +514,7 @@ mod tests {
     #[test]
     fn clutter_seen_once_is_removed_while_in_view() {
         const AT: usize = 40;
-        let clutter = Observation {
-            range: 6.0,
-            bearing: 0.3,
-        };
+        let clutter = Observation { range: 6.0, bearing: 0.3 };
         let mut point = [0.0; 2];
         let (ekf, _) = drive(Some((AT, clutter)), |scan, ekf, truth| {
             if scan < AT {
@@ -622,26 +522,16 @@ mod tests {
             }
             if scan == AT {
                 point = inverse_range_bearing(truth, [clutter.range, clutter.bearing]).0;
-                assert!(
-                    circle_world().iter().all(|m| dist(*m, point) > 3.0),
-                    "clutter {point:?} lies near a landmark"
-                );
+                assert!(circle_world().iter().all(|m| dist(*m, point) > 3.0), "clutter {point:?} lies near a landmark");
             }
-            let near = ekf
-                .landmarks()
-                .iter()
-                .filter(|e| dist(e.xy, point) < 0.3)
-                .count();
+            let near = ekf.landmarks().iter().filter(|e| dist(e.xy, point) < 0.3).count();
             // Initial count 1, then one miss per scan in view: gone after the second.
             let expected = usize::from(scan < AT + 2);
             assert_eq!(near, expected, "scan {scan}: landmarks at the clutter");
             if scan <= AT + 2 {
                 let (pose, _) = ekf.pose();
                 let z = range_bearing(pose, point).unwrap().0;
-                assert!(
-                    ekf.cfg.existence.in_view(&ekf.setup, z[0], z[1]),
-                    "scan {scan}: clutter left the view"
-                );
+                assert!(ekf.cfg.existence.in_view(&ekf.setup, z[0], z[1]), "scan {scan}: clutter left the view");
             }
         });
         assert_eq!(ekf.landmark_count(), 10);
@@ -661,28 +551,12 @@ mod tests {
     #[test]
     fn only_unexplained_observations_start_landmarks() {
         let mut ekf = Ekf::new(still_setup(), EkfConfig::default());
-        let a = Observation {
-            range: 5.0,
-            bearing: 0.2,
-        };
-        let b = Observation {
-            range: 8.0,
-            bearing: -0.5,
-        };
+        let a = Observation { range: 5.0, bearing: 0.2 };
+        let b = Observation { range: 8.0, bearing: -0.5 };
         ekf.scan(0.0, &[a]).unwrap();
         assert_eq!(ekf.landmark_count(), 1);
         // b is 5.3 m from a: inside the candidate radius, but far in Mahalanobis terms.
-        ekf.scan(
-            0.1,
-            &[
-                Observation {
-                    range: 5.05,
-                    bearing: 0.201,
-                },
-                b,
-            ],
-        )
-        .unwrap();
+        ekf.scan(0.1, &[Observation { range: 5.05, bearing: 0.201 }, b]).unwrap();
         assert_eq!(ekf.landmark_count(), 2);
         ekf.scan(0.2, &[b, a]).unwrap();
         assert_eq!(ekf.landmark_count(), 2);
@@ -691,20 +565,10 @@ mod tests {
         // Between the gate and the new-landmark threshold: neither an update nor a landmark.
         let pose = ekf.pose3();
         let mut ambiguous = a;
-        while ekf
-            .candidate(pose, 0, [ambiguous.range, ambiguous.bearing])
-            .unwrap()
-            .d2
-            < 15.0
-        {
+        while ekf.candidate(pose, 0, [ambiguous.range, ambiguous.bearing]).unwrap().d2 < 15.0 {
             ambiguous.range += 0.002;
         }
-        assert!(
-            ekf.candidate(pose, 0, [ambiguous.range, ambiguous.bearing])
-                .unwrap()
-                .d2
-                < 20.0
-        );
+        assert!(ekf.candidate(pose, 0, [ambiguous.range, ambiguous.bearing]).unwrap().d2 < 20.0);
         let x = ekf.x.clone();
         ekf.scan(0.3, &[ambiguous]).unwrap();
         assert_eq!((ekf.landmark_count(), &ekf.x), (2, &x));
@@ -714,26 +578,10 @@ mod tests {
     #[test]
     fn invalid_input_is_an_error_not_a_nan() {
         let mut ekf = Ekf::new(still_setup(), EkfConfig::default());
-        ekf.scan(
-            0.0,
-            &[Observation {
-                range: 5.0,
-                bearing: 0.2,
-            }],
-        )
-        .unwrap();
+        ekf.scan(0.0, &[Observation { range: 5.0, bearing: 0.2 }]).unwrap();
         assert!(ekf.odometry([f64::NAN, 0.0], 0.1).is_err());
         assert!(ekf.odometry([1.0, 0.0], f64::INFINITY).is_err());
-        assert!(
-            ekf.scan(
-                0.1,
-                &[Observation {
-                    range: f64::NAN,
-                    bearing: 0.0
-                }]
-            )
-            .is_err()
-        );
+        assert!(ekf.scan(0.1, &[Observation { range: f64::NAN, bearing: 0.0 }]).is_err());
         assert!(ekf.x.iter().chain(&ekf.p).all(|v| v.is_finite()));
         assert_eq!(ekf.landmark_count(), 1);
     }
@@ -760,10 +608,7 @@ mod tests {
 
     fn assert_close(got: &[f64], want: &[f64], what: &str) {
         for (i, (g, w)) in got.iter().zip(want).enumerate() {
-            assert!(
-                (g - w).abs() <= 1e-9 * (1.0 + w.abs()),
-                "{what}[{i}]: {g} vs {w}"
-            );
+            assert!((g - w).abs() <= 1e-9 * (1.0 + w.abs()), "{what}[{i}]: {g} vs {w}");
         }
     }
 
@@ -783,10 +628,7 @@ mod tests {
         // Spaced so that every point is well outside the others' new-landmark threshold.
         let grid: Vec<Observation> = (0..12)
             .flat_map(|i| {
-                (0..11).map(move |k| Observation {
-                    range: 5.0 + 6.0 * i as f64,
-                    bearing: -1.5 + 0.3 * k as f64,
-                })
+                (0..11).map(move |k| Observation { range: 5.0 + 6.0 * i as f64, bearing: -1.5 + 0.3 * k as f64 })
             })
             .collect();
         ekf.scan(0.0, &grid).unwrap();
@@ -802,19 +644,12 @@ mod tests {
             .iter()
             .map(|&j| {
                 let z = range_bearing(pose, ekf.landmark(j)).unwrap().0;
-                Observation {
-                    range: z[0] + 0.1,
-                    bearing: z[1] - 0.01,
-                }
+                Observation { range: z[0] + 0.1, bearing: z[1] - 0.01 }
             })
             .collect();
         ekf.scan(1.0, &again).unwrap();
         assert_eq!(ekf.landmark_count(), 132);
-        assert_eq!(
-            ekf.counts.iter().filter(|c| **c == 2).count(),
-            4,
-            "each re-observation is an association"
-        );
+        assert_eq!(ekf.counts.iter().filter(|c| **c == 2).count(), 4, "each re-observation is an association");
 
         // Prediction: P = F P F^T + G Q G^T with F = diag(F_pose, I), G = [G_pose; 0].
         let (x0, p0) = (ekf.x.clone(), ekf.p.clone());
@@ -850,35 +685,17 @@ mod tests {
         for (b, &col) in Ekf::columns(j).iter().enumerate() {
             h[col] = [c.h[0][b], c.h[1][b]];
         }
-        let pht: Vec<[f64; 2]> = (0..n)
-            .map(|i| [0, 1].map(|k| (0..n).map(|l| p0[i * n + l] * h[l][k]).sum::<f64>()))
-            .collect();
+        let pht: Vec<[f64; 2]> =
+            (0..n).map(|i| [0, 1].map(|k| (0..n).map(|l| p0[i * n + l] * h[l][k]).sum::<f64>())).collect();
         let r = setup.measurement_noise.map(|s| s * s);
         let s: Vec<[f64; 2]> = (0..2)
-            .map(|a| {
-                [0, 1].map(|b| {
-                    (0..n).map(|l| h[l][a] * pht[l][b]).sum::<f64>()
-                        + if a == b { r[a] } else { 0.0 }
-                })
-            })
+            .map(|a| [0, 1].map(|b| (0..n).map(|l| h[l][a] * pht[l][b]).sum::<f64>() + if a == b { r[a] } else { 0.0 }))
             .collect();
         let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
-        let s_inv = [
-            [s[1][1] / det, -s[0][1] / det],
-            [-s[1][0] / det, s[0][0] / det],
-        ];
-        assert_close(
-            &[c.s_inv[0], c.s_inv[1], c.s_inv[2]],
-            &[s_inv[0][0], s_inv[0][1], s_inv[1][1]],
-            "S^-1",
-        );
-        let k: Vec<[f64; 2]> = pht
-            .iter()
-            .map(|a| [0, 1].map(|m| a[0] * s_inv[0][m] + a[1] * s_inv[1][m]))
-            .collect();
-        let mut want_x: Vec<f64> = (0..n)
-            .map(|i| x0[i] + k[i][0] * c.nu[0] + k[i][1] * c.nu[1])
-            .collect();
+        let s_inv = [[s[1][1] / det, -s[0][1] / det], [-s[1][0] / det, s[0][0] / det]];
+        assert_close(&[c.s_inv[0], c.s_inv[1], c.s_inv[2]], &[s_inv[0][0], s_inv[0][1], s_inv[1][1]], "S^-1");
+        let k: Vec<[f64; 2]> = pht.iter().map(|a| [0, 1].map(|m| a[0] * s_inv[0][m] + a[1] * s_inv[1][m])).collect();
+        let mut want_x: Vec<f64> = (0..n).map(|i| x0[i] + k[i][0] * c.nu[0] + k[i][1] * c.nu[1]).collect();
         want_x[2] = wrap(want_x[2]);
         assert_close(&ekf.x, &want_x, "updated x");
         let want_p: Vec<f64> = (0..n * n)
@@ -895,14 +712,7 @@ mod tests {
     #[test]
     fn removal_marginalises() {
         let mut ekf = Ekf::new(still_setup(), EkfConfig::default());
-        ekf.scan(
-            0.0,
-            &[5.0, 8.0, 11.0].map(|r| Observation {
-                range: r,
-                bearing: r / 20.0 - 0.4,
-            }),
-        )
-        .unwrap();
+        ekf.scan(0.0, &[5.0, 8.0, 11.0].map(|r| Observation { range: r, bearing: r / 20.0 - 0.4 })).unwrap();
         for _ in 0..5 {
             ekf.odometry([1.0, 0.1], 0.1).unwrap();
         }
@@ -911,12 +721,7 @@ mod tests {
         ekf.remove_lost();
         let keep = [0, 1, 2, 3, 4, 7, 8];
         assert_eq!(ekf.x, keep.map(|i| x[i]).to_vec());
-        assert_eq!(
-            ekf.p,
-            keep.iter()
-                .flat_map(|&i| keep.map(|j| p[i * 9 + j]))
-                .collect::<Vec<_>>()
-        );
+        assert_eq!(ekf.p, keep.iter().flat_map(|&i| keep.map(|j| p[i * 9 + j])).collect::<Vec<_>>());
         assert_eq!(ekf.counts, vec![1, 1]);
     }
 }

@@ -10,9 +10,7 @@
 
 use std::sync::Arc;
 
-use bel_kernels::fastslam::{
-    NEW_LANDMARK, SlamAssoc, SlamControl, SlamLandmark, SlamObs, SlamParams, SlamPose,
-};
+use bel_kernels::fastslam::{NEW_LANDMARK, SlamAssoc, SlamControl, SlamLandmark, SlamObs, SlamParams, SlamPose};
 use bel_kernels::philox;
 use bel_kernels::slam_model::{MODEL_ACKERMANN, MODEL_VELOCITY, Motion};
 use rayon::prelude::*;
@@ -87,6 +85,7 @@ pub struct FastSlam {
     controls: Vec<SlamControl>,
     scans: u64,
     resamples: u64,
+    digest: u64,
 }
 
 fn to_f32(v: [f64; 3]) -> [f32; 3] {
@@ -96,10 +95,7 @@ fn to_f32(v: [f64; 3]) -> [f32; 3] {
 impl FastSlam {
     pub fn new(engine: Engine, setup: Setup, cfg: FastSlamConfig) -> Result<FastSlam> {
         if cfg.particles == 0 || cfg.particles > u32::MAX as usize / 2 {
-            return Err(invalid(format!(
-                "FastSLAM needs between 1 and 2^31 particles, got {}",
-                cfg.particles
-            )));
+            return Err(invalid(format!("FastSLAM needs between 1 and 2^31 particles, got {}", cfg.particles)));
         }
         if cfg.max_candidates == 0
             || cfg.gate_radius.is_nan()
@@ -135,12 +131,7 @@ impl FastSlam {
         };
         let [x, y, theta] = to_f32(setup.start_pose);
         let p = Particle {
-            pose: SlamPose {
-                x,
-                y,
-                theta,
-                ..SlamPose::default()
-            },
+            pose: SlamPose { x, y, theta, ..SlamPose::default() },
             map: LandmarkMap::new(cfg.gate_radius as f32),
             path: None,
         };
@@ -154,6 +145,7 @@ impl FastSlam {
             controls: Vec::new(),
             scans: 0,
             resamples: 0,
+            digest: 0xcbf2_9ce4_8422_2325,
         })
     }
 
@@ -161,10 +153,21 @@ impl FastSlam {
         self.resamples
     }
 
+    /// An FNV-1a digest of every association decision so far (landmark id and candidate slot
+    /// of each particle's observations) and of every resampling's ancestors: two runs made the
+    /// same decisions exactly when their digests agree.
+    pub fn decision_digest(&self) -> u64 {
+        self.digest
+    }
+
+    fn fold_digest(&mut self, words: impl Iterator<Item = u32>) {
+        for w in words {
+            self.digest = (self.digest ^ u64::from(w)).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+
     fn best_index(&self) -> usize {
-        (0..self.logw.len())
-            .max_by(|&a, &b| self.logw[a].total_cmp(&self.logw[b]))
-            .unwrap_or(0)
+        (0..self.logw.len()).max_by(|&a, &b| self.logw[a].total_cmp(&self.logw[b])).unwrap_or(0)
     }
 
     /// Landmark count of the best particle.
@@ -179,11 +182,8 @@ impl FastSlam {
         let r = self.cfg.gate_radius as f32;
         let mut cands = vec![SlamLandmark::EMPTY; self.particles.len() * per];
         let mut keys = vec![(0, 0, 0); self.particles.len() * per];
-        cands
-            .par_chunks_mut(per.max(1))
-            .zip(keys.par_chunks_mut(per.max(1)))
-            .zip(&self.particles)
-            .for_each(|((c, kk), p)| {
+        cands.par_chunks_mut(per.max(1)).zip(keys.par_chunks_mut(per.max(1))).zip(&self.particles).for_each(
+            |((c, kk), p)| {
                 for (o, ob) in obs.iter().enumerate() {
                     let a = p.pose.theta + ob.bearing;
                     let (qx, qy) = (p.pose.x + ob.range * a.cos(), p.pose.y + ob.range * a.sin());
@@ -211,7 +211,8 @@ impl FastSlam {
                         kk[o * k + slot] = key;
                     }
                 }
-            });
+            },
+        );
         (cands, keys)
     }
 
@@ -220,80 +221,45 @@ impl FastSlam {
         let (no, k) = (obs.len(), self.cfg.max_candidates);
         let ex = self.cfg.existence;
         let setup = self.setup;
-        self.particles
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, p)| {
-                // (id, current key) of every landmark this scan touched: a landmark updated twice
-                // in one scan is found under the key of its first update.
-                let mut touched: Vec<(u32, Key)> = Vec::with_capacity(no);
-                for (o, a) in assoc[i * no..(i + 1) * no].iter().enumerate() {
-                    let cov = [a.cxx, a.cxy, a.cyy];
-                    if a.id == NEW_LANDMARK {
-                        let id = p.map.insert_new(a.x, a.y, cov, ex.initial);
-                        touched.push((
-                            id,
-                            p.map.key_of(&Landmark {
-                                id,
-                                x: a.x,
-                                y: a.y,
-                                cov,
-                                count: 0,
-                            }),
-                        ));
-                        continue;
-                    }
-                    let seen = touched.iter().position(|(id, _)| *id == a.id);
-                    let key =
-                        seen.map_or(keys[(i * no + o) * k + a.slot as usize], |j| touched[j].1);
-                    let count = ex.hit(p.map.get(&key).map_or(ex.initial, |l| l.count));
-                    let lm = Landmark {
-                        id: a.id,
-                        x: a.x,
-                        y: a.y,
-                        cov,
-                        count,
-                    };
-                    p.map.update(key, lm);
-                    let new_key = p.map.key_of(&lm);
-                    match seen {
-                        Some(j) => touched[j].1 = new_key,
-                        None => touched.push((a.id, new_key)),
-                    }
+        self.particles.par_iter_mut().enumerate().for_each(|(i, p)| {
+            // (id, current key) of every landmark this scan touched: a landmark updated twice
+            // in one scan is found under the key of its first update.
+            let mut touched: Vec<(u32, Key)> = Vec::with_capacity(no);
+            for (o, a) in assoc[i * no..(i + 1) * no].iter().enumerate() {
+                let cov = [a.cxx, a.cxy, a.cyy];
+                if a.id == NEW_LANDMARK {
+                    let id = p.map.insert_new(a.x, a.y, cov, ex.initial);
+                    touched.push((id, p.map.key_of(&Landmark { id, x: a.x, y: a.y, cov, count: 0 })));
+                    continue;
                 }
-                let (x, y, th) = (p.pose.x as f64, p.pose.y as f64, p.pose.theta as f64);
-                let missed: Vec<(Key, Landmark)> = p
-                    .map
-                    .near(
-                        x as f32,
-                        y as f32,
-                        ex.visible_range.min(setup.max_range) as f32,
-                    )
-                    .filter(|(_, l)| !touched.iter().any(|(id, _)| *id == l.id))
-                    .filter(|(_, l)| {
-                        let (dx, dy) = (l.x as f64 - x, l.y as f64 - y);
-                        ex.in_view(
-                            &setup,
-                            dx.hypot(dy),
-                            bel_geometry::angle::wrap(dy.atan2(dx) - th),
-                        )
-                    })
-                    .map(|(kk, l)| (kk, *l))
-                    .collect();
-                for (key, mut l) in missed {
-                    l.count -= ex.miss;
-                    if l.count < 0 {
-                        p.map.remove(&key)
-                    } else {
-                        p.map.update(key, l)
-                    }
+                let seen = touched.iter().position(|(id, _)| *id == a.id);
+                let key = seen.map_or(keys[(i * no + o) * k + a.slot as usize], |j| touched[j].1);
+                let count = ex.hit(p.map.get(&key).map_or(ex.initial, |l| l.count));
+                let lm = Landmark { id: a.id, x: a.x, y: a.y, cov, count };
+                p.map.update(key, lm);
+                let new_key = p.map.key_of(&lm);
+                match seen {
+                    Some(j) => touched[j].1 = new_key,
+                    None => touched.push((a.id, new_key)),
                 }
-                p.path = Some(Arc::new(PathNode {
-                    t,
-                    pose: [p.pose.x, p.pose.y, p.pose.theta],
-                    prev: p.path.take(),
-                }));
-            });
+            }
+            let (x, y, th) = (p.pose.x as f64, p.pose.y as f64, p.pose.theta as f64);
+            let missed: Vec<(Key, Landmark)> = p
+                .map
+                .near(x as f32, y as f32, ex.visible_range.min(setup.max_range) as f32)
+                .filter(|(_, l)| !touched.iter().any(|(id, _)| *id == l.id))
+                .filter(|(_, l)| {
+                    let (dx, dy) = (l.x as f64 - x, l.y as f64 - y);
+                    ex.in_view(&setup, dx.hypot(dy), bel_geometry::angle::wrap(dy.atan2(dx) - th))
+                })
+                .map(|(kk, l)| (kk, *l))
+                .collect();
+            for (key, mut l) in missed {
+                l.count -= ex.miss;
+                if l.count < 0 { p.map.remove(&key) } else { p.map.update(key, l) }
+            }
+            p.path = Some(Arc::new(PathNode { t, pose: [p.pose.x, p.pose.y, p.pose.theta], prev: p.path.take() }));
+        });
     }
 
     /// Normalises the weights and resamples when the effective sample size is low.
@@ -303,17 +269,9 @@ impl FastSlam {
         }
         let n = self.engine.normalize_log_weights(&self.logw)?;
         if f64::from(n.ess) < self.cfg.resample_below * self.particles.len() as f64 {
-            let anc = self.engine.resample(
-                &n.weights,
-                Scheme::Systematic,
-                self.cfg.seed,
-                u32::MAX,
-                self.scans,
-            )?;
-            self.particles = anc
-                .iter()
-                .map(|&a| self.particles[a as usize].clone())
-                .collect();
+            let anc = self.engine.resample(&n.weights, Scheme::Systematic, self.cfg.seed, u32::MAX, self.scans)?;
+            self.particles = anc.iter().map(|&a| self.particles[a as usize].clone()).collect();
+            self.fold_digest(anc.iter().copied());
             self.logw.fill(0.0);
             self.resamples += 1;
         } else {
@@ -328,37 +286,20 @@ impl FastSlam {
 impl SlamFilter for FastSlam {
     fn odometry(&mut self, u: [f64; 2], dt: f64) -> Result<()> {
         if !(u.iter().all(|v| v.is_finite()) && dt.is_finite() && dt >= 0.0) {
-            return Err(invalid(format!(
-                "odometry u = {u:?}, dt = {dt} is not finite"
-            )));
+            return Err(invalid(format!("odometry u = {u:?}, dt = {dt} is not finite")));
         }
-        self.controls.push(SlamControl {
-            u1: u[0] as f32,
-            u2: u[1] as f32,
-            dt: dt as f32,
-            pad0: 0.0,
-        });
+        self.controls.push(SlamControl { u1: u[0] as f32, u2: u[1] as f32, dt: dt as f32, pad0: 0.0 });
         Ok(())
     }
 
     fn scan(&mut self, t: f64, obs: &[Observation]) -> Result<()> {
-        if let Some(o) = obs
-            .iter()
-            .find(|o| !(o.range.is_finite() && o.bearing.is_finite() && o.range > 0.0))
-        {
-            return Err(invalid(format!(
-                "observation {o:?} at t = {t} is not a finite positive range and bearing"
-            )));
+        if let Some(o) = obs.iter().find(|o| !(o.range.is_finite() && o.bearing.is_finite() && o.range > 0.0)) {
+            return Err(invalid(format!("observation {o:?} at t = {t} is not a finite positive range and bearing")));
         }
         let [counter_lo, counter_hi] = philox::counter_words(self.scans);
         let obs: Vec<SlamObs> = obs
             .iter()
-            .map(|o| SlamObs {
-                range: o.range as f32,
-                bearing: o.bearing as f32,
-                pad0: 0.0,
-                pad1: 0.0,
-            })
+            .map(|o| SlamObs { range: o.range as f32, bearing: o.bearing as f32, pad0: 0.0, pad1: 0.0 })
             .collect();
         let mut params = SlamParams {
             n_controls: self.controls.len() as u32,
@@ -368,8 +309,7 @@ impl SlamFilter for FastSlam {
             ..self.params
         };
         let mut poses: Vec<SlamPose> = self.particles.iter().map(|p| p.pose).collect();
-        self.engine
-            .fastslam_predict(&params, &self.controls, &mut poses)?;
+        self.engine.fastslam_predict(&params, &self.controls, &mut poses)?;
         self.controls.clear();
         for (p, pose) in self.particles.iter_mut().zip(&poses) {
             p.pose = *pose;
@@ -380,12 +320,12 @@ impl SlamFilter for FastSlam {
         let (cands, keys) = self.gather(&obs);
         if !obs.is_empty() || self.cfg.version == Version::Two {
             params.particles = m as u32;
-            self.engine
-                .fastslam_observe(&params, &obs, &cands, &mut poses, &mut assoc, &mut dlogw)?;
+            self.engine.fastslam_observe(&params, &obs, &cands, &mut poses, &mut assoc, &mut dlogw)?;
             for (p, pose) in self.particles.iter_mut().zip(&poses) {
                 p.pose = *pose;
             }
         }
+        self.fold_digest(assoc.iter().flat_map(|a| [a.id, a.slot]));
         self.apply(t, &obs, &assoc, &keys);
         if !obs.is_empty() {
             self.reweight(&dlogw)?;
@@ -440,10 +380,7 @@ impl SlamFilter for FastSlam {
         self.particles[self.best_index()]
             .map
             .iter()
-            .map(|l| LandmarkEstimate {
-                xy: [l.x, l.y].map(f64::from),
-                cov: l.cov.map(f64::from),
-            })
+            .map(|l| LandmarkEstimate { xy: [l.x, l.y].map(f64::from), cov: l.cov.map(f64::from) })
             .collect()
     }
 }

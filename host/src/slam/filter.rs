@@ -48,13 +48,7 @@ pub struct Existence {
 
 impl Default for Existence {
     fn default() -> Self {
-        Existence {
-            hit: 1,
-            miss: 1,
-            cap: 20,
-            initial: 1,
-            visible_range: 30.0,
-        }
+        Existence { hit: 1, miss: 1, cap: 20, initial: 1, visible_range: 30.0 }
     }
 }
 

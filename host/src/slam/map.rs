@@ -31,11 +31,7 @@ pub struct LandmarkMap {
 impl LandmarkMap {
     /// An empty map whose grid cells are `cell` metres wide (about the candidate gate radius).
     pub fn new(cell: f32) -> LandmarkMap {
-        LandmarkMap {
-            tree: RedBlackTreeMapSync::new_sync(),
-            cell: cell.max(1e-3),
-            next_id: 0,
-        }
+        LandmarkMap { tree: RedBlackTreeMapSync::new_sync(), cell: cell.max(1e-3), next_id: 0 }
     }
 
     pub fn len(&self) -> usize {
@@ -47,10 +43,7 @@ impl LandmarkMap {
     }
 
     fn cell_of(&self, x: f32, y: f32) -> (i32, i32) {
-        (
-            (x / self.cell).floor() as i32,
-            (y / self.cell).floor() as i32,
-        )
+        ((x / self.cell).floor() as i32, (y / self.cell).floor() as i32)
     }
 
     pub fn key_of(&self, lm: &Landmark) -> Key {
@@ -62,13 +55,7 @@ impl LandmarkMap {
     pub fn insert_new(&mut self, x: f32, y: f32, cov: [f32; 3], count: i32) -> u32 {
         let id = self.next_id;
         self.next_id += 1;
-        let lm = Landmark {
-            id,
-            x,
-            y,
-            cov,
-            count,
-        };
+        let lm = Landmark { id, x, y, cov, count };
         self.tree.insert_mut(self.key_of(&lm), lm);
         id
     }
@@ -116,17 +103,12 @@ mod tests {
     #[test]
     fn near_finds_exactly_the_landmarks_in_the_disc() {
         let mut m = LandmarkMap::new(5.0);
-        let pts: Vec<(f32, f32)> = (0..400)
-            .map(|i| ((i % 20) as f32 * 3.1 - 30.0, (i / 20) as f32 * 2.7 - 25.0))
-            .collect();
+        let pts: Vec<(f32, f32)> =
+            (0..400).map(|i| ((i % 20) as f32 * 3.1 - 30.0, (i / 20) as f32 * 2.7 - 25.0)).collect();
         for &(x, y) in &pts {
             m.insert_new(x, y, [1.0, 0.0, 1.0], 1);
         }
-        for &(qx, qy, r) in &[
-            (0.0f32, 0.0f32, 6.0f32),
-            (-29.0, 20.0, 4.0),
-            (12.3, -7.7, 11.0),
-        ] {
+        for &(qx, qy, r) in &[(0.0f32, 0.0f32, 6.0f32), (-29.0, 20.0, 4.0), (12.3, -7.7, 11.0)] {
             let mut got: Vec<u32> = m.near(qx, qy, r).map(|(_, l)| l.id).collect();
             got.sort();
             let want: Vec<u32> = pts
@@ -145,26 +127,9 @@ mod tests {
         let id = a.insert_new(1.0, 1.0, [1.0, 0.0, 1.0], 1);
         let b = a.clone();
         let key = a.key_of(a.iter().next().unwrap());
-        a.update(
-            key,
-            Landmark {
-                id,
-                x: 40.0,
-                y: -3.0,
-                cov: [0.5, 0.0, 0.5],
-                count: 2,
-            },
-        );
-        assert_eq!(
-            b.iter().next().unwrap().x,
-            1.0,
-            "the copy keeps its own version"
-        );
-        assert_eq!(
-            a.near(40.0, -3.0, 0.1).count(),
-            1,
-            "the moved landmark is in its new cell"
-        );
+        a.update(key, Landmark { id, x: 40.0, y: -3.0, cov: [0.5, 0.0, 0.5], count: 2 });
+        assert_eq!(b.iter().next().unwrap().x, 1.0, "the copy keeps its own version");
+        assert_eq!(a.near(40.0, -3.0, 0.1).count(), 1, "the moved landmark is in its new cell");
         assert_eq!(a.near(1.0, 1.0, 0.1).count(), 0);
         let moved = *a.iter().next().unwrap();
         a.remove(&a.key_of(&moved));

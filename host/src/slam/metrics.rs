@@ -54,26 +54,17 @@ pub struct GpsFit {
 
 pub fn fit_gps(traj: &[(f64, [f64; 3])], gps: &[(f64, DVec2)]) -> Result<GpsFit> {
     let kept = gps_inliers(gps);
-    let (est, fix): (Vec<DVec2>, Vec<DVec2>) = kept
-        .iter()
-        .filter_map(|&(t, g)| position_at(traj, t).map(|e| (e, g)))
-        .unzip();
+    let (est, fix): (Vec<DVec2>, Vec<DVec2>) =
+        kept.iter().filter_map(|&(t, g)| position_at(traj, t).map(|e| (e, g))).unzip();
     let a = align_rigid_2d(&est, &fix).map_err(|e| invalid(format!("GPS comparison: {e}")))?;
-    Ok(GpsFit {
-        rms_m: a.rms,
-        used: est.len(),
-        rejected: gps.len() - kept.len(),
-        transform: a.transform,
-    })
+    Ok(GpsFit { rms_m: a.rms, used: est.len(), rejected: gps.len() - kept.len(), transform: a.transform })
 }
 
 /// RMS position error against ground-truth poses at the same times (same frame, no alignment).
 pub fn rms_truth(traj: &[(f64, [f64; 3])], truth: &[(f64, [f64; 3])]) -> Option<f64> {
     let errs: Vec<f64> = truth
         .iter()
-        .filter_map(|&(t, p)| {
-            position_at(traj, t).map(|e| e.distance_squared(DVec2::new(p[0], p[1])))
-        })
+        .filter_map(|&(t, p)| position_at(traj, t).map(|e| e.distance_squared(DVec2::new(p[0], p[1]))))
         .collect();
     (!errs.is_empty()).then(|| (errs.iter().sum::<f64>() / errs.len() as f64).sqrt())
 }
@@ -81,11 +72,7 @@ pub fn rms_truth(traj: &[(f64, [f64; 3])], truth: &[(f64, [f64; 3])]) -> Option<
 /// Normalised estimation error squared e^T P^-1 e of a pose (3 dof; its mean is 3 for a
 /// consistent filter). `None` when P is not positive definite.
 pub fn pose_nees(est: [f64; 3], cov: [[f64; 3]; 3], truth: [f64; 3]) -> Option<f64> {
-    let e = [
-        est[0] - truth[0],
-        est[1] - truth[1],
-        bel_geometry::angle::wrap(est[2] - truth[2]),
-    ];
+    let e = [est[0] - truth[0], est[1] - truth[1], bel_geometry::angle::wrap(est[2] - truth[2])];
     // Cholesky of the 3x3 covariance, then |L^-1 e|^2.
     let mut l = [[0.0f64; 3]; 3];
     for j in 0..3 {
@@ -111,9 +98,7 @@ mod tests {
 
     #[test]
     fn outlier_rule_drops_jumps_but_keeps_driving() {
-        let mut gps: Vec<(f64, DVec2)> = (0..50)
-            .map(|i| (i as f64 * 0.2, DVec2::new(i as f64, 0.0)))
-            .collect();
+        let mut gps: Vec<(f64, DVec2)> = (0..50).map(|i| (i as f64 * 0.2, DVec2::new(i as f64, 0.0))).collect();
         gps[20].1.y = 40.0;
         let kept = gps_inliers(&gps);
         assert_eq!(kept.len(), 49);
@@ -122,20 +107,11 @@ mod tests {
 
     #[test]
     fn a_rotated_copy_of_the_gps_fits_with_zero_error() {
-        let traj: Vec<(f64, [f64; 3])> = (0..100)
-            .map(|i| (i as f64, [i as f64, (i as f64 / 10.0).sin() * 5.0, 0.0]))
-            .collect();
-        let r = Rigid2 {
-            theta: 0.7,
-            t: DVec2::new(3.0, -2.0),
-        };
+        let traj: Vec<(f64, [f64; 3])> =
+            (0..100).map(|i| (i as f64, [i as f64, (i as f64 / 10.0).sin() * 5.0, 0.0])).collect();
+        let r = Rigid2 { theta: 0.7, t: DVec2::new(3.0, -2.0) };
         let gps: Vec<(f64, DVec2)> = (0..50)
-            .map(|i| {
-                (
-                    2.0 * i as f64 + 0.5,
-                    r.apply(position_at(&traj, 2.0 * i as f64 + 0.5).unwrap()),
-                )
-            })
+            .map(|i| (2.0 * i as f64 + 0.5, r.apply(position_at(&traj, 2.0 * i as f64 + 0.5).unwrap())))
             .collect();
         let fit = fit_gps(&traj, &gps[..49]).unwrap();
         assert!(fit.rms_m < 1e-9, "{}", fit.rms_m);

@@ -78,19 +78,8 @@ pub fn run(
     let mut filter: Box<dyn SlamFilter> = match cfg.algorithm {
         Algorithm::Ekf => Box::new(Ekf::new(setup, cfg.ekf)),
         Algorithm::FastSlam1 | Algorithm::FastSlam2 => {
-            let version = if cfg.algorithm == Algorithm::FastSlam1 {
-                Version::One
-            } else {
-                Version::Two
-            };
-            Box::new(FastSlam::new(
-                engine.clone(),
-                setup,
-                FastSlamConfig {
-                    version,
-                    ..cfg.fastslam
-                },
-            )?)
+            let version = if cfg.algorithm == Algorithm::FastSlam1 { Version::One } else { Version::Two };
+            Box::new(FastSlam::new(engine.clone(), setup, FastSlamConfig { version, ..cfg.fastslam })?)
         }
     };
     let total = ds.scans();
@@ -118,11 +107,7 @@ pub fn run(
     let trajectory = filter.trajectory();
     Ok(RunResult {
         algorithm: cfg.algorithm,
-        particles: if cfg.algorithm == Algorithm::Ekf {
-            1
-        } else {
-            cfg.fastslam.particles
-        },
+        particles: if cfg.algorithm == Algorithm::Ekf { 1 } else { cfg.fastslam.particles },
         gps_fit: fit_gps(&trajectory, &gps).ok(),
         rms_truth_m: truth.and_then(|tr| rms_truth(&trajectory, &tr.poses)),
         mean_nees: (!nees.is_empty()).then(|| nees.iter().sum::<f64>() / nees.len() as f64),

@@ -115,12 +115,7 @@ impl SimConfig {
     pub fn with_landmarks(n: usize) -> SimConfig {
         let d = SimConfig::default();
         let scale = (n.max(1) as f64 / d.landmarks as f64).sqrt();
-        SimConfig {
-            landmarks: n,
-            area: d.area * scale,
-            scans: ((d.scans as f64 * scale).round() as usize).max(1),
-            ..d
-        }
+        SimConfig { landmarks: n, area: d.area * scale, scans: ((d.scans as f64 * scale).round() as usize).max(1), ..d }
     }
 }
 
@@ -154,16 +149,11 @@ fn generate(cfg: &SimConfig) -> Result<(Dataset, Vec<Vec<Option<u32>>>)> {
         let t = step as f64 * dt;
         let u = driver.control(pose);
         let mut rng = Rng::new(k, STREAM_CONTROL, step);
-        let reported = [
-            u[0] + cfg.control_noise[0] * rng.normal(),
-            u[1] + cfg.control_noise[1] * rng.normal(),
-        ];
+        let reported = [u[0] + cfg.control_noise[0] * rng.normal(), u[1] + cfg.control_noise[1] * rng.normal()];
         events.push(Event::Odometry { t, u: reported, dt });
         pose = motion_step(&Motion::Velocity, pose, u, dt).0;
         while scan < cfg.scans && tick(cfg.scan_period, scan) <= step {
-            let (obs, from): (Vec<_>, Vec<_>) = sense(cfg, k, scan, pose, &landmarks, &grid)
-                .into_iter()
-                .unzip();
+            let (obs, from): (Vec<_>, Vec<_>) = sense(cfg, k, scan, pose, &landmarks, &grid).into_iter().unzip();
             events.push(Event::Scan { t, obs });
             poses.push((t, pose));
             sources.push(from);
@@ -172,10 +162,7 @@ fn generate(cfg: &SimConfig) -> Result<(Dataset, Vec<Vec<Option<u32>>>)> {
         while tick(GPS_PERIOD, fix) <= step {
             let mut rng = Rng::new(k, STREAM_GPS, fix as u64);
             let noise = DVec2::new(rng.normal(), rng.normal()) * GPS_NOISE;
-            events.push(Event::Gps {
-                t,
-                xy: DVec2::new(pose[0], pose[1]) + noise,
-            });
+            events.push(Event::Gps { t, xy: DVec2::new(pose[0], pose[1]) + noise });
             fix += 1;
         }
     }
@@ -210,16 +197,11 @@ fn validate(cfg: &SimConfig) -> Result<()> {
         ("max_range", cfg.max_range),
     ] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(invalid(format!(
-                "sim: {name} must be positive and finite, got {v}"
-            )));
+            return Err(invalid(format!("sim: {name} must be positive and finite, got {v}")));
         }
     }
     if !(cfg.field_of_view > 0.0 && cfg.field_of_view <= TAU) {
-        return Err(invalid(format!(
-            "sim: field_of_view must be in (0, 2 pi], got {}",
-            cfg.field_of_view
-        )));
+        return Err(invalid(format!("sim: field_of_view must be in (0, 2 pi], got {}", cfg.field_of_view)));
     }
     if !(0.0..=1.0).contains(&cfg.detection_probability) {
         return Err(invalid(format!(
@@ -228,10 +210,7 @@ fn validate(cfg: &SimConfig) -> Result<()> {
         )));
     }
     if !(cfg.clutter_rate.is_finite() && cfg.clutter_rate >= 0.0) {
-        return Err(invalid(format!(
-            "sim: clutter_rate must be finite and non-negative, got {}",
-            cfg.clutter_rate
-        )));
+        return Err(invalid(format!("sim: clutter_rate must be finite and non-negative, got {}", cfg.clutter_rate)));
     }
     if cfg.scans == 0 {
         return Err(invalid("sim: scans must be at least 1"));
@@ -249,10 +228,7 @@ fn validate(cfg: &SimConfig) -> Result<()> {
         )));
     }
     if cfg.landmarks > u32::MAX as usize {
-        return Err(invalid(format!(
-            "sim: {} landmarks, at most 2^32 - 1",
-            cfg.landmarks
-        )));
+        return Err(invalid(format!("sim: {} landmarks, at most 2^32 - 1", cfg.landmarks)));
     }
     let turn = TURN_MARGIN * cfg.speed / OMEGA_MAX;
     if turn > LOOP_FRACTION * cfg.area / 2.0 {
@@ -273,8 +249,7 @@ fn place_landmarks(cfg: &SimConfig, k: [u32; 2], grid: &mut Grid) -> Result<Vec<
         let p = (0..PLACEMENT_ATTEMPTS)
             .map(|_| DVec2::new(rng.uniform() - 0.5, rng.uniform() - 0.5) * cfg.area)
             .find(|p| {
-                grid.near(*p, MIN_SPACING)
-                    .all(|j| out[j as usize].distance_squared(*p) >= MIN_SPACING * MIN_SPACING)
+                grid.near(*p, MIN_SPACING).all(|j| out[j as usize].distance_squared(*p) >= MIN_SPACING * MIN_SPACING)
             })
             .ok_or_else(|| {
                 invalid(format!(
@@ -301,12 +276,10 @@ fn sense(
 ) -> Vec<(Observation, Option<u32>)> {
     let mut seen = Vec::new();
     for j in grid.near(DVec2::new(pose[0], pose[1]), cfg.max_range) {
-        let Some(([range, bearing], _, _)) = range_bearing(pose, landmarks[j as usize].to_array())
-        else {
+        let Some(([range, bearing], _, _)) = range_bearing(pose, landmarks[j as usize].to_array()) else {
             continue;
         };
-        if !(MIN_RANGE..=cfg.max_range).contains(&range) || bearing.abs() > cfg.field_of_view / 2.0
-        {
+        if !(MIN_RANGE..=cfg.max_range).contains(&range) || bearing.abs() > cfg.field_of_view / 2.0 {
             continue;
         }
         let mut rng = Rng::new(k, STREAM_DETECTIONS, (scan as u64) << 32 | u64::from(j));
@@ -340,9 +313,7 @@ struct Circuit {
 impl Circuit {
     fn new(cfg: &SimConfig) -> Circuit {
         let half = LOOP_FRACTION * cfg.area / 2.0;
-        let radius = (CORNER_FRACTION * cfg.area)
-            .max(TURN_MARGIN * cfg.speed / OMEGA_MAX)
-            .min(half);
+        let radius = (CORNER_FRACTION * cfg.area).max(TURN_MARGIN * cfg.speed / OMEGA_MAX).min(half);
         Circuit { half, radius }
     }
 
@@ -361,10 +332,7 @@ impl Circuit {
             let centre = DVec2::from_angle(a0 + FRAC_PI_4) * ((h - r) * SQRT_2);
             straight(&mut path, from, centre + r * DVec2::from_angle(a0), step);
             let n = (r * FRAC_PI_2 / step).ceil().max(1.0) as usize;
-            path.extend(
-                (0..n)
-                    .map(|i| centre + r * DVec2::from_angle(a0 + FRAC_PI_2 * i as f64 / n as f64)),
-            );
+            path.extend((0..n).map(|i| centre + r * DVec2::from_angle(a0 + FRAC_PI_2 * i as f64 / n as f64)));
             from = centre + r * DVec2::from_angle(a0 + FRAC_PI_2);
         }
         straight(&mut path, from, start, step);
@@ -390,12 +358,7 @@ struct PurePursuit {
 impl PurePursuit {
     fn new(track: &Circuit, speed: f64) -> PurePursuit {
         let lookahead = LOOKAHEAD_FRACTION * track.radius;
-        PurePursuit {
-            path: track.waypoints(lookahead / 4.0),
-            next: 0,
-            lookahead,
-            speed,
-        }
+        PurePursuit { path: track.waypoints(lookahead / 4.0), next: 0, lookahead, speed }
     }
 
     /// The true controls [v, omega] from `pose`.
@@ -427,12 +390,7 @@ impl Grid {
     fn new(area: f64, cell: f64) -> Grid {
         let cell = cell.max(area / GRID_MAX_SIDE);
         let side = ((area / cell).ceil() as usize).max(1);
-        Grid {
-            origin: -area / 2.0,
-            cell,
-            side,
-            cells: vec![Vec::new(); side * side],
-        }
+        Grid { origin: -area / 2.0, cell, side, cells: vec![Vec::new(); side * side] }
     }
 
     fn coord(&self, v: f64) -> usize {
@@ -449,9 +407,7 @@ impl Grid {
     fn near(&self, p: DVec2, r: f64) -> impl Iterator<Item = u32> + '_ {
         let (x0, x1) = (self.coord(p.x - r), self.coord(p.x + r));
         let (y0, y1) = (self.coord(p.y - r), self.coord(p.y + r));
-        (y0..=y1).flat_map(move |y| {
-            (x0..=x1).flat_map(move |x| self.cells[y * self.side + x].iter().copied())
-        })
+        (y0..=y1).flat_map(move |y| (x0..=x1).flat_map(move |x| self.cells[y * self.side + x].iter().copied()))
     }
 }
 
@@ -468,15 +424,7 @@ struct Rng {
 
 impl Rng {
     fn new(key: [u32; 2], stream: u32, counter: u64) -> Rng {
-        Rng {
-            key,
-            stream,
-            counter: counter_words(counter),
-            index: 0,
-            buf: [0; 4],
-            used: 4,
-            spare: None,
-        }
+        Rng { key, stream, counter: counter_words(counter), index: 0, buf: [0; 4], used: 4, spare: None }
     }
 
     fn word(&mut self) -> u32 {
@@ -550,8 +498,7 @@ mod tests {
                     .iter()
                     .filter_map(|m| range_bearing(*pose, m.to_array()))
                     .filter(|(z, _, _)| {
-                        (MIN_RANGE..=cfg.max_range).contains(&z[0])
-                            && z[1].abs() <= cfg.field_of_view / 2.0
+                        (MIN_RANGE..=cfg.max_range).contains(&z[0]) && z[1].abs() <= cfg.field_of_view / 2.0
                     })
                     .count()
             })
@@ -560,24 +507,14 @@ mod tests {
 
     #[test]
     fn a_seed_fixes_the_data_set() {
-        let cfg = SimConfig {
-            scans: 300,
-            ..SimConfig::default()
-        };
+        let cfg = SimConfig { scans: 300, ..SimConfig::default() };
         let (a, b) = (simulate(&cfg).unwrap(), simulate(&cfg).unwrap());
         assert_eq!(a.events, b.events);
         assert_eq!(a.truth, b.truth);
         assert_eq!(a.name, "sim:0");
-        let c = simulate(&SimConfig {
-            seed: 1,
-            ..cfg.clone()
-        })
-        .unwrap();
+        let c = simulate(&SimConfig { seed: 1, ..cfg.clone() }).unwrap();
         assert_ne!(a.events, c.events);
-        assert_ne!(
-            a.truth.as_ref().unwrap().landmarks,
-            c.truth.as_ref().unwrap().landmarks
-        );
+        assert_ne!(a.truth.as_ref().unwrap().landmarks, c.truth.as_ref().unwrap().landmarks);
     }
 
     #[test]
@@ -589,30 +526,12 @@ mod tests {
         let truth = data.truth.as_ref().unwrap();
         assert_eq!(truth.poses.len(), cfg.scans);
         assert_eq!(truth.landmarks.len(), cfg.landmarks);
-        let scan_times: Vec<f64> = data
-            .events
-            .iter()
-            .filter(|e| matches!(e, Event::Scan { .. }))
-            .map(Event::time)
-            .collect();
-        assert!(
-            scan_times
-                .iter()
-                .zip(&truth.poses)
-                .all(|(t, (tp, _))| t == tp)
-        );
-        assert!(
-            (scan_times[cfg.scans - 1] - (cfg.scans - 1) as f64 * cfg.scan_period).abs() < 1e-9
-        );
-        let gps = data
-            .events
-            .iter()
-            .filter(|e| matches!(e, Event::Gps { .. }))
-            .count();
-        assert_eq!(
-            gps,
-            ((cfg.scans - 1) as f64 * cfg.scan_period).floor() as usize + 1
-        );
+        let scan_times: Vec<f64> =
+            data.events.iter().filter(|e| matches!(e, Event::Scan { .. })).map(Event::time).collect();
+        assert!(scan_times.iter().zip(&truth.poses).all(|(t, (tp, _))| t == tp));
+        assert!((scan_times[cfg.scans - 1] - (cfg.scans - 1) as f64 * cfg.scan_period).abs() < 1e-9);
+        let gps = data.events.iter().filter(|e| matches!(e, Event::Gps { .. })).count();
+        assert_eq!(gps, ((cfg.scans - 1) as f64 * cfg.scan_period).floor() as usize + 1);
         // At equal times odometry comes first.
         for w in data.events.windows(2) {
             if let (Event::Scan { t, .. }, Event::Odometry { t: t2, .. }) = (&w[0], &w[1]) {
@@ -621,28 +540,15 @@ mod tests {
         }
         // Landmarks inside the field and at least MIN_SPACING apart.
         let half = cfg.area / 2.0;
-        assert!(
-            truth
-                .landmarks
-                .iter()
-                .all(|m| m.x.abs() <= half && m.y.abs() <= half)
-        );
+        assert!(truth.landmarks.iter().all(|m| m.x.abs() <= half && m.y.abs() <= half));
         for (i, a) in truth.landmarks.iter().enumerate() {
-            assert!(
-                truth.landmarks[i + 1..]
-                    .iter()
-                    .all(|b| a.distance(*b) >= MIN_SPACING)
-            );
+            assert!(truth.landmarks[i + 1..].iter().all(|b| a.distance(*b) >= MIN_SPACING));
         }
     }
 
     #[test]
     fn measurement_noise_has_the_configured_spread() {
-        let cfg = SimConfig {
-            clutter_rate: 0.0,
-            detection_probability: 1.0,
-            ..SimConfig::default()
-        };
+        let cfg = SimConfig { clutter_rate: 0.0, detection_probability: 1.0, ..SimConfig::default() };
         let (data, sources) = generate(&cfg).unwrap();
         let truth = data.truth.as_ref().unwrap();
         let (mut dr, mut db) = (Vec::new(), Vec::new());
@@ -655,10 +561,7 @@ mod tests {
             }
         }
         assert!(dr.len() > 5000, "only {} detections", dr.len());
-        for (residuals, want) in [
-            (&dr, cfg.measurement_noise[0]),
-            (&db, cfg.measurement_noise[1]),
-        ] {
+        for (residuals, want) in [(&dr, cfg.measurement_noise[0]), (&db, cfg.measurement_noise[1])] {
             let s = std_dev(residuals);
             assert!((s / want - 1.0).abs() < 0.1, "std {s}, configured {want}");
         }
@@ -668,46 +571,31 @@ mod tests {
 
     #[test]
     fn detections_follow_the_detection_probability() {
-        let cfg = SimConfig {
-            clutter_rate: 0.0,
-            detection_probability: 0.5,
-            ..SimConfig::default()
-        };
+        let cfg = SimConfig { clutter_rate: 0.0, detection_probability: 0.5, ..SimConfig::default() };
         let data = simulate(&cfg).unwrap();
         let seen: usize = scans(&data).iter().map(|o| o.len()).sum();
         let fraction = seen as f64 / visible(&cfg, data.truth.as_ref().unwrap()) as f64;
-        assert!(
-            (0.45..0.55).contains(&fraction),
-            "detected fraction {fraction}"
-        );
+        assert!((0.45..0.55).contains(&fraction), "detected fraction {fraction}");
     }
 
     #[test]
     fn clutter_follows_its_rate_and_stays_in_the_sensor_footprint() {
-        let cfg = SimConfig {
-            clutter_rate: 3.0,
-            detection_probability: 0.0,
-            ..SimConfig::default()
-        };
+        let cfg = SimConfig { clutter_rate: 3.0, detection_probability: 0.0, ..SimConfig::default() };
         let (data, sources) = generate(&cfg).unwrap();
         assert!(sources.iter().flatten().all(Option::is_none));
         let all: Vec<Observation> = scans(&data).into_iter().flatten().copied().collect();
         let mean = all.len() as f64 / cfg.scans as f64;
         assert!((mean / 3.0 - 1.0).abs() < 0.1, "mean clutter {mean}");
-        assert!(all.iter().all(|o| {
-            (MIN_RANGE..=cfg.max_range).contains(&o.range)
-                && o.bearing.abs() <= cfg.field_of_view / 2.0
-        }));
+        assert!(
+            all.iter().all(|o| {
+                (MIN_RANGE..=cfg.max_range).contains(&o.range) && o.bearing.abs() <= cfg.field_of_view / 2.0
+            })
+        );
         let r: Vec<f64> = all.iter().map(|o| o.range).collect();
         let mid = (MIN_RANGE + cfg.max_range) / 2.0;
         assert!((r.iter().sum::<f64>() / r.len() as f64 - mid).abs() < 1.0);
         // Large rates go through the chunked sampler.
-        let busy = simulate(&SimConfig {
-            clutter_rate: 70.0,
-            scans: 200,
-            ..cfg
-        })
-        .unwrap();
+        let busy = simulate(&SimConfig { clutter_rate: 70.0, scans: 200, ..cfg }).unwrap();
         let mean = scans(&busy).iter().map(|o| o.len()).sum::<usize>() as f64 / 200.0;
         assert!((mean / 70.0 - 1.0).abs() < 0.05, "mean clutter {mean}");
     }
@@ -728,51 +616,24 @@ mod tests {
 
     #[test]
     fn odometry_drifts_while_the_truth_drives_a_loop() {
-        let exact = simulate(&SimConfig {
-            control_noise: [0.0; 2],
-            ..SimConfig::default()
-        })
-        .unwrap();
+        let exact = simulate(&SimConfig { control_noise: [0.0; 2], ..SimConfig::default() }).unwrap();
         let truth = exact.truth.as_ref().unwrap();
         for (dr, (_, p)) in dead_reckoning(&exact).iter().zip(&truth.poses) {
-            assert!(
-                (0..3).all(|i| (dr[i] - p[i]).abs() < 1e-9),
-                "{dr:?} vs {p:?}"
-            );
+            assert!((0..3).all(|i| (dr[i] - p[i]).abs() < 1e-9), "{dr:?} vs {p:?}");
         }
 
         let cfg = SimConfig::default();
         let data = simulate(&cfg).unwrap();
         let truth = data.truth.as_ref().unwrap();
         let dr = dead_reckoning(&data);
-        let err = |i: usize| {
-            DVec2::new(
-                dr[i][0] - truth.poses[i].1[0],
-                dr[i][1] - truth.poses[i].1[1],
-            )
-            .length()
-        };
-        assert!(
-            err(cfg.scans - 1) > 1.0,
-            "dead reckoning still within {} m",
-            err(cfg.scans - 1)
-        );
+        let err = |i: usize| DVec2::new(dr[i][0] - truth.poses[i].1[0], dr[i][1] - truth.poses[i].1[1]).length();
+        assert!(err(cfg.scans - 1) > 1.0, "dead reckoning still within {} m", err(cfg.scans - 1));
 
         let half = cfg.area / 2.0;
-        assert!(
-            truth
-                .poses
-                .iter()
-                .all(|(_, p)| p[0].abs() < half && p[1].abs() < half)
-        );
+        assert!(truth.poses.iter().all(|(_, p)| p[0].abs() < half && p[1].abs() < half));
         // Back at the start after one lap of the circuit.
         let track = Circuit::new(&cfg).waypoints(0.1);
-        let lap = track
-            .iter()
-            .zip(track.iter().cycle().skip(1))
-            .map(|(a, b)| a.distance(*b))
-            .sum::<f64>()
-            / cfg.speed;
+        let lap = track.iter().zip(track.iter().cycle().skip(1)).map(|(a, b)| a.distance(*b)).sum::<f64>() / cfg.speed;
         let start = DVec2::new(data.start_pose[0], data.start_pose[1]);
         let (t, d) = truth
             .poses
@@ -782,10 +643,7 @@ mod tests {
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .unwrap();
         assert!(d < 2.0, "closest return to the start {d} m");
-        assert!(
-            (t / lap - 1.0).abs() < 0.1,
-            "lap took {t} s, the circuit {lap} s"
-        );
+        assert!((t / lap - 1.0).abs() < 0.1, "lap took {t} s, the circuit {lap} s");
     }
 
     #[test]
@@ -808,18 +666,9 @@ mod tests {
 
     #[test]
     fn empty_maps_are_fine_and_crowded_ones_are_errors() {
-        let data = simulate(&SimConfig {
-            landmarks: 0,
-            scans: 50,
-            ..SimConfig::default()
-        })
-        .unwrap();
+        let data = simulate(&SimConfig { landmarks: 0, scans: 50, ..SimConfig::default() }).unwrap();
         assert!(data.truth.unwrap().landmarks.is_empty());
-        let crowded = SimConfig {
-            landmarks: 1000,
-            area: 50.0,
-            ..SimConfig::default()
-        };
+        let crowded = SimConfig { landmarks: 1000, area: 50.0, ..SimConfig::default() };
         assert!(simulate(&crowded).is_err());
     }
 
@@ -827,65 +676,23 @@ mod tests {
     fn invalid_configs_are_errors() {
         let d = SimConfig::default;
         let bad = [
-            SimConfig {
-                control_noise: [-0.1, 0.02],
-                ..d()
-            },
-            SimConfig {
-                measurement_noise: [0.3, f64::NAN],
-                ..d()
-            },
-            SimConfig {
-                detection_probability: 1.5,
-                ..d()
-            },
-            SimConfig {
-                detection_probability: -0.1,
-                ..d()
-            },
-            SimConfig {
-                clutter_rate: -1.0,
-                ..d()
-            },
-            SimConfig {
-                clutter_rate: f64::INFINITY,
-                ..d()
-            },
+            SimConfig { control_noise: [-0.1, 0.02], ..d() },
+            SimConfig { measurement_noise: [0.3, f64::NAN], ..d() },
+            SimConfig { detection_probability: 1.5, ..d() },
+            SimConfig { detection_probability: -0.1, ..d() },
+            SimConfig { clutter_rate: -1.0, ..d() },
+            SimConfig { clutter_rate: f64::INFINITY, ..d() },
             SimConfig { area: 0.0, ..d() },
             SimConfig { speed: -3.0, ..d() },
-            SimConfig {
-                odometry_dt: 0.0,
-                ..d()
-            },
-            SimConfig {
-                scan_period: f64::NAN,
-                ..d()
-            },
-            SimConfig {
-                scan_period: 0.01,
-                ..d()
-            },
-            SimConfig {
-                max_range: 0.0,
-                ..d()
-            },
-            SimConfig {
-                max_range: 0.5,
-                ..d()
-            },
-            SimConfig {
-                field_of_view: 0.0,
-                ..d()
-            },
-            SimConfig {
-                field_of_view: 7.0,
-                ..d()
-            },
+            SimConfig { odometry_dt: 0.0, ..d() },
+            SimConfig { scan_period: f64::NAN, ..d() },
+            SimConfig { scan_period: 0.01, ..d() },
+            SimConfig { max_range: 0.0, ..d() },
+            SimConfig { max_range: 0.5, ..d() },
+            SimConfig { field_of_view: 0.0, ..d() },
+            SimConfig { field_of_view: 7.0, ..d() },
             SimConfig { scans: 0, ..d() },
-            SimConfig {
-                speed: 100.0,
-                ..d()
-            },
+            SimConfig { speed: 100.0, ..d() },
         ];
         for cfg in bad {
             let Err(err) = simulate(&cfg) else {
@@ -893,13 +700,6 @@ mod tests {
             };
             assert!(err.to_string().starts_with("invalid input: sim: "), "{err}");
         }
-        assert!(
-            simulate(&SimConfig {
-                field_of_view: TAU,
-                scans: 10,
-                ..d()
-            })
-            .is_ok()
-        );
+        assert!(simulate(&SimConfig { field_of_view: TAU, scans: 10, ..d() }).is_ok());
     }
 }

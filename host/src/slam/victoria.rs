@@ -13,12 +13,7 @@ use crate::runtime::{BelError, Result, invalid};
 /// forward offset used with the published SLAM results (Guivant & Nebot 2001) and most
 /// implementations, while `info.txt` says 0.95 m: `bel slam --laser-a` picks, and the closing
 /// figures of the project compare both.
-pub const VEHICLE: Ackermann<f64> = Ackermann {
-    l: 2.83,
-    h: 0.76,
-    a: 3.78,
-    b: 0.5,
-};
+pub const VEHICLE: Ackermann<f64> = Ackermann { l: 2.83, h: 0.76, a: 3.78, b: 0.5 };
 
 /// Noise the filters assume on this data set: per-step encoder speed (m/s) and steering (rad),
 /// range (m) and bearing (rad). Tuned on the run; the detector's ranges are to tree centres.
@@ -51,15 +46,10 @@ fn rows(path: &Path, header: &str, columns: usize) -> Result<Vec<Vec<f64>>> {
     lines
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| {
-            let v: std::result::Result<Vec<f64>, _> =
-                l.split(',').map(|c| c.trim().parse::<f64>()).collect();
+            let v: std::result::Result<Vec<f64>, _> = l.split(',').map(|c| c.trim().parse::<f64>()).collect();
             match v {
                 Ok(v) if v.len() == columns && v.iter().all(|x| x.is_finite()) => Ok(v),
-                _ => Err(invalid(format!(
-                    "{}:{}: expected {columns} numbers, got {l:?}",
-                    path.display(),
-                    i + 1
-                ))),
+                _ => Err(invalid(format!("{}:{}: expected {columns} numbers, got {l:?}", path.display(), i + 1))),
             }
         })
         .collect()
@@ -72,49 +62,27 @@ pub fn load(dir: &Path) -> Result<Dataset> {
 
 /// [`load`] with other vehicle geometry (e.g. the `info.txt` laser offset a = 0.95 m).
 pub fn load_with(dir: &Path, vehicle: Ackermann<f64>) -> Result<Dataset> {
-    let odo = rows(
-        &dir.join("odometry.csv"),
-        "time_ms,speed_mps,steering_rad",
-        3,
-    )?;
+    let odo = rows(&dir.join("odometry.csv"), "time_ms,speed_mps,steering_rad", 3)?;
     let scans = rows(&dir.join("laser_scans.csv"), "scan,time_ms,n_trees", 3)?;
-    let trees = rows(
-        &dir.join("tree_detections.csv"),
-        "scan,time_ms,range_m,bearing_rad,diameter_m",
-        5,
-    )?;
+    let trees = rows(&dir.join("tree_detections.csv"), "scan,time_ms,range_m,bearing_rad,diameter_m", 5)?;
     let gps = rows(&dir.join("gps.csv"), "time_ms,x_m,y_m", 3)?;
     if odo.len() < 2 || scans.is_empty() {
-        return Err(invalid(format!(
-            "{}: no odometry or no scans",
-            dir.display()
-        )));
+        return Err(invalid(format!("{}: no odometry or no scans", dir.display())));
     }
     let mut events = Vec::with_capacity(odo.len() + scans.len() + gps.len());
     for w in odo.windows(2) {
         let dt = (w[1][0] - w[0][0]) / 1000.0;
         if dt.is_nan() || dt <= 0.0 {
-            return Err(invalid(format!(
-                "odometry times not increasing at {} ms",
-                w[1][0]
-            )));
+            return Err(invalid(format!("odometry times not increasing at {} ms", w[1][0])));
         }
-        events.push(Event::Odometry {
-            t: w[0][0] / 1000.0,
-            u: [w[0][1], w[0][2]],
-            dt,
-        });
+        events.push(Event::Odometry { t: w[0][0] / 1000.0, u: [w[0][1], w[0][2]], dt });
     }
     let mut per_scan: Vec<Vec<Observation>> = vec![Vec::new(); scans.len()];
     for t in &trees {
         let s = t[0] as usize;
-        let slot = per_scan
-            .get_mut(s)
-            .ok_or_else(|| invalid(format!("tree detection names scan {s} of {}", scans.len())))?;
-        slot.push(Observation {
-            range: t[2],
-            bearing: t[3] - std::f64::consts::FRAC_PI_2,
-        });
+        let slot =
+            per_scan.get_mut(s).ok_or_else(|| invalid(format!("tree detection names scan {s} of {}", scans.len())))?;
+        slot.push(Observation { range: t[2], bearing: t[3] - std::f64::consts::FRAC_PI_2 });
     }
     for (s, obs) in scans.iter().zip(per_scan) {
         if obs.len() != s[2] as usize {
@@ -125,15 +93,9 @@ pub fn load_with(dir: &Path, vehicle: Ackermann<f64>) -> Result<Dataset> {
                 obs.len()
             )));
         }
-        events.push(Event::Scan {
-            t: s[1] / 1000.0,
-            obs,
-        });
+        events.push(Event::Scan { t: s[1] / 1000.0, obs });
     }
-    events.extend(gps.iter().map(|g| Event::Gps {
-        t: g[0] / 1000.0,
-        xy: DVec2::new(g[1], g[2]),
-    }));
+    events.extend(gps.iter().map(|g| Event::Gps { t: g[0] / 1000.0, xy: DVec2::new(g[1], g[2]) }));
     // Stable: at equal times odometry comes before the scan, as in the log.
     events.sort_by(|a, b| a.time().total_cmp(&b.time()));
     Ok(Dataset {

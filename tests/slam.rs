@@ -1,0 +1,129 @@
+//! SLAM: FastSLAM on CPU and GPU makes the same association decisions and follows the same
+//! trajectory (within the documented tolerance) on the simulator and on the first 500 Victoria
+//! Park scans; errors on bad input.
+
+mod common;
+
+use bel::Engine;
+use bel::slam::data::{Dataset, Event, Observation};
+use bel::slam::fastslam::{FastSlam, FastSlamConfig, Version};
+use bel::slam::filter::{Setup, SlamFilter};
+use bel::slam::sim::{SimConfig, simulate};
+use bel::slam::victoria;
+
+/// CPU and GPU trajectories may differ by this much (m): the float steps differ by a few ulps
+/// per scan (GPU sin/cos/atan2/sqrt and fused multiply-adds) and the differences accumulate.
+const TRAJECTORY_TOLERANCE_M: f64 = 0.05;
+
+fn victoria_500() -> Dataset {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/victoria-park");
+    victoria::load(&dir).unwrap().first_scans(500)
+}
+
+fn run(engine: &Engine, ds: &Dataset, version: Version, particles: usize) -> FastSlam {
+    let cfg = FastSlamConfig { version, particles, seed: 7, ..FastSlamConfig::default() };
+    let mut f = FastSlam::new(engine.clone(), Setup::of(ds), cfg).unwrap();
+    drive(&mut f, ds);
+    f
+}
+
+fn drive(f: &mut FastSlam, ds: &Dataset) {
+    for e in &ds.events {
+        match e {
+            Event::Odometry { u, dt, .. } => f.odometry(*u, *dt).unwrap(),
+            Event::Scan { t, obs } => f.scan(*t, obs).unwrap(),
+            Event::Gps { .. } => {}
+        }
+    }
+}
+
+fn compare(ds: &Dataset, version: Version, particles: usize) {
+    let cpu = run(&Engine::cpu(), ds, version, particles);
+    let gpu = run(common::gpu(), ds, version, particles);
+    let what = format!("{} {version:?} x{particles}", ds.name);
+    assert_eq!(cpu.decision_digest(), gpu.decision_digest(), "{what}: association or resampling decisions differ");
+    let (a, b) = (cpu.trajectory(), gpu.trajectory());
+    assert_eq!(a.len(), b.len());
+    let worst = a.iter().zip(&b).map(|(p, q)| (p.1[0] - q.1[0]).hypot(p.1[1] - q.1[1])).fold(0.0, f64::max);
+    assert!(worst < TRAJECTORY_TOLERANCE_M, "{what}: trajectories differ by {worst} m");
+    assert_eq!(cpu.landmark_count(), gpu.landmark_count(), "{what}");
+    assert!(cpu.landmark_count() > 0);
+}
+
+/// On the simulator the runs are compared over 180 scans. Over longer runs with resampling a
+/// near-tie can flip one ancestor: the quantised resampling itself is exact, but the weights it
+/// gets differ by f32 rounding of the likelihoods (~1e-5 relative); sim:3 with 20 FastSLAM 1.0
+/// particles first flips at scan 185 on lavapipe. Association decisions alone (no resampling)
+/// agree over the whole 300-scan run.
+#[test]
+fn fastslam_cpu_and_gpu_agree_on_the_simulator() {
+    let ds = simulate(&SimConfig { seed: 3, scans: 300, ..SimConfig::default() }).unwrap();
+    compare(&ds.clone().first_scans(180), Version::One, 20);
+    compare(&ds.clone().first_scans(180), Version::Two, 20);
+    let no_resampling = |v| {
+        let cfg =
+            FastSlamConfig { version: v, particles: 20, seed: 7, resample_below: 0.0, ..FastSlamConfig::default() };
+        let go = |e: &Engine| {
+            let mut f = FastSlam::new(e.clone(), Setup::of(&ds), cfg).unwrap();
+            drive(&mut f, &ds);
+            f.decision_digest()
+        };
+        assert_eq!(go(&Engine::cpu()), go(common::gpu()), "{v:?} without resampling");
+    };
+    no_resampling(Version::One);
+    no_resampling(Version::Two);
+}
+
+/// A scan with many controls (a long odometry gap) runs through the same poses on both sides.
+#[test]
+fn a_long_run_of_controls_predicts_the_same_poses() {
+    use bel::kernels::fastslam::{SlamControl, SlamParams, SlamPose};
+    for (algo, model) in [(1u32, 0u32), (1, 1), (2, 0)] {
+        let p = SlamParams {
+            particles: 100,
+            n_controls: 1000,
+            algo,
+            model,
+            veh_l: 2.83,
+            veh_h: 0.76,
+            veh_a: 3.78,
+            veh_b: 0.5,
+            sigma_u1: 0.3,
+            sigma_u2: 0.02,
+            key_lo: 3,
+            ..SlamParams::default()
+        };
+        let controls: Vec<SlamControl> = (0..1000)
+            .map(|i| SlamControl { u1: 3.0, u2: 0.2 * (i as f32 * 0.01).sin(), dt: 0.025, pad0: 0.0 })
+            .collect();
+        let start = SlamPose { x: 70.0, y: -20.0, theta: 1.0, ..SlamPose::default() };
+        let (mut a, mut b) = (vec![start; 100], vec![start; 100]);
+        Engine::cpu().fastslam_predict(&p, &controls, &mut a).unwrap();
+        common::gpu().fastslam_predict(&p, &controls, &mut b).unwrap();
+        let worst = a.iter().zip(&b).map(|(p, q)| (p.x - q.x).hypot(p.y - q.y)).fold(0f32, f32::max);
+        assert!(worst < 1e-3, "algo {algo} model {model}: poses differ by {worst} m after 1000 controls");
+        let spread = a.iter().map(|p| (p.x - a[0].x).hypot(p.y - a[0].y)).fold(0f32, f32::max);
+        assert_eq!(spread > 0.1, algo == 1, "only FastSLAM 1.0 samples controls");
+    }
+}
+
+#[test]
+fn fastslam_cpu_and_gpu_agree_on_victoria_park() {
+    let ds = victoria_500();
+    compare(&ds, Version::Two, 1);
+    compare(&ds, Version::One, 10);
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_nan() {
+    let ds = victoria_500();
+    let setup = Setup::of(&ds);
+    assert!(FastSlam::new(Engine::cpu(), setup, FastSlamConfig { particles: 0, ..FastSlamConfig::default() }).is_err());
+    let mut f = FastSlam::new(Engine::cpu(), setup, FastSlamConfig::default()).unwrap();
+    assert!(f.odometry([f64::NAN, 0.0], 0.025).is_err());
+    assert!(f.scan(1.0, &[Observation { range: -1.0, bearing: 0.0 }]).is_err());
+    assert!(f.scan(1.0, &[Observation { range: 5.0, bearing: f64::INFINITY }]).is_err());
+    let missing = std::env::temp_dir().join("bel-no-such-dir");
+    let e = victoria::load(&missing).unwrap_err().to_string();
+    assert!(e.contains("odometry.csv"), "{e}");
+}
