@@ -127,3 +127,24 @@ fn bad_input_is_an_error_not_a_nan() {
     let e = victoria::load(&missing).unwrap_err().to_string();
     assert!(e.contains("odometry.csv"), "{e}");
 }
+
+/// The paper's claim on the full Victoria Park run: FastSLAM 2.0 with a single particle is as
+/// accurate as EKF-SLAM (here: RMS against GPS within 15% of EKF's, or better).
+#[test]
+fn fastslam2_with_one_particle_matches_ekf_on_victoria_park() {
+    use bel::slam::ekf::EkfConfig;
+    use bel::slam::run::{Algorithm, RunConfig, run as run_filter};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/victoria-park");
+    let ds = victoria::load(&dir).unwrap();
+    let rms = |algorithm| {
+        let cfg = RunConfig {
+            algorithm,
+            fastslam: FastSlamConfig { particles: 1, ..FastSlamConfig::for_version(Version::Two) },
+            ekf: EkfConfig::default(),
+        };
+        run_filter(&Engine::cpu(), &ds, &cfg, |_, _| {}).unwrap().gps_fit.unwrap().rms_m
+    };
+    let (ekf, fs2) = (rms(Algorithm::Ekf), rms(Algorithm::FastSlam2));
+    assert!(ekf < 4.0, "EKF-SLAM RMS against GPS {ekf} m");
+    assert!(fs2 <= 1.15 * ekf, "FastSLAM 2.0 x1 {fs2} m vs EKF {ekf} m");
+}

@@ -8,6 +8,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use bel::ops::Scheme;
+use bel::slam::data::{Dataset, Event};
+use bel::slam::fastslam::{FastSlam, FastSlamConfig, Version};
+use bel::slam::filter::{LandmarkEstimate, Setup, SlamFilter};
+use bel::slam::sim::{SimConfig, simulate};
 use bel::{Backend, Engine};
 
 use super::{CliError, CliResult, io_error};
@@ -22,6 +26,48 @@ pub struct BenchArgs {
 enum BenchWhat {
     /// Items per second of each foundation kernel, per backend and size.
     Kernels(KernelArgs),
+    /// FastSLAM step throughput: a particle sweep and a map-size sweep on simulated worlds.
+    Slam(SlamBenchArgs),
+}
+
+#[derive(Args, Debug)]
+struct SlamBenchArgs {
+    /// Backends to measure.
+    #[arg(long, value_enum, default_value = "all")]
+    backend: Which,
+    /// fastslam1 or fastslam2.
+    #[arg(long, default_value = "fastslam2")]
+    algo: String,
+    /// Particle counts of the particle sweep (on the default simulated world).
+    #[arg(long, value_delimiter = ',', default_values_t = [1usize, 10, 100, 1_000, 10_000, 100_000])]
+    particles: Vec<usize>,
+    /// Map sizes of the map sweep (simulated worlds of that many landmarks, given to the filter as
+    /// its starting map), at `--map-particles` particles.
+    #[arg(long, value_delimiter = ',', default_values_t = [100usize, 1_000, 10_000, 50_000])]
+    landmarks: Vec<usize>,
+    #[arg(long, default_value_t = 100)]
+    map_particles: usize,
+    /// Scans run before timing starts.
+    #[arg(long, default_value_t = 20)]
+    warmup_scans: usize,
+    /// Minimum timed seconds per case (at least 3 scans, at most 200).
+    #[arg(long, default_value_t = 1.0)]
+    min_seconds: f64,
+    #[arg(long, default_value = "results/bench_slam.json")]
+    out: PathBuf,
+}
+
+#[derive(Serialize)]
+struct SlamRow {
+    sweep: &'static str,
+    algo: String,
+    backend: String,
+    particles: usize,
+    landmarks: usize,
+    scans: usize,
+    seconds_per_scan: f64,
+    scans_per_second: f64,
+    particle_scans_per_second: f64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -112,27 +158,38 @@ fn measure(engine: &Engine, kernel: &str, n: usize, inp: &Inputs, min_seconds: f
 pub fn run(args: BenchArgs) -> CliResult<()> {
     match args.what {
         BenchWhat::Kernels(a) => kernels(a),
+        BenchWhat::Slam(a) => slam(a),
     }
 }
 
-fn kernels(a: KernelArgs) -> CliResult<()> {
+/// Engines a bench measures, each with its CPU thread count (`None` for the GPU).
+type Engines = Vec<(Engine, Option<usize>)>;
+
+/// The CPU engines (one per thread count) and the GPU engine a bench measures, and why the GPU
+/// was left out when it was.
+fn bench_engines(which: Which, threads: &[usize]) -> CliResult<(Engines, Option<String>)> {
     let mut engines: Vec<(Engine, Option<usize>)> = Vec::new();
-    if a.backend != Which::Gpu {
-        for &t in &a.threads {
+    if which != Which::Gpu {
+        for &t in threads {
             engines.push((Engine::cpu_with_threads(t)?, Some(t)));
         }
     }
     let mut gpu_error = None;
-    if a.backend != Which::Cpu {
+    if which != Which::Cpu {
         match Engine::new(Backend::Gpu) {
             Ok(e) => engines.push((e, None)),
-            Err(e) if a.backend == Which::All => {
+            Err(e) if which == Which::All => {
                 eprintln!("bel bench: no GPU measured: {e}");
                 gpu_error = Some(e.to_string());
             }
             Err(e) => return Err(e.into()),
         }
     }
+    Ok((engines, gpu_error))
+}
+
+fn kernels(a: KernelArgs) -> CliResult<()> {
+    let (engines, gpu_error) = bench_engines(a.backend, &a.threads)?;
     let cases = (engines.len() * a.sizes.len() * KERNELS.len()) as u64;
     let bar = ProgressBar::new(cases)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}").expect("template"));
@@ -216,4 +273,95 @@ pub fn write_outputs<R: Serialize>(out: &Path, doc: &serde_json::Value, rows: &[
     std::fs::write(&csv_path, csv).map_err(io_error(&csv_path))?;
     println!("wrote {} and {}", out.display(), csv_path.display());
     Ok(())
+}
+
+/// Seconds per scan of a FastSLAM filter over `ds` after `warmup` scans.
+fn time_scans(mut filter: FastSlam, ds: &Dataset, warmup: usize, min_seconds: f64) -> CliResult<(usize, f64)> {
+    let mut scans = 0;
+    let mut timed = 0;
+    let mut start = Instant::now();
+    for e in &ds.events {
+        match e {
+            Event::Odometry { u, dt, .. } => filter.odometry(*u, *dt)?,
+            Event::Scan { t, obs } => {
+                if scans == warmup {
+                    start = Instant::now();
+                }
+                filter.scan(*t, obs)?;
+                scans += 1;
+                if scans > warmup {
+                    timed += 1;
+                    let el = start.elapsed().as_secs_f64();
+                    if (timed >= 3 && el >= min_seconds) || timed >= 200 {
+                        return Ok((timed, el / timed as f64));
+                    }
+                }
+            }
+            Event::Gps { .. } => {}
+        }
+    }
+    if timed == 0 {
+        return Err(CliError::Usage(format!("the simulated run has no scans after {warmup} warm-up scans")));
+    }
+    Ok((timed, start.elapsed().as_secs_f64() / timed as f64))
+}
+
+fn slam(a: SlamBenchArgs) -> CliResult<()> {
+    let version = match a.algo.as_str() {
+        "fastslam1" => Version::One,
+        "fastslam2" => Version::Two,
+        other => return Err(CliError::Usage(format!("bench slam takes fastslam1 or fastslam2, not {other:?}"))),
+    };
+    let (engines, gpu_error) =
+        bench_engines(a.backend, &[std::thread::available_parallelism().map_or(1, |n| n.get())])?;
+    let scans = a.warmup_scans + 200;
+    let base = simulate(&SimConfig { seed: 1, scans, ..SimConfig::default() })?;
+    let mut cases: Vec<(&'static str, usize, usize)> = a.particles.iter().map(|&m| ("particles", m, 0)).collect();
+    cases.extend(a.landmarks.iter().map(|&n| ("map", a.map_particles, n)));
+    let bar = ProgressBar::new((cases.len() * engines.len()) as u64)
+        .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}").expect("template"));
+    let mut rows = Vec::new();
+    for &(sweep, m, n) in &cases {
+        let ds = if n == 0 { base.clone() } else { simulate(&SimConfig { scans, ..SimConfig::with_landmarks(n) })? };
+        for (engine, _) in &engines {
+            bar.set_message(format!("{sweep}: {m} particles, {n} landmarks on {}", engine.describe()));
+            let cfg = FastSlamConfig { version, particles: m, seed: 1, ..FastSlamConfig::default() };
+            let mut filter = FastSlam::new(engine.clone(), Setup::of(&ds), cfg)?;
+            if n > 0 {
+                let truth = ds.truth.as_ref().map(|t| t.landmarks.clone()).unwrap_or_default();
+                let prior: Vec<LandmarkEstimate> =
+                    truth.iter().map(|p| LandmarkEstimate { xy: [p.x, p.y], cov: [0.01, 0.0, 0.01] }).collect();
+                filter.seed_map(&prior);
+            }
+            let (timed, per_scan) = time_scans(filter, &ds, a.warmup_scans, a.min_seconds)?;
+            rows.push(SlamRow {
+                sweep,
+                algo: a.algo.clone(),
+                backend: engine.describe(),
+                particles: m,
+                landmarks: n,
+                scans: timed,
+                seconds_per_scan: per_scan,
+                scans_per_second: 1.0 / per_scan,
+                particle_scans_per_second: m as f64 / per_scan,
+            });
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    for r in &rows {
+        println!(
+            "{:<9} {:<40} M={:<7} N={:<6} {:>10.5} s/scan {:>12.0} particle-scans/s",
+            r.sweep, r.backend, r.particles, r.landmarks, r.seconds_per_scan, r.particle_scans_per_second
+        );
+    }
+    let doc = serde_json::json!({
+        "bench": "slam",
+        "note": "one FastSLAM scan = predict kernel, candidate gathering, observe kernel, map writes, existence counting, resampling when the ESS is low; map sweep: the filter starts from the world's landmarks as a shared map",
+        "machine": machine(),
+        "gpu_error": gpu_error,
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "results": rows,
+    });
+    write_outputs(&a.out, &doc, &rows)
 }

@@ -8,7 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use bel::slam::data::Dataset;
 use bel::slam::ekf::EkfConfig;
-use bel::slam::fastslam::FastSlamConfig;
+use bel::slam::fastslam::{FastSlamConfig, Version};
 use bel::slam::run::{Algorithm, RunConfig, RunResult, run};
 use bel::slam::sim::{SimConfig, simulate};
 use bel::slam::victoria;
@@ -48,6 +48,9 @@ pub struct SlamArgs {
     /// FastSLAM: log-likelihood below which an observation starts a new landmark.
     #[arg(long)]
     pub new_landmark_loglik: Option<f64>,
+    /// FastSLAM: factor on the measurement noise std (default 1.4 for fastslam1, 1 for fastslam2).
+    #[arg(long)]
+    pub measurement_inflation: Option<f64>,
     /// FastSLAM: candidate gate radius (m).
     #[arg(long)]
     pub gate_radius: Option<f64>,
@@ -98,7 +101,11 @@ pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
     if let Some(v) = &a.measurement_noise {
         ds.measurement_noise = pair(v, "--measurement-noise")?;
     }
-    let mut fastslam = FastSlamConfig { particles: a.particles, seed: a.seed, ..FastSlamConfig::default() };
+    let version = if algorithm == Algorithm::FastSlam1 { Version::One } else { Version::Two };
+    let mut fastslam = FastSlamConfig { particles: a.particles, seed: a.seed, ..FastSlamConfig::for_version(version) };
+    if let Some(v) = a.measurement_inflation {
+        fastslam.measurement_inflation = v;
+    }
     if let Some(v) = a.new_landmark_loglik {
         fastslam.new_landmark_loglik = v;
     }

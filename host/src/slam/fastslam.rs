@@ -43,6 +43,11 @@ pub struct FastSlamConfig {
     pub new_landmark_loglik: f64,
     /// Resample when the effective sample size falls below this fraction of the particles.
     pub resample_below: f64,
+    /// Factor on the measurement noise std. FastSLAM 1.0 samples poses from the motion model
+    /// alone, so each particle's innovation covariance lacks the pose uncertainty that the
+    /// observation would have reduced; inflating R is the usual remedy ([`Self::for_version`]
+    /// uses 1.4 for 1.0, measured on Victoria Park, and 1.0 for 2.0).
+    pub measurement_inflation: f64,
     pub existence: Existence,
 }
 
@@ -56,8 +61,17 @@ impl Default for FastSlamConfig {
             gate_radius: 6.0,
             new_landmark_loglik: -9.0,
             resample_below: 0.5,
+            measurement_inflation: 1.0,
             existence: Existence::default(),
         }
+    }
+}
+
+impl FastSlamConfig {
+    /// The defaults for `version`.
+    pub fn for_version(version: Version) -> FastSlamConfig {
+        let measurement_inflation = if version == Version::One { 1.4 } else { 1.0 };
+        FastSlamConfig { version, measurement_inflation, ..FastSlamConfig::default() }
     }
 }
 
@@ -75,6 +89,7 @@ struct Particle {
     path: Option<Arc<PathNode>>,
 }
 
+#[derive(Clone)]
 pub struct FastSlam {
     engine: Engine,
     setup: Setup,
@@ -96,6 +111,9 @@ impl FastSlam {
     pub fn new(engine: Engine, setup: Setup, cfg: FastSlamConfig) -> Result<FastSlam> {
         if cfg.particles == 0 || cfg.particles > u32::MAX as usize / 2 {
             return Err(invalid(format!("FastSLAM needs between 1 and 2^31 particles, got {}", cfg.particles)));
+        }
+        if cfg.measurement_inflation.is_nan() || cfg.measurement_inflation <= 0.0 {
+            return Err(invalid("FastSLAM's measurement_inflation must be positive"));
         }
         if cfg.max_candidates == 0
             || cfg.gate_radius.is_nan()
@@ -122,8 +140,8 @@ impl FastSlam {
             veh_b: veh[3],
             sigma_u1: setup.control_noise[0] as f32,
             sigma_u2: setup.control_noise[1] as f32,
-            sigma_r: setup.measurement_noise[0] as f32,
-            sigma_b: setup.measurement_noise[1] as f32,
+            sigma_r: (setup.measurement_noise[0] * cfg.measurement_inflation) as f32,
+            sigma_b: (setup.measurement_noise[1] * cfg.measurement_inflation) as f32,
             new_loglik: cfg.new_landmark_loglik as f32,
             key_lo,
             key_hi,
@@ -147,6 +165,19 @@ impl FastSlam {
             resamples: 0,
             digest: 0xcbf2_9ce4_8422_2325,
         })
+    }
+
+    /// Starts every particle from the same known landmarks (localisation against a prior map,
+    /// and benchmarks that need a large map without mapping it first). The particles share one
+    /// map until their updates diverge.
+    pub fn seed_map(&mut self, landmarks: &[LandmarkEstimate]) {
+        let mut map = self.particles[0].map.clone();
+        for l in landmarks {
+            map.insert_new(l.xy[0] as f32, l.xy[1] as f32, l.cov.map(|v| v as f32), self.cfg.existence.cap);
+        }
+        for p in &mut self.particles {
+            p.map = map.clone();
+        }
     }
 
     pub fn resamples(&self) -> u64 {

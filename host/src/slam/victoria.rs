@@ -16,9 +16,11 @@ use crate::runtime::{BelError, Result, invalid};
 pub const VEHICLE: Ackermann<f64> = Ackermann { l: 2.83, h: 0.76, a: 3.78, b: 0.5 };
 
 /// Noise the filters assume on this data set: per-step encoder speed (m/s) and steering (rad),
-/// range (m) and bearing (rad). Tuned on the run; the detector's ranges are to tree centres.
-pub const CONTROL_NOISE: [f64; 2] = [0.5, 0.035];
-pub const MEASUREMENT_NOISE: [f64; 2] = [0.6, 0.025];
+/// range (m) and bearing (rad). Chosen by a sweep of `bel slam` over the full run (RMS against
+/// GPS of FastSLAM 2.0 with one particle over four seeds, and of EKF-SLAM); the detector's
+/// ranges are to tree centres.
+pub const CONTROL_NOISE: [f64; 2] = [0.8, 0.05];
+pub const MEASUREMENT_NOISE: [f64; 2] = [0.5, 0.02];
 /// The detector caps ranges at 75 m; the SICK sweep covers 180 degrees.
 pub const MAX_RANGE: f64 = 75.0;
 

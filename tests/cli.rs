@@ -1,0 +1,56 @@
+//! The `bel` binary end to end: `bel slam` writes its files, `bel info` lists lavapipe, bad
+//! arguments fail with a message.
+
+use std::process::Command;
+
+fn bel() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_bel"))
+}
+
+#[test]
+fn slam_writes_trajectory_landmarks_metrics_and_pictures() {
+    let out = std::env::temp_dir().join(format!("bel-cli-slam-{}", std::process::id()));
+    let status =
+        bel().args(["slam", "--backend", "cpu", "--scans", "400", "--out"]).arg(&out).status().expect("run bel");
+    assert!(status.success());
+    let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    assert!(traj.starts_with("time,x,y,heading\n"));
+    assert_eq!(traj.lines().count(), 401, "one row per scan");
+    let lms = std::fs::read_to_string(out.join("landmarks.csv")).unwrap();
+    assert!(lms.starts_with("x,y,cov_xx,cov_xy,cov_yy\n") && lms.lines().count() > 10);
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    for key in ["rms_gps_m", "landmarks", "seconds", "steps_per_second", "algo", "particles", "backend"] {
+        assert!(!m[key].is_null(), "metrics.json lacks {key}");
+    }
+    assert_eq!(m["algo"], "fastslam2");
+    assert!(m["rms_gps_m"].as_f64().unwrap() < 5.0, "{m}");
+    let svg = std::fs::read_to_string(out.join("map.svg")).unwrap();
+    assert!(svg.contains("<svg"));
+    let png = std::fs::read(out.join("map.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn info_lists_the_lavapipe_adapter() {
+    let out = bel().args(["info", "--json"]).output().expect("run bel info");
+    assert!(out.status.success());
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names: Vec<String> =
+        doc["adapters"].as_array().unwrap().iter().map(|a| a["name"].as_str().unwrap().to_lowercase()).collect();
+    assert!(
+        names.iter().any(|n| n.contains("llvmpipe")),
+        "bel info found {names:?}; is mesa-vulkan-drivers installed?"
+    );
+}
+
+#[test]
+fn bad_arguments_fail_with_a_message() {
+    let out = bel().args(["slam", "--algo", "particle-magic", "--scans", "1"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown SLAM algorithm"));
+    let out = bel().args(["slam", "--dataset", "/no/such/dir", "--scans", "1"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("odometry.csv"));
+}
