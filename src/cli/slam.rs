@@ -48,7 +48,7 @@ pub struct SlamArgs {
     /// FastSLAM: log-likelihood below which an observation starts a new landmark.
     #[arg(long)]
     pub new_landmark_loglik: Option<f64>,
-    /// FastSLAM: factor on the measurement noise std (default 1.4 for fastslam1, 1 for fastslam2).
+    /// FastSLAM: factor on the measurement noise std (default 1.2 for fastslam1, 1 for fastslam2).
     #[arg(long)]
     pub measurement_inflation: Option<f64>,
     /// FastSLAM: candidate gate radius (m).
