@@ -6,7 +6,7 @@ use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, 
 
 use bel::slam::data::Event;
 use bel::slam::fastslam::{FastSlam, FastSlamConfig, Version};
-use bel::slam::filter::{Setup, SlamFilter};
+use bel::slam::filter::SlamFilter;
 use bel::slam::sim::{SimConfig, simulate};
 use bel::{Backend, Engine};
 
@@ -47,7 +47,7 @@ fn step(c: &mut Criterion) {
         g.throughput(Throughput::Elements(m as u64));
         for (name, engine) in &engines {
             let cfg = FastSlamConfig { particles: m, ..FastSlamConfig::for_version(Version::Two) };
-            let mut f = FastSlam::new(engine.clone(), Setup::of(&ds), cfg).unwrap();
+            let mut f = FastSlam::new(engine.clone(), ds.setup, cfg).unwrap();
             for e in &warm {
                 match e {
                     Event::Odometry { u, dt, .. } => f.odometry(*u, *dt).unwrap(),

@@ -7,7 +7,7 @@ mod common;
 use bel::Engine;
 use bel::slam::data::{Dataset, Event, Observation};
 use bel::slam::fastslam::{FastSlam, FastSlamConfig, Version};
-use bel::slam::filter::{Setup, SlamFilter};
+use bel::slam::filter::SlamFilter;
 use bel::slam::sim::{SimConfig, simulate};
 use bel::slam::victoria;
 
@@ -22,7 +22,7 @@ fn victoria_500() -> Dataset {
 
 fn run(engine: &Engine, ds: &Dataset, version: Version, particles: usize) -> FastSlam {
     let cfg = FastSlamConfig { version, particles, seed: 7, ..FastSlamConfig::default() };
-    let mut f = FastSlam::new(engine.clone(), Setup::of(ds), cfg).unwrap();
+    let mut f = FastSlam::new(engine.clone(), ds.setup, cfg).unwrap();
     drive(&mut f, ds);
     f
 }
@@ -64,7 +64,7 @@ fn fastslam_cpu_and_gpu_agree_on_the_simulator() {
         let cfg =
             FastSlamConfig { version: v, particles: 20, seed: 7, resample_below: 0.0, ..FastSlamConfig::default() };
         let go = |e: &Engine| {
-            let mut f = FastSlam::new(e.clone(), Setup::of(&ds), cfg).unwrap();
+            let mut f = FastSlam::new(e.clone(), ds.setup, cfg).unwrap();
             drive(&mut f, &ds);
             f.decision_digest()
         };
@@ -117,7 +117,7 @@ fn fastslam_cpu_and_gpu_agree_on_victoria_park() {
 #[test]
 fn bad_input_is_an_error_not_a_nan() {
     let ds = victoria_500();
-    let setup = Setup::of(&ds);
+    let setup = ds.setup;
     assert!(FastSlam::new(Engine::cpu(), setup, FastSlamConfig { particles: 0, ..FastSlamConfig::default() }).is_err());
     let mut f = FastSlam::new(Engine::cpu(), setup, FastSlamConfig::default()).unwrap();
     assert!(f.odometry([f64::NAN, 0.0], 0.025).is_err());

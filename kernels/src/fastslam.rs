@@ -303,9 +303,10 @@ impl ParticleObs<'_> {
         };
     }
 
-    /// The maximum-likelihood candidate of observation o at pose `x` (with pose covariance
-    /// `cov` for FastSLAM 2.0), or `None`.
-    fn best(&self, o: usize, x: [f32; 3], cov: Option<M<3, 3>>) -> Option<(usize, f32)> {
+    /// The maximum-likelihood candidate of observation o at pose `x` with pose covariance
+    /// `cov` (zero for FastSLAM 1.0), or `None` when none scores or the best is below the
+    /// new-landmark threshold.
+    fn best(&self, o: usize, x: [f32; 3], cov: M<3, 3>) -> Option<(usize, f32)> {
         let z = self.z(o);
         let mut best = (EMPTY_SLOT as usize, NEG_BIG);
         for k in 0..self.p.max_cand as usize {
@@ -313,16 +314,10 @@ impl ParticleObs<'_> {
             if c.id == EMPTY_SLOT {
                 continue;
             }
-            let Some((h, hx, hm)) = range_bearing(x, [c.x, c.y]) else {
-                continue;
-            };
-            let mut s = add(mm(mm(hm, full2([c.cxx, c.cxy, c.cyy])), tr(hm)), meas_noise(self.p));
-            if let Some(cov) = cov {
-                s = add(mm(mm(hx, cov), tr(hx)), s);
-            }
-            let Some((inv, log_det)) = inverse2(sym_of(s)) else {
-                continue;
-            };
+            let Some((h, hx, hm)) = range_bearing(x, [c.x, c.y]) else { continue };
+            let s =
+                add(add(mm(mm(hx, cov), tr(hx)), mm(mm(hm, full2([c.cxx, c.cxy, c.cyy])), tr(hm))), meas_noise(self.p));
+            let Some((inv, log_det)) = inverse2(sym_of(s)) else { continue };
             let ll = gauss_loglik2(innovation(z, h), inv, log_det);
             if ll > best.1 {
                 best = (k, ll);
@@ -337,7 +332,7 @@ fn observe_1(v: &mut ParticleObs<'_>, pose: &mut SlamPose) -> f32 {
     let mut dlw = 0f32;
     for o in 0..v.p.n_obs as usize {
         let z = v.z(o);
-        match v.best(o, x, None) {
+        match v.best(o, x, [[0.0; 3]; 3]) {
             None => {
                 v.new_landmark(o, z, x);
                 dlw += v.p.new_loglik;
@@ -357,7 +352,7 @@ fn observe_2(v: &mut ParticleObs<'_>, t: u32, pose: &mut SlamPose) -> f32 {
     let mut dlw = 0f32;
     for o in 0..v.p.n_obs as usize {
         let z = v.z(o);
-        let Some((k, ll)) = v.best(o, mu, Some(cov)) else {
+        let Some((k, ll)) = v.best(o, mu, cov) else {
             v.assoc[o] =
                 SlamAssoc { id: NEW_LANDMARK, slot: EMPTY_SLOT, loglik: v.p.new_loglik, ..SlamAssoc::default() };
             dlw += v.p.new_loglik;

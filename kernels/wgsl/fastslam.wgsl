@@ -204,6 +204,38 @@ fn new_landmark(t: u32, o: u32, z: vec2<f32>, pose: vec3<f32>) {
         p[0][0], 0.5 * (p[0][1] + p[1][0]), p[1][1]);
 }
 
+struct Best {
+    k: u32,
+    ll: f32,
+}
+
+// The maximum-likelihood candidate of observation o at pose x with pose covariance cov (zero
+// for FastSLAM 1.0); k is EMPTY_SLOT when no candidate scores or the best is below new_loglik.
+fn best_candidate(t: u32, o: u32, x: vec3<f32>, cov: mat3x3<f32>) -> Best {
+    let z = obs_z(o);
+    var best = Best(EMPTY_SLOT, NEG_BIG_SLAM);
+    for (var k = 0u; k < params.max_cand; k++) {
+        let c = current(t, o, k);
+        if c.id == EMPTY_SLOT {
+            continue;
+        }
+        let rb = range_bearing(x, vec2<f32>(c.x, c.y));
+        let s = rb.hx * cov * transpose(rb.hx) + rb.hm * lm_cov(c) * transpose(rb.hm) + meas_noise();
+        let inv = inverse2(s);
+        if !(rb.ok && inv.ok) {
+            continue;
+        }
+        let ll = gauss_loglik2(innovation(z, rb.z), inv.inv, inv.log_det);
+        if ll > best.ll {
+            best = Best(k, ll);
+        }
+    }
+    if best.ll < params.new_loglik {
+        best.k = EMPTY_SLOT;
+    }
+    return best;
+}
+
 fn obs_z(o: u32) -> vec2<f32> {
     let ob = observations[o];
     return vec2<f32>(ob.range, ob.bearing);
@@ -216,31 +248,13 @@ fn observe_1(t: u32) {
     var dlw = 0.0;
     for (var o = 0u; o < params.n_obs; o++) {
         let z = obs_z(o);
-        var best = NEG_BIG_SLAM;
-        var best_k = EMPTY_SLOT;
-        for (var k = 0u; k < params.max_cand; k++) {
-            let c = current(t, o, k);
-            if c.id == EMPTY_SLOT {
-                continue;
-            }
-            let rb = range_bearing(pose, vec2<f32>(c.x, c.y));
-            let s = rb.hm * lm_cov(c) * transpose(rb.hm) + meas_noise();
-            let inv = inverse2(s);
-            if !(rb.ok && inv.ok) {
-                continue;
-            }
-            let ll = gauss_loglik2(innovation(z, rb.z), inv.inv, inv.log_det);
-            if ll > best {
-                best = ll;
-                best_k = k;
-            }
-        }
-        if best_k == EMPTY_SLOT || best < params.new_loglik {
+        let best = best_candidate(t, o, pose, mat3x3<f32>());
+        if best.k == EMPTY_SLOT {
             new_landmark(t, o, z, pose);
             dlw = dlw + params.new_loglik;
         } else {
-            update_landmark(t, o, current(t, o, best_k), z, pose, best, best_k);
-            dlw = dlw + best;
+            update_landmark(t, o, current(t, o, best.k), z, pose, best.ll, best.k);
+            dlw = dlw + best.ll;
         }
     }
     dlogw[t] = dlw;
@@ -255,31 +269,13 @@ fn observe_2(t: u32) {
     var dlw = 0.0;
     for (var o = 0u; o < params.n_obs; o++) {
         let z = obs_z(o);
-        var best = NEG_BIG_SLAM;
-        var best_k = EMPTY_SLOT;
-        for (var k = 0u; k < params.max_cand; k++) {
-            let c = current(t, o, k);
-            if c.id == EMPTY_SLOT {
-                continue;
-            }
-            let rb = range_bearing(mu, vec2<f32>(c.x, c.y));
-            let s = rb.hx * cov * transpose(rb.hx) + rb.hm * lm_cov(c) * transpose(rb.hm) + meas_noise();
-            let inv = inverse2(s);
-            if !(rb.ok && inv.ok) {
-                continue;
-            }
-            let ll = gauss_loglik2(innovation(z, rb.z), inv.inv, inv.log_det);
-            if ll > best {
-                best = ll;
-                best_k = k;
-            }
-        }
-        if best_k == EMPTY_SLOT || best < params.new_loglik {
+        let best = best_candidate(t, o, mu, cov);
+        if best.k == EMPTY_SLOT {
             assoc[t * params.n_obs + o] = SlamAssoc(NEW_LANDMARK, EMPTY_SLOT, params.new_loglik, 0.0, 0.0, 0.0, 0.0, 0.0);
             dlw = dlw + params.new_loglik;
             continue;
         }
-        let c = current(t, o, best_k);
+        let c = current(t, o, best.k);
         let rb = range_bearing(mu, vec2<f32>(c.x, c.y));
         let s = rb.hx * cov * transpose(rb.hx) + rb.hm * lm_cov(c) * transpose(rb.hm) + meas_noise();
         let inv = inverse2(s);
@@ -288,8 +284,8 @@ fn observe_2(t: u32) {
         mu.z = wrap_angle(mu.z);
         cov = sym3(unsym3(cov - k * s * transpose(k)));
         // Keep the candidate's own estimate for the landmark pass; it is updated there.
-        assoc[t * params.n_obs + o] = SlamAssoc(c.id, best_k, best, c.x, c.y, c.cxx, c.cxy, c.cyy);
-        dlw = dlw + best;
+        assoc[t * params.n_obs + o] = SlamAssoc(c.id, best.k, best.ll, c.x, c.y, c.cxx, c.cxy, c.cyy);
+        dlw = dlw + best.ll;
     }
     // Sample from N(mu, cov) through a guarded Cholesky factor (directions without variance
     // stay at the mean).

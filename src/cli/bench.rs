@@ -10,7 +10,7 @@ use serde::Serialize;
 use bel::ops::Scheme;
 use bel::slam::data::{Dataset, Event};
 use bel::slam::fastslam::{FastSlam, FastSlamConfig, Version};
-use bel::slam::filter::{LandmarkEstimate, Setup, SlamFilter};
+use bel::slam::filter::{LandmarkEstimate, SlamFilter};
 use bel::slam::sim::{SimConfig, simulate};
 use bel::{Backend, Engine};
 
@@ -326,7 +326,7 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
         for (engine, _) in &engines {
             bar.set_message(format!("{sweep}: {m} particles, {n} landmarks on {}", engine.describe()));
             let cfg = FastSlamConfig { version, particles: m, seed: 1, ..FastSlamConfig::default() };
-            let mut filter = FastSlam::new(engine.clone(), Setup::of(&ds), cfg)?;
+            let mut filter = FastSlam::new(engine.clone(), ds.setup, cfg)?;
             if n > 0 {
                 let truth = ds.truth.as_ref().map(|t| t.landmarks.clone()).unwrap_or_default();
                 let prior: Vec<LandmarkEstimate> =

@@ -96,10 +96,10 @@ pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
         ds = ds.first_scans(n);
     }
     if let Some(v) = &a.control_noise {
-        ds.control_noise = pair(v, "--control-noise")?;
+        ds.setup.control_noise = pair(v, "--control-noise")?;
     }
     if let Some(v) = &a.measurement_noise {
-        ds.measurement_noise = pair(v, "--measurement-noise")?;
+        ds.setup.measurement_noise = pair(v, "--measurement-noise")?;
     }
     let version = if algorithm == Algorithm::FastSlam1 { Version::One } else { Version::Two };
     let mut fastslam = FastSlamConfig { particles: a.particles, seed: a.seed, ..FastSlamConfig::for_version(version) };

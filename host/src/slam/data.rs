@@ -37,19 +37,25 @@ pub struct Truth {
     pub landmarks: Vec<DVec2>,
 }
 
-/// A data set ready for a filter.
-#[derive(Clone, Debug)]
-pub struct Dataset {
-    pub name: String,
+/// The models and noise a filter assumes, as the data set prescribes them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Setup {
     pub motion: Motion<f64>,
     /// Standard deviations of the two controls (per odometry step) and of range (m) and
-    /// bearing (rad), as the data set's filters should assume.
+    /// bearing (rad).
     pub control_noise: [f64; 2],
     pub measurement_noise: [f64; 2],
     /// Largest range the sensor reports (m) and its field of view (rad, centred ahead).
     pub max_range: f64,
     pub field_of_view: f64,
     pub start_pose: [f64; 3],
+}
+
+/// A data set ready for a filter.
+#[derive(Clone, Debug)]
+pub struct Dataset {
+    pub name: String,
+    pub setup: Setup,
     /// Sorted by time.
     pub events: Vec<Event>,
     pub truth: Option<Truth>,

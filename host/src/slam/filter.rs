@@ -1,35 +1,9 @@
 //! What every SLAM filter offers the runner, and the settings they share.
 
-use bel_kernels::slam_model::Motion;
 
-use super::data::{Dataset, Observation};
+use super::data::Observation;
+pub use super::data::Setup;
 use crate::runtime::Result;
-
-/// The models and noise a filter assumes, taken from the data set.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Setup {
-    pub motion: Motion<f64>,
-    /// Std of the two controls per odometry step.
-    pub control_noise: [f64; 2],
-    /// Std of range (m) and bearing (rad).
-    pub measurement_noise: [f64; 2],
-    pub max_range: f64,
-    pub field_of_view: f64,
-    pub start_pose: [f64; 3],
-}
-
-impl Setup {
-    pub fn of(ds: &Dataset) -> Setup {
-        Setup {
-            motion: ds.motion,
-            control_noise: ds.control_noise,
-            measurement_noise: ds.measurement_noise,
-            max_range: ds.max_range,
-            field_of_view: ds.field_of_view,
-            start_pose: ds.start_pose,
-        }
-    }
-}
 
 /// Landmark existence counting, which removes spurious landmarks (clutter, detector
 /// artefacts): a landmark gains `hit` when an observation is associated with it and loses `miss`

@@ -8,7 +8,7 @@ use glam::DVec2;
 use super::data::{Dataset, Event};
 use super::ekf::{Ekf, EkfConfig};
 use super::fastslam::{FastSlam, FastSlamConfig, Version};
-use super::filter::{LandmarkEstimate, Setup, SlamFilter};
+use super::filter::{LandmarkEstimate, SlamFilter};
 use super::metrics::{GpsFit, fit_gps, pose_nees, rms_truth};
 use crate::runtime::{BelError, Engine, Result};
 
@@ -74,7 +74,7 @@ pub fn run(
     cfg: &RunConfig,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
-    let setup = Setup::of(ds);
+    let setup = ds.setup;
     let mut filter: Box<dyn SlamFilter> = match cfg.algorithm {
         Algorithm::Ekf => Box::new(Ekf::new(setup, cfg.ekf)),
         Algorithm::FastSlam1 | Algorithm::FastSlam2 => {

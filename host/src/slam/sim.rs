@@ -19,7 +19,7 @@ use bel_kernels::philox::{box_muller, counter_words, draw, key, uniform_from_bit
 use bel_kernels::slam_model::{Motion, motion_step, range_bearing, wrap};
 use glam::DVec2;
 
-use super::data::{Dataset, Event, Observation, Truth};
+use super::data::{Dataset, Event, Observation, Setup, Truth};
 use crate::runtime::{Result, invalid};
 
 /// The circuit's side as a fraction of the field's: landmarks lie on both sides of the track
@@ -168,12 +168,14 @@ fn generate(cfg: &SimConfig) -> Result<(Dataset, Vec<Vec<Option<u32>>>)> {
     }
     let data = Dataset {
         name: format!("sim:{}", cfg.seed),
-        motion: Motion::Velocity,
-        control_noise: cfg.control_noise,
-        measurement_noise: cfg.measurement_noise,
-        max_range: cfg.max_range,
-        field_of_view: cfg.field_of_view,
-        start_pose: start,
+        setup: Setup {
+            motion: Motion::Velocity,
+            control_noise: cfg.control_noise,
+            measurement_noise: cfg.measurement_noise,
+            max_range: cfg.max_range,
+            field_of_view: cfg.field_of_view,
+            start_pose: start,
+        },
         events,
         truth: Some(Truth { poses, landmarks }),
     };
@@ -602,11 +604,11 @@ mod tests {
 
     /// Dead reckoning of the reported odometry from the start pose, sampled at the scans.
     fn dead_reckoning(data: &Dataset) -> Vec<[f64; 3]> {
-        let mut pose = data.start_pose;
+        let mut pose = data.setup.start_pose;
         let mut out = Vec::new();
         for e in &data.events {
             match e {
-                Event::Odometry { u, dt, .. } => pose = motion_step(&data.motion, pose, *u, *dt).0,
+                Event::Odometry { u, dt, .. } => pose = motion_step(&data.setup.motion, pose, *u, *dt).0,
                 Event::Scan { .. } => out.push(pose),
                 Event::Gps { .. } => {}
             }
@@ -634,7 +636,7 @@ mod tests {
         // Back at the start after one lap of the circuit.
         let track = Circuit::new(&cfg).waypoints(0.1);
         let lap = track.iter().zip(track.iter().cycle().skip(1)).map(|(a, b)| a.distance(*b)).sum::<f64>() / cfg.speed;
-        let start = DVec2::new(data.start_pose[0], data.start_pose[1]);
+        let start = DVec2::new(data.setup.start_pose[0], data.setup.start_pose[1]);
         let (t, d) = truth
             .poses
             .iter()

@@ -6,7 +6,7 @@ use std::path::Path;
 use bel_kernels::slam_model::{Ackermann, Motion};
 use glam::DVec2;
 
-use super::data::{Dataset, Event, Observation};
+use super::data::{Dataset, Event, Observation, Setup};
 use crate::runtime::{BelError, Result, invalid};
 
 /// Vehicle geometry. L, H and b are from the data set's `info.txt`; a = 3.78 m is the laser's
@@ -102,12 +102,14 @@ pub fn load_with(dir: &Path, vehicle: Ackermann<f64>) -> Result<Dataset> {
     events.sort_by(|a, b| a.time().total_cmp(&b.time()));
     Ok(Dataset {
         name: "victoria-park".into(),
-        motion: Motion::Ackermann(vehicle),
-        control_noise: CONTROL_NOISE,
-        measurement_noise: MEASUREMENT_NOISE,
-        max_range: MAX_RANGE,
-        field_of_view: std::f64::consts::PI,
-        start_pose: START_POSE,
+        setup: Setup {
+            motion: Motion::Ackermann(vehicle),
+            control_noise: CONTROL_NOISE,
+            measurement_noise: MEASUREMENT_NOISE,
+            max_range: MAX_RANGE,
+            field_of_view: std::f64::consts::PI,
+            start_pose: START_POSE,
+        },
         events,
         truth: None,
     })
