@@ -1,6 +1,5 @@
 //! What every SLAM filter offers the runner, and the settings they share.
 
-
 use super::data::Observation;
 pub use super::data::Setup;
 use crate::runtime::Result;
