@@ -108,7 +108,7 @@ pub fn most_probable_explanation(net: &BayesNet, evidence: &[(&str, &str)]) -> R
     Ok(Explanation { log_prob, states })
 }
 
-fn impossible(evidence: &[(&str, &str)]) -> crate::runtime::BelError {
+pub(super) fn impossible(evidence: &[(&str, &str)]) -> crate::runtime::BelError {
     let names: Vec<String> = evidence.iter().map(|(v, s)| format!("{v}={s}")).collect();
     invalid(format!("evidence {} is impossible: P(evidence) = 0", names.join(", ")))
 }
@@ -129,7 +129,7 @@ fn reduced_factors(net: &BayesNet, observed: &[Option<usize>]) -> Result<Vec<Fac
 }
 
 /// Evidence as a state index (or `None`) per variable.
-fn resolve_evidence(net: &BayesNet, evidence: &[(&str, &str)]) -> Result<Vec<Option<usize>>> {
+pub(super) fn resolve_evidence(net: &BayesNet, evidence: &[(&str, &str)]) -> Result<Vec<Option<usize>>> {
     let mut observed = vec![None; net.variables.len()];
     for &(name, state) in evidence {
         let v = net
@@ -165,10 +165,21 @@ fn eliminate(mut factors: Vec<Factor>, order: &[usize]) -> Result<Factor> {
 /// A greedy elimination order for `eliminate` over the interaction graph of `factors`: at each
 /// step the variable whose elimination adds the fewest fill-in edges, ties broken by the
 /// smallest table it creates (min-weight), then by the lowest index so the order is
-/// reproducible. Variables not in `eliminate` stay in the graph and are never chosen. The graph
-/// is a bit matrix because a fresh order is found for every query, and counting fill-in is
-/// then a few word operations per neighbour.
+/// reproducible. Variables not in `eliminate` stay in the graph and are never chosen.
 fn min_fill_order(factors: &[Factor], eliminate: &[usize], cards: &[usize]) -> Vec<usize> {
+    min_fill_elimination(factors, eliminate, cards).into_iter().map(|(v, _)| v).collect()
+}
+
+/// The search behind [`min_fill_order`], returning with each eliminated variable its neighbours
+/// at that moment: variable elimination needs only the order, a junction tree builds its
+/// cliques from these sets (with every variable eliminated they triangulate the graph). The
+/// graph is a bit matrix because a fresh order is found for every query, and counting fill-in
+/// is then a few word operations per neighbour.
+pub(super) fn min_fill_elimination(
+    factors: &[Factor],
+    eliminate: &[usize],
+    cards: &[usize],
+) -> Vec<(usize, Vec<usize>)> {
     let words = cards.len().div_ceil(64);
     let mut adjacent = vec![0u64; cards.len() * words];
     for f in factors {
@@ -219,14 +230,15 @@ fn min_fill_order(factors: &[Factor], eliminate: &[usize], cards: &[usize]) -> V
         };
         let v = remaining.remove(at);
         let row: Vec<u64> = adjacent[v * words..(v + 1) * words].to_vec();
-        for a in neighbours(&row) {
+        let around = neighbours(&row);
+        for &a in &around {
             let other = &mut adjacent[a * words..(a + 1) * words];
             other.iter_mut().zip(&row).for_each(|(x, y)| *x |= y);
             other[a / 64] &= !(1 << (a % 64));
             other[v / 64] &= !(1 << (v % 64));
         }
         adjacent[v * words..(v + 1) * words].fill(0);
-        order.push(v);
+        order.push((v, around));
     }
 }
 

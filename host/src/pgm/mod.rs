@@ -1,13 +1,19 @@
 //! Probabilistic graphical models: discrete Bayesian networks ([`network`]), read and written
-//! as BIF ([`bif`]), their tables as log-space factors ([`factor`]), and exact inference by
-//! variable elimination ([`elimination`]): posterior marginals, `log P(evidence)` and the most
-//! probable explanation.
+//! as BIF ([`bif`]) and read from XMLBIF ([`xmlbif`]) and Hugin `.net` ([`hugin`]), their
+//! tables as log-space factors ([`factor`]), and exact inference by variable elimination
+//! ([`elimination`]): posterior marginals, `log P(evidence)` and the most probable explanation;
+//! [`junction_tree`] compiles a network once so that each evidence case, hard or soft, costs two
+//! passes of messages for all marginals.
 
 pub mod bif;
 pub mod elimination;
 pub mod factor;
+pub mod hugin;
+pub mod junction_tree;
 pub mod network;
+pub mod xmlbif;
 
 pub use elimination::{Explanation, Posteriors, most_probable_explanation, posteriors};
 pub use factor::Factor;
+pub use junction_tree::{Calibrated, CliqueSize, JunctionTree};
 pub use network::{BayesNet, Cpt, Variable};

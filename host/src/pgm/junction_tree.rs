@@ -1,0 +1,598 @@
+//! Exact inference on a junction tree: the network is compiled once (moralised, triangulated by
+//! min-fill, its maximal cliques joined into a tree) and every evidence case is then two passes
+//! of messages over that tree, which gives all marginals at the cost of about two
+//! eliminations, where [`super::elimination::posteriors`] pays one per variable.
+//!
+//! Propagation is Shafer-Shenoy: a clique's message to a neighbour is the product of its
+//! potential and its other incoming messages, so nothing is ever divided. Hugin's division
+//! would need a rule for `0 / 0` (`-inf - -inf` is NaN in log space); this way the logs stay
+//! exact and zeros stay `-inf`.
+
+use super::elimination::{impossible, min_fill_elimination, resolve_evidence};
+use super::factor::{Factor, MAX_ENTRIES};
+use super::network::BayesNet;
+use crate::runtime::{Result, invalid};
+
+/// A compiled network: cliques, the tree joining them and each clique's product of CPTs.
+#[derive(Clone, Debug)]
+pub struct JunctionTree {
+    net: BayesNet,
+    order: Vec<usize>,
+    /// Variables of each maximal clique, ascending.
+    cliques: Vec<Vec<usize>>,
+    /// `parent[i]` is clique `i`'s neighbour towards the root (clique `schedule[0]`).
+    parent: Vec<Option<usize>>,
+    children: Vec<Vec<usize>>,
+    /// Cliques with every parent before its children: distribute runs it forwards, collect
+    /// backwards.
+    schedule: Vec<usize>,
+    /// Per variable, the smallest clique containing it: where its evidence goes and its
+    /// marginal comes from, so that both cost as little as possible.
+    home: Vec<usize>,
+    potentials: Vec<Factor>,
+}
+
+/// The size of one clique: its number of variables and of table entries.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CliqueSize {
+    pub variables: usize,
+    pub entries: usize,
+}
+
+/// The result of propagating one evidence case.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Calibrated {
+    /// Natural log of the probability of the evidence (with soft evidence, of the product of the
+    /// CPTs and the likelihoods summed over every state), exactly 0 without any evidence, as in
+    /// [`super::elimination::Posteriors`].
+    pub log_prob_evidence: f64,
+    /// `marginals[v][s] = P(variable v is in state s | evidence)`, in the network's order.
+    pub marginals: Vec<Vec<f64>>,
+    /// Each clique's posterior joint, normalised, over the variables of
+    /// [`JunctionTree::cliques`] in that order.
+    pub beliefs: Vec<Factor>,
+}
+
+impl JunctionTree {
+    /// Compiles `net`. The elimination cliques of a min-fill order over the moral graph (each
+    /// CPT's family made a clique) triangulate it; the maximal ones are joined by a maximum
+    /// spanning tree on separator sizes, which for the cliques of a chordal graph has the
+    /// junction tree property. Each CPT goes to the smallest clique holding its family. Errors
+    /// on a network that fails [`BayesNet::validate`] and on a clique table above
+    /// [`MAX_ENTRIES`].
+    pub fn build(net: &BayesNet) -> Result<JunctionTree> {
+        net.validate()?;
+        let cards = net.cardinalities();
+        let n = cards.len();
+        let families = net.factors()?;
+        let all: Vec<usize> = (0..n).collect();
+        let eliminated = min_fill_elimination(&families, &all, &cards);
+        let order: Vec<usize> = eliminated.iter().map(|(v, _)| *v).collect();
+
+        let mut candidates: Vec<Vec<usize>> = eliminated
+            .into_iter()
+            .map(|(v, mut around)| {
+                around.push(v);
+                around.sort_unstable();
+                around
+            })
+            .collect();
+        // Larger first, so a clique need only be compared with those kept before it.
+        candidates.sort_by_key(|c| std::cmp::Reverse(c.len()));
+        let mut cliques: Vec<Vec<usize>> = Vec::new();
+        for c in candidates {
+            if !cliques.iter().any(|k| c.iter().all(|v| k.binary_search(v).is_ok())) {
+                cliques.push(c);
+            }
+        }
+        let sizes: Vec<usize> = cliques
+            .iter()
+            .map(|c| {
+                let entries = c.iter().try_fold(1usize, |e, &v| e.checked_mul(cards[v])).filter(|&e| e <= MAX_ENTRIES);
+                entries.ok_or_else(|| {
+                    let names: Vec<&str> = c.iter().map(|&v| net.variables[v].name.as_str()).collect();
+                    invalid(format!(
+                        "junction tree of {}: the clique {{{}}} needs more than {MAX_ENTRIES} entries",
+                        net.name,
+                        names.join(", ")
+                    ))
+                })
+            })
+            .collect::<Result<_>>()?;
+
+        // Prim's algorithm, dense: the clique graph is complete, weighted by separator size.
+        let m = cliques.len();
+        let overlap = |a: &[usize], b: &[usize]| a.iter().filter(|v| b.binary_search(v).is_ok()).count();
+        let mut parent = vec![None; m];
+        let mut in_tree = vec![false; m];
+        let mut best: Vec<(usize, usize)> = vec![(0, 0); m];
+        let mut schedule = Vec::with_capacity(m);
+        for step in 0..m {
+            let next = if step == 0 {
+                0
+            } else {
+                (0..m).filter(|&i| !in_tree[i]).max_by_key(|&i| (best[i].0, std::cmp::Reverse(i))).unwrap_or(0)
+            };
+            in_tree[next] = true;
+            if step > 0 {
+                parent[next] = Some(best[next].1);
+            }
+            schedule.push(next);
+            for i in (0..m).filter(|&i| !in_tree[i]) {
+                let w = overlap(&cliques[i], &cliques[next]);
+                if step == 0 || w > best[i].0 {
+                    best[i] = (w, next);
+                }
+            }
+        }
+        let mut children = vec![Vec::new(); m];
+        for (i, p) in parent.iter().enumerate() {
+            if let Some(p) = *p {
+                children[p].push(i);
+            }
+        }
+
+        let smallest_holding = |vars: &[usize]| {
+            (0..m).filter(|&i| vars.iter().all(|v| cliques[i].binary_search(v).is_ok())).min_by_key(|&i| sizes[i])
+        };
+        let home: Vec<usize> = (0..n).map(|v| smallest_holding(&[v]).unwrap_or(0)).collect();
+        let mut potentials: Vec<Factor> = cliques
+            .iter()
+            .zip(&sizes)
+            .map(|(c, &size)| Factor::new(c.clone(), c.iter().map(|&v| cards[v]).collect(), vec![0.0; size]))
+            .collect::<Result<_>>()?;
+        for family in &families {
+            let i = smallest_holding(family.vars())
+                .ok_or_else(|| invalid(format!("junction tree: no clique holds the family {:?}", family.vars())))?;
+            potentials[i] = potentials[i].product(family)?;
+        }
+        Ok(JunctionTree { net: net.clone(), order, cliques, parent, children, schedule, home, potentials })
+    }
+
+    /// The min-fill elimination order that triangulated the moral graph.
+    pub fn elimination_order(&self) -> &[usize] {
+        &self.order
+    }
+
+    /// The variables of each clique, ascending.
+    pub fn cliques(&self) -> &[Vec<usize>] {
+        &self.cliques
+    }
+
+    /// The tree's edges as `(child, parent)` pairs of clique indices.
+    pub fn edges(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        self.parent.iter().enumerate().filter_map(|(i, p)| p.map(|p| (i, p)))
+    }
+
+    /// The clique with the largest table, which bounds the cost of propagation.
+    pub fn largest_clique(&self) -> CliqueSize {
+        self.potentials
+            .iter()
+            .map(|p| CliqueSize { variables: p.vars().len(), entries: p.log_values().len() })
+            .max_by_key(|s| (s.entries, s.variables))
+            .unwrap_or(CliqueSize { variables: 0, entries: 1 })
+    }
+
+    /// Posterior marginals and `log P(evidence)` given hard evidence as `(variable, state)`
+    /// names. Errors as [`super::elimination::posteriors`] does.
+    pub fn calibrate(&self, evidence: &[(&str, &str)]) -> Result<Calibrated> {
+        self.calibrate_soft(evidence, &[])
+    }
+
+    /// As [`JunctionTree::calibrate`], with soft evidence too: `(variable, likelihood)` pairs,
+    /// one non-negative weight per state (not all zero), multiplied into the joint as a virtual
+    /// child observed with `P(observation | state) ∝ likelihood` would be. A one-hot likelihood
+    /// is the same as hard evidence.
+    pub fn calibrate_soft(&self, hard: &[(&str, &str)], soft: &[(&str, Vec<f64>)]) -> Result<Calibrated> {
+        let cards = self.net.cardinalities();
+        let observed = resolve_evidence(&self.net, hard)?;
+        let mut potentials = self.potentials.clone();
+        let mut weigh = |v: usize, log_likelihood: Vec<f64>| -> Result<()> {
+            let i = self.home[v];
+            potentials[i] = potentials[i].product(&Factor::new(vec![v], vec![cards[v]], log_likelihood)?)?;
+            Ok(())
+        };
+        for (v, s) in observed.iter().enumerate() {
+            if let Some(s) = *s {
+                weigh(v, (0..cards[v]).map(|t| if t == s { 0.0 } else { f64::NEG_INFINITY }).collect())?;
+            }
+        }
+        for (name, likelihood) in soft {
+            let v = self
+                .net
+                .variable_index(name)
+                .ok_or_else(|| invalid(format!("soft evidence on {name}: the network has no variable {name}")))?;
+            if likelihood.len() != cards[v] {
+                return Err(invalid(format!(
+                    "soft evidence on {name}: {} weights for {} states",
+                    likelihood.len(),
+                    cards[v]
+                )));
+            }
+            if likelihood.iter().any(|p| !(p.is_finite() && *p >= 0.0)) || likelihood.iter().all(|&p| p == 0.0) {
+                return Err(invalid(format!(
+                    "soft evidence on {name}: {likelihood:?} is not a list of finite non-negative weights, not all 0"
+                )));
+            }
+            weigh(v, likelihood.iter().map(|p| p.ln()).collect())?;
+        }
+
+        let m = self.cliques.len();
+        let separator = |i: usize, j: usize| -> Vec<usize> {
+            self.cliques[i].iter().copied().filter(|v| self.cliques[j].binary_search(v).is_ok()).collect()
+        };
+        // Marginalises `f`, a table over clique `i`, onto its separator with clique `j`.
+        let project = |f: Factor, i: usize, j: usize| -> Result<Factor> {
+            let keep = separator(i, j);
+            self.cliques[i].iter().filter(|v| !keep.contains(v)).try_fold(f, |f, &v| f.sum_out(v))
+        };
+        let mut up: Vec<Option<Factor>> = vec![None; m];
+        for &i in self.schedule.iter().rev() {
+            if let Some(p) = self.parent[i] {
+                let table = self.children[i].iter().try_fold(potentials[i].clone(), |acc, &c| incoming(acc, &up[c]))?;
+                up[i] = Some(project(table, i, p)?);
+            }
+        }
+        let mut down: Vec<Option<Factor>> = vec![None; m];
+        let mut beliefs: Vec<Option<Factor>> = vec![None; m];
+        let mut log_prob = 0.0;
+        for &i in &self.schedule {
+            let base = incoming(potentials[i].clone(), &down[i])?;
+            for &c in &self.children[i] {
+                let table = self.children[i]
+                    .iter()
+                    .filter(|&&d| d != c)
+                    .try_fold(base.clone(), |acc, &d| incoming(acc, &up[d]))?;
+                down[c] = Some(project(table, i, c)?);
+            }
+            let belief = self.children[i].iter().try_fold(base, |acc, &c| incoming(acc, &up[c]))?;
+            if self.parent[i].is_none() {
+                // The root's belief is the whole product summed onto it (the spanning tree joins
+                // even a network in disconnected pieces, through empty separators).
+                log_prob = belief.log_total();
+                if log_prob == f64::NEG_INFINITY {
+                    return Err(if soft.is_empty() {
+                        impossible(hard)
+                    } else {
+                        let names: Vec<&str> = soft.iter().map(|(v, _)| *v).collect();
+                        invalid(format!(
+                            "evidence {hard:?} with soft evidence on {} is impossible: P(evidence) = 0",
+                            names.join(", ")
+                        ))
+                    });
+                }
+            }
+            beliefs[i] = Some(belief.normalized()?.0);
+        }
+        let beliefs: Vec<Factor> = beliefs.into_iter().map(|b| b.unwrap_or_else(Factor::one)).collect();
+        let marginals = (0..cards.len())
+            .map(|v| {
+                let b = &beliefs[self.home[v]];
+                let single = b.vars().iter().filter(|&&u| u != v).try_fold(b.clone(), |f, &u| f.sum_out(u))?;
+                Ok(single.normalized()?.0.values())
+            })
+            .collect::<Result<_>>()?;
+        // Without evidence P = 1 by definition, as in `posteriors`: rounded CPT rows would put
+        // the tables' total a few 1e-9 from 1.
+        let log_prob_evidence = if hard.is_empty() && soft.is_empty() { 0.0 } else { log_prob };
+        Ok(Calibrated { log_prob_evidence, marginals, beliefs })
+    }
+}
+
+/// `acc` times a message that the schedule has already computed.
+fn incoming(acc: Factor, message: &Option<Factor>) -> Result<Factor> {
+    match message {
+        Some(msg) => acc.product(msg),
+        None => Ok(acc),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+    use crate::pgm::network::{Cpt, Variable};
+    use crate::pgm::{bif, posteriors};
+
+    const BUNDLED: [&str; 11] = [
+        "asia",
+        "cancer",
+        "earthquake",
+        "survey",
+        "sachs",
+        "child",
+        "insurance",
+        "alarm",
+        "water",
+        "hailfinder",
+        "win95pts",
+    ];
+
+    fn network(name: &str) -> BayesNet {
+        bif::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../data/bayesian-networks/{name}.bif"))).unwrap()
+    }
+
+    fn reference() -> serde_json::Value {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks/bif_reference_marginals.json");
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn cliques_form_a_junction_tree_on_every_bundled_network() {
+        for name in BUNDLED {
+            let net = network(name);
+            let jt = JunctionTree::build(&net).unwrap();
+            let cliques = jt.cliques();
+            let edges: Vec<(usize, usize)> = jt.edges().collect();
+            assert_eq!(edges.len() + 1, cliques.len(), "{name}: a tree");
+            let mut sorted_order = jt.elimination_order().to_vec();
+            sorted_order.sort_unstable();
+            assert_eq!(sorted_order, (0..net.variables.len()).collect::<Vec<_>>(), "{name}");
+            let holds = |i: usize, v: usize| cliques[i].binary_search(&v).is_ok();
+            for (i, c) in cliques.iter().enumerate() {
+                assert!(c.windows(2).all(|w| w[0] < w[1]), "{name}");
+                for (j, d) in cliques.iter().enumerate() {
+                    assert!(i == j || !c.iter().all(|v| d.binary_search(v).is_ok()), "{name}: {c:?} is not maximal");
+                }
+            }
+            for v in 0..net.variables.len() {
+                // A subgraph of a tree on k nodes is connected exactly when it has k - 1 edges.
+                let k = (0..cliques.len()).filter(|&i| holds(i, v)).count();
+                let inside = edges.iter().filter(|&&(a, b)| holds(a, v) && holds(b, v)).count();
+                assert!(
+                    k >= 1 && inside == k - 1,
+                    "{name}: the cliques of {} are not a subtree",
+                    net.variables[v].name
+                );
+            }
+            for cpt in &net.cpts {
+                let family: Vec<usize> = cpt.parents.iter().copied().chain([cpt.child]).collect();
+                assert!((0..cliques.len()).any(|i| family.iter().all(|&v| holds(i, v))), "{name}: family lost");
+            }
+            // Running intersection: in the root-first schedule each clique meets the union of
+            // those before it only inside its parent.
+            let mut seen: Vec<usize> = Vec::new();
+            for &i in &jt.schedule {
+                if let Some(p) = jt.parent[i] {
+                    for v in cliques[i].iter().filter(|v| seen.contains(v)) {
+                        assert!(holds(p, *v), "{name}: running intersection fails at clique {i}");
+                    }
+                }
+                seen.extend(&cliques[i]);
+            }
+            let largest = jt.largest_clique();
+            let entries = |c: &[usize]| c.iter().map(|&v| net.variables[v].states.len()).product::<usize>();
+            assert_eq!(largest.entries, cliques.iter().map(|c| entries(c)).max().unwrap(), "{name}");
+            println!(
+                "{name}: {} cliques, largest {} variables / {} entries",
+                cliques.len(),
+                largest.variables,
+                largest.entries
+            );
+        }
+    }
+
+    #[test]
+    fn reports_the_largest_clique_of_alarm() {
+        let net = network("alarm");
+        let jt = JunctionTree::build(&net).unwrap();
+        let largest = jt.largest_clique();
+        let at = jt.potentials.iter().position(|p| p.log_values().len() == largest.entries).unwrap();
+        let names: Vec<&str> = jt.cliques[at].iter().map(|&v| net.variables[v].name.as_str()).collect();
+        println!(
+            "alarm: largest clique {{{}}}: {} variables, {} entries",
+            names.join(", "),
+            largest.variables,
+            largest.entries
+        );
+        // Pinned: a change here is a change in the triangulation, to be looked at.
+        assert_eq!(largest, CliqueSize { variables: 4, entries: 144 });
+    }
+
+    fn evidence_of(case: &serde_json::Value) -> Vec<(&str, &str)> {
+        case["evidence"].as_object().unwrap().iter().map(|(v, s)| (v.as_str(), s.as_str().unwrap())).collect()
+    }
+
+    #[test]
+    fn agrees_with_variable_elimination_and_the_reference() {
+        let reference = reference();
+        for name in BUNDLED {
+            let net = network(name);
+            let start = std::time::Instant::now();
+            let jt = JunctionTree::build(&net).unwrap();
+            let compiled = start.elapsed();
+            let (mut to_reference, mut to_elimination) = (0f64, 0f64);
+            let cases = reference["networks"][name].as_array().unwrap();
+            for case in cases {
+                let evidence = evidence_of(case);
+                let got = jt.calibrate(&evidence).unwrap();
+                to_reference =
+                    to_reference.max((got.log_prob_evidence.exp() - case["prob_evidence"].as_f64().unwrap()).abs());
+                for (var, states) in case["marginals"].as_object().unwrap() {
+                    let v = net.variable_index(var).unwrap();
+                    for (state, p) in states.as_object().unwrap() {
+                        let s = net.variables[v].state_index(state).unwrap();
+                        to_reference = to_reference.max((got.marginals[v][s] - p.as_f64().unwrap()).abs());
+                    }
+                }
+                // Variable elimination runs once per variable; on water that is seconds, so
+                // there the reference alone is the check.
+                if name != "water" {
+                    let want = posteriors(&net, &evidence).unwrap();
+                    to_elimination = to_elimination.max((got.log_prob_evidence - want.log_prob_evidence).abs());
+                    for (g, w) in got.marginals.iter().flatten().zip(want.marginals.iter().flatten()) {
+                        to_elimination = to_elimination.max((g - w).abs());
+                    }
+                }
+                // Calibration: neighbouring beliefs agree on their separator.
+                for (i, p) in jt.edges() {
+                    let sep: Vec<usize> = jt.cliques[i].iter().copied().filter(|v| jt.cliques[p].contains(v)).collect();
+                    let onto = |b: &Factor| {
+                        let f =
+                            b.vars().iter().filter(|v| !sep.contains(v)).fold(b.clone(), |f, &v| f.sum_out(v).unwrap());
+                        f.values()
+                    };
+                    for (x, y) in onto(&got.beliefs[i]).iter().zip(onto(&got.beliefs[p])) {
+                        assert!((x - y).abs() < 1e-10, "{name}: clique {i} and {p} disagree");
+                    }
+                }
+            }
+            println!(
+                "{name}: {} cases, compiled in {compiled:?}, max error {to_reference:e} to the reference, \
+                 {to_elimination:e} to variable elimination",
+                cases.len()
+            );
+            assert!(to_reference <= 1e-9, "{name}: {to_reference:e}");
+            assert!(to_elimination <= 1e-10, "{name}: {to_elimination:e}");
+        }
+    }
+
+    #[test]
+    fn log_prob_evidence_is_zero_without_evidence_and_the_joint_with_every_variable_observed() {
+        let net = network("alarm");
+        let jt = JunctionTree::build(&net).unwrap();
+        assert_eq!(jt.calibrate(&[]).unwrap().log_prob_evidence, 0.0);
+        // The most probable explanation is a joint state of non-zero probability, known exactly.
+        let mpe = crate::pgm::most_probable_explanation(&net, &[]).unwrap();
+        let every: Vec<(&str, &str)> =
+            net.variables.iter().zip(&mpe.states).map(|(v, &s)| (v.name.as_str(), v.states[s].as_str())).collect();
+        let got = jt.calibrate(&every).unwrap();
+        assert!((got.log_prob_evidence - mpe.log_prob).abs() < 1e-12, "{} vs {}", got.log_prob_evidence, mpe.log_prob);
+        assert!(got.marginals.iter().zip(&mpe.states).all(|(m, &s)| m[s] == 1.0));
+    }
+
+    #[test]
+    fn bad_evidence_is_a_typed_error() {
+        let jt = JunctionTree::build(&network("asia")).unwrap();
+        let err = |hard: &[(&str, &str)], soft: &[(&str, Vec<f64>)]| match jt.calibrate_soft(hard, soft) {
+            Err(crate::runtime::BelError::InvalidInput(msg)) => msg,
+            other => panic!("expected invalid input, got {other:?}"),
+        };
+        assert_eq!(
+            err(&[("tub", "yes"), ("either", "no")], &[]),
+            "evidence tub=yes, either=no is impossible: P(evidence) = 0"
+        );
+        assert_eq!(err(&[("xray", "maybe")], &[]), "evidence xray=maybe: xray has no state maybe (states: yes, no)");
+        assert!(err(&[], &[("weather", vec![1.0])]).contains("no variable weather"));
+        assert!(err(&[], &[("xray", vec![1.0])]).contains("1 weights for 2 states"));
+        assert!(err(&[], &[("xray", vec![0.0, 0.0])]).contains("not all 0"));
+        assert!(err(&[], &[("xray", vec![-1.0, 1.0])]).contains("non-negative"));
+        assert!(err(&[], &[("xray", vec![f64::NAN, 1.0])]).contains("non-negative"));
+        // tub = yes forces either = yes; a likelihood that rules that out is impossible evidence.
+        assert!(err(&[("tub", "yes")], &[("either", vec![0.0, 1.0])]).contains("is impossible"));
+    }
+
+    #[test]
+    fn a_clique_too_large_is_refused() {
+        // A 20 x 20 grid, each node a child of its left and upper neighbours: treewidth 20, so
+        // some clique holds at least 21 four-state variables, 4^21 entries.
+        let side = 20;
+        let id = |r: usize, c: usize| r * side + c;
+        let mut variables = Vec::new();
+        let mut cpts = Vec::new();
+        for r in 0..side {
+            for c in 0..side {
+                variables.push(Variable { name: format!("x{r}_{c}"), states: (0..4).map(|s| s.to_string()).collect() });
+                let parents: Vec<usize> =
+                    [(r > 0).then(|| id(r - 1, c)), (c > 0).then(|| id(r, c - 1))].into_iter().flatten().collect();
+                let rows = 4usize.pow(parents.len() as u32);
+                cpts.push(Cpt { child: id(r, c), parents, table: vec![0.25; rows * 4] });
+            }
+        }
+        let net = BayesNet { name: "grid".into(), variables, cpts };
+        match JunctionTree::build(&net) {
+            Err(crate::runtime::BelError::InvalidInput(msg)) => {
+                assert!(msg.starts_with("junction tree of grid: the clique {") && msg.contains("entries"), "{msg}")
+            }
+            other => panic!("expected invalid input, got {other:?}"),
+        }
+    }
+
+    /// `sum_x P(x) prod_v weight_v(x_v)` and the weighted marginals, by enumerating every joint
+    /// state of `net` as a mixed-radix number.
+    fn enumerate(net: &BayesNet, weight: &[Vec<f64>]) -> (f64, Vec<Vec<f64>>) {
+        let cards = net.cardinalities();
+        let mut marginals: Vec<Vec<f64>> = cards.iter().map(|&k| vec![0.0; k]).collect();
+        let mut total = 0.0;
+        for code in 0..cards.iter().product::<usize>() {
+            let mut rest = code;
+            let x: Vec<usize> = cards
+                .iter()
+                .map(|&k| {
+                    let s = rest % k;
+                    rest /= k;
+                    s
+                })
+                .collect();
+            let mut p: f64 = x.iter().enumerate().map(|(v, &s)| weight[v][s]).product();
+            for cpt in &net.cpts {
+                let row = cpt.parents.iter().fold(0, |r, &q| r * cards[q] + x[q]);
+                p *= cpt.table[row * cards[cpt.child] + x[cpt.child]];
+            }
+            total += p;
+            for (v, &s) in x.iter().enumerate() {
+                marginals[v][s] += p;
+            }
+        }
+        marginals.iter_mut().flatten().for_each(|p| *p /= total);
+        (total, marginals)
+    }
+
+    fn assert_close(got: &Calibrated, want: (f64, &[Vec<f64>]), tol: f64, what: &str) {
+        assert!((got.log_prob_evidence - want.0).abs() < tol, "{what}: {} vs {}", got.log_prob_evidence, want.0);
+        for (g, w) in got.marginals.iter().flatten().zip(want.1.iter().flatten()) {
+            assert!((g - w).abs() < tol, "{what}: {g} vs {w}");
+        }
+    }
+
+    #[test]
+    fn one_hot_soft_evidence_is_hard_evidence() {
+        for name in ["asia", "alarm"] {
+            let net = network(name);
+            let jt = JunctionTree::build(&net).unwrap();
+            let (a, b) = (&net.variables[1], &net.variables[net.variables.len() - 1]);
+            let hard = jt.calibrate(&[(&a.name, &a.states[0]), (&b.name, &b.states[1])]).unwrap();
+            let one_hot = |k: usize, s: usize| (0..k).map(|t| if t == s { 1.0 } else { 0.0 }).collect::<Vec<_>>();
+            let soft = jt
+                .calibrate_soft(&[(&a.name, &a.states[0])], &[(b.name.as_str(), one_hot(b.states.len(), 1))])
+                .unwrap();
+            assert_close(&soft, (hard.log_prob_evidence, &hard.marginals), 1e-12, name);
+        }
+    }
+
+    #[test]
+    fn soft_evidence_equals_a_virtual_child_observation_on_asia() {
+        let net = network("asia");
+        let jt = JunctionTree::build(&net).unwrap();
+        let either = net.variable_index("either").unwrap();
+        let likelihood = vec![0.7, 0.2];
+        let got = jt.calibrate_soft(&[("dysp", "yes")], &[("either", likelihood.clone())]).unwrap();
+
+        // The same evidence as a weight on every joint state of asia...
+        let mut weight: Vec<Vec<f64>> = net.cardinalities().iter().map(|&k| vec![1.0; k]).collect();
+        weight[either] = likelihood.clone();
+        let dysp = net.variable_index("dysp").unwrap();
+        weight[dysp] = vec![1.0, 0.0];
+        assert_eq!(net.variables[dysp].states[0], "yes");
+        let (total, marginals) = enumerate(&net, &weight);
+        assert_close(&got, (total.ln(), &marginals), 1e-12, "weighted joint");
+
+        // ...and as a child of `either` with P(seen | either) = likelihood, observed seen.
+        let mut child = net.clone();
+        child.variables.push(Variable { name: "seen".into(), states: vec!["yes".into(), "no".into()] });
+        let table = likelihood.iter().flat_map(|&p| [p, 1.0 - p]).collect();
+        child.cpts.push(Cpt { child: net.variables.len(), parents: vec![either], table });
+        let mut weight: Vec<Vec<f64>> = child.cardinalities().iter().map(|&k| vec![1.0; k]).collect();
+        weight[dysp] = vec![1.0, 0.0];
+        weight[net.variables.len()] = vec![1.0, 0.0];
+        let (total, marginals) = enumerate(&child, &weight);
+        assert_close(&got, (total.ln(), &marginals[..net.variables.len()]), 1e-12, "virtual child");
+        let hard = JunctionTree::build(&child).unwrap().calibrate(&[("dysp", "yes"), ("seen", "yes")]).unwrap();
+        assert_close(&got, (hard.log_prob_evidence, &hard.marginals[..net.variables.len()]), 1e-12, "child tree");
+
+        // Soft evidence alone has a probability too: it is not the no-evidence case.
+        let alone = jt.calibrate_soft(&[], &[("either", likelihood)]).unwrap();
+        assert!(alone.log_prob_evidence < 0.0);
+    }
+}
