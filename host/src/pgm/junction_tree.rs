@@ -16,7 +16,10 @@ use crate::runtime::{Result, invalid};
 /// A compiled network: cliques, the tree joining them and each clique's product of CPTs.
 #[derive(Clone, Debug)]
 pub struct JunctionTree {
-    net: BayesNet,
+    /// The network a tree was built from, which names its variables and states for evidence
+    /// given by name; `None` for a tree built from bare factors, which takes evidence by index.
+    net: Option<BayesNet>,
+    cards: Vec<usize>,
     order: Vec<usize>,
     /// Variables of each maximal clique, ascending.
     cliques: Vec<Vec<usize>>,
@@ -44,7 +47,8 @@ pub struct CliqueSize {
 pub struct Calibrated {
     /// Natural log of the probability of the evidence (with soft evidence, of the product of the
     /// CPTs and the likelihoods summed over every state), exactly 0 without any evidence, as in
-    /// [`super::elimination::Posteriors`].
+    /// [`super::elimination::Posteriors`]; from [`JunctionTree::calibrate_states`], the log of
+    /// the factors' total weight agreeing with the evidence (a Markov network's `log Z(e)`).
     pub log_prob_evidence: f64,
     /// `marginals[v][s] = P(variable v is in state s | evidence)`, in the network's order.
     pub marginals: Vec<Vec<f64>>,
@@ -62,11 +66,37 @@ impl JunctionTree {
     /// [`MAX_ENTRIES`].
     pub fn build(net: &BayesNet) -> Result<JunctionTree> {
         net.validate()?;
-        let cards = net.cardinalities();
+        let names: Vec<&str> = net.variables.iter().map(|v| v.name.as_str()).collect();
+        let mut tree = Self::compile(&net.name, &names, net.cardinalities(), &net.factors()?)?;
+        tree.net = Some(net.clone());
+        Ok(tree)
+    }
+
+    /// Compiles the product of `factors` over variables `0..cards.len()`, such as a Markov
+    /// network's potentials, as [`JunctionTree::build`] compiles a network's CPTs (factor scopes
+    /// play the part of families). Its evidence is given by index, to
+    /// [`JunctionTree::calibrate_states`]. Errors when a factor names a variable out of range or
+    /// disagrees with `cards`, and on a clique table above [`MAX_ENTRIES`].
+    pub fn from_factors(cards: Vec<usize>, factors: &[Factor]) -> Result<JunctionTree> {
+        for f in factors {
+            if let Some((&v, &c)) = f.vars().iter().zip(f.cards()).find(|&(&v, &c)| cards.get(v) != Some(&c)) {
+                return Err(invalid(format!(
+                    "junction tree: a factor gives variable {v} cardinality {c}, but there are {} variables \
+                     with cardinalities {cards:?}",
+                    cards.len()
+                )));
+            }
+        }
+        let names: Vec<String> = (0..cards.len()).map(|v| v.to_string()).collect();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        Self::compile("factors", &names, cards, factors)
+    }
+
+    /// The compilation behind both constructors; `names` label variables in errors only.
+    fn compile(name: &str, names: &[&str], cards: Vec<usize>, families: &[Factor]) -> Result<JunctionTree> {
         let n = cards.len();
-        let families = net.factors()?;
         let all: Vec<usize> = (0..n).collect();
-        let eliminated = min_fill_elimination(&families, &all, &cards);
+        let eliminated = min_fill_elimination(families, &all, &cards);
         let order: Vec<usize> = eliminated.iter().map(|(v, _)| *v).collect();
 
         let mut candidates: Vec<Vec<usize>> = eliminated
@@ -90,11 +120,10 @@ impl JunctionTree {
             .map(|c| {
                 let entries = c.iter().try_fold(1usize, |e, &v| e.checked_mul(cards[v])).filter(|&e| e <= MAX_ENTRIES);
                 entries.ok_or_else(|| {
-                    let names: Vec<&str> = c.iter().map(|&v| net.variables[v].name.as_str()).collect();
+                    let members: Vec<&str> = c.iter().map(|&v| names[v]).collect();
                     invalid(format!(
-                        "junction tree of {}: the clique {{{}}} needs more than {MAX_ENTRIES} entries",
-                        net.name,
-                        names.join(", ")
+                        "junction tree of {name}: the clique {{{}}} needs more than {MAX_ENTRIES} entries",
+                        members.join(", ")
                     ))
                 })
             })
@@ -141,12 +170,12 @@ impl JunctionTree {
             .zip(&sizes)
             .map(|(c, &size)| Factor::new(c.clone(), c.iter().map(|&v| cards[v]).collect(), vec![0.0; size]))
             .collect::<Result<_>>()?;
-        for family in &families {
+        for family in families {
             let i = smallest_holding(family.vars())
                 .ok_or_else(|| invalid(format!("junction tree: no clique holds the family {:?}", family.vars())))?;
             potentials[i] = potentials[i].product(family)?;
         }
-        Ok(JunctionTree { net: net.clone(), order, cliques, parent, children, schedule, home, potentials })
+        Ok(JunctionTree { net: None, cards, order, cliques, parent, children, schedule, home, potentials })
     }
 
     /// The min-fill elimination order that triangulated the moral graph.
@@ -184,22 +213,15 @@ impl JunctionTree {
     /// child observed with `P(observation | state) ∝ likelihood` would be. A one-hot likelihood
     /// is the same as hard evidence.
     pub fn calibrate_soft(&self, hard: &[(&str, &str)], soft: &[(&str, Vec<f64>)]) -> Result<Calibrated> {
-        let cards = self.net.cardinalities();
-        let observed = resolve_evidence(&self.net, hard)?;
-        let mut potentials = self.potentials.clone();
-        let mut weigh = |v: usize, log_likelihood: Vec<f64>| -> Result<()> {
-            let i = self.home[v];
-            potentials[i] = potentials[i].product(&Factor::new(vec![v], vec![cards[v]], log_likelihood)?)?;
-            Ok(())
-        };
-        for (v, s) in observed.iter().enumerate() {
-            if let Some(s) = *s {
-                weigh(v, (0..cards[v]).map(|t| if t == s { 0.0 } else { f64::NEG_INFINITY }).collect())?;
-            }
-        }
+        let net = self.net.as_ref().ok_or_else(|| {
+            invalid("this junction tree was compiled from bare factors: give evidence by index to calibrate_states")
+        })?;
+        let cards = &self.cards;
+        let observed = resolve_evidence(net, hard)?;
+        let mut likelihoods: Vec<(usize, Vec<f64>)> =
+            observed.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
         for (name, likelihood) in soft {
-            let v = self
-                .net
+            let v = net
                 .variable_index(name)
                 .ok_or_else(|| invalid(format!("soft evidence on {name}: the network has no variable {name}")))?;
             if likelihood.len() != cards[v] {
@@ -214,9 +236,65 @@ impl JunctionTree {
                     "soft evidence on {name}: {likelihood:?} is not a list of finite non-negative weights, not all 0"
                 )));
             }
-            weigh(v, likelihood.iter().map(|p| p.ln()).collect())?;
+            likelihoods.push((v, likelihood.iter().map(|p| p.ln()).collect()));
         }
+        let mut calibrated = self.propagate(&likelihoods)?.ok_or_else(|| {
+            if soft.is_empty() {
+                impossible(hard)
+            } else {
+                let names: Vec<&str> = soft.iter().map(|(v, _)| *v).collect();
+                invalid(format!(
+                    "evidence {hard:?} with soft evidence on {} is impossible: P(evidence) = 0",
+                    names.join(", ")
+                ))
+            }
+        })?;
+        // Without evidence P = 1 by definition, as in `posteriors`: rounded CPT rows would put
+        // the tables' total a few 1e-9 from 1.
+        if hard.is_empty() && soft.is_empty() {
+            calibrated.log_prob_evidence = 0.0;
+        }
+        Ok(calibrated)
+    }
 
+    /// Marginals given hard evidence as `(variable, state)` indices, for a tree from
+    /// [`JunctionTree::from_factors`] (or any other). Unlike [`JunctionTree::calibrate`],
+    /// `log_prob_evidence` is always the log of the factors' product summed over the states
+    /// that agree with the evidence: for a Markov network that is `log Z(e)`, which is not 0
+    /// without evidence. Errors on an index out of range, two states for one variable and
+    /// evidence of total weight 0.
+    pub fn calibrate_states(&self, hard: &[(usize, usize)]) -> Result<Calibrated> {
+        let mut observed: Vec<Option<usize>> = vec![None; self.cards.len()];
+        for &(v, s) in hard {
+            let card = self.cards.get(v).ok_or_else(|| {
+                invalid(format!("evidence on variable {v}: there are only {} variables", self.cards.len()))
+            })?;
+            if s >= *card {
+                return Err(invalid(format!("evidence on variable {v}: state {s} of {card}")));
+            }
+            if let Some(t) = observed[v].replace(s)
+                && t != s
+            {
+                return Err(invalid(format!("evidence gives variable {v} two states: {t} and {s}")));
+            }
+        }
+        let likelihoods: Vec<(usize, Vec<f64>)> =
+            observed.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(self.cards[v], s)))).collect();
+        self.propagate(&likelihoods)?.ok_or_else(|| {
+            let pairs: Vec<String> = hard.iter().map(|(v, s)| format!("{v}={s}")).collect();
+            invalid(format!("evidence {} is impossible: its total weight is 0", pairs.join(", ")))
+        })
+    }
+
+    /// Two passes of messages with each `(variable, log likelihood)` multiplied in; `None` when
+    /// the evidence has total weight 0 and so no posterior.
+    fn propagate(&self, likelihoods: &[(usize, Vec<f64>)]) -> Result<Option<Calibrated>> {
+        let cards = &self.cards;
+        let mut potentials = self.potentials.clone();
+        for (v, log_likelihood) in likelihoods {
+            let i = self.home[*v];
+            potentials[i] = potentials[i].product(&Factor::new(vec![*v], vec![cards[*v]], log_likelihood.clone())?)?;
+        }
         let m = self.cliques.len();
         let separator = |i: usize, j: usize| -> Vec<usize> {
             self.cliques[i].iter().copied().filter(|v| self.cliques[j].binary_search(v).is_ok()).collect()
@@ -251,15 +329,7 @@ impl JunctionTree {
                 // even a network in disconnected pieces, through empty separators).
                 log_prob = belief.log_total();
                 if log_prob == f64::NEG_INFINITY {
-                    return Err(if soft.is_empty() {
-                        impossible(hard)
-                    } else {
-                        let names: Vec<&str> = soft.iter().map(|(v, _)| *v).collect();
-                        invalid(format!(
-                            "evidence {hard:?} with soft evidence on {} is impossible: P(evidence) = 0",
-                            names.join(", ")
-                        ))
-                    });
+                    return Ok(None);
                 }
             }
             beliefs[i] = Some(belief.normalized()?.0);
@@ -272,11 +342,13 @@ impl JunctionTree {
                 Ok(single.normalized()?.0.values())
             })
             .collect::<Result<_>>()?;
-        // Without evidence P = 1 by definition, as in `posteriors`: rounded CPT rows would put
-        // the tables' total a few 1e-9 from 1.
-        let log_prob_evidence = if hard.is_empty() && soft.is_empty() { 0.0 } else { log_prob };
-        Ok(Calibrated { log_prob_evidence, marginals, beliefs })
+        Ok(Some(Calibrated { log_prob_evidence: log_prob, marginals, beliefs }))
     }
+}
+
+/// Hard evidence on a variable with `card` states as a log likelihood.
+fn one_hot(card: usize, state: usize) -> Vec<f64> {
+    (0..card).map(|t| if t == state { 0.0 } else { f64::NEG_INFINITY }).collect()
 }
 
 /// `acc` times a message that the schedule has already computed.

@@ -3,7 +3,8 @@
 //! tables as log-space factors ([`factor`]), and exact inference by variable elimination
 //! ([`elimination`]): posterior marginals, `log P(evidence)` and the most probable explanation;
 //! [`junction_tree`] compiles a network once so that each evidence case, hard or soft, costs two
-//! passes of messages for all marginals.
+//! passes of messages for all marginals. [`uai`] reads the UAI competition's Markov networks,
+//! which [`JunctionTree::from_factors`] compiles from bare factors.
 
 pub mod bif;
 pub mod elimination;
@@ -11,6 +12,7 @@ pub mod factor;
 pub mod hugin;
 pub mod junction_tree;
 pub mod network;
+pub mod uai;
 pub mod xmlbif;
 
 pub use elimination::{Explanation, Posteriors, most_probable_explanation, posteriors};
