@@ -204,3 +204,63 @@ fn bad_input_fails_with_a_message() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--format"));
 }
+
+#[test]
+fn methods_enumerate_and_lw_approach_exact() {
+    let net = data("bayesian-networks/clg/incinerator.json");
+    let evidence = "E=-3.9,C=2.5";
+    let run = |method: &str| -> Value {
+        let out = infer(&[path(&net), "--evidence", evidence, "--method", method, "--backend", "cpu"]);
+        serde_json::from_str(&ok_stdout(&out)).unwrap()
+    };
+    let exact = run("exact");
+    // The incinerator has 8 discrete hypotheses: enumerating all of them is exact.
+    let all = run("enumerate:100");
+    assert_eq!(all["exhausted"], Value::Bool(true));
+    assert_eq!(all["hypotheses"].as_u64(), Some(8));
+    assert_marginals_match(&all["marginals"], &exact["marginals"], 1e-9);
+    let lp = |v: &Value| v["log_prob_evidence"].as_f64().unwrap();
+    assert!((lp(&all) - lp(&exact)).abs() < 1e-9);
+    // Two hypotheses: a lower bound on P(e) and a bound on the mass left out.
+    let two = run("enumerate:2");
+    assert_eq!(two["hypotheses"].as_u64(), Some(2));
+    assert!(lp(&two) <= lp(&exact) + 1e-12);
+    let bound = two["posterior_bound"].as_f64().unwrap();
+    assert!(bound > 0.0 && bound <= 1.0);
+    let lw = run("lw:200000");
+    assert_eq!(lw["samples"].as_u64(), Some(200_000));
+    assert_marginals_match(&lw["marginals"], &exact["marginals"], 0.02);
+    for bad in ["enumerate:0", "lw:", "gibbs:10"] {
+        let out = infer(&[path(&net), "--method", bad]);
+        assert!(!out.status.success(), "--method {bad} was accepted");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--method"), "{bad}");
+    }
+    // A discrete network takes the approximations too.
+    let asia = data("bayesian-networks/asia.bif");
+    let run = |method: &str| -> Value {
+        let out = infer(&[path(&asia), "--evidence", "dysp=yes", "--method", method]);
+        serde_json::from_str(&ok_stdout(&out)).unwrap()
+    };
+    assert_marginals_match(&run("enumerate:1000")["marginals"], &run("exact")["marginals"], 1e-9);
+}
+
+#[test]
+fn figure_enumeration_writes_the_figure_and_its_numbers() {
+    let out_dir = std::env::temp_dir().join(format!("bel-figure2-{}", std::process::id()));
+    let out = bel()
+        .args(["figure", "enumeration", "--networks", "2", "--hypotheses", "1,10,100", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in ["figure2.svg", "figure2.png", "figure2.csv"] {
+        assert!(std::fs::metadata(out_dir.join(f)).unwrap().len() > 100, "{f}");
+    }
+    let doc: Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("figure2.json")).unwrap()).unwrap();
+    let summary = doc["summary"].as_array().unwrap();
+    assert_eq!(summary.len(), 3);
+    // More hypotheses, closer to exact.
+    let l1: Vec<f64> = summary.iter().map(|s| s["enumerate_l1"].as_f64().unwrap()).collect();
+    assert!(l1[2] < l1[0], "{l1:?}");
+    std::fs::remove_dir_all(&out_dir).ok();
+}

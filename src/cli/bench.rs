@@ -16,6 +16,7 @@ use bel::{Backend, Engine};
 
 use super::{CliError, CliResult, io_error};
 
+mod dbn;
 mod infer;
 
 #[derive(Args, Debug)]
@@ -33,6 +34,9 @@ enum BenchWhat {
     /// Junction-tree compile and propagation per network, batches of evidence cases per
     /// backend, and pyAgrum beside it (`--peer`).
     Infer(infer::InferBenchArgs),
+    /// Boyen-Koller sequence-steps per second: one sequence at a time and batches of
+    /// sequences per backend.
+    Dbn(dbn::DbnBenchArgs),
 }
 
 #[derive(Args, Debug)]
@@ -165,6 +169,7 @@ pub fn run(args: BenchArgs) -> CliResult<()> {
         BenchWhat::Kernels(a) => kernels(a),
         BenchWhat::Slam(a) => slam(a),
         BenchWhat::Infer(a) => infer::run(a),
+        BenchWhat::Dbn(a) => dbn::run(a),
     }
 }
 

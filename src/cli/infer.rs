@@ -1,6 +1,8 @@
 //! `bel infer`: exact inference on a discrete Bayesian network, a CLG network or a UAI Markov
 //! network: posterior marginals, `log P(evidence)`, the most probable explanation, and batches of
-//! evidence cases from a CSV file (JSON lines, one object per case).
+//! evidence cases from a CSV file (JSON lines, one object per case); on Bayesian and CLG
+//! networks also the anytime enumeration of discrete hypotheses and likelihood weighting
+//! (`--method`).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -39,9 +41,37 @@ pub struct InferArgs {
     /// json, csv or uai-mar.
     #[arg(long, default_value = "json")]
     pub format: String,
-    /// cpu, gpu or auto, for batches of cases (default: BEL_BACKEND, else auto).
+    /// cpu, gpu or auto, for batches of cases and likelihood weighting's random numbers
+    /// (default: BEL_BACKEND, else auto).
     #[arg(long)]
     pub backend: Option<Backend>,
+    /// exact, enumerate:K (the K most probable discrete hypotheses a priori, with the bound on
+    /// the posterior mass left out) or lw:N (likelihood weighting, N samples); Bayesian and CLG
+    /// networks.
+    #[arg(long, default_value = "exact")]
+    pub method: String,
+    /// Seed of likelihood weighting's samples.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// What `--method` asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Method {
+    Exact,
+    Enumerate(usize),
+    Lw(usize),
+}
+
+fn parse_method(text: &str) -> CliResult<Method> {
+    let bad = || CliError::Usage(format!("unknown --method {text:?}: exact, enumerate:K or lw:N (K, N > 0)"));
+    let count = |n: &str| n.parse::<usize>().ok().filter(|&n| n > 0).ok_or_else(bad);
+    match text.split_once(':') {
+        None if text == "exact" => Ok(Method::Exact),
+        Some(("enumerate", k)) => Ok(Method::Enumerate(count(k)?)),
+        Some(("lw", n)) => Ok(Method::Lw(count(n)?)),
+        _ => Err(bad()),
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -94,10 +124,21 @@ pub fn run(a: InferArgs) -> CliResult<()> {
     if a.mpe && format != Format::Json {
         return Err(CliError::Usage("--mpe is printed in JSON only: use --format json".into()));
     }
+    let method = parse_method(&a.method)?;
+    if method != Method::Exact && a.mpe {
+        return Err(CliError::Usage("--mpe is exact: leave out --method or use --method exact".into()));
+    }
     match model {
+        Model::Uai(_) if method != Method::Exact => {
+            Err(CliError::Usage("--method enumerate and lw take Bayesian and CLG networks, not .uai models".into()))
+        }
         Model::Uai(net) => run_uai(&a, format, &net),
-        Model::Discrete(net) => run_discrete(&a, format, &net),
-        Model::Clg(net) => run_clg(&a, format, &net),
+        Model::Discrete(net) if method == Method::Exact => run_discrete(&a, format, &net),
+        // A discrete network is a CLG network without continuous nodes.
+        Model::Discrete(discrete) => {
+            run_clg(&a, format, &ClgNet { name: discrete.name.clone(), discrete, continuous: Vec::new() }, method)
+        }
+        Model::Clg(net) => run_clg(&a, format, &net, method),
     }
 }
 
@@ -384,15 +425,75 @@ fn clg_evidence(c: &Case) -> ClgEvidence {
     ClgEvidence { discrete: c.hard.clone(), soft: c.soft.clone(), continuous: c.continuous.clone() }
 }
 
-fn run_clg(a: &InferArgs, format: Format, net: &ClgNet) -> CliResult<()> {
+/// One case by `method`: the posterior (for an enumeration, `log_prob_evidence` is its lower
+/// bound and the mixtures are the hypotheses' Gaussians) and what the method adds to the
+/// JSON.
+fn clg_case(
+    jt: &ClgJunctionTree,
+    engine: &Engine,
+    method: Method,
+    seed: u64,
+    evidence: &ClgEvidence,
+) -> bel::Result<(ClgPosterior, Map<String, Value>)> {
+    let net = jt.network();
+    let mut extra = Map::new();
+    match method {
+        Method::Exact => Ok((jt.infer(evidence)?, extra)),
+        Method::Enumerate(k) => {
+            let mut e = clg::Enumerator::new(net, evidence)?;
+            e.run(clg::Stop { hypotheses: Some(k), ..clg::Stop::default() })?;
+            let post = e.posterior()?;
+            extra.insert("method".into(), json!(format!("enumerate:{k}")));
+            extra.insert("hypotheses".into(), json!(post.hypotheses));
+            extra.insert("remaining_prior".into(), json!(post.remaining_prior));
+            extra.insert("posterior_bound".into(), json!(post.posterior_bound));
+            extra.insert("exhausted".into(), json!(post.exhausted));
+            let hs = e.hypotheses();
+            let logs: Vec<f64> = hs.iter().map(|h| h.log_prior + h.log_likelihood).collect();
+            let top = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let total: f64 = logs.iter().map(|l| (l - top).exp()).sum();
+            let mixtures = (0..net.continuous.len())
+                .map(|x| {
+                    hs.iter().zip(&logs).map(|(h, l)| ((l - top).exp() / total, h.mean[x], h.variance[x])).collect()
+                })
+                .collect();
+            let posterior = ClgPosterior {
+                log_prob_evidence: post.log_prob_evidence_lower,
+                marginals: post.marginals,
+                mean: post.mean,
+                variance: post.variance,
+                mixtures,
+            };
+            Ok((posterior, extra))
+        }
+        Method::Lw(n) => {
+            let w = clg::likelihood_weighting(engine, net, evidence, n, seed)?;
+            extra.insert("method".into(), json!(format!("lw:{n}")));
+            extra.insert("samples".into(), json!(w.samples));
+            extra.insert("effective_samples".into(), json!(w.effective_samples));
+            let posterior = ClgPosterior {
+                log_prob_evidence: w.log_prob_evidence,
+                marginals: w.marginals,
+                mean: w.mean,
+                variance: w.variance,
+                mixtures: Vec::new(),
+            };
+            Ok((posterior, extra))
+        }
+    }
+}
+
+fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliResult<()> {
     if a.mpe {
         return Err(CliError::Usage("--mpe needs a discrete network; this one has continuous nodes".into()));
     }
     if format == Format::UaiMar {
-        return Err(CliError::Usage("--format uai-mar needs a discrete network; this one has continuous nodes".into()));
+        return Err(CliError::Usage("--format uai-mar is for exact inference on a discrete network".into()));
     }
     let base = command_line_case(a, &net.discrete, Some(net))?;
     let jt = ClgJunctionTree::build(net)?;
+    let engine = if matches!(method, Method::Lw(_)) { engine(a)? } else { Engine::cpu() };
+    let infer = |c: &Case| clg_case(&jt, &engine, method, a.seed, &clg_evidence(c));
     if let Some(file) = &a.evidence_file {
         batch_format(format)?;
         let cases = read_cases(file, &net.discrete, Some(net))?;
@@ -400,11 +501,12 @@ fn run_clg(a: &InferArgs, format: Format, net: &ClgNet) -> CliResult<()> {
         for (i, (line, case)) in cases.iter().enumerate() {
             let mut c = base.clone();
             c.extend(case);
-            let value = match jt.infer(&clg_evidence(&c)) {
-                Ok(post) => {
+            let value = match infer(&c) {
+                Ok((post, extra)) => {
                     let mut m = Map::new();
                     m.insert("case".into(), json!(i));
                     m.extend(clg_json(net, &post));
+                    m.extend(extra);
                     Value::Object(m)
                 }
                 Err(e) => json!({"case": i, "error": format!("line {line}: {e}")}),
@@ -414,9 +516,13 @@ fn run_clg(a: &InferArgs, format: Format, net: &ClgNet) -> CliResult<()> {
         }
         return emit(&out);
     }
-    let post = jt.infer(&clg_evidence(&base))?;
+    let (post, extra) = infer(&base)?;
     match format {
-        Format::Json => emit(&pretty(&Value::Object(clg_json(net, &post)))),
+        Format::Json => {
+            let mut m = clg_json(net, &post);
+            m.extend(extra);
+            emit(&pretty(&Value::Object(m)))
+        }
         _ => {
             let mut out = csv_rows(&net.discrete, &post.marginals);
             for (j, node) in net.continuous.iter().enumerate() {

@@ -1,7 +1,8 @@
 //! Subcommands and their shared options.
 
 mod bench;
-mod dbn_plot;
+mod chart;
+mod figure;
 mod infer;
 mod info;
 mod plot;
@@ -53,6 +54,8 @@ pub enum Command {
     Sample(track::SampleArgs),
     /// Learn a DBN's CPTs by EM from partially observed sequences
     Learn(track::LearnArgs),
+    /// Reproduce a figure of the research report (enumeration: Lerner & Parr's Figure 2)
+    Figure(figure::FigureArgs),
 }
 
 pub fn run(cli: Cli) -> CliResult<()> {
@@ -65,5 +68,6 @@ pub fn run(cli: Cli) -> CliResult<()> {
         Command::Sample(a) => track::run_sample(a),
         Command::Learn(a) => track::run_learn(a),
         Command::Register(a) => register::run(a),
+        Command::Figure(a) => figure::run(a),
     }
 }

@@ -60,7 +60,7 @@ pub fn write_map(svg: &Path, png: &Path, pic: &MapPicture) -> CliResult<()> {
         }
     }
     std::fs::write(svg, &text).map_err(io_error(svg))?;
-    let bytes = svg_to_png(&text)?;
+    let bytes = svg_to_png(&text, SIZE, SIZE)?;
     std::fs::write(png, bytes).map_err(io_error(png))
 }
 
@@ -242,26 +242,28 @@ fn ellipse(center: [f64; 2], cov: [f64; 3]) -> Option<Vec<[f64; 2]>> {
     )
 }
 
-fn svg_to_png(svg: &str) -> CliResult<Vec<u8>> {
+/// Renders an SVG of `width` x `height` to PNG with the system's fonts, so that the SVG and
+/// the PNG of a figure never disagree and no image library is needed at build time.
+pub fn svg_to_png(svg: &str, width: u32, height: u32) -> CliResult<Vec<u8>> {
     let mut fonts = usvg::fontdb::Database::new();
     fonts.load_system_fonts();
     cover_generic_families(&mut fonts);
-    rasterize(svg, fonts)
+    rasterize(svg, fonts, width, height)
 }
 
 /// Takes the fonts as given, so that a machine without any can be tried: its PNG lacks the
 /// text but is still written.
-fn rasterize(svg: &str, fonts: usvg::fontdb::Database) -> CliResult<Vec<u8>> {
+fn rasterize(svg: &str, fonts: usvg::fontdb::Database, width: u32, height: u32) -> CliResult<Vec<u8>> {
     let opt = usvg::Options { fontdb: std::sync::Arc::new(fonts), ..usvg::Options::default() };
     let tree =
-        usvg::Tree::from_str(svg, &opt).map_err(|e| CliError::Usage(format!("rendering the map to PNG: {e}")))?;
-    let mut pixmap = tiny_skia::Pixmap::new(SIZE, SIZE)
-        .ok_or_else(|| CliError::Usage("rendering the map to PNG: no pixmap".into()))?;
+        usvg::Tree::from_str(svg, &opt).map_err(|e| CliError::Usage(format!("rendering a figure to PNG: {e}")))?;
+    let mut pixmap = tiny_skia::Pixmap::new(width, height)
+        .ok_or_else(|| CliError::Usage("rendering a figure to PNG: no pixmap".into()))?;
     pixmap.fill(tiny_skia::Color::WHITE);
     let size = tree.size();
-    let scale = tiny_skia::Transform::from_scale(SIZE as f32 / size.width(), SIZE as f32 / size.height());
+    let scale = tiny_skia::Transform::from_scale(width as f32 / size.width(), height as f32 / size.height());
     resvg::render(&tree, scale, &mut pixmap.as_mut());
-    pixmap.encode_png().map_err(|e| CliError::Usage(format!("encoding the map PNG: {e}")))
+    pixmap.encode_png().map_err(|e| CliError::Usage(format!("encoding a figure as PNG: {e}")))
 }
 
 /// usvg resolves "sans-serif" to Arial and falls back to Times New Roman only; where neither
@@ -365,7 +367,7 @@ mod tests {
             true_landmarks: &[],
         };
         let svg = render_svg(&pic).unwrap();
-        let bytes = rasterize(&svg, usvg::fontdb::Database::new()).unwrap();
+        let bytes = rasterize(&svg, usvg::fontdb::Database::new(), SIZE, SIZE).unwrap();
         let decoded = tiny_skia::Pixmap::decode_png(&bytes).unwrap();
         assert_eq!((decoded.width(), decoded.height()), (SIZE, SIZE));
     }

@@ -16,7 +16,7 @@ use bel_host::dbn::{Clusters, Dbn, Method, Track, builders, json, run::MAX_KL_EN
 use clap::Args;
 use serde_json::{Value, json};
 
-use super::dbn_plot::write_kl_plot;
+use super::chart::write_kl_plot;
 use super::{CliError, CliResult, io_error};
 
 /// Seed of the CPTs of the built-in `bat` and `water` networks unless `--model-seed` says

@@ -29,6 +29,8 @@ use crate::runtime::{Result, invalid};
 #[derive(Clone, Debug)]
 pub(crate) struct SliceModel {
     tree: StepTree,
+    /// Cardinalities of both slices' variables, the tree's variable ids.
+    cards: Vec<usize>,
     n: usize,
     n_in: usize,
     /// Each clique's product of the CPTs assigned to it, the same at every step.
@@ -93,6 +95,7 @@ impl SliceModel {
             .collect();
         Ok(SliceModel {
             tree,
+            cards,
             n,
             n_in: inputs.len(),
             base,
@@ -113,7 +116,23 @@ impl SliceModel {
         backward: &[(usize, &[f64])],
         read: impl FnOnce(&SliceModel, &Calibration) -> T,
     ) -> Result<(f64, T)> {
+        let factors = self.factors(inputs, observation, backward)?;
+        let mut cal = self.scratch.borrow_mut();
+        self.tree.calibrate(&mut cal, &self.base, &factors)?;
+        Ok((cal.log_z, read(self, &cal)))
+    }
+
+    /// The tables [`SliceModel::run`] multiplies into the tree, with their scope slots.
+    pub(crate) fn factors<'a>(
+        &'a self,
+        inputs: &[&'a [f64]],
+        observation: &[Option<usize>],
+        backward: &[(usize, &'a [f64])],
+    ) -> Result<Vec<(usize, &'a [f64])>> {
         let n = self.n;
+        if observation.len() != n {
+            return Err(invalid(format!("an observation of {} entries for {n} variables", observation.len())));
+        }
         let mut factors: Vec<(usize, &[f64])> = Vec::with_capacity(self.n_in + n + backward.len());
         factors.extend(inputs.iter().enumerate().map(|(k, f)| (k, *f)));
         for (v, s) in observation.iter().enumerate() {
@@ -124,9 +143,16 @@ impl SliceModel {
             }
         }
         factors.extend(backward.iter().map(|&(k, f)| (self.n_in + 2 * n + k, f)));
-        let mut cal = self.scratch.borrow_mut();
-        self.tree.calibrate(&mut cal, &self.base, &factors)?;
-        Ok((cal.log_z, read(self, &cal)))
+        Ok(factors)
+    }
+
+    /// This slice as a flat plan for a batch of cases (see [`StepTree::plan`]), whose outputs
+    /// are each current variable's single slot, then the output scopes: what
+    /// [`SliceModel::marginals_from`] and the next step's inputs need.
+    pub(crate) fn plan(&self) -> Result<crate::pgm::propagation::Plan> {
+        let first_single = self.n_in + self.n;
+        let slots: Vec<usize> = (first_single..self.tree.slots()).collect();
+        self.tree.plan(&self.cards, &self.base, &slots)
     }
 
     /// Marginal over input `k`.
@@ -145,6 +171,18 @@ impl SliceModel {
     /// [`SliceModel::marginals`] into `out`, reusing its tables: a filter step then allocates
     /// nothing for them.
     pub(crate) fn marginals_into(&self, cal: &Calibration, observation: &[Option<usize>], out: &mut Vec<Vec<f64>>) {
+        let single = |v: usize, m: &mut Vec<f64>| self.tree.marginal_into(cal, self.n_in + self.n + v, m);
+        self.marginals_from(observation, single, out);
+    }
+
+    /// Every current variable's marginal from `single(v, out)`, which writes the normalised
+    /// marginal of variable `v`'s single slot (for a leaf sensor, over its parents).
+    pub(crate) fn marginals_from(
+        &self,
+        observation: &[Option<usize>],
+        single: impl Fn(usize, &mut Vec<f64>),
+        out: &mut Vec<Vec<f64>>,
+    ) {
         out.resize_with(self.n, Vec::new);
         let mut parents = Vec::new();
         for (v, m) in out.iter_mut().enumerate() {
@@ -155,10 +193,10 @@ impl SliceModel {
                     m.resize(k, 0.0);
                     m[s] = 1.0;
                 }
-                (None, None) => self.tree.marginal_into(cal, self.n_in + self.n + v, m),
+                (None, None) => single(v, m),
                 (None, Some(table)) => {
                     // The predictive distribution: the parents' marginal times the CPT rows.
-                    self.tree.marginal_into(cal, self.n_in + self.n + v, &mut parents);
+                    single(v, &mut parents);
                     m.clear();
                     m.resize(k, 0.0);
                     for (&w, row) in parents.iter().zip(table.chunks_exact(k)) {
@@ -189,6 +227,11 @@ impl SliceModel {
             }
         }
         out
+    }
+
+    /// Variables per slice.
+    pub(crate) fn variables(&self) -> usize {
+        self.n
     }
 
     pub(crate) fn largest_clique(&self) -> usize {

@@ -1,7 +1,8 @@
 //! Dynamic Bayesian networks: two-slice temporal networks ([`model`]), bel's JSON format for
 //! them ([`json`]), seeded networks on the BAT and WATER structures ([`builders`]), exact
 //! filtering and smoothing over the interface ([`exact`]), the Boyen-Koller factored
-//! approximation, filtering and smoothing ([`boyen_koller`]), and one entry point that runs and
+//! approximation, filtering and smoothing ([`boyen_koller`]) and for many sequences at once on
+//! a backend ([`batch`]), and one entry point that runs and
 //! times either ([`run`]).
 //!
 //! Observations are one `Vec<Option<usize>>` per slice with an entry per variable (`None`:
@@ -10,6 +11,7 @@
 //! compiled once, so a step costs the tree's clique tables: the exact filter's hold the whole
 //! interface, Boyen-Koller's only its clusters.
 
+pub mod batch;
 pub mod boyen_koller;
 pub mod builders;
 pub mod em;
@@ -20,6 +22,7 @@ pub mod particle;
 pub mod run;
 mod tree;
 
+pub use batch::BkBatch;
 pub use boyen_koller::{BkFilter, Clusters};
 pub use exact::{ExactFilter, ExpectedCounts, Filtered, Smoothed};
 pub use model::{Dbn, SliceVar, TemporalCpt};

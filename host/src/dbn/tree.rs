@@ -10,6 +10,7 @@
 //! live in a [`Calibration`] that the caller keeps, so a step allocates nothing.
 
 use crate::pgm::Factor;
+use crate::pgm::propagation::{Plan, Shape};
 use crate::runtime::{Result, invalid};
 
 /// Cliques of a min-fill triangulation of the scopes' interaction graph, joined by a maximum
@@ -223,6 +224,23 @@ impl StepTree {
             down_map,
             sep_sizes,
         })
+    }
+
+    /// This tree as a flat plan for `bel_kernels::table_ops`, to propagate a batch of cases
+    /// at once: `base` (from [`StepTree::potentials`]) makes the clique tables, every scope
+    /// slot is an input (multiplied in for the cases that give it a table, as
+    /// [`StepTree::calibrate`]'s factors are) and the slots `outputs` are read back.
+    pub(crate) fn plan(&self, cards: &[usize], base: &[Vec<f64>], outputs: &[usize]) -> Result<Plan> {
+        let shape = Shape { cards, cliques: &self.cliques, parent: &self.parent, schedule: &self.schedule };
+        let slot = |s: usize| (self.slot_clique[s], self.scopes[s].clone());
+        let inputs: Vec<_> = (0..self.scopes.len()).map(slot).collect();
+        let outputs: Vec<_> = outputs.iter().map(|&s| slot(s)).collect();
+        Plan::from_tables(&shape, base.to_vec(), &inputs, &outputs)
+    }
+
+    /// Number of scope slots.
+    pub(crate) fn slots(&self) -> usize {
+        self.scopes.len()
     }
 
     /// Largest clique table, in entries.

@@ -85,6 +85,16 @@ pub fn most_probable_explanation(net: &BayesNet, evidence: &[(&str, &str)]) -> R
 /// log of the unnormalised product at the assignment. Errors on an index out of range and on
 /// evidence of total weight 0.
 pub fn max_product_assignment(cards: &[usize], factors: &[Factor], evidence: &[(usize, usize)]) -> Result<Explanation> {
+    max_product_or_none(cards, factors, evidence)?
+        .ok_or_else(|| invalid("the evidence has total weight 0: no assignment"))
+}
+
+/// [`max_product_assignment`], with `None` where every assignment has weight 0.
+pub(crate) fn max_product_or_none(
+    cards: &[usize],
+    factors: &[Factor],
+    evidence: &[(usize, usize)],
+) -> Result<Option<Explanation>> {
     let mut observed = vec![None; cards.len()];
     for &(v, s) in evidence {
         if v >= cards.len() || s >= cards[v] {
@@ -100,7 +110,7 @@ pub fn max_product_assignment(cards: &[usize], factors: &[Factor], evidence: &[(
             }
         }
     }
-    max_product(cards, reduced, observed)?.ok_or_else(|| invalid("the evidence has total weight 0: no assignment"))
+    max_product(cards, reduced, observed)
 }
 
 /// Max-product elimination of `factors` (evidence already applied) and the traceback; `None`

@@ -10,7 +10,7 @@
 use super::elimination::{Heuristic, greedy_elimination, impossible, resolve_evidence};
 use super::factor::{Factor, MAX_ENTRIES};
 use super::network::BayesNet;
-use super::propagation::{Likelihoods, Outcome, Plan};
+use super::propagation::{Likelihoods, Outcome, Plan, Shape};
 use crate::runtime::{Engine, Result, invalid};
 
 /// A compiled network: cliques, the tree joining them and each clique's product of CPTs.
@@ -168,7 +168,8 @@ impl JunctionTree {
                 .ok_or_else(|| invalid(format!("junction tree: no clique holds the family {:?}", family.vars())))?;
             assigned[i].push(family);
         }
-        let plan = Plan::new(&cards, &cliques, &parent, &schedule, &home, &assigned)?;
+        let shape = Shape { cards: &cards, cliques: &cliques, parent: &parent, schedule: &schedule };
+        let plan = Plan::new(&shape, &home, &assigned)?;
         Ok(JunctionTree { net: None, cards, order, cliques, parent, schedule, sizes, plan })
     }
 
@@ -302,7 +303,7 @@ impl JunctionTree {
     /// [`JunctionTree::cliques`] in that order.
     pub fn clique_beliefs(&self, hard: &[(&str, &str)]) -> Result<Vec<Factor>> {
         let case = self.likelihoods(hard, &[])?;
-        self.plan.beliefs(&case, &self.cliques)?.ok_or_else(|| impossible(hard))
+        self.plan.beliefs(&case, &self.cards, &self.cliques)?.ok_or_else(|| impossible(hard))
     }
 
     fn propagate(&self, engine: Option<&Engine>, cases: &[Likelihoods]) -> Result<Vec<Option<Calibrated>>> {

@@ -119,16 +119,7 @@ impl BayesNet {
         use bel_kernels::philox;
         self.validate()?;
         let cards = self.cardinalities();
-        let mut order = Vec::with_capacity(cards.len());
-        let mut placed = vec![false; cards.len()];
-        while order.len() < cards.len() {
-            for cpt in &self.cpts {
-                if !placed[cpt.child] && cpt.parents.iter().all(|&p| placed[p]) {
-                    placed[cpt.child] = true;
-                    order.push(cpt.child);
-                }
-            }
-        }
+        let order = self.topological_order();
         let key = philox::key(seed);
         Ok((0..cases as u64)
             .map(|case| {
@@ -137,20 +128,31 @@ impl BayesNet {
                     let cpt = &self.cpts[v];
                     let row = cpt.parents.iter().fold(0, |r, &p| r * cards[p] + x[p]);
                     let u = f64::from(philox::draw(key, 0, philox::counter_words(case), v as u32)[0]) / 4294967296.0;
-                    let probs = &cpt.table[row * cards[v]..(row + 1) * cards[v]];
-                    let mut acc = 0.0;
-                    // Rounding can leave the row's total a hair under u: then the last state.
-                    x[v] = probs
-                        .iter()
-                        .position(|&p| {
-                            acc += p;
-                            u < acc
-                        })
-                        .unwrap_or(cards[v] - 1);
+                    x[v] = draw(&cpt.table[row * cards[v]..(row + 1) * cards[v]], u);
                 }
                 x
             })
             .collect())
+    }
+
+    /// Every variable after its parents. Call on a validated (acyclic) network.
+    pub(crate) fn topological_order(&self) -> Vec<usize> {
+        let n = self.variables.len();
+        let mut order = Vec::with_capacity(n);
+        let mut placed = vec![false; n];
+        while order.len() < n {
+            let before = order.len();
+            for cpt in &self.cpts {
+                if !placed[cpt.child] && cpt.parents.iter().all(|&p| placed[p]) {
+                    placed[cpt.child] = true;
+                    order.push(cpt.child);
+                }
+            }
+            if order.len() == before {
+                break;
+            }
+        }
+        order
     }
 
     /// A directed cycle as a list of variables, each a parent of the next and the last a parent
@@ -190,6 +192,19 @@ impl BayesNet {
             path.push(next);
         }
     }
+}
+
+/// The state a uniform `u` in [0, 1) picks from a distribution by its cumulative sums.
+/// Rounding can leave the total a hair under `u`: then the last state.
+pub(crate) fn draw(probs: &[f64], u: f64) -> usize {
+    let mut acc = 0.0;
+    probs
+        .iter()
+        .position(|&p| {
+            acc += p;
+            u < acc
+        })
+        .unwrap_or(probs.len().saturating_sub(1))
 }
 
 #[cfg(test)]

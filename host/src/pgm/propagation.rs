@@ -14,7 +14,8 @@ use super::factor::Factor;
 use crate::runtime::{Engine, Result, invalid};
 
 /// One case's evidence: a likelihood over the states of each listed variable (hard evidence is
-/// one-hot), multiplied into the joint.
+/// one-hot), multiplied into the joint. In a plan from [`Plan::from_tables`] the index is an
+/// input's and the table is laid out over that input's scope.
 pub type Likelihoods = Vec<(usize, Vec<f64>)>;
 
 /// One step of a plan, as the kernels take it.
@@ -22,8 +23,7 @@ type PlanStep = (Step, TableOp);
 
 /// The flat form of a junction tree; see the module docs.
 #[derive(Clone, Debug)]
-pub struct Plan {
-    cards: Vec<usize>,
+pub(crate) struct Plan {
     clique_at: Vec<usize>,
     potentials: Vec<f64>,
     /// The log of the factor by which the tables were scaled down.
@@ -31,22 +31,26 @@ pub struct Plan {
     index: Vec<u32>,
     message_len: usize,
     log_len: usize,
-    likelihood_at: Vec<usize>,
-    marginal_at: Vec<usize>,
-    /// Per variable, the step that multiplies its likelihood into its home clique.
-    evidence: Vec<TableOp>,
-    /// Collect, the root's total, distribute and the marginals, for every case.
+    /// Entries of each input's table, where it sits in a case's messages, and the step that
+    /// multiplies it into its clique.
+    input_len: Vec<usize>,
+    input_at: Vec<usize>,
+    inputs: Vec<TableOp>,
+    /// Entries of each output's marginal and where it sits in a case's messages.
+    output_len: Vec<usize>,
+    output_at: Vec<usize>,
+    /// Collect, the root's total, distribute and the outputs, for every case.
     core: Vec<PlanStep>,
 }
 
-/// The marginals and `log P(evidence)` of one case, before the no-evidence convention.
-pub(super) struct Outcome {
+/// The outputs' normalised marginals and the log of the total weight of one case.
+pub(crate) struct Outcome {
     pub log_prob_evidence: f64,
     pub marginals: Vec<Vec<f64>>,
 }
 
-/// Offsets in a clique's table of every joint state of `vars` (a subset of `clique`, both
-/// ascending), the first variable slowest.
+/// Offsets in a clique's table (row-major over `clique`, the last fastest) of every joint
+/// state of `vars` (a subset of `clique`, in any order), the first of `vars` slowest.
 fn offsets(clique: &[usize], cards: &[usize], vars: &[usize]) -> Vec<u32> {
     let mut out = vec![0u32];
     for &v in vars {
@@ -57,45 +61,55 @@ fn offsets(clique: &[usize], cards: &[usize], vars: &[usize]) -> Vec<u32> {
     out
 }
 
+/// The shape of a compiled tree: cliques (each ascending), their `parent` links and a
+/// root-first `schedule` (every parent before its children).
+pub(crate) struct Shape<'a> {
+    pub cards: &'a [usize],
+    pub cliques: &'a [Vec<usize>],
+    pub parent: &'a [Option<usize>],
+    pub schedule: &'a [usize],
+}
+
 impl Plan {
-    /// Lays out the tree: `cliques` (ascending variables), their `parent` links, a root-first
-    /// `schedule`, each variable's `home` clique and the factors `assigned` to each clique,
-    /// whose product is its table. Errors when the arena would not be indexable in `u32`.
-    pub(super) fn new(
-        cards: &[usize],
-        cliques: &[Vec<usize>],
-        parent: &[Option<usize>],
-        schedule: &[usize],
-        home: &[usize],
-        assigned: &[Vec<&Factor>],
-    ) -> Result<Plan> {
-        let mut clique_at = Vec::with_capacity(cliques.len());
-        let mut potentials = Vec::new();
-        let mut log_offset = 0.0;
-        for (c, factors) in cliques.iter().zip(assigned) {
-            clique_at.push(potentials.len());
+    /// Lays out a network's tree: each variable's `home` clique takes its likelihood and gives
+    /// its marginal, and the factors `assigned` to each clique make its table.
+    pub(super) fn new(shape: &Shape, home: &[usize], assigned: &[Vec<&Factor>]) -> Result<Plan> {
+        let cards = shape.cards;
+        let mut tables = Vec::with_capacity(shape.cliques.len());
+        for (c, factors) in shape.cliques.iter().zip(assigned) {
             let mut table = vec![1.0; c.iter().map(|&v| cards[v]).product()];
             for f in factors {
                 // The factor's entries in its own order are the clique's `base` offsets, each
                 // spread over the clique's other variables, as `absorb` spreads a message.
                 let rest: Vec<usize> = c.iter().copied().filter(|v| !f.vars().contains(v)).collect();
                 let comp = offsets(c, cards, &rest);
-                let mut sorted: Vec<usize> = f.vars().to_vec();
-                sorted.sort_unstable();
-                let sorted_factor;
-                let f = if sorted == f.vars() {
-                    *f
-                } else {
-                    let sorted_cards = sorted.iter().map(|&v| cards[v]).collect();
-                    sorted_factor =
-                        Factor::new(sorted.clone(), sorted_cards, vec![0.0; f.log_values().len()])?.product(f)?;
-                    &sorted_factor
-                };
                 for (&b, &l) in offsets(c, cards, f.vars()).iter().zip(f.log_values()) {
                     let p = l.exp();
                     comp.iter().for_each(|&k| table[(b + k) as usize] *= p);
                 }
             }
+            tables.push(table);
+        }
+        let singles: Vec<(usize, Vec<usize>)> = home.iter().enumerate().map(|(v, &c)| (c, vec![v])).collect();
+        Self::from_tables(shape, tables, &singles, &singles)
+    }
+
+    /// Lays out a tree whose clique tables are given (row-major over each clique), with
+    /// `inputs`, per-case tables multiplied in before propagation, and `outputs`, marginals
+    /// read after it; each is a `(clique, scope)` pair with the scope (in any order, the first
+    /// slowest) inside the clique. Errors when the arena would not be indexable in `u32`.
+    pub(crate) fn from_tables(
+        shape: &Shape,
+        mut tables: Vec<Vec<f64>>,
+        inputs: &[(usize, Vec<usize>)],
+        outputs: &[(usize, Vec<usize>)],
+    ) -> Result<Plan> {
+        let Shape { cards, cliques, parent, schedule } = *shape;
+        let mut clique_at = Vec::with_capacity(cliques.len());
+        let mut potentials = Vec::new();
+        let mut log_offset = 0.0;
+        for table in &mut tables {
+            clique_at.push(potentials.len());
             // Each table scaled to a largest entry of 1, the scale kept in `log_offset`: a
             // product of many small CPT entries is below f32's range before any evidence.
             let top = table.iter().fold(0.0f64, |m, &p| m.max(p));
@@ -103,44 +117,44 @@ impl Plan {
                 log_offset += top.ln();
                 table.iter_mut().for_each(|p| *p /= top);
             }
-            potentials.extend(table);
+            potentials.extend_from_slice(table);
         }
+        let scope_len = |s: &[usize]| s.iter().map(|&v| cards[v]).product::<usize>();
         let mut plan = Plan {
-            cards: cards.to_vec(),
             clique_at,
             potentials,
             log_offset,
             index: Vec::new(),
-            message_len: 0,
+            message_len: bel_kernels::table_ops::SCRATCH + 1,
             log_len: 0,
-            likelihood_at: Vec::new(),
-            marginal_at: Vec::new(),
-            evidence: Vec::new(),
+            input_len: inputs.iter().map(|(_, s)| scope_len(s)).collect(),
+            input_at: Vec::new(),
+            inputs: Vec::new(),
+            output_len: outputs.iter().map(|(_, s)| scope_len(s)).collect(),
+            output_at: Vec::new(),
             core: Vec::new(),
         };
-        plan.message_len = bel_kernels::table_ops::SCRATCH + 1;
         let mut message = |len: usize| {
             plan.message_len += len;
             plan.message_len - len
         };
-        let likelihood_at: Vec<usize> = cards.iter().map(|&k| message(k)).collect();
-        let marginal_at: Vec<usize> = cards.iter().map(|&k| message(k)).collect();
+        let input_at: Vec<usize> = inputs.iter().map(|(_, s)| message(scope_len(s))).collect();
+        let output_at: Vec<usize> = outputs.iter().map(|(_, s)| message(scope_len(s))).collect();
         let separator = |i: usize, j: usize| -> Vec<usize> {
             cliques[i].iter().copied().filter(|v| cliques[j].binary_search(v).is_ok()).collect()
         };
-        let sep_len = |s: &[usize]| s.iter().map(|&v| cards[v]).product::<usize>();
         let mut up_at = vec![0; cliques.len()];
         let mut down_at = vec![0; cliques.len()];
         for (i, p) in parent.iter().enumerate() {
             if let Some(p) = *p {
-                let len = sep_len(&separator(i, p));
+                let len = scope_len(&separator(i, p));
                 up_at[i] = message(len);
                 down_at[i] = message(len);
             }
         }
         let root_at = message(1);
-        plan.likelihood_at = likelihood_at;
-        plan.marginal_at = marginal_at;
+        plan.input_at = input_at.clone();
+        plan.output_at = output_at.clone();
         if plan.message_len > u32::MAX as usize || plan.potentials.len() > u32::MAX as usize {
             return Err(invalid("junction tree: its tables are too large to index in 32 bits"));
         }
@@ -164,8 +178,7 @@ impl Plan {
                 ..TableOp::default()
             }
         };
-        let (likelihood_at, marginal_at) = (plan.likelihood_at.clone(), plan.marginal_at.clone());
-        plan.evidence = (0..cards.len()).map(|v| op(&mut plan, home[v], &[v], likelihood_at[v])).collect();
+        plan.inputs = inputs.iter().zip(&input_at).map(|((c, s), &at)| op(&mut plan, *c, s, at)).collect();
         let mut core = Vec::new();
         let mut slot = 0u32;
         for &i in schedule.iter().rev() {
@@ -185,8 +198,8 @@ impl Plan {
                 core.push((Step::Absorb, TableOp { divisor: up_at[i] as u32, ..op(&mut plan, i, &sep, down_at[i]) }));
             }
         }
-        for v in 0..cards.len() {
-            core.push((Step::Marginalize, op(&mut plan, home[v], &[v], marginal_at[v])));
+        for ((c, s), &at) in outputs.iter().zip(&output_at) {
+            core.push((Step::Marginalize, op(&mut plan, *c, s, at)));
         }
         plan.log_len = slot as usize + 1;
         if plan.index.len() > u32::MAX as usize {
@@ -195,29 +208,21 @@ impl Plan {
         let (message_len, log_len, arena_len) =
             (plan.message_len as u32, plan.log_len as u32, plan.potentials.len() as u32);
         let sized = |op: TableOp| TableOp { message_len, log_len, arena_len, ..op };
-        plan.evidence = plan.evidence.iter().map(|&op| sized(op)).collect();
+        plan.inputs = plan.inputs.iter().map(|&op| sized(op)).collect();
         plan.core = core.into_iter().map(|(s, op)| (s, sized(op))).collect();
         Ok(plan)
-    }
-
-    /// Entries of one case's clique tables.
-    pub fn arena_len(&self) -> usize {
-        self.potentials.len()
-    }
-
-    /// Entries of one case's messages (likelihoods, separators, marginals).
-    pub fn message_len(&self) -> usize {
-        self.message_len
     }
 
     /// The steps for a batch whose cases observe (some of) `observed`, and each case's
     /// messages with its likelihoods in place (ones where a case leaves a variable out).
     fn prepare(&self, cases: &[Likelihoods]) -> Result<(Vec<PlanStep>, Vec<f64>)> {
-        let mut observed = vec![false; self.cards.len()];
+        let n = self.input_len.len();
+        let mut observed = vec![false; n];
         for (v, l) in cases.iter().flatten() {
-            let card = *self.cards.get(*v).ok_or_else(|| {
-                invalid(format!("evidence on variable {v}: there are only {} variables", self.cards.len()))
-            })?;
+            let card = *self
+                .input_len
+                .get(*v)
+                .ok_or_else(|| invalid(format!("evidence on variable {v}: there are only {n} variables")))?;
             if l.len() != card {
                 return Err(invalid(format!("evidence on variable {v}: {} weights for {card} states", l.len())));
             }
@@ -225,17 +230,17 @@ impl Plan {
         }
         let mut messages = vec![0.0; cases.len() * self.message_len];
         for (case, msg) in cases.iter().zip(messages.chunks_mut(self.message_len.max(1))) {
-            for v in (0..self.cards.len()).filter(|&v| observed[v]) {
-                msg[self.likelihood_at[v]..][..self.cards[v]].fill(1.0);
+            for v in (0..n).filter(|&v| observed[v]) {
+                msg[self.input_at[v]..][..self.input_len[v]].fill(1.0);
             }
             for (v, l) in case {
-                let at = &mut msg[self.likelihood_at[*v]..][..l.len()];
+                let at = &mut msg[self.input_at[*v]..][..l.len()];
                 at.iter_mut().zip(l).for_each(|(m, &w)| *m *= w);
             }
         }
-        let steps = (0..self.cards.len())
+        let steps = (0..n)
             .filter(|&v| observed[v])
-            .map(|v| (Step::Absorb, self.evidence[v]))
+            .map(|v| (Step::Absorb, self.inputs[v]))
             .chain(self.core.iter().copied())
             .collect();
         Ok((steps, messages))
@@ -243,7 +248,7 @@ impl Plan {
 
     /// Propagates every case: on the CPU in f64, on a GPU engine in f32. `None` for a case
     /// whose evidence has probability 0.
-    pub(super) fn run(&self, engine: Option<&Engine>, cases: &[Likelihoods]) -> Result<Vec<Option<Outcome>>> {
+    pub(crate) fn run(&self, engine: Option<&Engine>, cases: &[Likelihoods]) -> Result<Vec<Option<Outcome>>> {
         let (steps, mut messages) = self.prepare(cases)?;
         let mut logs = vec![0.0; cases.len() * self.log_len];
         match engine {
@@ -267,9 +272,9 @@ impl Plan {
                     return None;
                 }
                 let marginals = self
-                    .cards
+                    .output_len
                     .iter()
-                    .zip(&self.marginal_at)
+                    .zip(&self.output_at)
                     .map(|(&k, &at)| {
                         let m = &msg[at..at + k];
                         let total: f64 = m.iter().sum();
@@ -283,7 +288,12 @@ impl Plan {
     }
 
     /// Each clique's calibrated table for one case, normalised: the arena after both passes.
-    pub(super) fn beliefs(&self, case: &Likelihoods, vars: &[Vec<usize>]) -> Result<Option<Vec<Factor>>> {
+    pub(super) fn beliefs(
+        &self,
+        case: &Likelihoods,
+        cards: &[usize],
+        vars: &[Vec<usize>],
+    ) -> Result<Option<Vec<Factor>>> {
         let (steps, mut messages) = self.prepare(std::slice::from_ref(case))?;
         let mut arena = self.potentials.clone();
         for (step, op) in &steps {
@@ -304,7 +314,7 @@ impl Plan {
                 let table = &arena[bounds[i]..bounds[i + 1]];
                 let total: f64 = table.iter().sum();
                 let values: Vec<f64> = table.iter().map(|p| p / total).collect();
-                Factor::from_values(c.clone(), c.iter().map(|&v| self.cards[v]).collect(), &values)
+                Factor::from_values(c.clone(), c.iter().map(|&v| cards[v]).collect(), &values)
             })
             .collect::<Result<_>>()
             .map(Some)

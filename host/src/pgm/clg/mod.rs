@@ -1,14 +1,22 @@
 //! Hybrid networks with conditional linear Gaussian (CLG) nodes: the model ([`model`]), bel's
 //! JSON format for it and pgmpy's hybrid JSON ([`json`]), Hugin `.net` with CG nodes
 //! ([`hugin`]), and exact inference on a strong junction tree after Lauritzen & Jensen (2001)
-//! ([`strong_junction_tree`]).
+//! ([`strong_junction_tree`]), and anytime inference by enumerating discrete hypotheses
+//! ([`enumerate`]), with likelihood weighting as the sampling baseline
+//! ([`likelihood_weighting`]) and seeded random networks to measure them on ([`random`]).
 
+pub mod enumerate;
 pub mod hugin;
 pub mod json;
+pub mod likelihood_weighting;
 pub mod model;
+pub mod random;
 pub mod strong_junction_tree;
 
+pub use enumerate::{Enumerated, Enumerator, Hypothesis, Stop};
+pub use likelihood_weighting::{Weighted, likelihood_weighting};
 pub use model::{ClgNet, ContinuousNode, LinearGaussian};
+pub use random::{RandomClg, random_clg};
 pub use strong_junction_tree::{ClgEvidence, ClgJunctionTree, ClgPosterior, Component};
 
 #[cfg(test)]

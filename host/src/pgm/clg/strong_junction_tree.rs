@@ -201,7 +201,7 @@ impl ClgJunctionTree {
         let nd = net.discrete.variables.len();
         let nc = net.continuous.len();
         let cards = net.discrete.cardinalities();
-        let Resolved { hard, factors, observed } = self.resolve(evidence)?;
+        let Resolved { hard, factors, observed } = resolve(&self.net, evidence)?;
 
         let base = self.collect(&hard, &observed, None)?;
         let mut all: Vec<Factor> = factors.clone();
@@ -259,61 +259,6 @@ impl ClgJunctionTree {
             .continuous_index(name)
             .ok_or_else(|| invalid(format!("the network has no continuous variable {name}")))?;
         Ok(self.infer(evidence)?.mixtures.swap_remove(x))
-    }
-
-    /// Evidence as indices: hard discrete states, discrete factors (CPTs, indicators, soft
-    /// likelihoods) and an observed value or `None` per continuous variable.
-    fn resolve(&self, evidence: &ClgEvidence) -> Result<Resolved> {
-        let net = &self.net;
-        let cards = net.discrete.cardinalities();
-        let mut hard: Vec<Option<usize>> = vec![None; cards.len()];
-        let mut factors = net.discrete.factors()?;
-        for (name, state) in &evidence.discrete {
-            let v = net.discrete_index(name).ok_or_else(|| {
-                invalid(format!("evidence {name}={state}: the network has no discrete variable {name}"))
-            })?;
-            let var = &net.discrete.variables[v];
-            let s = var.state_index(state).ok_or_else(|| {
-                invalid(format!(
-                    "evidence {name}={state}: {name} has no state {state} (states: {})",
-                    var.states.join(", ")
-                ))
-            })?;
-            if let Some(t) = hard[v].replace(s)
-                && t != s
-            {
-                return Err(invalid(format!("evidence gives {name} two states: {} and {state}", var.states[t])));
-            }
-            let logs = (0..cards[v]).map(|i| if i == s { 0.0 } else { f64::NEG_INFINITY }).collect();
-            factors.push(Factor::new(vec![v], vec![cards[v]], logs)?);
-        }
-        for (name, likelihood) in &evidence.soft {
-            let v = net.discrete_index(name).ok_or_else(|| {
-                invalid(format!("soft evidence on {name}: the network has no discrete variable {name}"))
-            })?;
-            if likelihood.len() != cards[v] || likelihood.iter().any(|p| !(p.is_finite() && *p >= 0.0)) {
-                return Err(invalid(format!(
-                    "soft evidence on {name}: {likelihood:?} is not {} finite non-negative numbers",
-                    cards[v]
-                )));
-            }
-            factors.push(Factor::from_values(vec![v], vec![cards[v]], likelihood)?);
-        }
-        let mut observed: Vec<Option<f64>> = vec![None; net.continuous.len()];
-        for (name, value) in &evidence.continuous {
-            let x = net.continuous_index(name).ok_or_else(|| {
-                invalid(format!("evidence {name}={value}: the network has no continuous variable {name}"))
-            })?;
-            if !value.is_finite() {
-                return Err(invalid(format!("evidence {name}={value}: the value is not finite")));
-            }
-            if let Some(old) = observed[x].replace(*value)
-                && old != *value
-            {
-                return Err(invalid(format!("evidence gives {name} two values: {old} and {value}")));
-            }
-        }
-        Ok(Resolved { hard, factors, observed })
     }
 
     /// One collect pass: eliminates every unobserved continuous variable but `keep`, enters the
@@ -433,10 +378,62 @@ impl ClgJunctionTree {
 
 /// Evidence by index: a hard state or `None` per discrete variable, the discrete factors (CPTs,
 /// indicators of hard evidence, soft likelihoods), an observed value or `None` per continuous one.
-struct Resolved {
-    hard: Vec<Option<usize>>,
-    factors: Vec<Factor>,
-    observed: Vec<Option<f64>>,
+pub(crate) struct Resolved {
+    pub hard: Vec<Option<usize>>,
+    pub factors: Vec<Factor>,
+    pub observed: Vec<Option<f64>>,
+}
+
+/// Evidence by name checked against `net`: each discrete variable's hard state, the discrete
+/// CPTs with an indicator factor per hard state and a likelihood factor per soft one, and each
+/// continuous variable's observed value. Errors name the variable and what is wrong.
+pub(crate) fn resolve(net: &ClgNet, evidence: &ClgEvidence) -> Result<Resolved> {
+    let cards = net.discrete.cardinalities();
+    let mut hard: Vec<Option<usize>> = vec![None; cards.len()];
+    let mut factors = net.discrete.factors()?;
+    for (name, state) in &evidence.discrete {
+        let v = net
+            .discrete_index(name)
+            .ok_or_else(|| invalid(format!("evidence {name}={state}: the network has no discrete variable {name}")))?;
+        let var = &net.discrete.variables[v];
+        let s = var.state_index(state).ok_or_else(|| {
+            invalid(format!("evidence {name}={state}: {name} has no state {state} (states: {})", var.states.join(", ")))
+        })?;
+        if let Some(t) = hard[v].replace(s)
+            && t != s
+        {
+            return Err(invalid(format!("evidence gives {name} two states: {} and {state}", var.states[t])));
+        }
+        let logs = (0..cards[v]).map(|i| if i == s { 0.0 } else { f64::NEG_INFINITY }).collect();
+        factors.push(Factor::new(vec![v], vec![cards[v]], logs)?);
+    }
+    for (name, likelihood) in &evidence.soft {
+        let v = net
+            .discrete_index(name)
+            .ok_or_else(|| invalid(format!("soft evidence on {name}: the network has no discrete variable {name}")))?;
+        if likelihood.len() != cards[v] || likelihood.iter().any(|p| !(p.is_finite() && *p >= 0.0)) {
+            return Err(invalid(format!(
+                "soft evidence on {name}: {likelihood:?} is not {} finite non-negative numbers",
+                cards[v]
+            )));
+        }
+        factors.push(Factor::from_values(vec![v], vec![cards[v]], likelihood)?);
+    }
+    let mut observed: Vec<Option<f64>> = vec![None; net.continuous.len()];
+    for (name, value) in &evidence.continuous {
+        let x = net.continuous_index(name).ok_or_else(|| {
+            invalid(format!("evidence {name}={value}: the network has no continuous variable {name}"))
+        })?;
+        if !value.is_finite() {
+            return Err(invalid(format!("evidence {name}={value}: the value is not finite")));
+        }
+        if let Some(old) = observed[x].replace(*value)
+            && old != *value
+        {
+            return Err(invalid(format!("evidence gives {name} two values: {old} and {value}")));
+        }
+    }
+    Ok(Resolved { hard, factors, observed })
 }
 
 fn describe(evidence: &ClgEvidence) -> String {

@@ -538,3 +538,114 @@ fn a_purely_gaussian_network_conditions_exactly() {
     assert_eq!(post.mixture(1).len(), 1);
     assert!(post.marginals.is_empty());
 }
+
+/// The exact posterior probability of each enumerated hypothesis, from the exact `P(e)`.
+fn exact_weights(e: &super::Enumerator, log_prob_evidence: f64, log_discrete: f64) -> Vec<f64> {
+    e.hypotheses().iter().map(|h| (log_discrete + h.log_prior + h.log_likelihood - log_prob_evidence).exp()).collect()
+}
+
+#[test]
+fn enumeration_is_ordered_bounded_and_converges_to_exact() {
+    use super::enumerate::{Enumerator, Stop};
+    let mut checked_bounds = 0;
+    for seed in 1..=120 {
+        let (net, evidence) = random_case(seed);
+        let exact = ClgJunctionTree::build(&net).unwrap().infer(&evidence).unwrap();
+        let mut e = match Enumerator::new(&net, &evidence) {
+            Ok(e) => e,
+            Err(err) => panic!("seed {seed}: {err}"),
+        };
+        // P(discrete evidence), for the exact weights: the same enumeration run to the end
+        // covers it all.
+        let mut whole = Enumerator::new(&net, &evidence).unwrap();
+        whole.run(Stop::default()).unwrap();
+        let full = whole.posterior().unwrap();
+        assert!(full.exhausted && full.remaining_prior < 1e-9, "seed {seed}: {full:?}");
+        let states: usize = net.discrete.cardinalities().iter().product();
+        assert!(full.hypotheses <= states);
+        for (g, w) in full.marginals.iter().flatten().zip(exact.marginals.iter().flatten()) {
+            close(*g, *w, 1e-9, &format!("seed {seed}: exhausted enumeration marginal"));
+        }
+        for x in 0..net.continuous.len() {
+            close(full.mean[x], exact.mean[x], 1e-8, &format!("seed {seed}: mean of X{x}"));
+            close(full.variance[x], exact.variance[x], 1e-8, &format!("seed {seed}: variance of X{x}"));
+        }
+        if !(evidence.discrete.is_empty() && evidence.soft.is_empty() && evidence.continuous.is_empty()) {
+            close(full.log_prob_evidence_lower, exact.log_prob_evidence, 1e-9, &format!("seed {seed}: log P(e)"));
+        }
+        let log_discrete = full.log_prob_evidence_lower - {
+            let hs = whole.hypotheses();
+            let top = hs.iter().map(|h| h.log_prior + h.log_likelihood).fold(f64::NEG_INFINITY, f64::max);
+            top + hs.iter().map(|h| (h.log_prior + h.log_likelihood - top).exp()).sum::<f64>().ln()
+        };
+        // Step by step, resumed one hypothesis at a time: priors never increase, and the
+        // bound covers the exact posterior mass left out and the L1 error.
+        let mut last_prior = f64::INFINITY;
+        for k in 1..=full.hypotheses {
+            e.run(Stop { hypotheses: Some(k), ..Stop::default() }).unwrap();
+            let post = e.posterior().unwrap();
+            assert_eq!(post.hypotheses, k);
+            let h = &e.hypotheses()[k - 1];
+            assert!(h.log_prior <= last_prior + 1e-12, "seed {seed}: priors out of order");
+            last_prior = h.log_prior;
+            let inside: f64 = exact_weights(&e, exact.log_prob_evidence, log_discrete).iter().sum();
+            let l1: f64 =
+                post.marginals.iter().flatten().zip(exact.marginals.iter().flatten()).map(|(a, b)| (a - b).abs()).sum();
+            let l1_per_variable = l1 / net.discrete.variables.len() as f64;
+            if let Some(bound) = post.posterior_bound {
+                assert!(
+                    1.0 - inside <= bound + 1e-9,
+                    "seed {seed} k {k}: outside mass {} > bound {bound}",
+                    1.0 - inside
+                );
+                assert!(l1_per_variable <= 2.0 * bound + 1e-9, "seed {seed} k {k}: L1 {l1_per_variable} > 2 x {bound}");
+                checked_bounds += 1;
+            }
+        }
+        assert_eq!(e.posterior().unwrap(), full, "seed {seed}: resumed and one-shot runs differ");
+    }
+    assert!(checked_bounds > 300, "only {checked_bounds} bounds checked");
+}
+
+#[test]
+fn likelihood_weighting_converges_to_exact() {
+    use super::likelihood_weighting::likelihood_weighting;
+    let engine = crate::runtime::Engine::cpu();
+    let mut compared = 0;
+    for seed in 1..=25 {
+        let (net, evidence) = random_case(seed);
+        let exact = ClgJunctionTree::build(&net).unwrap().infer(&evidence).unwrap();
+        let lw = likelihood_weighting(&engine, &net, &evidence, 40_000, seed).unwrap();
+        assert!(lw.effective_samples > 1.0 && lw.effective_samples <= 40_000.0 + 1e-6);
+        // Five standard errors of a proportion, from the effective sample size.
+        let tol = 5.0 * (0.25 / lw.effective_samples).sqrt() + 1e-9;
+        for (g, w) in lw.marginals.iter().flatten().zip(exact.marginals.iter().flatten()) {
+            assert!((g - w).abs() < tol, "seed {seed}: LW marginal {g} vs exact {w} (tol {tol})");
+        }
+        for x in 0..net.continuous.len() {
+            let sd = exact.variance[x].sqrt();
+            let tol = 6.0 * sd / lw.effective_samples.sqrt() + 1e-9;
+            assert!(
+                (lw.mean[x] - exact.mean[x]).abs() < tol,
+                "seed {seed}: mean of X{x}: {} vs {}",
+                lw.mean[x],
+                exact.mean[x]
+            );
+        }
+        let has_evidence =
+            !(evidence.discrete.is_empty() && evidence.soft.is_empty() && evidence.continuous.is_empty());
+        if has_evidence {
+            let rel = (lw.log_prob_evidence - exact.log_prob_evidence).abs();
+            assert!(
+                rel < 10.0 / lw.effective_samples.sqrt() + 0.02,
+                "seed {seed}: log P(e) {} vs {}",
+                lw.log_prob_evidence,
+                exact.log_prob_evidence
+            );
+        }
+        compared += 1;
+    }
+    assert_eq!(compared, 25);
+    let (net, evidence) = random_case(3);
+    assert!(likelihood_weighting(&engine, &net, &evidence, 0, 1).is_err());
+}

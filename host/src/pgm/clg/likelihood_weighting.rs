@@ -1,0 +1,163 @@
+//! Likelihood weighting (Fung & Chang 1989; Shachter & Peot 1989), the sampling baseline for
+//! every network bel reads (a discrete network is a CLG network without continuous nodes):
+//! each sample draws the unobserved variables forward from their conditionals, parents first,
+//! clamps the observed ones and is weighted by the probability (density) of the evidence given
+//! its parents. Its error falls as `1 / sqrt(effective samples)` whatever the network, which is
+//! what the enumeration and quadrature methods are measured against.
+//!
+//! The random numbers are the foundation's Philox streams drawn on the engine (uniforms for
+//! the discrete draws on stream 0, normals for the continuous ones on stream 1, one counter per
+//! sample, so a seed gives the same run on every backend); the weights and sums are f64 on the
+//! host.
+
+use std::collections::HashMap;
+
+use super::model::ClgNet;
+use super::strong_junction_tree::{ClgEvidence, resolve};
+use crate::pgm::network::draw;
+use crate::runtime::{Engine, Result, invalid};
+
+/// Samples per engine call, so that memory stays bounded for any sample count.
+const CHUNK: usize = 1 << 16;
+
+/// The estimate of one evidence case.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Weighted {
+    pub samples: usize,
+    /// `(sum w)^2 / sum w^2`.
+    pub effective_samples: f64,
+    /// `ln` of the estimate of `P(evidence)`: the mean weight.
+    pub log_prob_evidence: f64,
+    pub marginals: Vec<Vec<f64>>,
+    pub mean: Vec<f64>,
+    pub variance: Vec<f64>,
+    /// The joint discrete assignment with the largest total weight: likelihood weighting's
+    /// most likely hypothesis.
+    pub top_hypothesis: Vec<usize>,
+}
+
+/// Likelihood weighting of `net` given `evidence` with `samples` samples from `seed`. Errors on
+/// bad evidence (as [`super::ClgJunctionTree::infer`]), on zero samples and when every sample
+/// has weight 0.
+pub fn likelihood_weighting(
+    engine: &Engine,
+    net: &ClgNet,
+    evidence: &ClgEvidence,
+    samples: usize,
+    seed: u64,
+) -> Result<Weighted> {
+    net.validate()?;
+    if samples == 0 {
+        return Err(invalid("likelihood weighting needs at least one sample"));
+    }
+    let resolved = resolve(net, evidence)?;
+    let cards = net.discrete.cardinalities();
+    let (nd, nc) = (cards.len(), net.continuous.len());
+    let mut soft: Vec<Option<&[f64]>> = vec![None; nd];
+    for (name, l) in &evidence.soft {
+        // resolve checked the name and the likelihood.
+        if let Some(v) = net.discrete_index(name) {
+            soft[v] = Some(l);
+        }
+    }
+    let discrete_order = net.discrete.topological_order();
+    let continuous_order = net.continuous_topological_order()?;
+    let half_log_two_pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+
+    // Log-weights and the samples' values, chunk by chunk; the sums are shifted by the largest
+    // log-weight seen so far.
+    let mut top = f64::NEG_INFINITY;
+    let (mut sum_w, mut sum_w2) = (0.0f64, 0.0f64);
+    let mut counts: Vec<Vec<f64>> = cards.iter().map(|&k| vec![0.0; k]).collect();
+    let mut joint: HashMap<Vec<usize>, f64> = HashMap::new();
+    let (mut sum_x, mut sum_x2) = (vec![0.0; nc], vec![0.0; nc]);
+    let mut d = vec![0usize; nd];
+    let mut x = vec![0.0f64; nc];
+    for first in (0..samples).step_by(CHUNK) {
+        let n = CHUNK.min(samples - first);
+        let uniforms = engine.uniforms(seed, 0, (first * nd) as u64, n * nd)?;
+        let normals = engine.normals(seed, 1, (first * nc) as u64, n * nc)?;
+        for i in 0..n {
+            let mut logw = 0.0;
+            for &v in &discrete_order {
+                let cpt = &net.discrete.cpts[v];
+                let row = cpt.parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
+                let probs = &cpt.table[row * cards[v]..(row + 1) * cards[v]];
+                d[v] = match resolved.hard[v] {
+                    Some(s) => {
+                        logw += probs[s].ln();
+                        s
+                    }
+                    None => draw(probs, f64::from(uniforms[i * nd + v])),
+                };
+                if let Some(l) = soft[v] {
+                    logw += l[d[v]].ln();
+                }
+            }
+            for &c in &continuous_order {
+                let node = &net.continuous[c];
+                let row = node.discrete_parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
+                let g = &node.table[row];
+                let mean = g.intercept
+                    + node.continuous_parents.iter().zip(&g.coefficients).map(|(&p, a)| a * x[p]).sum::<f64>();
+                x[c] = match resolved.observed[c] {
+                    Some(value) => {
+                        logw += if g.variance > 0.0 {
+                            -0.5 * (value - mean).powi(2) / g.variance - 0.5 * g.variance.ln() - half_log_two_pi
+                        } else if value == mean {
+                            0.0
+                        } else {
+                            f64::NEG_INFINITY
+                        };
+                        value
+                    }
+                    None => mean + g.variance.sqrt() * f64::from(normals[i * nc + c]),
+                };
+            }
+            if logw == f64::NEG_INFINITY {
+                continue;
+            }
+            if logw > top {
+                // Rescale what was summed against the old top.
+                let r = (top - logw).exp();
+                sum_w *= r;
+                sum_w2 *= r * r;
+                counts.iter_mut().flatten().for_each(|c| *c *= r);
+                joint.values_mut().for_each(|c| *c *= r);
+                sum_x.iter_mut().chain(sum_x2.iter_mut()).for_each(|s| *s *= r);
+                top = logw;
+            }
+            let w = (logw - top).exp();
+            sum_w += w;
+            sum_w2 += w * w;
+            for (v, &s) in d.iter().enumerate() {
+                counts[v][s] += w;
+            }
+            *joint.entry(d.clone()).or_insert(0.0) += w;
+            for c in 0..nc {
+                sum_x[c] += w * x[c];
+                sum_x2[c] += w * x[c] * x[c];
+            }
+        }
+    }
+    if sum_w == 0.0 {
+        return Err(invalid(format!("likelihood weighting: all {samples} samples have weight 0 given the evidence")));
+    }
+    let top_hypothesis = joint
+        .into_iter()
+        .max_by(|a, b| a.1.total_cmp(&b.1).then_with(|| b.0.cmp(&a.0)))
+        .map(|(h, _)| h)
+        .unwrap_or_default();
+    let marginals = counts.iter().map(|c| c.iter().map(|w| w / sum_w).collect()).collect();
+    let mean: Vec<f64> = sum_x.iter().map(|s| s / sum_w).collect();
+    let variance = sum_x2.iter().zip(&mean).map(|(s, m)| (s / sum_w - m * m).max(0.0)).collect();
+    Ok(Weighted {
+        samples,
+        effective_samples: sum_w * sum_w / sum_w2,
+        log_prob_evidence: top + sum_w.ln() - (samples as f64).ln(),
+        marginals,
+        mean,
+        variance,
+        top_hypothesis,
+    })
+}

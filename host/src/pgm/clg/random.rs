@@ -1,0 +1,147 @@
+//! Seeded random CLG networks and evidence, for the enumeration figure and benchmarks. The
+//! generator follows the premise of Lerner & Parr's experiments: discrete variables are
+//! mostly in a "normal" state (a fault-like prior, so that a few hypotheses carry most of the
+//! prior mass) and each changes the intercepts of the continuous variables it is a parent of,
+//! so that the continuous evidence discriminates between hypotheses.
+//!
+//! The procedure, for `discrete` variables `D0..` and `continuous` variables `X0..`, every
+//! draw a Philox uniform keyed by the seed:
+//! - `Di` has `states` states and up to `max_parents` parents among `D0..D(i-1)` (each
+//!   considered with probability 0.3, first come first taken). Each CPT row puts a mass drawn
+//!   uniformly from `[0.75, 0.98]` on one state (state 0 in a third of the rows, a random state
+//!   otherwise) and spreads the rest over the other states by uniform weights.
+//! - `Xj` has one or two discrete parents (uniform among all), up to `max_parents` continuous
+//!   parents among `X0..X(j-1)` (each with probability 0.4), intercepts uniform in `[-3, 3]`
+//!   for each discrete parent state, coefficients uniform in `[-1, 1]` and variances uniform in
+//!   `[0.1, 1]`.
+//! - Evidence: one joint sample drawn forward from the network; the last `observed`
+//!   continuous variables are observed at their sampled values (no discrete evidence).
+
+use bel_kernels::philox;
+
+use super::model::{ClgNet, ContinuousNode, LinearGaussian};
+use super::strong_junction_tree::ClgEvidence;
+use crate::pgm::network::{BayesNet, Cpt, Variable, draw};
+use crate::runtime::{Result, invalid};
+
+/// The generator's sizes; see the module docs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RandomClg {
+    pub discrete: usize,
+    pub continuous: usize,
+    pub states: usize,
+    pub max_parents: usize,
+    pub observed: usize,
+}
+
+impl Default for RandomClg {
+    /// Twelve binary fault-like variables (4096 hypotheses), 24 continuous variables, 8 of
+    /// them observed.
+    fn default() -> Self {
+        RandomClg { discrete: 12, continuous: 24, states: 2, max_parents: 2, observed: 8 }
+    }
+}
+
+/// Philox uniforms in sequence: stream 0, one counter per draw.
+struct Uniforms {
+    key: [u32; 2],
+    counter: u64,
+}
+
+impl Uniforms {
+    fn next(&mut self) -> f64 {
+        let bits = philox::draw(self.key, 0, philox::counter_words(self.counter), 0)[0];
+        self.counter += 1;
+        f64::from(bits) / 4294967296.0
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+    fn below(&mut self, n: usize) -> usize {
+        ((self.next() * n as f64) as usize).min(n.saturating_sub(1))
+    }
+}
+
+/// A random network and evidence case from `seed`; see the module docs. Errors on sizes that
+/// make no network (no discrete or continuous variable, fewer than 2 states, more observed
+/// variables than continuous ones).
+pub fn random_clg(spec: &RandomClg, seed: u64) -> Result<(ClgNet, ClgEvidence)> {
+    let RandomClg { discrete: nd, continuous: nc, states: k, max_parents, observed } = *spec;
+    if nd == 0 || nc == 0 || k < 2 || observed > nc {
+        return Err(invalid(format!("random CLG: cannot build {spec:?}")));
+    }
+    let mut u = Uniforms { key: philox::key(seed), counter: 0 };
+    let mut variables = Vec::with_capacity(nd);
+    let mut cpts = Vec::with_capacity(nd);
+    for i in 0..nd {
+        variables.push(Variable { name: format!("D{i}"), states: (0..k).map(|s| format!("s{s}")).collect() });
+        let mut parents = Vec::new();
+        for p in 0..i {
+            if parents.len() < max_parents && u.next() < 0.3 {
+                parents.push(p);
+            }
+        }
+        let rows = k.pow(parents.len() as u32);
+        let mut table = Vec::with_capacity(rows * k);
+        for _ in 0..rows {
+            let main = if u.next() < 1.0 / 3.0 { 0 } else { u.below(k) };
+            let mass = u.range(0.75, 0.98);
+            let rest: Vec<f64> = (0..k).map(|_| u.range(0.05, 1.0)).collect();
+            let rest_total: f64 = rest.iter().enumerate().filter(|&(s, _)| s != main).map(|(_, w)| w).sum();
+            table.extend((0..k).map(|s| if s == main { mass } else { (1.0 - mass) * rest[s] / rest_total }));
+        }
+        cpts.push(Cpt { child: i, parents, table });
+    }
+    let discrete = BayesNet { name: format!("random-clg-{seed}"), variables, cpts };
+    let mut continuous = Vec::with_capacity(nc);
+    for j in 0..nc {
+        let mut discrete_parents = vec![u.below(nd)];
+        if nd > 1 && u.next() < 0.5 {
+            let other = u.below(nd);
+            if other != discrete_parents[0] {
+                discrete_parents.push(other);
+            }
+        }
+        discrete_parents.sort_unstable();
+        let mut continuous_parents = Vec::new();
+        for p in 0..j {
+            if continuous_parents.len() < max_parents && u.next() < 0.4 {
+                continuous_parents.push(p);
+            }
+        }
+        let rows = k.pow(discrete_parents.len() as u32);
+        let table = (0..rows)
+            .map(|_| LinearGaussian {
+                intercept: u.range(-3.0, 3.0),
+                coefficients: continuous_parents.iter().map(|_| u.range(-1.0, 1.0)).collect(),
+                variance: u.range(0.1, 1.0),
+            })
+            .collect();
+        continuous.push(ContinuousNode { name: format!("X{j}"), discrete_parents, continuous_parents, table });
+    }
+    let net = ClgNet { name: format!("random-clg-{seed}"), discrete, continuous };
+    net.validate()?;
+
+    // One forward sample (D in index order is topological, so is X).
+    let mut d = vec![0usize; nd];
+    for (i, cpt) in net.discrete.cpts.iter().enumerate() {
+        let row = cpt.parents.iter().fold(0, |r, &p| r * k + d[p]);
+        d[i] = draw(&cpt.table[row * k..(row + 1) * k], u.next());
+    }
+    let mut x = vec![0.0; nc];
+    for (j, node) in net.continuous.iter().enumerate() {
+        let row = node.discrete_parents.iter().fold(0, |r, &p| r * k + d[p]);
+        let g = &node.table[row];
+        let mean =
+            g.intercept + node.continuous_parents.iter().zip(&g.coefficients).map(|(&p, a)| a * x[p]).sum::<f64>();
+        // Box-Muller from two uniforms (the first kept away from 0).
+        let (u1, u2) = (u.next().max(1e-300), u.next());
+        let z = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+        x[j] = mean + g.variance.sqrt() * z;
+    }
+    let evidence = ClgEvidence {
+        continuous: (nc - observed..nc).map(|j| (net.continuous[j].name.clone(), x[j])).collect(),
+        ..ClgEvidence::default()
+    };
+    Ok((net, evidence))
+}

@@ -1,0 +1,135 @@
+//! Line charts for the figures (`bel track`'s KL over time, the enumeration figure): one or
+//! more panels side by side, each with labelled curves, drawn once as SVG with plotters and
+//! rendered to PNG from that SVG (`plot::svg_to_png`), so the two files never disagree.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use super::plot::svg_to_png;
+use super::{CliError, CliResult, io_error};
+
+const PANEL_WIDTH: u32 = 1200;
+const HEIGHT: u32 = 700;
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+/// One panel: axis names, whether x is drawn on a log scale (positive x only), and curves as
+/// a label with `(x, y)` points. Non-finite points are left out rather than drawn to the frame.
+pub struct Panel {
+    pub x_desc: String,
+    pub y_desc: String,
+    pub log_x: bool,
+    /// The legend in the lower right corner instead of the upper right, for rising curves.
+    pub legend_low: bool,
+    pub curves: Vec<(String, Vec<(f64, f64)>)>,
+}
+
+impl Panel {
+    /// A curve of one value per step (x = 0, 1, ...).
+    pub fn series(values: &[f64]) -> Vec<(f64, f64)> {
+        values.iter().enumerate().map(|(t, &v)| (t as f64, v)).collect()
+    }
+}
+
+fn draw_error(e: impl std::fmt::Display) -> CliError {
+    CliError::Usage(format!("drawing a figure: {e}"))
+}
+
+/// Writes `panels` side by side under `title` as SVG and PNG, creating the folders.
+pub fn write_chart(svg: &Path, png: &Path, title: &str, panels: &[Panel]) -> CliResult<()> {
+    let width = PANEL_WIDTH * panels.len().max(1) as u32;
+    let text = render(title, panels, width)?;
+    for out in [svg, png] {
+        if let Some(dir) = out.parent()
+            && !dir.as_os_str().is_empty()
+        {
+            std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+        }
+    }
+    std::fs::write(svg, &text).map_err(io_error(svg))?;
+    std::fs::write(png, svg_to_png(&text, width, HEIGHT)?).map_err(io_error(png))
+}
+
+/// `bel track`'s figure: one curve of KL divergences per approximation, over time slices.
+pub fn write_kl_plot(svg: &Path, png: &Path, title: &str, curves: &[(String, Vec<f64>)]) -> CliResult<()> {
+    let panel = Panel {
+        x_desc: "time slice".into(),
+        y_desc: "KL(exact || approximation) (nats)".into(),
+        log_x: false,
+        legend_low: false,
+        curves: curves.iter().map(|(l, v)| (l.clone(), Panel::series(v))).collect(),
+    };
+    write_chart(svg, png, title, &[panel])
+}
+
+fn render(title: &str, panels: &[Panel], width: u32) -> CliResult<String> {
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, (width, HEIGHT)).into_drawing_area();
+        root.fill(&WHITE).map_err(draw_error)?;
+        let area = root.titled(title, ("sans-serif", 26)).map_err(draw_error)?;
+        for (panel, area) in panels.iter().zip(area.split_evenly((1, panels.len().max(1)))) {
+            draw_panel(panel, &area)?;
+        }
+        root.present().map_err(draw_error)?;
+    }
+    Ok(text)
+}
+
+fn draw_panel(panel: &Panel, area: &DrawingArea<SVGBackend, plotters::coord::Shift>) -> CliResult<()> {
+    let x_of = |x: f64| if panel.log_x { x.log10() } else { x };
+    let points = |c: &[(f64, f64)]| -> Vec<(f64, f64)> {
+        c.iter()
+            .filter(|(x, y)| y.is_finite() && x.is_finite() && (!panel.log_x || *x > 0.0))
+            .map(|&(x, y)| (x_of(x), y))
+            .collect()
+    };
+    let all: Vec<(f64, f64)> = panel.curves.iter().flat_map(|(_, c)| points(c)).collect();
+    let (x0, x1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let (x0, x1) = if x0 < x1 { (x0, x1) } else { (0.0, 1.0) };
+    let top = all.iter().map(|p| p.1).fold(0.0, f64::max);
+    let top = if top > 0.0 { top * 1.05 } else { 1e-3 };
+    let mut chart = ChartBuilder::on(area)
+        .margin(20)
+        .x_label_area_size(55)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0..x1, 0f64..top)
+        .map_err(draw_error)?;
+    let log_x = panel.log_x;
+    let x_label = move |x: &f64| if log_x { format!("{:.0}", 10f64.powf(*x)) } else { format!("{x:.0}") };
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_desc.as_str())
+        .x_label_formatter(&x_label)
+        .y_desc(panel.y_desc.as_str())
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 20))
+        .light_line_style(BLACK.mix(0.05))
+        .bold_line_style(BLACK.mix(0.15))
+        .draw()
+        .map_err(draw_error)?;
+    for (i, (label, curve)) in panel.curves.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        chart
+            .draw_series(LineSeries::new(points(curve), color.stroke_width(2)))
+            .map_err(draw_error)?
+            .label(label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .position(if panel.legend_low { SeriesLabelPosition::LowerRight } else { SeriesLabelPosition::UpperRight })
+        .label_font(("sans-serif", 18))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.3))
+        .draw()
+        .map_err(draw_error)?;
+    Ok(())
+}
