@@ -157,3 +157,38 @@ fn bad_input_is_an_error() {
     fails(&["track", "bat", p(&var), "--out", out], "\"Wheels\" is not a variable");
     fails(&["track", "bat", p(&bad("empty.csv", "")), "--out", out], "empty file");
 }
+
+#[test]
+fn a_file_of_sequences_is_tracked_as_one_batch() {
+    let dir = scratch("batch");
+    let many = dir.join("many.csv");
+    ok(&bel(&["sample", "bat", "--steps", "15", "--seed", "7", "--sequences", "4", "--out", p(&many)]));
+    let out = dir.join("batch");
+    ok(&bel(&["track", "bat", p(&many), "--method", "bk:ff", "--backend", "cpu", "--out", p(&out)]));
+    let m = metrics(&out);
+    assert_eq!(m["sequences"].as_u64(), Some(4));
+    assert_eq!(m["steps"].as_u64(), Some(15));
+    assert_eq!(m["log_likelihood"].as_array().map(Vec::len), Some(4));
+    // Sequence 2 of the batch is the sequence of seed 9 tracked alone.
+    let one = dir.join("one.csv");
+    ok(&bel(&["sample", "bat", "--steps", "15", "--seed", "9", "--out", p(&one)]));
+    let single = dir.join("single");
+    ok(&bel(&["track", "bat", p(&one), "--method", "bk:ff", "--out", p(&single)]));
+    let batch_rows: Vec<String> = std::fs::read_to_string(out.join("posteriors.csv"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.strip_prefix("2,").map(str::to_string))
+        .collect();
+    let single_rows: Vec<String> =
+        std::fs::read_to_string(single.join("posteriors.csv")).unwrap().lines().skip(1).map(str::to_string).collect();
+    assert_eq!(batch_rows.len(), single_rows.len());
+    for (b, s) in batch_rows.iter().zip(&single_rows) {
+        let (b, s): (Vec<&str>, Vec<&str>) = (b.split(',').collect(), s.split(',').collect());
+        assert_eq!(b[..3], s[..3]);
+        let (x, y): (f64, f64) = (b[3].parse().unwrap(), s[3].parse().unwrap());
+        assert!((x - y).abs() < 1e-9, "{b:?} vs {s:?}");
+    }
+    let err = bel(&["track", "bat", p(&many), "--method", "exact", "--out", p(&dir.join("x"))]);
+    assert!(!err.status.success());
+    assert!(String::from_utf8_lossy(&err.stderr).contains("Boyen-Koller only"));
+}

@@ -2,7 +2,8 @@
 //! networks (`bel_host::dbn`).
 //!
 //! Sequences are CSV: a header of variable names (any subset of a slice's variables, plus an
-//! optional `sequence` column that `bel learn` uses to split several sequences), then one row
+//! optional `sequence` column that splits several sequences for `bel learn` and for a batch
+//! of `bel track`), then one row
 //! per slice; a cell is a state name, or a state index when no state has that name; an empty
 //! cell is a missing value.
 
@@ -12,7 +13,7 @@ use std::path::{Path, PathBuf};
 use bel::{Backend, Engine};
 use bel_host::dbn::boyen_koller::resolve_clusters;
 use bel_host::dbn::em::{EmOptions, batch_em, online_em, random_cpts};
-use bel_host::dbn::{Clusters, Dbn, Method, Track, builders, json, run::MAX_KL_ENTRIES, track_with};
+use bel_host::dbn::{BkBatch, Clusters, Dbn, Method, Track, builders, json, run::MAX_KL_ENTRIES, track_with};
 use clap::Args;
 use serde_json::{Value, json};
 
@@ -33,7 +34,8 @@ pub struct TrackArgs {
     /// of at most 16 entries, `auto`), or pf:N[:lw] (N particles; lw: likelihood weighting).
     #[arg(long, default_value = "bk:ff")]
     pub method: String,
-    /// cpu, gpu or auto: where a particle filter's weights and resampling run.
+    /// cpu, gpu or auto: where a particle filter's weights and resampling run, and where
+    /// Boyen-Koller runs a file of several sequences (as one batch).
     #[arg(long)]
     pub backend: Option<Backend>,
     /// Particle filter seed; with --figure, the seed of the sampled sequence.
@@ -65,6 +67,10 @@ pub struct SampleArgs {
     /// Every variable, not only the observed ones.
     #[arg(long)]
     pub all: bool,
+    /// Sequences to write (seeds `seed`, `seed + 1`, ...); above 1 a `sequence` column
+    /// numbers them.
+    #[arg(long, default_value_t = 1)]
+    pub sequences: usize,
     /// Output CSV (default: standard output).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -249,8 +255,8 @@ pub fn run_track(a: TrackArgs) -> CliResult<()> {
     }
     let path = a.observations.as_ref().ok_or_else(|| CliError::Usage("bel track needs an observations CSV".into()))?;
     let mut seqs = read_sequences(&dbn, path)?;
-    if seqs.len() != 1 {
-        return Err(CliError::Usage(format!("{}: bel track takes one sequence, not {}", path.display(), seqs.len())));
+    if seqs.len() > 1 {
+        return track_batch(&a, &dbn, &seqs, path);
     }
     let obs = seqs.remove(0);
     let method = parse_method(&dbn, &a.method)?;
@@ -373,14 +379,22 @@ fn best_seconds(dbn: &Dbn, obs: &[Vec<Option<usize>>], method: &Method) -> CliRe
 
 pub fn run_sample(a: SampleArgs) -> CliResult<()> {
     let dbn = load_model(&a.model, a.model_seed)?;
-    let traj = dbn.sample(a.seed, a.steps)?;
     let keep: Vec<usize> = (0..dbn.variables.len()).filter(|&v| a.all || dbn.variables[v].observed).collect();
-    let mut out = keep.iter().map(|&v| dbn.variables[v].name.as_str()).collect::<Vec<_>>().join(",");
+    let many = a.sequences > 1;
+    let mut header: Vec<&str> = if many { vec!["sequence"] } else { Vec::new() };
+    header.extend(keep.iter().map(|&v| dbn.variables[v].name.as_str()));
+    let mut out = header.join(",");
     out.push('\n');
-    for x in &traj {
-        let row: Vec<&str> = keep.iter().map(|&v| dbn.variables[v].states[x[v]].as_str()).collect();
-        out.push_str(&row.join(","));
-        out.push('\n');
+    for i in 0..a.sequences {
+        for x in &dbn.sample(a.seed + i as u64, a.steps)? {
+            let mut row: Vec<&str> = keep.iter().map(|&v| dbn.variables[v].states[x[v]].as_str()).collect();
+            let id = i.to_string();
+            if many {
+                row.insert(0, &id);
+            }
+            out.push_str(&row.join(","));
+            out.push('\n');
+        }
     }
     match &a.out {
         Some(path) => write(path, &out),
@@ -389,6 +403,52 @@ pub fn run_sample(a: SampleArgs) -> CliResult<()> {
             Ok(())
         }
     }
+}
+
+/// Many sequences at once: Boyen-Koller on a [`BkBatch`] on the chosen backend.
+fn track_batch(a: &TrackArgs, dbn: &Dbn, seqs: &[Vec<Vec<Option<usize>>>], path: &Path) -> CliResult<()> {
+    let Method::Bk(clusters) = parse_method(dbn, &a.method)? else {
+        return Err(CliError::Usage(format!(
+            "{}: {} sequences are tracked together by Boyen-Koller only: use --method bk[:..]",
+            path.display(),
+            seqs.len()
+        )));
+    };
+    let engine = engine(a.backend)?;
+    let mut batch = BkBatch::new(&engine, dbn, &clusters, seqs.len())?;
+    let mut posteriors = String::from("sequence,step,variable,state,probability\n");
+    let start = std::time::Instant::now();
+    let mut copying = 0.0;
+    batch.run(seqs, |t, b| {
+        let copy = std::time::Instant::now();
+        for (i, m) in b.marginals().iter().enumerate() {
+            for (v, p) in m.iter().enumerate() {
+                let var = &dbn.variables[v];
+                for (s, p) in p.iter().enumerate() {
+                    posteriors.push_str(&format!("{i},{t},{},{},{p}\n", var.name, var.states[s]));
+                }
+            }
+        }
+        copying += copy.elapsed().as_secs_f64();
+    })?;
+    let seconds = start.elapsed().as_secs_f64() - copying;
+    let steps = seqs.first().map_or(0, Vec::len);
+    let metrics = json!({
+        "model": dbn.name,
+        "method": a.method,
+        "backend": engine.describe(),
+        "sequences": seqs.len(),
+        "steps": steps,
+        "seconds": seconds,
+        "sequence_steps_per_second": (seqs.len() * steps) as f64 / seconds.max(1e-12),
+        "log_likelihood": batch.log_likelihood(),
+        "note": "a batch reports no KL divergence: run one sequence to compare it with exact filtering",
+    });
+    write(&a.out.join("posteriors.csv"), &posteriors)?;
+    let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Usage(e.to_string()))?;
+    write(&a.out.join("metrics.json"), &(text.clone() + "\n"))?;
+    println!("{text}");
+    Ok(())
 }
 
 pub fn run_learn(a: LearnArgs) -> CliResult<()> {
