@@ -264,3 +264,47 @@ fn figure_enumeration_writes_the_figure_and_its_numbers() {
     assert!(l1[2] < l1[0], "{l1:?}");
     std::fs::remove_dir_all(&out_dir).ok();
 }
+
+#[test]
+fn softmax_nodes_by_quadrature_and_by_sampling() {
+    let net = data("bayesian-networks/clg/crop.json");
+    let run = |extra: &[&str]| -> Value {
+        let mut args = vec![path(&net), "--evidence", "Buy=yes", "--backend", "cpu"];
+        args.extend_from_slice(extra);
+        serde_json::from_str(&ok_stdout(&infer(&args))).unwrap()
+    };
+    let exact = run(&[]);
+    assert_eq!(exact["softmax"]["Buy"]["yes"].as_f64(), Some(1.0));
+    let fine = run(&["--rule", "gh:64"]);
+    let price = |v: &Value| v["continuous"]["Price"]["mean"].as_f64().unwrap();
+    assert!((price(&exact) - price(&fine)).abs() < 1e-3, "{} vs {}", price(&exact), price(&fine));
+    let lw = run(&["--method", "lw:200000"]);
+    assert!((price(&lw) - price(&fine)).abs() < 0.02);
+    assert_marginals_match(&lw["marginals"], &fine["marginals"], 0.01);
+    // Buy unobserved: its marginal is E[softmax] under the price's prior mixture.
+    let out = infer(&[path(&net), "--backend", "cpu"]);
+    let free: Value = serde_json::from_str(&ok_stdout(&out)).unwrap();
+    let p_yes = free["softmax"]["Buy"]["yes"].as_f64().unwrap();
+    assert!(p_yes > 0.0 && p_yes < 1.0);
+    let out = infer(&[path(&net), "--rule", "gh:0"]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--rule"));
+}
+
+#[test]
+fn figure_softmax_writes_the_figure_and_quadrature_converges() {
+    let out_dir = std::env::temp_dir().join(format!("bel-figure3-{}", std::process::id()));
+    let out = bel()
+        .args(["figure", "softmax", "--points", "1,4,16", "--samples", "100,1000", "--runs", "2", "--reps", "2"])
+        .args(["--backend", "cpu", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let doc: Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("figure3.json")).unwrap()).unwrap();
+    let rows = doc["results"].as_array().unwrap();
+    assert_eq!(rows.len(), 5);
+    let err: Vec<f64> = rows.iter().map(|r| r["price_error"].as_f64().unwrap()).collect();
+    assert!(err[2] < err[1] && err[1] < err[0], "quadrature errors {err:?}");
+    assert!(std::fs::metadata(out_dir.join("figure3.png")).unwrap().len() > 100);
+    std::fs::remove_dir_all(&out_dir).ok();
+}

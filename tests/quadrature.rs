@@ -395,3 +395,21 @@ fn throughput_is_printed() {
         println!("{}: {rule:?} dim 4 K 4, 20000 components: {:.0} components/s", engine.describe(), 20_000.0 / s);
     }
 }
+
+#[test]
+fn augmented_clg_on_gpu_matches_cpu() {
+    use bel::pgm::ClgEvidence;
+    use bel::pgm::clg::{Stop, augmented, crop};
+    let net = crop();
+    let evidence = ClgEvidence { discrete: vec![("Buy".into(), "yes".into())], ..ClgEvidence::default() };
+    for rule in [Rule::GaussHermite { n: 10 }, Rule::Unscented3] {
+        let cpu = augmented::infer(&Engine::cpu(), &net, &evidence, &rule, Stop::default()).unwrap();
+        let gpu = augmented::infer(common::gpu(), &net, &evidence, &rule, Stop::default()).unwrap();
+        assert!((cpu.marginals[0][1] - gpu.marginals[0][1]).abs() < 1e-5, "{rule:?}: P(subsidy) {cpu:?} vs {gpu:?}");
+        for x in 0..2 {
+            assert!((cpu.mean[x] - gpu.mean[x]).abs() < 1e-4 * cpu.mean[x].abs().max(1.0), "{rule:?}: mean {x}");
+            assert!((cpu.variance[x] - gpu.variance[x]).abs() < 1e-4 * cpu.variance[x].max(1.0), "{rule:?}: var {x}");
+        }
+        assert!((cpu.log_prob_evidence - gpu.log_prob_evidence).abs() < 1e-5);
+    }
+}

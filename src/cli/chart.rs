@@ -26,6 +26,8 @@ pub struct Panel {
     pub x_desc: String,
     pub y_desc: String,
     pub log_x: bool,
+    /// y on a log scale; values below 1e-16 (an exact 0 included) are drawn at 1e-16.
+    pub log_y: bool,
     /// The legend in the lower right corner instead of the upper right, for rising curves.
     pub legend_low: bool,
     pub curves: Vec<(String, Vec<(f64, f64)>)>,
@@ -63,6 +65,7 @@ pub fn write_kl_plot(svg: &Path, png: &Path, title: &str, curves: &[(String, Vec
         x_desc: "time slice".into(),
         y_desc: "KL(exact || approximation) (nats)".into(),
         log_x: false,
+        log_y: false,
         legend_low: false,
         curves: curves.iter().map(|(l, v)| (l.clone(), Panel::series(v))).collect(),
     };
@@ -85,36 +88,52 @@ fn render(title: &str, panels: &[Panel], width: u32) -> CliResult<String> {
 
 fn draw_panel(panel: &Panel, area: &DrawingArea<SVGBackend, plotters::coord::Shift>) -> CliResult<()> {
     let x_of = |x: f64| if panel.log_x { x.log10() } else { x };
+    let y_of = |y: f64| if panel.log_y { y.max(1e-16).log10() } else { y };
     let points = |c: &[(f64, f64)]| -> Vec<(f64, f64)> {
         c.iter()
             .filter(|(x, y)| y.is_finite() && x.is_finite() && (!panel.log_x || *x > 0.0))
-            .map(|&(x, y)| (x_of(x), y))
+            .map(|&(x, y)| (x_of(x), y_of(y)))
             .collect()
     };
     let all: Vec<(f64, f64)> = panel.curves.iter().flat_map(|(_, c)| points(c)).collect();
     let (x0, x1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.0), b.max(p.0)));
     let (x0, x1) = if x0 < x1 { (x0, x1) } else { (0.0, 1.0) };
-    let top = all.iter().map(|p| p.1).fold(0.0, f64::max);
-    let top = if top > 0.0 { top * 1.05 } else { 1e-3 };
+    let (bottom, top) = if panel.log_y {
+        let (lo, hi) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        if lo < hi { (lo.floor(), hi.ceil()) } else { (-16.0, 0.0) }
+    } else {
+        let top = all.iter().map(|p| p.1).fold(0.0, f64::max);
+        (0.0, if top > 0.0 { top * 1.05 } else { 1e-3 })
+    };
     let mut chart = ChartBuilder::on(area)
         .margin(20)
         .x_label_area_size(55)
         .y_label_area_size(90)
-        .build_cartesian_2d(x0..x1, 0f64..top)
+        .build_cartesian_2d(x0..x1, bottom..top)
         .map_err(draw_error)?;
     let log_x = panel.log_x;
-    let x_label = move |x: &f64| if log_x { format!("{:.0}", 10f64.powf(*x)) } else { format!("{x:.0}") };
-    chart
-        .configure_mesh()
-        .x_desc(panel.x_desc.as_str())
+    let x_label = move |x: &f64| {
+        if !log_x {
+            format!("{x:.0}")
+        } else if *x >= 0.0 {
+            format!("{:.0}", 10f64.powf(*x))
+        } else {
+            format!("{:.0e}", 10f64.powf(*x))
+        }
+    };
+    let y_label = |y: &f64| format!("{:.0e}", 10f64.powf(*y));
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(panel.x_desc.as_str())
         .x_label_formatter(&x_label)
         .y_desc(panel.y_desc.as_str())
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 20))
         .light_line_style(BLACK.mix(0.05))
-        .bold_line_style(BLACK.mix(0.15))
-        .draw()
-        .map_err(draw_error)?;
+        .bold_line_style(BLACK.mix(0.15));
+    if panel.log_y {
+        mesh.y_label_formatter(&y_label);
+    }
+    mesh.draw().map_err(draw_error)?;
     for (i, (label, curve)) in panel.curves.iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
         chart

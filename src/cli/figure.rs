@@ -1,8 +1,13 @@
-//! `bel figure enumeration`: Lerner & Parr's Figure 2 on seeded random CLG networks
-//! (`bel::pgm::clg::random`): the L1 distance of the discrete posterior to the exact one
-//! against the number of enumerated hypotheses, and the share of runs whose most likely
-//! hypothesis is among the exact three most likely, for the anytime enumeration and for
-//! likelihood weighting given the same time.
+//! The research report's hybrid-network figures.
+//!
+//! - `bel figure enumeration`: Lerner & Parr's Figure 2 on seeded random CLG networks
+//!   (`bel::pgm::clg::random`): the L1 distance of the discrete posterior to the exact one
+//!   against the number of enumerated hypotheses, and the share of runs whose most likely
+//!   hypothesis is among the exact three most likely, for the anytime enumeration and for
+//!   likelihood weighting given the same time.
+//! - `bel figure softmax`: Figure 3 on the crop network (`bel::pgm::clg::crop`): the error of
+//!   the Price query against the time spent, for the quadrature method at several rules and for
+//!   likelihood weighting at several sample counts.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -11,7 +16,12 @@ use clap::{Args, Subcommand};
 use serde::Serialize;
 
 use bel::Engine;
-use bel::pgm::clg::{ClgJunctionTree, Enumerator, RandomClg, Stop, likelihood_weighting, random_clg};
+use bel::pgm::ClgEvidence;
+use bel::pgm::clg::{
+    ClgJunctionTree, Enumerator, RandomClg, Stop, augmented, crop, likelihood_weighting,
+    likelihood_weighting_augmented, random_clg,
+};
+use bel::quadrature::Rule;
 
 use super::bench::{machine, write_outputs};
 use super::chart::{Panel, write_chart};
@@ -27,6 +37,38 @@ pub struct FigureArgs {
 enum FigureWhat {
     /// Figure 2: anytime hypothesis enumeration against likelihood weighting on random CLGs.
     Enumeration(EnumerationArgs),
+    /// Figure 3: a softmax child by quadrature against likelihood weighting (crop network).
+    Softmax(SoftmaxArgs),
+}
+
+#[derive(Args, Debug)]
+struct SoftmaxArgs {
+    /// Gauss-Hermite points per dimension of the quadrature runs.
+    #[arg(long, value_delimiter = ',', default_values_t = [1usize, 2, 3, 4, 5, 6, 8, 10, 12, 16])]
+    points: Vec<usize>,
+    /// Sample counts of the likelihood-weighting runs.
+    #[arg(long, value_delimiter = ',', default_values_t = [100usize, 300, 1_000, 3_000, 10_000, 30_000, 100_000, 300_000, 1_000_000])]
+    samples: Vec<usize>,
+    /// Likelihood-weighting runs (seeds) per sample count; errors and times are their means.
+    #[arg(long, default_value_t = 10)]
+    runs: usize,
+    /// Repetitions of each quadrature run for its time (the median is kept).
+    #[arg(long, default_value_t = 50)]
+    reps: usize,
+    /// cpu, gpu or auto: where the quadrature and the random numbers run.
+    #[arg(long)]
+    backend: Option<bel::Backend>,
+    #[arg(long, default_value = "out/figure3")]
+    out: PathBuf,
+}
+
+#[derive(Serialize)]
+struct SoftmaxRow {
+    method: String,
+    seconds: f64,
+    price_mean: f64,
+    price_error: f64,
+    subsidy_error: f64,
 }
 
 #[derive(Args, Debug)]
@@ -70,6 +112,7 @@ struct Row {
 pub fn run(a: FigureArgs) -> CliResult<()> {
     match a.what {
         FigureWhat::Enumeration(e) => enumeration(e),
+        FigureWhat::Softmax(s) => softmax(s),
     }
 }
 
@@ -176,6 +219,7 @@ fn enumeration(a: EnumerationArgs) -> CliResult<()> {
             x_desc: "hypotheses enumerated (likelihood weighting: the same time)".into(),
             y_desc: "mean L1 distance of the discrete marginals to exact".into(),
             log_x: true,
+            log_y: false,
             legend_low: false,
             curves: vec![
                 ("enumeration".into(), curve("enumerate_l1")),
@@ -186,6 +230,7 @@ fn enumeration(a: EnumerationArgs) -> CliResult<()> {
             x_desc: "hypotheses enumerated (likelihood weighting: the same time)".into(),
             y_desc: "share of runs: top hypothesis among the exact top 3".into(),
             log_x: true,
+            log_y: false,
             legend_low: true,
             curves: vec![
                 ("enumeration".into(), curve("enumerate_top3_share")),
@@ -208,5 +253,94 @@ fn enumeration(a: EnumerationArgs) -> CliResult<()> {
     });
     write_outputs(&a.out.join("figure2.json"), &doc, &rows)?;
     println!("{}", serde_json::to_string_pretty(&doc["summary"]).unwrap_or_default());
+    Ok(())
+}
+
+fn softmax(a: SoftmaxArgs) -> CliResult<()> {
+    let engine = Engine::new(match a.backend {
+        Some(b) => b,
+        None => bel::Backend::from_env()?,
+    })?;
+    let net = crop();
+    let evidence = ClgEvidence { discrete: vec![("Buy".into(), "yes".into())], ..ClgEvidence::default() };
+    // The reference: 64 Gauss-Hermite points in f64, which the test suite holds to a
+    // brute-force integration.
+    let reference = augmented::infer(&Engine::cpu(), &net, &evidence, &Rule::GaussHermite { n: 64 }, Stop::default())?;
+    let (price, subsidy) = (reference.mean[1], reference.marginals[0][1]);
+    let mut rows = Vec::new();
+    for &n in &a.points {
+        let rule = Rule::GaussHermite { n };
+        let mut times = Vec::with_capacity(a.reps);
+        let mut post = None;
+        for _ in 0..a.reps.max(1) {
+            let start = Instant::now();
+            post = Some(augmented::infer(&engine, &net, &evidence, &rule, Stop::default())?);
+            times.push(start.elapsed().as_secs_f64());
+        }
+        times.sort_by(f64::total_cmp);
+        let post = post.expect("one run");
+        rows.push(SoftmaxRow {
+            method: format!("quadrature GH{n}"),
+            seconds: times[times.len() / 2],
+            price_mean: post.mean[1],
+            price_error: (post.mean[1] - price).abs(),
+            subsidy_error: (post.marginals[0][1] - subsidy).abs(),
+        });
+    }
+    for &n in &a.samples {
+        let (mut seconds, mut price_error, mut subsidy_error, mut mean) = (0.0, 0.0, 0.0, 0.0);
+        for run in 0..a.runs.max(1) {
+            let start = Instant::now();
+            let w = likelihood_weighting_augmented(&engine, &net, &evidence, n, run as u64 + 1)?;
+            seconds += start.elapsed().as_secs_f64();
+            price_error += (w.mean[1] - price).abs();
+            subsidy_error += (w.marginals[0][1] - subsidy).abs();
+            mean += w.mean[1];
+        }
+        let runs = a.runs.max(1) as f64;
+        rows.push(SoftmaxRow {
+            method: format!("likelihood weighting {n}"),
+            seconds: seconds / runs,
+            price_mean: mean / runs,
+            price_error: price_error / runs,
+            subsidy_error: subsidy_error / runs,
+        });
+    }
+    let curve = |prefix: &str, f: &dyn Fn(&SoftmaxRow) -> f64| -> Vec<(f64, f64)> {
+        rows.iter().filter(|r| r.method.starts_with(prefix)).map(|r| (r.seconds, f(r))).collect()
+    };
+    let panel = |y_desc: &str, f: &dyn Fn(&SoftmaxRow) -> f64| Panel {
+        x_desc: "seconds per query".into(),
+        y_desc: y_desc.into(),
+        log_x: true,
+        log_y: true,
+        legend_low: false,
+        curves: vec![
+            ("quadrature (Gauss-Hermite 1..16 points)".into(), curve("quadrature", f)),
+            ("likelihood weighting (100..1M samples)".into(), curve("likelihood", f)),
+        ],
+    };
+    let panels = [
+        panel("|E[Price | Buy] - exact|", &|r| r.price_error),
+        panel("|P(Subsidize | Buy) - exact|", &|r| r.subsidy_error),
+    ];
+    let title = "Softmax child by quadrature vs likelihood weighting: crop network, query Price given Buy = yes";
+    write_chart(&a.out.join("figure3.svg"), &a.out.join("figure3.png"), title, &panels)?;
+    let doc = serde_json::json!({
+        "figure": "Lerner, Segal & Koller (2001), in the research report's Figure 3",
+        "network": "bel::pgm::clg::crop",
+        "reference": { "price_mean": price, "price_variance": reference.variance[1], "subsidy": subsidy, "rule": "GH64 f64" },
+        "backend": engine.describe(),
+        "machine": machine(),
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "results": rows,
+    });
+    write_outputs(&a.out.join("figure3.json"), &doc, &rows)?;
+    for r in &rows {
+        println!(
+            "{:<28} {:>10.2e} s  price error {:>9.2e}  subsidy error {:>9.2e}",
+            r.method, r.seconds, r.price_error, r.subsidy_error
+        );
+    }
     Ok(())
 }

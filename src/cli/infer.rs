@@ -53,6 +53,21 @@ pub struct InferArgs {
     /// Seed of likelihood weighting's samples.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Quadrature rule for softmax nodes: gh:N (Gauss-Hermite, N points per dimension), ut3
+    /// (unscented, degree 3) or stroud5 (degree 5).
+    #[arg(long, default_value = "gh:20")]
+    pub rule: String,
+}
+
+fn parse_rule(text: &str) -> CliResult<bel::quadrature::Rule> {
+    use bel::quadrature::Rule;
+    let bad = || CliError::Usage(format!("unknown --rule {text:?}: gh:N (N > 0), ut3 or stroud5"));
+    match text.split_once(':') {
+        Some(("gh", n)) => Ok(Rule::GaussHermite { n: n.parse().ok().filter(|&n| n > 0).ok_or_else(bad)? }),
+        None if text == "ut3" => Ok(Rule::Unscented3),
+        None if text == "stroud5" => Ok(Rule::Stroud5),
+        _ => Err(bad()),
+    }
 }
 
 /// What `--method` asks for.
@@ -84,6 +99,8 @@ enum Format {
 enum Model {
     Discrete(BayesNet),
     Clg(ClgNet),
+    /// A CLG network with softmax nodes.
+    Augmented(clg::AugmentedClg),
     Uai(MarkovNet),
 }
 
@@ -139,6 +156,7 @@ pub fn run(a: InferArgs) -> CliResult<()> {
             run_clg(&a, format, &ClgNet { name: discrete.name.clone(), discrete, continuous: Vec::new() }, method)
         }
         Model::Clg(net) => run_clg(&a, format, &net, method),
+        Model::Augmented(net) => run_augmented(&a, format, &net, method),
     }
 }
 
@@ -155,7 +173,10 @@ fn load(path: &Path) -> CliResult<Model> {
         "bif" => Model::Discrete(bif::read(path)?),
         "xml" | "xmlbif" | "bifxml" => Model::Discrete(xmlbif::read(path)?),
         "net" => split(clg::hugin::parse(&source::read_text(path)?, &name)?),
-        "json" => split(clg::json::parse(&source::read_text(path)?, &name)?),
+        "json" => {
+            let net = clg::json::parse_augmented(&source::read_text(path)?, &name)?;
+            if net.softmax.is_empty() { split(net.clg) } else { Model::Augmented(net) }
+        }
         "uai" => Model::Uai(uai::read_model(path)?),
         other => {
             return Err(CliError::Usage(format!("{name}: unknown network format .{other}; supported: {SUPPORTED}")));
@@ -484,6 +505,75 @@ fn clg_case(
 }
 
 fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliResult<()> {
+    let jt = ClgJunctionTree::build(net)?;
+    let engine = if matches!(method, Method::Lw(_)) { engine(a)? } else { Engine::cpu() };
+    answer_cases(a, format, net, |c: &Case| clg_case(&jt, &engine, method, a.seed, &clg_evidence(c)))
+}
+
+/// A network with softmax nodes: `exact` enumerates every hypothesis, `enumerate:K` the K most
+/// probable, each softmax product replaced by its moments from `--rule`; `lw:N` samples.
+fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method: Method) -> CliResult<()> {
+    let rule = parse_rule(&a.rule)?;
+    let engine = engine(a)?;
+    let infer = |c: &Case| -> bel::Result<(ClgPosterior, Map<String, Value>)> {
+        let evidence = clg_evidence(c);
+        let (posterior, softmax) = match method {
+            Method::Lw(n) => {
+                let w = clg::likelihood_weighting_augmented(&engine, net, &evidence, n, a.seed)?;
+                let p = ClgPosterior {
+                    log_prob_evidence: w.log_prob_evidence,
+                    marginals: w.marginals,
+                    mean: w.mean,
+                    variance: w.variance,
+                    mixtures: Vec::new(),
+                };
+                (p, w.softmax_marginals)
+            }
+            Method::Exact | Method::Enumerate(_) => {
+                let stop = match method {
+                    Method::Enumerate(k) => clg::Stop { hypotheses: Some(k), ..clg::Stop::default() },
+                    _ => clg::Stop::default(),
+                };
+                let post = clg::augmented::infer(&engine, net, &evidence, &rule, stop)?;
+                let p = ClgPosterior {
+                    log_prob_evidence: post.log_prob_evidence,
+                    marginals: post.marginals,
+                    mean: post.mean,
+                    variance: post.variance,
+                    mixtures: Vec::new(),
+                };
+                (p, post.softmax_marginals)
+            }
+        };
+        let mut extra = Map::new();
+        let nodes: Map<String, Value> = net
+            .softmax
+            .iter()
+            .zip(&softmax)
+            .map(|(node, m)| {
+                let states: Map<String, Value> =
+                    node.states.iter().zip(m).map(|(s, p)| (s.clone(), json!(p))).collect();
+                (node.name.clone(), Value::Object(states))
+            })
+            .collect();
+        extra.insert("softmax".into(), Value::Object(nodes));
+        extra.insert("method".into(), json!(a.method));
+        if !matches!(method, Method::Lw(_)) {
+            extra.insert("rule".into(), json!(a.rule));
+        }
+        Ok((posterior, extra))
+    };
+    answer_cases(a, format, &net.clg, infer)
+}
+
+/// Answers the command line's case, or each case of `--evidence-file` as a JSON line, with
+/// `infer` (the posterior and what its method adds to the JSON).
+fn answer_cases(
+    a: &InferArgs,
+    format: Format,
+    net: &ClgNet,
+    infer: impl Fn(&Case) -> bel::Result<(ClgPosterior, Map<String, Value>)>,
+) -> CliResult<()> {
     if a.mpe {
         return Err(CliError::Usage("--mpe needs a discrete network; this one has continuous nodes".into()));
     }
@@ -491,9 +581,6 @@ fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliRe
         return Err(CliError::Usage("--format uai-mar is for exact inference on a discrete network".into()));
     }
     let base = command_line_case(a, &net.discrete, Some(net))?;
-    let jt = ClgJunctionTree::build(net)?;
-    let engine = if matches!(method, Method::Lw(_)) { engine(a)? } else { Engine::cpu() };
-    let infer = |c: &Case| clg_case(&jt, &engine, method, a.seed, &clg_evidence(c));
     if let Some(file) = &a.evidence_file {
         batch_format(format)?;
         let cases = read_cases(file, &net.discrete, Some(net))?;

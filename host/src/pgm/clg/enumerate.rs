@@ -82,6 +82,15 @@ pub struct Enumerated {
     pub exhausted: bool,
 }
 
+/// The continuous variables' Gaussian under one hypothesis, given the continuous evidence:
+/// mean, covariance (row-major; the rows and columns of observed variables are 0) and the
+/// evidence's log-density.
+pub(crate) struct Conditioned {
+    pub mean: Vec<f64>,
+    pub cov: Vec<f64>,
+    pub log_likelihood: f64,
+}
+
 /// A subspace of assignments and its best member.
 struct Subspace {
     best: Explanation,
@@ -244,9 +253,19 @@ impl Enumerator {
     }
 
     /// The Gaussian of the continuous variables under `states`, conditioned on the continuous
-    /// evidence. Errors when the evidence's covariance is singular (an observed variable that
-    /// is a deterministic function of other observed ones).
+    /// evidence, as a [`Hypothesis`].
     fn gaussian(&self, states: Vec<usize>, log_prior: f64) -> Result<Hypothesis> {
+        let c = self.conditioned(&states)?;
+        let nc = c.mean.len();
+        let variance = (0..nc).map(|x| c.cov[x * nc + x]).collect();
+        Ok(Hypothesis { states, log_prior, log_likelihood: c.log_likelihood, mean: c.mean, variance })
+    }
+
+    /// The joint Gaussian of the continuous variables under `states` (built in topological
+    /// order), conditioned on the continuous evidence, with the evidence's log-density. Errors
+    /// when the evidence's covariance is singular (an observed variable that is a deterministic
+    /// function of other observed ones).
+    pub(crate) fn conditioned(&self, states: &[usize]) -> Result<Conditioned> {
         let nc = self.net.continuous.len();
         let mut mu = vec![0.0; nc];
         let mut cov = Mat::<f64>::zeros(nc, nc);
@@ -269,7 +288,8 @@ impl Enumerator {
         }
         let seen: Vec<usize> = (0..nc).filter(|&x| self.observed[x].is_some()).collect();
         let hidden: Vec<usize> = (0..nc).filter(|&x| self.observed[x].is_none()).collect();
-        let (mut mean, mut variance) = (mu.clone(), (0..nc).map(|x| cov[(x, x)]).collect::<Vec<f64>>());
+        let mut mean = mu.clone();
+        let mut post: Vec<f64> = (0..nc * nc).map(|i| cov[(i / nc, i % nc)]).collect();
         let mut log_likelihood = 0.0;
         if !seen.is_empty() {
             let k = seen.len();
@@ -289,15 +309,25 @@ impl Enumerator {
             let gain = llt.solve(&cross);
             for (j, &h) in hidden.iter().enumerate() {
                 mean[h] += (0..k).map(|i| gain[(i, j)] * resid[(i, 0)]).sum::<f64>();
-                variance[h] -= (0..k).map(|i| gain[(i, j)] * cross[(i, j)]).sum::<f64>();
-                variance[h] = variance[h].max(0.0);
+                for (jj, &hh) in hidden.iter().enumerate() {
+                    post[h * nc + hh] -= (0..k).map(|i| gain[(i, j)] * cross[(i, jj)]).sum::<f64>();
+                }
+                post[h * nc + h] = post[h * nc + h].max(0.0);
             }
             for &s in &seen {
                 mean[s] = self.observed[s].unwrap_or(mean[s]);
-                variance[s] = 0.0;
+                for x in 0..nc {
+                    post[s * nc + x] = 0.0;
+                    post[x * nc + s] = 0.0;
+                }
             }
         }
-        Ok(Hypothesis { states, log_prior, log_likelihood, mean, variance })
+        Ok(Conditioned { mean, cov: post, log_likelihood })
+    }
+
+    /// `ln P(discrete evidence)`, with the soft evidence.
+    pub(crate) fn log_discrete_evidence(&self) -> f64 {
+        self.log_evidence
     }
 
     /// The posterior over the hypotheses enumerated so far. Errors before the first one.

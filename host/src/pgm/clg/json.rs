@@ -44,6 +44,24 @@
 //!   variance)`: `coefficients` names each continuous parent exactly once, and `variance` is a
 //!   **variance**, not a standard deviation; it must be finite and `>= 0` (0 is a deterministic
 //!   node). The continuous graph must be acyclic.
+//! - An optional top-level `softmax` map holds discrete nodes with continuous parents (an
+//!   augmented CLG network, read by [`parse_augmented`]): each has `states`,
+//!   `discrete_parents`, `continuous_parents` and a `table` with one entry per joint state of
+//!   its discrete parents (named in `given`, as above), each with `weights` (per state, a map
+//!   from each continuous parent to its weight) and `bias` (per state a number):
+//!   `P(node = k | x) = exp(w_k · x + b_k) / Σ_j exp(w_j · x + b_j)`. A softmax node has no
+//!   children. [`parse`] refuses a file with softmax nodes, which exact CLG inference cannot
+//!   take.
+//!
+//!   ```json
+//!   "softmax": {
+//!    "Buy": {
+//!     "states": ["no", "yes"], "discrete_parents": [], "continuous_parents": ["Price"],
+//!     "table": [ { "given": {}, "weights": { "no": { "Price": 0 }, "yes": { "Price": -1.5 } },
+//!                  "bias": { "no": 0, "yes": 9 } } ]
+//!    }
+//!   }
+//!   ```
 //! - `label` (on nodes), `description`, `type` and `reference` (top level) are ignored; any other
 //!   key is an error, so that a misspelt key does not pass unnoticed.
 //!
@@ -72,6 +90,7 @@ use std::path::Path;
 
 use serde_json::{Map, Value, json};
 
+use super::augmented::{AugmentedClg, Softmax, SoftmaxNode};
 use super::model::{ClgNet, ContinuousNode, LinearGaussian, joint_states};
 use crate::pgm::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{Result, invalid};
@@ -85,15 +104,39 @@ pub fn read(path: &Path) -> Result<ClgNet> {
 /// Parses a CLG network from JSON text in either dialect; `source` names it in errors, and a
 /// syntax error also gives serde_json's line and column.
 pub fn parse(text: &str, source: &str) -> Result<ClgNet> {
+    let net = parse_augmented(text, source)?;
+    if let Some(s) = net.softmax.first() {
+        return Err(invalid(format!(
+            "{source}: {} is a softmax node (a discrete child of continuous parents), which exact CLG inference \
+             cannot take: read the file as an augmented network",
+            s.name
+        )));
+    }
+    Ok(net.clg)
+}
+
+/// Parses a CLG network with optional softmax nodes (bel's dialect; pgmpy's has none).
+pub fn parse_augmented(text: &str, source: &str) -> Result<AugmentedClg> {
     let value: Value = serde_json::from_str(text).map_err(|e| invalid(format!("{source}: malformed JSON: {e}")))?;
     let top = value.as_object().ok_or_else(|| invalid(format!("{source}: the top level is not a JSON object")))?;
     let net = if top.contains_key("cpds") {
-        parse_pgmpy(top).map_err(|e| invalid(format!("{source}: {e}")))?
+        AugmentedClg { clg: parse_pgmpy(top).map_err(|e| invalid(format!("{source}: {e}")))?, softmax: Vec::new() }
     } else {
-        parse_bel(top).map_err(|e| invalid(format!("{source}: {e}")))?
+        let clg = parse_bel(top).map_err(|e| invalid(format!("{source}: {e}")))?;
+        let softmax = match top.get("softmax") {
+            None => Vec::new(),
+            Some(v) => parse_softmax(v, &clg).map_err(|e| invalid(format!("{source}: {e}")))?,
+        };
+        AugmentedClg { clg, softmax }
     };
     net.validate().map_err(|e| invalid(format!("{source}: {}", strip(&e.to_string()))))?;
     Ok(net)
+}
+
+/// [`parse_augmented`] of a file.
+pub fn read_augmented(path: &Path) -> Result<AugmentedClg> {
+    let text = crate::pgm::source::read_text(path)?;
+    parse_augmented(&text, &path.display().to_string())
 }
 
 /// A discrete network from bel's JSON format; errors if the file has continuous nodes.
@@ -113,7 +156,19 @@ pub fn bayes_net_to_json(net: &BayesNet) -> Result<String> {
 /// The network in bel's format (see the module documentation). Errors on a network that fails
 /// [`ClgNet::validate`].
 pub fn write(net: &ClgNet) -> Result<String> {
-    net.validate()?;
+    write_augmented(&AugmentedClg { clg: net.clone(), softmax: Vec::new() })
+}
+
+/// The `given` object of table row `row` of a node with these discrete parents.
+fn given_json(dparents: &[&Variable], row: usize) -> Map<String, Value> {
+    let cards: Vec<usize> = dparents.iter().map(|v| v.states.len()).collect();
+    dparents.iter().zip(decode(row, &cards)).map(|(v, s)| (v.name.clone(), json!(v.states[s]))).collect()
+}
+
+/// An augmented network in bel's format; without softmax nodes the `softmax` key is left out.
+pub fn write_augmented(aug: &AugmentedClg) -> Result<String> {
+    aug.validate()?;
+    let net = &aug.clg;
     let vars = &net.discrete.variables;
     let mut discrete = Map::new();
     for (v, cpt) in vars.iter().zip(&net.discrete.cpts) {
@@ -124,16 +179,12 @@ pub fn write(net: &ClgNet) -> Result<String> {
     for node in &net.continuous {
         let dparents: Vec<&Variable> = node.discrete_parents.iter().map(|&d| &vars[d]).collect();
         let cparents: Vec<&str> = node.continuous_parents.iter().map(|&p| net.continuous[p].name.as_str()).collect();
-        let cards: Vec<usize> = dparents.iter().map(|v| v.states.len()).collect();
         let table: Vec<Value> = node
             .table
             .iter()
             .enumerate()
             .map(|(i, lg)| {
-                let mut given = Map::new();
-                for (v, s) in dparents.iter().zip(decode(i, &cards)) {
-                    given.insert(v.name.clone(), json!(v.states[s]));
-                }
+                let given = given_json(&dparents, i);
                 let mut coefficients = Map::new();
                 for (p, b) in cparents.iter().zip(&lg.coefficients) {
                     coefficients.insert(p.to_string(), json!(b));
@@ -147,7 +198,45 @@ pub fn write(net: &ClgNet) -> Result<String> {
             json!({ "discrete_parents": dnames, "continuous_parents": cparents, "table": table }),
         );
     }
-    let doc = json!({ "name": net.name, "discrete": discrete, "continuous": continuous });
+    let mut doc = json!({ "name": net.name, "discrete": discrete, "continuous": continuous });
+    if !aug.softmax.is_empty() {
+        let mut softmax = Map::new();
+        for node in &aug.softmax {
+            let dparents: Vec<&Variable> = node.discrete_parents.iter().map(|&d| &vars[d]).collect();
+            let cparents: Vec<&str> =
+                node.continuous_parents.iter().map(|&p| net.continuous[p].name.as_str()).collect();
+            let p = cparents.len();
+            let table: Vec<Value> = node
+                .table
+                .iter()
+                .enumerate()
+                .map(|(i, cpd)| {
+                    let weights: Map<String, Value> = node
+                        .states
+                        .iter()
+                        .enumerate()
+                        .map(|(k, st)| {
+                            let w: Map<String, Value> = cparents
+                                .iter()
+                                .enumerate()
+                                .map(|(j, c)| (c.to_string(), json!(cpd.weights[k * p + j])))
+                                .collect();
+                            (st.clone(), Value::Object(w))
+                        })
+                        .collect();
+                    let bias: Map<String, Value> =
+                        node.states.iter().zip(&cpd.bias).map(|(st, b)| (st.clone(), json!(b))).collect();
+                    json!({ "given": given_json(&dparents, i), "weights": weights, "bias": bias })
+                })
+                .collect();
+            let dnames: Vec<&str> = dparents.iter().map(|v| v.name.as_str()).collect();
+            softmax.insert(
+                node.name.clone(),
+                json!({ "states": node.states, "discrete_parents": dnames, "continuous_parents": cparents, "table": table }),
+            );
+        }
+        doc["softmax"] = Value::Object(softmax);
+    }
     serde_json::to_string_pretty(&doc).map_err(|e| invalid(format!("writing JSON: {e}")))
 }
 
@@ -191,8 +280,96 @@ fn check_keys(map: &Map<String, Value>, allowed: &[&str], what: &str) -> Plain<(
     }
 }
 
+/// The table row an entry's `given` names (the discrete parents `dps`, indices `parents`).
+fn given_index(
+    entry: &Map<String, Value>,
+    dps: &[String],
+    parents: &[usize],
+    discrete: &BayesNet,
+    what: &str,
+) -> Plain<usize> {
+    let empty = Map::new();
+    let given = match entry.get("given") {
+        None => &empty,
+        Some(g) => object(g, &format!("{what}: given"))?,
+    };
+    if let Some(k) = given.keys().find(|k| !dps.contains(k)) {
+        return Err(format!("{what}: given names {k}, which is not a discrete parent"));
+    }
+    let mut index = 0;
+    for (&d, p) in parents.iter().zip(dps) {
+        let var = &discrete.variables[d];
+        let state =
+            given.get(p).and_then(Value::as_str).ok_or_else(|| format!("{what}: given lacks a state of {p}"))?;
+        let s = var
+            .state_index(state)
+            .ok_or_else(|| format!("{what}: {p} has no state {state} (states: {})", var.states.join(", ")))?;
+        index = index * var.states.len() + s;
+    }
+    Ok(index)
+}
+
+/// The `softmax` map of bel's format, over an already parsed CLG part.
+fn parse_softmax(v: &Value, clg: &ClgNet) -> Plain<Vec<SoftmaxNode>> {
+    let mut out = Vec::new();
+    for (name, node) in object(v, "softmax")? {
+        let what = format!("softmax node {name}");
+        let node = object(node, &what)?;
+        check_keys(node, &["label", "states", "discrete_parents", "continuous_parents", "table"], &what)?;
+        let states = strings(node.get("states"), &format!("{what}: states"))?;
+        let dps = strings(node.get("discrete_parents"), &format!("{what}: discrete_parents"))?;
+        let discrete_parents = dps
+            .iter()
+            .map(|p| clg.discrete_index(p).ok_or_else(|| format!("{what}: unknown discrete parent {p}")))
+            .collect::<Plain<Vec<_>>>()?;
+        let cps = strings(node.get("continuous_parents"), &format!("{what}: continuous_parents"))?;
+        let continuous_parents = cps
+            .iter()
+            .map(|p| clg.continuous_index(p).ok_or_else(|| format!("{what}: unknown continuous parent {p}")))
+            .collect::<Plain<Vec<_>>>()?;
+        let cards = discrete_parents.iter().map(|&d| clg.discrete.variables[d].states.len());
+        let rows = joint_states(cards).ok_or(format!("{what}: its discrete parents have too many joint states"))?;
+        let entries = match node.get("table") {
+            Some(Value::Array(xs)) if xs.len() == rows => xs,
+            Some(Value::Array(xs)) => return Err(format!("{what}: table has {} entries, expected {rows}", xs.len())),
+            Some(x) => return Err(format!("{what}: table is not a list: {x}")),
+            None => return Err(format!("{what}: table is missing")),
+        };
+        let mut table: Vec<Option<Softmax>> = vec![None; rows];
+        for (r, entry) in entries.iter().enumerate() {
+            let what = format!("{what}, table entry {r}");
+            let entry = object(entry, &what)?;
+            check_keys(entry, &["given", "weights", "bias"], &what)?;
+            let index = given_index(entry, &dps, &discrete_parents, &clg.discrete, &what)?;
+            let weights_of = object(entry.get("weights").unwrap_or(&Value::Null), &format!("{what}: weights"))?;
+            let bias_of = object(entry.get("bias").unwrap_or(&Value::Null), &format!("{what}: bias"))?;
+            if let Some(k) = weights_of.keys().chain(bias_of.keys()).find(|k| !states.contains(k)) {
+                return Err(format!("{what}: {k} is not a state of {name}"));
+            }
+            let mut weights = Vec::with_capacity(states.len() * cps.len());
+            let mut bias = Vec::with_capacity(states.len());
+            for st in &states {
+                let w = object(weights_of.get(st).unwrap_or(&Value::Null), &format!("{what}: the weights of {st}"))?;
+                if let Some(k) = w.keys().find(|k| !cps.contains(k)) {
+                    return Err(format!("{what}: a weight for {k}, which is not a continuous parent"));
+                }
+                for p in &cps {
+                    weights.push(number(w.get(p), &format!("{what}: the weight of {p} for {st}"))?);
+                }
+                bias.push(number(bias_of.get(st), &format!("{what}: the bias of {st}"))?);
+            }
+            if table[index].replace(Softmax { weights, bias }).is_some() {
+                return Err(format!("{what}: a second entry for the same given states"));
+            }
+        }
+        let table = table.into_iter().collect::<Option<Vec<_>>>().ok_or(format!("{what}: a given state is missing"))?;
+        out.push(SoftmaxNode { name: name.clone(), states, discrete_parents, continuous_parents, table });
+    }
+    Ok(out)
+}
+
 fn parse_bel(top: &Map<String, Value>) -> Plain<ClgNet> {
-    check_keys(top, &["name", "description", "type", "discrete", "continuous", "reference"], "top level")?;
+    check_keys(top, &["name", "description", "type", "discrete", "continuous", "softmax", "reference"], "top level")?;
     let name = match top.get("name") {
         None => String::new(),
         Some(v) => v.as_str().ok_or("name is not a string")?.to_string(),
@@ -283,25 +460,7 @@ fn parse_bel(top: &Map<String, Value>) -> Plain<ClgNet> {
             let entry = object(entry, &what)?;
             check_keys(entry, &["given", "intercept", "coefficients", "variance"], &what)?;
             let empty = Map::new();
-            let given = match entry.get("given") {
-                None => &empty,
-                Some(g) => object(g, &format!("{what}: given"))?,
-            };
-            if let Some(k) = given.keys().find(|k| !dps.contains(k)) {
-                return Err(format!("{what}: given names {k}, which is not a discrete parent"));
-            }
-            let mut index = 0;
-            for (&d, p) in discrete_parents.iter().zip(&dps) {
-                let var = &discrete.variables[d];
-                let state = given
-                    .get(p)
-                    .and_then(Value::as_str)
-                    .ok_or_else(|| format!("{what}: given lacks a state of {p}"))?;
-                let s = var
-                    .state_index(state)
-                    .ok_or_else(|| format!("{what}: {p} has no state {state} (states: {})", var.states.join(", ")))?;
-                index = index * var.states.len() + s;
-            }
+            let index = given_index(entry, &dps, &discrete_parents, &discrete, &what)?;
             let coefs = match entry.get("coefficients") {
                 None => &empty,
                 Some(c) => object(c, &format!("{what}: coefficients"))?,

@@ -12,9 +12,11 @@
 
 use std::collections::HashMap;
 
+use super::augmented::{AugmentedClg, SoftmaxNode, split_evidence};
 use super::model::ClgNet;
 use super::strong_junction_tree::{ClgEvidence, resolve};
 use crate::pgm::network::draw;
+use crate::quadrature::softmax_log_prob;
 use crate::runtime::{Engine, Result, invalid};
 
 /// Samples per engine call, so that memory stays bounded for any sample count.
@@ -31,6 +33,8 @@ pub struct Weighted {
     pub marginals: Vec<Vec<f64>>,
     pub mean: Vec<f64>,
     pub variance: Vec<f64>,
+    /// Each softmax node's marginal (an augmented network's; one-hot when observed).
+    pub softmax_marginals: Vec<Vec<f64>>,
     /// The joint discrete assignment with the largest total weight: likelihood weighting's
     /// most likely hypothesis.
     pub top_hypothesis: Vec<usize>,
@@ -47,6 +51,33 @@ pub fn likelihood_weighting(
     seed: u64,
 ) -> Result<Weighted> {
     net.validate()?;
+    weigh(engine, net, &[], &[], evidence, samples, seed)
+}
+
+/// [`likelihood_weighting`] of an augmented network: softmax nodes are drawn (uniforms on
+/// stream 2) after their continuous parents, or weighted by their softmax probability where
+/// `evidence` names their state.
+pub fn likelihood_weighting_augmented(
+    engine: &Engine,
+    net: &AugmentedClg,
+    evidence: &ClgEvidence,
+    samples: usize,
+    seed: u64,
+) -> Result<Weighted> {
+    net.validate()?;
+    let (ordinary, softmax_evidence) = split_evidence(net, evidence)?;
+    weigh(engine, &net.clg, &net.softmax, &softmax_evidence, &ordinary, samples, seed)
+}
+
+fn weigh(
+    engine: &Engine,
+    net: &ClgNet,
+    softmax: &[SoftmaxNode],
+    softmax_evidence: &[Option<usize>],
+    evidence: &ClgEvidence,
+    samples: usize,
+    seed: u64,
+) -> Result<Weighted> {
     if samples == 0 {
         return Err(invalid("likelihood weighting needs at least one sample"));
     }
@@ -70,6 +101,10 @@ pub fn likelihood_weighting(
     let (mut sum_w, mut sum_w2) = (0.0f64, 0.0f64);
     let mut counts: Vec<Vec<f64>> = cards.iter().map(|&k| vec![0.0; k]).collect();
     let mut joint: HashMap<Vec<usize>, f64> = HashMap::new();
+    let mut softmax_counts: Vec<Vec<f64>> = softmax.iter().map(|n| vec![0.0; n.states.len()]).collect();
+    let mut softmax_state = vec![0usize; softmax.len()];
+    let ns = softmax.len();
+    let mut parents = Vec::new();
     let (mut sum_x, mut sum_x2) = (vec![0.0; nc], vec![0.0; nc]);
     let mut d = vec![0usize; nd];
     let mut x = vec![0.0f64; nc];
@@ -77,6 +112,7 @@ pub fn likelihood_weighting(
         let n = CHUNK.min(samples - first);
         let uniforms = engine.uniforms(seed, 0, (first * nd) as u64, n * nd)?;
         let normals = engine.normals(seed, 1, (first * nc) as u64, n * nc)?;
+        let softmax_uniforms = if ns > 0 { engine.uniforms(seed, 2, (first * ns) as u64, n * ns)? } else { Vec::new() };
         for i in 0..n {
             let mut logw = 0.0;
             for &v in &discrete_order {
@@ -114,6 +150,24 @@ pub fn likelihood_weighting(
                     None => mean + g.variance.sqrt() * f64::from(normals[i * nc + c]),
                 };
             }
+            for (j, node) in softmax.iter().enumerate() {
+                let row = node.discrete_parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
+                let cpd = &node.table[row];
+                parents.clear();
+                parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
+                softmax_state[j] = match softmax_evidence[j] {
+                    Some(s) => {
+                        logw += softmax_log_prob(&cpd.weights, &cpd.bias, s, &parents);
+                        s
+                    }
+                    None => {
+                        let probs: Vec<f64> = (0..node.states.len())
+                            .map(|s| softmax_log_prob(&cpd.weights, &cpd.bias, s, &parents).exp())
+                            .collect();
+                        draw(&probs, f64::from(softmax_uniforms[i * ns + j]))
+                    }
+                };
+            }
             if logw == f64::NEG_INFINITY {
                 continue;
             }
@@ -124,6 +178,7 @@ pub fn likelihood_weighting(
                 sum_w2 *= r * r;
                 counts.iter_mut().flatten().for_each(|c| *c *= r);
                 joint.values_mut().for_each(|c| *c *= r);
+                softmax_counts.iter_mut().flatten().for_each(|c| *c *= r);
                 sum_x.iter_mut().chain(sum_x2.iter_mut()).for_each(|s| *s *= r);
                 top = logw;
             }
@@ -134,6 +189,9 @@ pub fn likelihood_weighting(
                 counts[v][s] += w;
             }
             *joint.entry(d.clone()).or_insert(0.0) += w;
+            for (c, &s) in softmax_counts.iter_mut().zip(&softmax_state) {
+                c[s] += w;
+            }
             for c in 0..nc {
                 sum_x[c] += w * x[c];
                 sum_x2[c] += w * x[c] * x[c];
@@ -158,6 +216,7 @@ pub fn likelihood_weighting(
         marginals,
         mean,
         variance,
+        softmax_marginals: softmax_counts.iter().map(|c| c.iter().map(|w| w / sum_w).collect()).collect(),
         top_hypothesis,
     })
 }

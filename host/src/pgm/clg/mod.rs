@@ -2,9 +2,11 @@
 //! JSON format for it and pgmpy's hybrid JSON ([`json`]), Hugin `.net` with CG nodes
 //! ([`hugin`]), and exact inference on a strong junction tree after Lauritzen & Jensen (2001)
 //! ([`strong_junction_tree`]), and anytime inference by enumerating discrete hypotheses
-//! ([`enumerate`]), with likelihood weighting as the sampling baseline
+//! ([`enumerate`]) and, on it, networks with softmax children of continuous parents
+//! ([`augmented`]), with likelihood weighting as the sampling baseline
 //! ([`likelihood_weighting`]) and seeded random networks to measure them on ([`random`]).
 
+pub mod augmented;
 pub mod enumerate;
 pub mod hugin;
 pub mod json;
@@ -13,8 +15,9 @@ pub mod model;
 pub mod random;
 pub mod strong_junction_tree;
 
+pub use augmented::{AugmentedClg, AugmentedPosterior, Softmax, SoftmaxNode, crop};
 pub use enumerate::{Enumerated, Enumerator, Hypothesis, Stop};
-pub use likelihood_weighting::{Weighted, likelihood_weighting};
+pub use likelihood_weighting::{Weighted, likelihood_weighting, likelihood_weighting_augmented};
 pub use model::{ClgNet, ContinuousNode, LinearGaussian};
 pub use random::{RandomClg, random_clg};
 pub use strong_junction_tree::{ClgEvidence, ClgJunctionTree, ClgPosterior, Component};

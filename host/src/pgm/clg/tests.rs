@@ -649,3 +649,179 @@ fn likelihood_weighting_converges_to_exact() {
     let (net, evidence) = random_case(3);
     assert!(likelihood_weighting(&engine, &net, &evidence, 0, 1).is_err());
 }
+
+/// D -> X -> (Y observed, Z); softmax S(X, Z) with 3 states; softmax T(X) chosen by D.
+fn small_augmented() -> super::AugmentedClg {
+    use super::{Softmax, SoftmaxNode};
+    let discrete = BayesNet {
+        name: "aug".into(),
+        variables: vec![Variable { name: "D".into(), states: vec!["d0".into(), "d1".into()] }],
+        cpts: vec![Cpt { child: 0, parents: vec![], table: vec![0.6, 0.4] }],
+    };
+    let lg =
+        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
+    let continuous = vec![
+        ContinuousNode {
+            name: "X".into(),
+            discrete_parents: vec![0],
+            continuous_parents: vec![],
+            table: vec![lg(-1.0, vec![], 1.0), lg(2.0, vec![], 0.5)],
+        },
+        ContinuousNode {
+            name: "Z".into(),
+            discrete_parents: vec![],
+            continuous_parents: vec![0],
+            table: vec![lg(0.2, vec![0.3], 1.0)],
+        },
+        ContinuousNode {
+            name: "Y".into(),
+            discrete_parents: vec![],
+            continuous_parents: vec![0],
+            table: vec![lg(1.0, vec![0.5], 0.3)],
+        },
+    ];
+    let softmax = vec![
+        SoftmaxNode {
+            name: "S".into(),
+            states: vec!["s0".into(), "s1".into(), "s2".into()],
+            discrete_parents: vec![],
+            continuous_parents: vec![0, 1],
+            table: vec![Softmax { weights: vec![-2.0, 0.5, 0.0, 0.0, 1.5, -1.0], bias: vec![0.5, 0.0, -1.0] }],
+        },
+        SoftmaxNode {
+            name: "T".into(),
+            states: vec!["t0".into(), "t1".into()],
+            discrete_parents: vec![0],
+            continuous_parents: vec![0],
+            table: vec![
+                Softmax { weights: vec![1.0, -1.0], bias: vec![0.0, 0.0] },
+                Softmax { weights: vec![0.5, -0.5], bias: vec![1.0, 0.0] },
+            ],
+        },
+    ];
+    super::AugmentedClg { clg: ClgNet { name: "aug".into(), discrete, continuous }, softmax }
+}
+
+/// Brute-force posterior of [`small_augmented`] given Y = 1.4 and optionally S = s2, by a
+/// Riemann sum over a fine (X, Z) grid: P(D), E and Var of X and Z, P(T = t0), P(S = s2).
+fn small_augmented_by_grid(s_observed: bool) -> (f64, [f64; 4], f64, f64) {
+    use crate::quadrature::softmax_log_prob;
+    let normal =
+        |x: f64, m: f64, v: f64| (-(x - m).powi(2) / (2.0 * v)).exp() / (2.0 * std::f64::consts::PI * v).sqrt();
+    let h = 0.02;
+    let grid: Vec<f64> = (0..1200).map(|i| -12.0 + h * (i as f64 + 0.5)).collect();
+    let (mut z_d, mut mx, mut mx2, mut mz, mut mz2, mut pt, mut ps) = ([0.0; 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let (prior, mu, var) = ([0.6, 0.4], [-1.0, 2.0], [1.0, 0.5]);
+    let t_rows = [([1.0, -1.0], [0.0, 0.0]), ([0.5, -0.5], [1.0, 0.0])];
+    for d in 0..2 {
+        for &x in &grid {
+            let px = prior[d] * normal(x, mu[d], var[d]) * normal(1.4, 0.5 * x + 1.0, 0.3);
+            let t0 = softmax_log_prob(&t_rows[d].0, &t_rows[d].1, 0, &[x]).exp();
+            for &z in &grid {
+                let s2 = softmax_log_prob(&[-2.0, 0.5, 0.0, 0.0, 1.5, -1.0], &[0.5, 0.0, -1.0], 2, &[x, z]).exp();
+                let w = px * normal(z, 0.3 * x + 0.2, 1.0) * if s_observed { s2 } else { 1.0 } * h * h;
+                z_d[d] += w;
+                mx += w * x;
+                mx2 += w * x * x;
+                mz += w * z;
+                mz2 += w * z * z;
+                pt += w * t0;
+                ps += w * s2;
+            }
+        }
+    }
+    let total = z_d[0] + z_d[1];
+    let (ex, ez) = (mx / total, mz / total);
+    (z_d[0] / total, [ex, mx2 / total - ex * ex, ez, mz2 / total - ez * ez], pt / total, ps / total)
+}
+
+#[test]
+fn augmented_clg_moments_match_brute_force_integration() {
+    use super::augmented::infer;
+    use super::enumerate::Stop;
+    use crate::quadrature::Rule;
+    let net = small_augmented();
+    net.validate().unwrap();
+    let engine = crate::runtime::Engine::cpu();
+    let rule = Rule::GaussHermite { n: 24 };
+    for s_observed in [true, false] {
+        let mut evidence = ClgEvidence { continuous: vec![("Y".into(), 1.4)], ..ClgEvidence::default() };
+        if s_observed {
+            evidence.discrete.push(("S".into(), "s2".into()));
+        }
+        let post = infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
+        let (p_d0, moments, p_t0, p_s2) = small_augmented_by_grid(s_observed);
+        let what = |s: &str| format!("S observed {s_observed}: {s}");
+        assert!(post.exhausted && post.hypotheses == 2);
+        close(post.marginals[0][0], p_d0, 1e-7, &what("P(D = d0)"));
+        close(post.mean[0], moments[0], 1e-6, &what("E[X]"));
+        close(post.variance[0], moments[1], 1e-6, &what("Var X"));
+        close(post.mean[1], moments[2], 1e-6, &what("E[Z]"));
+        close(post.variance[1], moments[3], 1e-6, &what("Var Z"));
+        assert_eq!(post.mean[2], 1.4);
+        if s_observed {
+            assert_eq!(post.softmax_marginals[0], vec![0.0, 0.0, 1.0]);
+        } else {
+            // Without the tilt every hypothesis stays exactly Gaussian, so the softmax
+            // marginals are exact up to quadrature too.
+            close(post.softmax_marginals[1][0], p_t0, 1e-7, &what("P(T = t0)"));
+            close(post.softmax_marginals[0][2], p_s2, 1e-7, &what("P(S = s2)"));
+        }
+    }
+    // A low-order rule is close but not exact: the error is the quadrature's.
+    let evidence = ClgEvidence {
+        continuous: vec![("Y".into(), 1.4)],
+        discrete: vec![("S".into(), "s2".into())],
+        ..ClgEvidence::default()
+    };
+    let rough = infer(&engine, &net, &evidence, &Rule::Unscented3, Stop::default()).unwrap();
+    let (p_d0, _, _, _) = small_augmented_by_grid(true);
+    let err = (rough.marginals[0][0] - p_d0).abs();
+    assert!(err > 1e-6 && err < 0.1, "unscented error {err}");
+    // Bad input.
+    let bad = ClgEvidence { discrete: vec![("S".into(), "s9".into())], ..ClgEvidence::default() };
+    assert!(infer(&engine, &net, &bad, &rule, Stop::default()).unwrap_err().to_string().contains("no such state"));
+    let mut broken = net.clone();
+    broken.softmax[0].table[0].bias.pop();
+    assert!(broken.validate().is_err());
+}
+
+#[test]
+fn likelihood_weighting_handles_softmax_nodes() {
+    use super::likelihood_weighting::likelihood_weighting_augmented;
+    let net = small_augmented();
+    let engine = crate::runtime::Engine::cpu();
+    let evidence = ClgEvidence {
+        continuous: vec![("Y".into(), 1.4)],
+        discrete: vec![("S".into(), "s2".into())],
+        ..ClgEvidence::default()
+    };
+    let lw = likelihood_weighting_augmented(&engine, &net, &evidence, 200_000, 5).unwrap();
+    let (p_d0, moments, _, _) = small_augmented_by_grid(true);
+    let se = (0.25 / lw.effective_samples).sqrt();
+    assert!((lw.marginals[0][0] - p_d0).abs() < 5.0 * se, "{} vs {p_d0}", lw.marginals[0][0]);
+    assert!((lw.mean[0] - moments[0]).abs() < 6.0 * (moments[1] / lw.effective_samples).sqrt());
+    assert_eq!(lw.softmax_marginals[0], vec![0.0, 0.0, 1.0]);
+    let free = ClgEvidence { continuous: vec![("Y".into(), 1.4)], ..ClgEvidence::default() };
+    let lw = likelihood_weighting_augmented(&engine, &net, &free, 200_000, 6).unwrap();
+    let (_, _, p_t0, p_s2) = small_augmented_by_grid(false);
+    let se = (0.25 / lw.effective_samples).sqrt();
+    assert!((lw.softmax_marginals[1][0] - p_t0).abs() < 5.0 * se, "{} vs {p_t0}", lw.softmax_marginals[1][0]);
+    assert!((lw.softmax_marginals[0][2] - p_s2).abs() < 5.0 * se, "{} vs {p_s2}", lw.softmax_marginals[0][2]);
+}
+
+#[test]
+fn augmented_json_round_trips_and_rejects_bad_softmax_nodes() {
+    let net = super::crop();
+    let text = json::write_augmented(&net).unwrap();
+    let back = json::parse_augmented(&text, "crop").unwrap();
+    assert_eq!(back, net);
+    let err = json::parse(&text, "crop.json").unwrap_err().to_string();
+    assert!(err.contains("Buy is a softmax node"), "{err}");
+    let small = small_augmented();
+    assert_eq!(json::parse_augmented(&json::write_augmented(&small).unwrap(), "small").unwrap(), small);
+    let bad = text.replace("\"bias\"", "\"biases\"");
+    assert!(json::parse_augmented(&bad, "bad").unwrap_err().to_string().contains("unknown key"));
+    let bad = text.replace("\"Price\": -1.5", "\"Crop\": -1.5");
+    assert!(json::parse_augmented(&bad, "bad").is_err());
+}

@@ -1,0 +1,444 @@
+//! Augmented CLG networks (Lerner, Segal & Koller, "Exact inference in networks with discrete
+//! children of continuous parents", UAI 2001): a CLG network plus discrete nodes whose CPD is
+//! a softmax (multinomial logistic) of continuous parents, its weights chosen by discrete
+//! parents. No exact algorithm is known for them; the paper's is exact in the CLG sense up to
+//! numerical integration: each product of a Gaussian and a softmax is replaced by the
+//! Gaussian with the same first two moments, computed by quadrature.
+//!
+//! How bel does it, plainly: not inside the strong junction tree, but on the enumeration of
+//! [`Enumerator`]. Each hypothesis (a joint state of the ordinary discrete variables) makes
+//! the continuous variables one Gaussian given the continuous evidence; each observed softmax
+//! node then tilts that Gaussian over its hidden continuous parents (quadrature gives
+//! `Z = E[softmax]`, which multiplies the hypothesis's weight, and the tilted mean and
+//! covariance), and the rest of the joint follows through its linear-Gaussian dependence on
+//! those parents, which keeps the joint's first two moments exact. So with every hypothesis
+//! enumerated and one observed softmax node the discrete posteriors and the first and second
+//! moments are exact up to the quadrature error (tested against brute-force integration); with
+//! several, they are tilted one after another (assumed-density filtering, as the paper's
+//! message passing also approximates). An unobserved softmax node's posterior is
+//! `E[softmax]` under each hypothesis's final Gaussian. The cost is the number of hypotheses,
+//! so this suits networks of few discrete variables, or a truncated enumeration (`stop`).
+//!
+//! On a GPU engine, each softmax node's tilts over all hypotheses at once are one batch of the
+//! `moments` kernel (hypotheses x quadrature points, f32); on the CPU they are f64
+//! [`tilt_log`] calls, hypotheses in parallel.
+
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+use rayon::prelude::*;
+
+use super::enumerate::{Conditioned, Enumerator, Stop};
+use super::model::ClgNet;
+use super::strong_junction_tree::ClgEvidence;
+use crate::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, softmax_log_prob, tilt_log};
+use crate::runtime::{Engine, Result, invalid};
+
+/// `P(node = k | x) = softmax_k(weights x + bias)` for one state of the discrete parents.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Softmax {
+    /// `states x continuous parents`, row-major.
+    pub weights: Vec<f64>,
+    /// One per state.
+    pub bias: Vec<f64>,
+}
+
+/// A discrete node with continuous parents. It has no children.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SoftmaxNode {
+    pub name: String,
+    pub states: Vec<String>,
+    /// Indices into the CLG network's discrete variables.
+    pub discrete_parents: Vec<usize>,
+    /// Indices into the CLG network's continuous nodes.
+    pub continuous_parents: Vec<usize>,
+    /// One per joint state of the discrete parents (the first slowest).
+    pub table: Vec<Softmax>,
+}
+
+/// A CLG network with softmax nodes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AugmentedClg {
+    pub clg: ClgNet,
+    pub softmax: Vec<SoftmaxNode>,
+}
+
+/// The posterior of one evidence case.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AugmentedPosterior {
+    /// `ln P(evidence)` over the hypotheses enumerated (all of them unless stopped early).
+    pub log_prob_evidence: f64,
+    /// The ordinary discrete variables' marginals.
+    pub marginals: Vec<Vec<f64>>,
+    /// Each softmax node's marginal (one-hot when observed).
+    pub softmax_marginals: Vec<Vec<f64>>,
+    pub mean: Vec<f64>,
+    pub variance: Vec<f64>,
+    pub hypotheses: usize,
+    /// Every hypothesis of nonzero prior was enumerated.
+    pub exhausted: bool,
+}
+
+impl AugmentedClg {
+    pub fn softmax_index(&self, name: &str) -> Option<usize> {
+        self.softmax.iter().position(|s| s.name == name)
+    }
+
+    /// The CLG part's invariants, then each softmax node's: a unique name, at least one state,
+    /// parents in range and not repeated, one CPD per discrete parent state with
+    /// `states x parents` finite weights and `states` finite biases.
+    pub fn validate(&self) -> Result<()> {
+        self.clg.validate()?;
+        let cards = self.clg.discrete.cardinalities();
+        for (i, node) in self.softmax.iter().enumerate() {
+            let name = &node.name;
+            let bad = |what: String| invalid(format!("softmax node {name}: {what}"));
+            if self.clg.discrete_index(name).is_some()
+                || self.clg.continuous_index(name).is_some()
+                || self.softmax[..i].iter().any(|s| &s.name == name)
+            {
+                return Err(bad("the name is taken".into()));
+            }
+            if node.states.is_empty() {
+                return Err(bad("no states".into()));
+            }
+            let repeated = |v: &[usize]| v.iter().enumerate().any(|(j, p)| v[..j].contains(p));
+            if node.discrete_parents.iter().any(|&d| d >= cards.len()) || repeated(&node.discrete_parents) {
+                return Err(bad(format!("discrete parents {:?} out of range or repeated", node.discrete_parents)));
+            }
+            let nc = self.clg.continuous.len();
+            if node.continuous_parents.iter().any(|&c| c >= nc) || repeated(&node.continuous_parents) {
+                return Err(bad(format!("continuous parents {:?} out of range or repeated", node.continuous_parents)));
+            }
+            let rows: usize = node.discrete_parents.iter().map(|&d| cards[d]).product();
+            if node.table.len() != rows {
+                return Err(bad(format!("{} softmax CPDs for {rows} discrete parent states", node.table.len())));
+            }
+            let (k, p) = (node.states.len(), node.continuous_parents.len());
+            for (r, s) in node.table.iter().enumerate() {
+                if s.weights.len() != k * p || s.bias.len() != k {
+                    return Err(bad(format!(
+                        "CPD {r}: {} weights and {} biases for {k} states and {p} parents",
+                        s.weights.len(),
+                        s.bias.len()
+                    )));
+                }
+                if !s.weights.iter().chain(&s.bias).all(|v| v.is_finite()) {
+                    return Err(bad(format!("CPD {r}: a weight or bias is not finite")));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A softmax node's CPD with its observed continuous parents folded into the bias, over its
+/// hidden parents only.
+struct Reduced {
+    hidden: Vec<usize>,
+    /// Per discrete parent state: weights over `hidden` (states x hidden) and the bias.
+    rows: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+fn reduce(node: &SoftmaxNode, observed: &[Option<f64>]) -> Reduced {
+    let k = node.states.len();
+    let p = node.continuous_parents.len();
+    let at: Vec<usize> = (0..p).filter(|&j| observed[node.continuous_parents[j]].is_none()).collect();
+    let hidden: Vec<usize> = at.iter().map(|&j| node.continuous_parents[j]).collect();
+    let rows = node
+        .table
+        .iter()
+        .map(|s| {
+            let w: Vec<f64> = (0..k).flat_map(|c| at.iter().map(move |&j| s.weights[c * p + j])).collect();
+            let b = (0..k)
+                .map(|c| {
+                    s.bias[c]
+                        + (0..p)
+                            .filter_map(|j| observed[node.continuous_parents[j]].map(|x| s.weights[c * p + j] * x))
+                            .sum::<f64>()
+                })
+                .collect();
+            (w, b)
+        })
+        .collect();
+    Reduced { hidden, rows }
+}
+
+/// One hypothesis being conditioned: its log-weight and Gaussian.
+struct Track {
+    states: Vec<usize>,
+    log_weight: f64,
+    gauss: Conditioned,
+}
+
+/// The Gaussian of `gauss` over `vars` (mean and covariance), for a tilt.
+fn marginal(gauss: &Conditioned, vars: &[usize]) -> (Vec<f64>, Vec<f64>) {
+    let nc = gauss.mean.len();
+    let mean = vars.iter().map(|&v| gauss.mean[v]).collect();
+    let cov = vars.iter().flat_map(|&a| vars.iter().map(move |&b| gauss.cov[a * nc + b])).collect();
+    (mean, cov)
+}
+
+/// Replaces the marginal over `vars` of `gauss` by (`mean`, `cov`) and carries the change to
+/// every other variable through its linear regression on `vars`.
+fn update(gauss: &mut Conditioned, vars: &[usize], mean: &[f64], cov: &[f64]) -> Result<()> {
+    let nc = gauss.mean.len();
+    let p = vars.len();
+    let (m0, s0) = marginal(gauss, vars);
+    let s = Mat::<f64>::from_fn(p, p, |i, j| s0[i * p + j]);
+    let llt = s.llt(Side::Lower).map_err(|e| invalid(format!("softmax parents' covariance is singular ({e:?})")))?;
+    let c = Mat::<f64>::from_fn(nc, p, |r, j| gauss.cov[r * nc + vars[j]]);
+    // G = C S^-1 (nc x p): solve S G^T = C^T.
+    let gt = llt.solve(c.transpose());
+    let shift: Vec<f64> = (0..p).map(|j| mean[j] - m0[j]).collect();
+    for r in 0..nc {
+        gauss.mean[r] += (0..p).map(|j| gt[(j, r)] * shift[j]).sum::<f64>();
+    }
+    let delta: Vec<f64> = (0..p * p).map(|i| cov[i] - s0[i]).collect();
+    let mut next = gauss.cov.clone();
+    for r in 0..nc {
+        for q in 0..nc {
+            let mut add = 0.0;
+            for a in 0..p {
+                let ga = gt[(a, r)];
+                if ga == 0.0 {
+                    continue;
+                }
+                for b in 0..p {
+                    add += ga * delta[a * p + b] * gt[(b, q)];
+                }
+            }
+            next[r * nc + q] += add;
+        }
+    }
+    gauss.cov = next;
+    Ok(())
+}
+
+/// `(log Z, tilted mean, tilted covariance)` over a softmax node's hidden parents.
+type TiltedParents = (f64, Vec<f64>, Vec<f64>);
+
+/// `(log Z, tilted mean, tilted cov)` of every track's Gaussian over `reduced.hidden` times the
+/// softmax probability of `class(track)`, on `engine`.
+fn tilts(
+    engine: &Engine,
+    reduced: &Reduced,
+    node: &SoftmaxNode,
+    tracks: &[Track],
+    class: impl Fn(&Track) -> usize + Sync,
+    rule: &Rule,
+    cards: &[usize],
+) -> Result<Vec<TiltedParents>> {
+    let row = |t: &Track| node.discrete_parents.iter().fold(0, |r, &d| r * cards[d] + t.states[d]);
+    let d = reduced.hidden.len();
+    if d == 0 {
+        // Every parent observed: the factor is a constant per hypothesis.
+        return Ok(tracks
+            .iter()
+            .map(|t| {
+                let (_, b) = &reduced.rows[row(t)];
+                (softmax_log_prob(&[], b, class(t), &[]), Vec::new(), Vec::new())
+            })
+            .collect());
+    }
+    let gaussians: Vec<Gaussian> = tracks
+        .iter()
+        .map(|t| {
+            let (m, c) = marginal(&t.gauss, &reduced.hidden);
+            Gaussian::new(m, &c)
+        })
+        .collect::<Result<_>>()?;
+    if engine.device().is_none() {
+        return engine.on_cpu(|| {
+            tracks
+                .par_iter()
+                .zip(&gaussians)
+                .map(|(t, g)| {
+                    let (w, b) = &reduced.rows[row(t)];
+                    let k = class(t);
+                    let tilted = tilt_log(g, rule, |x| softmax_log_prob(w, b, k, x))?;
+                    Ok((tilted.log_z, tilted.mean, tilted.cov))
+                })
+                .collect()
+        });
+    }
+    let classes = node.states.len();
+    let means: Vec<f32> = gaussians.iter().flat_map(|g| g.mean().iter().map(|&v| v as f32)).collect();
+    let chols: Vec<f32> = gaussians
+        .iter()
+        .flat_map(|g| {
+            let l = g.chol();
+            (0..d).flat_map(move |i| (0..=i).map(move |j| l[i * d + j] as f32))
+        })
+        .collect();
+    let families: Vec<f32> = reduced.rows.iter().flat_map(|(w, b)| w.iter().chain(b).map(|&v| v as f32)).collect();
+    let components: Vec<MomentsComponent> =
+        tracks.iter().map(|t| MomentsComponent { family: row(t) as u32, observed: class(t) as u32 }).collect();
+    let batch =
+        SoftmaxBatch { dim: d, classes, means: &means, chols: &chols, components: &components, families: &families };
+    let out = engine.softmax_moments(&batch, rule)?;
+    (0..tracks.len())
+        .map(|c| {
+            if let Some(f) = out.failure(c) {
+                return Err(invalid(format!("softmax node {}: quadrature failed on the GPU ({f:?})", node.name)));
+            }
+            let mean = out.mean(c).iter().map(|&v| f64::from(v)).collect();
+            let cov = out.cov(c).iter().map(|&v| f64::from(v)).collect();
+            Ok((f64::from(out.log_z[c]), mean, cov))
+        })
+        .collect()
+}
+
+/// `evidence` without its entries on softmax nodes, and each softmax node's observed state.
+/// Errors on a state a softmax node does not have and on soft evidence on one.
+pub(crate) fn split_evidence(net: &AugmentedClg, evidence: &ClgEvidence) -> Result<(ClgEvidence, Vec<Option<usize>>)> {
+    let mut ordinary = evidence.clone();
+    let mut softmax_evidence: Vec<Option<usize>> = vec![None; net.softmax.len()];
+    let mut unknown = None;
+    ordinary.discrete.retain(|(name, state)| {
+        let Some(i) = net.softmax_index(name) else { return true };
+        softmax_evidence[i] = net.softmax[i].states.iter().position(|s| s == state);
+        if softmax_evidence[i].is_none() {
+            unknown = Some(i);
+        }
+        false
+    });
+    if let Some(i) = unknown {
+        let node = &net.softmax[i];
+        return Err(invalid(format!("evidence on {}: no such state (states: {})", node.name, node.states.join(", "))));
+    }
+    if let Some((name, _)) = ordinary.soft.iter().find(|(n, _)| net.softmax_index(n).is_some()) {
+        return Err(invalid(format!("soft evidence on softmax node {name} is not supported")));
+    }
+    Ok((ordinary, softmax_evidence))
+}
+
+/// Inference in `net` given `evidence` (whose discrete entries may name softmax nodes) with the
+/// quadrature `rule`, enumerating hypotheses until `stop` (`Stop::default()`: all of them).
+/// Errors on bad evidence, impossible evidence and a singular covariance of a softmax node's
+/// parents.
+pub fn infer(
+    engine: &Engine,
+    net: &AugmentedClg,
+    evidence: &ClgEvidence,
+    rule: &Rule,
+    stop: Stop,
+) -> Result<AugmentedPosterior> {
+    net.validate()?;
+    let (ordinary, softmax_evidence) = split_evidence(net, evidence)?;
+    let mut e = Enumerator::new(&net.clg, &ordinary)?;
+    e.run(stop)?;
+    let enumerated = e.posterior()?;
+    let observed: Vec<Option<f64>> = (0..net.clg.continuous.len())
+        .map(|x| ordinary.continuous.iter().find(|(n, _)| *n == net.clg.continuous[x].name).map(|&(_, v)| v))
+        .collect();
+    let cards = net.clg.discrete.cardinalities();
+    let mut tracks: Vec<Track> = e
+        .hypotheses()
+        .iter()
+        .map(|h| {
+            Ok(Track {
+                states: h.states.clone(),
+                log_weight: h.log_prior + h.log_likelihood,
+                gauss: e.conditioned(&h.states)?,
+            })
+        })
+        .collect::<Result<_>>()?;
+    for (i, node) in net.softmax.iter().enumerate() {
+        let Some(class) = softmax_evidence[i] else { continue };
+        let reduced = reduce(node, &observed);
+        let tilted = tilts(engine, &reduced, node, &tracks, |_| class, rule, &cards)?;
+        for (t, (log_z, mean, cov)) in tracks.iter_mut().zip(tilted) {
+            t.log_weight += log_z;
+            if !reduced.hidden.is_empty() {
+                update(&mut t.gauss, &reduced.hidden, &mean, &cov)?;
+            }
+        }
+    }
+    let top = tracks.iter().map(|t| t.log_weight).fold(f64::NEG_INFINITY, f64::max);
+    if top == f64::NEG_INFINITY {
+        return Err(invalid("the evidence is impossible: every hypothesis gives it probability 0"));
+    }
+    let weights: Vec<f64> = tracks.iter().map(|t| (t.log_weight - top).exp()).collect();
+    let total: f64 = weights.iter().sum();
+    let nc = net.clg.continuous.len();
+    let mut marginals: Vec<Vec<f64>> = cards.iter().map(|&k| vec![0.0; k]).collect();
+    let (mut mean, mut second) = (vec![0.0; nc], vec![0.0; nc]);
+    for (t, w) in tracks.iter().zip(&weights) {
+        let w = w / total;
+        for (v, &s) in t.states.iter().enumerate() {
+            marginals[v][s] += w;
+        }
+        for x in 0..nc {
+            let (m, v) = (t.gauss.mean[x], t.gauss.cov[x * nc + x].max(0.0));
+            mean[x] += w * m;
+            second[x] += w * (v + m * m);
+        }
+    }
+    let variance = (0..nc).map(|x| (second[x] - mean[x] * mean[x]).max(0.0)).collect();
+    let mut softmax_marginals = Vec::with_capacity(net.softmax.len());
+    for (i, node) in net.softmax.iter().enumerate() {
+        let k = node.states.len();
+        let mut m = vec![0.0; k];
+        match softmax_evidence[i] {
+            Some(s) => m[s] = 1.0,
+            None => {
+                let reduced = reduce(node, &observed);
+                for (s, ms) in m.iter_mut().enumerate() {
+                    let z = tilts(engine, &reduced, node, &tracks, |_| s, rule, &cards)?;
+                    *ms = z.iter().zip(&weights).map(|((log_z, _, _), w)| w / total * log_z.exp()).sum();
+                }
+                let sum: f64 = m.iter().sum();
+                m.iter_mut().for_each(|p| *p /= sum);
+            }
+        }
+        softmax_marginals.push(m);
+    }
+    Ok(AugmentedPosterior {
+        log_prob_evidence: e.log_discrete_evidence() + top + total.ln(),
+        marginals,
+        softmax_marginals,
+        mean,
+        variance,
+        hypotheses: enumerated.hypotheses,
+        exhausted: enumerated.exhausted,
+    })
+}
+
+/// The crop network of Figure 3, in the spirit of the paper's price query: whether a crop is
+/// subsidised (discrete: no 0.7, yes 0.3), the harvest `Crop ~ N(5, 1)`, the market
+/// `Price ~ N(10 - Crop, 1)` without a subsidy and `N(13 - Crop, 1)` with one, and whether a
+/// customer buys (softmax child of Price: `P(yes | p) = 1 / (1 + exp(1.5 p - 9))`, cheap
+/// prices sell). The query is Price (and the subsidy) given that the customer bought.
+pub fn crop() -> AugmentedClg {
+    use super::model::{ContinuousNode, LinearGaussian};
+    use crate::pgm::network::{BayesNet, Cpt, Variable};
+    let discrete = BayesNet {
+        name: "crop".into(),
+        variables: vec![Variable { name: "Subsidize".into(), states: vec!["no".into(), "yes".into()] }],
+        cpts: vec![Cpt { child: 0, parents: vec![], table: vec![0.7, 0.3] }],
+    };
+    let lg =
+        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
+    let continuous = vec![
+        ContinuousNode {
+            name: "Crop".into(),
+            discrete_parents: vec![],
+            continuous_parents: vec![],
+            table: vec![lg(5.0, vec![], 1.0)],
+        },
+        ContinuousNode {
+            name: "Price".into(),
+            discrete_parents: vec![0],
+            continuous_parents: vec![0],
+            table: vec![lg(10.0, vec![-1.0], 1.0), lg(13.0, vec![-1.0], 1.0)],
+        },
+    ];
+    let buy = SoftmaxNode {
+        name: "Buy".into(),
+        states: vec!["no".into(), "yes".into()],
+        discrete_parents: vec![],
+        continuous_parents: vec![1],
+        table: vec![Softmax { weights: vec![0.0, -1.5], bias: vec![0.0, 9.0] }],
+    };
+    AugmentedClg { clg: ClgNet { name: "crop".into(), discrete, continuous }, softmax: vec![buy] }
+}
