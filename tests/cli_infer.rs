@@ -308,3 +308,20 @@ fn figure_softmax_writes_the_figure_and_quadrature_converges() {
     assert!(std::fs::metadata(out_dir.join("figure3.png")).unwrap().len() > 100);
     std::fs::remove_dir_all(&out_dir).ok();
 }
+
+#[test]
+fn nonlinear_nodes_from_the_json_format() {
+    let net = data("bayesian-networks/clg/range_bearing.json");
+    let run = |method: &str| -> Value {
+        let out = infer(&[path(&net), "--evidence", "Range=3.2,Bearing=0.45", "--method", method, "--backend", "cpu"]);
+        serde_json::from_str(&ok_stdout(&out)).unwrap()
+    };
+    let quad = run("exact");
+    let lw = run("lw:200000");
+    let range = quad["continuous"]["Range"]["mean"].as_f64().unwrap();
+    assert!((range - 3.2).abs() < 1e-12, "an observed node's mean is its value: {range}");
+    let x = |v: &Value| v["continuous"]["X"]["mean"].as_f64().unwrap();
+    // The Gaussian approximation of a nonlinear sensor is close to sampling, not equal.
+    assert!((x(&quad) - x(&lw)).abs() < 0.15, "{} vs {}", x(&quad), x(&lw));
+    assert!(quad["marginals"]["Door"]["east"].as_f64().unwrap() > 0.9);
+}

@@ -1,6 +1,6 @@
 //! A bounding-volume hierarchy over a mesh's triangles, built with obvhs (PLOC BVH2 with
-//! reinsertion and leaf collapse), then flattened into plain `#[repr(C)]` arrays that the CPU
-//! closest-point query walks and a WGSL kernel can walk the same way.
+//! reinsertion and leaf collapse), then flattened into the plain `#[repr(C)]` arrays of
+//! `bel_kernels::closest_point`, which its CPU twin and its WGSL kernel walk the same way.
 //!
 //! # Flat layout
 //!
@@ -23,7 +23,6 @@
 
 use std::time::Duration;
 
-use bytemuck::{Pod, Zeroable};
 use glam::{Vec3, Vec3A};
 use obvhs::BvhBuildParams;
 use obvhs::bvh2::builder::build_bvh2_from_tris;
@@ -32,35 +31,13 @@ use obvhs::triangle::Triangle;
 use crate::error::{GeometryError, Result};
 use crate::mesh::TriMesh;
 
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct BvhNode {
-    pub min: [f32; 3],
-    /// 0 for an inner node, else the number of triangles in the leaf.
-    pub count: u32,
-    pub max: [f32; 3],
-    /// First child (inner node) or first triangle (leaf).
-    pub index: u32,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct BvhTriangle {
-    pub v0: [f32; 3],
-    /// Index of this triangle in the source mesh's face list.
-    pub face: u32,
-    pub v1: [f32; 3],
-    pub pad0: u32,
-    pub v2: [f32; 3],
-    pub pad1: u32,
-}
+pub use bel_kernels::closest_point::{BvhNode, BvhTriangle};
 
 #[derive(Clone, Debug)]
 pub struct MeshBvh {
     pub(crate) nodes: Vec<BvhNode>,
     pub(crate) triangles: Vec<BvhTriangle>,
-    /// The same corners as `triangles`, SIMD-friendly for the CPU query.
-    pub(crate) corners: Vec<[Vec3A; 3]>,
+    depth: usize,
 }
 
 impl MeshBvh {
@@ -96,22 +73,17 @@ impl MeshBvh {
                 index: n.first_index,
             })
             .collect();
-        let corners: Vec<[Vec3A; 3]> =
-            bvh.primitive_indices.iter().map(|&f| mesh.corners(f as usize).map(Vec3A::from)).collect();
         let triangles = bvh
             .primitive_indices
             .iter()
-            .zip(&corners)
-            .map(|(&face, c)| BvhTriangle {
-                v0: c[0].to_array(),
-                face,
-                v1: c[1].to_array(),
-                pad0: 0,
-                v2: c[2].to_array(),
-                pad1: 0,
+            .map(|&face| {
+                let [v0, v1, v2] = mesh.corners(face as usize).map(|c| c.to_array());
+                BvhTriangle { v0, face, v1, pad0: 0, v2, pad1: 0 }
             })
             .collect();
-        Ok(MeshBvh { nodes, triangles, corners })
+        let mut bvh = MeshBvh { nodes, triangles, depth: 0 };
+        bvh.depth = bvh.measure_depth();
+        Ok(bvh)
     }
 
     pub fn nodes(&self) -> &[BvhNode] {
@@ -129,6 +101,10 @@ impl MeshBvh {
 
     /// Longest root-to-leaf path, which sizes a fixed traversal stack on the GPU.
     pub fn depth(&self) -> usize {
+        self.depth
+    }
+
+    fn measure_depth(&self) -> usize {
         let mut deepest = 0;
         let mut stack = vec![(0u32, 1usize)];
         while let Some((i, d)) = stack.pop() {

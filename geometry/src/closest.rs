@@ -1,10 +1,9 @@
-//! Closest point on a mesh: best-first BVH traversal (a min-heap of nodes keyed by the squared
-//! distance from the query to their boxes, stopped once the nearest box is farther than the best
-//! triangle found) with Ericson's exact point-triangle test.
+//! Closest point on a mesh: the BVH traversal and point-triangle test of
+//! `bel_kernels::closest_point` (depth-first, the nearer child first, pruned by box distance;
+//! Ericson's exact point-triangle test), the CPU twin of the WGSL kernel, so the CPU answers here
+//! are the GPU's to f32 rounding.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
-
+use bel_kernels::closest_point::{ClosestHit, STACK, closest, closest_on_triangle};
 use glam::{Vec3, Vec3A};
 use rayon::prelude::*;
 
@@ -20,91 +19,17 @@ pub struct ClosestPoint {
     pub dist_sq: f32,
 }
 
+impl From<ClosestHit> for ClosestPoint {
+    fn from(h: ClosestHit) -> Self {
+        ClosestPoint { face: h.face, point: Vec3::from(h.point), dist_sq: h.dist_sq }
+    }
+}
+
 /// The point of triangle `abc` nearest `p` (Ericson, Real-Time Collision Detection, 5.1.5):
 /// Voronoi regions of the vertices, then the edges, then the interior, so each case needs only
 /// dot products. Zero-area triangles fall back to their edges instead of dividing by zero.
 pub fn closest_point_on_triangle(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Vec3A {
-    let ab = b - a;
-    let ac = c - a;
-    let ap = p - a;
-    let d1 = ab.dot(ap);
-    let d2 = ac.dot(ap);
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
-    }
-    let bp = p - b;
-    let d3 = ab.dot(bp);
-    let d4 = ac.dot(bp);
-    if d3 >= 0.0 && d4 <= d3 {
-        return b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        let v = d1 / (d1 - d3);
-        return a + v * ab;
-    }
-    let cp = p - c;
-    let d5 = ab.dot(cp);
-    let d6 = ac.dot(cp);
-    if d6 >= 0.0 && d5 <= d6 {
-        return c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        let w = d2 / (d2 - d6);
-        return a + w * ac;
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return b + w * (c - b);
-    }
-    let denom = va + vb + vc;
-    if denom > 0.0 && denom.is_finite() {
-        let v = vb / denom;
-        let w = vc / denom;
-        return a + ab * v + ac * w;
-    }
-    // Degenerate (collinear) triangle: the nearest of the three segments.
-    [closest_on_segment(p, a, b), closest_on_segment(p, b, c), closest_on_segment(p, c, a)]
-        .into_iter()
-        .min_by(|x, y| x.distance_squared(p).total_cmp(&y.distance_squared(p)))
-        .unwrap_or(a)
-}
-
-fn closest_on_segment(p: Vec3A, a: Vec3A, b: Vec3A) -> Vec3A {
-    let ab = b - a;
-    let len = ab.length_squared();
-    if len <= 0.0 {
-        return a;
-    }
-    a + ab * ((p - a).dot(ab) / len).clamp(0.0, 1.0)
-}
-
-fn box_dist_sq(p: Vec3A, min: Vec3A, max: Vec3A) -> f32 {
-    let d = (min - p).max(p - max).max(Vec3A::ZERO);
-    d.length_squared()
-}
-
-/// Heap entry ordered so `BinaryHeap` (a max-heap) pops the nearest box first.
-#[derive(Clone, Copy, PartialEq)]
-struct Pending {
-    dist_sq: f32,
-    node: u32,
-}
-
-impl Eq for Pending {}
-
-impl Ord for Pending {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other.dist_sq.total_cmp(&self.dist_sq).then(other.node.cmp(&self.node))
-    }
-}
-
-impl PartialOrd for Pending {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
+    Vec3A::from(closest_on_triangle(p.to_array(), a.to_array(), b.to_array(), c.to_array()))
 }
 
 fn finite_query(i: usize, p: Vec3) -> Result<Vec3A> {
@@ -113,52 +38,30 @@ fn finite_query(i: usize, p: Vec3) -> Result<Vec3A> {
 
 impl MeshBvh {
     pub fn closest_point(&self, p: Vec3) -> Result<ClosestPoint> {
-        Ok(self.closest_with(finite_query(0, p)?, &mut BinaryHeap::new()))
+        finite_query(0, p)?;
+        self.check_depth()?;
+        Ok(closest(&self.nodes, &self.triangles, p.to_array()).into())
     }
 
-    /// One query per point, in parallel; each rayon worker keeps its own heap allocation.
+    /// One query per point, in parallel.
     pub fn closest_points(&self, points: &[Vec3]) -> Result<Vec<ClosestPoint>> {
         for (i, &p) in points.iter().enumerate() {
             finite_query(i, p)?;
         }
-        Ok(points.par_iter().map_init(BinaryHeap::new, |heap, &p| self.closest_with(p.into(), heap)).collect())
+        self.check_depth()?;
+        Ok(points.par_iter().map(|p| closest(&self.nodes, &self.triangles, p.to_array()).into()).collect())
     }
 
-    fn closest_with(&self, p: Vec3A, heap: &mut BinaryHeap<Pending>) -> ClosestPoint {
-        heap.clear();
-        let node_box = |i: u32| {
-            let n = &self.nodes[i as usize];
-            box_dist_sq(p, Vec3A::from(n.min), Vec3A::from(n.max))
-        };
-        let mut best = (u32::MAX, Vec3A::ZERO, f32::INFINITY);
-        heap.push(Pending { dist_sq: node_box(0), node: 0 });
-        while let Some(Pending { dist_sq, node }) = heap.pop() {
-            if dist_sq > best.2 {
-                break;
-            }
-            let n = self.nodes[node as usize];
-            if n.count > 0 {
-                for k in n.index..n.index + n.count {
-                    let [a, b, c] = self.corners[k as usize];
-                    let q = closest_point_on_triangle(p, a, b, c);
-                    let d = q.distance_squared(p);
-                    // The second test keeps a face even when coordinates near f32::MAX overflow
-                    // every distance to infinity.
-                    if d < best.2 || best.0 == u32::MAX {
-                        best = (k, q, d);
-                    }
-                }
-            } else {
-                for child in [n.index, n.index + 1] {
-                    let d = node_box(child);
-                    if d <= best.2 {
-                        heap.push(Pending { dist_sq: d, node: child });
-                    }
-                }
-            }
+    /// The traversal's stack holds at most one node per level plus one.
+    pub fn check_depth(&self) -> Result<()> {
+        let depth = self.depth();
+        if depth >= STACK {
+            return Err(GeometryError::Invalid(format!(
+                "the BVH is {depth} levels deep; the closest-point traversal holds {} at most",
+                STACK - 1
+            )));
         }
-        let (k, q, d) = best;
-        ClosestPoint { face: self.triangles[k as usize].face, point: q.into(), dist_sq: d }
+        Ok(())
     }
 }
 

@@ -5,6 +5,7 @@
 //! [`KERNELS`] is the table the runtime compiles from and the tests validate: a kernel's source
 //! is its library files (functions only) followed by its own file.
 
+pub mod closest_point;
 pub mod fastslam;
 pub mod gauss_logpdf;
 pub mod logsumexp;
@@ -99,8 +100,16 @@ pub const MOMENTS: Kernel =
 pub const LOOPY_BP: Kernel =
     Kernel { name: "loopy_bp", libraries: &[], file: wgsl_file!("loopy_bp"), entry_points: &["bp_messages"] };
 
+pub const CLOSEST_POINT: Kernel = Kernel {
+    name: "closest_point",
+    libraries: &[],
+    file: wgsl_file!("closest_point"),
+    entry_points: &["closest_point"],
+};
+
 /// Every kernel, for the runtime's pipeline cache and the validation tests.
-pub const KERNELS: &[Kernel] = &[RNG, GAUSS_LOGPDF, LOGSUMEXP, RESAMPLE, FASTSLAM, TABLE_OPS, MOMENTS, LOOPY_BP];
+pub const KERNELS: &[Kernel] =
+    &[RNG, GAUSS_LOGPDF, LOGSUMEXP, RESAMPLE, FASTSLAM, TABLE_OPS, MOMENTS, LOOPY_BP, CLOSEST_POINT];
 
 /// Every library file (validated on its own as well).
 pub const LIBRARIES: &[WgslFile] = &[PHILOX_WGSL, SLAM_MODEL_WGSL];

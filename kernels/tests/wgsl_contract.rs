@@ -6,7 +6,8 @@ use std::collections::BTreeMap;
 use std::mem::{offset_of, size_of};
 
 use bel_kernels::{
-    KERNELS, LIBRARIES, fastslam, gauss_logpdf, logsumexp, loopy_bp, moments, philox, resample, rng, table_ops,
+    KERNELS, LIBRARIES, closest_point, fastslam, gauss_logpdf, logsumexp, loopy_bp, moments, philox, resample, rng,
+    table_ops,
 };
 
 /// (size, [(field, offset)]) of a Rust struct.
@@ -50,6 +51,11 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
     layout!(m, moments::MomentsComponent, "MomentsComponent" { family, observed });
     layout!(m, loopy_bp::BpParams, "BpParams" { edges, labels, damping, missing_pair, pair_cap, pad0, pad1, pad2 });
     layout!(m, loopy_bp::BpEdge, "BpEdge" { src, dst, rev, table, dist, weight, pad0, pad1 });
+    layout!(m, closest_point::ClosestParams, "ClosestParams" { count, pad0, pad1, pad2 });
+    layout!(m, closest_point::BvhNode, "BvhNode" { min, count, max, index });
+    layout!(m, closest_point::BvhTriangle, "BvhTriangle" { v0, face, v1, pad0, v2, pad1 });
+    layout!(m, closest_point::ClosestQuery, "ClosestQuery" { p, pad });
+    layout!(m, closest_point::ClosestHit, "ClosestHit" { point, face, dist_sq, pad0, pad1, pad2 });
     m
 }
 
@@ -191,6 +197,11 @@ fn constants_agree_across_the_two_sides() {
     assert!(bp.contains(&format!("@workgroup_size({})", loopy_bp::WG)));
     assert!(bp.contains(&format!("var<workgroup> sh_h: array<f32, {}>;", loopy_bp::WG)));
     assert!(bp.contains(&format!("const BIG: f32 = {:.1e};", loopy_bp::BIG)));
+    let cp = bel_kernels::CLOSEST_POINT.file.source;
+    assert_eq!(wgsl_integers(cp, "STACK"), vec![closest_point::STACK as i64]);
+    assert_eq!(wgsl_integers(cp, "NO_FACE"), vec![i64::from(closest_point::NO_FACE)]);
+    assert!(cp.contains(&format!("@workgroup_size({})", closest_point::WG)));
+    assert!(cp.contains(&format!("var stack: array<u32, {}>;", closest_point::STACK)));
 }
 
 fn gauss_logpdf_src() -> &'static str {

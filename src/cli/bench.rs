@@ -16,6 +16,7 @@ use bel::{Backend, Engine};
 
 use super::{CliError, CliResult, io_error};
 
+mod closest;
 mod dbn;
 mod infer;
 
@@ -37,6 +38,9 @@ enum BenchWhat {
     /// Boyen-Koller sequence-steps per second: one sequence at a time and batches of
     /// sequences per backend.
     Dbn(dbn::DbnBenchArgs),
+    /// Closest-point queries per second through the BVH per backend, and parry3d beside it
+    /// (`--peer`).
+    Closest(closest::ClosestBenchArgs),
 }
 
 #[derive(Args, Debug)]
@@ -170,6 +174,7 @@ pub fn run(args: BenchArgs) -> CliResult<()> {
         BenchWhat::Slam(a) => slam(a),
         BenchWhat::Infer(a) => infer::run(a),
         BenchWhat::Dbn(a) => dbn::run(a),
+        BenchWhat::Closest(a) => closest::run(a),
     }
 }
 

@@ -175,7 +175,7 @@ fn load(path: &Path) -> CliResult<Model> {
         "net" => split(clg::hugin::parse(&source::read_text(path)?, &name)?),
         "json" => {
             let net = clg::json::parse_augmented(&source::read_text(path)?, &name)?;
-            if net.softmax.is_empty() { split(net.clg) } else { Model::Augmented(net) }
+            if net.softmax.is_empty() && net.nonlinear.is_empty() { split(net.clg) } else { Model::Augmented(net) }
         }
         "uai" => Model::Uai(uai::read_model(path)?),
         other => {
@@ -557,6 +557,14 @@ fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method:
             })
             .collect();
         extra.insert("softmax".into(), Value::Object(nodes));
+        // Every continuous variable, the nonlinear ones too (this replaces the CLG part's map).
+        let continuous: Map<String, Value> = (0..net.continuous_len())
+            .map(|j| {
+                let name = net.continuous_name(j).to_string();
+                (name, json!({"mean": posterior.mean[j], "variance": posterior.variance[j]}))
+            })
+            .collect();
+        extra.insert("continuous".into(), Value::Object(continuous));
         extra.insert("method".into(), json!(a.method));
         if !matches!(method, Method::Lw(_)) {
             extra.insert("rule".into(), json!(a.rule));

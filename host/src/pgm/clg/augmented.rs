@@ -19,6 +19,15 @@
 //! `E[softmax]` under each hypothesis's final Gaussian. The cost is the number of hypotheses,
 //! so this suits networks of few discrete variables, or a truncated enumeration (`stop`).
 //!
+//! Nonlinear continuous nodes (`x = f(parents) + noise`, `f` an [`Expr`] or a closure) enter
+//! the same way, before the evidence: under each hypothesis, the prior Gaussian of a node's
+//! parents goes through `f` by quadrature ([`nonlinear_joint`], not linearisation) to give
+//! the Gaussian of the family's joint; the node's covariance with every other variable follows
+//! from its covariance with its parents (exact for a Gaussian), and then everything is
+//! conditioned on the continuous evidence at once, as an unscented or cubature filter does.
+//! Nonlinear nodes may be parents of other nonlinear nodes and of softmax nodes, not of linear
+//! ones (whose regressions the exact CLG machinery needs).
+//!
 //! On a GPU engine, each softmax node's tilts over all hypotheses at once are one batch of the
 //! `moments` kernel (hypotheses x quadrature points, f32); on the CPU they are f64
 //! [`tilt_log`] calls, hypotheses in parallel.
@@ -27,10 +36,13 @@ use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 use rayon::prelude::*;
 
-use super::enumerate::{Conditioned, Enumerator, Stop};
+use std::sync::Arc;
+
+use super::enumerate::{Conditioned, Enumerator, Stop, condition};
+use super::expression::Expr;
 use super::model::ClgNet;
 use super::strong_junction_tree::ClgEvidence;
-use crate::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, softmax_log_prob, tilt_log};
+use crate::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, nonlinear_joint, softmax_log_prob, tilt_log};
 use crate::runtime::{Engine, Result, invalid};
 
 /// `P(node = k | x) = softmax_k(weights x + bias)` for one state of the discrete parents.
@@ -49,17 +61,78 @@ pub struct SoftmaxNode {
     pub states: Vec<String>,
     /// Indices into the CLG network's discrete variables.
     pub discrete_parents: Vec<usize>,
-    /// Indices into the CLG network's continuous nodes.
+    /// Continuous variables: `j < nc` is the CLG network's continuous node `j`, `nc + i` the
+    /// nonlinear node `i`.
     pub continuous_parents: Vec<usize>,
     /// One per joint state of the discrete parents (the first slowest).
     pub table: Vec<Softmax>,
 }
 
-/// A CLG network with softmax nodes.
+/// A nonlinear CPD's `f` given from Rust, over the node's continuous parents in order.
+pub type Closure = Arc<dyn Fn(&[f64]) -> f64 + Send + Sync>;
+
+/// The `f` of a nonlinear CPD, over the node's continuous parents in order.
+#[derive(Clone)]
+pub enum NonlinearFn {
+    Expression(Expr),
+    Closure(Closure),
+}
+
+impl NonlinearFn {
+    pub fn eval(&self, x: &[f64]) -> f64 {
+        match self {
+            NonlinearFn::Expression(e) => e.eval(x),
+            NonlinearFn::Closure(f) => f(x),
+        }
+    }
+}
+
+impl std::fmt::Debug for NonlinearFn {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NonlinearFn::Expression(e) => write!(f, "Expression({:?})", e.text()),
+            NonlinearFn::Closure(_) => write!(f, "Closure"),
+        }
+    }
+}
+
+impl PartialEq for NonlinearFn {
+    /// Expressions by their parsed form, closures by identity.
+    fn eq(&self, other: &Self) -> bool {
+        match (self, other) {
+            (NonlinearFn::Expression(a), NonlinearFn::Expression(b)) => a == b,
+            (NonlinearFn::Closure(a), NonlinearFn::Closure(b)) => Arc::ptr_eq(a, b),
+            _ => false,
+        }
+    }
+}
+
+/// `x = f(parents) + N(0, variance)` for one state of the discrete parents.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NonlinearCpd {
+    pub f: NonlinearFn,
+    pub variance: f64,
+}
+
+/// A continuous node with a nonlinear CPD.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NonlinearNode {
+    pub name: String,
+    /// Indices into the CLG network's discrete variables.
+    pub discrete_parents: Vec<usize>,
+    /// Continuous variables as in [`SoftmaxNode::continuous_parents`]; a nonlinear node's
+    /// nonlinear parents come before it.
+    pub continuous_parents: Vec<usize>,
+    /// One per joint state of the discrete parents (the first slowest).
+    pub table: Vec<NonlinearCpd>,
+}
+
+/// A CLG network with softmax and nonlinear nodes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AugmentedClg {
     pub clg: ClgNet,
     pub softmax: Vec<SoftmaxNode>,
+    pub nonlinear: Vec<NonlinearNode>,
 }
 
 /// The posterior of one evidence case.
@@ -71,6 +144,8 @@ pub struct AugmentedPosterior {
     pub marginals: Vec<Vec<f64>>,
     /// Each softmax node's marginal (one-hot when observed).
     pub softmax_marginals: Vec<Vec<f64>>,
+    /// Mean and variance of every continuous variable: the CLG network's, then the nonlinear
+    /// nodes'.
     pub mean: Vec<f64>,
     pub variance: Vec<f64>,
     pub hypotheses: usize,
@@ -83,17 +158,73 @@ impl AugmentedClg {
         self.softmax.iter().position(|s| s.name == name)
     }
 
+    pub fn nonlinear_index(&self, name: &str) -> Option<usize> {
+        self.nonlinear.iter().position(|s| s.name == name)
+    }
+
+    /// Continuous variables, linear and nonlinear.
+    pub fn continuous_len(&self) -> usize {
+        self.clg.continuous.len() + self.nonlinear.len()
+    }
+
+    /// The name of continuous variable `j` (see [`SoftmaxNode::continuous_parents`]).
+    pub fn continuous_name(&self, j: usize) -> &str {
+        let nc = self.clg.continuous.len();
+        if j < nc { &self.clg.continuous[j].name } else { &self.nonlinear[j - nc].name }
+    }
+
+    /// A continuous variable by name, in the combined numbering.
+    pub fn continuous_index(&self, name: &str) -> Option<usize> {
+        self.clg.continuous_index(name).or_else(|| self.nonlinear_index(name).map(|i| self.clg.continuous.len() + i))
+    }
+
+    /// Checks the nonlinear nodes: unique names, parents in range (nonlinear ones earlier), one
+    /// CPD per discrete parent state with a finite variance `>= 0`.
+    fn validate_nonlinear(&self) -> Result<()> {
+        let cards = self.clg.discrete.cardinalities();
+        let nc = self.clg.continuous.len();
+        for (i, node) in self.nonlinear.iter().enumerate() {
+            let name = &node.name;
+            let bad = |what: String| invalid(format!("nonlinear node {name}: {what}"));
+            if self.clg.discrete_index(name).is_some()
+                || self.clg.continuous_index(name).is_some()
+                || self.nonlinear[..i].iter().any(|s| &s.name == name)
+            {
+                return Err(bad("the name is taken".into()));
+            }
+            let repeated = |v: &[usize]| v.iter().enumerate().any(|(j, p)| v[..j].contains(p));
+            if node.discrete_parents.iter().any(|&d| d >= cards.len()) || repeated(&node.discrete_parents) {
+                return Err(bad(format!("discrete parents {:?} out of range or repeated", node.discrete_parents)));
+            }
+            if node.continuous_parents.iter().any(|&c| c >= nc + i) || repeated(&node.continuous_parents) {
+                return Err(bad(format!(
+                    "continuous parents {:?} out of range, repeated or later nonlinear nodes",
+                    node.continuous_parents
+                )));
+            }
+            let rows: usize = node.discrete_parents.iter().map(|&d| cards[d]).product();
+            if node.table.len() != rows {
+                return Err(bad(format!("{} CPDs for {rows} discrete parent states", node.table.len())));
+            }
+            if let Some(c) = node.table.iter().find(|c| !(c.variance.is_finite() && c.variance >= 0.0)) {
+                return Err(bad(format!("variance {} is not finite and >= 0", c.variance)));
+            }
+        }
+        Ok(())
+    }
+
     /// The CLG part's invariants, then each softmax node's: a unique name, at least one state,
     /// parents in range and not repeated, one CPD per discrete parent state with
     /// `states x parents` finite weights and `states` finite biases.
     pub fn validate(&self) -> Result<()> {
         self.clg.validate()?;
+        self.validate_nonlinear()?;
         let cards = self.clg.discrete.cardinalities();
         for (i, node) in self.softmax.iter().enumerate() {
             let name = &node.name;
             let bad = |what: String| invalid(format!("softmax node {name}: {what}"));
             if self.clg.discrete_index(name).is_some()
-                || self.clg.continuous_index(name).is_some()
+                || self.continuous_index(name).is_some()
                 || self.softmax[..i].iter().any(|s| &s.name == name)
             {
                 return Err(bad("the name is taken".into()));
@@ -105,7 +236,7 @@ impl AugmentedClg {
             if node.discrete_parents.iter().any(|&d| d >= cards.len()) || repeated(&node.discrete_parents) {
                 return Err(bad(format!("discrete parents {:?} out of range or repeated", node.discrete_parents)));
             }
-            let nc = self.clg.continuous.len();
+            let nc = self.continuous_len();
             if node.continuous_parents.iter().any(|&c| c >= nc) || repeated(&node.continuous_parents) {
                 return Err(bad(format!("continuous parents {:?} out of range or repeated", node.continuous_parents)));
             }
@@ -288,28 +419,104 @@ fn tilts(
         .collect()
 }
 
-/// `evidence` without its entries on softmax nodes, and each softmax node's observed state.
-/// Errors on a state a softmax node does not have and on soft evidence on one.
-pub(crate) fn split_evidence(net: &AugmentedClg, evidence: &ClgEvidence) -> Result<(ClgEvidence, Vec<Option<usize>>)> {
+/// Evidence sorted for an augmented network: the CLG part's, each softmax node's observed
+/// state and each nonlinear node's observed value.
+pub(crate) struct Split {
+    pub ordinary: ClgEvidence,
+    pub softmax: Vec<Option<usize>>,
+    pub nonlinear: Vec<Option<f64>>,
+}
+
+/// Sorts `evidence`: entries on softmax nodes (by state name) and on nonlinear nodes (given
+/// among the continuous values, or as a number among the discrete entries, as the command line
+/// does) come out of the CLG part. Errors on a state a softmax node does not have, a value that
+/// is not a finite number and soft evidence on a softmax node.
+pub(crate) fn split_evidence(net: &AugmentedClg, evidence: &ClgEvidence) -> Result<Split> {
     let mut ordinary = evidence.clone();
-    let mut softmax_evidence: Vec<Option<usize>> = vec![None; net.softmax.len()];
-    let mut unknown = None;
+    let mut softmax: Vec<Option<usize>> = vec![None; net.softmax.len()];
+    let mut nonlinear: Vec<Option<f64>> = vec![None; net.nonlinear.len()];
+    let mut fault = None;
     ordinary.discrete.retain(|(name, state)| {
+        if let Some(i) = net.nonlinear_index(name) {
+            match state.parse::<f64>().ok().filter(|x| x.is_finite()) {
+                Some(x) => nonlinear[i] = Some(x),
+                None => {
+                    fault = Some(format!("evidence {name}={state}: {name} is continuous and {state:?} is not a number"))
+                }
+            }
+            return false;
+        }
         let Some(i) = net.softmax_index(name) else { return true };
-        softmax_evidence[i] = net.softmax[i].states.iter().position(|s| s == state);
-        if softmax_evidence[i].is_none() {
-            unknown = Some(i);
+        softmax[i] = net.softmax[i].states.iter().position(|s| s == state);
+        if softmax[i].is_none() {
+            let node = &net.softmax[i];
+            fault = Some(format!("evidence on {}: no such state (states: {})", node.name, node.states.join(", ")));
         }
         false
     });
-    if let Some(i) = unknown {
-        let node = &net.softmax[i];
-        return Err(invalid(format!("evidence on {}: no such state (states: {})", node.name, node.states.join(", "))));
+    ordinary.continuous.retain(|(name, x)| match net.nonlinear_index(name) {
+        Some(i) => {
+            nonlinear[i] = Some(*x);
+            false
+        }
+        None => true,
+    });
+    if let Some(f) = fault {
+        return Err(invalid(f));
     }
     if let Some((name, _)) = ordinary.soft.iter().find(|(n, _)| net.softmax_index(n).is_some()) {
         return Err(invalid(format!("soft evidence on softmax node {name} is not supported")));
     }
-    Ok((ordinary, softmax_evidence))
+    Ok(Split { ordinary, softmax, nonlinear })
+}
+
+/// Appends the nonlinear nodes to the prior `N(mu, cov)` of the CLG part under the discrete
+/// `states`: each family's joint by quadrature with `rule`, the rest through the parents.
+fn extend_nonlinear(
+    net: &AugmentedClg,
+    states: &[usize],
+    rule: &Rule,
+    mu: &mut Vec<f64>,
+    cov: &mut Vec<f64>,
+) -> Result<()> {
+    let cards = net.clg.discrete.cardinalities();
+    for node in &net.nonlinear {
+        let m = mu.len();
+        let row = node.discrete_parents.iter().fold(0, |r, &d| r * cards[d] + states[d]);
+        let cpd = &node.table[row];
+        let parents = &node.continuous_parents;
+        let p = parents.len();
+        // The new row of the covariance, and the node's mean and variance.
+        let (mean, variance, across) = if p == 0 {
+            (cpd.f.eval(&[]), cpd.variance, vec![0.0; m])
+        } else {
+            let pm: Vec<f64> = parents.iter().map(|&a| mu[a]).collect();
+            let c: &[f64] = cov;
+            let pc: Vec<f64> = parents.iter().flat_map(|&a| parents.iter().map(move |&b| c[a * m + b])).collect();
+            let g = Gaussian::new(pm, &pc)
+                .map_err(|e| invalid(format!("nonlinear node {}: its parents' prior: {e}", node.name)))?;
+            let joint = nonlinear_joint(&g, rule, 1, |x, y| y[0] = cpd.f.eval(x), &[cpd.variance])
+                .map_err(|e| invalid(format!("nonlinear node {}: {e}", node.name)))?;
+            let n = p + 1;
+            let with_parents: Vec<f64> = (0..p).map(|a| joint.cov[p * n + a]).collect();
+            // B = Cov(x, P) Cov(P)^-1; Cov(x, r) = B Cov(P, r) for every variable r.
+            let s = Mat::<f64>::from_fn(p, p, |a, b| pc[a * p + b]);
+            let llt = s.llt(Side::Lower).map_err(|e| invalid(format!("nonlinear node {}: {e:?}", node.name)))?;
+            let b = llt.solve(Mat::<f64>::from_fn(p, 1, |a, _| with_parents[a]));
+            let across = (0..m).map(|r| (0..p).map(|a| b[(a, 0)] * cov[parents[a] * m + r]).sum()).collect();
+            (joint.mean[p], joint.cov[p * n + p], across)
+        };
+        let mut grown = vec![0.0; (m + 1) * (m + 1)];
+        for r in 0..m {
+            grown[r * (m + 1)..r * (m + 1) + m].copy_from_slice(&cov[r * m..(r + 1) * m]);
+            grown[r * (m + 1) + m] = across[r];
+            grown[m * (m + 1) + r] = across[r];
+        }
+        grown[m * (m + 1) + m] = variance;
+        *cov = grown;
+        mu.push(mean);
+    }
+    Ok(())
 }
 
 /// Inference in `net` given `evidence` (whose discrete entries may name softmax nodes) with the
@@ -324,23 +531,23 @@ pub fn infer(
     stop: Stop,
 ) -> Result<AugmentedPosterior> {
     net.validate()?;
-    let (ordinary, softmax_evidence) = split_evidence(net, evidence)?;
+    let Split { ordinary, softmax: softmax_evidence, nonlinear: nonlinear_evidence } = split_evidence(net, evidence)?;
     let mut e = Enumerator::new(&net.clg, &ordinary)?;
     e.run(stop)?;
     let enumerated = e.posterior()?;
     let observed: Vec<Option<f64>> = (0..net.clg.continuous.len())
         .map(|x| ordinary.continuous.iter().find(|(n, _)| *n == net.clg.continuous[x].name).map(|&(_, v)| v))
+        .chain(nonlinear_evidence)
         .collect();
     let cards = net.clg.discrete.cardinalities();
     let mut tracks: Vec<Track> = e
         .hypotheses()
         .iter()
         .map(|h| {
-            Ok(Track {
-                states: h.states.clone(),
-                log_weight: h.log_prior + h.log_likelihood,
-                gauss: e.conditioned(&h.states)?,
-            })
+            let (mut mu, mut cov) = e.prior_joint(&h.states);
+            extend_nonlinear(net, &h.states, rule, &mut mu, &mut cov)?;
+            let gauss = condition(mu, cov, &observed)?;
+            Ok(Track { states: h.states.clone(), log_weight: h.log_prior + gauss.log_likelihood, gauss })
         })
         .collect::<Result<_>>()?;
     for (i, node) in net.softmax.iter().enumerate() {
@@ -360,7 +567,7 @@ pub fn infer(
     }
     let weights: Vec<f64> = tracks.iter().map(|t| (t.log_weight - top).exp()).collect();
     let total: f64 = weights.iter().sum();
-    let nc = net.clg.continuous.len();
+    let nc = net.continuous_len();
     let mut marginals: Vec<Vec<f64>> = cards.iter().map(|&k| vec![0.0; k]).collect();
     let (mut mean, mut second) = (vec![0.0; nc], vec![0.0; nc]);
     for (t, w) in tracks.iter().zip(&weights) {
@@ -440,5 +647,9 @@ pub fn crop() -> AugmentedClg {
         continuous_parents: vec![1],
         table: vec![Softmax { weights: vec![0.0, -1.5], bias: vec![0.0, 9.0] }],
     };
-    AugmentedClg { clg: ClgNet { name: "crop".into(), discrete, continuous }, softmax: vec![buy] }
+    AugmentedClg {
+        clg: ClgNet { name: "crop".into(), discrete, continuous },
+        softmax: vec![buy],
+        nonlinear: Vec::new(),
+    }
 }

@@ -266,63 +266,34 @@ impl Enumerator {
     /// when the evidence's covariance is singular (an observed variable that is a deterministic
     /// function of other observed ones).
     pub(crate) fn conditioned(&self, states: &[usize]) -> Result<Conditioned> {
+        let (mu, cov) = self.prior_joint(states);
+        condition(mu, cov, &self.observed)
+    }
+
+    /// The prior joint Gaussian of the continuous variables under `states`: mean and
+    /// covariance (row-major), built in topological order from the linear regressions.
+    pub(crate) fn prior_joint(&self, states: &[usize]) -> (Vec<f64>, Vec<f64>) {
         let nc = self.net.continuous.len();
         let mut mu = vec![0.0; nc];
-        let mut cov = Mat::<f64>::zeros(nc, nc);
+        let mut cov = vec![0.0; nc * nc];
         let mut done: Vec<usize> = Vec::with_capacity(nc);
         for &x in &self.order {
             let node = &self.net.continuous[x];
             let row = node.discrete_parents.iter().fold(0, |r, &d| r * self.cards[d] + states[d]);
             let g = &node.table[row];
-            mu[x] =
-                g.intercept + node.continuous_parents.iter().zip(&g.coefficients).map(|(&p, a)| a * mu[p]).sum::<f64>();
+            let parents = || node.continuous_parents.iter().zip(&g.coefficients);
+            mu[x] = g.intercept + parents().map(|(&p, a)| a * mu[p]).sum::<f64>();
             // cov(x, k) = sum_p a_p cov(p, k) for every variable k placed before x.
             for &k in &done {
-                let c: f64 = node.continuous_parents.iter().zip(&g.coefficients).map(|(&p, a)| a * cov[(p, k)]).sum();
-                cov[(x, k)] = c;
-                cov[(k, x)] = c;
+                let c: f64 = parents().map(|(&p, a)| a * cov[p * nc + k]).sum();
+                cov[x * nc + k] = c;
+                cov[k * nc + x] = c;
             }
-            let own: f64 = node.continuous_parents.iter().zip(&g.coefficients).map(|(&p, a)| a * cov[(p, x)]).sum();
-            cov[(x, x)] = g.variance + own;
+            let own: f64 = parents().map(|(&p, a)| a * cov[p * nc + x]).sum();
+            cov[x * nc + x] = g.variance + own;
             done.push(x);
         }
-        let seen: Vec<usize> = (0..nc).filter(|&x| self.observed[x].is_some()).collect();
-        let hidden: Vec<usize> = (0..nc).filter(|&x| self.observed[x].is_none()).collect();
-        let mut mean = mu.clone();
-        let mut post: Vec<f64> = (0..nc * nc).map(|i| cov[(i / nc, i % nc)]).collect();
-        let mut log_likelihood = 0.0;
-        if !seen.is_empty() {
-            let k = seen.len();
-            let see = Mat::<f64>::from_fn(k, k, |i, j| cov[(seen[i], seen[j])]);
-            let llt = see.llt(Side::Lower).map_err(|e| {
-                invalid(format!(
-                    "enumeration: the covariance of the continuous evidence is singular under a hypothesis ({e:?})"
-                ))
-            })?;
-            let resid = Mat::<f64>::from_fn(k, 1, |i, _| self.observed[seen[i]].unwrap_or(0.0) - mu[seen[i]]);
-            let solved = llt.solve(&resid);
-            let l = llt.L();
-            let log_det: f64 = (0..k).map(|i| 2.0 * l[(i, i)].ln()).sum();
-            let quad: f64 = (0..k).map(|i| resid[(i, 0)] * solved[(i, 0)]).sum();
-            log_likelihood = -0.5 * (quad + log_det + k as f64 * (2.0 * std::f64::consts::PI).ln());
-            let cross = Mat::<f64>::from_fn(k, hidden.len(), |i, j| cov[(seen[i], hidden[j])]);
-            let gain = llt.solve(&cross);
-            for (j, &h) in hidden.iter().enumerate() {
-                mean[h] += (0..k).map(|i| gain[(i, j)] * resid[(i, 0)]).sum::<f64>();
-                for (jj, &hh) in hidden.iter().enumerate() {
-                    post[h * nc + hh] -= (0..k).map(|i| gain[(i, j)] * cross[(i, jj)]).sum::<f64>();
-                }
-                post[h * nc + h] = post[h * nc + h].max(0.0);
-            }
-            for &s in &seen {
-                mean[s] = self.observed[s].unwrap_or(mean[s]);
-                for x in 0..nc {
-                    post[s * nc + x] = 0.0;
-                    post[x * nc + s] = 0.0;
-                }
-            }
-        }
-        Ok(Conditioned { mean, cov: post, log_likelihood })
+        (mu, cov)
     }
 
     /// `ln P(discrete evidence)`, with the soft evidence.
@@ -380,4 +351,47 @@ impl Enumerator {
             exhausted,
         })
     }
+}
+
+/// `N(mu, cov)` (row-major) conditioned on the `observed` values, with their log-density.
+/// Errors when their covariance is singular.
+pub(crate) fn condition(mu: Vec<f64>, cov: Vec<f64>, observed: &[Option<f64>]) -> Result<Conditioned> {
+    let nc = mu.len();
+    let seen: Vec<usize> = (0..nc).filter(|&x| observed[x].is_some()).collect();
+    let hidden: Vec<usize> = (0..nc).filter(|&x| observed[x].is_none()).collect();
+    let mut mean = mu.clone();
+    let mut post = cov.clone();
+    let mut log_likelihood = 0.0;
+    if !seen.is_empty() {
+        let k = seen.len();
+        let see = Mat::<f64>::from_fn(k, k, |i, j| cov[seen[i] * nc + seen[j]]);
+        let llt = see.llt(Side::Lower).map_err(|e| {
+            invalid(format!(
+                "enumeration: the covariance of the continuous evidence is singular under a hypothesis ({e:?})"
+            ))
+        })?;
+        let resid = Mat::<f64>::from_fn(k, 1, |i, _| observed[seen[i]].unwrap_or(0.0) - mu[seen[i]]);
+        let solved = llt.solve(&resid);
+        let l = llt.L();
+        let log_det: f64 = (0..k).map(|i| 2.0 * l[(i, i)].ln()).sum();
+        let quad: f64 = (0..k).map(|i| resid[(i, 0)] * solved[(i, 0)]).sum();
+        log_likelihood = -0.5 * (quad + log_det + k as f64 * (2.0 * std::f64::consts::PI).ln());
+        let cross = Mat::<f64>::from_fn(k, hidden.len(), |i, j| cov[seen[i] * nc + hidden[j]]);
+        let gain = llt.solve(&cross);
+        for (j, &h) in hidden.iter().enumerate() {
+            mean[h] += (0..k).map(|i| gain[(i, j)] * resid[(i, 0)]).sum::<f64>();
+            for (jj, &hh) in hidden.iter().enumerate() {
+                post[h * nc + hh] -= (0..k).map(|i| gain[(i, j)] * cross[(i, jj)]).sum::<f64>();
+            }
+            post[h * nc + h] = post[h * nc + h].max(0.0);
+        }
+        for &s in &seen {
+            mean[s] = observed[s].unwrap_or(mean[s]);
+            for x in 0..nc {
+                post[s * nc + x] = 0.0;
+                post[x * nc + s] = 0.0;
+            }
+        }
+    }
+    Ok(Conditioned { mean, cov: post, log_likelihood })
 }

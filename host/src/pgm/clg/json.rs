@@ -62,6 +62,19 @@
 //!    }
 //!   }
 //!   ```
+//! - An optional top-level `nonlinear` map holds continuous nodes with a nonlinear CPD
+//!   `x = f(parents) + N(0, variance)`: `discrete_parents`, `continuous_parents` (continuous
+//!   nodes, or nonlinear ones listed before it) and a `table` with one entry per joint state of
+//!   the discrete parents (`given`), each with `f`, an expression over the continuous parents'
+//!   names (the language of [`super::expression`]), and `variance`. Softmax nodes may name
+//!   nonlinear nodes as parents; continuous nodes may not.
+//!
+//!   ```json
+//!   "nonlinear": {
+//!    "Range": { "discrete_parents": [], "continuous_parents": ["X", "Y"],
+//!               "table": [ { "given": {}, "f": "sqrt(X^2 + Y^2)", "variance": 0.01 } ] }
+//!   }
+//!   ```
 //! - `label` (on nodes), `description`, `type` and `reference` (top level) are ignored; any other
 //!   key is an error, so that a misspelt key does not pass unnoticed.
 //!
@@ -90,7 +103,8 @@ use std::path::Path;
 
 use serde_json::{Map, Value, json};
 
-use super::augmented::{AugmentedClg, Softmax, SoftmaxNode};
+use super::augmented::{AugmentedClg, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode};
+use super::expression::Expr;
 use super::model::{ClgNet, ContinuousNode, LinearGaussian, joint_states};
 use crate::pgm::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{Result, invalid};
@@ -120,14 +134,21 @@ pub fn parse_augmented(text: &str, source: &str) -> Result<AugmentedClg> {
     let value: Value = serde_json::from_str(text).map_err(|e| invalid(format!("{source}: malformed JSON: {e}")))?;
     let top = value.as_object().ok_or_else(|| invalid(format!("{source}: the top level is not a JSON object")))?;
     let net = if top.contains_key("cpds") {
-        AugmentedClg { clg: parse_pgmpy(top).map_err(|e| invalid(format!("{source}: {e}")))?, softmax: Vec::new() }
+        AugmentedClg {
+            clg: parse_pgmpy(top).map_err(|e| invalid(format!("{source}: {e}")))?,
+            softmax: Vec::new(),
+            nonlinear: Vec::new(),
+        }
     } else {
         let clg = parse_bel(top).map_err(|e| invalid(format!("{source}: {e}")))?;
-        let softmax = match top.get("softmax") {
-            None => Vec::new(),
-            Some(v) => parse_softmax(v, &clg).map_err(|e| invalid(format!("{source}: {e}")))?,
-        };
-        AugmentedClg { clg, softmax }
+        let mut net = AugmentedClg { clg, softmax: Vec::new(), nonlinear: Vec::new() };
+        if let Some(v) = top.get("nonlinear") {
+            net.nonlinear = parse_nonlinear(v, &net.clg).map_err(|e| invalid(format!("{source}: {e}")))?;
+        }
+        if let Some(v) = top.get("softmax") {
+            net.softmax = parse_softmax(v, &net).map_err(|e| invalid(format!("{source}: {e}")))?;
+        }
+        net
     };
     net.validate().map_err(|e| invalid(format!("{source}: {}", strip(&e.to_string()))))?;
     Ok(net)
@@ -156,7 +177,7 @@ pub fn bayes_net_to_json(net: &BayesNet) -> Result<String> {
 /// The network in bel's format (see the module documentation). Errors on a network that fails
 /// [`ClgNet::validate`].
 pub fn write(net: &ClgNet) -> Result<String> {
-    write_augmented(&AugmentedClg { clg: net.clone(), softmax: Vec::new() })
+    write_augmented(&AugmentedClg { clg: net.clone(), softmax: Vec::new(), nonlinear: Vec::new() })
 }
 
 /// The `given` object of table row `row` of a node with these discrete parents.
@@ -237,6 +258,32 @@ pub fn write_augmented(aug: &AugmentedClg) -> Result<String> {
         }
         doc["softmax"] = Value::Object(softmax);
     }
+    if !aug.nonlinear.is_empty() {
+        let mut nonlinear = Map::new();
+        for node in &aug.nonlinear {
+            let dparents: Vec<&Variable> = node.discrete_parents.iter().map(|&d| &vars[d]).collect();
+            let cparents: Vec<&str> = node.continuous_parents.iter().map(|&p| aug.continuous_name(p)).collect();
+            let table = node
+                .table
+                .iter()
+                .enumerate()
+                .map(|(i, cpd)| match &cpd.f {
+                    NonlinearFn::Expression(e) => {
+                        Ok(json!({ "given": given_json(&dparents, i), "f": e.text(), "variance": cpd.variance }))
+                    }
+                    NonlinearFn::Closure(_) => {
+                        Err(invalid(format!("nonlinear node {}: a closure CPD cannot be written as JSON", node.name)))
+                    }
+                })
+                .collect::<Result<Vec<Value>>>()?;
+            let dnames: Vec<&str> = dparents.iter().map(|v| v.name.as_str()).collect();
+            nonlinear.insert(
+                node.name.clone(),
+                json!({ "discrete_parents": dnames, "continuous_parents": cparents, "table": table }),
+            );
+        }
+        doc["nonlinear"] = Value::Object(nonlinear);
+    }
     serde_json::to_string_pretty(&doc).map_err(|e| invalid(format!("writing JSON: {e}")))
 }
 
@@ -309,8 +356,58 @@ fn given_index(
     Ok(index)
 }
 
-/// The `softmax` map of bel's format, over an already parsed CLG part.
-fn parse_softmax(v: &Value, clg: &ClgNet) -> Plain<Vec<SoftmaxNode>> {
+/// The `nonlinear` map of bel's format, over an already parsed CLG part.
+fn parse_nonlinear(v: &Value, clg: &ClgNet) -> Plain<Vec<NonlinearNode>> {
+    let mut out: Vec<NonlinearNode> = Vec::new();
+    for (name, node) in object(v, "nonlinear")? {
+        let what = format!("nonlinear node {name}");
+        let node = object(node, &what)?;
+        check_keys(node, &["label", "discrete_parents", "continuous_parents", "table"], &what)?;
+        let dps = strings(node.get("discrete_parents"), &format!("{what}: discrete_parents"))?;
+        let discrete_parents = dps
+            .iter()
+            .map(|p| clg.discrete_index(p).ok_or_else(|| format!("{what}: unknown discrete parent {p}")))
+            .collect::<Plain<Vec<_>>>()?;
+        let cps = strings(node.get("continuous_parents"), &format!("{what}: continuous_parents"))?;
+        let nc = clg.continuous.len();
+        let continuous_parents = cps
+            .iter()
+            .map(|p| {
+                clg.continuous_index(p).or_else(|| out.iter().position(|n| n.name == *p).map(|i| nc + i)).ok_or_else(
+                    || format!("{what}: unknown continuous parent {p} (nonlinear parents must come before it)"),
+                )
+            })
+            .collect::<Plain<Vec<_>>>()?;
+        let cards = discrete_parents.iter().map(|&d| clg.discrete.variables[d].states.len());
+        let rows = joint_states(cards).ok_or(format!("{what}: its discrete parents have too many joint states"))?;
+        let entries = match node.get("table") {
+            Some(Value::Array(xs)) if xs.len() == rows => xs,
+            Some(Value::Array(xs)) => return Err(format!("{what}: table has {} entries, expected {rows}", xs.len())),
+            Some(x) => return Err(format!("{what}: table is not a list: {x}")),
+            None => return Err(format!("{what}: table is missing")),
+        };
+        let mut table: Vec<Option<NonlinearCpd>> = vec![None; rows];
+        for (r, entry) in entries.iter().enumerate() {
+            let what = format!("{what}, table entry {r}");
+            let entry = object(entry, &what)?;
+            check_keys(entry, &["given", "f", "variance"], &what)?;
+            let index = given_index(entry, &dps, &discrete_parents, &clg.discrete, &what)?;
+            let text = entry.get("f").and_then(Value::as_str).ok_or(format!("{what}: f is missing or not a string"))?;
+            let f = Expr::parse(text, &cps).map_err(|e| format!("{what}: {}", strip(&e.to_string())))?;
+            let variance = number(entry.get("variance"), &format!("{what}: variance"))?;
+            if table[index].replace(NonlinearCpd { f: NonlinearFn::Expression(f), variance }).is_some() {
+                return Err(format!("{what}: a second entry for the same given states"));
+            }
+        }
+        let table = table.into_iter().collect::<Option<Vec<_>>>().ok_or(format!("{what}: a given state is missing"))?;
+        out.push(NonlinearNode { name: name.clone(), discrete_parents, continuous_parents, table });
+    }
+    Ok(out)
+}
+
+/// The `softmax` map of bel's format, over an already parsed CLG part and nonlinear nodes.
+fn parse_softmax(v: &Value, net: &AugmentedClg) -> Plain<Vec<SoftmaxNode>> {
+    let clg = &net.clg;
     let mut out = Vec::new();
     for (name, node) in object(v, "softmax")? {
         let what = format!("softmax node {name}");
@@ -325,7 +422,7 @@ fn parse_softmax(v: &Value, clg: &ClgNet) -> Plain<Vec<SoftmaxNode>> {
         let cps = strings(node.get("continuous_parents"), &format!("{what}: continuous_parents"))?;
         let continuous_parents = cps
             .iter()
-            .map(|p| clg.continuous_index(p).ok_or_else(|| format!("{what}: unknown continuous parent {p}")))
+            .map(|p| net.continuous_index(p).ok_or_else(|| format!("{what}: unknown continuous parent {p}")))
             .collect::<Plain<Vec<_>>>()?;
         let cards = discrete_parents.iter().map(|&d| clg.discrete.variables[d].states.len());
         let rows = joint_states(cards).ok_or(format!("{what}: its discrete parents have too many joint states"))?;
@@ -369,7 +466,11 @@ fn parse_softmax(v: &Value, clg: &ClgNet) -> Plain<Vec<SoftmaxNode>> {
 }
 
 fn parse_bel(top: &Map<String, Value>) -> Plain<ClgNet> {
-    check_keys(top, &["name", "description", "type", "discrete", "continuous", "softmax", "reference"], "top level")?;
+    check_keys(
+        top,
+        &["name", "description", "type", "discrete", "continuous", "nonlinear", "softmax", "reference"],
+        "top level",
+    )?;
     let name = match top.get("name") {
         None => String::new(),
         Some(v) => v.as_str().ok_or("name is not a string")?.to_string(),

@@ -12,7 +12,7 @@
 
 use std::collections::HashMap;
 
-use super::augmented::{AugmentedClg, SoftmaxNode, split_evidence};
+use super::augmented::{AugmentedClg, NonlinearNode, SoftmaxNode, Split, split_evidence};
 use super::model::ClgNet;
 use super::strong_junction_tree::{ClgEvidence, resolve};
 use crate::pgm::network::draw;
@@ -51,12 +51,14 @@ pub fn likelihood_weighting(
     seed: u64,
 ) -> Result<Weighted> {
     net.validate()?;
-    weigh(engine, net, &[], &[], evidence, samples, seed)
+    let none = Split { ordinary: evidence.clone(), softmax: Vec::new(), nonlinear: Vec::new() };
+    weigh(engine, net, &[], &[], &none, samples, seed)
 }
 
-/// [`likelihood_weighting`] of an augmented network: softmax nodes are drawn (uniforms on
-/// stream 2) after their continuous parents, or weighted by their softmax probability where
-/// `evidence` names their state.
+/// [`likelihood_weighting`] of an augmented network: nonlinear nodes are drawn after the
+/// linear ones (normals on stream 3) or weighted by their density where observed, and softmax
+/// nodes are drawn (uniforms on stream 2) after their continuous parents, or weighted by their
+/// softmax probability where `evidence` names their state.
 pub fn likelihood_weighting_augmented(
     engine: &Engine,
     net: &AugmentedClg,
@@ -65,25 +67,28 @@ pub fn likelihood_weighting_augmented(
     seed: u64,
 ) -> Result<Weighted> {
     net.validate()?;
-    let (ordinary, softmax_evidence) = split_evidence(net, evidence)?;
-    weigh(engine, &net.clg, &net.softmax, &softmax_evidence, &ordinary, samples, seed)
+    let split = split_evidence(net, evidence)?;
+    weigh(engine, &net.clg, &net.nonlinear, &net.softmax, &split, samples, seed)
 }
 
 fn weigh(
     engine: &Engine,
     net: &ClgNet,
+    nonlinear: &[NonlinearNode],
     softmax: &[SoftmaxNode],
-    softmax_evidence: &[Option<usize>],
-    evidence: &ClgEvidence,
+    split: &Split,
     samples: usize,
     seed: u64,
 ) -> Result<Weighted> {
+    let (evidence, softmax_evidence) = (&split.ordinary, &split.softmax);
     if samples == 0 {
         return Err(invalid("likelihood weighting needs at least one sample"));
     }
     let resolved = resolve(net, evidence)?;
     let cards = net.discrete.cardinalities();
     let (nd, nc) = (cards.len(), net.continuous.len());
+    let nn = nonlinear.len();
+    let all = nc + nn;
     let mut soft: Vec<Option<&[f64]>> = vec![None; nd];
     for (name, l) in &evidence.soft {
         // resolve checked the name and the likelihood.
@@ -93,7 +98,6 @@ fn weigh(
     }
     let discrete_order = net.discrete.topological_order();
     let continuous_order = net.continuous_topological_order()?;
-    let half_log_two_pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
 
     // Log-weights and the samples' values, chunk by chunk; the sums are shifted by the largest
     // log-weight seen so far.
@@ -105,13 +109,14 @@ fn weigh(
     let mut softmax_state = vec![0usize; softmax.len()];
     let ns = softmax.len();
     let mut parents = Vec::new();
-    let (mut sum_x, mut sum_x2) = (vec![0.0; nc], vec![0.0; nc]);
+    let (mut sum_x, mut sum_x2) = (vec![0.0; all], vec![0.0; all]);
     let mut d = vec![0usize; nd];
-    let mut x = vec![0.0f64; nc];
+    let mut x = vec![0.0f64; all];
     for first in (0..samples).step_by(CHUNK) {
         let n = CHUNK.min(samples - first);
         let uniforms = engine.uniforms(seed, 0, (first * nd) as u64, n * nd)?;
         let normals = engine.normals(seed, 1, (first * nc) as u64, n * nc)?;
+        let nonlinear_normals = if nn > 0 { engine.normals(seed, 3, (first * nn) as u64, n * nn)? } else { Vec::new() };
         let softmax_uniforms = if ns > 0 { engine.uniforms(seed, 2, (first * ns) as u64, n * ns)? } else { Vec::new() };
         for i in 0..n {
             let mut logw = 0.0;
@@ -138,16 +143,24 @@ fn weigh(
                     + node.continuous_parents.iter().zip(&g.coefficients).map(|(&p, a)| a * x[p]).sum::<f64>();
                 x[c] = match resolved.observed[c] {
                     Some(value) => {
-                        logw += if g.variance > 0.0 {
-                            -0.5 * (value - mean).powi(2) / g.variance - 0.5 * g.variance.ln() - half_log_two_pi
-                        } else if value == mean {
-                            0.0
-                        } else {
-                            f64::NEG_INFINITY
-                        };
+                        logw += log_density(value, mean, g.variance);
                         value
                     }
                     None => mean + g.variance.sqrt() * f64::from(normals[i * nc + c]),
+                };
+            }
+            for (j, node) in nonlinear.iter().enumerate() {
+                let row = node.discrete_parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
+                let cpd = &node.table[row];
+                parents.clear();
+                parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
+                let mean = cpd.f.eval(&parents);
+                x[nc + j] = match split.nonlinear[j] {
+                    Some(value) => {
+                        logw += log_density(value, mean, cpd.variance);
+                        value
+                    }
+                    None => mean + cpd.variance.sqrt() * f64::from(nonlinear_normals[i * nn + j]),
                 };
             }
             for (j, node) in softmax.iter().enumerate() {
@@ -192,7 +205,7 @@ fn weigh(
             for (c, &s) in softmax_counts.iter_mut().zip(&softmax_state) {
                 c[s] += w;
             }
-            for c in 0..nc {
+            for c in 0..all {
                 sum_x[c] += w * x[c];
                 sum_x2[c] += w * x[c] * x[c];
             }
@@ -219,4 +232,18 @@ fn weigh(
         softmax_marginals: softmax_counts.iter().map(|c| c.iter().map(|w| w / sum_w).collect()).collect(),
         top_hypothesis,
     })
+}
+
+/// `ln N(value; mean, variance)`; for variance 0, 0 at the mean and -inf elsewhere. A mean that
+/// is not finite (a nonlinear CPD outside its domain) gives -inf.
+fn log_density(value: f64, mean: f64, variance: f64) -> f64 {
+    if !mean.is_finite() {
+        f64::NEG_INFINITY
+    } else if variance > 0.0 {
+        -0.5 * (value - mean).powi(2) / variance - 0.5 * (2.0 * std::f64::consts::PI * variance).ln()
+    } else if value == mean {
+        0.0
+    } else {
+        f64::NEG_INFINITY
+    }
 }

@@ -8,6 +8,7 @@
 
 pub mod augmented;
 pub mod enumerate;
+pub mod expression;
 pub mod hugin;
 pub mod json;
 pub mod likelihood_weighting;
@@ -15,8 +16,11 @@ pub mod model;
 pub mod random;
 pub mod strong_junction_tree;
 
-pub use augmented::{AugmentedClg, AugmentedPosterior, Softmax, SoftmaxNode, crop};
+pub use augmented::{
+    AugmentedClg, AugmentedPosterior, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode, crop,
+};
 pub use enumerate::{Enumerated, Enumerator, Hypothesis, Stop};
+pub use expression::Expr;
 pub use likelihood_weighting::{Weighted, likelihood_weighting, likelihood_weighting_augmented};
 pub use model::{ClgNet, ContinuousNode, LinearGaussian};
 pub use random::{RandomClg, random_clg};

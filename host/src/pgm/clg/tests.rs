@@ -699,7 +699,7 @@ fn small_augmented() -> super::AugmentedClg {
             ],
         },
     ];
-    super::AugmentedClg { clg: ClgNet { name: "aug".into(), discrete, continuous }, softmax }
+    super::AugmentedClg { clg: ClgNet { name: "aug".into(), discrete, continuous }, softmax, nonlinear: Vec::new() }
 }
 
 /// Brute-force posterior of [`small_augmented`] given Y = 1.4 and optionally S = s2, by a
@@ -824,4 +824,144 @@ fn augmented_json_round_trips_and_rejects_bad_softmax_nodes() {
     assert!(json::parse_augmented(&bad, "bad").unwrap_err().to_string().contains("unknown key"));
     let bad = text.replace("\"Price\": -1.5", "\"Crop\": -1.5");
     assert!(json::parse_augmented(&bad, "bad").is_err());
+}
+
+/// D -> A (linear); R = f_D(A) + noise and Q = exp(-R) + noise (nonlinear, Q a child of R).
+fn nonlinear_net(f: [super::NonlinearFn; 2]) -> super::AugmentedClg {
+    use super::{NonlinearCpd, NonlinearFn, NonlinearNode};
+    let discrete = BayesNet {
+        name: "nl".into(),
+        variables: vec![Variable { name: "D".into(), states: vec!["d0".into(), "d1".into()] }],
+        cpts: vec![Cpt { child: 0, parents: vec![], table: vec![0.3, 0.7] }],
+    };
+    let a = ContinuousNode {
+        name: "A".into(),
+        discrete_parents: vec![0],
+        continuous_parents: vec![],
+        table: vec![
+            LinearGaussian { intercept: 1.0, coefficients: vec![], variance: 0.5 },
+            LinearGaussian { intercept: -0.5, coefficients: vec![], variance: 0.8 },
+        ],
+    };
+    let [f0, f1] = f;
+    let r = NonlinearNode {
+        name: "R".into(),
+        discrete_parents: vec![0],
+        continuous_parents: vec![0],
+        table: vec![NonlinearCpd { f: f0, variance: 0.04 }, NonlinearCpd { f: f1, variance: 0.09 }],
+    };
+    let exp = super::Expr::parse("exp(-R)", &["R".to_string()]).unwrap();
+    let q = NonlinearNode {
+        name: "Q".into(),
+        discrete_parents: vec![],
+        continuous_parents: vec![1],
+        table: vec![NonlinearCpd { f: NonlinearFn::Expression(exp), variance: 0.01 }],
+    };
+    super::AugmentedClg {
+        clg: ClgNet { name: "nl".into(), discrete, continuous: vec![a] },
+        softmax: Vec::new(),
+        nonlinear: vec![r, q],
+    }
+}
+
+#[test]
+fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
+    use super::augmented::infer;
+    use super::enumerate::Stop;
+    use super::{Expr, NonlinearFn};
+    use crate::quadrature::Rule;
+    let engine = crate::runtime::Engine::cpu();
+    let a = vec!["A".to_string()];
+    let sqrt = NonlinearFn::Expression(Expr::parse("sqrt(A^2 + 1)", &a).unwrap());
+    let closure = NonlinearFn::Closure(std::sync::Arc::new(|x: &[f64]| (2.0 * x[0]).sin()));
+    let net = nonlinear_net([sqrt, closure]);
+    net.validate().unwrap();
+    // No evidence: the Gaussian of each family's joint has the exact first two moments, so the
+    // mixture's mean and variance of R and Q are the exact ones, up to quadrature.
+    let post = infer(&engine, &net, &ClgEvidence::default(), &Rule::GaussHermite { n: 40 }, Stop::default()).unwrap();
+    let normal =
+        |x: f64, m: f64, v: f64| (-(x - m).powi(2) / (2.0 * v)).exp() / (2.0 * std::f64::consts::PI * v).sqrt();
+    let (h, grid): (f64, Vec<f64>) = (0.001, (0..20_000).map(|i| -10.0 + 0.001 * (i as f64 + 0.5)).collect());
+    let (mut er, mut er2) = (0.0, 0.0);
+    for (p, m, v, f, noise) in [
+        (0.3, 1.0, 0.5, Box::new(|x: f64| (x * x + 1.0).sqrt()) as Box<dyn Fn(f64) -> f64>, 0.04),
+        (0.7, -0.5, 0.8, Box::new(|x: f64| (2.0 * x).sin()), 0.09),
+    ] {
+        for &x in &grid {
+            let w = p * normal(x, m, v) * h;
+            er += w * f(x);
+            er2 += w * (f(x) * f(x) + noise);
+        }
+    }
+    close(post.mean[1], er, 1e-8, "E[R]");
+    close(post.variance[1], er2 - er * er, 1e-8, "Var R");
+    // A linear f is no approximation: the posterior equals exact CLG inference.
+    let lin = |t: &str| NonlinearFn::Expression(Expr::parse(t, &a).unwrap());
+    let net = nonlinear_net([lin("2 * A - 1"), lin("-A + 0.5")]);
+    let evidence = ClgEvidence { continuous: vec![("R".into(), 0.7)], ..ClgEvidence::default() };
+    let post = infer(&engine, &net, &evidence, &Rule::Unscented3, Stop::default()).unwrap();
+    let mut clg = net.clg.clone();
+    clg.continuous.push(ContinuousNode {
+        name: "R".into(),
+        discrete_parents: vec![0],
+        continuous_parents: vec![0],
+        table: vec![
+            LinearGaussian { intercept: -1.0, coefficients: vec![2.0], variance: 0.04 },
+            LinearGaussian { intercept: 0.5, coefficients: vec![-1.0], variance: 0.09 },
+        ],
+    });
+    let exact = ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
+    close(post.marginals[0][1], exact.marginals[0][1], 1e-9, "P(D = d1 | R)");
+    close(post.mean[0], exact.mean[0], 1e-9, "E[A | R]");
+    close(post.variance[0], exact.variance[0], 1e-9, "Var A | R");
+    close(post.log_prob_evidence, exact.log_prob_evidence, 1e-9, "log p(R)");
+    // Bad input: a later nonlinear parent, a bad variance.
+    let mut bad = net.clone();
+    bad.nonlinear[0].continuous_parents = vec![2];
+    assert!(bad.validate().unwrap_err().to_string().contains("later nonlinear"));
+    let mut bad = net;
+    bad.nonlinear[1].table[0].variance = -1.0;
+    assert!(bad.validate().is_err());
+}
+
+#[test]
+fn likelihood_weighting_samples_nonlinear_nodes() {
+    use super::likelihood_weighting::likelihood_weighting_augmented;
+    use super::{Expr, NonlinearFn};
+    let a = vec!["A".to_string()];
+    let f = |t: &str| NonlinearFn::Expression(Expr::parse(t, &a).unwrap());
+    let net = nonlinear_net([f("sqrt(A^2 + 1)"), f("sin(2 * A)")]);
+    let engine = crate::runtime::Engine::cpu();
+    let lw = likelihood_weighting_augmented(&engine, &net, &ClgEvidence::default(), 200_000, 3).unwrap();
+    let exact = super::augmented::infer(
+        &engine,
+        &net,
+        &ClgEvidence::default(),
+        &crate::quadrature::Rule::GaussHermite { n: 40 },
+        super::enumerate::Stop::default(),
+    )
+    .unwrap();
+    // A and R have exact moments under the quadrature; Q = exp(-R) is computed from R's
+    // Gaussian approximation (R itself is not Gaussian), so only close.
+    for x in 0..2 {
+        let tol = 6.0 * (exact.variance[x] / lw.effective_samples).sqrt();
+        assert!((lw.mean[x] - exact.mean[x]).abs() < tol, "mean {x}: {} vs {}", lw.mean[x], exact.mean[x]);
+    }
+    let gap = (lw.mean[2] - exact.mean[2]).abs();
+    assert!(gap > 6.0 * (exact.variance[2] / lw.effective_samples).sqrt() && gap < 0.1, "Q: gap {gap}");
+}
+
+#[test]
+fn nonlinear_nodes_round_trip_through_json() {
+    use super::{Expr, NonlinearFn};
+    let a = vec!["A".to_string()];
+    let f = |t: &str| NonlinearFn::Expression(Expr::parse(t, &a).unwrap());
+    let net = nonlinear_net([f("sqrt(A^2 + 1)"), f("sin(2 * A)")]);
+    let text = json::write_augmented(&net).unwrap();
+    assert_eq!(json::parse_augmented(&text, "nl").unwrap(), net);
+    let bad = text.replace("sqrt(A^2 + 1)", "sqrt(B)");
+    let err = json::parse_augmented(&bad, "nl.json").unwrap_err().to_string();
+    assert!(err.contains("B at column 6 is not a parent"), "{err}");
+    let closure = nonlinear_net([NonlinearFn::Closure(std::sync::Arc::new(|x: &[f64]| x[0])), f("A")]);
+    assert!(json::write_augmented(&closure).unwrap_err().to_string().contains("closure"));
 }
