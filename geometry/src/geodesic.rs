@@ -69,7 +69,22 @@ impl EdgeGraph {
         self.adjacency.vertex_count()
     }
 
-    fn check_sources(&self, sources: &[u32]) -> Result<()> {
+    /// The CSR layout: `neighbours()[offsets()[v]..offsets()[v + 1]]` are `v`'s neighbours and
+    /// `weights()` the lengths of those edges.
+    pub fn offsets(&self) -> &[u32] {
+        &self.adjacency.offsets
+    }
+
+    pub fn neighbours(&self) -> &[u32] {
+        &self.adjacency.neighbours
+    }
+
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    /// Errors on no sources and a source out of range.
+    pub fn check_sources(&self, sources: &[u32]) -> Result<()> {
         if sources.is_empty() {
             return Err(GeometryError::Empty("source vertices"));
         }

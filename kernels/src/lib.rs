@@ -8,6 +8,7 @@
 pub mod closest_point;
 pub mod fastslam;
 pub mod gauss_logpdf;
+pub mod geodesic;
 pub mod logsumexp;
 pub mod loopy_bp;
 pub mod moments;
@@ -107,9 +108,12 @@ pub const CLOSEST_POINT: Kernel = Kernel {
     entry_points: &["closest_point"],
 };
 
+pub const GEODESIC: Kernel =
+    Kernel { name: "geodesic", libraries: &[], file: wgsl_file!("geodesic"), entry_points: &["geodesic_relax"] };
+
 /// Every kernel, for the runtime's pipeline cache and the validation tests.
 pub const KERNELS: &[Kernel] =
-    &[RNG, GAUSS_LOGPDF, LOGSUMEXP, RESAMPLE, FASTSLAM, TABLE_OPS, MOMENTS, LOOPY_BP, CLOSEST_POINT];
+    &[RNG, GAUSS_LOGPDF, LOGSUMEXP, RESAMPLE, FASTSLAM, TABLE_OPS, MOMENTS, LOOPY_BP, CLOSEST_POINT, GEODESIC];
 
 /// Every library file (validated on its own as well).
 pub const LIBRARIES: &[WgslFile] = &[PHILOX_WGSL, SLAM_MODEL_WGSL];

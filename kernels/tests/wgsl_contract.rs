@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use std::mem::{offset_of, size_of};
 
 use bel_kernels::{
-    KERNELS, LIBRARIES, closest_point, fastslam, gauss_logpdf, logsumexp, loopy_bp, moments, philox, resample, rng,
-    table_ops,
+    KERNELS, LIBRARIES, closest_point, fastslam, gauss_logpdf, geodesic, logsumexp, loopy_bp, moments, philox,
+    resample, rng, table_ops,
 };
 
 /// (size, [(field, offset)]) of a Rust struct.
@@ -51,6 +51,7 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
     layout!(m, moments::MomentsComponent, "MomentsComponent" { family, observed });
     layout!(m, loopy_bp::BpParams, "BpParams" { edges, labels, damping, missing_pair, pair_cap, pad0, pad1, pad2 });
     layout!(m, loopy_bp::BpEdge, "BpEdge" { src, dst, rev, table, dist, weight, pad0, pad1 });
+    layout!(m, geodesic::GeoParams, "GeoParams" { vertices, sources, pad0, pad1 });
     layout!(m, closest_point::ClosestParams, "ClosestParams" { count, pad0, pad1, pad2 });
     layout!(m, closest_point::BvhNode, "BvhNode" { min, count, max, index });
     layout!(m, closest_point::BvhTriangle, "BvhTriangle" { v0, face, v1, pad0, v2, pad1 });
@@ -202,6 +203,8 @@ fn constants_agree_across_the_two_sides() {
     assert_eq!(wgsl_integers(cp, "NO_FACE"), vec![i64::from(closest_point::NO_FACE)]);
     assert!(cp.contains(&format!("@workgroup_size({})", closest_point::WG)));
     assert!(cp.contains(&format!("var stack: array<u32, {}>;", closest_point::STACK)));
+    let geo = bel_kernels::GEODESIC.file.source;
+    assert!(geo.contains(&format!("@workgroup_size({})", geodesic::WG)));
 }
 
 fn gauss_logpdf_src() -> &'static str {

@@ -18,6 +18,7 @@ use super::{CliError, CliResult, io_error};
 
 mod closest;
 mod dbn;
+mod geodesic;
 mod infer;
 
 #[derive(Args, Debug)]
@@ -41,6 +42,9 @@ enum BenchWhat {
     /// Closest-point queries per second through the BVH per backend, and parry3d beside it
     /// (`--peer`).
     Closest(closest::ClosestBenchArgs),
+    /// Distance fields from 1 to 1,000 sources: edge sweeps per backend, Dijkstra, the heat
+    /// method, and potpourri3d beside them (`--peer`).
+    Geodesic(geodesic::GeodesicBenchArgs),
 }
 
 #[derive(Args, Debug)]
@@ -175,6 +179,7 @@ pub fn run(args: BenchArgs) -> CliResult<()> {
         BenchWhat::Infer(a) => infer::run(a),
         BenchWhat::Dbn(a) => dbn::run(a),
         BenchWhat::Closest(a) => closest::run(a),
+        BenchWhat::Geodesic(a) => geodesic::run(a),
     }
 }
 

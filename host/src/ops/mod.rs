@@ -4,6 +4,7 @@
 mod closest;
 mod fastslam;
 mod gauss;
+mod geodesic;
 mod loopy_bp;
 mod moments;
 mod resample;
