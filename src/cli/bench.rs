@@ -16,6 +16,7 @@ use bel::{Backend, Engine};
 
 use super::{CliError, CliResult, io_error};
 
+mod bp;
 mod closest;
 mod dbn;
 mod geodesic;
@@ -45,6 +46,8 @@ enum BenchWhat {
     /// Distance fields from 1 to 1,000 sources: edge sweeps per backend, Dijkstra, the heat
     /// method, and potpourri3d beside them (`--peer`).
     Geodesic(geodesic::GeodesicBenchArgs),
+    /// One loopy-BP sweep against the number of labels, per backend.
+    Bp(bp::BpBenchArgs),
 }
 
 #[derive(Args, Debug)]
@@ -180,6 +183,7 @@ pub fn run(args: BenchArgs) -> CliResult<()> {
         BenchWhat::Dbn(a) => dbn::run(a),
         BenchWhat::Closest(a) => closest::run(a),
         BenchWhat::Geodesic(a) => geodesic::run(a),
+        BenchWhat::Bp(a) => bp::run(a),
     }
 }
 
