@@ -325,3 +325,22 @@ fn nonlinear_nodes_from_the_json_format() {
     assert!((x(&quad) - x(&lw)).abs() < 0.15, "{} vs {}", x(&quad), x(&lw));
     assert!(quad["marginals"]["Door"]["east"].as_f64().unwrap() > 0.9);
 }
+
+#[test]
+fn figure_registration_scores_both_methods() {
+    let out_dir = std::env::temp_dir().join(format!("bel-registration-{}", std::process::id()));
+    let out = bel()
+        .args(["figure", "registration", "--seeds", "12", "--cpd-points", "300", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("registration.json")).unwrap()).unwrap();
+    let rows = doc["results"].as_array().unwrap();
+    assert_eq!(rows.len(), 4, "two pairs x two methods");
+    let finger_cc = rows.iter().find(|r| r["pair"] == "finger" && r["method"] == "correlated correspondence").unwrap();
+    assert!(finger_cc["within_010"].as_f64().unwrap() > 0.9, "{finger_cc}");
+    assert!(std::fs::metadata(out_dir.join("registration.png")).unwrap().len() > 100);
+    std::fs::remove_dir_all(&out_dir).ok();
+}

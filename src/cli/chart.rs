@@ -112,9 +112,10 @@ fn draw_panel(panel: &Panel, area: &DrawingArea<SVGBackend, plotters::coord::Shi
         .build_cartesian_2d(x0..x1, bottom..top)
         .map_err(draw_error)?;
     let log_x = panel.log_x;
+    let span = x1 - x0;
     let x_label = move |x: &f64| {
         if !log_x {
-            format!("{x:.0}")
+            if span < 5.0 { format!("{x:.2}") } else { format!("{x:.0}") }
         } else if *x >= 0.0 {
             format!("{:.0}", 10f64.powf(*x))
         } else {

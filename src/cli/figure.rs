@@ -39,6 +39,8 @@ enum FigureWhat {
     Enumeration(EnumerationArgs),
     /// Figure 3: a softmax child by quadrature against likelihood weighting (crop network).
     Softmax(SoftmaxArgs),
+    /// Princeton-benchmark curves of correlated correspondence and CPD on the bundled meshes.
+    Registration(super::figure_registration::RegistrationFigureArgs),
 }
 
 #[derive(Args, Debug)]
@@ -113,6 +115,7 @@ pub fn run(a: FigureArgs) -> CliResult<()> {
     match a.what {
         FigureWhat::Enumeration(e) => enumeration(e),
         FigureWhat::Softmax(s) => softmax(s),
+        FigureWhat::Registration(r) => super::figure_registration::run(r),
     }
 }
 

@@ -3,6 +3,7 @@
 mod bench;
 mod chart;
 mod figure;
+mod figure_registration;
 mod infer;
 mod info;
 mod plot;
