@@ -356,6 +356,44 @@ fn given_index(
     Ok(index)
 }
 
+/// A node's discrete parents (indices) and its `table`, one CPD per joint state of them, each
+/// entry (with `given` and `keys`) parsed by `cpd`; errors on a missing, repeated or
+/// misshapen entry, naming the node and the entry.
+fn parse_rows<T: Clone>(
+    node: &Map<String, Value>,
+    clg: &ClgNet,
+    what: &str,
+    keys: &[&str],
+    mut cpd: impl FnMut(&Map<String, Value>, &str) -> Plain<T>,
+) -> Plain<(Vec<usize>, Vec<T>)> {
+    let dps = strings(node.get("discrete_parents"), &format!("{what}: discrete_parents"))?;
+    let discrete_parents = dps
+        .iter()
+        .map(|p| clg.discrete_index(p).ok_or_else(|| format!("{what}: unknown discrete parent {p}")))
+        .collect::<Plain<Vec<_>>>()?;
+    let cards = discrete_parents.iter().map(|&d| clg.discrete.variables[d].states.len());
+    let rows = joint_states(cards).ok_or(format!("{what}: its discrete parents have too many joint states"))?;
+    let entries = match node.get("table") {
+        Some(Value::Array(xs)) if xs.len() == rows => xs,
+        Some(Value::Array(xs)) => return Err(format!("{what}: table has {} entries, expected {rows}", xs.len())),
+        Some(x) => return Err(format!("{what}: table is not a list: {x}")),
+        None => return Err(format!("{what}: table is missing")),
+    };
+    let allowed: Vec<&str> = ["given"].iter().chain(keys).copied().collect();
+    let mut table: Vec<Option<T>> = vec![None; rows];
+    for (r, entry) in entries.iter().enumerate() {
+        let what = format!("{what}, table entry {r}");
+        let entry = object(entry, &what)?;
+        check_keys(entry, &allowed, &what)?;
+        let index = given_index(entry, &dps, &discrete_parents, &clg.discrete, &what)?;
+        if table[index].replace(cpd(entry, &what)?).is_some() {
+            return Err(format!("{what}: a second entry for the same given states"));
+        }
+    }
+    let table = table.into_iter().collect::<Option<Vec<_>>>().ok_or(format!("{what}: a given state is missing"))?;
+    Ok((discrete_parents, table))
+}
+
 /// The `nonlinear` map of bel's format, over an already parsed CLG part.
 fn parse_nonlinear(v: &Value, clg: &ClgNet) -> Plain<Vec<NonlinearNode>> {
     let mut out: Vec<NonlinearNode> = Vec::new();
@@ -363,11 +401,6 @@ fn parse_nonlinear(v: &Value, clg: &ClgNet) -> Plain<Vec<NonlinearNode>> {
         let what = format!("nonlinear node {name}");
         let node = object(node, &what)?;
         check_keys(node, &["label", "discrete_parents", "continuous_parents", "table"], &what)?;
-        let dps = strings(node.get("discrete_parents"), &format!("{what}: discrete_parents"))?;
-        let discrete_parents = dps
-            .iter()
-            .map(|p| clg.discrete_index(p).ok_or_else(|| format!("{what}: unknown discrete parent {p}")))
-            .collect::<Plain<Vec<_>>>()?;
         let cps = strings(node.get("continuous_parents"), &format!("{what}: continuous_parents"))?;
         let nc = clg.continuous.len();
         let continuous_parents = cps
@@ -378,28 +411,12 @@ fn parse_nonlinear(v: &Value, clg: &ClgNet) -> Plain<Vec<NonlinearNode>> {
                 )
             })
             .collect::<Plain<Vec<_>>>()?;
-        let cards = discrete_parents.iter().map(|&d| clg.discrete.variables[d].states.len());
-        let rows = joint_states(cards).ok_or(format!("{what}: its discrete parents have too many joint states"))?;
-        let entries = match node.get("table") {
-            Some(Value::Array(xs)) if xs.len() == rows => xs,
-            Some(Value::Array(xs)) => return Err(format!("{what}: table has {} entries, expected {rows}", xs.len())),
-            Some(x) => return Err(format!("{what}: table is not a list: {x}")),
-            None => return Err(format!("{what}: table is missing")),
-        };
-        let mut table: Vec<Option<NonlinearCpd>> = vec![None; rows];
-        for (r, entry) in entries.iter().enumerate() {
-            let what = format!("{what}, table entry {r}");
-            let entry = object(entry, &what)?;
-            check_keys(entry, &["given", "f", "variance"], &what)?;
-            let index = given_index(entry, &dps, &discrete_parents, &clg.discrete, &what)?;
+        let (discrete_parents, table) = parse_rows(node, clg, &what, &["f", "variance"], |entry, what| {
             let text = entry.get("f").and_then(Value::as_str).ok_or(format!("{what}: f is missing or not a string"))?;
             let f = Expr::parse(text, &cps).map_err(|e| format!("{what}: {}", strip(&e.to_string())))?;
             let variance = number(entry.get("variance"), &format!("{what}: variance"))?;
-            if table[index].replace(NonlinearCpd { f: NonlinearFn::Expression(f), variance }).is_some() {
-                return Err(format!("{what}: a second entry for the same given states"));
-            }
-        }
-        let table = table.into_iter().collect::<Option<Vec<_>>>().ok_or(format!("{what}: a given state is missing"))?;
+            Ok(NonlinearCpd { f: NonlinearFn::Expression(f), variance })
+        })?;
         out.push(NonlinearNode { name: name.clone(), discrete_parents, continuous_parents, table });
     }
     Ok(out)
@@ -414,30 +431,12 @@ fn parse_softmax(v: &Value, net: &AugmentedClg) -> Plain<Vec<SoftmaxNode>> {
         let node = object(node, &what)?;
         check_keys(node, &["label", "states", "discrete_parents", "continuous_parents", "table"], &what)?;
         let states = strings(node.get("states"), &format!("{what}: states"))?;
-        let dps = strings(node.get("discrete_parents"), &format!("{what}: discrete_parents"))?;
-        let discrete_parents = dps
-            .iter()
-            .map(|p| clg.discrete_index(p).ok_or_else(|| format!("{what}: unknown discrete parent {p}")))
-            .collect::<Plain<Vec<_>>>()?;
         let cps = strings(node.get("continuous_parents"), &format!("{what}: continuous_parents"))?;
         let continuous_parents = cps
             .iter()
             .map(|p| net.continuous_index(p).ok_or_else(|| format!("{what}: unknown continuous parent {p}")))
             .collect::<Plain<Vec<_>>>()?;
-        let cards = discrete_parents.iter().map(|&d| clg.discrete.variables[d].states.len());
-        let rows = joint_states(cards).ok_or(format!("{what}: its discrete parents have too many joint states"))?;
-        let entries = match node.get("table") {
-            Some(Value::Array(xs)) if xs.len() == rows => xs,
-            Some(Value::Array(xs)) => return Err(format!("{what}: table has {} entries, expected {rows}", xs.len())),
-            Some(x) => return Err(format!("{what}: table is not a list: {x}")),
-            None => return Err(format!("{what}: table is missing")),
-        };
-        let mut table: Vec<Option<Softmax>> = vec![None; rows];
-        for (r, entry) in entries.iter().enumerate() {
-            let what = format!("{what}, table entry {r}");
-            let entry = object(entry, &what)?;
-            check_keys(entry, &["given", "weights", "bias"], &what)?;
-            let index = given_index(entry, &dps, &discrete_parents, &clg.discrete, &what)?;
+        let (discrete_parents, table) = parse_rows(node, clg, &what, &["weights", "bias"], |entry, what| {
             let weights_of = object(entry.get("weights").unwrap_or(&Value::Null), &format!("{what}: weights"))?;
             let bias_of = object(entry.get("bias").unwrap_or(&Value::Null), &format!("{what}: bias"))?;
             if let Some(k) = weights_of.keys().chain(bias_of.keys()).find(|k| !states.contains(k)) {
@@ -455,11 +454,8 @@ fn parse_softmax(v: &Value, net: &AugmentedClg) -> Plain<Vec<SoftmaxNode>> {
                 }
                 bias.push(number(bias_of.get(st), &format!("{what}: the bias of {st}"))?);
             }
-            if table[index].replace(Softmax { weights, bias }).is_some() {
-                return Err(format!("{what}: a second entry for the same given states"));
-            }
-        }
-        let table = table.into_iter().collect::<Option<Vec<_>>>().ok_or(format!("{what}: a given state is missing"))?;
+            Ok(Softmax { weights, bias })
+        })?;
         out.push(SoftmaxNode { name: name.clone(), states, discrete_parents, continuous_parents, table });
     }
     Ok(out)
