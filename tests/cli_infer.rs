@@ -338,9 +338,16 @@ fn figure_registration_scores_both_methods() {
     let doc: Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("registration.json")).unwrap()).unwrap();
     let rows = doc["results"].as_array().unwrap();
-    assert_eq!(rows.len(), 4, "two pairs x two methods");
-    let finger_cc = rows.iter().find(|r| r["pair"] == "finger" && r["method"] == "correlated correspondence").unwrap();
-    assert!(finger_cc["within_010"].as_f64().unwrap() > 0.9, "{finger_cc}");
+    assert_eq!(rows.len(), 8, "two pairs x whole and partial x two methods");
+    let cc = |scan: &str| {
+        rows.iter()
+            .find(|r| r["pair"] == "finger" && r["scan"] == scan && r["method"] == "correlated correspondence")
+            .unwrap()
+    };
+    assert!(cc("whole")["within_010"].as_f64().unwrap() > 0.9, "{}", cc("whole"));
+    // The partial finger: most kept vertices matched, the cut tip filled in near the truth.
+    assert!(cc("partial")["within_010"].as_f64().unwrap() > 0.8, "{}", cc("partial"));
+    assert!(cc("partial")["fill_error"].as_f64().unwrap() < 0.3, "{}", cc("partial"));
     assert!(std::fs::metadata(out_dir.join("registration.png")).unwrap().len() > 100);
     std::fs::remove_dir_all(&out_dir).ok();
 }

@@ -6,10 +6,9 @@ mod common;
 use std::time::Instant;
 
 use bel::Engine;
-use bel::geometry::{EdgeGraph, TriMesh, read_mesh};
+use bel::geometry::{TriMesh, read_mesh};
 use bel::kernels::loopy_bp::{BpEdge, NONE};
-use bel_host::registration::{BpProblem, CorrelatedParams, push_undirected, register};
-use glam::{Quat, Vec3};
+use bel_host::registration::{BpProblem, CorrelatedParams, make_task, push_undirected, register, score};
 
 /// Seeded SplitMix64 for building inputs.
 struct Rng(u64);
@@ -179,138 +178,103 @@ fn finger(name: &str) -> TriMesh {
         .unwrap()
 }
 
-/// The scan shuffled and rigidly moved; `truth[i]` is the new index of old vertex i.
-fn shuffle_and_move(scan: &TriMesh, seed: u64) -> (TriMesh, Vec<u32>) {
-    let mut rng = Rng(seed);
-    let n = scan.vertices.len();
-    let mut order: Vec<usize> = (0..n).collect();
-    for i in (1..n).rev() {
-        order.swap(i, rng.below(i + 1));
-    }
-    let mut truth = vec![0u32; n];
-    for (new, &old) in order.iter().enumerate() {
-        truth[old] = new as u32;
-    }
-    let tau = std::f32::consts::TAU;
-    let q = Quat::from_euler(glam::EulerRot::XYZ, tau * rng.uniform(), tau * rng.uniform(), tau * rng.uniform());
-    let t = Vec3::new(rng.uniform(), rng.uniform(), rng.uniform()) * 10.0;
-    let vertices = order.iter().map(|&old| q * scan.vertices[old] + t).collect();
-    let faces = scan.faces.iter().map(|f| f.map(|v| truth[v as usize])).collect();
-    (TriMesh { vertices, faces }, truth)
-}
-
-/// Geodesic errors (in units of sqrt(scan area)) of every model vertex's correspondence.
-fn geodesic_errors(scan: &TriMesh, truth: &[u32], corr: &[u32]) -> Vec<f64> {
-    use rayon::prelude::*;
-    let graph = EdgeGraph::new(scan).unwrap();
-    let scale = scan.total_area().sqrt();
-    (0..corr.len()).into_par_iter().map(|i| graph.distances(&[truth[i]]).unwrap()[corr[i] as usize] / scale).collect()
-}
-
-fn share(errors: &[f64], r: f64) -> f64 {
-    errors.iter().filter(|&&e| e <= r).count() as f64 / errors.len() as f64
-}
-
 #[test]
 fn finger_registration_finds_correspondences() {
     let model = finger("finger0.ply");
     let params = CorrelatedParams::default();
     for seed in [11, 12, 13] {
-        let (scan, truth) = shuffle_and_move(&finger("finger1.ply"), seed);
+        let full = finger("finger1.ply");
+        let task = make_task(&full, 1.0, seed).unwrap();
+        let scan = &task.scan;
         let t = Instant::now();
-        let reg = register(&Engine::cpu(), &model, &scan, &params).unwrap();
+        let reg = register(&Engine::cpu(), &model, scan, &params).unwrap();
         let cpu_s = t.elapsed().as_secs_f64();
-        let errors = geodesic_errors(&scan, &truth, &reg.correspondence);
-        let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+        let sc = score(&task, full.total_area(), &reg.correspondence, &reg.deformed.vertices).unwrap();
         let missing = reg.sample_matches.iter().filter(|m| m.is_none()).count();
         let scale = scan.total_area().sqrt() as f32;
-        let deform_err = (0..model.vertices.len())
-            .map(|i| reg.deformed.vertices[i].distance(scan.vertices[truth[i] as usize]) / scale)
-            .sum::<f32>()
-            / model.vertices.len() as f32;
+        // Nothing is cut away, so `moved` is where every model vertex truly is.
+        let deform_err =
+            (0..model.vertices.len()).map(|i| reg.deformed.vertices[i].distance(task.moved[i]) / scale).sum::<f32>()
+                / model.vertices.len() as f32;
         // The same pipeline with the descriptor alone (no BP sweeps): what the MRF adds.
-        let alone = register(&Engine::cpu(), &model, &scan, &CorrelatedParams { sweeps: 0, ..params.clone() }).unwrap();
-        let alone_err = geodesic_errors(&scan, &truth, &alone.correspondence);
+        let alone = register(&Engine::cpu(), &model, scan, &CorrelatedParams { sweeps: 0, ..params.clone() }).unwrap();
+        let alone_sc = score(&task, full.total_area(), &alone.correspondence, &alone.deformed.vertices).unwrap();
         let mut line = format!(
-            "finger seed {seed}: CC share within 0.05 sqrt(area) {:.3}, within 0.1 {:.3}, mean error {mean:.4} \
-             sqrt(area); energy {:.2}, {} samples ({missing} missing); deformed model off the truth by {deform_err:.4} sqrt(area) on average; CPU {cpu_s:.2} s; descriptor alone: {:.3} / {:.3}",
-            share(&errors, 0.05),
-            share(&errors, 0.1),
+            "finger seed {seed}: CC share within 0.05 sqrt(area) {:.3}, within 0.1 {:.3}, mean error {:.4} \
+             sqrt(area); energy {:.2}, {} samples ({missing} missing), {} vertices declared missing; deformed model \
+             off the truth by {deform_err:.4} sqrt(area) on average; CPU {cpu_s:.2} s; descriptor alone: {:.3} / {:.3}",
+            sc.share(0.05),
+            sc.share(0.1),
+            sc.mean_error(),
             reg.energy,
             reg.samples.len(),
-            share(&alone_err, 0.05),
-            share(&alone_err, 0.1),
+            sc.false_missing,
+            alone_sc.share(0.05),
+            alone_sc.share(0.1),
         );
         if seed == 11 {
-            register(common::gpu(), &model, &scan, &CorrelatedParams { sweeps: 1, ..params.clone() }).unwrap();
+            register(common::gpu(), &model, scan, &CorrelatedParams { sweeps: 1, ..params.clone() }).unwrap();
             let t = Instant::now();
-            let reg_gpu = register(common::gpu(), &model, &scan, &params).unwrap();
+            let reg_gpu = register(common::gpu(), &model, scan, &params).unwrap();
             let gpu_s = t.elapsed().as_secs_f64();
             let agree = reg.correspondence.iter().zip(&reg_gpu.correspondence).filter(|(a, b)| a == b).count();
-            line += &format!("; GPU {gpu_s:.2} s, CPU = GPU for {agree} of {} vertices", errors.len());
-            assert!(agree as f64 >= 0.99 * errors.len() as f64);
+            let n = model.vertices.len();
+            line += &format!("; GPU {gpu_s:.2} s, CPU = GPU for {agree} of {n} vertices");
+            assert!(agree as f64 >= 0.99 * n as f64);
         }
         println!("{line}");
         // Measured with the defaults: 0.974-0.993 within 0.1, 0.889-0.918 within 0.05, mean 0.024.
-        assert!(share(&errors, 0.1) >= 0.95, "seed {seed}: {line}");
-        assert!(share(&errors, 0.05) >= 0.85, "seed {seed}: {line}");
-        assert!(mean <= 0.035, "seed {seed}: {line}");
+        assert!(sc.share(0.1) >= 0.95, "seed {seed}: {line}");
+        assert!(sc.share(0.05) >= 0.85, "seed {seed}: {line}");
+        assert!(sc.mean_error() <= 0.035, "seed {seed}: {line}");
+        assert!(sc.false_missing <= model.vertices.len() / 100, "seed {seed}: {line}");
         assert!(deform_err <= 0.05, "seed {seed}: {line}");
     }
 }
 
-/// The scan without the end of the finger beyond `keep` of the way from its centroid to its
-/// farthest vertex; `index[i]` is the new index of old vertex i, if kept.
-fn cut(scan: &TriMesh, keep: f32) -> (TriMesh, Vec<Option<u32>>) {
-    let c = scan.vertices.iter().copied().sum::<Vec3>() / scan.vertices.len() as f32;
-    let far = scan.vertices.iter().copied().max_by(|a, b| a.distance(c).total_cmp(&b.distance(c))).unwrap();
-    let d = (far - c).normalize();
-    let limit = keep * (far - c).length();
-    let mut index = vec![None; scan.vertices.len()];
-    let mut vertices = Vec::new();
-    for (i, v) in scan.vertices.iter().enumerate() {
-        if (*v - c).dot(d) <= limit {
-            index[i] = Some(vertices.len() as u32);
-            vertices.push(*v);
-        }
-    }
-    let faces = scan
-        .faces
-        .iter()
-        .filter_map(|f| Some([index[f[0] as usize]?, index[f[1] as usize]?, index[f[2] as usize]?]))
-        .collect();
-    (TriMesh { vertices, faces }, index)
+#[test]
+fn partial_scan_is_matched_and_filled_in() {
+    let model = finger("finger0.ply");
+    let full = finger("finger1.ply");
+    let task = make_task(&full, 0.5, 5).unwrap();
+    let reg = register(&Engine::cpu(), &model, &task.scan, &CorrelatedParams::default()).unwrap();
+    let sc = score(&task, full.total_area(), &reg.correspondence, &reg.deformed.vertices).unwrap();
+    let cut = task.truth.iter().filter(|t| t.is_none()).count();
+    let missing = reg.correspondence.iter().filter(|m| m.is_none()).count();
+    let fill = sc.fill_error.unwrap();
+    println!(
+        "partial finger ({} of {} scan vertices): CC share within 0.05 {:.3}, within 0.1 {:.3}, mean error {:.4} \
+         sqrt(area); {missing} model vertices missing ({cut} cut away; {} kept ones missing, {} cut ones matched); \
+         fill-in off the truth by {fill:.4} sqrt(area)",
+        task.scan.vertices.len(),
+        full.vertices.len(),
+        sc.share(0.05),
+        sc.share(0.1),
+        sc.mean_error(),
+        sc.false_missing,
+        sc.false_present,
+    );
+    assert!(missing > 0, "nothing declared missing on a partial scan");
+    assert!(sc.share(0.1) >= 0.55);
+    // The completed scan: the scan, plus one vertex per missing model vertex, plus faces.
+    assert_eq!(reg.completed.vertices.len(), task.scan.vertices.len() + missing);
+    assert!(reg.completed.faces.len() > task.scan.faces.len());
+    reg.completed.check().unwrap();
 }
 
 #[test]
-fn partial_scan_uses_the_missing_label() {
+fn bad_registration_inputs_are_errors() {
     let model = finger("finger0.ply");
-    let full = finger("finger1.ply");
-    let (partial, index) = cut(&full, 0.5);
-    let (scan, truth) = shuffle_and_move(&partial, 5);
-    let reg = register(&Engine::cpu(), &model, &scan, &CorrelatedParams::default()).unwrap();
-    let present: Vec<usize> = (0..model.vertices.len()).filter(|&i| index[i].is_some()).collect();
-    let true_of: Vec<u32> = present.iter().map(|&i| truth[index[i].unwrap() as usize]).collect();
-    let corr: Vec<u32> = present.iter().map(|&i| reg.correspondence[i]).collect();
-    // Scale by the full scan's area so the numbers compare with the whole-finger test.
-    let errors: Vec<f64> = geodesic_errors(&scan, &true_of, &corr)
-        .iter()
-        .map(|e| e * (scan.total_area() / full.total_area()).sqrt())
-        .collect();
-    let missing = reg.sample_matches.iter().filter(|m| m.is_none()).count();
-    let mean = errors.iter().sum::<f64>() / errors.len() as f64;
-    println!(
-        "partial finger ({} of {} scan vertices): CC share within 0.05 {:.3}, within 0.1 {:.3}, mean error {mean:.4} \
-         sqrt(full area), {missing} of {} samples missing",
-        scan.vertices.len(),
-        full.vertices.len(),
-        share(&errors, 0.05),
-        share(&errors, 0.1),
-        reg.samples.len()
-    );
-    assert!(missing > 0, "no sample took the missing label on a partial scan");
-    // Measured: 0.44 within 0.05, 0.63 within 0.1 (the global descriptor suffers from the cut).
-    assert!(share(&errors, 0.1) >= 0.55);
+    let scan = finger("finger1.ply");
+    let with = |p: CorrelatedParams| register(&Engine::cpu(), &model, &scan, &p);
+    assert!(with(CorrelatedParams { fill_distance: -1.0, ..CorrelatedParams::default() }).is_err());
+    assert!(with(CorrelatedParams { consistency: f32::NAN, ..CorrelatedParams::default() }).is_err());
+    assert!(with(CorrelatedParams { local: 2, ..CorrelatedParams::default() }).is_err());
+    assert!(with(CorrelatedParams { labels: 65, ..CorrelatedParams::default() }).is_err());
+    // A task that cuts everything away, and a score with the wrong number of matches.
+    assert!(make_task(&scan, -10.0, 1).is_err());
+    let task = make_task(&scan, 1.0, 1).unwrap();
+    assert!(score(&task, scan.total_area(), &[Some(0)], &[glam::Vec3::ZERO]).is_err());
 }
 
 #[test]
@@ -331,12 +295,14 @@ fn register_cli_writes_its_outputs() {
     assert_eq!(csv.lines().count(), 1 + finger("finger0.ply").vertices.len());
     let metrics: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
-    for key in ["seconds", "samples", "bp_iterations", "energy"] {
+    for key in ["seconds", "samples", "bp_iterations", "energy", "missing_vertices"] {
         assert!(metrics[key].is_number(), "metrics.json lacks {key}");
     }
     assert_eq!(metrics["samples"], 100);
     let deformed = read_mesh(dir.join("deformed.ply")).unwrap();
     assert_eq!(deformed.vertices.len(), finger("finger0.ply").vertices.len());
+    let completed = read_mesh(dir.join("completed.ply")).unwrap();
+    assert!(completed.vertices.len() >= finger("finger1.ply").vertices.len(), "the completed scan holds the scan");
     let png = std::fs::read(dir.join("correspondence.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_bel"))

@@ -190,7 +190,29 @@ impl TriMesh {
         e.lengths.iter().map(|&l| f64::from(l)).sum::<f64>() / e.lengths.len() as f64
     }
 
-    fn edge_pairs(&self) -> Vec<[u32; 2]> {
+    /// Vertices on an edge that only one face uses: where a partial scan was cut or a surface
+    /// ends. Empty for a closed (watertight) mesh. Ascending.
+    pub fn boundary_vertices(&self) -> Vec<u32> {
+        let uses = self.face_edges();
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < uses.len() {
+            let mut j = i + 1;
+            while j < uses.len() && uses[j] == uses[i] {
+                j += 1;
+            }
+            if j - i == 1 {
+                out.extend_from_slice(&uses[i]);
+            }
+            i = j;
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    /// Every face's edges as `[min, max]`, sorted, an edge once per face using it.
+    fn face_edges(&self) -> Vec<[u32; 2]> {
         let mut pairs: Vec<[u32; 2]> = self
             .faces
             .iter()
@@ -199,6 +221,11 @@ impl TriMesh {
             .map(|[a, b]| [a.min(b), a.max(b)])
             .collect();
         pairs.sort_unstable();
+        pairs
+    }
+
+    fn edge_pairs(&self) -> Vec<[u32; 2]> {
+        let mut pairs = self.face_edges();
         pairs.dedup();
         pairs
     }
@@ -250,6 +277,9 @@ mod tests {
         assert_eq!(e.pairs.len(), 6);
         assert!((e.lengths[e.pairs.iter().position(|p| *p == [1, 2]).unwrap()] - 2f32.sqrt()).abs() < 1e-6);
         assert_eq!(m.validate().unwrap(), Validation::default());
+        assert!(m.boundary_vertices().is_empty(), "a tetrahedron is closed");
+        let open = TriMesh::new(m.vertices.clone(), m.faces[..3].to_vec()).unwrap();
+        assert_eq!(open.boundary_vertices(), vec![1, 2, 3], "without its last face the rim is 1-2-3");
     }
 
     #[test]

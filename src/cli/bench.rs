@@ -269,6 +269,23 @@ pub fn machine() -> serde_json::Value {
 }
 
 /// Writes `doc` as JSON at `out` and `rows` as CSV beside it.
+/// Runs a Python peer (`benches/peers/<script>`, installed with `pip install <package>`, never a
+/// dependency of bel) with `args` and parses the one JSON document it prints.
+pub fn python_peer(script: &str, args: &[String], package: &str) -> CliResult<serde_json::Value> {
+    let out = std::process::Command::new("python3")
+        .arg(Path::new("benches/peers").join(script))
+        .args(args)
+        .output()
+        .map_err(|e| CliError::Usage(format!("{script}: cannot run python3: {e}")))?;
+    if !out.status.success() {
+        return Err(CliError::Usage(format!(
+            "{script} failed (pip install {package}?): {}",
+            String::from_utf8_lossy(&out.stderr)
+        )));
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| CliError::Usage(format!("{script}: unreadable output: {e}")))
+}
+
 pub fn write_outputs<R: Serialize>(out: &Path, doc: &serde_json::Value, rows: &[R]) -> CliResult<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io_error(dir))?;

@@ -1,5 +1,6 @@
 //! `bel register`: correlated-correspondence registration of a model mesh to a scan mesh,
-//! writing the dense correspondences, metrics, the deformed model and a picture.
+//! writing the dense correspondences, metrics, the deformed model, the scan completed from the
+//! model where it lacks surface, and a picture.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -45,8 +46,12 @@ pub fn run(a: RegisterArgs) -> CliResult<()> {
     let seconds = t.elapsed().as_secs_f64();
     std::fs::create_dir_all(&a.out).map_err(io_error(&a.out))?;
     let mut csv = String::from("model_vertex,scan_vertex\n");
+    // A model vertex the scan lacks has an empty scan_vertex.
     for (i, s) in reg.correspondence.iter().enumerate() {
-        csv.push_str(&format!("{i},{s}\n"));
+        match s {
+            Some(s) => csv.push_str(&format!("{i},{s}\n")),
+            None => csv.push_str(&format!("{i},\n")),
+        }
     }
     let cp = a.out.join("correspondences.csv");
     std::fs::write(&cp, csv).map_err(io_error(&cp))?;
@@ -56,6 +61,7 @@ pub fn run(a: RegisterArgs) -> CliResult<()> {
         "bp_iterations": reg.bp_iterations,
         "energy": reg.energy,
         "missing_samples": reg.sample_matches.iter().filter(|m| m.is_none()).count(),
+        "missing_vertices": reg.correspondence.iter().filter(|m| m.is_none()).count(),
         "backend": engine.describe(),
     });
     let mp = a.out.join("metrics.json");
@@ -63,11 +69,16 @@ pub fn run(a: RegisterArgs) -> CliResult<()> {
     std::fs::write(&mp, &text).map_err(io_error(&mp))?;
     let dp = a.out.join("deformed.ply");
     write_mesh(&dp, &reg.deformed).map_err(|e| CliError::Usage(format!("{}: {e}", dp.display())))?;
+    let fp = a.out.join("completed.ply");
+    write_mesh(&fp, &reg.completed).map_err(|e| CliError::Usage(format!("{}: {e}", fp.display())))?;
     let pp = a.out.join("correspondence.png");
     let png = picture(&model, &scan, &reg.correspondence)?;
     std::fs::write(&pp, png).map_err(io_error(&pp))?;
     println!("{text}");
-    println!("wrote correspondences.csv, metrics.json, deformed.ply and correspondence.png in {}", a.out.display());
+    println!(
+        "wrote correspondences.csv, metrics.json, deformed.ply, completed.ply and correspondence.png in {}",
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -138,11 +149,11 @@ fn draw_error(e: impl std::fmt::Display) -> CliError {
 
 /// Model (left) coloured by position and scan (right) coloured through the correspondence,
 /// each projected onto its own principal plane; drawn as SVG and rasterised with resvg.
-fn picture(model: &TriMesh, scan: &TriMesh, corr: &[u32]) -> CliResult<Vec<u8>> {
+fn picture(model: &TriMesh, scan: &TriMesh, corr: &[Option<u32>]) -> CliResult<Vec<u8>> {
     let model_colours = colours(&model.vertices);
     let mut scan_colours = vec![UNMATCHED; scan.vertices.len()];
-    for (m, &s) in corr.iter().enumerate() {
-        if let Some(c) = scan_colours.get_mut(s as usize) {
+    for (m, s) in corr.iter().enumerate() {
+        if let Some(c) = s.and_then(|s| scan_colours.get_mut(s as usize)) {
             *c = model_colours[m];
         }
     }

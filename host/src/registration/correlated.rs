@@ -8,7 +8,10 @@
 //!    of sqrt(surface area)), compared as the L1 distance of the cumulative histograms (the 1-D
 //!    earth mover's distance). Geodesics survive bending, so the descriptor tells tip from base
 //!    of a finger in any pose; it cannot tell mirror-symmetric points apart, which the
-//!    pairwise terms must settle.
+//!    pairwise terms must settle. On a scan with a boundary (a partial scan: the model is taken
+//!    to be the whole surface) a pool point's histogram is compared only up to its geodesic
+//!    distance to that boundary (at least an eighth of the range): within it the scan's
+//!    surface is all there, beyond it the missing part would bias the comparison.
 //! 3. **Candidates**: per sample, the `labels - 1` pool points of least descriptor distance
 //!    (kept apart by at least `candidate_separation` pool radii so they cover distinct places),
 //!    plus a "missing" label with the constant unary `missing_cost` (its pairs cost
@@ -19,11 +22,22 @@
 //!    per sample: the scan geodesic distance of the labels (per-edge L x L tables from pool
 //!    Dijkstras) should keep the model geodesic distance, sigma = `sigma_far` sqrt(area).
 //! 5. **Inference**: `sweeps` damped min-sum sweeps of [`Engine::loopy_bp_sweep`], decoding by
-//!    least belief.
-//! 6. **Dense**: the decoded sample pairs give a rigid fit (Horn's quaternion method, refitted
-//!    once without the worst quarter); every model vertex is moved by the rigid fit plus the
-//!    inverse-geodesic-distance weighted residual displacement of its nearest matched samples
-//!    (the deformed model), then takes the scan vertex nearest that position (BVH).
+//!    least belief; then a consistency check over all pairs, not only the MRF's edges: a
+//!    decoded match whose median geodesic disagreement with the other matches exceeds
+//!    `consistency` sqrt(area) is dropped (taken as missing), worst first. A group of samples
+//!    that slid together onto the wrong part (a finger's tip onto a partial scan's cut end)
+//!    keeps its near potentials happy, but its distances to the rest of the matches are off.
+//! 6. **Dense**: every matched sample gets a local rigid motion (Horn's quaternion method on
+//!    its `local` geodesically nearest matched samples, refitted once without the worst
+//!    quarter); every model vertex moves by the inverse-geodesic-distance weighted blend of its
+//!    `blend` nearest matched samples' motions plus their residuals (linear blend skinning, so
+//!    a bent part and a part beyond the scan's edge follow their neighbours' rotation), then
+//!    takes the scan vertex nearest that position (BVH).
+//! 7. **Missing surface**: a model vertex whose nearest sample took the missing label and which
+//!    lands farther than `fill_distance` sqrt(area) from the scan has no counterpart; the
+//!    completed scan adds those vertices, where the deformed model puts them, and the model's
+//!    faces that touch them, their other corners replaced by their scan vertices, so the fill-in
+//!    is stitched to the scan's edge.
 
 use bel_geometry::bvh::MeshBvh;
 use bel_geometry::geodesic::EdgeGraph;
@@ -63,6 +77,13 @@ pub struct CorrelatedParams {
     pub damping: f32,
     /// Matched samples blended per model vertex in the dense step.
     pub blend: usize,
+    /// Matched samples in each sample's local rigid fit.
+    pub local: usize,
+    /// Distance from the scan (in sqrt(model area)) beyond which a vertex near a missing sample
+    /// is declared missing.
+    pub fill_distance: f32,
+    /// Median geodesic disagreement (in sqrt(model area)) above which a decoded match is dropped.
+    pub consistency: f32,
     pub seed: u64,
 }
 
@@ -85,6 +106,9 @@ impl Default for CorrelatedParams {
             sweeps: 40,
             damping: 0.5,
             blend: 4,
+            local: 16,
+            fill_distance: 0.03,
+            consistency: 0.08,
             seed: 1,
         }
     }
@@ -93,10 +117,13 @@ impl Default for CorrelatedParams {
 /// What [`register`] found.
 #[derive(Clone, Debug)]
 pub struct Registration {
-    /// Scan vertex of every model vertex.
-    pub correspondence: Vec<u32>,
+    /// Scan vertex of every model vertex, `None` where the scan lacks that part.
+    pub correspondence: Vec<Option<u32>>,
     /// The model's vertices moved into the scan's pose (same faces as the model).
     pub deformed: TriMesh,
+    /// The scan with its missing surface filled in from the deformed model (the scan itself
+    /// when nothing is missing): the scan's vertices first, then the filled-in ones.
+    pub completed: TriMesh,
     /// Model vertices sampled (MRF nodes).
     pub samples: Vec<u32>,
     /// Scan vertex of each sample, `None` where it took the missing label.
@@ -145,8 +172,11 @@ fn cumulative_histogram(dist: &[f64], weights: &[f64], scale: f64, range: f64, b
         .collect()
 }
 
-fn emd(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32
+/// Mean absolute difference of the first `upto` bins of two cumulative histograms (the 1-D
+/// earth mover's distance when `upto` is all of them).
+fn emd(a: &[f32], b: &[f32], upto: usize) -> f32 {
+    let upto = upto.clamp(1, a.len());
+    a[..upto].iter().zip(&b[..upto]).map(|(x, y)| (x - y).abs()).sum::<f32>() / upto as f32
 }
 
 /// A small seeded generator (SplitMix64) for picking far pairs.
@@ -171,8 +201,13 @@ fn check(params: &CorrelatedParams, model: &TriMesh, scan: &TriMesh) -> Result<(
     if !(2..=bel_kernels::loopy_bp::MAX_LABELS).contains(&params.labels) {
         return Err(invalid(format!("registration: {} labels outside 2..=64", params.labels)));
     }
-    if params.samples < 2 || params.pool < params.labels || params.bins == 0 || params.blend == 0 {
-        return Err(invalid("registration: need >= 2 samples, a pool of >= labels points, bins and blend >= 1"));
+    if params.samples < 2 || params.pool < params.labels || params.bins == 0 || params.blend == 0 || params.local < 3 {
+        return Err(invalid(
+            "registration: need >= 2 samples, a pool of >= labels points, bins and blend >= 1, local >= 3",
+        ));
+    }
+    if !(params.fill_distance.is_finite() && params.fill_distance >= 0.0 && params.consistency > 0.0) {
+        return Err(invalid("registration: fill_distance must be >= 0 and consistency > 0"));
     }
     if !(params.sigma_near > 0.0 && params.sigma_far > 0.0) {
         return Err(invalid("registration: sigmas must be positive"));
@@ -212,13 +247,22 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
         model_geo.par_iter().map(|d| cumulative_histogram(d, &mw, model_scale, range, bins)).collect();
     let scan_desc: Vec<Vec<f32>> =
         scan_geo.par_iter().map(|d| cumulative_histogram(d, &sw, scan_scale, range, bins)).collect();
+    let boundary = scan.boundary_vertices();
+    let compared: Vec<usize> = scan_geo
+        .iter()
+        .map(|d| {
+            let r = boundary.iter().map(|&b| d[b as usize]).fold(f64::INFINITY, f64::min) / scan_scale / range;
+            if r.is_finite() { ((r * bins as f64) as usize).clamp(bins.div_ceil(8), bins) } else { bins }
+        })
+        .collect();
 
     // Candidates: best descriptor matches, spread out, then the missing label.
     let sep = f64::from(params.candidate_separation) * pool_radius;
     let cands: Vec<Vec<(usize, f32)>> = model_desc
         .par_iter()
         .map(|md| {
-            let mut order: Vec<(usize, f32)> = scan_desc.iter().enumerate().map(|(j, sd)| (j, emd(md, sd))).collect();
+            let mut order: Vec<(usize, f32)> =
+                scan_desc.iter().enumerate().map(|(j, sd)| (j, emd(md, sd, compared[j]))).collect();
             order.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             let mut chosen: Vec<(usize, f32)> = Vec::with_capacity(nl - 1);
             for &(j, c) in &order {
@@ -312,15 +356,25 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
     let messages = engine.loopy_bp_sweep(&problem, &vec![0f32; problem.message_len()], params.sweeps)?;
     let labelling = problem.decode(&messages)?;
     let energy = problem.energy(&labelling)?;
-    let sample_matches: Vec<Option<u32>> = labelling
+    let mut decoded: Vec<Option<usize>> = labelling
         .iter()
         .enumerate()
-        .map(|(i, &l)| cands[i].get(l as usize).filter(|_| (l as usize) < nl - 1).map(|&(j, _)| pool[j]))
+        .map(|(i, &l)| cands[i].get(l as usize).filter(|_| (l as usize) < nl - 1).map(|&(j, _)| j))
         .collect();
-    let (correspondence, deformed) = densify(model, scan, &samples, &sample_matches, &model_geo, params.blend)?;
+    drop_inconsistent(
+        &mut decoded,
+        &samples,
+        &pool,
+        &model_geo,
+        &scan_geo,
+        f64::from(params.consistency) * model_scale,
+    );
+    let sample_matches: Vec<Option<u32>> = decoded.iter().map(|d| d.map(|j| pool[j])).collect();
+    let (correspondence, deformed, completed) = densify(model, scan, &samples, &sample_matches, &model_geo, params)?;
     Ok(Registration {
         correspondence,
         deformed,
+        completed,
         samples,
         sample_matches,
         energy,
@@ -329,15 +383,62 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
     })
 }
 
-/// Rigid fit, residual blending and nearest scan vertex (step 6).
+/// Drops the decoded match (a pool index per sample) whose median disagreement between scan
+/// and model geodesic distances to the other matches is largest, while it exceeds `tolerance`.
+fn drop_inconsistent(
+    decoded: &mut [Option<usize>],
+    samples: &[u32],
+    pool: &[u32],
+    model_geo: &[Vec<f64>],
+    scan_geo: &[Vec<f64>],
+    tolerance: f64,
+) {
+    loop {
+        let matched: Vec<(usize, usize)> = decoded.iter().enumerate().filter_map(|(i, d)| d.map(|j| (i, j))).collect();
+        if matched.len() < 4 {
+            return;
+        }
+        let worst = matched
+            .par_iter()
+            .map(|&(i, p)| {
+                let mut dev: Vec<f64> = matched
+                    .iter()
+                    .filter(|&&(j, _)| j != i)
+                    .map(|&(j, q)| (scan_geo[p][pool[q] as usize] - model_geo[i][samples[j] as usize]).abs())
+                    .map(|d| if d.is_finite() { d } else { f64::INFINITY })
+                    .collect();
+                let mid = dev.len() / 2;
+                dev.select_nth_unstable_by(mid, f64::total_cmp);
+                (dev[mid], i)
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+        match worst {
+            Some((dev, i)) if dev > tolerance => decoded[i] = None,
+            _ => return,
+        }
+    }
+}
+
+/// Horn's fit, refitted once without the worst quarter so a few wrong matches do not tilt it.
+fn trimmed_fit(pairs: &[(Vec3, Vec3)]) -> Rigid {
+    let fit = horn(pairs);
+    let res: Vec<f32> = pairs.iter().map(|p| (fit.apply(p.0) - p.1).length()).collect();
+    let mut sorted = res.clone();
+    sorted.sort_by(f32::total_cmp);
+    let cut = sorted[(sorted.len() * 3 / 4).min(sorted.len() - 1)];
+    let kept: Vec<(Vec3, Vec3)> = pairs.iter().zip(&res).filter(|(_, r)| **r <= cut).map(|(p, _)| *p).collect();
+    if kept.len() >= 3 { horn(&kept) } else { fit }
+}
+
+/// Local motions, blending, nearest scan vertex and the missing surface (steps 6 and 7).
 fn densify(
     model: &TriMesh,
     scan: &TriMesh,
     samples: &[u32],
     matches: &[Option<u32>],
     model_geo: &[Vec<f64>],
-    blend: usize,
-) -> Result<(Vec<u32>, TriMesh)> {
+    params: &CorrelatedParams,
+) -> Result<(Vec<Option<u32>>, TriMesh, TriMesh)> {
     let pairs: Vec<(usize, Vec3, Vec3)> = matches
         .iter()
         .enumerate()
@@ -346,51 +447,82 @@ fn densify(
     if pairs.len() < 3 {
         return Err(invalid(format!("registration: only {} samples found a match in the scan", pairs.len())));
     }
-    let mut fit = horn(&pairs.iter().map(|p| (p.1, p.2)).collect::<Vec<_>>());
-    // Refit without the worst quarter, so a few wrong matches do not tilt the rigid part.
-    let res: Vec<f32> = pairs.iter().map(|p| (fit.apply(p.1) - p.2).length()).collect();
-    let mut sorted = res.clone();
-    sorted.sort_by(f32::total_cmp);
-    let cut = sorted[(sorted.len() * 3 / 4).min(sorted.len() - 1)];
-    let kept: Vec<(Vec3, Vec3)> = pairs.iter().zip(&res).filter(|(_, r)| **r <= cut).map(|(p, _)| (p.1, p.2)).collect();
-    if kept.len() >= 3 {
-        fit = horn(&kept);
-    }
-    let residual: Vec<(usize, Vec3)> = pairs.iter().map(|p| (p.0, p.2 - fit.apply(p.1))).collect();
+    // Each matched sample's motion: a rigid fit to its nearest matched samples, and the residual
+    // that takes the sample exactly onto its match.
+    let motions: Vec<(Rigid, Vec3)> = pairs
+        .par_iter()
+        .map(|&(i, m, s)| {
+            let mut near: Vec<&(usize, Vec3, Vec3)> = pairs.iter().collect();
+            near.sort_by(|a, b| model_geo[i][samples[a.0] as usize].total_cmp(&model_geo[i][samples[b.0] as usize]));
+            let local: Vec<(Vec3, Vec3)> = near.iter().take(params.local).map(|p| (p.1, p.2)).collect();
+            let fit = trimmed_fit(&local);
+            (fit, s - fit.apply(m))
+        })
+        .collect();
     let moved: Vec<Vec3> = (0..model.vertices.len())
         .into_par_iter()
         .map(|v| {
-            let mut near: Vec<(f64, Vec3)> = residual.iter().map(|&(i, r)| (model_geo[i][v], r)).collect();
+            let mut near: Vec<(f64, usize)> = pairs.iter().enumerate().map(|(k, p)| (model_geo[p.0][v], k)).collect();
             near.sort_by(|a, b| a.0.total_cmp(&b.0));
             let mut sum = Vec3::ZERO;
             let mut wsum = 0f32;
-            for &(d, r) in near.iter().take(blend) {
-                let w = 1.0 / (d as f32 + 1e-6).max(1e-6);
+            for &(d, k) in near.iter().take(params.blend) {
+                let w = 1.0 / (d as f32).max(1e-6);
                 let w = if w.is_finite() { w } else { 0.0 };
-                sum += w * r;
+                let (fit, residual) = motions[k];
+                sum += w * (fit.apply(model.vertices[v]) + residual);
                 wsum += w;
             }
-            let base = fit.apply(model.vertices[v]);
-            if wsum > 0.0 { base + sum / wsum } else { base }
+            if wsum > 0.0 { sum / wsum } else { motions[near[0].1].0.apply(model.vertices[v]) }
         })
         .collect();
     let bvh = MeshBvh::build(scan).map_err(geo)?;
     let hits = bvh.closest_points(&moved).map_err(geo)?;
-    let correspondence = hits
-        .iter()
+    let far = params.fill_distance * model.total_area().sqrt() as f32;
+    let correspondence: Vec<Option<u32>> = hits
+        .par_iter()
         .zip(&moved)
-        .map(|(h, &p)| {
+        .enumerate()
+        .map(|(v, (h, &p))| {
+            let nearest_sample =
+                (0..samples.len()).min_by(|&a, &b| model_geo[a][v].total_cmp(&model_geo[b][v])).unwrap_or(0);
+            if matches[nearest_sample].is_none() && h.dist_sq.sqrt() > far {
+                return None;
+            }
             let f = scan.faces[h.face as usize];
-            *f.iter()
-                .min_by(|&&a, &&b| {
-                    scan.vertices[a as usize]
-                        .distance_squared(p)
-                        .total_cmp(&scan.vertices[b as usize].distance_squared(p))
-                })
-                .unwrap_or(&f[0])
+            f.iter().copied().min_by(|&a, &b| {
+                scan.vertices[a as usize].distance_squared(p).total_cmp(&scan.vertices[b as usize].distance_squared(p))
+            })
         })
         .collect();
-    Ok((correspondence, TriMesh { vertices: moved, faces: model.faces.clone() }))
+    let completed = complete(scan, model, &moved, &correspondence);
+    Ok((correspondence, TriMesh { vertices: moved, faces: model.faces.clone() }, completed))
+}
+
+/// The scan plus the missing model vertices at `moved` and the model faces touching them, their
+/// present corners replaced by their scan vertices (faces that collapse are dropped).
+fn complete(scan: &TriMesh, model: &TriMesh, moved: &[Vec3], correspondence: &[Option<u32>]) -> TriMesh {
+    let mut vertices = scan.vertices.clone();
+    let index: Vec<u32> = correspondence
+        .iter()
+        .zip(moved)
+        .map(|(c, &p)| {
+            c.unwrap_or_else(|| {
+                vertices.push(p);
+                (vertices.len() - 1) as u32
+            })
+        })
+        .collect();
+    let mut faces = scan.faces.clone();
+    for f in &model.faces {
+        if f.iter().any(|&v| correspondence[v as usize].is_none()) {
+            let g = f.map(|v| index[v as usize]);
+            if g[0] != g[1] && g[1] != g[2] && g[0] != g[2] {
+                faces.push(g);
+            }
+        }
+    }
+    TriMesh { vertices, faces }
 }
 
 /// A rotation and translation `x -> r x + t`.

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use bel::geometry::{EdgeGraph, HeatGeodesics, ply};
 
-use super::{CliError, CliResult, Which, bench_engines, machine, write_outputs};
+use super::{CliError, CliResult, Which, bench_engines, machine, python_peer, write_outputs};
 
 #[derive(Args, Debug)]
 pub struct GeodesicBenchArgs {
@@ -92,20 +92,11 @@ pub fn run(a: GeodesicBenchArgs) -> CliResult<()> {
             row("heat method, cpu f64 (faer)".into(), heat_setup, s);
             if a.peer {
                 let list: Vec<String> = sources.iter().map(u32::to_string).collect();
-                let out = std::process::Command::new("python3")
-                    .arg("benches/peers/potpourri3d_geodesic.py")
-                    .arg(&path)
-                    .arg(list.join(","))
-                    .output()
-                    .map_err(|e| CliError::Usage(format!("running the potpourri3d peer: {e}")))?;
-                if !out.status.success() {
-                    return Err(CliError::Usage(format!(
-                        "potpourri3d peer failed (pip install potpourri3d): {}",
-                        String::from_utf8_lossy(&out.stderr)
-                    )));
-                }
-                let v: serde_json::Value = serde_json::from_slice(&out.stdout)
-                    .map_err(|e| CliError::Usage(format!("potpourri3d peer output: {e}")))?;
+                let v = python_peer(
+                    "potpourri3d_geodesic.py",
+                    &[path.display().to_string(), list.join(",")],
+                    "potpourri3d",
+                )?;
                 let (b, s) =
                     (v["build_seconds"].as_f64().unwrap_or(f64::NAN), v["solve_seconds"].as_f64().unwrap_or(f64::NAN));
                 row("heat method, potpourri3d".into(), b, s);

@@ -11,7 +11,7 @@ use serde::Serialize;
 use bel::pgm::{JunctionTree, Likelihoods, bif, uai};
 use bel::{Backend, Engine};
 
-use super::{CliError, CliResult, Which, machine, write_outputs};
+use super::{CliError, CliResult, Which, machine, python_peer, write_outputs};
 
 #[derive(Args, Debug)]
 pub struct InferBenchArgs {
@@ -133,19 +133,7 @@ fn peer_times(sources: &[(String, Source)]) -> CliResult<std::collections::HashM
             Source::Uai(_) => None,
         })
         .collect();
-    let out = std::process::Command::new("python3")
-        .arg("benches/peers/pyagrum_infer.py")
-        .args(&paths)
-        .output()
-        .map_err(|e| CliError::Usage(format!("bench infer --peer: cannot run python3: {e}")))?;
-    if !out.status.success() {
-        return Err(CliError::Usage(format!(
-            "bench infer --peer: pyagrum_infer.py failed (pip install pyagrum?): {}",
-            String::from_utf8_lossy(&out.stderr)
-        )));
-    }
-    let doc: serde_json::Value = serde_json::from_slice(&out.stdout)
-        .map_err(|e| CliError::Usage(format!("bench infer --peer: unreadable output: {e}")))?;
+    let doc = python_peer("pyagrum_infer.py", &paths, "pyagrum")?;
     Ok(doc.as_object().into_iter().flatten().filter_map(|(k, v)| Some((k.clone(), v.as_f64()?))).collect())
 }
 
