@@ -19,10 +19,11 @@ fn engines() -> Vec<(String, Engine)> {
 
 fn quadrature(c: &mut Criterion) {
     let engines = engines();
-    let rules: [(&str, usize, Rule); 3] = [
+    let rules: [(&str, usize, Rule); 4] = [
         ("gh10_d2", 2, Rule::GaussHermite { n: 10 }),
         ("stroud5_d4", 4, Rule::Stroud5),
         ("unscented3_d8", 8, Rule::Unscented3),
+        ("smolyak2_d6", 6, Rule::Smolyak { level: 2 }),
     ];
     for &n in &[1usize, 100, 10_000, 1_000_000] {
         let mut g = c.benchmark_group(format!("quadrature/{n}"));

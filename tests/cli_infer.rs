@@ -286,8 +286,14 @@ fn softmax_nodes_by_quadrature_and_by_sampling() {
     let free: Value = serde_json::from_str(&ok_stdout(&out)).unwrap();
     let p_yes = free["softmax"]["Buy"]["yes"].as_f64().unwrap();
     assert!(p_yes > 0.0 && p_yes < 1.0);
-    let out = infer(&[path(&net), "--rule", "gh:0"]);
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--rule"));
+    // In one dimension the level-K sparse grid is the (K + 1)-point Gauss-Hermite rule.
+    let sparse = run(&["--rule", "smolyak:15"]);
+    let gh16 = run(&["--rule", "gh:16"]);
+    assert!((price(&sparse) - price(&gh16)).abs() < 1e-12, "{} vs {}", price(&sparse), price(&gh16));
+    for bad in ["gh:0", "smolyak:99", "smolyak:x"] {
+        let out = infer(&[path(&net), "--rule", bad]);
+        assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("rule"), "{bad}");
+    }
 }
 
 #[test]

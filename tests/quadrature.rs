@@ -162,7 +162,9 @@ fn cancellation(b: &Batch, c: usize, rule: &Rule) -> f64 {
 const ILL_POSED: f64 = 1e3;
 
 /// (dim, classes, rule) cases: tensor Gauss-Hermite in low dimension (up to the 4096-point
-/// limit), the degree-3 and degree-5 rules up to dimension 8.
+/// limit), the degree-3 and degree-5 rules up to dimension 8, and a degree-11 sparse grid in
+/// 2-D (in 5-D a degree-5 grid's large negative weights leave about 20% of these strongly tilted
+/// components ill-posed for f32, so it is not a CPU = GPU case).
 const CASES: &[(usize, usize, Rule)] = &[
     (1, 2, Rule::GaussHermite { n: 20 }),
     (2, 3, Rule::GaussHermite { n: 64 }),
@@ -170,6 +172,7 @@ const CASES: &[(usize, usize, Rule)] = &[
     (4, 16, Rule::Stroud5),
     (8, 5, Rule::Stroud5),
     (8, 16, Rule::Unscented3),
+    (2, 3, Rule::Smolyak { level: 5 }),
 ];
 
 /// Documented CPU-vs-GPU tolerance (see bel_kernels::moments).

@@ -53,17 +53,21 @@ pub struct InferArgs {
     /// Seed of likelihood weighting's samples.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Quadrature rule for softmax nodes: gh:N (Gauss-Hermite, N points per dimension), ut3
-    /// (unscented, degree 3) or stroud5 (degree 5).
+    /// Quadrature rule for softmax and nonlinear nodes: gh:N (Gauss-Hermite, N points per
+    /// dimension), ut3 (unscented, degree 3), stroud5 (degree 5) or smolyak:K (sparse grid,
+    /// degree 2K + 1).
     #[arg(long, default_value = "gh:20")]
     pub rule: String,
 }
 
 fn parse_rule(text: &str) -> CliResult<bel::quadrature::Rule> {
     use bel::quadrature::Rule;
-    let bad = || CliError::Usage(format!("unknown --rule {text:?}: gh:N (N > 0), ut3 or stroud5"));
+    let bad = || CliError::Usage(format!("unknown --rule {text:?}: gh:N (N > 0), ut3, stroud5 or smolyak:K"));
     match text.split_once(':') {
         Some(("gh", n)) => Ok(Rule::GaussHermite { n: n.parse().ok().filter(|&n| n > 0).ok_or_else(bad)? }),
+        Some(("smolyak", k)) => Ok(Rule::Smolyak {
+            level: k.parse().ok().filter(|&k| k <= bel::quadrature::MAX_SMOLYAK_LEVEL).ok_or_else(bad)?,
+        }),
         None if text == "ut3" => Ok(Rule::Unscented3),
         None if text == "stroud5" => Ok(Rule::Stroud5),
         _ => Err(bad()),

@@ -16,4 +16,4 @@ pub mod rules;
 pub use batch::{MomentsComponent, MomentsFailure, SoftmaxBatch, TiltedBatch};
 pub use bench::{SyntheticBatch, Throughput, bench_points};
 pub use moments::{Gaussian, JointGaussian, Tilted, nonlinear_joint, softmax_log_prob, tilt, tilt_log};
-pub use rules::{Rule, gauss_hermite};
+pub use rules::{MAX_SMOLYAK_LEVEL, Rule, gauss_hermite};

@@ -10,6 +10,15 @@
 //! - [`Rule::Stroud5`]: a degree-5 rule with 2d^2 + 1 points (the centre, +-sqrt(d+2) e_i, and
 //!   +-sqrt((d+2)/2)(e_i +- e_j)). Its axis weights (4 - d) / (2 (d+2)^2) are negative for
 //!   d > 4, so a tilted normaliser computed with it can come out non-positive.
+//! - [`Rule::Smolyak`]: the Smolyak sparse grid of level k over the 1-D Gauss-Hermite rules
+//!   with 1, 2, ..., k + 1 points (Novak and Ritter's construction): the combination
+//!   sum over |i| in [q - d + 1, q] of (-1)^(q - |i|) C(d - 1, q - |i|) Q_(i_1) x ... x Q_(i_d),
+//!   q = d + k, coincident points merged. It is exact for total degree 2k + 1 with far fewer
+//!   points than the tensor rule of that degree in high dimension (d = 10, degree 5: 221
+//!   points against 3^10 = 59,049). Its weights are negative, and large, at the centre and on
+//!   the axes (the 1-D rules are not nested), so sharply peaked integrands cancel badly in f32:
+//!   it suits smooth integrands in moderate dimension. Written here
+//!   because no maintained crate builds Gaussian-weight sparse grids.
 //!
 //! The 1-D Gauss-Hermite rule comes from Golub-Welsch: the nodes are the eigenvalues of the
 //! Jacobi matrix of the probabilists' Hermite polynomials (zero diagonal, sqrt(k) off it) and the
@@ -35,7 +44,12 @@ pub enum Rule {
     Unscented3,
     /// Stroud-type degree-5 rule (2d^2 + 1 points).
     Stroud5,
+    /// Smolyak sparse grid of level `level` (degree 2 level + 1).
+    Smolyak { level: usize },
 }
+
+/// The highest Smolyak level: its largest 1-D rule has `MAX_SMOLYAK_LEVEL + 1` points.
+pub const MAX_SMOLYAK_LEVEL: usize = 20;
 
 impl Rule {
     /// The total polynomial degree the rule integrates exactly (it fails for some monomial of
@@ -45,6 +59,7 @@ impl Rule {
             Rule::GaussHermite { n } => (2 * n).saturating_sub(1),
             Rule::Unscented3 => 3,
             Rule::Stroud5 => 5,
+            Rule::Smolyak { level } => 2 * level + 1,
         }
     }
 
@@ -66,6 +81,7 @@ impl Rule {
             }
             Rule::Unscented3 => 2 * d,
             Rule::Stroud5 => 2 * d * d + 1,
+            Rule::Smolyak { level } => smolyak(d, level)?.1.len(),
         };
         if n > MAX_RULE_POINTS {
             return Err(BelError::TooLarge {
@@ -84,6 +100,10 @@ impl Rule {
 
     /// The points (each of length `d`) and weights (summing to 1) in dimension `d`.
     pub fn points_and_weights(&self, d: usize) -> Result<(Vec<Vec<f64>>, Vec<f64>)> {
+        if let Rule::Smolyak { level } = *self {
+            check(self, d)?;
+            return smolyak(d, level);
+        }
         let count = self.len(d)?;
         let mut points = Vec::with_capacity(count);
         let mut weights = Vec::with_capacity(count);
@@ -141,6 +161,7 @@ impl Rule {
                     }
                 }
             }
+            Rule::Smolyak { .. } => unreachable!("returned above"),
         }
         Ok((points, weights))
     }
@@ -161,7 +182,88 @@ fn check(rule: &Rule, d: usize) -> Result<()> {
     {
         return Err(invalid(format!("Gauss-Hermite points {n} outside 1..={MAX_HERMITE_POINTS}")));
     }
+    if let Rule::Smolyak { level } = *rule
+        && level > MAX_SMOLYAK_LEVEL
+    {
+        return Err(invalid(format!("Smolyak level {level} outside 0..={MAX_SMOLYAK_LEVEL}")));
+    }
     Ok(())
+}
+
+/// Binomial coefficient C(n, k) in f64 (exact for the small arguments used here).
+fn binomial(n: usize, k: usize) -> f64 {
+    (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64)
+}
+
+/// The Smolyak grid of [`Rule::Smolyak`]: every level vector i (entries >= 1) with
+/// q - d + 1 <= |i| <= q contributes its tensor rule with the combination coefficient; points
+/// equal to the last bit (the 1-D nodes are symmetric and the centre node is exactly 0) are
+/// merged, and points whose weights cancel are dropped.
+fn smolyak(d: usize, level: usize) -> Result<(Vec<Vec<f64>>, Vec<f64>)> {
+    if d == 0 {
+        return Err(invalid("a quadrature rule needs dimension >= 1"));
+    }
+    let rules: Vec<(Vec<f64>, Vec<f64>)> = (1..=level + 1)
+        .map(|n| {
+            gauss_hermite(n).map(|(x, w)| {
+                // Snap the centre node and mirror the rest, so equal nodes of different rules
+                // and +-x pairs compare equal bit for bit.
+                let x = (0..n).map(|i| if 2 * i + 1 == n { 0.0 } else { x[i] - x[n - 1 - i] } / 2.0).collect();
+                (x, w)
+            })
+        })
+        .collect::<Result<_>>()?;
+    let q = d + level;
+    let mut merged: std::collections::BTreeMap<Vec<u64>, f64> = std::collections::BTreeMap::new();
+    let mut seen = 0usize;
+    // Every level vector with entries in 1..=level + 1 and |i| <= q, by odometer.
+    let mut idx = vec![1usize; d];
+    loop {
+        let sum: usize = idx.iter().sum();
+        if sum + d > q && sum <= q {
+            let c = binomial(d - 1, q - sum) * if (q - sum).is_multiple_of(2) { 1.0 } else { -1.0 };
+            let count: usize = idx.iter().product();
+            seen = seen.saturating_add(count);
+            if seen > MAX_RULE_POINTS {
+                return Err(BelError::TooLarge {
+                    what: format!("Smolyak level {level} rule in {d} dimensions"),
+                    needed: seen as u64,
+                    limit: MAX_RULE_POINTS as u64,
+                });
+            }
+            let mut j = vec![0usize; d];
+            for _ in 0..count {
+                let key: Vec<u64> = (0..d).map(|k| rules[idx[k] - 1].0[j[k]].to_bits()).collect();
+                let w: f64 = (0..d).map(|k| rules[idx[k] - 1].1[j[k]]).product();
+                *merged.entry(key).or_insert(0.0) += c * w;
+                for k in (0..d).rev() {
+                    j[k] += 1;
+                    if j[k] < idx[k] {
+                        break;
+                    }
+                    j[k] = 0;
+                }
+            }
+        }
+        // Next level vector, last entry fastest, entries kept so |i| <= q.
+        let mut k = d;
+        loop {
+            if k == 0 {
+                let (points, weights) = merged
+                    .into_iter()
+                    .filter(|(_, w)| w.abs() > 1e-15)
+                    .map(|(key, w)| (key.into_iter().map(f64::from_bits).collect(), w))
+                    .unzip();
+                return Ok((points, weights));
+            }
+            k -= 1;
+            idx[k] += 1;
+            if idx.iter().sum::<usize>() <= q {
+                break;
+            }
+            idx[k] = 1;
+        }
+    }
 }
 
 /// The n-point Gauss-Hermite rule for the probabilists' weight exp(-x^2/2)/sqrt(2 pi): nodes in
@@ -303,6 +405,12 @@ mod tests {
             v.push((Rule::Unscented3, d));
             v.push((Rule::Stroud5, d));
         }
+        for d in 1..=5 {
+            for level in 0..=3 {
+                v.push((Rule::Smolyak { level }, d));
+            }
+        }
+        v.push((Rule::Smolyak { level: 2 }, 8));
         v
     }
 
@@ -357,5 +465,11 @@ mod tests {
         assert!(matches!(Rule::GaussHermite { n: 200 }.len(100), Err(BelError::TooLarge { .. })));
         assert_eq!(Rule::GaussHermite { n: 4 }.len(3).unwrap(), 64);
         assert_eq!(Rule::Stroud5.len(8).unwrap(), 129);
+        assert!(Rule::Smolyak { level: MAX_SMOLYAK_LEVEL + 1 }.len(2).is_err());
+        assert!(Rule::Smolyak { level: 1 }.points_and_weights(0).is_err());
+        assert!(matches!(Rule::Smolyak { level: 20 }.len(40), Err(BelError::TooLarge { .. })));
+        // Sparse against tensor at degree 5 in 10 dimensions.
+        assert_eq!(Rule::Smolyak { level: 2 }.len(10).unwrap(), 221);
+        assert_eq!(Rule::Smolyak { level: 0 }.len(6).unwrap(), 1);
     }
 }
