@@ -223,12 +223,13 @@ fn finger_registration_finds_correspondences() {
             assert!(agree as f64 >= 0.99 * n as f64);
         }
         println!("{line}");
-        // Measured with the defaults: 0.974-0.993 within 0.1, 0.889-0.918 within 0.05, mean 0.024.
-        assert!(sc.share(0.1) >= 0.95, "seed {seed}: {line}");
-        assert!(sc.share(0.05) >= 0.85, "seed {seed}: {line}");
-        assert!(sc.mean_error() <= 0.035, "seed {seed}: {line}");
+        // Measured with the defaults: 0.991-1.000 within 0.1, 0.978-0.999 within 0.05, mean
+        // 0.0055-0.0087, deformed model 0.007-0.008 off, nothing declared missing.
+        assert!(sc.share(0.1) >= 0.98, "seed {seed}: {line}");
+        assert!(sc.share(0.05) >= 0.95, "seed {seed}: {line}");
+        assert!(sc.mean_error() <= 0.015, "seed {seed}: {line}");
         assert!(sc.false_missing <= model.vertices.len() / 100, "seed {seed}: {line}");
-        assert!(deform_err <= 0.05, "seed {seed}: {line}");
+        assert!(deform_err <= 0.02, "seed {seed}: {line}");
     }
 }
 
@@ -254,8 +255,12 @@ fn partial_scan_is_matched_and_filled_in() {
         sc.false_missing,
         sc.false_present,
     );
+    // Measured: 0.923 within 0.05, 0.981 within 0.1, 15 kept vertices missing, 16 cut ones
+    // matched, fill-in 0.063 sqrt(area) off.
     assert!(missing > 0, "nothing declared missing on a partial scan");
-    assert!(sc.share(0.1) >= 0.55);
+    assert!(sc.share(0.1) >= 0.95 && sc.share(0.05) >= 0.85, "{} / {}", sc.share(0.05), sc.share(0.1));
+    assert!(sc.false_missing <= 50 && sc.false_present <= 50, "{} / {}", sc.false_missing, sc.false_present);
+    assert!(fill <= 0.1, "fill-in {fill}");
     // The completed scan: the scan, plus one vertex per missing model vertex, plus faces.
     assert_eq!(reg.completed.vertices.len(), task.scan.vertices.len() + missing);
     assert!(reg.completed.faces.len() > task.scan.faces.len());

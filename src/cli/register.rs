@@ -22,7 +22,7 @@ pub struct RegisterArgs {
     /// Scan mesh (PLY, OBJ or OFF), in any pose and vertex order.
     pub scan: PathBuf,
     /// Model points sampled as MRF nodes.
-    #[arg(long, default_value_t = 150)]
+    #[arg(long, default_value_t = 300)]
     pub samples: usize,
     #[arg(long)]
     pub backend: Option<Backend>,

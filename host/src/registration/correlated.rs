@@ -50,7 +50,8 @@ use rayon::prelude::*;
 use super::mrf::{BpProblem, push_undirected};
 use crate::runtime::{Engine, Result, invalid};
 
-/// Knobs of [`register`]; the defaults are the ones measured on the finger pair.
+/// Knobs of [`register`]; the defaults are the ones measured on the finger and cactus pairs (a
+/// pool of 1,600 scan points keeps the label spacing well under 0.05 sqrt(area)).
 #[derive(Clone, Debug)]
 pub struct CorrelatedParams {
     /// Model samples K (MRF nodes).
@@ -90,9 +91,9 @@ pub struct CorrelatedParams {
 impl Default for CorrelatedParams {
     fn default() -> Self {
         CorrelatedParams {
-            samples: 150,
-            pool: 400,
-            labels: 16,
+            samples: 300,
+            pool: 1600,
+            labels: 32,
             near: 6,
             far: 3,
             bins: 32,
