@@ -305,6 +305,8 @@ pub fn nonrigid<const D: usize>(
                 q * &qtw
             }
         };
+        // The E-step is SSE code: after faer's AVX kernels it needs the vector state cleared.
+        crate::vector_state::clear_upper_vector_state();
         for (i, t) in ty.iter_mut().enumerate() {
             for d in 0..D {
                 t[d] = moving[i][d] + gw[(i, d)];
@@ -353,6 +355,15 @@ struct Posterior<const D: usize> {
     np: f64,
 }
 
+/// `exp(x)` for `x <= 0`, with 0 below -708 (where f64's exp leaves the normal range): libm's
+/// exp takes a slow underflow path there, and late in a run nearly every pair is that far out,
+/// so the E-step spent most of its time in it. The values lost are below 1e-307 of the largest
+/// term of their column, so no result changes.
+#[inline]
+fn underflow_safe_exp(x: f64) -> f64 {
+    if x < -708.0 { 0.0 } else { x.exp() }
+}
+
 /// The E-step. `pt` holds P transposed (target-major, `pt[n * M + m] = P[m, n]`) so that each
 /// target point's column is contiguous: the columns are what gets normalised, one rayon task each.
 fn e_step<const D: usize>(
@@ -392,7 +403,7 @@ fn e_step<const D: usize>(
             }
             let mut s = 0.0;
             for c in col.iter_mut() {
-                *c = (*c - amax).exp();
+                *c = underflow_safe_exp(*c - amax);
                 s += *c;
             }
             // An infinite outlier term (a target hopelessly far from every centroid) gives 0, not NaN.

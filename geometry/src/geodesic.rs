@@ -205,6 +205,7 @@ impl HeatGeodesics {
             .map_err(|e| GeometryError::Factorisation { which: "heat system M + tL", why: format!("{e:?}") })?;
         let poisson = Llt::try_new_with_symbolic(symbolic, poisson_m.as_ref(), Side::Lower)
             .map_err(|e| GeometryError::Factorisation { which: "Poisson system L + eps M", why: format!("{e:?}") })?;
+        crate::vector_state::clear_upper_vector_state();
         let mut gradient_basis = Vec::with_capacity(mesh.faces.len());
         let mut edge_vectors = Vec::with_capacity(mesh.faces.len());
         for f in 0..mesh.faces.len() {
@@ -283,10 +284,12 @@ impl HeatGeodesics {
             }
         }
         self.heat.solve_in_place(rhs.as_mut());
+        crate::vector_state::clear_upper_vector_state();
         let divs: Vec<Vec<f64>> =
             (0..k).into_par_iter().map(|j| self.divergence_of_direction(rhs.col_as_slice(j))).collect();
         let mut phi = Mat::<f64>::from_fn(n, k, |i, j| -divs[j][i]);
         self.poisson.solve_in_place(phi.as_mut());
+        crate::vector_state::clear_upper_vector_state();
         (0..k)
             .into_par_iter()
             .map(|j| {

@@ -19,6 +19,7 @@ pub mod ply;
 pub mod points;
 pub mod rigid2;
 pub mod sampling;
+pub mod vector_state;
 
 pub use bvh::{BvhNode, BvhTriangle, MeshBvh};
 pub use closest::{ClosestPoint, closest_point_brute_force, closest_point_on_triangle};
