@@ -269,6 +269,23 @@ pub fn machine() -> serde_json::Value {
 }
 
 /// Writes `doc` as JSON at `out` and `rows` as CSV beside it.
+/// Runs `f` once untimed when `warm_up` (pipelines compiled, caches filled), then `reps` times
+/// (at least once): the last result and the median seconds of the timed runs.
+pub fn median_timed<T, E>(reps: usize, warm_up: bool, mut f: impl FnMut() -> Result<T, E>) -> Result<(T, f64), E> {
+    if warm_up {
+        f()?;
+    }
+    let mut times = Vec::with_capacity(reps.max(1));
+    let mut last = None;
+    for _ in 0..reps.max(1) {
+        let t = Instant::now();
+        last = Some(f()?);
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((last.expect("at least one run"), times[times.len() / 2]))
+}
+
 /// Runs a Python peer (`benches/peers/<script>`, installed with `pip install <package>`, never a
 /// dependency of bel) with `args` and parses the one JSON document it prints.
 pub fn python_peer(script: &str, args: &[String], package: &str) -> CliResult<serde_json::Value> {

@@ -23,7 +23,7 @@ use bel::pgm::clg::{
 };
 use bel::quadrature::Rule;
 
-use super::bench::{machine, write_outputs};
+use super::bench::{machine, median_timed, write_outputs};
 use super::chart::{Panel, write_chart};
 use super::{CliError, CliResult};
 
@@ -273,18 +273,11 @@ fn softmax(a: SoftmaxArgs) -> CliResult<()> {
     let mut rows = Vec::new();
     for &n in &a.points {
         let rule = Rule::GaussHermite { n };
-        let mut times = Vec::with_capacity(a.reps);
-        let mut post = None;
-        for _ in 0..a.reps.max(1) {
-            let start = Instant::now();
-            post = Some(augmented::infer(&engine, &net, &evidence, &rule, Stop::default())?);
-            times.push(start.elapsed().as_secs_f64());
-        }
-        times.sort_by(f64::total_cmp);
-        let post = post.expect("one run");
+        let (post, seconds) =
+            median_timed(a.reps, false, || augmented::infer(&engine, &net, &evidence, &rule, Stop::default()))?;
         rows.push(SoftmaxRow {
             method: format!("quadrature GH{n}"),
-            seconds: times[times.len() / 2],
+            seconds,
             price_mean: post.mean[1],
             price_error: (post.mean[1] - price).abs(),
             subsidy_error: (post.marginals[0][1] - subsidy).abs(),

@@ -3,7 +3,6 @@
 //! the bundled finger pair, per backend.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use clap::Args;
 use serde::Serialize;
@@ -12,7 +11,7 @@ use bel::Engine;
 use bel::geometry::read_mesh;
 use bel::registration::{CorrelatedParams, register};
 
-use super::{CliError, CliResult, Which, bench_engines, machine, write_outputs};
+use super::{CliError, CliResult, Which, bench_engines, machine, median_timed, write_outputs};
 
 #[derive(Args, Debug)]
 pub struct BpBenchArgs {
@@ -54,15 +53,7 @@ pub fn run(a: BpBenchArgs) -> CliResult<()> {
         let zeros = vec![0f32; problem.message_len()];
         let p = problem.params();
         for (engine, _) in &engines {
-            engine.loopy_bp_sweep(&problem, &zeros, 1)?;
-            let mut times = Vec::with_capacity(a.reps);
-            for _ in 0..a.reps.max(1) {
-                let t = Instant::now();
-                engine.loopy_bp_sweep(&problem, &zeros, 1)?;
-                times.push(t.elapsed().as_secs_f64());
-            }
-            times.sort_by(f64::total_cmp);
-            let s = times[times.len() / 2];
+            let (_, s) = median_timed(a.reps, true, || engine.loopy_bp_sweep(&problem, &zeros, 1))?;
             let row = BpRow {
                 labels: p.labels as usize,
                 nodes: a.samples,

@@ -4,7 +4,6 @@
 //! of bel).
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use clap::Args;
 use glam::Vec3;
@@ -13,7 +12,7 @@ use serde::Serialize;
 use bel::Engine;
 use bel::geometry::{MeshBvh, ply};
 
-use super::{CliError, CliResult, Which, bench_engines, machine, write_outputs};
+use super::{CliError, CliResult, Which, bench_engines, machine, median_timed, write_outputs};
 
 #[derive(Args, Debug)]
 pub struct ClosestBenchArgs {
@@ -60,18 +59,6 @@ fn queries(bvh: &MeshBvh, n: usize) -> bel::Result<Vec<Vec3>> {
     let (lo, hi) = (lo - (hi - lo) * 0.2, hi + (hi - lo) * 0.2);
     let u = Engine::cpu().uniforms(7, 0, 0, 3 * n)?;
     Ok(u.chunks(3).map(|c| lo + (hi - lo) * Vec3::new(c[0], c[1], c[2])).collect())
-}
-
-fn median_seconds(reps: usize, mut f: impl FnMut() -> CliResult<()>) -> CliResult<f64> {
-    f()?;
-    let mut times = Vec::with_capacity(reps);
-    for _ in 0..reps.max(1) {
-        let t = Instant::now();
-        f()?;
-        times.push(t.elapsed().as_secs_f64());
-    }
-    times.sort_by(f64::total_cmp);
-    Ok(times[times.len() / 2])
 }
 
 /// The peer's seconds per case, keyed by (mesh, queries): it reads the mesh as OBJ and the
@@ -121,10 +108,7 @@ pub fn run(a: ClosestBenchArgs) -> CliResult<()> {
         for &n in &a.queries {
             let qs = queries(&bvh, n)?;
             for (engine, _) in &engines {
-                let seconds = median_seconds(a.reps, || {
-                    engine.closest_points(&bvh, &qs)?;
-                    Ok(())
-                })?;
+                let (_, seconds) = median_timed(a.reps, true, || engine.closest_points(&bvh, &qs))?;
                 let row = ClosestRow {
                     mesh: name.clone(),
                     faces: mesh.faces.len(),

@@ -11,7 +11,7 @@ use serde::Serialize;
 use bel::pgm::{JunctionTree, Likelihoods, bif, uai};
 use bel::{Backend, Engine};
 
-use super::{CliError, CliResult, Which, machine, python_peer, write_outputs};
+use super::{CliError, CliResult, Which, machine, median_timed, python_peer, write_outputs};
 
 #[derive(Args, Debug)]
 pub struct InferBenchArgs {
@@ -59,20 +59,9 @@ struct InferRow {
     error: Option<String>,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-fn timed<T>(reps: usize, mut f: impl FnMut() -> bel::Result<T>) -> bel::Result<(T, f64)> {
-    let mut times = Vec::new();
-    let mut last = None;
-    for _ in 0..reps.max(1) {
-        let t = Instant::now();
-        last = Some(f()?);
-        times.push(t.elapsed().as_secs_f64() * 1e3);
-    }
-    Ok((last.expect("one run"), median(times)))
+/// The last result and the median milliseconds of `reps` runs.
+fn timed<T>(reps: usize, f: impl FnMut() -> bel::Result<T>) -> bel::Result<(T, f64)> {
+    median_timed(reps, false, f).map(|(out, s)| (out, s * 1e3))
 }
 
 /// A network to bench: its file and how to compile it.
