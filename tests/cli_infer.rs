@@ -278,6 +278,10 @@ fn softmax_nodes_by_quadrature_and_by_sampling() {
     let fine = run(&["--rule", "gh:64"]);
     let price = |v: &Value| v["continuous"]["Price"]["mean"].as_f64().unwrap();
     assert!((price(&exact) - price(&fine)).abs() < 1e-3, "{} vs {}", price(&exact), price(&fine));
+    // The junction tree (exact) and the enumeration of both hypotheses agree.
+    let enumerated = run(&["--method", "enumerate:8"]);
+    assert!((price(&exact) - price(&enumerated)).abs() < 1e-9, "{} vs {}", price(&exact), price(&enumerated));
+    assert_marginals_match(&exact["marginals"], &enumerated["marginals"], 1e-9);
     let lw = run(&["--method", "lw:200000"]);
     assert!((price(&lw) - price(&fine)).abs() < 0.02);
     assert_marginals_match(&lw["marginals"], &fine["marginals"], 0.01);

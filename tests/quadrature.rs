@@ -402,12 +402,20 @@ fn throughput_is_printed() {
 #[test]
 fn augmented_clg_on_gpu_matches_cpu() {
     use bel::pgm::ClgEvidence;
-    use bel::pgm::clg::{Stop, augmented, crop};
+    use bel::pgm::clg::{AugmentedJunctionTree, Stop, augmented, crop};
     let net = crop();
     let evidence = ClgEvidence { discrete: vec![("Buy".into(), "yes".into())], ..ClgEvidence::default() };
-    for rule in [Rule::GaussHermite { n: 10 }, Rule::Unscented3] {
-        let cpu = augmented::infer(&Engine::cpu(), &net, &evidence, &rule, Stop::default()).unwrap();
-        let gpu = augmented::infer(common::gpu(), &net, &evidence, &rule, Stop::default()).unwrap();
+    for (rule, in_tree) in
+        [(Rule::GaussHermite { n: 10 }, false), (Rule::Unscented3, false), (Rule::GaussHermite { n: 10 }, true)]
+    {
+        let run = |engine: &Engine| {
+            if in_tree {
+                AugmentedJunctionTree::build(&net, &rule).unwrap().infer(engine, &evidence).unwrap()
+            } else {
+                augmented::infer(engine, &net, &evidence, &rule, Stop::default()).unwrap()
+            }
+        };
+        let (cpu, gpu) = (run(&Engine::cpu()), run(common::gpu()));
         assert!((cpu.marginals[0][1] - gpu.marginals[0][1]).abs() < 1e-5, "{rule:?}: P(subsidy) {cpu:?} vs {gpu:?}");
         for x in 0..2 {
             assert!((cpu.mean[x] - gpu.mean[x]).abs() < 1e-4 * cpu.mean[x].abs().max(1.0), "{rule:?}: mean {x}");

@@ -514,11 +514,13 @@ fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliRe
     answer_cases(a, format, net, |c: &Case| clg_case(&jt, &engine, method, a.seed, &clg_evidence(c)))
 }
 
-/// A network with softmax nodes: `exact` enumerates every hypothesis, `enumerate:K` the K most
-/// probable, each softmax product replaced by its moments from `--rule`; `lw:N` samples.
+/// A network with softmax or nonlinear nodes: `exact` runs the augmented strong junction tree,
+/// `enumerate:K` the K most probable hypotheses, each softmax product and nonlinear family
+/// replaced by its moments from `--rule`; `lw:N` samples.
 fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method: Method) -> CliResult<()> {
     let rule = parse_rule(&a.rule)?;
     let engine = engine(a)?;
+    let tree = if method == Method::Exact { Some(clg::AugmentedJunctionTree::build(net, &rule)?) } else { None };
     let infer = |c: &Case| -> bel::Result<(ClgPosterior, Map<String, Value>)> {
         let evidence = clg_evidence(c);
         let (posterior, softmax) = match method {
@@ -534,11 +536,14 @@ fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method:
                 (p, w.softmax_marginals)
             }
             Method::Exact | Method::Enumerate(_) => {
-                let stop = match method {
-                    Method::Enumerate(k) => clg::Stop { hypotheses: Some(k), ..clg::Stop::default() },
-                    _ => clg::Stop::default(),
+                let post = match (&tree, method) {
+                    (Some(tree), _) => tree.infer(&engine, &evidence)?,
+                    (None, Method::Enumerate(k)) => {
+                        let stop = clg::Stop { hypotheses: Some(k), ..clg::Stop::default() };
+                        clg::augmented::infer(&engine, net, &evidence, &rule, stop)?
+                    }
+                    (None, _) => clg::augmented::infer(&engine, net, &evidence, &rule, clg::Stop::default())?,
                 };
-                let post = clg::augmented::infer(&engine, net, &evidence, &rule, stop)?;
                 let p = ClgPosterior {
                     log_prob_evidence: post.log_prob_evidence,
                     marginals: post.marginals,

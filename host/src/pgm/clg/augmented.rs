@@ -38,11 +38,12 @@ use rayon::prelude::*;
 
 use std::sync::Arc;
 
-use super::enumerate::{Conditioned, Enumerator, Stop, condition};
+use super::enumerate::{Conditioned, Enumerator, Stop};
 use super::expression::Expr;
+use super::linearize::linearize;
 use super::model::ClgNet;
 use super::strong_junction_tree::ClgEvidence;
-use crate::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, nonlinear_joint, softmax_log_prob, tilt_log};
+use crate::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, softmax_log_prob, tilt_log};
 use crate::runtime::{Engine, Result, invalid};
 
 /// `P(node = k | x) = softmax_k(weights x + bias)` for one state of the discrete parents.
@@ -264,13 +265,21 @@ impl AugmentedClg {
 
 /// A softmax node's CPD with its observed continuous parents folded into the bias, over its
 /// hidden parents only.
-struct Reduced {
-    hidden: Vec<usize>,
+pub(crate) struct Reduced {
+    pub hidden: Vec<usize>,
     /// Per discrete parent state: weights over `hidden` (states x hidden) and the bias.
-    rows: Vec<(Vec<f64>, Vec<f64>)>,
+    pub rows: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
-fn reduce(node: &SoftmaxNode, observed: &[Option<f64>]) -> Reduced {
+impl Reduced {
+    /// The same CPD with its hidden parents renumbered by `index` (a variable's place in the
+    /// Gaussians it will tilt).
+    pub(crate) fn localized(&self, index: impl Fn(usize) -> usize) -> Reduced {
+        Reduced { hidden: self.hidden.iter().map(|&h| index(h)).collect(), rows: self.rows.clone() }
+    }
+}
+
+pub(crate) fn reduce(node: &SoftmaxNode, observed: &[Option<f64>]) -> Reduced {
     let k = node.states.len();
     let p = node.continuous_parents.len();
     let at: Vec<usize> = (0..p).filter(|&j| observed[node.continuous_parents[j]].is_none()).collect();
@@ -294,11 +303,13 @@ fn reduce(node: &SoftmaxNode, observed: &[Option<f64>]) -> Reduced {
     Reduced { hidden, rows }
 }
 
-/// One hypothesis being conditioned: its log-weight and Gaussian.
-struct Track {
-    states: Vec<usize>,
-    log_weight: f64,
-    gauss: Conditioned,
+/// One Gaussian component being tilted: the discrete states it is conditioned on (indexed by
+/// discrete variable; only those of the softmax nodes' discrete parents are read), its
+/// log-weight and its Gaussian.
+pub(crate) struct Track {
+    pub states: Vec<usize>,
+    pub log_weight: f64,
+    pub gauss: Conditioned,
 }
 
 /// The Gaussian of `gauss` over `vars` (mean and covariance), for a tilt.
@@ -348,14 +359,14 @@ fn update(gauss: &mut Conditioned, vars: &[usize], mean: &[f64], cov: &[f64]) ->
 /// `(log Z, tilted mean, tilted covariance)` over a softmax node's hidden parents.
 type TiltedParents = (f64, Vec<f64>, Vec<f64>);
 
-/// `(log Z, tilted mean, tilted cov)` of every track's Gaussian over `reduced.hidden` times the
-/// softmax probability of `class(track)`, on `engine`.
+/// `(log Z, tilted mean, tilted cov)` of every track's Gaussian over `reduced.hidden` (indices
+/// into the tracks' Gaussians) times the softmax probability of `class`, on `engine`.
 fn tilts(
     engine: &Engine,
     reduced: &Reduced,
     node: &SoftmaxNode,
-    tracks: &[Track],
-    class: impl Fn(&Track) -> usize + Sync,
+    tracks: &[&Track],
+    class: usize,
     rule: &Rule,
     cards: &[usize],
 ) -> Result<Vec<TiltedParents>> {
@@ -367,7 +378,7 @@ fn tilts(
             .iter()
             .map(|t| {
                 let (_, b) = &reduced.rows[row(t)];
-                (softmax_log_prob(&[], b, class(t), &[]), Vec::new(), Vec::new())
+                (softmax_log_prob(&[], b, class, &[]), Vec::new(), Vec::new())
             })
             .collect());
     }
@@ -385,8 +396,7 @@ fn tilts(
                 .zip(&gaussians)
                 .map(|(t, g)| {
                     let (w, b) = &reduced.rows[row(t)];
-                    let k = class(t);
-                    let tilted = tilt_log(g, rule, |x| softmax_log_prob(w, b, k, x))?;
+                    let tilted = tilt_log(g, rule, |x| softmax_log_prob(w, b, class, x))?;
                     Ok((tilted.log_z, tilted.mean, tilted.cov))
                 })
                 .collect()
@@ -403,7 +413,7 @@ fn tilts(
         .collect();
     let families: Vec<f32> = reduced.rows.iter().flat_map(|(w, b)| w.iter().chain(b).map(|&v| v as f32)).collect();
     let components: Vec<MomentsComponent> =
-        tracks.iter().map(|t| MomentsComponent { family: row(t) as u32, observed: class(t) as u32 }).collect();
+        tracks.iter().map(|t| MomentsComponent { family: row(t) as u32, observed: class as u32 }).collect();
     let batch =
         SoftmaxBatch { dim: d, classes, means: &means, chols: &chols, components: &components, families: &families };
     let out = engine.softmax_moments(&batch, rule)?;
@@ -417,6 +427,71 @@ fn tilts(
             Ok((f64::from(out.log_z[c]), mean, cov))
         })
         .collect()
+}
+
+/// The observed softmax nodes of a case, in the network's order: index, observed class and
+/// the CPD reduced to the hidden parents.
+pub(crate) fn observed_softmax(
+    net: &AugmentedClg,
+    classes: &[Option<usize>],
+    observed: &[Option<f64>],
+) -> Vec<(usize, usize, Reduced)> {
+    net.softmax.iter().enumerate().filter_map(|(i, node)| classes[i].map(|c| (i, c, reduce(node, observed)))).collect()
+}
+
+/// Multiplies each live track (log weight above -inf) by the softmax factors of `seen`, one
+/// after another: the log-weight gains `log Z`, the Gaussian is replaced by the tilted one
+/// over the hidden parents and the rest follows by regression. `index` maps a continuous
+/// variable to its place in the tracks' Gaussians.
+pub(crate) fn tilt_tracks(
+    engine: &Engine,
+    net: &AugmentedClg,
+    tracks: &mut [Track],
+    seen: &[(usize, usize, Reduced)],
+    index: impl Fn(usize) -> usize,
+    rule: &Rule,
+) -> Result<()> {
+    let cards = net.clg.discrete.cardinalities();
+    for (i, class, reduced) in seen {
+        let local = reduced.localized(&index);
+        let live: Vec<usize> = (0..tracks.len()).filter(|&t| tracks[t].log_weight > f64::NEG_INFINITY).collect();
+        let refs: Vec<&Track> = live.iter().map(|&t| &tracks[t]).collect();
+        let tilted = tilts(engine, &local, &net.softmax[*i], &refs, *class, rule, &cards)?;
+        for (&t, (log_z, mean, cov)) in live.iter().zip(tilted) {
+            let track = &mut tracks[t];
+            track.log_weight += log_z;
+            if !local.hidden.is_empty() {
+                update(&mut track.gauss, &local.hidden, &mean, &cov)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The marginal of unobserved softmax node `i`, whose CPD `local` is reduced to the hidden
+/// parents and renumbered for the tracks: `E[softmax]` under each track's Gaussian, averaged
+/// with the tracks' posterior `weights` (summing to 1).
+pub(crate) fn softmax_marginal(
+    engine: &Engine,
+    net: &AugmentedClg,
+    i: usize,
+    local: &Reduced,
+    tracks: &[Track],
+    weights: &[f64],
+    rule: &Rule,
+) -> Result<Vec<f64>> {
+    let node = &net.softmax[i];
+    let cards = net.clg.discrete.cardinalities();
+    let live: Vec<usize> = (0..tracks.len()).filter(|&t| weights[t] > 0.0).collect();
+    let refs: Vec<&Track> = live.iter().map(|&t| &tracks[t]).collect();
+    let mut m = Vec::with_capacity(node.states.len());
+    for s in 0..node.states.len() {
+        let z = tilts(engine, local, node, &refs, s, rule, &cards)?;
+        m.push(z.iter().zip(&live).map(|((log_z, _, _), &t)| weights[t] * log_z.exp()).sum::<f64>());
+    }
+    let sum: f64 = m.iter().sum();
+    m.iter_mut().for_each(|p| *p /= sum);
+    Ok(m)
 }
 
 /// Evidence sorted for an augmented network: the CLG part's, each softmax node's observed
@@ -470,59 +545,23 @@ pub(crate) fn split_evidence(net: &AugmentedClg, evidence: &ClgEvidence) -> Resu
     Ok(Split { ordinary, softmax, nonlinear })
 }
 
-/// Appends the nonlinear nodes to the prior `N(mu, cov)` of the CLG part under the discrete
-/// `states`: each family's joint by quadrature with `rule`, the rest through the parents.
-fn extend_nonlinear(
-    net: &AugmentedClg,
-    states: &[usize],
-    rule: &Rule,
-    mu: &mut Vec<f64>,
-    cov: &mut Vec<f64>,
-) -> Result<()> {
-    let cards = net.clg.discrete.cardinalities();
-    for node in &net.nonlinear {
-        let m = mu.len();
-        let row = node.discrete_parents.iter().fold(0, |r, &d| r * cards[d] + states[d]);
-        let cpd = &node.table[row];
-        let parents = &node.continuous_parents;
-        let p = parents.len();
-        // The new row of the covariance, and the node's mean and variance.
-        let (mean, variance, across) = if p == 0 {
-            (cpd.f.eval(&[]), cpd.variance, vec![0.0; m])
-        } else {
-            let pm: Vec<f64> = parents.iter().map(|&a| mu[a]).collect();
-            let c: &[f64] = cov;
-            let pc: Vec<f64> = parents.iter().flat_map(|&a| parents.iter().map(move |&b| c[a * m + b])).collect();
-            let g = Gaussian::new(pm, &pc)
-                .map_err(|e| invalid(format!("nonlinear node {}: its parents' prior: {e}", node.name)))?;
-            let joint = nonlinear_joint(&g, rule, 1, |x, y| y[0] = cpd.f.eval(x), &[cpd.variance])
-                .map_err(|e| invalid(format!("nonlinear node {}: {e}", node.name)))?;
-            let n = p + 1;
-            let with_parents: Vec<f64> = (0..p).map(|a| joint.cov[p * n + a]).collect();
-            // B = Cov(x, P) Cov(P)^-1; Cov(x, r) = B Cov(P, r) for every variable r.
-            let s = Mat::<f64>::from_fn(p, p, |a, b| pc[a * p + b]);
-            let llt = s.llt(Side::Lower).map_err(|e| invalid(format!("nonlinear node {}: {e:?}", node.name)))?;
-            let b = llt.solve(Mat::<f64>::from_fn(p, 1, |a, _| with_parents[a]));
-            let across = (0..m).map(|r| (0..p).map(|a| b[(a, 0)] * cov[parents[a] * m + r]).sum()).collect();
-            (joint.mean[p], joint.cov[p * n + p], across)
-        };
-        let mut grown = vec![0.0; (m + 1) * (m + 1)];
-        for r in 0..m {
-            grown[r * (m + 1)..r * (m + 1) + m].copy_from_slice(&cov[r * m..(r + 1) * m]);
-            grown[r * (m + 1) + m] = across[r];
-            grown[m * (m + 1) + r] = across[r];
+/// `ordinary` with the nonlinear nodes' observed values added to its continuous evidence, for
+/// inference on the [`linearize`]d network, where they are continuous nodes like the others.
+pub(crate) fn with_nonlinear_evidence(net: &AugmentedClg, split: &Split) -> ClgEvidence {
+    let mut ordinary = split.ordinary.clone();
+    for (node, value) in net.nonlinear.iter().zip(&split.nonlinear) {
+        if let Some(x) = value {
+            ordinary.continuous.push((node.name.clone(), *x));
         }
-        grown[m * (m + 1) + m] = variance;
-        *cov = grown;
-        mu.push(mean);
     }
-    Ok(())
+    ordinary
 }
 
 /// Inference in `net` given `evidence` (whose discrete entries may name softmax nodes) with the
-/// quadrature `rule`, enumerating hypotheses until `stop` (`Stop::default()`: all of them).
-/// Errors on bad evidence, impossible evidence and a singular covariance of a softmax node's
-/// parents.
+/// quadrature `rule`, enumerating hypotheses until `stop` (`Stop::default()`: all of them) on
+/// the [`linearize`]d network. Errors on bad evidence, impossible evidence and a singular
+/// covariance of a softmax node's parents. [`super::AugmentedJunctionTree`] does the same on
+/// the strong junction tree.
 pub fn infer(
     engine: &Engine,
     net: &AugmentedClg,
@@ -530,48 +569,35 @@ pub fn infer(
     rule: &Rule,
     stop: Stop,
 ) -> Result<AugmentedPosterior> {
-    net.validate()?;
-    let Split { ordinary, softmax: softmax_evidence, nonlinear: nonlinear_evidence } = split_evidence(net, evidence)?;
-    let mut e = Enumerator::new(&net.clg, &ordinary)?;
+    let linear = linearize(net, rule)?;
+    let split = split_evidence(net, evidence)?;
+    let ordinary = with_nonlinear_evidence(net, &split);
+    let mut e = Enumerator::new(&linear, &ordinary)?;
     e.run(stop)?;
     let enumerated = e.posterior()?;
-    let observed: Vec<Option<f64>> = (0..net.clg.continuous.len())
-        .map(|x| ordinary.continuous.iter().find(|(n, _)| *n == net.clg.continuous[x].name).map(|&(_, v)| v))
-        .chain(nonlinear_evidence)
-        .collect();
+    let observed = e.observed().to_vec();
     let cards = net.clg.discrete.cardinalities();
     let mut tracks: Vec<Track> = e
         .hypotheses()
         .iter()
         .map(|h| {
-            let (mut mu, mut cov) = e.prior_joint(&h.states);
-            extend_nonlinear(net, &h.states, rule, &mut mu, &mut cov)?;
-            let gauss = condition(mu, cov, &observed)?;
+            let gauss = e.conditioned(&h.states)?;
             Ok(Track { states: h.states.clone(), log_weight: h.log_prior + gauss.log_likelihood, gauss })
         })
         .collect::<Result<_>>()?;
-    for (i, node) in net.softmax.iter().enumerate() {
-        let Some(class) = softmax_evidence[i] else { continue };
-        let reduced = reduce(node, &observed);
-        let tilted = tilts(engine, &reduced, node, &tracks, |_| class, rule, &cards)?;
-        for (t, (log_z, mean, cov)) in tracks.iter_mut().zip(tilted) {
-            t.log_weight += log_z;
-            if !reduced.hidden.is_empty() {
-                update(&mut t.gauss, &reduced.hidden, &mean, &cov)?;
-            }
-        }
-    }
+    let seen = observed_softmax(net, &split.softmax, &observed);
+    tilt_tracks(engine, net, &mut tracks, &seen, |x| x, rule)?;
     let top = tracks.iter().map(|t| t.log_weight).fold(f64::NEG_INFINITY, f64::max);
     if top == f64::NEG_INFINITY {
         return Err(invalid("the evidence is impossible: every hypothesis gives it probability 0"));
     }
-    let weights: Vec<f64> = tracks.iter().map(|t| (t.log_weight - top).exp()).collect();
+    let mut weights: Vec<f64> = tracks.iter().map(|t| (t.log_weight - top).exp()).collect();
     let total: f64 = weights.iter().sum();
+    weights.iter_mut().for_each(|w| *w /= total);
     let nc = net.continuous_len();
     let mut marginals: Vec<Vec<f64>> = cards.iter().map(|&k| vec![0.0; k]).collect();
     let (mut mean, mut second) = (vec![0.0; nc], vec![0.0; nc]);
-    for (t, w) in tracks.iter().zip(&weights) {
-        let w = w / total;
+    for (t, &w) in tracks.iter().zip(&weights) {
         for (v, &s) in t.states.iter().enumerate() {
             marginals[v][s] += w;
         }
@@ -582,24 +608,12 @@ pub fn infer(
         }
     }
     let variance = (0..nc).map(|x| (second[x] - mean[x] * mean[x]).max(0.0)).collect();
-    let mut softmax_marginals = Vec::with_capacity(net.softmax.len());
-    for (i, node) in net.softmax.iter().enumerate() {
-        let k = node.states.len();
-        let mut m = vec![0.0; k];
-        match softmax_evidence[i] {
-            Some(s) => m[s] = 1.0,
-            None => {
-                let reduced = reduce(node, &observed);
-                for (s, ms) in m.iter_mut().enumerate() {
-                    let z = tilts(engine, &reduced, node, &tracks, |_| s, rule, &cards)?;
-                    *ms = z.iter().zip(&weights).map(|((log_z, _, _), w)| w / total * log_z.exp()).sum();
-                }
-                let sum: f64 = m.iter().sum();
-                m.iter_mut().for_each(|p| *p /= sum);
-            }
-        }
-        softmax_marginals.push(m);
-    }
+    let softmax_marginals = (0..net.softmax.len())
+        .map(|i| match split.softmax[i] {
+            Some(s) => Ok((0..net.softmax[i].states.len()).map(|k| if k == s { 1.0 } else { 0.0 }).collect()),
+            None => softmax_marginal(engine, net, i, &reduce(&net.softmax[i], &observed), &tracks, &weights, rule),
+        })
+        .collect::<Result<_>>()?;
     Ok(AugmentedPosterior {
         log_prob_evidence: e.log_discrete_evidence() + top + total.ln(),
         marginals,

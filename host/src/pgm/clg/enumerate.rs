@@ -296,6 +296,11 @@ impl Enumerator {
         (mu, cov)
     }
 
+    /// The observed value of each continuous variable, `None` when hidden.
+    pub(crate) fn observed(&self) -> &[Option<f64>] {
+        &self.observed
+    }
+
     /// `ln P(discrete evidence)`, with the soft evidence.
     pub(crate) fn log_discrete_evidence(&self) -> f64 {
         self.log_evidence

@@ -7,11 +7,13 @@
 //! ([`likelihood_weighting`]) and seeded random networks to measure them on ([`random`]).
 
 pub mod augmented;
+pub mod augmented_junction_tree;
 pub mod enumerate;
 pub mod expression;
 pub mod hugin;
 pub mod json;
 pub mod likelihood_weighting;
+pub mod linearize;
 pub mod model;
 pub mod random;
 pub mod strong_junction_tree;
@@ -19,9 +21,11 @@ pub mod strong_junction_tree;
 pub use augmented::{
     AugmentedClg, AugmentedPosterior, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode, crop,
 };
+pub use augmented_junction_tree::AugmentedJunctionTree;
 pub use enumerate::{Enumerated, Enumerator, Hypothesis, Stop};
 pub use expression::Expr;
 pub use likelihood_weighting::{Weighted, likelihood_weighting, likelihood_weighting_augmented};
+pub use linearize::linearize;
 pub use model::{ClgNet, ContinuousNode, LinearGaussian};
 pub use random::{RandomClg, random_clg};
 pub use strong_junction_tree::{ClgEvidence, ClgJunctionTree, ClgPosterior, Component};

@@ -201,11 +201,10 @@ impl ClgJunctionTree {
         let nd = net.discrete.variables.len();
         let nc = net.continuous.len();
         let cards = net.discrete.cardinalities();
-        let Resolved { hard, factors, observed } = resolve(&self.net, evidence)?;
-
-        let base = self.collect(&hard, &observed, None)?;
-        let mut all: Vec<Factor> = factors.clone();
-        all.extend(base.0);
+        let resolved = resolve(&self.net, evidence)?;
+        let (base, _) = self.collect(&resolved.hard, &resolved.observed, &[], &[])?;
+        let mut all: Vec<Factor> = resolved.factors.clone();
+        all.extend(base);
         let log_total = sum_product(&all, &[], &cards)?.log_total();
         if log_total == f64::NEG_INFINITY {
             return Err(invalid(format!(
@@ -221,22 +220,17 @@ impl ClgJunctionTree {
 
         let mut mixtures = Vec::with_capacity(nc);
         for x in 0..nc {
-            if let Some(value) = observed[x] {
+            if let Some(value) = resolved.observed[x] {
                 mixtures.push(vec![(1.0, value, 0.0)]);
                 continue;
             }
-            let (others, pot) = self.collect(&hard, &observed, Some(x))?;
-            let pot =
-                pot.ok_or_else(|| invalid(format!("CLG inference lost the variable {}", net.continuous[x].name)))?;
-            let mut all: Vec<Factor> = factors.clone();
-            all.extend(others);
-            all.push(Factor::new(pot.dvars.clone(), pot.dcards.clone(), pot.log_w.clone())?);
-            let joint = sum_product(&all, &pot.dvars, &cards)?.normalized()?.0.values();
+            let kept = self.kept_joint(&resolved, &[x], &[])?;
+            let joint = kept.posterior(&resolved.factors, &cards)?;
             let mixture = joint
                 .iter()
-                .zip(&pot.regs)
+                .zip(&kept.gaussians)
                 .filter(|(w, _)| **w > 0.0)
-                .map(|(&w, regs)| (w, regs[0].intercept, regs[0].variance))
+                .map(|(&w, (mean, cov))| (w, mean[0], cov[0]))
                 .collect();
             mixtures.push(mixture);
         }
@@ -261,23 +255,98 @@ impl ClgJunctionTree {
         Ok(self.infer(evidence)?.mixtures.swap_remove(x))
     }
 
+    /// The joint of the unobserved continuous variables `keep` given the evidence, as a mixture
+    /// over the discrete variables of the potential that ends up holding them (the strong
+    /// root of a collect that eliminates everything else): for each of its configurations a
+    /// log weight and a Gaussian over `keep` (in that order). The potential ranges over `dvars`
+    /// too, so that a factor over those and `keep` can be multiplied in afterwards; that is how
+    /// the softmax factors of [`super::augmented_junction_tree`] enter the tree. The discrete
+    /// factors the collect leaves elsewhere come with it, to be summed with the CPTs.
+    pub(crate) fn kept_joint(&self, resolved: &Resolved, keep: &[usize], dvars: &[usize]) -> Result<KeptJoint> {
+        let net = &self.net;
+        if let Some(&x) = keep.iter().find(|&&x| resolved.observed.get(x).is_none_or(|o| o.is_some())) {
+            return Err(invalid(format!("CLG inference: continuous variable {x} is observed or out of range")));
+        }
+        let (factors, pot) = self.collect(&resolved.hard, &resolved.observed, keep, dvars)?;
+        // Nothing to keep and no discrete variables asked for: a root of weight 1.
+        let pot = pot.unwrap_or_else(|| CgPot::constant(&[], &[]));
+        let at: Vec<usize> = pot
+            .heads
+            .iter()
+            .map(|h| keep.iter().position(|k| k == h))
+            .collect::<Option<_>>()
+            .ok_or_else(|| invalid("CLG inference: the root potential heads a variable it should not"))?;
+        let from: Vec<Option<usize>> = pot.cvars.iter().map(|v| pot.heads.iter().position(|h| h == v)).collect();
+        let k = keep.len();
+        let gaussians = pot
+            .regs
+            .iter()
+            .map(|regs| {
+                // Chain to joint: head i regresses on heads before it, so its mean and its
+                // covariances with them follow from theirs.
+                let (mut mean, mut cov) = (vec![0.0; k], vec![0.0; k * k]);
+                for (i, r) in regs.iter().enumerate() {
+                    let mut b = vec![0.0; i];
+                    for (c, &coef) in r.coef.iter().enumerate() {
+                        match from[c] {
+                            Some(j) if j < i => b[j] += coef,
+                            _ if coef == 0.0 => {}
+                            _ => {
+                                let name = &net.continuous[pot.cvars[c]].name;
+                                return Err(invalid(format!(
+                                    "CLG inference: the root chain still regresses on {name}"
+                                )));
+                            }
+                        }
+                    }
+                    let (ai, row) = (at[i], |j: usize| at[j]);
+                    mean[ai] = r.intercept + (0..i).map(|j| b[j] * mean[row(j)]).sum::<f64>();
+                    for q in 0..i {
+                        let c: f64 = (0..i).map(|j| b[j] * cov[row(j) * k + row(q)]).sum();
+                        cov[ai * k + row(q)] = c;
+                        cov[row(q) * k + ai] = c;
+                    }
+                    cov[ai * k + ai] = r.variance + (0..i).map(|j| b[j] * cov[row(j) * k + ai]).sum::<f64>();
+                }
+                Ok((mean, cov))
+            })
+            .collect::<Result<_>>()?;
+        Ok(KeptJoint { factors, dvars: pot.dvars, dcards: pot.dcards, log_w: pot.log_w, gaussians })
+    }
+
     /// One collect pass: eliminates every unobserved continuous variable but `keep`, enters the
-    /// continuous evidence, and returns the discrete factors left and, with `keep`, the
-    /// potential that holds it (a single head with no continuous regressors).
+    /// continuous evidence, and returns the discrete factors left and, with `keep` or `dvars`,
+    /// the potential that holds them (over `keep` as heads without continuous regressors, in
+    /// that order, and at least the discrete variables `dvars`). Continuous variables that are
+    /// neither kept, observed nor ancestors of one are barren (their densities integrate to 1)
+    /// and stay out of it.
     fn collect(
         &self,
         hard: &[Option<usize>],
         observed: &[Option<f64>],
-        keep: Option<usize>,
+        keep: &[usize],
+        dvars: &[usize],
     ) -> Result<(Vec<Factor>, Option<CgPot>)> {
         let net = &self.net;
         let nd = net.discrete.variables.len();
         let cards = net.discrete.cardinalities();
         let rank = &self.rank;
+        let mut needed: Vec<bool> =
+            (0..net.continuous.len()).map(|j| observed[j].is_some() || keep.contains(&j)).collect();
+        let mut stack: Vec<usize> = (0..needed.len()).filter(|&j| needed[j]).collect();
+        while let Some(j) = stack.pop() {
+            for &p in &net.continuous[j].continuous_parents {
+                if !needed[p] {
+                    needed[p] = true;
+                    stack.push(p);
+                }
+            }
+        }
         let mut pots: Vec<CgPot> = net
             .continuous
             .iter()
             .enumerate()
+            .filter(|&(j, _)| needed[j])
             .map(|(j, node)| {
                 let dcards: Vec<usize> = node.discrete_parents.iter().map(|&d| cards[d]).collect();
                 let mut cvars = node.continuous_parents.clone();
@@ -303,18 +372,24 @@ impl ClgJunctionTree {
                 continue;
             }
             let v = g - nd;
-            if observed[v].is_some() || keep == Some(v) {
+            if !needed[v] || observed[v].is_some() || keep.contains(&v) {
                 continue;
             }
-            let mut p = gather(&mut pots, v, rank)?;
+            let mut p = gather(&mut pots, &[v], rank)?;
             p.move_to_end(v)?;
             p.drop_last_head();
             pots.push(p);
         }
         let mut kept = None;
-        if let Some(x) = keep {
-            let mut p = gather(&mut pots, x, rank)?;
-            p.move_to_end(x)?;
+        if !keep.is_empty() || !dvars.is_empty() {
+            let mut p = gather(&mut pots, keep, rank)?;
+            let missing: Vec<usize> = dvars.iter().copied().filter(|d| !p.dvars.contains(d)).collect();
+            if !missing.is_empty() {
+                p = p.product(&CgPot::constant(&missing, &cards), rank)?;
+            }
+            for &x in keep {
+                p.move_to_end(x)?;
+            }
             kept = Some(pots.len());
             pots.push(p);
         }
@@ -384,6 +459,38 @@ pub(crate) struct Resolved {
     pub observed: Vec<Option<f64>>,
 }
 
+/// What [`ClgJunctionTree::kept_joint`] returns: the root potential over `dvars` (last
+/// fastest), with a log weight and a Gaussian `(mean, row-major covariance)` per configuration,
+/// and the discrete factors the collect left elsewhere.
+pub(crate) struct KeptJoint {
+    pub factors: Vec<Factor>,
+    pub dvars: Vec<usize>,
+    pub dcards: Vec<usize>,
+    pub log_w: Vec<f64>,
+    pub gaussians: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+impl KeptJoint {
+    /// The root's weights as a discrete factor.
+    pub fn weights(&self) -> Result<Factor> {
+        Factor::new(self.dvars.clone(), self.dcards.clone(), self.log_w.clone())
+    }
+
+    /// Every discrete factor of the case: `evidence` (the CPTs and evidence indicators), those
+    /// the collect left and the root's weights.
+    pub fn all_factors(&self, evidence: &[Factor]) -> Result<Vec<Factor>> {
+        let mut all: Vec<Factor> = evidence.to_vec();
+        all.extend(self.factors.iter().cloned());
+        all.push(self.weights()?);
+        Ok(all)
+    }
+
+    /// The posterior probability of each root configuration, given `evidence`'s factors.
+    pub fn posterior(&self, evidence: &[Factor], cards: &[usize]) -> Result<Vec<f64>> {
+        Ok(sum_product(&self.all_factors(evidence)?, &self.dvars, cards)?.normalized()?.0.values())
+    }
+}
+
 /// Evidence by name checked against `net`: each discrete variable's hard state, the discrete
 /// CPTs with an indicator factor per hard state and a likelihood factor per soft one, and each
 /// continuous variable's observed value. Errors name the variable and what is wrong.
@@ -436,7 +543,7 @@ pub(crate) fn resolve(net: &ClgNet, evidence: &ClgEvidence) -> Result<Resolved> 
     Ok(Resolved { hard, factors, observed })
 }
 
-fn describe(evidence: &ClgEvidence) -> String {
+pub(crate) fn describe(evidence: &ClgEvidence) -> String {
     let mut parts: Vec<String> = evidence.discrete.iter().map(|(v, s)| format!("{v}={s}")).collect();
     parts.extend(evidence.soft.iter().map(|(v, l)| format!("{v}~{l:?}")));
     parts.extend(evidence.continuous.iter().map(|(v, x)| format!("{v}={x}")));
@@ -445,7 +552,7 @@ fn describe(evidence: &ClgEvidence) -> String {
 
 /// The product of `factors` with every discrete variable but `keep` summed out, as a factor
 /// over exactly `keep` in that order.
-fn sum_product(factors: &[Factor], keep: &[usize], cards: &[usize]) -> Result<Factor> {
+pub(crate) fn sum_product(factors: &[Factor], keep: &[usize], cards: &[usize]) -> Result<Factor> {
     let eliminate: Vec<usize> = (0..cards.len()).filter(|v| !keep.contains(v)).collect();
     let order = min_fill_elimination(factors, &eliminate, cards);
     let mut factors = factors.to_vec();
@@ -488,17 +595,37 @@ struct CgPot {
     regs: Vec<Vec<Reg>>,
 }
 
-/// Removes every potential that mentions continuous `v` from `pots` and returns their product.
-fn gather(pots: &mut Vec<CgPot>, v: usize, rank: &[usize]) -> Result<CgPot> {
+/// Removes every potential that mentions any of the continuous `vars` from `pots` and returns
+/// their product (a constant potential when none does).
+fn gather(pots: &mut Vec<CgPot>, vars: &[usize], rank: &[usize]) -> Result<CgPot> {
     let (with, without): (Vec<CgPot>, Vec<CgPot>) =
-        std::mem::take(pots).into_iter().partition(|p| p.cvars.contains(&v));
+        std::mem::take(pots).into_iter().partition(|p| vars.iter().any(|v| p.cvars.contains(v)));
     *pots = without;
     let mut with = with.into_iter();
-    let first = with.next().ok_or_else(|| invalid(format!("CLG inference: no potential holds continuous {v}")))?;
+    let Some(first) = with.next() else {
+        if vars.is_empty() {
+            return Ok(CgPot::constant(&[], &[]));
+        }
+        return Err(invalid(format!("CLG inference: no potential holds continuous {vars:?}")));
+    };
     with.try_fold(first, |acc, p| acc.product(&p, rank))
 }
 
 impl CgPot {
+    /// The potential of weight 1 over the discrete `dvars`, with no continuous variables.
+    fn constant(dvars: &[usize], cards: &[usize]) -> CgPot {
+        let dcards: Vec<usize> = dvars.iter().map(|&d| cards[d]).collect();
+        let size = dcards.iter().product();
+        CgPot {
+            dvars: dvars.to_vec(),
+            dcards,
+            cvars: Vec::new(),
+            heads: Vec::new(),
+            log_w: vec![0.0; size],
+            regs: vec![Vec::new(); size],
+        }
+    }
+
     /// The product of two potentials with disjoint heads: discrete weights multiply, chains merge
     /// by topological rank.
     fn product(&self, other: &CgPot, rank: &[usize]) -> Result<CgPot> {

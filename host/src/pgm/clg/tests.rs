@@ -744,15 +744,22 @@ fn augmented_clg_moments_match_brute_force_integration() {
     net.validate().unwrap();
     let engine = crate::runtime::Engine::cpu();
     let rule = Rule::GaussHermite { n: 24 };
-    for s_observed in [true, false] {
+    let tree = super::AugmentedJunctionTree::build(&net, &rule).unwrap();
+    for (s_observed, in_tree) in [(true, false), (false, false), (true, true), (false, true)] {
         let mut evidence = ClgEvidence { continuous: vec![("Y".into(), 1.4)], ..ClgEvidence::default() };
         if s_observed {
             evidence.discrete.push(("S".into(), "s2".into()));
         }
-        let post = infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
+        let post = if in_tree {
+            tree.infer(&engine, &evidence).unwrap()
+        } else {
+            infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap()
+        };
         let (p_d0, moments, p_t0, p_s2) = small_augmented_by_grid(s_observed);
-        let what = |s: &str| format!("S observed {s_observed}: {s}");
-        assert!(post.exhausted && post.hypotheses == 2);
+        let what = |s: &str| format!("S observed {s_observed}, junction tree {in_tree}: {s}");
+        // Two hypotheses; in the tree, the root holds X and Z over D's two states, or nothing.
+        let hypotheses = if in_tree && !s_observed { 1 } else { 2 };
+        assert!(post.exhausted && post.hypotheses == hypotheses, "{}", what("hypotheses"));
         close(post.marginals[0][0], p_d0, 1e-7, &what("P(D = d0)"));
         close(post.mean[0], moments[0], 1e-6, &what("E[X]"));
         close(post.variance[0], moments[1], 1e-6, &what("Var X"));
@@ -778,9 +785,14 @@ fn augmented_clg_moments_match_brute_force_integration() {
     let (p_d0, _, _, _) = small_augmented_by_grid(true);
     let err = (rough.marginals[0][0] - p_d0).abs();
     assert!(err > 1e-6 && err < 0.1, "unscented error {err}");
+    let in_tree = super::AugmentedJunctionTree::build(&net, &Rule::Unscented3).unwrap().infer(&engine, &evidence);
+    close(in_tree.unwrap().marginals[0][0], rough.marginals[0][0], 1e-12, "unscented in the tree");
     // Bad input.
     let bad = ClgEvidence { discrete: vec![("S".into(), "s9".into())], ..ClgEvidence::default() };
     assert!(infer(&engine, &net, &bad, &rule, Stop::default()).unwrap_err().to_string().contains("no such state"));
+    assert!(tree.infer(&engine, &bad).unwrap_err().to_string().contains("no such state"));
+    let far = ClgEvidence { discrete: vec![("D".into(), "d7".into())], ..ClgEvidence::default() };
+    assert!(tree.infer(&engine, &far).unwrap_err().to_string().contains("no state d7"));
     let mut broken = net.clone();
     broken.softmax[0].table[0].bias.pop();
     assert!(broken.validate().is_err());
@@ -878,7 +890,10 @@ fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
     net.validate().unwrap();
     // No evidence: the Gaussian of each family's joint has the exact first two moments, so the
     // mixture's mean and variance of R and Q are the exact ones, up to quadrature.
-    let post = infer(&engine, &net, &ClgEvidence::default(), &Rule::GaussHermite { n: 40 }, Stop::default()).unwrap();
+    let rule = Rule::GaussHermite { n: 40 };
+    let post = infer(&engine, &net, &ClgEvidence::default(), &rule, Stop::default()).unwrap();
+    let tree = super::AugmentedJunctionTree::build(&net, &rule).unwrap();
+    let in_tree = tree.infer(&engine, &ClgEvidence::default()).unwrap();
     let normal =
         |x: f64, m: f64, v: f64| (-(x - m).powi(2) / (2.0 * v)).exp() / (2.0 * std::f64::consts::PI * v).sqrt();
     let (h, grid): (f64, Vec<f64>) = (0.001, (0..20_000).map(|i| -10.0 + 0.001 * (i as f64 + 0.5)).collect());
@@ -895,11 +910,21 @@ fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
     }
     close(post.mean[1], er, 1e-8, "E[R]");
     close(post.variance[1], er2 - er * er, 1e-8, "Var R");
+    close(in_tree.mean[1], er, 1e-8, "E[R] in the tree");
+    close(in_tree.variance[1], er2 - er * er, 1e-8, "Var R in the tree");
+    for x in 0..3 {
+        close(in_tree.mean[x], post.mean[x], 1e-10, "tree = enumeration, mean");
+        close(in_tree.variance[x], post.variance[x], 1e-10, "tree = enumeration, variance");
+    }
+    // Linearised, R takes A's discrete parent and Q takes D too (R's prior depends on it).
+    assert_eq!(tree.linearized().continuous[2].discrete_parents, vec![0]);
     // A linear f is no approximation: the posterior equals exact CLG inference.
     let lin = |t: &str| NonlinearFn::Expression(Expr::parse(t, &a).unwrap());
     let net = nonlinear_net([lin("2 * A - 1"), lin("-A + 0.5")]);
     let evidence = ClgEvidence { continuous: vec![("R".into(), 0.7)], ..ClgEvidence::default() };
     let post = infer(&engine, &net, &evidence, &Rule::Unscented3, Stop::default()).unwrap();
+    let in_tree = super::AugmentedJunctionTree::build(&net, &Rule::Unscented3).unwrap().infer(&engine, &evidence);
+    let in_tree = in_tree.unwrap();
     let mut clg = net.clg.clone();
     clg.continuous.push(ContinuousNode {
         name: "R".into(),
@@ -915,6 +940,14 @@ fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
     close(post.mean[0], exact.mean[0], 1e-9, "E[A | R]");
     close(post.variance[0], exact.variance[0], 1e-9, "Var A | R");
     close(post.log_prob_evidence, exact.log_prob_evidence, 1e-9, "log p(R)");
+    for (got, want) in [
+        (in_tree.marginals[0][1], exact.marginals[0][1]),
+        (in_tree.mean[0], exact.mean[0]),
+        (in_tree.variance[0], exact.variance[0]),
+        (in_tree.log_prob_evidence, exact.log_prob_evidence),
+    ] {
+        close(got, want, 1e-9, "the tree on a linear f");
+    }
     // Bad input: a later nonlinear parent, a bad variance.
     let mut bad = net.clone();
     bad.nonlinear[0].continuous_parents = vec![2];
@@ -964,4 +997,115 @@ fn nonlinear_nodes_round_trip_through_json() {
     assert!(err.contains("B at column 6 is not a parent"), "{err}");
     let closure = nonlinear_net([NonlinearFn::Closure(std::sync::Arc::new(|x: &[f64]| x[0])), f("A")]);
     assert!(json::write_augmented(&closure).unwrap_err().to_string().contains("closure"));
+}
+
+/// A random augmented network: a small random CLG, a nonlinear node over two of its continuous
+/// variables, and softmax nodes over continuous parents (linear, nonlinear and observed ones)
+/// with a discrete parent, observed in random states.
+fn random_augmented(seed: u64) -> (super::AugmentedClg, ClgEvidence) {
+    use super::{Expr, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode};
+    let spec = super::RandomClg { discrete: 4, continuous: 6, states: 2, max_parents: 2, observed: 2 };
+    let (clg, mut evidence) = super::random_clg(&spec, seed).unwrap();
+    let mut u = (seed as f64 * 0.618_033_988_75).fract();
+    let mut next = move || {
+        u = (u * 9301.0 + 0.211_327).fract();
+        u
+    };
+    let names: Vec<String> = ["X0", "X1"].map(String::from).to_vec();
+    let f = Expr::parse("sin(X0) + 0.3 * X1^2", &names).unwrap();
+    let nonlinear = vec![NonlinearNode {
+        name: "N".into(),
+        discrete_parents: vec![1],
+        continuous_parents: vec![0, 1],
+        table: vec![
+            NonlinearCpd { f: NonlinearFn::Expression(f.clone()), variance: 0.2 },
+            NonlinearCpd { f: NonlinearFn::Expression(Expr::parse("X0 - X1", &names).unwrap()), variance: 0.5 },
+        ],
+    }];
+    let mut softmax = Vec::new();
+    // Parents: a hidden linear node and the nonlinear one; a hidden pair; an observed one with
+    // a hidden one (X5 is observed).
+    for (k, parents) in [vec![2, 6], vec![3, 1], vec![5, 0]].into_iter().enumerate() {
+        let states = 2 + k % 2;
+        let table = (0..2)
+            .map(|_| Softmax {
+                weights: (0..states * parents.len()).map(|_| 2.0 * next() - 1.0).collect(),
+                bias: (0..states).map(|_| next() - 0.5).collect(),
+            })
+            .collect();
+        let name = format!("S{k}");
+        let observed = format!("s{}", (next() * states as f64) as usize);
+        evidence.discrete.push((name.clone(), observed));
+        softmax.push(SoftmaxNode {
+            name,
+            states: (0..states).map(|s| format!("s{s}")).collect(),
+            discrete_parents: vec![k % 4],
+            continuous_parents: parents,
+            table,
+        });
+    }
+    // One more, unobserved.
+    softmax.push(SoftmaxNode {
+        name: "U".into(),
+        states: vec!["u0".into(), "u1".into()],
+        discrete_parents: vec![],
+        continuous_parents: vec![4, 6],
+        table: vec![Softmax { weights: vec![0.5, -0.5, -0.3, 0.8], bias: vec![0.2, -0.1] }],
+    });
+    (super::AugmentedClg { clg, softmax, nonlinear }, evidence)
+}
+
+#[test]
+fn augmented_junction_tree_agrees_with_exhaustive_enumeration() {
+    use super::enumerate::Stop;
+    use crate::quadrature::Rule;
+    let engine = crate::runtime::Engine::cpu();
+    let rule = Rule::GaussHermite { n: 6 };
+    for seed in 1..=6 {
+        let (net, evidence) = random_augmented(seed);
+        net.validate().unwrap();
+        let tree = super::AugmentedJunctionTree::build(&net, &rule).unwrap();
+        // Each observed softmax node alone (exact up to quadrature in both), then all together
+        // (tilted one after another in both).
+        let mut cases: Vec<ClgEvidence> = (0..3)
+            .map(|k| {
+                let mut e = evidence.clone();
+                e.discrete.retain(|(n, _)| !n.starts_with('S') || *n == format!("S{k}"));
+                e
+            })
+            .collect();
+        cases.push(evidence.clone());
+        // The softmax evidence matters: without it the marginals are others.
+        let mut plain = evidence.clone();
+        plain.discrete.retain(|(n, _)| !n.starts_with('S'));
+        let (with, without) = (tree.infer(&engine, &evidence).unwrap(), tree.infer(&engine, &plain).unwrap());
+        let pairs = with.marginals.iter().flatten().zip(without.marginals.iter().flatten());
+        let moved = pairs.chain(with.mean.iter().zip(&without.mean)).map(|(a, b)| (a - b).abs());
+        let moved = moved.fold(0.0, f64::max);
+        assert!(moved > 1e-2, "seed {seed}: the softmax evidence moved the posterior by {moved} only");
+        for case in &cases {
+            let want = super::augmented::infer(&engine, &net, case, &rule, Stop::default()).unwrap();
+            let got = tree.infer(&engine, case).unwrap();
+            let what = |s: &str| format!("seed {seed}, evidence {:?}: {s}", case.discrete);
+            assert!(want.exhausted && want.hypotheses == 16);
+            close(got.log_prob_evidence, want.log_prob_evidence, 1e-9, &what("log P(e)"));
+            for (g, w) in got.marginals.iter().flatten().zip(want.marginals.iter().flatten()) {
+                close(*g, *w, 1e-9, &what("discrete marginal"));
+            }
+            for (g, w) in got.softmax_marginals.iter().flatten().zip(want.softmax_marginals.iter().flatten()) {
+                close(*g, *w, 1e-9, &what("softmax marginal"));
+            }
+            for x in 0..net.continuous_len() {
+                close(got.mean[x], want.mean[x], 1e-8, &what(&format!("mean of {}", net.continuous_name(x))));
+                close(
+                    got.variance[x],
+                    want.variance[x],
+                    1e-8,
+                    &what(&format!("variance of {}", net.continuous_name(x))),
+                );
+            }
+            let total: f64 = got.softmax_marginals[3].iter().sum();
+            close(total, 1.0, 1e-12, &what("U's marginal sums to 1"));
+        }
+    }
 }

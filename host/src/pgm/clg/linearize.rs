@@ -1,0 +1,102 @@
+//! Nonlinear CPDs turned into CLG nodes by statistical linear regression under the prior.
+//!
+//! A nonlinear node `x = f(parents) + noise` is replaced by the linear-Gaussian regression of
+//! `x` on its parents that has the same joint first and second moments as the Gaussian
+//! approximation of the family: the parents' prior `N(mu, S)` (a mixture over discrete
+//! configurations, one Gaussian each) is pushed through `f` by quadrature
+//! ([`nonlinear_joint`], not linearisation at the mean), which gives `E[x]`, `Cov(x, P)` and
+//! `Var(x)`; then `x | P ~ N(a + B P, s)` with `B = Cov(x, P) S^-1`, `a = E[x] - B mu` and
+//! `s = Var(x) - B Cov(P, x)`. That is what an unscented or cubature filter does, with the
+//! prior in place of a predicted state.
+//!
+//! The parents' prior depends on the discrete variables of the potential that holds them in
+//! the strong junction tree (their ancestors' discrete parents), so the new node takes those as
+//! discrete parents, besides its own: one regression per configuration. Nodes are linearised in
+//! order, each on a network where the earlier ones already are CLG nodes, so chains of
+//! nonlinear nodes work, each one approximated on the approximation of its parents. What comes
+//! out is a plain CLG network: the strong junction tree, the hypothesis enumeration and every
+//! kind of evidence then apply as they are, and with a single nonlinear family the moments are
+//! those of the family's Gaussian approximation conditioned on the evidence.
+
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+
+use super::augmented::{AugmentedClg, NonlinearCpd, NonlinearNode};
+use super::model::{ClgNet, ContinuousNode, LinearGaussian};
+use super::strong_junction_tree::{ClgEvidence, ClgJunctionTree, resolve};
+use crate::pgm::factor::decode;
+use crate::quadrature::{Gaussian, Rule, nonlinear_joint};
+use crate::runtime::{Result, invalid};
+
+/// The CLG network of `net`'s linear nodes followed by its nonlinear nodes as linear-Gaussian
+/// ones (continuous node `nc + i` is nonlinear node `i`, the numbering of
+/// [`super::SoftmaxNode::continuous_parents`]), linearised with `rule`. Errors on an invalid
+/// network, a nonlinear node whose parents' prior covariance is singular under some
+/// configuration, and an `f` that is not finite at a quadrature point.
+pub fn linearize(net: &AugmentedClg, rule: &Rule) -> Result<ClgNet> {
+    net.validate()?;
+    let mut clg = net.clg.clone();
+    let cards = clg.discrete.cardinalities();
+    for node in &net.nonlinear {
+        let parents = &node.continuous_parents;
+        let (discrete_parents, table) = if parents.is_empty() {
+            let table = node.table.iter().map(|c| regression(node, c, rule, &[], &[])).collect::<Result<Vec<_>>>()?;
+            (node.discrete_parents.clone(), table)
+        } else {
+            let tree = ClgJunctionTree::build(&clg)?;
+            let root = tree.kept_joint(&resolve(&clg, &ClgEvidence::default())?, parents, &node.discrete_parents)?;
+            let table = root
+                .gaussians
+                .iter()
+                .enumerate()
+                .map(|(config, (mean, cov))| {
+                    let digits = decode(config, &root.dcards);
+                    let at = |d: usize| root.dvars.iter().position(|&v| v == d).map_or(0, |i| digits[i]);
+                    let row = node.discrete_parents.iter().fold(0, |r, &d| r * cards[d] + at(d));
+                    regression(node, &node.table[row], rule, mean, cov)
+                })
+                .collect::<Result<Vec<_>>>()?;
+            (root.dvars, table)
+        };
+        clg.continuous.push(ContinuousNode {
+            name: node.name.clone(),
+            discrete_parents,
+            continuous_parents: parents.clone(),
+            table,
+        });
+    }
+    clg.validate()?;
+    Ok(clg)
+}
+
+/// The regression of `cpd`'s output on the parents, whose prior is `N(mean, cov)`.
+fn regression(
+    node: &NonlinearNode,
+    cpd: &NonlinearCpd,
+    rule: &Rule,
+    mean: &[f64],
+    cov: &[f64],
+) -> Result<LinearGaussian> {
+    let p = mean.len();
+    if p == 0 {
+        let intercept = cpd.f.eval(&[]);
+        if !intercept.is_finite() {
+            return Err(invalid(format!("nonlinear node {}: f() = {intercept} is not finite", node.name)));
+        }
+        return Ok(LinearGaussian { intercept, coefficients: Vec::new(), variance: cpd.variance });
+    }
+    let what = |e: String| invalid(format!("nonlinear node {}: {e}", node.name));
+    let g = Gaussian::new(mean.to_vec(), cov).map_err(|e| what(format!("its parents' prior: {e}")))?;
+    let joint =
+        nonlinear_joint(&g, rule, 1, |x, y| y[0] = cpd.f.eval(x), &[cpd.variance]).map_err(|e| what(e.to_string()))?;
+    let n = p + 1;
+    let across = Mat::<f64>::from_fn(p, 1, |a, _| joint.cov[p * n + a]);
+    let llt = Mat::<f64>::from_fn(p, p, |a, b| cov[a * p + b])
+        .llt(Side::Lower)
+        .map_err(|e| what(format!("its parents' prior covariance is singular ({e:?})")))?;
+    let b = llt.solve(&across);
+    let coefficients: Vec<f64> = (0..p).map(|a| b[(a, 0)]).collect();
+    let intercept = joint.mean[p] - (0..p).map(|a| coefficients[a] * mean[a]).sum::<f64>();
+    let explained: f64 = (0..p).map(|a| coefficients[a] * across[(a, 0)]).sum();
+    Ok(LinearGaussian { intercept, coefficients, variance: (joint.cov[p * n + p] - explained).max(0.0) })
+}
