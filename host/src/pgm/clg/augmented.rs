@@ -5,28 +5,30 @@
 //! numerical integration: each product of a Gaussian and a softmax is replaced by the
 //! Gaussian with the same first two moments, computed by quadrature.
 //!
-//! How bel does it, plainly: not inside the strong junction tree, but on the enumeration of
-//! [`Enumerator`]. Each hypothesis (a joint state of the ordinary discrete variables) makes
-//! the continuous variables one Gaussian given the continuous evidence; each observed softmax
-//! node then tilts that Gaussian over its hidden continuous parents (quadrature gives
-//! `Z = E[softmax]`, which multiplies the hypothesis's weight, and the tilted mean and
-//! covariance), and the rest of the joint follows through its linear-Gaussian dependence on
-//! those parents, which keeps the joint's first two moments exact. So with every hypothesis
-//! enumerated and one observed softmax node the discrete posteriors and the first and second
-//! moments are exact up to the quadrature error (tested against brute-force integration); with
-//! several, they are tilted one after another (assumed-density filtering, as the paper's
-//! message passing also approximates). An unobserved softmax node's posterior is
-//! `E[softmax]` under each hypothesis's final Gaussian. The cost is the number of hypotheses,
-//! so this suits networks of few discrete variables, or a truncated enumeration (`stop`).
+//! Two inference paths share the tilting code here. [`super::AugmentedJunctionTree`] does it
+//! inside the strong junction tree, as the paper does: the softmax factors are multiplied in at
+//! the root clique that holds their continuous parents. [`infer`] does it on the anytime
+//! enumeration of [`Enumerator`]: each hypothesis (a joint state of the ordinary discrete
+//! variables) makes the continuous variables one Gaussian given the continuous evidence; each
+//! observed softmax node then tilts that Gaussian over its hidden continuous parents
+//! (quadrature gives `Z = E[softmax]`, which multiplies the hypothesis's weight, and the tilted
+//! mean and covariance), and the rest of the joint follows through its linear-Gaussian
+//! dependence on those parents, which keeps the joint's first two moments exact. So with every
+//! hypothesis enumerated and one observed softmax node the discrete posteriors and the first and
+//! second moments are exact up to the quadrature error (tested against brute-force
+//! integration), and equal to the tree's; with several, they are tilted one after another
+//! (assumed-density filtering, as the paper's message passing also approximates). An
+//! unobserved softmax node's posterior is `E[softmax]` under each hypothesis's final Gaussian.
+//! The enumeration's cost is the number of hypotheses, so it suits networks of few discrete
+//! variables, or a truncated enumeration (`stop`); the tree's is its root clique's.
 //!
-//! Nonlinear continuous nodes (`x = f(parents) + noise`, `f` an [`Expr`] or a closure) enter
-//! the same way, before the evidence: under each hypothesis, the prior Gaussian of a node's
-//! parents goes through `f` by quadrature ([`nonlinear_joint`], not linearisation) to give
-//! the Gaussian of the family's joint; the node's covariance with every other variable follows
-//! from its covariance with its parents (exact for a Gaussian), and then everything is
-//! conditioned on the continuous evidence at once, as an unscented or cubature filter does.
-//! Nonlinear nodes may be parents of other nonlinear nodes and of softmax nodes, not of linear
-//! ones (whose regressions the exact CLG machinery needs).
+//! Nonlinear continuous nodes (`x = f(parents) + noise`, `f` an [`Expr`] or a closure) are
+//! made CLG nodes before either path runs, by [`linearize`]: the prior of a node's parents goes
+//! through `f` by quadrature (not linearisation at the mean) to give the Gaussian of the
+//! family's joint, and the node becomes the linear regression with those moments; then
+//! everything is conditioned on the evidence at once, as an unscented or cubature filter does.
+//! Nonlinear nodes may be parents of any continuous node, linear or nonlinear, and of softmax
+//! nodes.
 //!
 //! On a GPU engine, each softmax node's tilts over all hypotheses at once are one batch of the
 //! `moments` kernel (hypotheses x quadrature points, f32); on the CPU they are f64
@@ -41,7 +43,7 @@ use std::sync::Arc;
 use super::enumerate::{Conditioned, Enumerator, Stop};
 use super::expression::Expr;
 use super::linearize::linearize;
-use super::model::ClgNet;
+use super::model::{ClgNet, ContinuousNode, LinearGaussian};
 use super::strong_junction_tree::ClgEvidence;
 use crate::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, softmax_log_prob, tilt_log};
 use crate::runtime::{Engine, Result, invalid};
@@ -121,14 +123,16 @@ pub struct NonlinearNode {
     pub name: String,
     /// Indices into the CLG network's discrete variables.
     pub discrete_parents: Vec<usize>,
-    /// Continuous variables as in [`SoftmaxNode::continuous_parents`]; a nonlinear node's
-    /// nonlinear parents come before it.
+    /// Continuous variables as in [`SoftmaxNode::continuous_parents`].
     pub continuous_parents: Vec<usize>,
     /// One per joint state of the discrete parents (the first slowest).
     pub table: Vec<NonlinearCpd>,
 }
 
-/// A CLG network with softmax and nonlinear nodes.
+/// A CLG network with softmax and nonlinear nodes. The continuous nodes of `clg` may have
+/// nonlinear parents (`continuous_parents` entries `nc + i`, as in
+/// [`SoftmaxNode::continuous_parents`]), so `clg` alone need not be a valid [`ClgNet`]; the
+/// whole is checked by [`AugmentedClg::validate`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct AugmentedClg {
     pub clg: ClgNet,
@@ -179,11 +183,11 @@ impl AugmentedClg {
         self.clg.continuous_index(name).or_else(|| self.nonlinear_index(name).map(|i| self.clg.continuous.len() + i))
     }
 
-    /// Checks the nonlinear nodes: unique names, parents in range (nonlinear ones earlier), one
-    /// CPD per discrete parent state with a finite variance `>= 0`.
+    /// Checks the nonlinear nodes: unique names, parents in range (any continuous node but
+    /// itself), one CPD per discrete parent state with a finite variance `>= 0`.
     fn validate_nonlinear(&self) -> Result<()> {
         let cards = self.clg.discrete.cardinalities();
-        let nc = self.clg.continuous.len();
+        let all = self.continuous_len();
         for (i, node) in self.nonlinear.iter().enumerate() {
             let name = &node.name;
             let bad = |what: String| invalid(format!("nonlinear node {name}: {what}"));
@@ -197,9 +201,10 @@ impl AugmentedClg {
             if node.discrete_parents.iter().any(|&d| d >= cards.len()) || repeated(&node.discrete_parents) {
                 return Err(bad(format!("discrete parents {:?} out of range or repeated", node.discrete_parents)));
             }
-            if node.continuous_parents.iter().any(|&c| c >= nc + i) || repeated(&node.continuous_parents) {
+            let own = self.clg.continuous.len() + i;
+            if node.continuous_parents.iter().any(|&c| c >= all || c == own) || repeated(&node.continuous_parents) {
                 return Err(bad(format!(
-                    "continuous parents {:?} out of range, repeated or later nonlinear nodes",
+                    "continuous parents {:?} out of range, repeated or the node itself",
                     node.continuous_parents
                 )));
             }
@@ -214,12 +219,37 @@ impl AugmentedClg {
         Ok(())
     }
 
-    /// The CLG part's invariants, then each softmax node's: a unique name, at least one state,
+    /// The CLG part with each nonlinear node appended as a continuous node of the same parents
+    /// and a zero regression, so that node `nc + i` is nonlinear node `i`: the graph over which
+    /// indices, names and acyclicity are checked and continuous nodes are ordered.
+    pub(crate) fn skeleton(&self) -> ClgNet {
+        let mut clg = self.clg.clone();
+        clg.continuous.extend(self.nonlinear.iter().map(|node| {
+            ContinuousNode {
+                name: node.name.clone(),
+                discrete_parents: node.discrete_parents.clone(),
+                continuous_parents: node.continuous_parents.clone(),
+                table: node
+                    .table
+                    .iter()
+                    .map(|c| LinearGaussian {
+                        intercept: 0.0,
+                        coefficients: vec![0.0; node.continuous_parents.len()],
+                        variance: c.variance,
+                    })
+                    .collect(),
+            }
+        }));
+        clg
+    }
+
+    /// The nonlinear nodes' checks, then the CLG invariants over the [`Self::skeleton`] (every
+    /// continuous parent in range, the continuous graph acyclic), then each softmax node's: a unique name, at least one state,
     /// parents in range and not repeated, one CPD per discrete parent state with
     /// `states x parents` finite weights and `states` finite biases.
     pub fn validate(&self) -> Result<()> {
-        self.clg.validate()?;
         self.validate_nonlinear()?;
+        self.skeleton().validate()?;
         let cards = self.clg.discrete.cardinalities();
         for (i, node) in self.softmax.iter().enumerate() {
             let name = &node.name;

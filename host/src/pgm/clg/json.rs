@@ -64,10 +64,11 @@
 //!   ```
 //! - An optional top-level `nonlinear` map holds continuous nodes with a nonlinear CPD
 //!   `x = f(parents) + N(0, variance)`: `discrete_parents`, `continuous_parents` (continuous
-//!   nodes, or nonlinear ones listed before it) and a `table` with one entry per joint state of
-//!   the discrete parents (`given`), each with `f`, an expression over the continuous parents'
-//!   names (the language of [`super::expression`]), and `variance`. Softmax nodes may name
-//!   nonlinear nodes as parents; continuous nodes may not.
+//!   or other nonlinear nodes) and a `table` with one entry per joint state of the discrete
+//!   parents (`given`), each with `f`, an expression over the continuous parents' names (the
+//!   language of [`super::expression`]), and `variance`. Continuous, nonlinear and softmax
+//!   nodes may all name nonlinear nodes as parents; the graph of continuous nodes, nonlinear
+//!   ones included, must be acyclic.
 //!
 //!   ```json
 //!   "nonlinear": {
@@ -116,7 +117,8 @@ pub fn read(path: &Path) -> Result<ClgNet> {
 }
 
 /// Parses a CLG network from JSON text in either dialect; `source` names it in errors, and a
-/// syntax error also gives serde_json's line and column.
+/// syntax error also gives serde_json's line and column. A file with softmax or nonlinear
+/// nodes is refused ([`parse_augmented`] reads it).
 pub fn parse(text: &str, source: &str) -> Result<ClgNet> {
     let net = parse_augmented(text, source)?;
     if let Some(s) = net.softmax.first() {
@@ -124,6 +126,13 @@ pub fn parse(text: &str, source: &str) -> Result<ClgNet> {
             "{source}: {} is a softmax node (a discrete child of continuous parents), which exact CLG inference \
              cannot take: read the file as an augmented network",
             s.name
+        )));
+    }
+    if let Some(n) = net.nonlinear.first() {
+        return Err(invalid(format!(
+            "{source}: {} is a nonlinear node, which exact CLG inference cannot take: read the file as an \
+             augmented network",
+            n.name
         )));
     }
     Ok(net.clg)
@@ -140,10 +149,14 @@ pub fn parse_augmented(text: &str, source: &str) -> Result<AugmentedClg> {
             nonlinear: Vec::new(),
         }
     } else {
-        let clg = parse_bel(top).map_err(|e| invalid(format!("{source}: {e}")))?;
+        // Continuous nodes may name nonlinear ones as parents: `nc + i` is the i-th of the map.
+        let nonlinear_names: Vec<String> =
+            top.get("nonlinear").and_then(Value::as_object).map(|m| m.keys().cloned().collect()).unwrap_or_default();
+        let clg = parse_bel(top, &nonlinear_names).map_err(|e| invalid(format!("{source}: {e}")))?;
         let mut net = AugmentedClg { clg, softmax: Vec::new(), nonlinear: Vec::new() };
         if let Some(v) = top.get("nonlinear") {
-            net.nonlinear = parse_nonlinear(v, &net.clg).map_err(|e| invalid(format!("{source}: {e}")))?;
+            net.nonlinear =
+                parse_nonlinear(v, &net.clg, &nonlinear_names).map_err(|e| invalid(format!("{source}: {e}")))?;
         }
         if let Some(v) = top.get("softmax") {
             net.softmax = parse_softmax(v, &net).map_err(|e| invalid(format!("{source}: {e}")))?;
@@ -199,7 +212,7 @@ pub fn write_augmented(aug: &AugmentedClg) -> Result<String> {
     let mut continuous = Map::new();
     for node in &net.continuous {
         let dparents: Vec<&Variable> = node.discrete_parents.iter().map(|&d| &vars[d]).collect();
-        let cparents: Vec<&str> = node.continuous_parents.iter().map(|&p| net.continuous[p].name.as_str()).collect();
+        let cparents: Vec<&str> = node.continuous_parents.iter().map(|&p| aug.continuous_name(p)).collect();
         let table: Vec<Value> = node
             .table
             .iter()
@@ -224,8 +237,7 @@ pub fn write_augmented(aug: &AugmentedClg) -> Result<String> {
         let mut softmax = Map::new();
         for node in &aug.softmax {
             let dparents: Vec<&Variable> = node.discrete_parents.iter().map(|&d| &vars[d]).collect();
-            let cparents: Vec<&str> =
-                node.continuous_parents.iter().map(|&p| net.continuous[p].name.as_str()).collect();
+            let cparents: Vec<&str> = node.continuous_parents.iter().map(|&p| aug.continuous_name(p)).collect();
             let p = cparents.len();
             let table: Vec<Value> = node
                 .table
@@ -394,8 +406,9 @@ fn parse_rows<T: Clone>(
     Ok((discrete_parents, table))
 }
 
-/// The `nonlinear` map of bel's format, over an already parsed CLG part.
-fn parse_nonlinear(v: &Value, clg: &ClgNet) -> Plain<Vec<NonlinearNode>> {
+/// The `nonlinear` map of bel's format (whose keys are `names`), over an already parsed CLG
+/// part.
+fn parse_nonlinear(v: &Value, clg: &ClgNet, names: &[String]) -> Plain<Vec<NonlinearNode>> {
     let mut out: Vec<NonlinearNode> = Vec::new();
     for (name, node) in object(v, "nonlinear")? {
         let what = format!("nonlinear node {name}");
@@ -406,9 +419,9 @@ fn parse_nonlinear(v: &Value, clg: &ClgNet) -> Plain<Vec<NonlinearNode>> {
         let continuous_parents = cps
             .iter()
             .map(|p| {
-                clg.continuous_index(p).or_else(|| out.iter().position(|n| n.name == *p).map(|i| nc + i)).ok_or_else(
-                    || format!("{what}: unknown continuous parent {p} (nonlinear parents must come before it)"),
-                )
+                clg.continuous_index(p)
+                    .or_else(|| names.iter().position(|n| n == p).map(|i| nc + i))
+                    .ok_or_else(|| format!("{what}: unknown continuous parent {p}"))
             })
             .collect::<Plain<Vec<_>>>()?;
         let (discrete_parents, table) = parse_rows(node, clg, &what, &["f", "variance"], |entry, what| {
@@ -461,7 +474,9 @@ fn parse_softmax(v: &Value, net: &AugmentedClg) -> Plain<Vec<SoftmaxNode>> {
     Ok(out)
 }
 
-fn parse_bel(top: &Map<String, Value>) -> Plain<ClgNet> {
+/// The CLG part of bel's format; continuous parents may also be the nonlinear nodes
+/// `nonlinear` (numbered after the continuous nodes).
+fn parse_bel(top: &Map<String, Value>, nonlinear: &[String]) -> Plain<ClgNet> {
     check_keys(
         top,
         &["name", "description", "type", "discrete", "continuous", "nonlinear", "softmax", "reference"],
@@ -527,13 +542,17 @@ fn parse_bel(top: &Map<String, Value>) -> Plain<ClgNet> {
         let continuous_parents = cps
             .iter()
             .map(|p| {
-                cnames.iter().position(|n| n == p).ok_or_else(|| {
-                    if dnames.contains(&p.as_str()) {
-                        format!("{what}: parent {p} is discrete but is listed as a continuous parent")
-                    } else {
-                        format!("{what}: unknown parent {p}")
-                    }
-                })
+                cnames
+                    .iter()
+                    .position(|n| n == p)
+                    .or_else(|| nonlinear.iter().position(|n| n == p).map(|i| cnames.len() + i))
+                    .ok_or_else(|| {
+                        if dnames.contains(&p.as_str()) {
+                            format!("{what}: parent {p} is discrete but is listed as a continuous parent")
+                        } else {
+                            format!("{what}: unknown parent {p}")
+                        }
+                    })
             })
             .collect::<Plain<Vec<_>>>()?;
         let cards: Vec<usize> = discrete_parents.iter().map(|&d| discrete.variables[d].states.len()).collect();

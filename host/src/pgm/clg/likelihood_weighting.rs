@@ -55,8 +55,9 @@ pub fn likelihood_weighting(
     weigh(engine, net, &[], &[], &none, samples, seed)
 }
 
-/// [`likelihood_weighting`] of an augmented network: nonlinear nodes are drawn after the
-/// linear ones (normals on stream 3) or weighted by their density where observed, and softmax
+/// [`likelihood_weighting`] of an augmented network: nonlinear nodes are drawn in topological
+/// order with the linear ones (normals on stream 3) or weighted by their density where
+/// observed, and softmax
 /// nodes are drawn (uniforms on stream 2) after their continuous parents, or weighted by their
 /// softmax probability where `evidence` names their state.
 pub fn likelihood_weighting_augmented(
@@ -97,7 +98,13 @@ fn weigh(
         }
     }
     let discrete_order = net.discrete.topological_order();
-    let continuous_order = net.continuous_topological_order()?;
+    // Linear and nonlinear nodes together, parents first (`nc + j` is nonlinear node `j`).
+    let continuous_order = match nonlinear {
+        [] => net.continuous_topological_order()?,
+        _ => AugmentedClg { clg: net.clone(), softmax: Vec::new(), nonlinear: nonlinear.to_vec() }
+            .skeleton()
+            .continuous_topological_order()?,
+    };
 
     // Log-weights and the samples' values, chunk by chunk; the sums are shifted by the largest
     // log-weight seen so far.
@@ -136,6 +143,23 @@ fn weigh(
                 }
             }
             for &c in &continuous_order {
+                if c >= nc {
+                    let j = c - nc;
+                    let node = &nonlinear[j];
+                    let row = node.discrete_parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
+                    let cpd = &node.table[row];
+                    parents.clear();
+                    parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
+                    let mean = cpd.f.eval(&parents);
+                    x[c] = match split.nonlinear[j] {
+                        Some(value) => {
+                            logw += log_density(value, mean, cpd.variance);
+                            value
+                        }
+                        None => mean + cpd.variance.sqrt() * f64::from(nonlinear_normals[i * nn + j]),
+                    };
+                    continue;
+                }
                 let node = &net.continuous[c];
                 let row = node.discrete_parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
                 let g = &node.table[row];
@@ -147,20 +171,6 @@ fn weigh(
                         value
                     }
                     None => mean + g.variance.sqrt() * f64::from(normals[i * nc + c]),
-                };
-            }
-            for (j, node) in nonlinear.iter().enumerate() {
-                let row = node.discrete_parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
-                let cpd = &node.table[row];
-                parents.clear();
-                parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
-                let mean = cpd.f.eval(&parents);
-                x[nc + j] = match split.nonlinear[j] {
-                    Some(value) => {
-                        logw += log_density(value, mean, cpd.variance);
-                        value
-                    }
-                    None => mean + cpd.variance.sqrt() * f64::from(nonlinear_normals[i * nn + j]),
                 };
             }
             for (j, node) in softmax.iter().enumerate() {

@@ -12,8 +12,9 @@
 //! The parents' prior depends on the discrete variables of the potential that holds them in
 //! the strong junction tree (their ancestors' discrete parents), so the new node takes those as
 //! discrete parents, besides its own: one regression per configuration. Nodes are linearised in
-//! order, each on a network where the earlier ones already are CLG nodes, so chains of
-//! nonlinear nodes work, each one approximated on the approximation of its parents. What comes
+//! topological order, each on a network where its nonlinear ancestors already are CLG nodes,
+//! so chains of nonlinear nodes work (each approximated on the approximation of its parents),
+//! and so do linear children of nonlinear nodes. What comes
 //! out is a plain CLG network: the strong junction tree, the hypothesis enumeration and every
 //! kind of evidence then apply as they are, and with a single nonlinear family the moments are
 //! those of the family's Gaussian approximation conditioned on the evidence.
@@ -35,9 +36,14 @@ use crate::runtime::{Result, invalid};
 /// configuration, and an `f` that is not finite at a quadrature point.
 pub fn linearize(net: &AugmentedClg, rule: &Rule) -> Result<ClgNet> {
     net.validate()?;
-    let mut clg = net.clg.clone();
+    // Nonlinear nodes stand in the skeleton with a placeholder regression until their turn;
+    // in topological order, each one's ancestors are already linearised, and the
+    // placeholders are not among them.
+    let mut clg = net.skeleton();
+    let nc = net.clg.continuous.len();
     let cards = clg.discrete.cardinalities();
-    for node in &net.nonlinear {
+    for j in clg.continuous_topological_order()?.into_iter().filter(|&j| j >= nc) {
+        let node = &net.nonlinear[j - nc];
         let parents = &node.continuous_parents;
         let (discrete_parents, table) = if parents.is_empty() {
             let table = node.table.iter().map(|c| regression(node, c, rule, &[], &[])).collect::<Result<Vec<_>>>()?;
@@ -58,12 +64,8 @@ pub fn linearize(net: &AugmentedClg, rule: &Rule) -> Result<ClgNet> {
                 .collect::<Result<Vec<_>>>()?;
             (root.dvars, table)
         };
-        clg.continuous.push(ContinuousNode {
-            name: node.name.clone(),
-            discrete_parents,
-            continuous_parents: parents.clone(),
-            table,
-        });
+        clg.continuous[j] =
+            ContinuousNode { name: node.name.clone(), discrete_parents, continuous_parents: parents.clone(), table };
     }
     clg.validate()?;
     Ok(clg)

@@ -2,9 +2,12 @@
 //! JSON format for it and pgmpy's hybrid JSON ([`json`]), Hugin `.net` with CG nodes
 //! ([`hugin`]), and exact inference on a strong junction tree after Lauritzen & Jensen (2001)
 //! ([`strong_junction_tree`]), and anytime inference by enumerating discrete hypotheses
-//! ([`enumerate`]) and, on it, networks with softmax children of continuous parents
-//! ([`augmented`]), with likelihood weighting as the sampling baseline
-//! ([`likelihood_weighting`]) and seeded random networks to measure them on ([`random`]).
+//! ([`enumerate`]). Networks with softmax children of continuous parents and nonlinear CPDs
+//! ([`augmented`]) are inferred inside the strong junction tree
+//! ([`augmented_junction_tree`]) or on the enumeration, their nonlinear nodes made CLG nodes by
+//! quadrature ([`linearize`]); likelihood weighting is the sampling baseline
+//! ([`likelihood_weighting`]) and seeded random networks are there to measure them on
+//! ([`random`]).
 
 pub mod augmented;
 pub mod augmented_junction_tree;
@@ -27,7 +30,7 @@ pub use expression::Expr;
 pub use likelihood_weighting::{Weighted, likelihood_weighting, likelihood_weighting_augmented};
 pub use linearize::linearize;
 pub use model::{ClgNet, ContinuousNode, LinearGaussian};
-pub use random::{RandomClg, random_clg};
+pub use random::{RandomClg, random_augmented, random_clg};
 pub use strong_junction_tree::{ClgEvidence, ClgJunctionTree, ClgPosterior, Component};
 
 #[cfg(test)]

@@ -16,12 +16,21 @@
 //!   `[0.1, 1]`.
 //! - Evidence: one joint sample drawn forward from the network; the last `observed`
 //!   continuous variables are observed at their sampled values (no discrete evidence).
+//!
+//! [`random_augmented`] adds `softmax` softmax nodes `S0..` to such a network, each drawn after
+//! it from the same stream: `states` states (2 or 3, alternating), two distinct continuous
+//! parents (uniform among all continuous variables, so sometimes an observed one), one discrete
+//! parent (uniform), weights uniform in `[-1, 1]` and biases in `[-0.5, 0.5]` for each discrete
+//! parent state. Each is observed in the state drawn from its softmax at the forward sample's
+//! values of its parents, so the evidence is a joint sample of the augmented network.
 
 use bel_kernels::philox;
 
+use super::augmented::{AugmentedClg, Softmax, SoftmaxNode};
 use super::model::{ClgNet, ContinuousNode, LinearGaussian};
 use super::strong_junction_tree::ClgEvidence;
 use crate::pgm::network::{BayesNet, Cpt, Variable, draw};
+use crate::quadrature::softmax_log_prob;
 use crate::runtime::{Result, invalid};
 
 /// The generator's sizes; see the module docs.
@@ -66,6 +75,55 @@ impl Uniforms {
 /// make no network (no discrete or continuous variable, fewer than 2 states, more observed
 /// variables than continuous ones).
 pub fn random_clg(spec: &RandomClg, seed: u64) -> Result<(ClgNet, ClgEvidence)> {
+    let (net, evidence, _, _) = sampled_clg(spec, seed)?;
+    Ok((net, evidence))
+}
+
+/// A random augmented network with `softmax` observed softmax nodes and its evidence case from
+/// `seed`; see the module docs. Errors as [`random_clg`], and on a network with fewer than two
+/// continuous variables when softmax nodes are asked for.
+pub fn random_augmented(spec: &RandomClg, softmax: usize, seed: u64) -> Result<(AugmentedClg, ClgEvidence)> {
+    let (clg, mut evidence, mut u, (d, x)) = sampled_clg(spec, seed)?;
+    if softmax > 0 && spec.continuous < 2 {
+        return Err(invalid(format!("random augmented CLG: softmax nodes need two continuous variables, {spec:?}")));
+    }
+    let mut nodes = Vec::with_capacity(softmax);
+    for i in 0..softmax {
+        let states = 2 + i % 2;
+        let first = u.below(spec.continuous);
+        let second = (first + 1 + u.below(spec.continuous - 1)) % spec.continuous;
+        let parent = u.below(spec.discrete);
+        let table: Vec<Softmax> = (0..spec.states)
+            .map(|_| Softmax {
+                weights: (0..2 * states).map(|_| u.range(-1.0, 1.0)).collect(),
+                bias: (0..states).map(|_| u.range(-0.5, 0.5)).collect(),
+            })
+            .collect();
+        let cpd = &table[d[parent]];
+        let probs: Vec<f64> =
+            (0..states).map(|k| softmax_log_prob(&cpd.weights, &cpd.bias, k, &[x[first], x[second]]).exp()).collect();
+        let state = draw(&probs, u.next());
+        let name = format!("S{i}");
+        evidence.discrete.push((name.clone(), format!("s{state}")));
+        nodes.push(SoftmaxNode {
+            name,
+            states: (0..states).map(|k| format!("s{k}")).collect(),
+            discrete_parents: vec![parent],
+            continuous_parents: vec![first, second],
+            table,
+        });
+    }
+    let net = AugmentedClg { clg, softmax: nodes, nonlinear: Vec::new() };
+    net.validate()?;
+    Ok((net, evidence))
+}
+
+/// The forward sample of a random CLG: discrete states and continuous values.
+type Sample = (Vec<usize>, Vec<f64>);
+
+/// [`random_clg`] with the stream left where it stopped and the forward sample, for
+/// [`random_augmented`] to go on from.
+fn sampled_clg(spec: &RandomClg, seed: u64) -> Result<(ClgNet, ClgEvidence, Uniforms, Sample)> {
     let RandomClg { discrete: nd, continuous: nc, states: k, max_parents, observed } = *spec;
     if nd == 0 || nc == 0 || k < 2 || observed > nc {
         return Err(invalid(format!("random CLG: cannot build {spec:?}")));
@@ -143,5 +201,5 @@ pub fn random_clg(spec: &RandomClg, seed: u64) -> Result<(ClgNet, ClgEvidence)> 
         continuous: (nc - observed..nc).map(|j| (net.continuous[j].name.clone(), x[j])).collect(),
         ..ClgEvidence::default()
     };
-    Ok((net, evidence))
+    Ok((net, evidence, u, (d, x)))
 }

@@ -948,10 +948,12 @@ fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
     ] {
         close(got, want, 1e-9, "the tree on a linear f");
     }
-    // Bad input: a later nonlinear parent, a bad variance.
+    // Bad input: a cycle through nonlinear nodes, a parent out of range, a bad variance.
     let mut bad = net.clone();
     bad.nonlinear[0].continuous_parents = vec![2];
-    assert!(bad.validate().unwrap_err().to_string().contains("later nonlinear"));
+    assert!(bad.validate().unwrap_err().to_string().contains("cycle"));
+    bad.nonlinear[0].continuous_parents = vec![3];
+    assert!(bad.validate().unwrap_err().to_string().contains("out of range"));
     let mut bad = net;
     bad.nonlinear[1].table[0].variance = -1.0;
     assert!(bad.validate().is_err());
@@ -999,60 +1001,41 @@ fn nonlinear_nodes_round_trip_through_json() {
     assert!(json::write_augmented(&closure).unwrap_err().to_string().contains("closure"));
 }
 
-/// A random augmented network: a small random CLG, a nonlinear node over two of its continuous
-/// variables, and softmax nodes over continuous parents (linear, nonlinear and observed ones)
-/// with a discrete parent, observed in random states.
+/// A random augmented network ([`super::random_augmented`]: 4 binary discrete, 6 continuous
+/// of which 2 observed, 2 observed softmax nodes) with a nonlinear node `N` over X0 and X1, an
+/// observed softmax node over `N` and X3, and an unobserved one, `U`, over X4 and `N`.
 fn random_augmented(seed: u64) -> (super::AugmentedClg, ClgEvidence) {
     use super::{Expr, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode};
     let spec = super::RandomClg { discrete: 4, continuous: 6, states: 2, max_parents: 2, observed: 2 };
-    let (clg, mut evidence) = super::random_clg(&spec, seed).unwrap();
-    let mut u = (seed as f64 * 0.618_033_988_75).fract();
-    let mut next = move || {
-        u = (u * 9301.0 + 0.211_327).fract();
-        u
-    };
+    let (mut net, mut evidence) = super::random_augmented(&spec, 2, seed).unwrap();
     let names: Vec<String> = ["X0", "X1"].map(String::from).to_vec();
-    let f = Expr::parse("sin(X0) + 0.3 * X1^2", &names).unwrap();
-    let nonlinear = vec![NonlinearNode {
+    let expr = |t: &str| NonlinearFn::Expression(Expr::parse(t, &names).unwrap());
+    net.nonlinear.push(NonlinearNode {
         name: "N".into(),
         discrete_parents: vec![1],
         continuous_parents: vec![0, 1],
         table: vec![
-            NonlinearCpd { f: NonlinearFn::Expression(f.clone()), variance: 0.2 },
-            NonlinearCpd { f: NonlinearFn::Expression(Expr::parse("X0 - X1", &names).unwrap()), variance: 0.5 },
+            NonlinearCpd { f: expr("sin(X0) + 0.3 * X1^2"), variance: 0.2 },
+            NonlinearCpd { f: expr("X0 - X1"), variance: 0.5 },
         ],
-    }];
-    let mut softmax = Vec::new();
-    // Parents: a hidden linear node and the nonlinear one; a hidden pair; an observed one with
-    // a hidden one (X5 is observed).
-    for (k, parents) in [vec![2, 6], vec![3, 1], vec![5, 0]].into_iter().enumerate() {
-        let states = 2 + k % 2;
-        let table = (0..2)
-            .map(|_| Softmax {
-                weights: (0..states * parents.len()).map(|_| 2.0 * next() - 1.0).collect(),
-                bias: (0..states).map(|_| next() - 0.5).collect(),
-            })
-            .collect();
-        let name = format!("S{k}");
-        let observed = format!("s{}", (next() * states as f64) as usize);
-        evidence.discrete.push((name.clone(), observed));
-        softmax.push(SoftmaxNode {
-            name,
-            states: (0..states).map(|s| format!("s{s}")).collect(),
-            discrete_parents: vec![k % 4],
-            continuous_parents: parents,
-            table,
-        });
-    }
-    // One more, unobserved.
-    softmax.push(SoftmaxNode {
+    });
+    let row = |w: [f64; 4], b: [f64; 2]| Softmax { weights: w.to_vec(), bias: b.to_vec() };
+    net.softmax.push(SoftmaxNode {
+        name: "SN".into(),
+        states: vec!["s0".into(), "s1".into()],
+        discrete_parents: vec![2],
+        continuous_parents: vec![6, 3],
+        table: vec![row([0.4, -0.7, -0.2, 0.9], [0.1, 0.0]), row([-0.6, 0.3, 0.5, 0.2], [0.0, 0.3])],
+    });
+    evidence.discrete.push(("SN".into(), if seed % 2 == 0 { "s0" } else { "s1" }.into()));
+    net.softmax.push(SoftmaxNode {
         name: "U".into(),
         states: vec!["u0".into(), "u1".into()],
         discrete_parents: vec![],
         continuous_parents: vec![4, 6],
-        table: vec![Softmax { weights: vec![0.5, -0.5, -0.3, 0.8], bias: vec![0.2, -0.1] }],
+        table: vec![row([0.5, -0.5, -0.3, 0.8], [0.2, -0.1])],
     });
-    (super::AugmentedClg { clg, softmax, nonlinear }, evidence)
+    (net, evidence)
 }
 
 #[test]
@@ -1067,13 +1050,12 @@ fn augmented_junction_tree_agrees_with_exhaustive_enumeration() {
         let tree = super::AugmentedJunctionTree::build(&net, &rule).unwrap();
         // Each observed softmax node alone (exact up to quadrature in both), then all together
         // (tilted one after another in both).
-        let mut cases: Vec<ClgEvidence> = (0..3)
-            .map(|k| {
-                let mut e = evidence.clone();
-                e.discrete.retain(|(n, _)| !n.starts_with('S') || *n == format!("S{k}"));
-                e
-            })
+        let mut cases: Vec<ClgEvidence> = evidence
+            .discrete
+            .iter()
+            .map(|one| ClgEvidence { discrete: vec![one.clone()], ..evidence.clone() })
             .collect();
+        assert_eq!(cases.len(), 3);
         cases.push(evidence.clone());
         // The softmax evidence matters: without it the marginals are others.
         let mut plain = evidence.clone();
@@ -1108,4 +1090,105 @@ fn augmented_junction_tree_agrees_with_exhaustive_enumeration() {
             close(total, 1.0, 1e-12, &what("U's marginal sums to 1"));
         }
     }
+}
+
+/// [`nonlinear_net`] without Q and with a linear child of the nonlinear R:
+/// `Y = 2 R - A + 1 + N(0, 0.25)` (continuous node 1; R is node 2 in the combined numbering).
+fn linear_child_net(f: [super::NonlinearFn; 2]) -> super::AugmentedClg {
+    let mut net = nonlinear_net(f);
+    net.nonlinear.truncate(1);
+    net.clg.continuous.push(ContinuousNode {
+        name: "Y".into(),
+        discrete_parents: vec![],
+        continuous_parents: vec![0, 2],
+        table: vec![LinearGaussian { intercept: 1.0, coefficients: vec![-1.0, 2.0], variance: 0.25 }],
+    });
+    net
+}
+
+#[test]
+fn linear_children_of_nonlinear_nodes() {
+    use super::enumerate::Stop;
+    use super::likelihood_weighting::likelihood_weighting_augmented;
+    use super::{AugmentedJunctionTree, Expr, NonlinearFn};
+    use crate::quadrature::Rule;
+    let engine = crate::runtime::Engine::cpu();
+    let a = vec!["A".to_string()];
+    let expr = |t: &str| NonlinearFn::Expression(Expr::parse(t, &a).unwrap());
+    let rule = Rule::GaussHermite { n: 40 };
+
+    // A linear f is no approximation: exact CLG inference with R as a CLG node.
+    let net = linear_child_net([expr("2 * A - 1"), expr("-A + 0.5")]);
+    net.validate().unwrap();
+    let mut clg = net.clg.clone();
+    clg.continuous.push(ContinuousNode {
+        name: "R".into(),
+        discrete_parents: vec![0],
+        continuous_parents: vec![0],
+        table: vec![
+            LinearGaussian { intercept: -1.0, coefficients: vec![2.0], variance: 0.04 },
+            LinearGaussian { intercept: 0.5, coefficients: vec![-1.0], variance: 0.09 },
+        ],
+    });
+    let evidence = ClgEvidence { continuous: vec![("Y".into(), 0.3)], ..ClgEvidence::default() };
+    let exact = ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
+    let tree = AugmentedJunctionTree::build(&net, &rule).unwrap();
+    let in_tree = tree.infer(&engine, &evidence).unwrap();
+    let enumerated = super::augmented::infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
+    for post in [&in_tree, &enumerated] {
+        close(post.marginals[0][1], exact.marginals[0][1], 1e-9, "P(D = d1 | Y)");
+        close(post.log_prob_evidence, exact.log_prob_evidence, 1e-9, "log p(Y)");
+        for x in 0..3 {
+            close(post.mean[x], exact.mean[x], 1e-9, "mean");
+            close(post.variance[x], exact.variance[x], 1e-9, "variance");
+        }
+    }
+    // Sampling draws R before Y: it converges to the same posterior.
+    let lw = likelihood_weighting_augmented(&engine, &net, &evidence, 200_000, 8).unwrap();
+    let se = (0.25 / lw.effective_samples).sqrt();
+    assert!(
+        (lw.marginals[0][1] - exact.marginals[0][1]).abs() < 5.0 * se,
+        "LW {} vs {}",
+        lw.marginals[0][1],
+        exact.marginals[0][1]
+    );
+    let se = (exact.variance[2] / lw.effective_samples).sqrt();
+    assert!((lw.mean[2] - exact.mean[2]).abs() < 6.0 * se, "LW E[R | Y] {} vs {}", lw.mean[2], exact.mean[2]);
+
+    // A nonlinear f: the family's Gaussian has R's exact moments and so Y's, before evidence.
+    let sqrt = expr("sqrt(A^2 + 1)");
+    let closure = NonlinearFn::Closure(std::sync::Arc::new(|x: &[f64]| (2.0 * x[0]).sin()));
+    let net = linear_child_net([sqrt, closure]);
+    let tree = AugmentedJunctionTree::build(&net, &rule).unwrap();
+    let prior = tree.infer(&engine, &ClgEvidence::default()).unwrap();
+    let normal =
+        |x: f64, m: f64, v: f64| (-(x - m).powi(2) / (2.0 * v)).exp() / (2.0 * std::f64::consts::PI * v).sqrt();
+    let (h, grid): (f64, Vec<f64>) = (0.001, (0..20_000).map(|i| -10.0 + 0.001 * (i as f64 + 0.5)).collect());
+    let (mut ey, mut ey2) = (0.0, 0.0);
+    for (p, m, v, f, noise) in [
+        (0.3, 1.0, 0.5, Box::new(|x: f64| (x * x + 1.0).sqrt()) as Box<dyn Fn(f64) -> f64>, 0.04),
+        (0.7, -0.5, 0.8, Box::new(|x: f64| (2.0 * x).sin()), 0.09),
+    ] {
+        for &x in &grid {
+            let w = p * normal(x, m, v) * h;
+            let given = 2.0 * f(x) - x + 1.0;
+            ey += w * given;
+            ey2 += w * (given * given + 4.0 * noise + 0.25);
+        }
+    }
+    close(prior.mean[1], ey, 1e-8, "E[Y]");
+    close(prior.variance[1], ey2 - ey * ey, 1e-8, "Var Y");
+    // Given Y, the tree and the enumeration run the same approximation.
+    let post = tree.infer(&engine, &evidence).unwrap();
+    let enumerated = super::augmented::infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
+    close(post.marginals[0][1], enumerated.marginals[0][1], 1e-10, "P(D = d1 | Y)");
+    for x in 0..3 {
+        close(post.mean[x], enumerated.mean[x], 1e-10, "mean given Y");
+        close(post.variance[x], enumerated.variance[x], 1e-10, "variance given Y");
+    }
+    // The file format carries the linear child of a nonlinear node.
+    let net = linear_child_net([expr("sqrt(A^2 + 1)"), expr("sin(2 * A)")]);
+    let text = json::write_augmented(&net).unwrap();
+    assert_eq!(json::parse_augmented(&text, "child").unwrap(), net);
+    assert!(json::parse(&text, "child").is_err(), "a CLG reader must not take a nonlinear parent");
 }
