@@ -1027,7 +1027,7 @@ fn random_augmented(seed: u64) -> (super::AugmentedClg, ClgEvidence) {
         continuous_parents: vec![6, 3],
         table: vec![row([0.4, -0.7, -0.2, 0.9], [0.1, 0.0]), row([-0.6, 0.3, 0.5, 0.2], [0.0, 0.3])],
     });
-    evidence.discrete.push(("SN".into(), if seed % 2 == 0 { "s0" } else { "s1" }.into()));
+    evidence.discrete.push(("SN".into(), if seed.is_multiple_of(2) { "s0" } else { "s1" }.into()));
     net.softmax.push(SoftmaxNode {
         name: "U".into(),
         states: vec!["u0".into(), "u1".into()],
