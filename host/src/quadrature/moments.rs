@@ -177,11 +177,11 @@ pub fn tilt(gauss: &Gaussian, rule: &Rule, g: impl Fn(&[f64]) -> f64) -> Result<
 /// `b` (K), by log-sum-exp so no class probability underflows to log 0.
 pub fn softmax_log_prob(w: &[f64], b: &[f64], class: usize, x: &[f64]) -> f64 {
     let d = x.len();
-    let logits: Vec<f64> =
-        b.iter().enumerate().map(|(j, bj)| bj + (0..d).map(|i| w[j * d + i] * x[i]).sum::<f64>()).collect();
-    let top = logits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let lse = top + logits.iter().map(|l| (l - top).exp()).sum::<f64>().ln();
-    logits[class] - lse
+    // Recomputed in each pass rather than collected: this runs at every quadrature point.
+    let logit = |j: usize| b[j] + (0..d).map(|i| w[j * d + i] * x[i]).sum::<f64>();
+    let top = (0..b.len()).map(logit).fold(f64::NEG_INFINITY, f64::max);
+    let lse = top + (0..b.len()).map(|j| (logit(j) - top).exp()).sum::<f64>().ln();
+    logit(class) - lse
 }
 
 /// Gaussian approximation of (x, y) for y = f(x) + e, x ~ N(mu, Sigma), e ~ N(0, R) with `R`

@@ -352,7 +352,7 @@ fn marginal(gauss: &Conditioned, vars: &[usize]) -> (Vec<f64>, Vec<f64>) {
 
 /// Replaces the marginal over `vars` of `gauss` by (`mean`, `cov`) and carries the change to
 /// every other variable through its linear regression on `vars`.
-fn update(gauss: &mut Conditioned, vars: &[usize], mean: &[f64], cov: &[f64]) -> Result<()> {
+pub(crate) fn update(gauss: &mut Conditioned, vars: &[usize], mean: &[f64], cov: &[f64]) -> Result<()> {
     let nc = gauss.mean.len();
     let p = vars.len();
     let (m0, s0) = marginal(gauss, vars);

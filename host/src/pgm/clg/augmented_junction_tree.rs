@@ -29,7 +29,7 @@
 
 use super::augmented::{
     AugmentedClg, AugmentedPosterior, Reduced, Track, observed_softmax, reduce, softmax_marginal, split_evidence,
-    tilt_tracks, with_nonlinear_evidence,
+    tilt_tracks, update, with_nonlinear_evidence,
 };
 use super::enumerate::Conditioned;
 use super::linearize::linearize;
@@ -67,6 +67,8 @@ struct TiltedRoot {
     tracks: Vec<Track>,
     /// Each configuration's posterior probability.
     weights: Vec<f64>,
+    /// What the softmax factors added to each configuration's log weight.
+    log_z: Vec<f64>,
 }
 
 impl TiltedRoot {
@@ -108,7 +110,7 @@ impl AugmentedJunctionTree {
         let observed = &resolved.observed;
         let seen = observed_softmax(&self.net, &split.softmax, observed);
         let case = Case { resolved: &resolved, seen: &seen, evidence };
-        let base = self.root(engine, &case, &[], &[])?;
+        let base = self.root(engine, &case, None, &[], &[])?;
         let all = base.joint.all_factors(&resolved.factors)?;
         let log_total = sum_product(&all, &[], &cards)?.log_total();
         let no_evidence = evidence.discrete.is_empty() && evidence.soft.is_empty() && evidence.continuous.is_empty();
@@ -122,7 +124,8 @@ impl AugmentedJunctionTree {
                 mean[x] = value;
                 continue;
             }
-            let extra = if base.keep.contains(&x) { None } else { Some(self.root(engine, &case, &[x], &[])?) };
+            let extra =
+                if base.keep.contains(&x) { None } else { Some(self.root(engine, &case, Some(&base), &[x], &[])?) };
             let root = extra.as_ref().unwrap_or(&base);
             let (k, n) = (root.index(x), root.keep.len());
             let (mut m1, mut m2) = (0.0, 0.0);
@@ -144,7 +147,11 @@ impl AugmentedJunctionTree {
                 let hidden = &reduced.hidden;
                 let fits = hidden.iter().all(|h| base.keep.contains(h))
                     && node.discrete_parents.iter().all(|d| base.joint.dvars.contains(d));
-                let extra = if fits { None } else { Some(self.root(engine, &case, hidden, &node.discrete_parents)?) };
+                let extra = if fits {
+                    None
+                } else {
+                    Some(self.root(engine, &case, Some(&base), hidden, &node.discrete_parents)?)
+                };
                 let root = extra.as_ref().unwrap_or(&base);
                 let local = reduced.localized(|x| root.index(x));
                 softmax_marginal(engine, &self.net, i, &local, &root.tracks, &root.weights, &self.rule)
@@ -163,8 +170,19 @@ impl AugmentedJunctionTree {
 
     /// The root of a collect that keeps the hidden parents of the observed softmax nodes `seen`
     /// and `extra_keep`, over at least their discrete parents and `extra_dvars`, with the
-    /// softmax factors multiplied in.
-    fn root(&self, engine: &Engine, case: &Case, extra_keep: &[usize], extra_dvars: &[usize]) -> Result<TiltedRoot> {
+    /// softmax factors multiplied in. With `base`, the root of the same case without extras,
+    /// the tilts are not integrated again: the kept parents' Gaussian under a configuration
+    /// depends only on its restriction to the base root's discrete variables (the collect put
+    /// every discrete variable it depends on there), so each configuration takes the base's
+    /// tilted Gaussian of the parents and its mass, and the extras follow by regression.
+    fn root(
+        &self,
+        engine: &Engine,
+        case: &Case,
+        base: Option<&TiltedRoot>,
+        extra_keep: &[usize],
+        extra_dvars: &[usize],
+    ) -> Result<TiltedRoot> {
         let Case { resolved, seen, evidence } = *case;
         let mut keep: Vec<usize> = Vec::new();
         for &x in seen.iter().flat_map(|(_, _, r)| &r.hidden).chain(extra_keep) {
@@ -192,8 +210,33 @@ impl AugmentedJunctionTree {
                 Track { states, log_weight: joint.log_w[config], gauss: Conditioned { mean, cov, log_likelihood: 0.0 } }
             })
             .collect();
-        let index = |x: usize| keep.iter().position(|&k| k == x).unwrap_or(0);
-        tilt_tracks(engine, &self.net, &mut tracks, seen, index, &self.rule)?;
+        let reusable =
+            base.filter(|b| keep.starts_with(&b.keep) && b.joint.dvars.iter().all(|d| joint.dvars.contains(d)));
+        match reusable {
+            Some(b) => {
+                let parents: Vec<usize> = (0..b.keep.len()).collect();
+                for t in tracks.iter_mut().filter(|t| t.log_weight > f64::NEG_INFINITY) {
+                    let at = b.joint.dvars.iter().zip(&b.joint.dcards).fold(0, |r, (&d, &k)| r * k + t.states[d]);
+                    t.log_weight += b.log_z[at];
+                    if t.log_weight > f64::NEG_INFINITY && !parents.is_empty() {
+                        let tilted = &b.tracks[at].gauss;
+                        update(&mut t.gauss, &parents, &tilted.mean, &tilted.cov)?;
+                    }
+                }
+            }
+            None => {
+                let index = |x: usize| keep.iter().position(|&k| k == x).unwrap_or(0);
+                tilt_tracks(engine, &self.net, &mut tracks, seen, index, &self.rule)?;
+            }
+        }
+        // What the softmax factors added to each configuration's log weight (-inf where it was
+        // impossible already).
+        let log_z: Vec<f64> = joint
+            .log_w
+            .iter()
+            .zip(&tracks)
+            .map(|(&w, t)| if w > f64::NEG_INFINITY { t.log_weight - w } else { f64::NEG_INFINITY })
+            .collect();
         for (w, t) in joint.log_w.iter_mut().zip(&tracks) {
             *w = t.log_weight;
         }
@@ -206,6 +249,6 @@ impl AugmentedJunctionTree {
             )));
         }
         let weights = posterior.normalized()?.0.values();
-        Ok(TiltedRoot { joint, keep, tracks, weights })
+        Ok(TiltedRoot { joint, keep, tracks, weights, log_z })
     }
 }

@@ -708,9 +708,9 @@ impl CgPot {
             let h = self.heads[k + 1];
             let ih = self.cvars.iter().position(|&u| u == h).unwrap_or(0);
             for regs in &mut self.regs {
-                let (rv, rh) = exchange(&regs[k], &regs[k + 1], iv, ih);
-                regs[k] = rh;
-                regs[k + 1] = rv;
+                let (before, after) = regs.split_at_mut(k + 1);
+                exchange(&mut before[k], &mut after[0], iv, ih);
+                regs.swap(k, k + 1);
             }
             self.heads.swap(k, k + 1);
         }
@@ -751,28 +751,30 @@ impl CgPot {
 }
 
 /// Exchange (arc reversal) of adjacent heads `v` then `h` of one chain: from `v | t` and
-/// `h | v, t` to `h | t` and `v | h, t`, returned as `(v | h, t; h | t)`. `iv` and `ih` index `v`
-/// and `h` in the coefficient vectors. Exact for every variance, 0 included: the only division
-/// is by `h`'s new variance, and only when it is positive.
-fn exchange(rv: &Reg, rh: &Reg, iv: usize, ih: usize) -> (Reg, Reg) {
+/// `h | v, t` to `h | t` and `v | h, t`, in place: `rv` becomes `v | h, t` and `rh` becomes
+/// `h | t` (the caller swaps their places in the chain). `iv` and `ih` index `v` and `h` in the
+/// coefficient vectors. Exact for every variance, 0 included: the only division is by `h`'s new
+/// variance, and only when it is positive.
+fn exchange(rv: &mut Reg, rh: &mut Reg, iv: usize, ih: usize) {
     let beta = rh.coef[iv];
     if beta == 0.0 {
-        return (rv.clone(), rh.clone());
+        return;
     }
-    let mut new_h = Reg {
-        intercept: rh.intercept + beta * rv.intercept,
-        coef: rh.coef.iter().zip(&rv.coef).map(|(a, b)| a + beta * b).collect(),
-        variance: rh.variance + beta * beta * rv.variance,
-    };
-    new_h.coef[iv] = 0.0;
-    let mut new_v = rv.clone();
-    if new_h.variance > 0.0 {
-        let k = beta * rv.variance / new_h.variance;
-        new_v.intercept = rv.intercept - k * new_h.intercept;
-        new_v.coef = rv.coef.iter().zip(&new_h.coef).map(|(a, b)| a - k * b).collect();
-        new_v.coef[ih] = k;
-        new_v.variance = rv.variance * rh.variance / new_h.variance;
+    let (var_v, var_h) = (rv.variance, rh.variance);
+    rh.intercept += beta * rv.intercept;
+    for (a, b) in rh.coef.iter_mut().zip(&rv.coef) {
+        *a += beta * b;
     }
-    new_v.coef[iv] = 0.0;
-    (new_v, new_h)
+    rh.coef[iv] = 0.0;
+    rh.variance = var_h + beta * beta * var_v;
+    if rh.variance > 0.0 {
+        let k = beta * var_v / rh.variance;
+        rv.intercept -= k * rh.intercept;
+        for (a, b) in rv.coef.iter_mut().zip(&rh.coef) {
+            *a -= k * b;
+        }
+        rv.coef[ih] = k;
+        rv.variance = var_v * var_h / rh.variance;
+    }
+    rv.coef[iv] = 0.0;
 }
