@@ -876,6 +876,43 @@ fn nonlinear_net(f: [super::NonlinearFn; 2]) -> super::AugmentedClg {
     }
 }
 
+/// `clg` with R of [`nonlinear_net`]'s linear case (`2 A - 1`, `-A + 0.5`) as a CLG node.
+fn with_linear_r(clg: &ClgNet) -> ClgNet {
+    let mut clg = clg.clone();
+    clg.continuous.push(ContinuousNode {
+        name: "R".into(),
+        discrete_parents: vec![0],
+        continuous_parents: vec![0],
+        table: vec![
+            LinearGaussian { intercept: -1.0, coefficients: vec![2.0], variance: 0.04 },
+            LinearGaussian { intercept: 0.5, coefficients: vec![-1.0], variance: 0.09 },
+        ],
+    });
+    clg
+}
+
+/// The prior mean and variance of a variable of [`nonlinear_net`]'s A mixture by a Riemann
+/// sum, with R's CPDs `sqrt(A^2 + 1)` (D = d0) and `sin(2 A)` (d1): `moments(a, f(a), noise)`
+/// gives the variable's first and second moments given A = a.
+fn nonlinear_prior_by_grid(moments: impl Fn(f64, f64, f64) -> (f64, f64)) -> (f64, f64) {
+    let normal =
+        |x: f64, m: f64, v: f64| (-(x - m).powi(2) / (2.0 * v)).exp() / (2.0 * std::f64::consts::PI * v).sqrt();
+    let (h, grid): (f64, Vec<f64>) = (0.001, (0..20_000).map(|i| -10.0 + 0.001 * (i as f64 + 0.5)).collect());
+    let (mut m1, mut m2) = (0.0, 0.0);
+    for (p, m, v, f, noise) in [
+        (0.3, 1.0, 0.5, Box::new(|x: f64| (x * x + 1.0).sqrt()) as Box<dyn Fn(f64) -> f64>, 0.04),
+        (0.7, -0.5, 0.8, Box::new(|x: f64| (2.0 * x).sin()), 0.09),
+    ] {
+        for &x in &grid {
+            let w = p * normal(x, m, v) * h;
+            let (first, second) = moments(x, f(x), noise);
+            m1 += w * first;
+            m2 += w * second;
+        }
+    }
+    (m1, m2 - m1 * m1)
+}
+
 #[test]
 fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
     use super::augmented::infer;
@@ -894,29 +931,16 @@ fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
     let post = infer(&engine, &net, &ClgEvidence::default(), &rule, Stop::default()).unwrap();
     let tree = super::AugmentedJunctionTree::build(&net, &rule).unwrap();
     let in_tree = tree.infer(&engine, &ClgEvidence::default()).unwrap();
-    let normal =
-        |x: f64, m: f64, v: f64| (-(x - m).powi(2) / (2.0 * v)).exp() / (2.0 * std::f64::consts::PI * v).sqrt();
-    let (h, grid): (f64, Vec<f64>) = (0.001, (0..20_000).map(|i| -10.0 + 0.001 * (i as f64 + 0.5)).collect());
-    let (mut er, mut er2) = (0.0, 0.0);
-    for (p, m, v, f, noise) in [
-        (0.3, 1.0, 0.5, Box::new(|x: f64| (x * x + 1.0).sqrt()) as Box<dyn Fn(f64) -> f64>, 0.04),
-        (0.7, -0.5, 0.8, Box::new(|x: f64| (2.0 * x).sin()), 0.09),
-    ] {
-        for &x in &grid {
-            let w = p * normal(x, m, v) * h;
-            er += w * f(x);
-            er2 += w * (f(x) * f(x) + noise);
-        }
-    }
+    let (er, var_r) = nonlinear_prior_by_grid(|_, f, noise| (f, f * f + noise));
     close(post.mean[1], er, 1e-8, "E[R]");
-    close(post.variance[1], er2 - er * er, 1e-8, "Var R");
+    close(post.variance[1], var_r, 1e-8, "Var R");
     close(in_tree.mean[1], er, 1e-8, "E[R] in the tree");
-    close(in_tree.variance[1], er2 - er * er, 1e-8, "Var R in the tree");
+    close(in_tree.variance[1], var_r, 1e-8, "Var R in the tree");
     for x in 0..3 {
         close(in_tree.mean[x], post.mean[x], 1e-10, "tree = enumeration, mean");
         close(in_tree.variance[x], post.variance[x], 1e-10, "tree = enumeration, variance");
     }
-    // Linearised, R takes A's discrete parent and Q takes D too (R's prior depends on it).
+    // Linearised, Q (a child of R alone) takes D as a discrete parent: R's prior depends on it.
     assert_eq!(tree.linearized().continuous[2].discrete_parents, vec![0]);
     // A linear f is no approximation: the posterior equals exact CLG inference.
     let lin = |t: &str| NonlinearFn::Expression(Expr::parse(t, &a).unwrap());
@@ -925,16 +949,7 @@ fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
     let post = infer(&engine, &net, &evidence, &Rule::Unscented3, Stop::default()).unwrap();
     let in_tree = super::AugmentedJunctionTree::build(&net, &Rule::Unscented3).unwrap().infer(&engine, &evidence);
     let in_tree = in_tree.unwrap();
-    let mut clg = net.clg.clone();
-    clg.continuous.push(ContinuousNode {
-        name: "R".into(),
-        discrete_parents: vec![0],
-        continuous_parents: vec![0],
-        table: vec![
-            LinearGaussian { intercept: -1.0, coefficients: vec![2.0], variance: 0.04 },
-            LinearGaussian { intercept: 0.5, coefficients: vec![-1.0], variance: 0.09 },
-        ],
-    });
+    let clg = with_linear_r(&net.clg);
     let exact = ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
     close(post.marginals[0][1], exact.marginals[0][1], 1e-9, "P(D = d1 | R)");
     close(post.mean[0], exact.mean[0], 1e-9, "E[A | R]");
@@ -1120,16 +1135,7 @@ fn linear_children_of_nonlinear_nodes() {
     // A linear f is no approximation: exact CLG inference with R as a CLG node.
     let net = linear_child_net([expr("2 * A - 1"), expr("-A + 0.5")]);
     net.validate().unwrap();
-    let mut clg = net.clg.clone();
-    clg.continuous.push(ContinuousNode {
-        name: "R".into(),
-        discrete_parents: vec![0],
-        continuous_parents: vec![0],
-        table: vec![
-            LinearGaussian { intercept: -1.0, coefficients: vec![2.0], variance: 0.04 },
-            LinearGaussian { intercept: 0.5, coefficients: vec![-1.0], variance: 0.09 },
-        ],
-    });
+    let clg = with_linear_r(&net.clg);
     let evidence = ClgEvidence { continuous: vec![("Y".into(), 0.3)], ..ClgEvidence::default() };
     let exact = ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
     let tree = AugmentedJunctionTree::build(&net, &rule).unwrap();
@@ -1161,23 +1167,12 @@ fn linear_children_of_nonlinear_nodes() {
     let net = linear_child_net([sqrt, closure]);
     let tree = AugmentedJunctionTree::build(&net, &rule).unwrap();
     let prior = tree.infer(&engine, &ClgEvidence::default()).unwrap();
-    let normal =
-        |x: f64, m: f64, v: f64| (-(x - m).powi(2) / (2.0 * v)).exp() / (2.0 * std::f64::consts::PI * v).sqrt();
-    let (h, grid): (f64, Vec<f64>) = (0.001, (0..20_000).map(|i| -10.0 + 0.001 * (i as f64 + 0.5)).collect());
-    let (mut ey, mut ey2) = (0.0, 0.0);
-    for (p, m, v, f, noise) in [
-        (0.3, 1.0, 0.5, Box::new(|x: f64| (x * x + 1.0).sqrt()) as Box<dyn Fn(f64) -> f64>, 0.04),
-        (0.7, -0.5, 0.8, Box::new(|x: f64| (2.0 * x).sin()), 0.09),
-    ] {
-        for &x in &grid {
-            let w = p * normal(x, m, v) * h;
-            let given = 2.0 * f(x) - x + 1.0;
-            ey += w * given;
-            ey2 += w * (given * given + 4.0 * noise + 0.25);
-        }
-    }
+    let (ey, var_y) = nonlinear_prior_by_grid(|a, f, noise| {
+        let given = 2.0 * f - a + 1.0;
+        (given, given * given + 4.0 * noise + 0.25)
+    });
     close(prior.mean[1], ey, 1e-8, "E[Y]");
-    close(prior.variance[1], ey2 - ey * ey, 1e-8, "Var Y");
+    close(prior.variance[1], var_y, 1e-8, "Var Y");
     // Given Y, the tree and the enumeration run the same approximation.
     let post = tree.infer(&engine, &evidence).unwrap();
     let enumerated = super::augmented::infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
