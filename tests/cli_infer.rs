@@ -334,6 +334,21 @@ fn nonlinear_nodes_from_the_json_format() {
     // The Gaussian approximation of a nonlinear sensor is close to sampling, not equal.
     assert!((x(&quad) - x(&lw)).abs() < 0.15, "{} vs {}", x(&quad), x(&lw));
     assert!(quad["marginals"]["Door"]["east"].as_f64().unwrap() > 0.9);
+    // Range unobserved, seen through its linear child Logged and its softmax child Near: the
+    // tree and the exhaustive enumeration agree, and sampling is close on Range; on Door (0.78
+    // against sampling's 0.70) the prior linearisation of two nonlinear sensors shows.
+    let run = |method: &str| -> Value {
+        let evidence = "Logged=2.4,Bearing=0.6,Near=yes";
+        let out = infer(&[path(&net), "--evidence", evidence, "--method", method, "--backend", "cpu"]);
+        serde_json::from_str(&ok_stdout(&out)).unwrap()
+    };
+    let (tree, enumerated, lw) = (run("exact"), run("enumerate:2"), run("lw:400000"));
+    let range = |v: &Value| v["continuous"]["Range"]["mean"].as_f64().unwrap();
+    assert!((range(&tree) - range(&enumerated)).abs() < 1e-9, "{} vs {}", range(&tree), range(&enumerated));
+    assert_marginals_match(&tree["marginals"], &enumerated["marginals"], 1e-9);
+    assert!((range(&tree) - range(&lw)).abs() < 0.1, "{} vs {}", range(&tree), range(&lw));
+    assert!(range(&tree) < 2.4, "the light pulls the range below the logged value: {}", range(&tree));
+    assert_marginals_match(&tree["marginals"], &lw["marginals"], 0.12);
 }
 
 #[test]
