@@ -424,3 +424,28 @@ fn augmented_clg_on_gpu_matches_cpu() {
         assert!((cpu.log_prob_evidence - gpu.log_prob_evidence).abs() < 1e-5);
     }
 }
+
+#[test]
+fn augmented_junction_tree_on_gpu_matches_cpu_on_random_networks() {
+    use bel::pgm::clg::{AugmentedJunctionTree, RandomClg, random_augmented};
+    let spec = RandomClg { discrete: 5, continuous: 8, states: 2, max_parents: 2, observed: 3 };
+    let rule = Rule::GaussHermite { n: 8 };
+    for seed in 1..=3 {
+        let (net, evidence) = random_augmented(&spec, 3, seed).unwrap();
+        let tree = AugmentedJunctionTree::build(&net, &rule).unwrap();
+        let cpu = tree.infer(&Engine::cpu(), &evidence).unwrap();
+        let gpu = tree.infer(common::gpu(), &evidence).unwrap();
+        assert!(cpu.hypotheses > 1, "seed {seed}: the root has one configuration");
+        let what = |s: &str| format!("seed {seed}: {s}");
+        assert!((cpu.log_prob_evidence - gpu.log_prob_evidence).abs() < 1e-4, "{}", what("log P(e)"));
+        for (c, g) in cpu.marginals.iter().flatten().zip(gpu.marginals.iter().flatten()) {
+            assert!((c - g).abs() < 1e-4, "{}: {c} vs {g}", what("marginal"));
+        }
+        for x in 0..net.continuous_len() {
+            let (c, g) = (cpu.mean[x], gpu.mean[x]);
+            assert!((c - g).abs() < 1e-4 * c.abs().max(1.0), "{}: {c} vs {g}", what("mean"));
+            let (c, g) = (cpu.variance[x], gpu.variance[x]);
+            assert!((c - g).abs() < 1e-3 * c.max(1.0), "{}: {c} vs {g}", what("variance"));
+        }
+    }
+}
