@@ -420,6 +420,7 @@ fn forward_backward<T>(
 pub(crate) mod tests {
     use super::*;
     use crate::pgm::JunctionTree;
+    use crate::pgm::factor::row_of;
 
     /// Marginals per slice, per variable, per state.
     pub(crate) type Marginals = Vec<Vec<Vec<f64>>>;
@@ -464,7 +465,7 @@ pub(crate) mod tests {
                 .cpts
                 .iter()
                 .map(|c| {
-                    let row = c.parents.iter().fold(0, |r, &q| r * cards[q] + x[q]);
+                    let row = row_of(&c.parents, &cards, &x);
                     c.table[row * cards[c.child] + x[c.child]]
                 })
                 .product();

@@ -339,6 +339,7 @@ mod tests {
 
     use super::*;
     use crate::pgm::bif;
+    use crate::pgm::factor::row_of;
 
     fn network(name: &str) -> BayesNet {
         bif::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../data/bayesian-networks/{name}.bif"))).unwrap()
@@ -397,7 +398,7 @@ mod tests {
                     .cpts
                     .iter()
                     .map(|c| {
-                        let row = c.parents.iter().fold(0, |r, &p| r * cards[p] + x[p]);
+                        let row = row_of(&c.parents, &cards, &x);
                         c.table[row * cards[c.child] + x[c.child]]
                     })
                     .product();
@@ -439,7 +440,7 @@ mod tests {
         net.cpts
             .iter()
             .map(|c| {
-                let row = c.parents.iter().fold(0, |r, &p| r * cards[p] + x[p]);
+                let row = row_of(&c.parents, &cards, x);
                 c.table[row * cards[c.child] + x[c.child]].ln()
             })
             .sum()

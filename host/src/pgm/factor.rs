@@ -24,7 +24,6 @@ pub struct Factor {
     log_values: Vec<f64>,
 }
 
-/// Number of entries of a table with these cardinalities, refusing overflow and [`MAX_ENTRIES`].
 /// The digits (last fastest) of a flat index over `cards`: the joint state a table entry is for.
 pub(crate) fn decode(mut index: usize, cards: &[usize]) -> Vec<usize> {
     let mut digits = vec![0; cards.len()];
@@ -35,6 +34,13 @@ pub(crate) fn decode(mut index: usize, cards: &[usize]) -> Vec<usize> {
     digits
 }
 
+/// The row of a CPT (or CPD table) for the joint state of `parents` in `states`, the first
+/// parent slowest; `cards` and `states` are indexed by variable, as the network numbers them.
+pub(crate) fn row_of(parents: &[usize], cards: &[usize], states: &[usize]) -> usize {
+    parents.iter().fold(0, |r, &p| r * cards[p] + states[p])
+}
+
+/// Number of entries of a table with these cardinalities, refusing overflow and [`MAX_ENTRIES`].
 fn table_size(cards: &[usize]) -> Result<usize> {
     match cards.iter().try_fold(1usize, |n, &c| n.checked_mul(c)) {
         Some(n) if n <= MAX_ENTRIES => Ok(n),

@@ -333,6 +333,7 @@ mod tests {
     use std::path::Path;
 
     use super::*;
+    use crate::pgm::factor::row_of;
     use crate::pgm::network::{Cpt, Variable};
     use crate::pgm::{bif, posteriors};
 
@@ -569,7 +570,7 @@ mod tests {
                 .collect();
             let mut p: f64 = x.iter().enumerate().map(|(v, &s)| weight[v][s]).product();
             for cpt in &net.cpts {
-                let row = cpt.parents.iter().fold(0, |r, &q| r * cards[q] + x[q]);
+                let row = row_of(&cpt.parents, &cards, &x);
                 p *= cpt.table[row * cards[cpt.child] + x[cpt.child]];
             }
             total += p;

@@ -2,6 +2,7 @@
 
 use super::bif::ROW_SUM_TOLERANCE;
 use super::factor::Factor;
+use crate::pgm::factor::row_of;
 use crate::runtime::{Result, invalid};
 
 /// A discrete variable and the names of its states, in the order its tables use.
@@ -126,7 +127,7 @@ impl BayesNet {
                 let mut x = vec![0; cards.len()];
                 for &v in &order {
                     let cpt = &self.cpts[v];
-                    let row = cpt.parents.iter().fold(0, |r, &p| r * cards[p] + x[p]);
+                    let row = row_of(&cpt.parents, &cards, &x);
                     let u = f64::from(philox::draw(key, 0, philox::counter_words(case), v as u32)[0]) / 4294967296.0;
                     x[v] = draw(&cpt.table[row * cards[v]..(row + 1) * cards[v]], u);
                 }

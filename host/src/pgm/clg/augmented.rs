@@ -45,6 +45,7 @@ use super::expression::Expr;
 use super::linearize::linearize;
 use super::model::{ClgNet, ContinuousNode, LinearGaussian};
 use super::strong_junction_tree::ClgEvidence;
+use crate::pgm::factor::row_of;
 use crate::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, softmax_log_prob, tilt_log};
 use crate::runtime::{Engine, Result, invalid};
 
@@ -400,7 +401,7 @@ fn tilts(
     rule: &Rule,
     cards: &[usize],
 ) -> Result<Vec<TiltedParents>> {
-    let row = |t: &Track| node.discrete_parents.iter().fold(0, |r, &d| r * cards[d] + t.states[d]);
+    let row = |t: &Track| row_of(&node.discrete_parents, cards, &t.states);
     let d = reduced.hidden.len();
     if d == 0 {
         // Every parent observed: the factor is a constant per hypothesis.

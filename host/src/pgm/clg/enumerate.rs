@@ -32,6 +32,7 @@ use super::model::ClgNet;
 use super::strong_junction_tree::{ClgEvidence, resolve};
 use crate::pgm::elimination::{Explanation, max_product_or_none};
 use crate::pgm::factor::Factor;
+use crate::pgm::factor::row_of;
 use crate::pgm::junction_tree::JunctionTree;
 use crate::runtime::{Result, invalid};
 
@@ -279,7 +280,7 @@ impl Enumerator {
         let mut done: Vec<usize> = Vec::with_capacity(nc);
         for &x in &self.order {
             let node = &self.net.continuous[x];
-            let row = node.discrete_parents.iter().fold(0, |r, &d| r * self.cards[d] + states[d]);
+            let row = row_of(&node.discrete_parents, &self.cards, states);
             let g = &node.table[row];
             let parents = || node.continuous_parents.iter().zip(&g.coefficients);
             mu[x] = g.intercept + parents().map(|(&p, a)| a * mu[p]).sum::<f64>();

@@ -15,6 +15,7 @@ use std::collections::HashMap;
 use super::augmented::{AugmentedClg, NonlinearNode, SoftmaxNode, Split, split_evidence};
 use super::model::ClgNet;
 use super::strong_junction_tree::{ClgEvidence, resolve};
+use crate::pgm::factor::row_of;
 use crate::pgm::network::draw;
 use crate::quadrature::softmax_log_prob;
 use crate::runtime::{Engine, Result, invalid};
@@ -129,7 +130,7 @@ fn weigh(
             let mut logw = 0.0;
             for &v in &discrete_order {
                 let cpt = &net.discrete.cpts[v];
-                let row = cpt.parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
+                let row = row_of(&cpt.parents, &cards, &d);
                 let probs = &cpt.table[row * cards[v]..(row + 1) * cards[v]];
                 d[v] = match resolved.hard[v] {
                     Some(s) => {
@@ -146,7 +147,7 @@ fn weigh(
                 if c >= nc {
                     let j = c - nc;
                     let node = &nonlinear[j];
-                    let row = node.discrete_parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
+                    let row = row_of(&node.discrete_parents, &cards, &d);
                     let cpd = &node.table[row];
                     parents.clear();
                     parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
@@ -161,7 +162,7 @@ fn weigh(
                     continue;
                 }
                 let node = &net.continuous[c];
-                let row = node.discrete_parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
+                let row = row_of(&node.discrete_parents, &cards, &d);
                 let g = &node.table[row];
                 let mean = g.intercept
                     + node.continuous_parents.iter().zip(&g.coefficients).map(|(&p, a)| a * x[p]).sum::<f64>();
@@ -174,7 +175,7 @@ fn weigh(
                 };
             }
             for (j, node) in softmax.iter().enumerate() {
-                let row = node.discrete_parents.iter().fold(0, |r, &p| r * cards[p] + d[p]);
+                let row = row_of(&node.discrete_parents, &cards, &d);
                 let cpd = &node.table[row];
                 parents.clear();
                 parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
