@@ -349,6 +349,15 @@ fn nonlinear_nodes_from_the_json_format() {
     assert!((range(&tree) - range(&lw)).abs() < 0.1, "{} vs {}", range(&tree), range(&lw));
     assert!(range(&tree) < 2.4, "the light pulls the range below the logged value: {}", range(&tree));
     assert_marginals_match(&tree["marginals"], &lw["marginals"], 0.12);
+    // Re-linearised under the parents' posterior, the approximation meets sampling.
+    let out = infer(&[path(&net), "--evidence", "Logged=2.4,Bearing=0.6,Near=yes", "--relinearize", "3"]);
+    let iterated: Value = serde_json::from_str(&ok_stdout(&out)).unwrap();
+    assert_marginals_match(&iterated["marginals"], &lw["marginals"], 0.01);
+    let x = |v: &Value| v["continuous"]["X"]["mean"].as_f64().unwrap();
+    assert!((x(&iterated) - x(&lw)).abs() < 0.03, "X: {} vs {}", x(&iterated), x(&lw));
+    assert!((x(&tree) - x(&lw)).abs() > 0.1, "the prior linearisation is this far off: {}", x(&tree));
+    let out = infer(&[path(&net), "--relinearize", "2", "--method", "lw:100"]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--relinearize"));
 }
 
 #[test]

@@ -58,6 +58,10 @@ pub struct InferArgs {
     /// degree 2K + 1).
     #[arg(long, default_value = "gh:20")]
     pub rule: String,
+    /// With --method exact on a network with nonlinear nodes: re-linearise them this many
+    /// times under their parents' posterior given the evidence (0: the prior linearisation).
+    #[arg(long, default_value_t = 0)]
+    pub relinearize: usize,
 }
 
 fn parse_rule(text: &str) -> CliResult<bel::quadrature::Rule> {
@@ -520,7 +524,13 @@ fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliRe
 fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method: Method) -> CliResult<()> {
     let rule = parse_rule(&a.rule)?;
     let engine = engine(a)?;
-    let tree = if method == Method::Exact { Some(clg::AugmentedJunctionTree::build(net, &rule)?) } else { None };
+    let tree = match method {
+        Method::Exact => Some(clg::AugmentedJunctionTree::build(net, &rule)?.relinearize(a.relinearize)),
+        _ if a.relinearize > 0 => {
+            return Err(CliError::Usage("--relinearize is for --method exact (the augmented junction tree)".into()));
+        }
+        _ => None,
+    };
     let infer = |c: &Case| -> bel::Result<(ClgPosterior, Map<String, Value>)> {
         let evidence = clg_evidence(c);
         let (posterior, softmax) = match method {

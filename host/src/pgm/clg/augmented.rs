@@ -244,7 +244,7 @@ impl AugmentedClg {
         clg
     }
 
-    /// The nonlinear nodes' checks, then the CLG invariants over the [`Self::skeleton`] (every
+    /// The nonlinear nodes' checks, then the CLG invariants over the skeleton (every
     /// continuous parent in range, the continuous graph acyclic), then each softmax node's: a unique name, at least one state,
     /// parents in range and not repeated, one CPD per discrete parent state with
     /// `states x parents` finite weights and `states` finite biases.

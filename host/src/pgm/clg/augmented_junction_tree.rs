@@ -1,13 +1,15 @@
 //! Augmented CLG inference inside the strong junction tree (Lerner, Segal & Koller, UAI 2001).
 //!
-//! The network is first made a plain CLG network: nonlinear nodes by [`linearize`], softmax
+//! The network is first made a plain CLG network: nonlinear nodes by [`linearize`] (under their
+//! parents' prior, or, with [`AugmentedJunctionTree::relinearize`], again and again under their
+//! posterior given each query's evidence), softmax
 //! nodes stay out of the tree's compilation (they have no children, and an unobserved one is
 //! barren). An observed softmax node is a factor `P(s | x, d)` over its hidden continuous
 //! parents `x` and its discrete parents `d`. A collect towards the strong root that keeps the
 //! hidden parents of every observed softmax node (eliminating all other continuous variables
 //! and entering every continuous evidence first) leaves a root potential holding, for each
 //! configuration of its discrete variables, a weight and the Gaussian of those parents given
-//! the configuration and the continuous evidence ([`ClgJunctionTree::kept_joint`]). There the
+//! the configuration and the continuous evidence (`ClgJunctionTree::kept_joint`). There the
 //! softmax factors are multiplied in: each product of that Gaussian and a softmax is replaced
 //! by the Gaussian with the same moments, computed by quadrature, and the weight gains the
 //! product's mass `Z = E[P(s | x, d)]`. Because the tilt happens at the root, after all the
@@ -32,10 +34,10 @@ use super::augmented::{
     tilt_tracks, update, with_nonlinear_evidence,
 };
 use super::enumerate::Conditioned;
-use super::linearize::linearize;
+use super::linearize::{linearize, regression};
 use super::model::ClgNet;
 use super::strong_junction_tree::{ClgEvidence, ClgJunctionTree, KeptJoint, Resolved, describe, resolve, sum_product};
-use crate::pgm::factor::decode;
+use crate::pgm::factor::{decode, row_of};
 use crate::quadrature::Rule;
 use crate::runtime::{Engine, Result, invalid};
 
@@ -44,13 +46,28 @@ use crate::runtime::{Engine, Result, invalid};
 #[derive(Clone, Debug)]
 pub struct AugmentedJunctionTree {
     net: AugmentedClg,
+    compiled: Compiled,
+    rule: Rule,
+    relinearize: usize,
+}
+
+/// A linearised network and its strong junction tree.
+#[derive(Clone, Debug)]
+struct Compiled {
     linear: ClgNet,
     tree: ClgJunctionTree,
-    rule: Rule,
+}
+
+impl Compiled {
+    fn new(linear: ClgNet) -> Result<Compiled> {
+        let tree = ClgJunctionTree::build(&linear)?;
+        Ok(Compiled { linear, tree })
+    }
 }
 
 /// One evidence case, resolved against the linearised network.
 struct Case<'a> {
+    compiled: &'a Compiled,
     resolved: &'a Resolved,
     /// The observed softmax nodes: index, class and CPD over the hidden parents.
     seen: &'a [(usize, usize, Reduced)],
@@ -80,9 +97,18 @@ impl TiltedRoot {
 impl AugmentedJunctionTree {
     /// Validates `net`, linearises its nonlinear nodes with `rule` and compiles the result.
     pub fn build(net: &AugmentedClg, rule: &Rule) -> Result<AugmentedJunctionTree> {
-        let linear = linearize(net, rule)?;
-        let tree = ClgJunctionTree::build(&linear)?;
-        Ok(AugmentedJunctionTree { net: net.clone(), linear, tree, rule: *rule })
+        let compiled = Compiled::new(linearize(net, rule)?)?;
+        Ok(AugmentedJunctionTree { net: net.clone(), compiled, rule: *rule, relinearize: 0 })
+    }
+
+    /// Re-linearises every nonlinear node `iterations` times per query, each time under its
+    /// parents' posterior given the query's evidence (softmax evidence included) instead of
+    /// their prior, as an iterated posterior linearisation filter does: the linear model is
+    /// then accurate where the evidence puts the parents, at the cost of a recompilation per
+    /// iteration. 0, the default, keeps the prior linearisation of [`Self::build`].
+    pub fn relinearize(mut self, iterations: usize) -> AugmentedJunctionTree {
+        self.relinearize = iterations;
+        self
     }
 
     pub fn network(&self) -> &AugmentedClg {
@@ -91,12 +117,12 @@ impl AugmentedJunctionTree {
 
     /// The CLG network inference runs on: the linear nodes, then the nonlinear ones linearised.
     pub fn linearized(&self) -> &ClgNet {
-        &self.linear
+        &self.compiled.linear
     }
 
     /// The strong junction tree of [`Self::linearized`].
     pub fn tree(&self) -> &ClgJunctionTree {
-        &self.tree
+        &self.compiled.tree
     }
 
     /// The posterior given `evidence`, whose discrete entries may name softmax nodes and whose
@@ -104,12 +130,24 @@ impl AugmentedJunctionTree {
     /// `exhausted` is always true. Errors on bad or impossible evidence and on a singular
     /// covariance of a softmax node's hidden parents under some configuration.
     pub fn infer(&self, engine: &Engine, evidence: &ClgEvidence) -> Result<AugmentedPosterior> {
+        if self.relinearize == 0 || self.net.nonlinear.is_empty() {
+            return self.infer_on(&self.compiled, engine, evidence);
+        }
+        let mut compiled = self.relinearized(&self.compiled, engine, evidence)?;
+        for _ in 1..self.relinearize {
+            compiled = self.relinearized(&compiled, engine, evidence)?;
+        }
+        self.infer_on(&compiled, engine, evidence)
+    }
+
+    /// [`Self::infer`] on one linearisation.
+    fn infer_on(&self, compiled: &Compiled, engine: &Engine, evidence: &ClgEvidence) -> Result<AugmentedPosterior> {
         let split = split_evidence(&self.net, evidence)?;
-        let resolved = resolve(&self.linear, &with_nonlinear_evidence(&self.net, &split))?;
-        let cards = self.linear.discrete.cardinalities();
+        let resolved = resolve(&compiled.linear, &with_nonlinear_evidence(&self.net, &split))?;
+        let cards = compiled.linear.discrete.cardinalities();
         let observed = &resolved.observed;
         let seen = observed_softmax(&self.net, &split.softmax, observed);
-        let case = Case { resolved: &resolved, seen: &seen, evidence };
+        let case = Case { compiled, resolved: &resolved, seen: &seen, evidence };
         let base = self.root(engine, &case, None, &[], &[])?;
         let all = base.joint.all_factors(&resolved.factors)?;
         let log_total = sum_product(&all, &[], &cards)?.log_total();
@@ -117,7 +155,7 @@ impl AugmentedJunctionTree {
         let marginals = (0..cards.len())
             .map(|v| Ok(sum_product(&all, &[v], &cards)?.normalized()?.0.values()))
             .collect::<Result<Vec<_>>>()?;
-        let nc = self.linear.continuous.len();
+        let nc = compiled.linear.continuous.len();
         let (mut mean, mut variance) = (vec![0.0; nc], vec![0.0; nc]);
         for x in 0..nc {
             if let Some(value) = observed[x] {
@@ -183,7 +221,7 @@ impl AugmentedJunctionTree {
         extra_keep: &[usize],
         extra_dvars: &[usize],
     ) -> Result<TiltedRoot> {
-        let Case { resolved, seen, evidence } = *case;
+        let Case { compiled, resolved, seen, evidence } = *case;
         let mut keep: Vec<usize> = Vec::new();
         for &x in seen.iter().flat_map(|(_, _, r)| &r.hidden).chain(extra_keep) {
             if !keep.contains(&x) {
@@ -196,8 +234,8 @@ impl AugmentedJunctionTree {
                 dvars.push(d);
             }
         }
-        let mut joint = self.tree.kept_joint(resolved, &keep, &dvars)?;
-        let nd = self.linear.discrete.variables.len();
+        let mut joint = compiled.tree.kept_joint(resolved, &keep, &dvars)?;
+        let nd = compiled.linear.discrete.variables.len();
         let mut tracks: Vec<Track> = std::mem::take(&mut joint.gaussians)
             .into_iter()
             .enumerate()
@@ -241,7 +279,7 @@ impl AugmentedJunctionTree {
             *w = t.log_weight;
         }
         let all = joint.all_factors(&resolved.factors)?;
-        let posterior = sum_product(&all, &joint.dvars, &self.linear.discrete.cardinalities())?;
+        let posterior = sum_product(&all, &joint.dvars, &compiled.linear.discrete.cardinalities())?;
         if posterior.log_total() == f64::NEG_INFINITY {
             return Err(invalid(format!(
                 "evidence {} is impossible: its probability or density is 0",
@@ -250,5 +288,59 @@ impl AugmentedJunctionTree {
         }
         let weights = posterior.normalized()?.0.values();
         Ok(TiltedRoot { joint, keep, tracks, weights, log_z })
+    }
+
+    /// `compiled` with each nonlinear node linearised again under its parents' posterior given
+    /// `evidence` (under `compiled`): for each configuration of the node's discrete parents in
+    /// the linearised network, the mixture of the root's tilted Gaussians of the hidden parents
+    /// collapsed to its mean and covariance; observed parents stay at their values.
+    /// Configurations the evidence rules out keep their linearisation.
+    fn relinearized(&self, compiled: &Compiled, engine: &Engine, evidence: &ClgEvidence) -> Result<Compiled> {
+        let split = split_evidence(&self.net, evidence)?;
+        let resolved = resolve(&compiled.linear, &with_nonlinear_evidence(&self.net, &split))?;
+        let seen = observed_softmax(&self.net, &split.softmax, &resolved.observed);
+        let case = Case { compiled, resolved: &resolved, seen: &seen, evidence };
+        let base = self.root(engine, &case, None, &[], &[])?;
+        let cards = compiled.linear.discrete.cardinalities();
+        let nc = self.net.clg.continuous.len();
+        let mut linear = compiled.linear.clone();
+        for (i, node) in self.net.nonlinear.iter().enumerate() {
+            let lin = &compiled.linear.continuous[nc + i];
+            let fixed: Vec<Option<f64>> = node.continuous_parents.iter().map(|&p| resolved.observed[p]).collect();
+            let hidden: Vec<usize> =
+                node.continuous_parents.iter().copied().filter(|&p| resolved.observed[p].is_none()).collect();
+            let root = self.root(engine, &case, Some(&base), &hidden, &lin.discrete_parents)?;
+            let h = hidden.len();
+            let at: Vec<usize> = hidden.iter().map(|&p| root.index(p)).collect();
+            let n = root.keep.len();
+            // Per configuration: total weight, first and second moments.
+            let mut sums = vec![(0.0, vec![0.0; h], vec![0.0; h * h]); lin.table.len()];
+            for (t, &w) in root.tracks.iter().zip(&root.weights).filter(|&(_, &w)| w > 0.0) {
+                let (total, first, second) = &mut sums[row_of(&lin.discrete_parents, &cards, &t.states)];
+                *total += w;
+                for a in 0..h {
+                    let ma = t.gauss.mean[at[a]];
+                    first[a] += w * ma;
+                    for b in 0..h {
+                        second[a * h + b] += w * (t.gauss.cov[at[a] * n + at[b]] + ma * t.gauss.mean[at[b]]);
+                    }
+                }
+            }
+            let lin_cards: Vec<usize> = lin.discrete_parents.iter().map(|&d| cards[d]).collect();
+            for (row, (total, first, second)) in sums.into_iter().enumerate() {
+                if total <= 0.0 {
+                    continue;
+                }
+                let mean: Vec<f64> = first.iter().map(|m| m / total).collect();
+                let cov: Vec<f64> = (0..h * h).map(|k| second[k] / total - mean[k / h] * mean[k % h]).collect();
+                let mut states = vec![0; cards.len()];
+                for (&d, s) in lin.discrete_parents.iter().zip(decode(row, &lin_cards)) {
+                    states[d] = s;
+                }
+                let cpd = &node.table[row_of(&node.discrete_parents, &cards, &states)];
+                linear.continuous[nc + i].table[row] = regression(node, cpd, &self.rule, &fixed, &mean, &cov)?;
+            }
+        }
+        Compiled::new(linear)
     }
 }

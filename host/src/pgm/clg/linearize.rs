@@ -18,6 +18,12 @@
 //! out is a plain CLG network: the strong junction tree, the hypothesis enumeration and every
 //! kind of evidence then apply as they are, and with a single nonlinear family the moments are
 //! those of the family's Gaussian approximation conditioned on the evidence.
+//!
+//! The prior is the right place to linearise where the evidence says little about the parents;
+//! where it pins them down (a nonlinear sensor that is read), a regression fitted over the whole
+//! prior is poor near the posterior. [`super::AugmentedJunctionTree::relinearize`] fits it
+//! again under the parents' posterior, iterated, which is what an iterated posterior
+//! linearisation filter does; `regression` serves both.
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
@@ -46,7 +52,8 @@ pub fn linearize(net: &AugmentedClg, rule: &Rule) -> Result<ClgNet> {
         let node = &net.nonlinear[j - nc];
         let parents = &node.continuous_parents;
         let (discrete_parents, table) = if parents.is_empty() {
-            let table = node.table.iter().map(|c| regression(node, c, rule, &[], &[])).collect::<Result<Vec<_>>>()?;
+            let table =
+                node.table.iter().map(|c| regression(node, c, rule, &[], &[], &[])).collect::<Result<Vec<_>>>()?;
             (node.discrete_parents.clone(), table)
         } else {
             let tree = ClgJunctionTree::build(&clg)?;
@@ -59,7 +66,7 @@ pub fn linearize(net: &AugmentedClg, rule: &Rule) -> Result<ClgNet> {
                     let digits = decode(config, &root.dcards);
                     let at = |d: usize| root.dvars.iter().position(|&v| v == d).map_or(0, |i| digits[i]);
                     let row = node.discrete_parents.iter().fold(0, |r, &d| r * cards[d] + at(d));
-                    regression(node, &node.table[row], rule, mean, cov)
+                    regression(node, &node.table[row], rule, &vec![None; parents.len()], mean, cov)
                 })
                 .collect::<Result<Vec<_>>>()?;
             (root.dvars, table)
@@ -71,34 +78,51 @@ pub fn linearize(net: &AugmentedClg, rule: &Rule) -> Result<ClgNet> {
     Ok(clg)
 }
 
-/// The regression of `cpd`'s output on the parents, whose prior is `N(mean, cov)`.
-fn regression(
+/// The regression of `cpd`'s output on the node's parents, of which those with a value in
+/// `fixed` (one entry per parent) are held there and the others are `N(mean, cov)`: the fixed
+/// ones get coefficient 0 and enter the intercept through `f`.
+pub(crate) fn regression(
     node: &NonlinearNode,
     cpd: &NonlinearCpd,
     rule: &Rule,
+    fixed: &[Option<f64>],
     mean: &[f64],
     cov: &[f64],
 ) -> Result<LinearGaussian> {
-    let p = mean.len();
-    if p == 0 {
-        let intercept = cpd.f.eval(&[]);
-        if !intercept.is_finite() {
-            return Err(invalid(format!("nonlinear node {}: f() = {intercept} is not finite", node.name)));
-        }
-        return Ok(LinearGaussian { intercept, coefficients: Vec::new(), variance: cpd.variance });
-    }
     let what = |e: String| invalid(format!("nonlinear node {}: {e}", node.name));
-    let g = Gaussian::new(mean.to_vec(), cov).map_err(|e| what(format!("its parents' prior: {e}")))?;
-    let joint =
-        nonlinear_joint(&g, rule, 1, |x, y| y[0] = cpd.f.eval(x), &[cpd.variance]).map_err(|e| what(e.to_string()))?;
+    let hidden: Vec<usize> = (0..fixed.len()).filter(|&a| fixed[a].is_none()).collect();
+    let p = hidden.len();
+    if p != mean.len() || p * p != cov.len() {
+        return Err(what(format!("{} moments for {p} free parents", mean.len())));
+    }
+    let mut full: Vec<f64> = fixed.iter().map(|v| v.unwrap_or(0.0)).collect();
+    if p == 0 {
+        let intercept = cpd.f.eval(&full);
+        if !intercept.is_finite() {
+            return Err(what(format!("f({full:?}) = {intercept} is not finite")));
+        }
+        return Ok(LinearGaussian { intercept, coefficients: vec![0.0; fixed.len()], variance: cpd.variance });
+    }
+    let g = Gaussian::new(mean.to_vec(), cov).map_err(|e| what(format!("its parents' distribution: {e}")))?;
+    let eval = |x: &[f64], y: &mut [f64]| {
+        let mut at = full.clone();
+        for (&a, &v) in hidden.iter().zip(x) {
+            at[a] = v;
+        }
+        y[0] = cpd.f.eval(&at);
+    };
+    let joint = nonlinear_joint(&g, rule, 1, eval, &[cpd.variance]).map_err(|e| what(e.to_string()))?;
     let n = p + 1;
     let across = Mat::<f64>::from_fn(p, 1, |a, _| joint.cov[p * n + a]);
     let llt = Mat::<f64>::from_fn(p, p, |a, b| cov[a * p + b])
         .llt(Side::Lower)
-        .map_err(|e| what(format!("its parents' prior covariance is singular ({e:?})")))?;
+        .map_err(|e| what(format!("its parents' covariance is singular ({e:?})")))?;
     let b = llt.solve(&across);
-    let coefficients: Vec<f64> = (0..p).map(|a| b[(a, 0)]).collect();
-    let intercept = joint.mean[p] - (0..p).map(|a| coefficients[a] * mean[a]).sum::<f64>();
-    let explained: f64 = (0..p).map(|a| coefficients[a] * across[(a, 0)]).sum();
-    Ok(LinearGaussian { intercept, coefficients, variance: (joint.cov[p * n + p] - explained).max(0.0) })
+    full.iter_mut().for_each(|c| *c = 0.0);
+    for (k, &a) in hidden.iter().enumerate() {
+        full[a] = b[(k, 0)];
+    }
+    let intercept = joint.mean[p] - (0..p).map(|k| b[(k, 0)] * mean[k]).sum::<f64>();
+    let explained: f64 = (0..p).map(|k| b[(k, 0)] * across[(k, 0)]).sum();
+    Ok(LinearGaussian { intercept, coefficients: full, variance: (joint.cov[p * n + p] - explained).max(0.0) })
 }

@@ -5,7 +5,7 @@
 //! ([`enumerate`]). Networks with softmax children of continuous parents and nonlinear CPDs
 //! ([`augmented`]) are inferred inside the strong junction tree
 //! ([`augmented_junction_tree`]) or on the enumeration, their nonlinear nodes made CLG nodes by
-//! quadrature ([`linearize`]); likelihood weighting is the sampling baseline
+//! quadrature ([`linearize`](mod@linearize)); likelihood weighting is the sampling baseline
 //! ([`likelihood_weighting`]) and seeded random networks are there to measure them on
 //! ([`random`]).
 

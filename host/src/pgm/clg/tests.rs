@@ -1141,7 +1141,9 @@ fn linear_children_of_nonlinear_nodes() {
     let tree = AugmentedJunctionTree::build(&net, &rule).unwrap();
     let in_tree = tree.infer(&engine, &evidence).unwrap();
     let enumerated = super::augmented::infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
-    for post in [&in_tree, &enumerated] {
+    // Re-linearising a linear f under the posterior finds the same regression.
+    let relinearized = tree.clone().relinearize(3).infer(&engine, &evidence).unwrap();
+    for post in [&in_tree, &enumerated, &relinearized] {
         close(post.marginals[0][1], exact.marginals[0][1], 1e-9, "P(D = d1 | Y)");
         close(post.log_prob_evidence, exact.log_prob_evidence, 1e-9, "log p(Y)");
         for x in 0..3 {
