@@ -2,7 +2,7 @@
 //!
 //! On a GPU one step of every sequence is one batch of the `table_ops` kernel (sequences x
 //! clique entries, f32): the compiled two-slice tree of [`BkFilter`](super::BkFilter) (its
-//! [`SliceModel`]) is lowered once to a flat propagation plan, and each sequence's case is its
+//! `SliceModel`) is lowered once to a flat propagation plan, and each sequence's case is its
 //! cluster beliefs and observation, the very tables [`BkFilter::step`](super::BkFilter::step)
 //! multiplies in. On the CPU the sequences run in parallel on that tree itself (f64), whose
 //! specialised propagation is about twice as fast per case as the plan's generic index lists;

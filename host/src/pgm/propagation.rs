@@ -14,7 +14,7 @@ use super::factor::Factor;
 use crate::runtime::{Engine, Result, invalid};
 
 /// One case's evidence: a likelihood over the states of each listed variable (hard evidence is
-/// one-hot), multiplied into the joint. In a plan from [`Plan::from_tables`] the index is an
+/// one-hot), multiplied into the joint. In a plan from `Plan::from_tables` the index is an
 /// input's and the table is laid out over that input's scope.
 pub type Likelihoods = Vec<(usize, Vec<f64>)>;
 

@@ -186,7 +186,7 @@ pub fn softmax_log_prob(w: &[f64], b: &[f64], class: usize, x: &[f64]) -> f64 {
 
 /// Gaussian approximation of (x, y) for y = f(x) + e, x ~ N(mu, Sigma), e ~ N(0, R) with `R`
 /// (m x m, row-major) and `f` writing its m outputs into the slice it is given. The x block is
-/// Sigma itself; the rule supplies E[f], Cov(x, f) and Cov(f), to which R is added.
+/// Sigma itself; the rule supplies `E[f]`, `Cov(x, f)` and `Cov(f)`, to which R is added.
 pub fn nonlinear_joint(
     gauss: &Gaussian,
     rule: &Rule,

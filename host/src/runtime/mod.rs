@@ -90,7 +90,7 @@ impl Engine {
         }
     }
 
-    /// "cpu (N threads)" or "gpu: <adapter> (<backend>)".
+    /// `"cpu (N threads)"` or `"gpu: <adapter> (<backend>)"`.
     pub fn describe(&self) -> String {
         match &self.exec {
             Exec::Cpu => format!("cpu ({} threads)", self.cpu_threads()),

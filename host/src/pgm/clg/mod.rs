@@ -6,7 +6,7 @@
 //! ([`augmented`]) are inferred inside the strong junction tree
 //! ([`augmented_junction_tree`]) or on the enumeration, their nonlinear nodes made CLG nodes by
 //! quadrature ([`linearize`](mod@linearize)); likelihood weighting is the sampling baseline
-//! ([`likelihood_weighting`]) and seeded random networks are there to measure them on
+//! ([`likelihood_weighting`](mod@likelihood_weighting)) and seeded random networks are there to measure them on
 //! ([`random`]).
 
 pub mod augmented;
