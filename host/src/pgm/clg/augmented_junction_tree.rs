@@ -68,10 +68,22 @@ impl Compiled {
 /// One evidence case, resolved against the linearised network.
 struct Case<'a> {
     compiled: &'a Compiled,
-    resolved: &'a Resolved,
+    resolved: Resolved,
+    /// Each softmax node's observed state.
+    classes: Vec<Option<usize>>,
     /// The observed softmax nodes: index, class and CPD over the hidden parents.
-    seen: &'a [(usize, usize, Reduced)],
+    seen: Vec<(usize, usize, Reduced)>,
     evidence: &'a ClgEvidence,
+}
+
+impl<'a> Case<'a> {
+    /// `evidence` sorted for `net` and resolved against its linearisation `compiled`.
+    fn new(net: &AugmentedClg, compiled: &'a Compiled, evidence: &'a ClgEvidence) -> Result<Case<'a>> {
+        let split = split_evidence(net, evidence)?;
+        let resolved = resolve(&compiled.linear, &with_nonlinear_evidence(net, &split))?;
+        let seen = observed_softmax(net, &split.softmax, &resolved.observed);
+        Ok(Case { compiled, resolved, classes: split.softmax, seen, evidence })
+    }
 }
 
 /// A root potential with the observed softmax factors multiplied in.
@@ -142,12 +154,9 @@ impl AugmentedJunctionTree {
 
     /// [`Self::infer`] on one linearisation.
     fn infer_on(&self, compiled: &Compiled, engine: &Engine, evidence: &ClgEvidence) -> Result<AugmentedPosterior> {
-        let split = split_evidence(&self.net, evidence)?;
-        let resolved = resolve(&compiled.linear, &with_nonlinear_evidence(&self.net, &split))?;
-        let cards = compiled.linear.discrete.cardinalities();
+        let case = Case::new(&self.net, compiled, evidence)?;
+        let (resolved, cards) = (&case.resolved, compiled.linear.discrete.cardinalities());
         let observed = &resolved.observed;
-        let seen = observed_softmax(&self.net, &split.softmax, observed);
-        let case = Case { compiled, resolved: &resolved, seen: &seen, evidence };
         let base = self.root(engine, &case, None, &[], &[])?;
         let all = base.joint.all_factors(&resolved.factors)?;
         let log_total = sum_product(&all, &[], &cards)?.log_total();
@@ -178,7 +187,7 @@ impl AugmentedJunctionTree {
         let softmax_marginals = (0..self.net.softmax.len())
             .map(|i| {
                 let node = &self.net.softmax[i];
-                if let Some(s) = split.softmax[i] {
+                if let Some(s) = case.classes[i] {
                     return Ok((0..node.states.len()).map(|k| if k == s { 1.0 } else { 0.0 }).collect());
                 }
                 let reduced = reduce(node, observed);
@@ -221,7 +230,7 @@ impl AugmentedJunctionTree {
         extra_keep: &[usize],
         extra_dvars: &[usize],
     ) -> Result<TiltedRoot> {
-        let Case { compiled, resolved, seen, evidence } = *case;
+        let Case { compiled, resolved, seen, evidence, .. } = case;
         let mut keep: Vec<usize> = Vec::new();
         for &x in seen.iter().flat_map(|(_, _, r)| &r.hidden).chain(extra_keep) {
             if !keep.contains(&x) {
@@ -296,10 +305,8 @@ impl AugmentedJunctionTree {
     /// collapsed to its mean and covariance; observed parents stay at their values.
     /// Configurations the evidence rules out keep their linearisation.
     fn relinearized(&self, compiled: &Compiled, engine: &Engine, evidence: &ClgEvidence) -> Result<Compiled> {
-        let split = split_evidence(&self.net, evidence)?;
-        let resolved = resolve(&compiled.linear, &with_nonlinear_evidence(&self.net, &split))?;
-        let seen = observed_softmax(&self.net, &split.softmax, &resolved.observed);
-        let case = Case { compiled, resolved: &resolved, seen: &seen, evidence };
+        let case = Case::new(&self.net, compiled, evidence)?;
+        let resolved = &case.resolved;
         let base = self.root(engine, &case, None, &[], &[])?;
         let cards = compiled.linear.discrete.cardinalities();
         let nc = self.net.clg.continuous.len();

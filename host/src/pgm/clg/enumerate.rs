@@ -28,7 +28,7 @@ use std::time::Instant;
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 
-use super::model::ClgNet;
+use super::model::{ClgNet, chain_joint};
 use super::strong_junction_tree::{ClgEvidence, resolve};
 use crate::pgm::elimination::{Explanation, max_product_or_none};
 use crate::pgm::factor::Factor;
@@ -274,27 +274,12 @@ impl Enumerator {
     /// The prior joint Gaussian of the continuous variables under `states`: mean and
     /// covariance (row-major), built in topological order from the linear regressions.
     pub(crate) fn prior_joint(&self, states: &[usize]) -> (Vec<f64>, Vec<f64>) {
-        let nc = self.net.continuous.len();
-        let mut mu = vec![0.0; nc];
-        let mut cov = vec![0.0; nc * nc];
-        let mut done: Vec<usize> = Vec::with_capacity(nc);
-        for &x in &self.order {
+        let links = self.order.iter().map(|&x| {
             let node = &self.net.continuous[x];
-            let row = row_of(&node.discrete_parents, &self.cards, states);
-            let g = &node.table[row];
-            let parents = || node.continuous_parents.iter().zip(&g.coefficients);
-            mu[x] = g.intercept + parents().map(|(&p, a)| a * mu[p]).sum::<f64>();
-            // cov(x, k) = sum_p a_p cov(p, k) for every variable k placed before x.
-            for &k in &done {
-                let c: f64 = parents().map(|(&p, a)| a * cov[p * nc + k]).sum();
-                cov[x * nc + k] = c;
-                cov[k * nc + x] = c;
-            }
-            let own: f64 = parents().map(|(&p, a)| a * cov[p * nc + x]).sum();
-            cov[x * nc + x] = g.variance + own;
-            done.push(x);
-        }
-        (mu, cov)
+            let g = &node.table[row_of(&node.discrete_parents, &self.cards, states)];
+            (x, g.intercept, node.continuous_parents.iter().copied().zip(g.coefficients.iter().copied()), g.variance)
+        });
+        chain_joint(self.net.continuous.len(), links)
     }
 
     /// The observed value of each continuous variable, `None` when hidden.

@@ -15,6 +15,32 @@ pub fn joint_states(cards: impl IntoIterator<Item = usize>) -> Option<usize> {
     cards.into_iter().try_fold(1usize, |n, c| n.checked_mul(c)).filter(|&n| n <= MAX_ENTRIES)
 }
 
+/// The joint Gaussian (mean, and covariance row-major, over `n` variables) of a chain of
+/// linear-Gaussian regressions `(variable, intercept, (parent, coefficient) pairs, variance)`,
+/// each on variables earlier in the chain: a variable's mean and its covariances with those
+/// before it follow from its parents'. Variables the chain leaves out stay at 0.
+pub(crate) fn chain_joint<P>(n: usize, links: impl IntoIterator<Item = (usize, f64, P, f64)>) -> (Vec<f64>, Vec<f64>)
+where
+    P: IntoIterator<Item = (usize, f64)> + Clone,
+{
+    let mut mu = vec![0.0; n];
+    let mut cov = vec![0.0; n * n];
+    let mut done: Vec<usize> = Vec::with_capacity(n);
+    for (x, intercept, parents, variance) in links {
+        mu[x] = intercept + parents.clone().into_iter().map(|(p, a)| a * mu[p]).sum::<f64>();
+        // cov(x, k) = sum_p a_p cov(p, k) for every variable k placed before x.
+        for &k in &done {
+            let c: f64 = parents.clone().into_iter().map(|(p, a)| a * cov[p * n + k]).sum();
+            cov[x * n + k] = c;
+            cov[k * n + x] = c;
+        }
+        let own: f64 = parents.into_iter().map(|(p, a)| a * cov[p * n + x]).sum();
+        cov[x * n + x] = variance + own;
+        done.push(x);
+    }
+    (mu, cov)
+}
+
 /// `X | continuous parents ~ N(intercept + coefficients · parents, variance)` for one state of
 /// the discrete parents. `variance == 0` is legal: a deterministic node.
 #[derive(Clone, Debug, PartialEq)]

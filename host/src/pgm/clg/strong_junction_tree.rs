@@ -42,7 +42,7 @@
 use crate::pgm::factor::decode;
 use std::collections::BTreeSet;
 
-use super::model::ClgNet;
+use super::model::{ClgNet, chain_joint};
 use crate::pgm::elimination::min_fill_elimination;
 use crate::pgm::factor::Factor;
 use crate::runtime::{Result, invalid};
@@ -277,14 +277,12 @@ impl ClgJunctionTree {
             .collect::<Option<_>>()
             .ok_or_else(|| invalid("CLG inference: the root potential heads a variable it should not"))?;
         let from: Vec<Option<usize>> = pot.cvars.iter().map(|v| pot.heads.iter().position(|h| h == v)).collect();
-        let k = keep.len();
         let gaussians = pot
             .regs
             .iter()
             .map(|regs| {
-                // Chain to joint: head i regresses on heads before it, so its mean and its
-                // covariances with them follow from theirs.
-                let (mut mean, mut cov) = (vec![0.0; k], vec![0.0; k * k]);
+                // Head i regresses on the heads before it (and nothing else, after the push).
+                let mut coefs: Vec<Vec<(usize, f64)>> = Vec::with_capacity(regs.len());
                 for (i, r) in regs.iter().enumerate() {
                     let mut b = vec![0.0; i];
                     for (c, &coef) in r.coef.iter().enumerate() {
@@ -299,16 +297,14 @@ impl ClgJunctionTree {
                             }
                         }
                     }
-                    let (ai, row) = (at[i], |j: usize| at[j]);
-                    mean[ai] = r.intercept + (0..i).map(|j| b[j] * mean[row(j)]).sum::<f64>();
-                    for q in 0..i {
-                        let c: f64 = (0..i).map(|j| b[j] * cov[row(j) * k + row(q)]).sum();
-                        cov[ai * k + row(q)] = c;
-                        cov[row(q) * k + ai] = c;
-                    }
-                    cov[ai * k + ai] = r.variance + (0..i).map(|j| b[j] * cov[row(j) * k + ai]).sum::<f64>();
+                    coefs.push(b.iter().enumerate().map(|(j, &bj)| (at[j], bj)).collect());
                 }
-                Ok((mean, cov))
+                let links = regs
+                    .iter()
+                    .zip(&coefs)
+                    .enumerate()
+                    .map(|(i, (r, b))| (at[i], r.intercept, b.iter().copied(), r.variance));
+                Ok(chain_joint(keep.len(), links))
             })
             .collect::<Result<_>>()?;
         Ok(KeptJoint { factors, dvars: pot.dvars, dcards: pot.dcards, log_w: pot.log_w, gaussians })
