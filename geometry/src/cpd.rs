@@ -305,8 +305,6 @@ pub fn nonrigid<const D: usize>(
                 q * &qtw
             }
         };
-        // The E-step is SSE code: after faer's AVX kernels it needs the vector state cleared.
-        crate::vector_state::clear_upper_vector_state();
         for (i, t) in ty.iter_mut().enumerate() {
             for d in 0..D {
                 t[d] = moving[i][d] + gw[(i, d)];
@@ -374,6 +372,9 @@ fn e_step<const D: usize>(
     pt: &mut [f64],
     iteration: usize,
 ) -> Result<Posterior<D>> {
+    // The E-step is SSE code, and the rigid and non-rigid M-steps run faer's AVX kernels just
+    // before it: clear the vector state they leave, once per iteration.
+    crate::vector_state::clear_upper_vector_state();
     let (n, m) = (x.len(), ty.len());
     let inv = 1.0 / (2.0 * sigma2);
     // ln of the outlier term (2 pi sigma^2)^{D/2} w/(1-w) M/N; -inf (term 0) for w = 0.

@@ -268,7 +268,6 @@ pub fn machine() -> serde_json::Value {
     })
 }
 
-/// Writes `doc` as JSON at `out` and `rows` as CSV beside it.
 /// Runs `f` once untimed when `warm_up` (pipelines compiled, caches filled), then `reps` times
 /// (at least once): the last result and the median seconds of the timed runs.
 pub fn median_timed<T, E>(reps: usize, warm_up: bool, mut f: impl FnMut() -> Result<T, E>) -> Result<(T, f64), E> {
@@ -303,6 +302,7 @@ pub fn python_peer(script: &str, args: &[String], package: &str) -> CliResult<se
     serde_json::from_slice(&out.stdout).map_err(|e| CliError::Usage(format!("{script}: unreadable output: {e}")))
 }
 
+/// Writes `doc` as JSON at `out` and `rows` as CSV beside it.
 pub fn write_outputs<R: Serialize>(out: &Path, doc: &serde_json::Value, rows: &[R]) -> CliResult<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io_error(dir))?;
