@@ -15,5 +15,5 @@ pub mod rules;
 
 pub use batch::{MomentsComponent, MomentsFailure, SoftmaxBatch, TiltedBatch};
 pub use bench::{SyntheticBatch, Throughput, bench_points};
-pub use moments::{Gaussian, JointGaussian, Tilted, nonlinear_joint, softmax_log_prob, tilt, tilt_log};
+pub use moments::{Gaussian, JointGaussian, Tilted, nonlinear_joint, softmax_log_prob, tilt, tilt_log, tilt_log_with};
 pub use rules::{MAX_SMOLYAK_LEVEL, Rule, gauss_hermite};

@@ -118,12 +118,30 @@ pub struct JointGaussian {
 /// Errors: `log_g` returns NaN or +inf; the factor is zero at every point; the rule's signed
 /// weights make Z non-positive (possible with [`Rule::Stroud5`] for d > 4).
 pub fn tilt_log(gauss: &Gaussian, rule: &Rule, log_g: impl Fn(&[f64]) -> f64) -> Result<Tilted> {
+    let (points, weights) = rule.points_and_weights(gauss.dim())?;
+    tilt_log_with(gauss, &points, &weights, log_g)
+}
+
+/// [`tilt_log`] with the rule's standard-normal `points` and `weights` given, for callers that
+/// tilt many Gaussians of one dimension with one rule and build it once.
+pub fn tilt_log_with(
+    gauss: &Gaussian,
+    points: &[Vec<f64>],
+    weights: &[f64],
+    log_g: impl Fn(&[f64]) -> f64,
+) -> Result<Tilted> {
     let d = gauss.dim();
-    let (points, weights) = rule.points_and_weights(d)?;
+    if points.len() != weights.len() || points.iter().any(|z| z.len() != d) {
+        return Err(invalid(format!(
+            "{} points and {} weights for a {d}-dimensional Gaussian",
+            points.len(),
+            weights.len()
+        )));
+    }
     let mut x = vec![0.0; d];
     let mut deltas = Vec::with_capacity(points.len());
     let mut logs = Vec::with_capacity(points.len());
-    for z in &points {
+    for z in points {
         let mut delta = vec![0.0; d];
         gauss.offset(z, &mut delta);
         for i in 0..d {
@@ -140,7 +158,7 @@ pub fn tilt_log(gauss: &Gaussian, rule: &Rule, log_g: impl Fn(&[f64]) -> f64) ->
     if top == f64::NEG_INFINITY {
         return Err(invalid("the factor is zero at every quadrature point"));
     }
-    let e: Vec<f64> = logs.iter().zip(&weights).map(|(a, w)| w * (a - top).exp()).collect();
+    let e: Vec<f64> = logs.iter().zip(weights).map(|(a, w)| w * (a - top).exp()).collect();
     let s0: f64 = e.iter().sum();
     // Every term is finite (finite weight times exp of a non-positive number), so s0 is too.
     if s0 <= 0.0 {
@@ -177,11 +195,20 @@ pub fn tilt(gauss: &Gaussian, rule: &Rule, g: impl Fn(&[f64]) -> f64) -> Result<
 /// `b` (K), by log-sum-exp so no class probability underflows to log 0.
 pub fn softmax_log_prob(w: &[f64], b: &[f64], class: usize, x: &[f64]) -> f64 {
     let d = x.len();
-    // Recomputed in each pass rather than collected: this runs at every quadrature point.
-    let logit = |j: usize| b[j] + (0..d).map(|i| w[j * d + i] * x[i]).sum::<f64>();
-    let top = (0..b.len()).map(logit).fold(f64::NEG_INFINITY, f64::max);
-    let lse = top + (0..b.len()).map(|j| (logit(j) - top).exp()).sum::<f64>().ln();
-    logit(class) - lse
+    // The logits on the stack for up to 16 classes: this runs at every quadrature point.
+    let (mut stack, mut heap) = ([0.0f64; 16], Vec::new());
+    let logits: &mut [f64] = if b.len() <= stack.len() {
+        &mut stack[..b.len()]
+    } else {
+        heap.resize(b.len(), 0.0);
+        &mut heap
+    };
+    for (j, (l, bj)) in logits.iter_mut().zip(b).enumerate() {
+        *l = bj + (0..d).map(|i| w[j * d + i] * x[i]).sum::<f64>();
+    }
+    let top = logits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let lse = top + logits.iter().map(|l| (l - top).exp()).sum::<f64>().ln();
+    logits[class] - lse
 }
 
 /// Gaussian approximation of (x, y) for y = f(x) + e, x ~ N(mu, Sigma), e ~ N(0, R) with `R`

@@ -272,19 +272,6 @@ pub fn gauss_hermite(n: usize) -> Result<(Vec<f64>, Vec<f64>)> {
     if !(1..=MAX_HERMITE_POINTS).contains(&n) {
         return Err(invalid(format!("Gauss-Hermite points {n} outside 1..={MAX_HERMITE_POINTS}")));
     }
-    // Each rule is computed once: the eigenvalue problem costs far more than the integrals a
-    // caller does with it (tilting a few mixture components), and callers ask per component.
-    static RULES: [std::sync::OnceLock<(Vec<f64>, Vec<f64>)>; MAX_HERMITE_POINTS] =
-        [const { std::sync::OnceLock::new() }; MAX_HERMITE_POINTS];
-    if let Some(rule) = RULES[n - 1].get() {
-        return Ok(rule.clone());
-    }
-    let rule = solve_gauss_hermite(n)?;
-    Ok(RULES[n - 1].get_or_init(|| rule).clone())
-}
-
-/// Golub-Welsch for [`gauss_hermite`].
-fn solve_gauss_hermite(n: usize) -> Result<(Vec<f64>, Vec<f64>)> {
     // Jacobi matrix of He_k: x He_k = He_{k+1} + k He_{k-1}, so off-diagonal sqrt(k), diagonal 0.
     let mut diag = vec![0.0; n];
     let mut off: Vec<f64> = (1..=n).map(|k| if k < n { (k as f64).sqrt() } else { 0.0 }).collect();

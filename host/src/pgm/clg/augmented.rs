@@ -46,7 +46,7 @@ use super::linearize::linearize;
 use super::model::{ClgNet, ContinuousNode, LinearGaussian};
 use super::strong_junction_tree::ClgEvidence;
 use crate::pgm::factor::row_of;
-use crate::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, softmax_log_prob, tilt_log};
+use crate::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, softmax_log_prob, tilt_log_with};
 use crate::runtime::{Engine, Result, invalid};
 
 /// `P(node = k | x) = softmax_k(weights x + bias)` for one state of the discrete parents.
@@ -421,13 +421,14 @@ fn tilts(
         })
         .collect::<Result<_>>()?;
     if engine.device().is_none() {
+        let (points, weights) = rule.points_and_weights(d)?;
         return engine.on_cpu(|| {
             tracks
                 .par_iter()
                 .zip(&gaussians)
                 .map(|(t, g)| {
                     let (w, b) = &reduced.rows[row(t)];
-                    let tilted = tilt_log(g, rule, |x| softmax_log_prob(w, b, class, x))?;
+                    let tilted = tilt_log_with(g, &points, &weights, |x| softmax_log_prob(w, b, class, x))?;
                     Ok((tilted.log_z, tilted.mean, tilted.cov))
                 })
                 .collect()
