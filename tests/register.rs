@@ -307,7 +307,12 @@ fn register_cli_writes_its_outputs() {
     let deformed = read_mesh(dir.join("deformed.ply")).unwrap();
     assert_eq!(deformed.vertices.len(), finger("finger0.ply").vertices.len());
     let completed = read_mesh(dir.join("completed.ply")).unwrap();
-    assert!(completed.vertices.len() >= finger("finger1.ply").vertices.len(), "the completed scan holds the scan");
+    let missing = metrics["missing_vertices"].as_u64().unwrap() as usize;
+    assert_eq!(
+        completed.vertices.len(),
+        finger("finger1.ply").vertices.len() + missing,
+        "the completed scan is the scan and a vertex for each missing one"
+    );
     let png = std::fs::read(dir.join("correspondence.png")).unwrap();
     assert_eq!(&png[..4], b"\x89PNG");
     let bad = std::process::Command::new(env!("CARGO_BIN_EXE_bel"))

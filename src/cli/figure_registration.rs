@@ -16,7 +16,7 @@ use bel::Engine;
 use bel::geometry::cpd::{self, NonRigidParams, RigidParams};
 use bel::geometry::read_mesh;
 use bel::geometry::sampling::{Metric, farthest_point_sampling};
-use bel::registration::{CorrelatedParams, Task, make_task, register, score};
+use bel::registration::{CorrelatedParams, Task, make_task, register, score_many};
 
 use super::bench::{machine, python_peer, write_outputs};
 use super::chart::{Panel, write_chart};
@@ -167,17 +167,22 @@ pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
                     &CorrelatedParams { seed, ..CorrelatedParams::default() },
                 )?;
                 results.push((cc.correspondence, cc.deformed.vertices, t.elapsed().as_secs_f64()));
+                // Timed alone, as pycpd's fit is: the landing on the scan comes after the clock.
                 let t = Instant::now();
-                let (m, p) = cpd_landing(&all, &picked, &target, &bel_cpd(&moving, &all, &target)?);
-                results.push((m, p, t.elapsed().as_secs_f64()));
+                let fit = bel_cpd(&moving, &all, &target)?;
+                let seconds = t.elapsed().as_secs_f64();
+                let (m, p) = cpd_landing(&all, &picked, &target, &fit);
+                results.push((m, p, seconds));
                 if a.peer {
                     let name = format!("{pair}_{variant}_{seed}");
                     let (fit, seconds) = pycpd(&a.out.join("pycpd"), &name, &moving, &all, &target)?;
                     let (m, p) = cpd_landing(&all, &picked, &target, &fit);
                     results.push((m, p, seconds));
                 }
-                for (k, (matched, placed, seconds)) in results.into_iter().enumerate() {
-                    let sc = score(&task, area, &matched, &placed)?;
+                let runs: Vec<(&[Option<u32>], &[Vec3])> =
+                    results.iter().map(|(m, p, _)| (m.as_slice(), p.as_slice())).collect();
+                let scores = score_many(&task, area, &runs)?;
+                for (k, ((_, _, seconds), sc)) in results.into_iter().zip(scores).enumerate() {
                     for (c, &r) in curves[k].1.iter_mut().zip(&thresholds) {
                         *c += sc.share(r) / a.seeds.len() as f64;
                     }

@@ -110,25 +110,45 @@ impl Score {
 /// Scores `matched` (a scan vertex per model vertex, `None` for missing) and the filled-in
 /// positions `placed` (per model vertex) against the task; `area` is the uncut mesh's area.
 pub fn score(task: &Task, area: f64, matched: &[Option<u32>], placed: &[Vec3]) -> Result<Score> {
-    if matched.len() != task.truth.len() || placed.len() != task.truth.len() {
+    Ok(score_many(task, area, &[(matched, placed)])?.swap_remove(0))
+}
+
+/// [`score`] of several registrations of one task (methods side by side), with one geodesic
+/// search per kept vertex for all of them.
+pub fn score_many(task: &Task, area: f64, runs: &[(&[Option<u32>], &[Vec3])]) -> Result<Vec<Score>> {
+    let n = task.truth.len();
+    if runs.iter().any(|(matched, placed)| matched.len() != n || placed.len() != n) {
         return Err(invalid("registration score: one match and one position per model vertex"));
     }
     let graph = EdgeGraph::new(&task.scan).map_err(|e| invalid(format!("registration score: {e}")))?;
     let unit = area.sqrt();
-    let kept: Vec<(u32, Option<u32>)> =
-        task.truth.iter().zip(matched).filter_map(|(t, m)| t.map(|t| (t, *m))).collect();
-    let errors = kept
+    let kept: Vec<usize> = (0..n).filter(|&i| task.truth[i].is_some()).collect();
+    // Per kept vertex, each run's geodesic error.
+    let per_vertex: Vec<Vec<f64>> = kept
         .par_iter()
-        .map(|&(t, m)| match m {
-            Some(m) => graph.distances(&[t]).map_or(f64::INFINITY, |d| d[m as usize] / unit),
-            None => f64::INFINITY,
+        .map(|&i| {
+            let t = task.truth[i].unwrap_or(0);
+            let distances = runs.iter().any(|(m, _)| m[i].is_some()).then(|| graph.distances(&[t]).ok()).flatten();
+            runs.iter()
+                .map(|(matched, _)| match (matched[i], &distances) {
+                    (Some(m), Some(d)) => d[m as usize] / unit,
+                    _ => f64::INFINITY,
+                })
+                .collect()
         })
         .collect();
-    let false_missing = kept.iter().filter(|(_, m)| m.is_none()).count();
-    let cut: Vec<usize> = (0..task.truth.len()).filter(|&i| task.truth[i].is_none()).collect();
-    let false_present = cut.iter().filter(|&&i| matched[i].is_some()).count();
-    let fill_error = (!cut.is_empty()).then(|| {
-        cut.iter().map(|&i| f64::from(placed[i].distance(task.moved[i]))).sum::<f64>() / cut.len() as f64 / unit
-    });
-    Ok(Score { errors, false_missing, false_present, fill_error })
+    let cut: Vec<usize> = (0..n).filter(|&i| task.truth[i].is_none()).collect();
+    Ok(runs
+        .iter()
+        .enumerate()
+        .map(|(r, (matched, placed))| {
+            let errors = per_vertex.iter().map(|e| e[r]).collect();
+            let false_missing = kept.iter().filter(|&&i| matched[i].is_none()).count();
+            let false_present = cut.iter().filter(|&&i| matched[i].is_some()).count();
+            let fill_error = (!cut.is_empty()).then(|| {
+                cut.iter().map(|&i| f64::from(placed[i].distance(task.moved[i]))).sum::<f64>() / cut.len() as f64 / unit
+            });
+            Score { errors, false_missing, false_present, fill_error }
+        })
+        .collect())
 }

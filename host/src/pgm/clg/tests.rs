@@ -1187,5 +1187,5 @@ fn linear_children_of_nonlinear_nodes() {
     let net = linear_child_net([expr("sqrt(A^2 + 1)"), expr("sin(2 * A)")]);
     let text = json::write_augmented(&net).unwrap();
     assert_eq!(json::parse_augmented(&text, "child").unwrap(), net);
-    assert!(json::parse(&text, "child").is_err(), "a CLG reader must not take a nonlinear parent");
+    assert!(json::parse(&text, "child").is_err(), "the CLG reader refuses a file with nonlinear nodes");
 }
