@@ -32,7 +32,7 @@
 //!
 //! On a GPU engine, each softmax node's tilts over all hypotheses at once are one batch of the
 //! `moments` kernel (hypotheses x quadrature points, f32); on the CPU they are f64
-//! [`tilt_log`] calls, hypotheses in parallel.
+//! [`tilt_log_with`] calls, hypotheses in parallel.
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
