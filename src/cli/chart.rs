@@ -61,13 +61,19 @@ pub fn write_chart(svg: &Path, png: &Path, title: &str, panels: &[Panel]) -> Cli
 
 /// `bel track`'s figure: one curve of KL divergences per approximation, over time slices.
 pub fn write_kl_plot(svg: &Path, png: &Path, title: &str, curves: &[(String, Vec<f64>)]) -> CliResult<()> {
+    let curves: Vec<(String, Vec<(f64, f64)>)> = curves.iter().map(|(l, v)| (l.clone(), Panel::series(v))).collect();
+    write_kl_curves(svg, png, title, &curves)
+}
+
+/// [`write_kl_plot`] of curves given as `(slice, KL)` points.
+pub fn write_kl_curves(svg: &Path, png: &Path, title: &str, curves: &[(String, Vec<(f64, f64)>)]) -> CliResult<()> {
     let panel = Panel {
         x_desc: "time slice".into(),
         y_desc: "KL(exact || approximation) (nats)".into(),
         log_x: false,
         log_y: false,
         legend_low: false,
-        curves: curves.iter().map(|(l, v)| (l.clone(), Panel::series(v))).collect(),
+        curves: curves.to_vec(),
     };
     write_chart(svg, png, title, &[panel])
 }

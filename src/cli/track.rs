@@ -1,23 +1,23 @@
 //! `bel track`, `bel sample` and `bel learn`: filtering, sampling and EM on dynamic Bayesian
 //! networks (`bel_host::dbn`).
 //!
-//! Sequences are CSV: a header of variable names (any subset of a slice's variables, plus an
-//! optional `sequence` column that splits several sequences for `bel learn` and for a batch
-//! of `bel track`), then one row
-//! per slice; a cell is a state name, or a state index when no state has that name; an empty
-//! cell is a missing value.
+//! Sequences are CSV as [`bel_host::dbn::sequences`] reads them: a header of variable names
+//! (plus an optional `sequence` column that splits several sequences for `bel learn` and for a
+//! batch of `bel track`), then one row per slice. One sequence is streamed: read, filtered and
+//! written [`bel_host::dbn::run::CHUNK`] slices at a time, so memory stays flat however long.
 
-use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use bel::{Backend, Engine};
 use bel_host::dbn::boyen_koller::resolve_clusters;
 use bel_host::dbn::em::{EmOptions, batch_em, online_em, random_cpts};
-use bel_host::dbn::{BkBatch, Clusters, Dbn, Method, Track, builders, json, run::MAX_KL_ENTRIES, track_with};
+use bel_host::dbn::sequences::{self, SequenceReader, Slice};
+use bel_host::dbn::{BkBatch, Clusters, Dbn, Method, builders, json, track_stream, track_with};
 use clap::Args;
 use serde_json::{Value, json};
 
-use super::chart::write_kl_plot;
+use super::chart::{write_kl_curves, write_kl_plot};
 use super::{CliError, CliResult, io_error};
 
 /// Seed of the CPTs of the built-in `bat` and `water` networks unless `--model-seed` says
@@ -113,66 +113,8 @@ pub fn load_model(name: &str, model_seed: u64) -> CliResult<Dbn> {
     }
 }
 
-/// Sequences from CSV text (see the module's documentation), keyed by the `sequence` column
-/// in order of appearance, or one sequence without it. Errors name the line.
-pub fn parse_sequences(dbn: &Dbn, text: &str, source: &str) -> CliResult<Vec<Vec<Vec<Option<usize>>>>> {
-    let bad = |line: usize, what: String| CliError::Usage(format!("{source}:{line}: {what}"));
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let Some((_, header)) = lines.next() else { return Err(bad(1, "empty file, expected a header".into())) };
-    let mut columns: Vec<Option<usize>> = Vec::new();
-    for name in header.split(',').map(str::trim) {
-        if name == "sequence" && !columns.contains(&None) {
-            columns.push(None);
-            continue;
-        }
-        let v =
-            dbn.variable_index(name).ok_or_else(|| bad(1, format!("{name:?} is not a variable of {}", dbn.name)))?;
-        if columns.contains(&Some(v)) {
-            return Err(bad(1, format!("{name} appears twice")));
-        }
-        columns.push(Some(v));
-    }
-    let mut order: Vec<String> = Vec::new();
-    let mut seqs: BTreeMap<usize, Vec<Vec<Option<usize>>>> = BTreeMap::new();
-    for (i, line) in lines {
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        if cells.len() != columns.len() {
-            return Err(bad(i + 1, format!("{} fields, the header has {}", cells.len(), columns.len())));
-        }
-        let mut obs = vec![None; dbn.variables.len()];
-        let mut key = String::new();
-        for (j, cell) in cells.iter().enumerate() {
-            match columns[j] {
-                None => key = cell.to_string(),
-                Some(_) if cell.is_empty() => {}
-                Some(v) => {
-                    let states = &dbn.variables[v].states;
-                    let s = states
-                        .iter()
-                        .position(|s| s == cell)
-                        .or_else(|| cell.parse::<usize>().ok().filter(|&s| s < states.len()))
-                        .ok_or_else(|| {
-                            bad(i + 1, format!("{cell:?} is not a state of {} ({states:?})", dbn.variables[v].name))
-                        })?;
-                    obs[v] = Some(s);
-                }
-            }
-        }
-        let idx = order.iter().position(|k| *k == key).unwrap_or_else(|| {
-            order.push(key.clone());
-            order.len() - 1
-        });
-        seqs.entry(idx).or_default().push(obs);
-    }
-    if seqs.is_empty() {
-        return Err(bad(2, "no rows after the header".into()));
-    }
-    Ok(seqs.into_values().collect())
-}
-
-fn read_sequences(dbn: &Dbn, path: &Path) -> CliResult<Vec<Vec<Vec<Option<usize>>>>> {
-    let text = std::fs::read_to_string(path).map_err(io_error(path))?;
-    parse_sequences(dbn, &text, &path.display().to_string())
+fn read_sequences(dbn: &Dbn, path: &Path) -> CliResult<Vec<Vec<Slice>>> {
+    Ok(sequences::read_sequences(dbn, path)?)
 }
 
 /// `exact`, `bk[:..]` or `pf:N[:lw]` (see [`TrackArgs::method`]).
@@ -216,11 +158,6 @@ fn engine(backend: Option<Backend>) -> CliResult<Engine> {
     })?)
 }
 
-fn exact_feasible(dbn: &Dbn) -> bool {
-    let cards = dbn.cardinalities();
-    dbn.interface().iter().try_fold(1usize, |e, &v| e.checked_mul(cards[v])).is_some_and(|e| e <= MAX_KL_ENTRIES)
-}
-
 fn write(path: &Path, text: &str) -> CliResult<()> {
     if let Some(dir) = path.parent()
         && !dir.as_os_str().is_empty()
@@ -230,22 +167,63 @@ fn write(path: &Path, text: &str) -> CliResult<()> {
     std::fs::write(path, text).map_err(io_error(path))
 }
 
-fn posteriors_csv(dbn: &Dbn, t: &Track) -> String {
-    let mut out = String::from("step,variable,state,probability\n");
-    for (step, m) in t.marginals.iter().enumerate() {
-        for (v, p) in m.iter().enumerate() {
-            let var = &dbn.variables[v];
-            for (s, p) in p.iter().enumerate() {
-                out.push_str(&format!("{step},{},{},{p}\n", var.name, var.states[s]));
-            }
-        }
-    }
-    out
-}
-
 fn stats(kl: &[f64]) -> (f64, f64) {
     let mean = kl.iter().sum::<f64>() / kl.len().max(1) as f64;
     (mean, kl.iter().copied().fold(0.0, f64::max))
+}
+
+/// A file created before the work starts (so an unwritable `--out` fails at once), written
+/// through a buffer.
+fn create(path: &Path) -> CliResult<std::io::BufWriter<std::fs::File>> {
+    if let Some(dir) = path.parent()
+        && !dir.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    }
+    Ok(std::io::BufWriter::new(std::fs::File::create(path).map_err(io_error(path))?))
+}
+
+/// A series kept to at most `2 * KEEP` points however long it runs: when full, neighbouring
+/// points merge into their maximum (a plot of a million slices shows the peaks, not noise).
+struct Decimated {
+    points: Vec<(f64, f64)>,
+    /// Slices per point, and the point being filled.
+    width: usize,
+    open: Option<(f64, f64, usize)>,
+    sum: f64,
+    count: usize,
+    max: f64,
+}
+
+impl Decimated {
+    const KEEP: usize = 2048;
+
+    fn new() -> Self {
+        Decimated { points: Vec::new(), width: 1, open: None, sum: 0.0, count: 0, max: 0.0 }
+    }
+
+    fn push(&mut self, t: usize, v: f64) {
+        self.sum += v;
+        self.count += 1;
+        self.max = self.max.max(v);
+        let (x, y, n) = self.open.unwrap_or((t as f64, v, 0));
+        let open = (x, y.max(v), n + 1);
+        if open.2 < self.width {
+            self.open = Some(open);
+            return;
+        }
+        self.open = None;
+        self.points.push((open.0, open.1));
+        if self.points.len() == 2 * Self::KEEP {
+            self.points =
+                self.points.chunks(2).map(|p| (p[0].0, p[0].1.max(p.get(1).map_or(p[0].1, |q| q.1)))).collect();
+            self.width *= 2;
+        }
+    }
+
+    fn series(&self) -> Vec<(f64, f64)> {
+        self.points.iter().copied().chain(self.open.map(|(x, y, _)| (x, y))).collect()
+    }
 }
 
 pub fn run_track(a: TrackArgs) -> CliResult<()> {
@@ -254,53 +232,87 @@ pub fn run_track(a: TrackArgs) -> CliResult<()> {
         return figure(&dbn, &a);
     }
     let path = a.observations.as_ref().ok_or_else(|| CliError::Usage("bel track needs an observations CSV".into()))?;
-    let mut seqs = read_sequences(&dbn, path)?;
-    if seqs.len() > 1 {
-        return track_batch(&a, &dbn, &seqs, path);
-    }
-    let obs = seqs.remove(0);
     let method = parse_method(&dbn, &a.method)?;
+    let reader = SequenceReader::open(&dbn, path)?;
+    let slices: Box<dyn Iterator<Item = bel::Result<Slice>>> = if reader.has_sequence_column() {
+        let mut seqs = sequences::collect_sequences(reader)?;
+        if seqs.len() > 1 {
+            return track_batch(&a, &dbn, &seqs, path);
+        }
+        Box::new(seqs.remove(0).into_iter().map(Ok))
+    } else {
+        Box::new(reader.map(|row| row.map(|(_, slice)| slice)))
+    };
     let engine = if matches!(method, Method::Pf { .. }) { engine(a.backend)? } else { Engine::cpu() };
-    let t = track_with(&dbn, &obs, &method, &engine, a.seed)?;
+    let posteriors_path = a.out.join("posteriors.csv");
+    let mut posteriors = create(&posteriors_path)?;
+    let mut kl = Decimated::new();
+    let exact_method = method == Method::Exact;
+    let summary = {
+        let mut write_step = |t: usize, m: &[Vec<f64>], d: Option<f64>| -> bel::Result<()> {
+            if t == 0 {
+                writeln!(posteriors, "step,variable,state,probability").map_err(write_error(&posteriors_path))?;
+            }
+            for (v, p) in m.iter().enumerate() {
+                let var = &dbn.variables[v];
+                for (s, p) in p.iter().enumerate() {
+                    writeln!(posteriors, "{t},{},{},{p}", var.name, var.states[s])
+                        .map_err(write_error(&posteriors_path))?;
+                }
+            }
+            // Exact filtering is its own reference: a KL of 0 at every slice.
+            if let Some(d) = if exact_method { Some(0.0) } else { d } {
+                kl.push(t, d);
+            }
+            Ok(())
+        };
+        track_stream(&dbn, slices, &method, &engine, a.seed, &mut write_step)?
+    };
+    posteriors.flush().map_err(io_error(&posteriors_path))?;
+    if summary.steps == 0 {
+        return Err(CliError::Usage(format!("{}:2: no rows after the header", path.display())));
+    }
     let mut metrics = json!({
         "model": dbn.name,
         "method": a.method,
-        "steps": obs.len(),
-        "seconds": t.seconds,
-        "log_likelihood": t.log_likelihood,
-        "largest_clique": t.largest_clique,
+        "steps": summary.steps,
+        "seconds": summary.seconds,
+        "log_likelihood": summary.log_likelihood,
+        "largest_clique": summary.largest_clique,
     });
     if let Method::Pf { .. } = method {
         metrics["backend"] = Value::String(engine.describe());
     }
-    let kl = if method == Method::Exact {
-        metrics["seconds_exact"] = json!(t.seconds);
-        Some(vec![0.0; obs.len()])
-    } else if exact_feasible(&dbn) {
-        let exact = track_with(&dbn, &obs, &Method::Exact, &engine, a.seed)?;
+    if exact_method {
+        metrics["seconds_exact"] = json!(summary.seconds);
+    } else if summary.compared {
+        // The exact filter alone over the same slices, for its time (the one run beside the
+        // approximation shares the cache with it).
+        let again = SequenceReader::open(&dbn, path)?;
+        let slices = again.map(|row| row.map(|(_, slice)| slice));
+        let exact = track_stream(&dbn, slices, &Method::Exact, &engine, a.seed, |_, _, _| Ok(()))?;
         metrics["seconds_exact"] = json!(exact.seconds);
-        metrics["speedup"] = json!(exact.seconds / t.seconds.max(1e-12));
+        metrics["speedup"] = json!(exact.seconds / summary.seconds.max(1e-12));
         metrics["kl_kind"] = json!(if matches!(method, Method::Pf { .. }) {
             "sum of per-variable marginal KLs"
         } else {
             "interface joint"
         });
-        t.kl.clone()
-    } else {
-        None
-    };
-    if let Some(kl) = &kl {
-        let (mean, max) = stats(kl);
-        metrics["mean_kl"] = json!(mean);
-        metrics["max_kl"] = json!(max);
-        let title = format!("{}: {} vs exact filtering", dbn.name, a.method);
-        write_kl_plot(&a.out.join("kl.svg"), &a.out.join("kl.png"), &title, &[(a.method.clone(), kl.clone())])?;
     }
-    write(&a.out.join("posteriors.csv"), &posteriors_csv(&dbn, &t))?;
+    if exact_method || summary.compared {
+        metrics["mean_kl"] = json!(kl.sum / kl.count.max(1) as f64);
+        metrics["max_kl"] = json!(kl.max);
+        let title = format!("{}: {} vs exact filtering", dbn.name, a.method);
+        write_kl_curves(&a.out.join("kl.svg"), &a.out.join("kl.png"), &title, &[(a.method.clone(), kl.series())])?;
+    }
     let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Usage(e.to_string()))?;
     write(&a.out.join("metrics.json"), &(text.clone() + "\n"))?;
     println!("{text}");
     Ok(())
+}
+
+fn write_error(path: &Path) -> impl Fn(std::io::Error) -> bel::BelError + '_ {
+    move |e| bel::BelError::InvalidInput(format!("{}: {e}", path.display()))
 }
 
 /// Boyen & Koller (UAI-98), Figure 1: on a sequence sampled from the network, the KL
@@ -381,28 +393,26 @@ pub fn run_sample(a: SampleArgs) -> CliResult<()> {
     let dbn = load_model(&a.model, a.model_seed)?;
     let keep: Vec<usize> = (0..dbn.variables.len()).filter(|&v| a.all || dbn.variables[v].observed).collect();
     let many = a.sequences > 1;
+    let out_name = a.out.as_ref().map_or_else(|| PathBuf::from("<stdout>"), PathBuf::clone);
+    let mut out: Box<dyn Write> = match &a.out {
+        Some(path) => Box::new(create(path)?),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+    };
     let mut header: Vec<&str> = if many { vec!["sequence"] } else { Vec::new() };
     header.extend(keep.iter().map(|&v| dbn.variables[v].name.as_str()));
-    let mut out = header.join(",");
-    out.push('\n');
+    writeln!(out, "{}", header.join(",")).map_err(io_error(&out_name))?;
+    // Drawn and written one slice at a time: memory stays flat whatever --steps says.
     for i in 0..a.sequences {
-        for x in &dbn.sample(a.seed + i as u64, a.steps)? {
+        dbn.sample_each(a.seed + i as u64, a.steps, |x| {
             let mut row: Vec<&str> = keep.iter().map(|&v| dbn.variables[v].states[x[v]].as_str()).collect();
             let id = i.to_string();
             if many {
                 row.insert(0, &id);
             }
-            out.push_str(&row.join(","));
-            out.push('\n');
-        }
+            writeln!(out, "{}", row.join(",")).map_err(write_error(&out_name))
+        })?;
     }
-    match &a.out {
-        Some(path) => write(path, &out),
-        None => {
-            print!("{out}");
-            Ok(())
-        }
-    }
+    out.flush().map_err(io_error(&out_name))
 }
 
 /// Many sequences at once: Boyen-Koller on a [`BkBatch`] on the chosen backend.

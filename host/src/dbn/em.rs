@@ -20,7 +20,7 @@ use bel_kernels::philox;
 
 use super::exact::expected_counts;
 use super::model::{Dbn, TemporalCpt};
-use crate::runtime::{Result, invalid};
+use crate::runtime::{Result, invalid, limits};
 
 /// Options of [`batch_em`] and [`online_em`].
 #[derive(Clone, Debug, PartialEq)]
@@ -152,6 +152,7 @@ pub fn batch_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions) 
     let mut dbn = init.clone();
     let mut lls = Vec::new();
     let mut objective = Vec::new();
+    limits::ITERATIONS.check_usize(opts.iterations, "EM")?;
     for _ in 0..opts.iterations {
         let (prior, transition, ll) = e_step(&dbn, data)?;
         let obj = ll + log_prior(&dbn, opts.pseudo_count);
@@ -181,6 +182,7 @@ pub fn online_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions)
     let mut objective = vec![lls[0] + log_prior(&dbn, opts.pseudo_count)];
     let mut stats: Option<(Tables, Tables)> = None;
     let mut k = 0usize;
+    limits::ITERATIONS.check_usize(opts.iterations, "EM")?;
     for _ in 0..opts.iterations {
         for (i, s) in data.iter().enumerate() {
             let c = expected_counts(&dbn, s).map_err(|e| invalid(format!("sequence {i}: {e}")))?;

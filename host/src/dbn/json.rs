@@ -82,7 +82,7 @@ struct FileTransition {
 
 /// Reads a 2TBN from a JSON file; errors name the file.
 pub fn read(path: &Path) -> Result<Dbn> {
-    let text = std::fs::read_to_string(path).map_err(|e| invalid(format!("{}: {e}", path.display())))?;
+    let text = crate::pgm::source::read_text(path)?;
     parse(&text, &path.display().to_string())
 }
 
@@ -109,13 +109,8 @@ pub fn parse(text: &str, source: &str) -> Result<Dbn> {
         transition.push(TemporalCpt { previous, current, table: t.table.clone() });
     }
     let dbn = Dbn { name: file.name, variables, prior, transition };
-    dbn.validate().map_err(|e| invalid(format!("{source}: {}", strip(&e.to_string()))))?;
+    dbn.validate().map_err(|e| invalid(format!("{source}: {}", e.detail())))?;
     Ok(dbn)
-}
-
-/// The error text without the `invalid input: ` prefix its display adds.
-fn strip(msg: &str) -> &str {
-    msg.split_once(": ").filter(|(head, _)| head.starts_with("invalid")).map_or(msg, |(_, rest)| rest)
 }
 
 /// The network as JSON in the format above; `description` is written when given. Errors on a

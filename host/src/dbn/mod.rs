@@ -20,6 +20,7 @@ pub mod json;
 pub mod model;
 pub mod particle;
 pub mod run;
+pub mod sequences;
 mod tree;
 
 pub use batch::BkBatch;
@@ -27,4 +28,4 @@ pub use boyen_koller::{BkFilter, Clusters};
 pub use exact::{ExactFilter, ExpectedCounts, Filtered, Smoothed};
 pub use model::{Dbn, SliceVar, TemporalCpt};
 pub use particle::ParticleFilter;
-pub use run::{Method, Track, track, track_with};
+pub use run::{Method, Summary, Track, track, track_stream, track_with};

@@ -3,7 +3,7 @@
 //! over any number of slices, which is how the tests check the filters.
 
 use crate::pgm::network::{BayesNet, Cpt, Variable};
-use crate::runtime::{Result, invalid};
+use crate::runtime::{Result, invalid, limits};
 
 /// Rows may miss 1 by this much: JSON files written with a few decimals still load.
 pub const ROW_SUM_TOLERANCE: f64 = 1e-6;
@@ -148,21 +148,35 @@ impl Dbn {
 
     /// `steps` slices drawn by forward sampling, every variable's state per slice. The uniforms
     /// come from Philox keyed by `seed` (stream 0, counter = slice, one draw per variable), as in
-    /// [`BayesNet::sample`], so a seed gives the same trajectory on every machine.
+    /// [`BayesNet::sample`], so a seed gives the same trajectory on every machine. Errors on a
+    /// network that fails [`Dbn::validate`] and on more steps than [`limits::STEPS`] allows;
+    /// [`Dbn::sample_each`] draws the same slices one at a time, without keeping them.
     pub fn sample(&self, seed: u64, steps: usize) -> Result<Vec<Vec<usize>>> {
+        limits::STEPS.check_usize(steps, &format!("sampling {}", self.name))?;
+        let mut out = Vec::with_capacity(steps);
+        self.sample_each(seed, steps, |x| {
+            out.push(x.to_vec());
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
+    /// The slices of [`Dbn::sample`] handed to `each` in order as they are drawn, so that
+    /// memory stays flat however many there are; `each`'s error stops the sampling.
+    pub fn sample_each(&self, seed: u64, steps: usize, mut each: impl FnMut(&[usize]) -> Result<()>) -> Result<()> {
         use bel_kernels::philox;
         self.validate()?;
+        limits::STEPS.check_usize(steps, &format!("sampling {}", self.name))?;
         let cards = self.cardinalities();
         let key = philox::key(seed);
         let orders = [Self::topological_order(&self.prior), Self::topological_order(&self.transition)];
-        let mut out: Vec<Vec<usize>> = Vec::with_capacity(steps);
+        let mut prev: Vec<usize> = Vec::new();
+        let mut x = vec![0; cards.len()];
         for t in 0..steps {
             let (cpts, order) = if t == 0 { (&self.prior, &orders[0]) } else { (&self.transition, &orders[1]) };
-            let mut x = vec![0; cards.len()];
             for &v in order {
                 let cpt = &cpts[v];
-                let prev = out.last();
-                let row = cpt.previous.iter().fold(0, |r, &p| r * cards[p] + prev.map_or(0, |s| s[p]));
+                let row = cpt.previous.iter().fold(0, |r, &p| r * cards[p] + prev.get(p).copied().unwrap_or(0));
                 let row = cpt.current.iter().fold(row, |r, &p| r * cards[p] + x[p]);
                 let u = f64::from(philox::draw(key, 0, philox::counter_words(t as u64), v as u32)[0]) / 4294967296.0;
                 let probs = &cpt.table[row * cards[v]..(row + 1) * cards[v]];
@@ -176,9 +190,11 @@ impl Dbn {
                     })
                     .unwrap_or(cards[v] - 1);
             }
-            out.push(x);
+            each(&x)?;
+            std::mem::swap(&mut prev, &mut x);
+            x.resize(cards.len(), 0);
         }
-        Ok(out)
+        Ok(())
     }
 
     /// What a filter sees of a sampled trajectory: the observed variables' states, `None` for

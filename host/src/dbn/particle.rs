@@ -25,7 +25,7 @@ use bel_kernels::resample::Scheme;
 use rayon::prelude::*;
 
 use super::model::{Dbn, TemporalCpt};
-use crate::runtime::{Engine, Result, invalid};
+use crate::runtime::{Engine, Result, invalid, limits};
 
 /// Philox stream of the resampling offsets; the slice draws use [`DRAW_STREAM`] onwards.
 pub const RESAMPLE_STREAM: u32 = 15;
@@ -98,6 +98,7 @@ impl<'e> ParticleFilter<'e> {
         if particles == 0 || particles > u32::MAX as usize {
             return Err(invalid(format!("{particles} particles: need between 1 and 2^32 - 1")));
         }
+        limits::PARTICLES.check_usize(particles, "the particle filter")?;
         let cards = dbn.cardinalities();
         if let Some(v) = cards.iter().position(|&k| k > 256) {
             return Err(invalid(format!(

@@ -67,96 +67,146 @@ pub fn track_with(
 ) -> Result<Track> {
     dbn.check_observations(observations)?;
     let mut marginals = Vec::with_capacity(observations.len());
-    match method {
-        Method::Exact => {
-            let start = Instant::now();
-            let mut f = ExactFilter::new(dbn)?;
-            let mut seconds = start.elapsed().as_secs_f64();
-            for obs in observations {
-                let start = Instant::now();
-                f.step(obs)?;
-                seconds += start.elapsed().as_secs_f64();
-                marginals.push(f.marginals().to_vec());
-            }
-            Ok(Track {
-                marginals,
-                log_likelihood: f.log_likelihood(),
-                seconds,
-                kl: None,
-                kl_seconds: 0.0,
-                largest_clique: f.largest_clique(),
-            })
+    let mut kl = Vec::new();
+    let summary = track_stream(dbn, observations.iter().cloned().map(Ok), method, engine, seed, |_, m, d| {
+        marginals.push(m.to_vec());
+        kl.extend(d);
+        Ok(())
+    })?;
+    Ok(Track {
+        marginals,
+        log_likelihood: summary.log_likelihood,
+        seconds: summary.seconds,
+        kl: summary.compared.then_some(kl),
+        kl_seconds: summary.kl_seconds,
+        largest_clique: summary.largest_clique,
+    })
+}
+
+/// What [`track_stream`] reports once the stream ends.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Summary {
+    pub steps: usize,
+    pub log_likelihood: f64,
+    /// As [`Track::seconds`].
+    pub seconds: f64,
+    /// Whether each step was compared with exact filtering (see [`Track::kl`]).
+    pub compared: bool,
+    pub kl_seconds: f64,
+    pub largest_clique: usize,
+}
+
+/// Slices a stream is read and filtered in at a time: large enough that a chunk of
+/// approximate steps runs alone (interleaved with the exact filter and the divergences, a
+/// step would find its tables evicted and cost several times more), small enough that
+/// memory does not grow with the stream.
+pub const CHUNK: usize = 4096;
+
+/// The filter [`track_stream`] runs.
+enum Running<'e> {
+    Exact(Box<ExactFilter>),
+    Bk(Box<BkFilter>),
+    Pf(Box<ParticleFilter<'e>>),
+}
+
+impl Running<'_> {
+    fn step(&mut self, obs: &[Option<usize>]) -> Result<f64> {
+        match self {
+            Running::Exact(f) => f.step(obs),
+            Running::Bk(f) => f.step(obs),
+            Running::Pf(f) => f.step(obs),
         }
-        Method::Bk(clusters) => {
-            // Timed alone: interleaved with the exact filter and the divergences, a step
-            // would find its tables evicted and cost several times more.
-            let start = Instant::now();
-            let mut f = BkFilter::new(dbn, clusters)?;
-            let mut seconds = start.elapsed().as_secs_f64();
-            for obs in observations {
-                let start = Instant::now();
-                f.step(obs)?;
-                seconds += start.elapsed().as_secs_f64();
-                marginals.push(f.marginals().to_vec());
-            }
-            let start = Instant::now();
-            let kl = match exact_entries(dbn) {
-                Some(e) if e <= MAX_KL_ENTRIES => {
-                    let mut exact = ExactFilter::new(dbn)?;
-                    let mut again = BkFilter::new(dbn, clusters)?;
-                    let mut kl = Vec::with_capacity(observations.len());
-                    for obs in observations {
-                        exact.step(obs)?;
-                        again.step(obs)?;
-                        if let Some(p) = exact.belief()? {
-                            kl.push(kl_divergence(&p, &again.joint()?)?);
-                        }
-                    }
-                    Some(kl)
-                }
-                _ => None,
-            };
-            Ok(Track {
-                marginals,
-                log_likelihood: f.log_likelihood(),
-                seconds,
-                kl,
-                kl_seconds: start.elapsed().as_secs_f64(),
-                largest_clique: f.largest_clique(),
-            })
+    }
+
+    fn marginals(&self) -> &[Vec<f64>] {
+        match self {
+            Running::Exact(f) => f.marginals(),
+            Running::Bk(f) => f.marginals(),
+            Running::Pf(f) => f.marginals(),
         }
+    }
+}
+
+/// [`track_with`] over a stream of slices read [`CHUNK`] at a time: `each(t, marginals, kl)`
+/// gets every slice's filtered marginals as soon as its chunk is done, with its divergence
+/// from exact filtering where that is computed (see [`Track::kl`]), so memory stays flat
+/// however long the stream. A slice the stream fails to give, or `each`'s error, stops the
+/// run.
+pub fn track_stream(
+    dbn: &Dbn,
+    slices: impl IntoIterator<Item = Result<Vec<Option<usize>>>>,
+    method: &Method,
+    engine: &Engine,
+    seed: u64,
+    mut each: impl FnMut(usize, &[Vec<f64>], Option<f64>) -> Result<()>,
+) -> Result<Summary> {
+    let start = Instant::now();
+    let mut f = match method {
+        Method::Exact => Running::Exact(Box::new(ExactFilter::new(dbn)?)),
+        Method::Bk(clusters) => Running::Bk(Box::new(BkFilter::new(dbn, clusters)?)),
         &Method::Pf { particles, likelihood_weighted } => {
-            let start = Instant::now();
-            let mut f = ParticleFilter::new(dbn, engine, particles, likelihood_weighted, seed)?;
-            let mut seconds = start.elapsed().as_secs_f64();
-            for obs in observations {
-                let start = Instant::now();
-                f.step(obs)?;
-                seconds += start.elapsed().as_secs_f64();
-                marginals.push(f.marginals().to_vec());
-            }
-            let start = Instant::now();
-            let kl = match exact_entries(dbn) {
-                Some(e) if e <= MAX_KL_ENTRIES => {
-                    let mut exact = ExactFilter::new(dbn)?;
-                    let mut kl = Vec::with_capacity(observations.len());
-                    for (obs, m) in observations.iter().zip(&marginals) {
-                        exact.step(obs)?;
-                        kl.push(marginal_kl(exact.marginals(), m));
-                    }
-                    Some(kl)
-                }
-                _ => None,
-            };
-            Ok(Track {
-                marginals,
-                log_likelihood: f.log_likelihood(),
-                seconds,
-                kl,
-                kl_seconds: start.elapsed().as_secs_f64(),
-                largest_clique: 0,
-            })
+            Running::Pf(Box::new(ParticleFilter::new(dbn, engine, particles, likelihood_weighted, seed)?))
         }
+    };
+    let mut seconds = start.elapsed().as_secs_f64();
+    let compared = *method != Method::Exact && exact_entries(dbn).is_some_and(|e| e <= MAX_KL_ENTRIES);
+    let mut exact = if compared { Some(ExactFilter::new(dbn)?) } else { None };
+    let mut again = match method {
+        Method::Bk(clusters) if compared => Some(BkFilter::new(dbn, clusters)?),
+        _ => None,
+    };
+    let mut slices = slices.into_iter();
+    let (mut chunk, mut marginals, mut kl) = (Vec::with_capacity(CHUNK), Vec::new(), Vec::new());
+    let (mut steps, mut kl_seconds) = (0, 0.0);
+    loop {
+        chunk.clear();
+        for slice in slices.by_ref().take(CHUNK) {
+            chunk.push(slice?);
+        }
+        if chunk.is_empty() {
+            break;
+        }
+        dbn.check_observations(&chunk)?;
+        marginals.resize_with(chunk.len(), Vec::new);
+        for (obs, m) in chunk.iter().zip(&mut marginals) {
+            let timer = Instant::now();
+            f.step(obs)?;
+            seconds += timer.elapsed().as_secs_f64();
+            copy_into(m, f.marginals());
+        }
+        let timer = Instant::now();
+        kl.clear();
+        if let Some(exact) = exact.as_mut() {
+            for (obs, m) in chunk.iter().zip(&marginals) {
+                exact.step(obs)?;
+                kl.push(match again.as_mut() {
+                    Some(again) => {
+                        again.step(obs)?;
+                        exact.belief()?.map(|p| kl_divergence(&p, &again.joint()?)).transpose()?
+                    }
+                    None => Some(marginal_kl(exact.marginals(), m)),
+                });
+            }
+        }
+        kl_seconds += timer.elapsed().as_secs_f64();
+        for (i, m) in marginals.iter().enumerate() {
+            each(steps + i, m, kl.get(i).copied().flatten())?;
+        }
+        steps += chunk.len();
+    }
+    let (log_likelihood, largest_clique) = match &f {
+        Running::Exact(f) => (f.log_likelihood(), f.largest_clique()),
+        Running::Bk(f) => (f.log_likelihood(), f.largest_clique()),
+        Running::Pf(f) => (f.log_likelihood(), 0),
+    };
+    Ok(Summary { steps, log_likelihood, seconds, compared, kl_seconds, largest_clique })
+}
+
+/// `to = from`, reusing `to`'s allocations.
+fn copy_into(to: &mut Vec<Vec<f64>>, from: &[Vec<f64>]) {
+    to.resize_with(from.len(), Vec::new);
+    for (a, b) in to.iter_mut().zip(from) {
+        a.clone_from(b);
     }
 }
 

@@ -25,6 +25,7 @@ use std::path::Path;
 
 use super::network::{BayesNet, Cpt, Variable};
 use super::tokens::{Cursor, Kind, Lexicon, Token, tokenize};
+use crate::runtime::limits::{self, checked_product};
 use crate::runtime::{BelError, Result, invalid};
 
 /// How far a CPT row's sum may stray from 1: the published tables are rounded to a few digits.
@@ -368,12 +369,23 @@ fn table(
 ) -> Result<Vec<f64>> {
     let name = &variables[child].name;
     let k = variables[child].states.len();
-    let configs: usize = parents.iter().map(|&p| variables[p].states.len()).product();
-    let mut table = vec![f64::NAN; configs * k];
-    let mut seen = vec![None; configs];
     if c.entries.is_empty() {
         return Err(error(c.line, format!("probability block of {name} has no entries")));
     }
+    // The size is checked, and the rows counted, before the table is allocated: a short file
+    // may declare a table of terabytes.
+    let entries = checked_product(parents.iter().map(|&p| variables[p].states.len()).chain([k]));
+    limits::TABLE_ENTRIES.check(entries, &format!("the CPT of {name}")).map_err(|e| error(c.line, e.detail()))?;
+    let configs: usize = parents.iter().map(|&p| variables[p].states.len()).product();
+    if c.entries.len() > configs {
+        return Err(error(
+            c.line,
+            format!("{name} has {configs} parent configurations but the block gives {} rows", c.entries.len()),
+        ));
+    }
+    // Rows first, the table after: a block that misses rows is refused without allocating.
+    let mut rows: Vec<(usize, &[f64])> = Vec::with_capacity(c.entries.len());
+    let mut seen: HashMap<usize, usize> = HashMap::with_capacity(c.entries.len());
     for e in &c.entries {
         let config = match &e.states {
             None if !parents.is_empty() => {
@@ -404,7 +416,7 @@ fn table(
                 config
             }
         };
-        if let Some(first) = seen[config].replace(e.line) {
+        if let Some(first) = seen.insert(config, e.line) {
             return Err(error(e.line, format!("{name}: this parent configuration was already given at line {first}")));
         }
         if e.values.len() != k {
@@ -417,9 +429,9 @@ fn table(
         if (sum - 1.0).abs() > ROW_SUM_TOLERANCE {
             return Err(error(e.line, format!("probabilities of {name} sum to {sum}, not 1")));
         }
-        table[config * k..(config + 1) * k].copy_from_slice(&e.values);
+        rows.push((config, &e.values));
     }
-    if let Some(missing) = seen.iter().position(Option::is_none) {
+    if let Some(missing) = (0..configs).find(|c| !seen.contains_key(c)) {
         let mut states = Vec::new();
         let mut rest = missing;
         for &p in parents.iter().rev() {
@@ -429,6 +441,10 @@ fn table(
         }
         states.reverse();
         return Err(error(c.line, format!("{name} has no row for parent states ({})", states.join(", "))));
+    }
+    let mut table = vec![0.0; configs * k];
+    for (config, values) in rows {
+        table[config * k..(config + 1) * k].copy_from_slice(values);
     }
     Ok(table)
 }

@@ -242,6 +242,18 @@ impl Factor {
         Ok(self.without_axis(axis, log_values))
     }
 
+    /// The factor divided by its largest entry, and the log of that entry: a product of
+    /// factors so scaled adds numbers near 0, where one of raw log densities (-5e15 under
+    /// evidence at 1e6 standard deviations) would round every small term away. A factor
+    /// whose entries are all 0 is returned as it is, with a log scale of minus infinity.
+    pub fn scaled_to_max(mut self) -> (Factor, f64) {
+        let top = self.log_values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if top > f64::NEG_INFINITY {
+            self.log_values.iter_mut().for_each(|x| *x -= top);
+        }
+        (self, top)
+    }
+
     /// The factor scaled to sum to 1, and the log of the sum it had (the log probability of
     /// the evidence, when the factor is a posterior before normalisation). Errors when every
     /// entry is zero, since nothing can then be normalised.

@@ -56,10 +56,14 @@ impl JunctionTree {
     /// CPT's family made a clique) triangulate it; the maximal ones are joined by a maximum
     /// spanning tree on separator sizes, which for the cliques of a chordal graph has the
     /// junction tree property. Each CPT goes to the smallest clique holding its family. Errors
-    /// on a network that fails [`BayesNet::validate`] and on a clique table above
+    /// on a network that fails [`BayesNet::validate`] or has no variables, and on a clique table above
     /// [`MAX_ENTRIES`].
     pub fn build(net: &BayesNet) -> Result<JunctionTree> {
         net.validate()?;
+        if net.variables.is_empty() {
+            let which = if net.name.is_empty() { "the network".to_string() } else { format!("network {}", net.name) };
+            return Err(invalid(format!("{which} declares no variables, so there is nothing to infer")));
+        }
         let names: Vec<&str> = net.variables.iter().map(|v| v.name.as_str()).collect();
         let mut tree = Self::compile(&net.name, &names, net.cardinalities(), &net.factors()?)?;
         tree.net = Some(net.clone());
@@ -72,6 +76,9 @@ impl JunctionTree {
     /// [`JunctionTree::calibrate_states`]. Errors when a factor names a variable out of range or
     /// disagrees with `cards`, and on a clique table above [`MAX_ENTRIES`].
     pub fn from_factors(cards: Vec<usize>, factors: &[Factor]) -> Result<JunctionTree> {
+        if cards.is_empty() {
+            return Err(invalid("junction tree: the model has no variables, so there is nothing to infer"));
+        }
         for f in factors {
             if let Some((&v, &c)) = f.vars().iter().zip(f.cards()).find(|&(&v, &c)| cards.get(v) != Some(&c)) {
                 return Err(invalid(format!(

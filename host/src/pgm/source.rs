@@ -4,22 +4,54 @@
 use std::io::Read;
 use std::path::Path;
 
-use crate::runtime::{Result, invalid};
+use crate::runtime::{Result, invalid, limits};
 
-/// The whole text of `path`; errors name the file and say whether it was missing, not gzip or
-/// not UTF-8.
+/// The whole text of `path`; errors name the file and say whether it was missing, not gzip,
+/// not UTF-8 or larger than [`limits::INPUT_BYTES`] (after decompression: the cap is applied
+/// to the stream, so a gzip bomb or an endless device stops at the limit instead of filling
+/// the memory). A leading byte-order mark is dropped.
 pub fn read_text(path: &Path) -> Result<String> {
-    let bytes = std::fs::read(path).map_err(|e| invalid(format!("{}: {e}", path.display())))?;
-    let bytes = if path.extension().is_some_and(|e| e == "gz") {
-        let mut out = Vec::new();
-        flate2::read::GzDecoder::new(bytes.as_slice())
-            .read_to_end(&mut out)
-            .map_err(|e| invalid(format!("{}: not a readable gzip file: {e}", path.display())))?;
-        out
-    } else {
-        bytes
+    read_text_within(path, limits::INPUT_BYTES.value()?)
+}
+
+/// [`read_text`] with a cap of `limit` bytes.
+fn read_text_within(path: &Path, limit: u64) -> Result<String> {
+    let name = path.display();
+    let file = std::fs::File::open(path).map_err(|e| invalid(format!("{name}: {e}")))?;
+    let too_large = || {
+        invalid(format!(
+            "{name}: larger than the limit of {limit} bytes of input; set {} to raise it",
+            limits::INPUT_BYTES.var
+        ))
     };
-    String::from_utf8(bytes).map_err(|e| invalid(format!("{}: not UTF-8 text: {e}", path.display())))
+    if file.metadata().is_ok_and(|m| m.is_file() && m.len() > limit) && !is_gzip(path) {
+        return Err(too_large());
+    }
+    let mut bytes = Vec::new();
+    let read = if is_gzip(path) {
+        flate2::read::GzDecoder::new(std::io::BufReader::new(file)).take(limit + 1).read_to_end(&mut bytes)
+    } else {
+        file.take(limit + 1).read_to_end(&mut bytes)
+    };
+    read.map_err(|e| {
+        if is_gzip(path) {
+            invalid(format!("{name}: not a readable gzip file: {e}"))
+        } else {
+            invalid(format!("{name}: {e}"))
+        }
+    })?;
+    if bytes.len() as u64 > limit {
+        return Err(too_large());
+    }
+    let text = String::from_utf8(bytes).map_err(|e| invalid(format!("{name}: not UTF-8 text: {e}")))?;
+    Ok(match text.strip_prefix('\u{feff}') {
+        Some(rest) => rest.to_string(),
+        None => text,
+    })
+}
+
+fn is_gzip(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e == "gz")
 }
 
 /// The path without a trailing `.gz`, whose extension then names the format.
@@ -48,5 +80,24 @@ mod tests {
         assert!(err.contains("gzip") && err.contains("bel-source"), "{err}");
         std::fs::remove_file(&tmp).unwrap();
         assert!(read_text(&dir.join("missing.bif")).unwrap_err().to_string().contains("missing.bif"));
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_dropped_and_endless_input_stops_at_the_limit() {
+        let tmp = std::env::temp_dir().join(format!("bel-source-bom-{}.bif", std::process::id()));
+        std::fs::write(&tmp, "\u{feff}network x {\n}\n").unwrap();
+        assert_eq!(read_text(&tmp).unwrap(), "network x {\n}\n");
+        std::fs::remove_file(&tmp).unwrap();
+        // Before the cap, /dev/zero was read until the memory ran out.
+        let err = read_text_within(Path::new("/dev/zero"), 1 << 16).unwrap_err().to_string();
+        assert!(err.contains("BEL_MAX_INPUT_BYTES") && err.contains("65536"), "{err}");
+        // A small gzip that inflates past the limit is stopped while it inflates.
+        let bomb = std::env::temp_dir().join(format!("bel-source-bomb-{}.bif.gz", std::process::id()));
+        let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        std::io::Write::write_all(&mut enc, &vec![b' '; 1 << 20]).unwrap();
+        std::fs::write(&bomb, enc.finish().unwrap()).unwrap();
+        assert!(std::fs::metadata(&bomb).unwrap().len() < 1 << 16);
+        assert!(read_text_within(&bomb, 1 << 16).unwrap_err().to_string().contains("larger than the limit"));
+        std::fs::remove_file(&bomb).unwrap();
     }
 }

@@ -25,6 +25,17 @@ pub enum BelError {
     TooLarge { what: String, needed: u64, limit: u64 },
 }
 
+impl BelError {
+    /// The message without the `invalid input: ` prefix that the display adds, for an error
+    /// that is passed on with its source prefixed ("file:line: ...") so it reads once.
+    pub fn detail(&self) -> String {
+        match self {
+            BelError::InvalidInput(m) => m.clone(),
+            other => other.to_string(),
+        }
+    }
+}
+
 pub type Result<T> = std::result::Result<T, BelError>;
 
 /// Shorthand for an [`BelError::InvalidInput`].

@@ -45,9 +45,11 @@ impl AdapterSummary {
     }
 }
 
-fn instance() -> wgpu::Instance {
+/// An instance of `backends` only: one that includes GL initialises EGL, which prints
+/// "XDG_RUNTIME_DIR is invalid" on headless machines even when Vulkan is then chosen.
+fn instance(backends: wgpu::Backends) -> wgpu::Instance {
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-    desc.backends = wgpu::Backends::all();
+    desc.backends = backends;
     wgpu::Instance::new(desc)
 }
 
@@ -76,14 +78,13 @@ fn enumerate(instance: &wgpu::Instance, backends: wgpu::Backends) -> Vec<wgpu::A
 /// Adapters to choose from: Vulkan, Metal and DX12 first; GL only when none of those exists
 /// (probing GL also prints EGL noise on headless machines).
 fn candidates() -> Vec<wgpu::Adapter> {
-    let instance = instance();
-    let primary = enumerate(&instance, wgpu::Backends::PRIMARY);
-    if primary.is_empty() { enumerate(&instance, wgpu::Backends::GL) } else { primary }
+    let primary = enumerate(&instance(wgpu::Backends::PRIMARY), wgpu::Backends::PRIMARY);
+    if primary.is_empty() { enumerate(&instance(wgpu::Backends::GL), wgpu::Backends::GL) } else { primary }
 }
 
 /// Every adapter wgpu finds, hardware first, Vulkan before GL.
 pub fn list_adapters() -> Vec<AdapterSummary> {
-    let mut v: Vec<AdapterSummary> = enumerate(&instance(), wgpu::Backends::all())
+    let mut v: Vec<AdapterSummary> = enumerate(&instance(wgpu::Backends::all()), wgpu::Backends::all())
         .iter()
         .map(|a| AdapterSummary { info: a.get_info(), limits: a.limits(), features: a.features() })
         .collect();

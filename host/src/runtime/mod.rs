@@ -5,11 +5,13 @@ mod backend;
 pub mod dispatch;
 mod error;
 mod gpu;
+pub mod limits;
 mod pool;
 
 pub use backend::Backend;
 pub use error::{BelError, Result, invalid};
 pub use gpu::{AdapterSummary, Binding, Gpu, GpuOptions, hardware_adapter_present, list_adapters};
+pub use limits::Limit;
 pub use pool::BufferPool;
 /// wgpu itself, for embedders that report on or hand in devices.
 pub use wgpu;

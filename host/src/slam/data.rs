@@ -3,6 +3,12 @@
 use bel_kernels::slam_model::Motion;
 use glam::DVec2;
 
+use crate::runtime::{Result, invalid};
+
+/// The largest size of a control reading [`Dataset::validate`] accepts (m/s, rad/s or a
+/// steering angle in rad): far beyond any vehicle, far below where squares overflow.
+pub const MAX_CONTROL: f64 = 1e6;
+
 /// A range-bearing detection; the bearing is relative to the heading, left positive.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Observation {
@@ -62,6 +68,78 @@ pub struct Dataset {
 }
 
 impl Dataset {
+    /// Checks that every model parameter and every reading is a finite number (a NaN laser
+    /// offset or an odometry speed of 1e300 m/s turns every later pose into NaN), that noise
+    /// levels, ranges and time steps are not negative, and that time does not run backwards.
+    /// The error names the parameter, or the record by its position and time.
+    pub fn validate(&self) -> Result<()> {
+        let s = &self.setup;
+        let name = &self.name;
+        let mut params: Vec<(&str, f64)> = vec![
+            ("the first control's noise", s.control_noise[0]),
+            ("the second control's noise", s.control_noise[1]),
+            ("the range noise", s.measurement_noise[0]),
+            ("the bearing noise", s.measurement_noise[1]),
+            ("the maximum range", s.max_range),
+            ("the field of view", s.field_of_view),
+        ];
+        if let Motion::Ackermann(a) = s.motion {
+            params.extend([
+                ("the wheelbase L", a.l),
+                ("the encoder offset H", a.h),
+                ("the laser offset a", a.a),
+                ("the laser offset b", a.b),
+            ]);
+        }
+        for (what, v) in params {
+            if !v.is_finite() || (v < 0.0 && !what.starts_with("the laser offset")) {
+                return Err(invalid(format!("{name}: {what} is {v}; it must be a finite number, not negative")));
+            }
+        }
+        if s.start_pose.iter().any(|v| !v.is_finite()) {
+            return Err(invalid(format!("{name}: the start pose {:?} is not finite", s.start_pose)));
+        }
+        let mut last = f64::NEG_INFINITY;
+        for (i, e) in self.events.iter().enumerate() {
+            let t = e.time();
+            let bad = |what: String| invalid(format!("{name}: record {} (t = {t}): {what}", i + 1));
+            if !t.is_finite() {
+                return Err(bad("the time is not finite".into()));
+            }
+            if t < last {
+                return Err(bad(format!("time runs backwards (the record before is at {last})")));
+            }
+            last = t;
+            match e {
+                Event::Odometry { u, dt, .. } => {
+                    // Faster than any vehicle and any turn rate: such a reading is corrupt, and
+                    // squared in the covariances it overflows to infinity.
+                    if u.iter().any(|v| !v.is_finite() || v.abs() > MAX_CONTROL) || !dt.is_finite() || *dt < 0.0 {
+                        return Err(bad(format!(
+                            "odometry {u:?} over dt = {dt} is not a reading: controls must be finite and at most                              {MAX_CONTROL:e} in size, dt finite and not negative"
+                        )));
+                    }
+                }
+                Event::Scan { obs, .. } => {
+                    if let Some(o) =
+                        obs.iter().find(|o| !(o.range.is_finite() && o.range >= 0.0 && o.bearing.is_finite()))
+                    {
+                        return Err(bad(format!(
+                            "a detection at range {} and bearing {} is not a reading (a finite range >= 0 and a finite bearing)",
+                            o.range, o.bearing
+                        )));
+                    }
+                }
+                Event::Gps { xy, .. } => {
+                    if !xy.is_finite() {
+                        return Err(bad(format!("the GPS fix ({}, {}) is not finite", xy.x, xy.y)));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     pub fn scans(&self) -> usize {
         self.events.iter().filter(|e| matches!(e, Event::Scan { .. })).count()
     }

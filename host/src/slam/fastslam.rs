@@ -19,7 +19,7 @@ use super::data::Observation;
 use super::filter::{Existence, LandmarkEstimate, Setup, SlamFilter};
 use super::map::{Key, Landmark, LandmarkMap};
 use crate::ops::Scheme;
-use crate::runtime::{Engine, Result, invalid};
+use crate::runtime::{Engine, Result, invalid, limits};
 
 /// FastSLAM 1.0 (pose sampled from the motion model) or 2.0 (pose sampled from a proposal that
 /// includes the scan's observations).
@@ -115,14 +115,18 @@ fn to_f32(v: [f64; 3]) -> [f32; 3] {
 
 impl FastSlam {
     pub fn new(engine: Engine, setup: Setup, cfg: FastSlamConfig) -> Result<FastSlam> {
-        if cfg.particles == 0 || cfg.particles > u32::MAX as usize / 2 {
-            return Err(invalid(format!("FastSLAM needs between 1 and 2^31 particles, got {}", cfg.particles)));
+        if cfg.particles == 0 {
+            return Err(invalid("FastSLAM needs at least one particle"));
         }
-        if cfg.measurement_inflation.is_nan() || cfg.measurement_inflation <= 0.0 {
+        limits::PARTICLES.check_usize(cfg.particles, "FastSLAM")?;
+        if cfg.particles > u32::MAX as usize / 2 {
+            return Err(invalid(format!("FastSLAM indexes particles in 31 bits: {} are too many", cfg.particles)));
+        }
+        if !cfg.measurement_inflation.is_finite() || cfg.measurement_inflation <= 0.0 {
             return Err(invalid("FastSLAM's measurement_inflation must be positive"));
         }
         if cfg.max_candidates == 0
-            || cfg.gate_radius.is_nan()
+            || !cfg.gate_radius.is_finite()
             || cfg.gate_radius <= 0.0
             || !cfg.new_landmark_loglik.is_finite()
         {

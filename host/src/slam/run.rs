@@ -10,7 +10,7 @@ use super::ekf::{Ekf, EkfConfig};
 use super::fastslam::{FastSlam, FastSlamConfig, Version};
 use super::filter::{LandmarkEstimate, SlamFilter};
 use super::metrics::{GpsFit, fit_gps, pose_nees, rms_truth};
-use crate::runtime::{BelError, Engine, Result};
+use crate::runtime::{BelError, Engine, Result, invalid};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Algorithm {
@@ -74,6 +74,7 @@ pub fn run(
     cfg: &RunConfig,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<RunResult> {
+    ds.validate()?;
     let setup = ds.setup;
     let mut filter: Box<dyn SlamFilter> = match cfg.algorithm {
         Algorithm::Ekf => Box::new(Ekf::new(setup, cfg.ekf)),
@@ -94,8 +95,17 @@ pub fn run(
             Event::Gps { t, xy } => gps.push((*t, *xy)),
             Event::Scan { t, obs } => {
                 filter.scan(*t, obs)?;
+                let (est, cov) = filter.pose();
+                // Never a silent NaN: a filter that has diverged stops with the scan it broke at.
+                if est.iter().chain(cov.iter().flatten()).any(|v| !v.is_finite()) {
+                    return Err(invalid(format!(
+                        "{}: {} diverged at scan {} (t = {t}): its pose estimate is no longer finite",
+                        ds.name,
+                        cfg.algorithm.name(),
+                        scans + 1
+                    )));
+                }
                 if let Some(tp) = truth.and_then(|tr| tr.poses.get(scans)) {
-                    let (est, cov) = filter.pose();
                     nees.extend(pose_nees(est, cov, tp.1));
                 }
                 scans += 1;

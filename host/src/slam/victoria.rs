@@ -28,7 +28,7 @@ pub const MAX_RANGE: f64 = 75.0;
 pub const START_POSE: [f64; 3] = [-67.6493, -41.7142, 36.0 * std::f64::consts::PI / 180.0];
 
 fn read(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|e| invalid(format!("{}: {e}", path.display())))
+    crate::pgm::source::read_text(path)
 }
 
 /// Rows of a headed CSV as numbers; errors name the file and line.

@@ -609,14 +609,23 @@ pub fn infer(
     let enumerated = e.posterior()?;
     let observed = e.observed().to_vec();
     let cards = net.clg.discrete.cardinalities();
+    let conditioned: Vec<Conditioned> =
+        e.hypotheses().iter().map(|h| e.conditioned(&h.states)).collect::<Result<_>>()?;
+    // Densities relative to the largest before the priors are added (see `Enumerator::posterior`).
+    let shift = conditioned.iter().map(|g| g.log_likelihood).fold(f64::NEG_INFINITY, f64::max);
+    if shift == f64::NEG_INFINITY {
+        return Err(invalid("the evidence is impossible: every hypothesis gives it probability 0"));
+    }
     let mut tracks: Vec<Track> = e
         .hypotheses()
         .iter()
-        .map(|h| {
-            let gauss = e.conditioned(&h.states)?;
-            Ok(Track { states: h.states.clone(), log_weight: h.log_prior + gauss.log_likelihood, gauss })
+        .zip(conditioned)
+        .map(|(h, gauss)| Track {
+            states: h.states.clone(),
+            log_weight: h.log_prior + (gauss.log_likelihood - shift),
+            gauss,
         })
-        .collect::<Result<_>>()?;
+        .collect();
     let seen = observed_softmax(net, &split.softmax, &observed);
     tilt_tracks(engine, net, &mut tracks, &seen, |x| x, rule)?;
     let top = tracks.iter().map(|t| t.log_weight).fold(f64::NEG_INFINITY, f64::max);
@@ -647,7 +656,7 @@ pub fn infer(
         })
         .collect::<Result<_>>()?;
     Ok(AugmentedPosterior {
-        log_prob_evidence: e.log_discrete_evidence() + top + total.ln(),
+        log_prob_evidence: e.log_discrete_evidence() + shift + top + total.ln(),
         marginals,
         softmax_marginals,
         mean,

@@ -39,7 +39,7 @@ use super::model::ClgNet;
 use super::strong_junction_tree::{ClgEvidence, ClgJunctionTree, KeptJoint, Resolved, describe, resolve, sum_product};
 use crate::pgm::factor::{decode, row_of};
 use crate::quadrature::Rule;
-use crate::runtime::{Engine, Result, invalid};
+use crate::runtime::{Engine, Result, invalid, limits};
 
 /// A compiled augmented network: its [`linearize`]d CLG part and that part's strong junction
 /// tree, with the quadrature rule for the softmax and nonlinear factors.
@@ -142,6 +142,7 @@ impl AugmentedJunctionTree {
     /// `exhausted` is always true. Errors on bad or impossible evidence and on a singular
     /// covariance of a softmax node's hidden parents under some configuration.
     pub fn infer(&self, engine: &Engine, evidence: &ClgEvidence) -> Result<AugmentedPosterior> {
+        limits::ITERATIONS.check_usize(self.relinearize, "relinearisation")?;
         if self.relinearize == 0 || self.net.nonlinear.is_empty() {
             return self.infer_on(&self.compiled, engine, evidence);
         }
@@ -159,10 +160,10 @@ impl AugmentedJunctionTree {
         let observed = &resolved.observed;
         let base = self.root(engine, &case, None, &[], &[])?;
         let all = base.joint.all_factors(&resolved.factors)?;
-        let log_total = sum_product(&all, &[], &cards)?.log_total();
+        let log_total = sum_product(&all, &[], &cards)?.log_total() + base.joint.log_scale;
         let no_evidence = evidence.discrete.is_empty() && evidence.soft.is_empty() && evidence.continuous.is_empty();
         let marginals = (0..cards.len())
-            .map(|v| Ok(sum_product(&all, &[v], &cards)?.normalized()?.0.values()))
+            .map(|v| Ok(sum_product(&all, &[v], &cards)?.factor.normalized()?.0.values()))
             .collect::<Result<Vec<_>>>()?;
         let nc = compiled.linear.continuous.len();
         let (mut mean, mut variance) = (vec![0.0; nc], vec![0.0; nc]);
@@ -295,7 +296,7 @@ impl AugmentedJunctionTree {
                 describe(evidence)
             )));
         }
-        let weights = posterior.normalized()?.0.values();
+        let weights = posterior.factor.normalized()?.0.values();
         Ok(TiltedRoot { joint, keep, tracks, weights, log_z })
     }
 

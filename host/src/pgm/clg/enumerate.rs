@@ -152,8 +152,12 @@ impl Enumerator {
         let cards = net.discrete.cardinalities();
         let hard: Vec<(usize, usize)> =
             resolved.hard.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, s))).collect();
-        let log_evidence =
-            JunctionTree::from_factors(cards.clone(), &resolved.factors)?.calibrate_states(&[])?.log_prob_evidence;
+        // Without discrete variables there is one hypothesis, the empty assignment, of prior 1.
+        let log_evidence = if cards.is_empty() {
+            0.0
+        } else {
+            JunctionTree::from_factors(cards.clone(), &resolved.factors)?.calibrate_states(&[])?.log_prob_evidence
+        };
         let branch = (0..cards.len()).filter(|&v| resolved.hard[v].is_none()).collect();
         let mut log_density_bound = Some(0.0);
         for (_, node) in net.continuous.iter().enumerate().filter(|(x, _)| resolved.observed[*x].is_some()) {
@@ -297,9 +301,12 @@ impl Enumerator {
         if self.found.is_empty() {
             return Err(invalid("enumeration: no hypothesis has been enumerated yet"));
         }
-        let logs: Vec<f64> = self.found.iter().map(|h| h.log_prior + h.log_likelihood).collect();
+        // The densities relative to the largest first: beside a log density of -5e15 (evidence
+        // 1e6 standard deviations out) a log prior would be rounded away.
+        let top_likelihood = self.found.iter().map(|h| h.log_likelihood).fold(f64::NEG_INFINITY, f64::max);
+        let logs: Vec<f64> = self.found.iter().map(|h| h.log_prior + (h.log_likelihood - top_likelihood)).collect();
         let top = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        if top == f64::NEG_INFINITY {
+        if top_likelihood == f64::NEG_INFINITY || top == f64::NEG_INFINITY {
             return Err(invalid("enumeration: every enumerated hypothesis gives the evidence density 0"));
         }
         let weights: Vec<f64> = logs.iter().map(|l| (l - top).exp()).collect();
@@ -318,7 +325,7 @@ impl Enumerator {
             }
         }
         let variance = (0..nc).map(|x| (second[x] - mean[x] * mean[x]).max(0.0)).collect();
-        let log_enumerated = top + total.ln();
+        let log_enumerated = top_likelihood + top + total.ln();
         let remaining_prior = (1.0 - self.prior_mass).max(0.0);
         let exhausted = self.queue.is_empty();
         let posterior_bound = if exhausted {

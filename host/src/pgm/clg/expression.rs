@@ -10,25 +10,34 @@
 //! Written by hand rather than with an expression crate: evalexpr, the well-kept one, has
 //! integer semantics (`1/2 = 0`) and looks variables up by name in a map at every evaluation,
 //! where quadrature and sampling evaluate one expression at millions of points. Here names
-//! are bound to parent positions when the text is parsed, and evaluation walks a small tree
-//! without allocating.
+//! are bound to parent positions when the text is parsed into a postfix program, and
+//! evaluation runs it on a stack without allocating (for programs that need at most 64 stack
+//! slots) and without recursion, so a flat sum of 60,000 terms costs 60,000 steps, not 60,000
+//! stack frames. Nesting (parentheses, signs, powers, calls) is limited to
+//! [`limits::EXPRESSION_DEPTH`] levels, checked while parsing.
 
+use crate::runtime::limits;
 use crate::runtime::{Result, invalid};
 
 /// A parsed expression over the parents `0..parents` (by position).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Expr {
     text: String,
-    root: Node,
+    /// The expression in postfix order.
+    program: Vec<Instr>,
+    /// The most values the program holds on its stack at once.
+    stack: usize,
 }
 
-#[derive(Clone, Debug, PartialEq)]
-enum Node {
+/// One step of a postfix program.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Instr {
     Number(f64),
     Parent(usize),
-    Neg(Box<Node>),
-    Binary(Op, Box<Node>, Box<Node>),
-    Call(Func, Vec<Node>),
+    Neg,
+    Binary(Op),
+    /// A function of one or two arguments, the last on top of the stack.
+    Call(Func, usize),
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -120,6 +129,16 @@ enum Token {
     Sym(char),
 }
 
+impl std::fmt::Display for Token {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Token::Number(x) => write!(f, "the number {x}"),
+            Token::Name(n) => write!(f, "{n}"),
+            Token::Sym(c) => write!(f, "'{c}'"),
+        }
+    }
+}
+
 fn tokenize(text: &str) -> std::result::Result<Vec<(usize, Token)>, String> {
     let chars: Vec<char> = text.chars().collect();
     let mut out = Vec::new();
@@ -169,6 +188,13 @@ struct Parser<'a> {
     tokens: Vec<(usize, Token)>,
     at: usize,
     parents: &'a [String],
+    program: Vec<Instr>,
+    /// Values on the stack after the program so far, and the most at any point.
+    height: usize,
+    most: usize,
+    /// Levels of nesting entered and the most allowed.
+    depth: usize,
+    max_depth: usize,
 }
 
 impl Parser<'_> {
@@ -190,96 +216,133 @@ impl Parser<'_> {
     }
 
     fn expect(&mut self, c: char) -> std::result::Result<(), String> {
-        if self.eat(c) { Ok(()) } else { Err(self.unexpected(&format!("{c:?}"))) }
+        if self.eat(c) { Ok(()) } else { Err(self.unexpected(&format!("'{c}'"))) }
     }
 
     fn unexpected(&self, wanted: &str) -> String {
         match self.peek() {
             None => format!("expected {wanted} at the end"),
-            Some(t) => format!("expected {wanted} at column {}, found {t:?}", self.column()),
+            Some(t) => format!("expected {wanted} at column {}, found {t}", self.column()),
         }
     }
 
-    fn expr(&mut self) -> std::result::Result<Node, String> {
-        let mut left = self.term()?;
+    /// Appends `instr`, which takes `pops` values from the stack and leaves one.
+    fn emit(&mut self, instr: Instr, pops: usize) {
+        self.program.push(instr);
+        self.height = self.height + 1 - pops;
+        self.most = self.most.max(self.height);
+    }
+
+    fn expr(&mut self) -> std::result::Result<(), String> {
+        self.term()?;
         loop {
             let op = if self.eat('+') {
                 Op::Add
             } else if self.eat('-') {
                 Op::Sub
             } else {
-                return Ok(left);
+                return Ok(());
             };
-            left = Node::Binary(op, Box::new(left), Box::new(self.term()?));
+            self.term()?;
+            self.emit(Instr::Binary(op), 2);
         }
     }
 
-    fn term(&mut self) -> std::result::Result<Node, String> {
-        let mut left = self.unary()?;
+    fn term(&mut self) -> std::result::Result<(), String> {
+        self.unary()?;
         loop {
             let op = if self.eat('*') {
                 Op::Mul
             } else if self.eat('/') {
                 Op::Div
             } else {
-                return Ok(left);
+                return Ok(());
             };
-            left = Node::Binary(op, Box::new(left), Box::new(self.unary()?));
+            self.unary()?;
+            self.emit(Instr::Binary(op), 2);
         }
     }
 
-    fn unary(&mut self) -> std::result::Result<Node, String> {
+    /// Every cycle of the grammar's recursion passes through here, so the depth is counted
+    /// here alone.
+    fn unary(&mut self) -> std::result::Result<(), String> {
+        if self.depth >= self.max_depth {
+            return Err(format!(
+                "nesting deeper than {} levels at column {}; set {} to raise the limit",
+                self.max_depth,
+                self.column(),
+                limits::EXPRESSION_DEPTH.var
+            ));
+        }
+        self.depth += 1;
+        let done = self.signed();
+        self.depth -= 1;
+        done
+    }
+
+    fn signed(&mut self) -> std::result::Result<(), String> {
         if self.eat('-') {
-            return Ok(Node::Neg(Box::new(self.unary()?)));
+            self.unary()?;
+            self.emit(Instr::Neg, 1);
+            return Ok(());
         }
         if self.eat('+') {
             return self.unary();
         }
-        let base = self.atom()?;
+        self.atom()?;
         if self.eat('^') {
-            return Ok(Node::Binary(Op::Pow, Box::new(base), Box::new(self.unary()?)));
+            self.unary()?;
+            self.emit(Instr::Binary(Op::Pow), 2);
         }
-        Ok(base)
+        Ok(())
     }
 
-    fn atom(&mut self) -> std::result::Result<Node, String> {
+    fn atom(&mut self) -> std::result::Result<(), String> {
         let column = self.column();
         match self.tokens.get(self.at).map(|(_, t)| t.clone()) {
             Some(Token::Number(x)) => {
                 self.at += 1;
-                Ok(Node::Number(x))
+                self.emit(Instr::Number(x), 0);
+                Ok(())
             }
             Some(Token::Sym('(')) => {
                 self.at += 1;
-                let inner = self.expr()?;
-                self.expect(')')?;
-                Ok(inner)
+                self.expr()?;
+                self.expect(')')
             }
             Some(Token::Name(name)) => {
                 self.at += 1;
                 if self.eat('(') {
                     let (func, arity) = Func::named(&name).ok_or_else(|| format!("unknown function {name}"))?;
-                    let mut args = vec![self.expr()?];
+                    self.expr()?;
+                    let mut args = 1;
                     while self.eat(',') {
-                        args.push(self.expr()?);
+                        self.expr()?;
+                        args += 1;
                     }
                     self.expect(')')?;
-                    if args.len() != arity {
-                        return Err(format!("{name} takes {arity} argument(s), not {}", args.len()));
+                    if args != arity {
+                        return Err(format!("{name} takes {arity} argument(s), not {args}"));
                     }
-                    return Ok(Node::Call(func, args));
+                    self.emit(Instr::Call(func, arity), arity);
+                    return Ok(());
                 }
-                if let Some(i) = self.parents.iter().position(|p| *p == name) {
-                    return Ok(Node::Parent(i));
-                }
-                match name.as_str() {
-                    "pi" => Ok(Node::Number(std::f64::consts::PI)),
-                    "e" => Ok(Node::Number(std::f64::consts::E)),
-                    _ => Err(format!(
-                        "{name} at column {column} is not a parent (parents: {})",
-                        if self.parents.is_empty() { "none".to_string() } else { self.parents.join(", ") }
-                    )),
-                }
+                let value = if let Some(i) = self.parents.iter().position(|p| *p == name) {
+                    Instr::Parent(i)
+                } else {
+                    match name.as_str() {
+                        "pi" => Instr::Number(std::f64::consts::PI),
+                        "e" => Instr::Number(std::f64::consts::E),
+                        _ => {
+                            return Err(format!(
+                                "{name} at column {column} is not a parent (parents: {})",
+                                if self.parents.is_empty() { "none".to_string() } else { self.parents.join(", ") }
+                            ));
+                        }
+                    }
+                };
+                self.emit(value, 0);
+                Ok(())
             }
             _ => Err(self.unexpected("a number, a parent, a function or '('")),
         }
@@ -290,19 +353,63 @@ impl Expr {
     /// Parses `text` over parents named `parents` (in this order). Errors give the column and
     /// what was expected.
     pub fn parse(text: &str, parents: &[String]) -> Result<Expr> {
-        let fail = |e: String| invalid(format!("expression {text:?}: {e}"));
+        let fail = |e: String| invalid(format!("expression {:?}: {e}", shorten(text)));
+        let max_depth = usize::try_from(limits::EXPRESSION_DEPTH.value()?).unwrap_or(usize::MAX);
         let tokens = tokenize(text).map_err(fail)?;
-        let mut p = Parser { tokens, at: 0, parents };
-        let root = p.expr().map_err(fail)?;
+        let mut p = Parser { tokens, at: 0, parents, program: Vec::new(), height: 0, most: 0, depth: 0, max_depth };
+        p.expr().map_err(fail)?;
         if p.at != p.tokens.len() {
             return Err(fail(p.unexpected("an operator")));
         }
-        Ok(Expr { text: text.to_string(), root })
+        Ok(Expr { text: text.to_string(), program: p.program, stack: p.most })
     }
 
-    /// The value at parent values `x` (by position).
+    /// The value at parent values `x` (by position); a parent beyond `x` reads as NaN.
     pub fn eval(&self, x: &[f64]) -> f64 {
-        eval(&self.root, x)
+        const SMALL: usize = 64;
+        let mut small = [0.0; SMALL];
+        let mut large = Vec::new();
+        let stack: &mut [f64] = if self.stack <= SMALL {
+            &mut small
+        } else {
+            large.resize(self.stack, 0.0);
+            &mut large
+        };
+        let mut top = 0;
+        for instr in &self.program {
+            match *instr {
+                Instr::Number(v) => {
+                    stack[top] = v;
+                    top += 1;
+                }
+                Instr::Parent(i) => {
+                    stack[top] = x.get(i).copied().unwrap_or(f64::NAN);
+                    top += 1;
+                }
+                Instr::Neg => stack[top - 1] = -stack[top - 1],
+                Instr::Binary(op) => {
+                    top -= 1;
+                    let (a, b) = (stack[top - 1], stack[top]);
+                    stack[top - 1] = match op {
+                        Op::Add => a + b,
+                        Op::Sub => a - b,
+                        Op::Mul => a * b,
+                        Op::Div => a / b,
+                        Op::Pow => a.powf(b),
+                    };
+                }
+                Instr::Call(f, arity) => {
+                    let b = if arity == 2 {
+                        top -= 1;
+                        stack[top]
+                    } else {
+                        0.0
+                    };
+                    stack[top - 1] = f.apply(stack[top - 1], b);
+                }
+            }
+        }
+        stack[0]
     }
 
     /// The text it was parsed from.
@@ -311,26 +418,13 @@ impl Expr {
     }
 }
 
-fn eval(node: &Node, x: &[f64]) -> f64 {
-    match node {
-        Node::Number(v) => *v,
-        Node::Parent(i) => x.get(*i).copied().unwrap_or(f64::NAN),
-        Node::Neg(a) => -eval(a, x),
-        Node::Binary(op, a, b) => {
-            let (a, b) = (eval(a, x), eval(b, x));
-            match op {
-                Op::Add => a + b,
-                Op::Sub => a - b,
-                Op::Mul => a * b,
-                Op::Div => a / b,
-                Op::Pow => a.powf(b),
-            }
-        }
-        Node::Call(f, args) => {
-            let a = eval(&args[0], x);
-            let b = args.get(1).map_or(0.0, |b| eval(b, x));
-            f.apply(a, b)
-        }
+/// The text as an error quotes it: whole up to 80 characters, else its start and its length.
+fn shorten(text: &str) -> String {
+    if text.chars().count() <= 80 {
+        text.to_string()
+    } else {
+        let head: String = text.chars().take(60).collect();
+        format!("{head}... ({} characters)", text.chars().count())
     }
 }
 
@@ -375,9 +469,35 @@ mod tests {
             ("(X", "')'"),
             ("X X", "an operator"),
             ("1.2.3", "not a number"),
+            ("X + * 2", "found '*'"),
         ] {
             let err = Expr::parse(text, &p).unwrap_err().to_string();
             assert!(err.contains(says), "{text}: {err}");
         }
+    }
+
+    /// Before the postfix program both overflowed the stack (SIGABRT): the nesting in the
+    /// parser, the flat sum in the recursive evaluator and in dropping its tree.
+    #[test]
+    fn deep_nesting_is_refused_and_long_flat_sums_evaluate() {
+        let p = names(&["X"]);
+        let nested = format!("{}X{}", "(".repeat(20_000), ")".repeat(20_000));
+        let err = Expr::parse(&nested, &p).unwrap_err().to_string();
+        assert!(err.contains("nesting deeper than 256") && err.contains("BEL_MAX_EXPRESSION_DEPTH"), "{err}");
+        assert!(err.contains("(40001 characters)"), "the error quotes a shortened text: {err}");
+        let signs = format!("{}X", "-".repeat(20_000));
+        assert!(Expr::parse(&signs, &p).is_err());
+        let powers = vec!["X"; 20_000].join("^");
+        assert!(Expr::parse(&powers, &p).is_err());
+        let within = format!("{}X{}", "(".repeat(200), ")".repeat(200));
+        assert_eq!(Expr::parse(&within, &p).unwrap().eval(&[1.5]), 1.5);
+
+        let sum = vec!["X"; 60_000].join(" + ");
+        assert_eq!(Expr::parse(&sum, &p).unwrap().eval(&[0.5]), 30_000.0);
+        // Right-nested up to the limit: the stack grows past the 64 slots kept on the stack.
+        let right = format!("{}X{}", "X + (".repeat(200), ")".repeat(200));
+        let e = Expr::parse(&right, &p).unwrap();
+        assert!(e.stack > 64);
+        assert_eq!(e.eval(&[2.0]), 402.0);
     }
 }

@@ -163,7 +163,7 @@ pub fn parse_augmented(text: &str, source: &str) -> Result<AugmentedClg> {
         }
         net
     };
-    net.validate().map_err(|e| invalid(format!("{source}: {}", strip(&e.to_string()))))?;
+    net.validate().map_err(|e| invalid(format!("{source}: {}", e.detail())))?;
     Ok(net)
 }
 
@@ -299,11 +299,6 @@ pub fn write_augmented(aug: &AugmentedClg) -> Result<String> {
     serde_json::to_string_pretty(&doc).map_err(|e| invalid(format!("writing JSON: {e}")))
 }
 
-/// `invalid input: x` → `x`, so that a validation error re-prefixed with the source reads once.
-fn strip(msg: &str) -> &str {
-    msg.strip_prefix("invalid input: ").unwrap_or(msg)
-}
-
 /// How far from 1 a pgmpy CPT row may sum and still be rescaled to 1.
 pub const PGMPY_ROUNDING: f64 = 1e-3;
 
@@ -426,7 +421,7 @@ fn parse_nonlinear(v: &Value, clg: &ClgNet, names: &[String]) -> Plain<Vec<Nonli
             .collect::<Plain<Vec<_>>>()?;
         let (discrete_parents, table) = parse_rows(node, clg, &what, &["f", "variance"], |entry, what| {
             let text = entry.get("f").and_then(Value::as_str).ok_or(format!("{what}: f is missing or not a string"))?;
-            let f = Expr::parse(text, &cps).map_err(|e| format!("{what}: {}", strip(&e.to_string())))?;
+            let f = Expr::parse(text, &cps).map_err(|e| format!("{what}: {}", e.detail()))?;
             let variance = number(entry.get("variance"), &format!("{what}: variance"))?;
             Ok(NonlinearCpd { f: NonlinearFn::Expression(f), variance })
         })?;

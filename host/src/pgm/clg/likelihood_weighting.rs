@@ -18,7 +18,7 @@ use super::strong_junction_tree::{ClgEvidence, resolve};
 use crate::pgm::factor::row_of;
 use crate::pgm::network::draw;
 use crate::quadrature::softmax_log_prob;
-use crate::runtime::{Engine, Result, invalid};
+use crate::runtime::{Engine, Result, invalid, limits};
 
 /// Samples per engine call, so that memory stays bounded for any sample count.
 const CHUNK: usize = 1 << 16;
@@ -86,6 +86,7 @@ fn weigh(
     if samples == 0 {
         return Err(invalid("likelihood weighting needs at least one sample"));
     }
+    limits::SAMPLES.check_usize(samples, "likelihood weighting")?;
     let resolved = resolve(net, evidence)?;
     let cards = net.discrete.cardinalities();
     let (nd, nc) = (cards.len(), net.continuous.len());

@@ -92,8 +92,12 @@ impl ClgNet {
     /// Checks the invariants: the discrete part validates, names are unique, parent indices are
     /// in range and not repeated, each table has one entry per discrete parent state with one
     /// finite coefficient per continuous parent, a finite intercept and a finite variance `>= 0`,
-    /// and the continuous graph is acyclic. The error names the node and what is wrong.
+    /// the continuous graph is acyclic, and there is at least one variable. The error names the node and what is wrong.
     pub fn validate(&self) -> Result<()> {
+        if self.discrete.variables.is_empty() && self.continuous.is_empty() {
+            let which = if self.name.is_empty() { "the network".to_string() } else { format!("network {}", self.name) };
+            return Err(invalid(format!("{which} declares no variables, so there is nothing to infer")));
+        }
         // BayesNet::validate multiplies cardinalities unchecked; refuse absurd tables first.
         let card = |v: usize| self.discrete.variables.get(v).map_or(1, |x| x.states.len());
         for cpt in &self.discrete.cpts {

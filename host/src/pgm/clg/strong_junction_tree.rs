@@ -215,7 +215,7 @@ impl ClgJunctionTree {
         let no_evidence = evidence.discrete.is_empty() && evidence.soft.is_empty() && evidence.continuous.is_empty();
         let log_prob_evidence = if no_evidence { 0.0 } else { log_total };
         let marginals = (0..nd)
-            .map(|v| Ok(sum_product(&all, &[v], &cards)?.normalized()?.0.values()))
+            .map(|v| Ok(sum_product(&all, &[v], &cards)?.factor.normalized()?.0.values()))
             .collect::<Result<Vec<_>>>()?;
 
         let mut mixtures = Vec::with_capacity(nc);
@@ -307,7 +307,14 @@ impl ClgJunctionTree {
                 Ok(chain_joint(keep.len(), links))
             })
             .collect::<Result<_>>()?;
-        Ok(KeptJoint { factors, dvars: pot.dvars, dcards: pot.dcards, log_w: pot.log_w, gaussians })
+        // Weights relative to the largest, so that the softmax tilts and the CPTs added to them
+        // later are not rounded away beside a huge log density.
+        let mut log_w = pot.log_w;
+        let log_scale = log_w.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if log_scale > f64::NEG_INFINITY {
+            log_w.iter_mut().for_each(|w| *w -= log_scale);
+        }
+        Ok(KeptJoint { factors, dvars: pot.dvars, dcards: pot.dcards, log_w, log_scale, gaussians })
     }
 
     /// One collect pass: eliminates every unobserved continuous variable but `keep`, enters the
@@ -462,7 +469,9 @@ pub(crate) struct KeptJoint {
     pub factors: Vec<Factor>,
     pub dvars: Vec<usize>,
     pub dcards: Vec<usize>,
+    /// Log weights relative to `log_scale`, the largest (the weights' true logs are the sums).
     pub log_w: Vec<f64>,
+    pub log_scale: f64,
     pub gaussians: Vec<(Vec<f64>, Vec<f64>)>,
 }
 
@@ -483,7 +492,7 @@ impl KeptJoint {
 
     /// The posterior probability of each root configuration, given `evidence`'s factors.
     pub fn posterior(&self, evidence: &[Factor], cards: &[usize]) -> Result<Vec<f64>> {
-        Ok(sum_product(&self.all_factors(evidence)?, &self.dvars, cards)?.normalized()?.0.values())
+        Ok(sum_product(&self.all_factors(evidence)?, &self.dvars, cards)?.factor.normalized()?.0.values())
     }
 }
 
@@ -546,18 +555,39 @@ pub(crate) fn describe(evidence: &ClgEvidence) -> String {
     parts.join(", ")
 }
 
+/// A factor whose largest entry is 1 and the log of the scale taken out of it.
+pub(crate) struct Scaled {
+    pub factor: Factor,
+    pub log_scale: f64,
+}
+
+impl Scaled {
+    /// The log of the sum of the unscaled factor's entries.
+    pub fn log_total(&self) -> f64 {
+        self.factor.log_total() + self.log_scale
+    }
+}
+
 /// The product of `factors` with every discrete variable but `keep` summed out, as a factor
-/// over exactly `keep` in that order.
-pub(crate) fn sum_product(factors: &[Factor], keep: &[usize], cards: &[usize]) -> Result<Factor> {
+/// over exactly `keep` in that order. Every factor is scaled to its largest entry before it
+/// is multiplied in, and every intermediate one after it is formed, so that a huge common log
+/// density (evidence far in a tail) never swamps the small log probabilities beside it.
+pub(crate) fn sum_product(factors: &[Factor], keep: &[usize], cards: &[usize]) -> Result<Scaled> {
+    let mut log_scale = 0.0;
+    let mut rescale = |f: Factor| {
+        let (f, s) = f.scaled_to_max();
+        log_scale += s;
+        f
+    };
     let eliminate: Vec<usize> = (0..cards.len()).filter(|v| !keep.contains(v)).collect();
     let order = min_fill_elimination(factors, &eliminate, cards);
-    let mut factors = factors.to_vec();
+    let mut factors: Vec<Factor> = factors.iter().cloned().map(&mut rescale).collect();
     for (v, _) in order {
         let (with, without): (Vec<Factor>, Vec<Factor>) = factors.into_iter().partition(|f| f.contains(v));
         factors = without;
         if let Some((first, others)) = with.split_first() {
             let product = others.iter().try_fold(first.clone(), |acc, f| acc.product(f))?;
-            factors.push(product.sum_out(v)?);
+            factors.push(rescale(product.sum_out(v)?));
         }
     }
     let start = Factor::new(
@@ -565,7 +595,8 @@ pub(crate) fn sum_product(factors: &[Factor], keep: &[usize], cards: &[usize]) -
         keep.iter().map(|&v| cards[v]).collect(),
         vec![0.0; keep.iter().map(|&v| cards[v]).product()],
     )?;
-    factors.iter().try_fold(start, |acc, f| acc.product(f))
+    let factor = rescale(factors.iter().try_fold(start, |acc, f| acc.product(f))?);
+    Ok(Scaled { factor, log_scale })
 }
 
 /// One univariate regression `head ~ N(intercept + coef · cvars, variance)`.
