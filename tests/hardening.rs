@@ -264,3 +264,31 @@ fn a_streamed_track_equals_the_library_track_across_chunks_and_checks_out_first(
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(!dir.join("file/sub/metrics.json").exists());
 }
+
+#[test]
+fn csv_output_and_evidence_files_cover_softmax_and_nonlinear_nodes() {
+    let clg = root().join("data/bayesian-networks/clg");
+    let o = bel()
+        .arg("infer")
+        .arg(clg.join("range_bearing.json"))
+        .args(["--evidence", "Logged=2.4", "--format", "csv"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = String::from_utf8(o.stdout).unwrap();
+    for row in ["Near,yes,", "Range,mean,", "Bearing,variance,", "Door,west,"] {
+        assert!(csv.contains(row), "the CSV lacks {row:?}:\n{csv}");
+    }
+    // A softmax node named in an evidence file (quoted cells, RFC 4180) answers as on the
+    // command line.
+    let dir = scratch("evidence");
+    let cases = dir.join("buy.csv");
+    std::fs::write(&cases, "\"Buy\"\n\"yes\"\n").unwrap();
+    let o = bel().arg("infer").arg(clg.join("crop.json")).arg("--evidence-file").arg(&cases).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let line: serde_json::Value = serde_json::from_slice(o.stdout.split(|&b| b == b'\n').next().unwrap()).unwrap();
+    let single =
+        json_out(&bel().arg("infer").arg(clg.join("crop.json")).args(["--evidence", "Buy=yes"]).output().unwrap());
+    assert_eq!(line["marginals"], single["marginals"], "{line} vs {single}");
+    assert_eq!(line["continuous"], single["continuous"]);
+}

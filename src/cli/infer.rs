@@ -219,42 +219,78 @@ fn soft_evidence(spec: &str) -> CliResult<Vec<(String, Vec<f64>)>> {
         .collect()
 }
 
-/// A discrete value as the network's state name: the name itself, or the state with that index
-/// when no state is called so. Unknown variables and states are left to the library's errors.
-fn state_name(net: &BayesNet, name: &str, value: &str) -> String {
-    if let Some(v) = net.variable_index(name) {
-        let var = &net.variables[v];
-        if var.state_index(value).is_none()
-            && let Ok(i) = value.parse::<usize>()
-            && i < var.states.len()
-        {
-            return var.states[i].clone();
-        }
-    }
-    value.to_string()
+/// What evidence may name: each discrete variable (softmax nodes included) with its states,
+/// and the continuous variables (nonlinear nodes included).
+struct Vocabulary {
+    discrete: Vec<(String, Vec<String>)>,
+    continuous: Vec<String>,
 }
 
-/// Sorts `NAME=VALUE` pairs into discrete states and continuous values.
-fn case_from_pairs(discrete: &BayesNet, clg: Option<&ClgNet>, items: Vec<(String, String)>) -> CliResult<Case> {
-    let mut case = Case::default();
-    for (name, value) in items {
-        if clg.is_some_and(|c| c.continuous_index(&name).is_some()) {
-            let x = value.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
-                CliError::Usage(format!("evidence {name}={value}: {name} is continuous and {value:?} is not a number"))
-            })?;
-            case.continuous.push((name, x));
-        } else {
-            let state = state_name(discrete, &name, &value);
-            case.hard.push((name, state));
-        }
+impl Vocabulary {
+    fn of_discrete(net: &BayesNet) -> Vocabulary {
+        let discrete = net.variables.iter().map(|v| (v.name.clone(), v.states.clone())).collect();
+        Vocabulary { discrete, continuous: Vec::new() }
     }
-    Ok(case)
+
+    fn of_clg(net: &ClgNet) -> Vocabulary {
+        let mut v = Vocabulary::of_discrete(&net.discrete);
+        v.continuous = net.continuous.iter().map(|c| c.name.clone()).collect();
+        v
+    }
+
+    fn of_augmented(net: &clg::AugmentedClg) -> Vocabulary {
+        let mut v = Vocabulary::of_clg(&net.clg);
+        v.discrete.extend(net.softmax.iter().map(|s| (s.name.clone(), s.states.clone())));
+        v.continuous = (0..net.continuous_len()).map(|j| net.continuous_name(j).to_string()).collect();
+        v
+    }
+
+    fn states(&self, name: &str) -> Option<&[String]> {
+        self.discrete.iter().find(|(n, _)| n == name).map(|(_, s)| s.as_slice())
+    }
+
+    fn is_continuous(&self, name: &str) -> bool {
+        self.continuous.iter().any(|c| c == name)
+    }
+
+    /// A discrete value as the variable's state name: the name itself, or the state with that
+    /// index when no state is called so. Unknown variables and states are left to the
+    /// library's errors.
+    fn state_name(&self, name: &str, value: &str) -> String {
+        if let Some(states) = self.states(name)
+            && !states.iter().any(|s| s == value)
+            && let Ok(i) = value.parse::<usize>()
+            && i < states.len()
+        {
+            return states[i].clone();
+        }
+        value.to_string()
+    }
+
+    /// Sorts `NAME=VALUE` pairs into discrete states and continuous values.
+    fn case(&self, items: Vec<(String, String)>) -> CliResult<Case> {
+        let mut case = Case::default();
+        for (name, value) in items {
+            if self.is_continuous(&name) {
+                let x = value.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
+                    CliError::Usage(format!(
+                        "evidence {name}={value}: {name} is continuous and {value:?} is not a number"
+                    ))
+                })?;
+                case.continuous.push((name, x));
+            } else {
+                let state = self.state_name(&name, &value);
+                case.hard.push((name, state));
+            }
+        }
+        Ok(case)
+    }
 }
 
 /// The case given by `--evidence` and `--soft`.
-fn command_line_case(a: &InferArgs, discrete: &BayesNet, clg: Option<&ClgNet>) -> CliResult<Case> {
+fn command_line_case(a: &InferArgs, names: &Vocabulary) -> CliResult<Case> {
     let mut case = match &a.evidence {
-        Some(spec) => case_from_pairs(discrete, clg, pairs(spec, "--evidence")?)?,
+        Some(spec) => names.case(pairs(spec, "--evidence")?)?,
         None => Case::default(),
     };
     if let Some(spec) = &a.soft {
@@ -263,53 +299,84 @@ fn command_line_case(a: &InferArgs, discrete: &BayesNet, clg: Option<&ClgNet>) -
     Ok(case)
 }
 
-/// The cases of a CSV file, each with its line number; the header must name variables of the
-/// network, and each state must be one of its variable's (by name or index).
-fn read_cases(path: &Path, discrete: &BayesNet, clg: Option<&ClgNet>) -> CliResult<Vec<(usize, Case)>> {
-    let file = path.display().to_string();
-    let text = source::read_text(path)?;
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l)).filter(|(_, l)| !l.trim().is_empty());
-    let cells = |l: &str| -> Vec<String> { l.split(',').map(|c| c.trim().trim_matches('"').to_string()).collect() };
-    let (header_line, header) =
-        lines.next().ok_or_else(|| CliError::Usage(format!("{file}: empty; expected a header of variable names")))?;
-    let header = cells(header);
-    for (i, name) in header.iter().enumerate() {
-        let known = discrete.variable_index(name).is_some() || clg.is_some_and(|c| c.continuous_index(name).is_some());
-        if !known {
-            return Err(CliError::Usage(format!(
-                "{file}:{header_line}: unknown column {name:?}: the network has no variable {name}"
-            )));
+/// The cases of a CSV file (RFC 4180, through the `csv` crate), each with its line number,
+/// read one at a time: the header must name variables of the network, each state must be
+/// one of its variable's (by name or index), an empty cell is unobserved.
+struct CaseReader<'a> {
+    file: String,
+    names: &'a Vocabulary,
+    header: Vec<String>,
+    records: csv::StringRecordsIntoIter<Box<dyn std::io::Read>>,
+}
+
+impl<'a> CaseReader<'a> {
+    fn open(path: &Path, names: &'a Vocabulary) -> CliResult<CaseReader<'a>> {
+        let file = path.display().to_string();
+        let f = std::fs::File::open(path).map_err(io_error(path))?;
+        let limit = bel::runtime::limits::INPUT_BYTES.value()?;
+        let reader: Box<dyn std::io::Read> = Box::new(std::io::Read::take(std::io::BufReader::new(f), limit));
+        let mut csv = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(reader);
+        let header: Vec<String> =
+            csv.headers().map_err(|e| CliError::Usage(format!("{file}:1: {e}")))?.iter().map(str::to_string).collect();
+        if header.iter().all(String::is_empty) {
+            return Err(CliError::Usage(format!("{file}: empty; expected a header of variable names")));
         }
-        if header[..i].contains(name) {
-            return Err(CliError::Usage(format!("{file}:{header_line}: column {name:?} appears twice")));
-        }
-    }
-    let mut cases = Vec::new();
-    for (line, l) in lines {
-        let row = cells(l);
-        if row.len() != header.len() {
-            return Err(CliError::Usage(format!(
-                "{file}:{line}: {} cells, but the header has {} columns",
-                row.len(),
-                header.len()
-            )));
-        }
-        let items: Vec<(String, String)> =
-            header.iter().zip(row).filter(|(_, v)| !v.is_empty()).map(|(n, v)| (n.clone(), v)).collect();
-        let case = case_from_pairs(discrete, clg, items).map_err(|e| CliError::Usage(format!("{file}:{line}: {e}")))?;
-        for (name, state) in &case.hard {
-            let var = &discrete.variables[discrete.variable_index(name).expect("checked with the header")];
-            if var.state_index(state).is_none() {
+        for (i, name) in header.iter().enumerate() {
+            if names.states(name).is_none() && !names.is_continuous(name) {
                 return Err(CliError::Usage(format!(
-                    "{file}:{line}: {name} has no state {state} (states: {})",
-                    var.states.join(", ")
+                    "{file}:1: unknown column {name:?}: the network has no variable {name}"
                 )));
             }
+            if header[..i].contains(name) {
+                return Err(CliError::Usage(format!("{file}:1: column {name:?} appears twice")));
+            }
         }
-        cases.push((line, case));
+        Ok(CaseReader { file, names, header, records: csv.into_records() })
     }
-    Ok(cases)
 }
+
+impl Iterator for CaseReader<'_> {
+    type Item = CliResult<(u64, Case)>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let record = self.records.next()?;
+        Some((|| {
+            let record = record.map_err(|e| {
+                let line = e.position().map_or(0, csv::Position::line);
+                let what = match e.kind() {
+                    csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {
+                        format!("{len} cells, but the header has {expected_len} columns")
+                    }
+                    _ => e.to_string(),
+                };
+                CliError::Usage(format!("{}:{line}: {what}", self.file))
+            })?;
+            let line = record.position().map_or(0, csv::Position::line);
+            let items: Vec<(String, String)> = self
+                .header
+                .iter()
+                .zip(record.iter())
+                .filter(|(_, v)| !v.is_empty())
+                .map(|(n, v)| (n.clone(), v.to_string()))
+                .collect();
+            let case = self.names.case(items).map_err(|e| CliError::Usage(format!("{}:{line}: {e}", self.file)))?;
+            for (name, state) in &case.hard {
+                let states = self.names.states(name).unwrap_or_default();
+                if !states.contains(state) {
+                    return Err(CliError::Usage(format!(
+                        "{}:{line}: {name} has no state {state} (states: {})",
+                        self.file,
+                        states.join(", ")
+                    )));
+                }
+            }
+            Ok((line, case))
+        })())
+    }
+}
+
+/// Cases a batch reads, answers and writes at a time: memory stays flat however many.
+const CASE_CHUNK: usize = 4096;
 
 fn emit(text: &str) -> CliResult<()> {
     let mut out = std::io::stdout().lock();
@@ -399,42 +466,51 @@ fn batch_format(format: Format) -> CliResult<()> {
 }
 
 fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet) -> CliResult<()> {
-    let base = command_line_case(a, net, None)?;
+    let names = Vocabulary::of_discrete(net);
+    let base = command_line_case(a, &names)?;
     let jt = JunctionTree::build(net)?;
     if let Some(file) = &a.evidence_file {
         batch_format(format)?;
-        let cases = read_cases(file, net, None)?;
-        let mut likelihoods: Vec<Likelihoods> = Vec::with_capacity(cases.len());
-        let mut full = Vec::with_capacity(cases.len());
-        for (line, case) in &cases {
-            let mut c = base.clone();
-            c.extend(case);
-            let l = jt
-                .likelihoods(&c.hard_refs(), &c.soft_refs())
-                .map_err(|e| CliError::Usage(format!("{}:{line}: {e}", file.display())))?;
-            likelihoods.push(l);
-            full.push(c);
-        }
-        let results = jt.calibrate_batch(&engine(a)?, &likelihoods)?;
-        let mut out = String::new();
-        for (i, (result, c)) in results.iter().zip(&full).enumerate() {
-            let value = match result {
-                Some(cal) => {
-                    let mut m = Map::new();
-                    m.insert("case".into(), json!(i));
-                    m.extend(discrete_json(net, cal.log_prob_evidence, &cal.marginals));
-                    if a.mpe {
-                        m.insert("mpe".into(), mpe_json(net, c)?);
+        let engine = engine(a)?;
+        let mut cases = CaseReader::open(file, &names)?;
+        let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+        let mut index = 0;
+        loop {
+            let mut likelihoods: Vec<Likelihoods> = Vec::with_capacity(CASE_CHUNK);
+            let mut full = Vec::with_capacity(CASE_CHUNK);
+            for read in cases.by_ref().take(CASE_CHUNK) {
+                let (line, case) = read?;
+                let mut c = base.clone();
+                c.extend(&case);
+                let l = jt
+                    .likelihoods(&c.hard_refs(), &c.soft_refs())
+                    .map_err(|e| CliError::Usage(format!("{}:{line}: {}", file.display(), e.detail())))?;
+                likelihoods.push(l);
+                full.push((line, c));
+            }
+            if full.is_empty() {
+                break;
+            }
+            let results = jt.calibrate_batch(&engine, &likelihoods)?;
+            for (result, (line, c)) in results.iter().zip(&full) {
+                let value = match result {
+                    Some(cal) => {
+                        let mut m = Map::new();
+                        m.insert("case".into(), json!(index));
+                        m.extend(discrete_json(net, cal.log_prob_evidence, &cal.marginals));
+                        if a.mpe {
+                            m.insert("mpe".into(), mpe_json(net, c)?);
+                        }
+                        Value::Object(m)
                     }
-                    Value::Object(m)
-                }
-                None => json!({"case": i, "error": format!(
-                    "line {}: the evidence is impossible: P(evidence) = 0", cases[i].0)}),
-            };
-            out.push_str(&serde_json::to_string(&value).expect("JSON values serialise"));
-            out.push('\n');
+                    None => json!({"case": index, "error": format!(
+                        "line {line}: the evidence is impossible: P(evidence) = 0")}),
+                };
+                json_line(&mut out, &value)?;
+                index += 1;
+            }
         }
-        return emit(&out);
+        return out.flush().map_err(io_error(Path::new("<stdout>")));
     }
     let cal = jt.calibrate_soft(&base.hard_refs(), &base.soft_refs())?;
     match format {
@@ -515,7 +591,9 @@ fn clg_case(
 fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliResult<()> {
     let jt = ClgJunctionTree::build(net)?;
     let engine = if matches!(method, Method::Lw(_)) { engine(a)? } else { Engine::cpu() };
-    answer_cases(a, format, net, |c: &Case| clg_case(&jt, &engine, method, a.seed, &clg_evidence(c)))
+    answer_cases(a, format, net, &Vocabulary::of_clg(net), |c: &Case| {
+        clg_case(&jt, &engine, method, a.seed, &clg_evidence(c))
+    })
 }
 
 /// A network with softmax or nonlinear nodes: `exact` runs the augmented strong junction tree,
@@ -590,7 +668,7 @@ fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method:
         }
         Ok((posterior, extra))
     };
-    answer_cases(a, format, &net.clg, infer)
+    answer_cases(a, format, &net.clg, &Vocabulary::of_augmented(net), infer)
 }
 
 /// Answers the command line's case, or each case of `--evidence-file` as a JSON line, with
@@ -599,6 +677,7 @@ fn answer_cases(
     a: &InferArgs,
     format: Format,
     net: &ClgNet,
+    names: &Vocabulary,
     infer: impl Fn(&Case) -> bel::Result<(ClgPosterior, Map<String, Value>)>,
 ) -> CliResult<()> {
     if a.mpe {
@@ -607,14 +686,14 @@ fn answer_cases(
     if format == Format::UaiMar {
         return Err(CliError::Usage("--format uai-mar is for exact inference on a discrete network".into()));
     }
-    let base = command_line_case(a, &net.discrete, Some(net))?;
+    let base = command_line_case(a, names)?;
     if let Some(file) = &a.evidence_file {
         batch_format(format)?;
-        let cases = read_cases(file, &net.discrete, Some(net))?;
-        let mut out = String::new();
-        for (i, (line, case)) in cases.iter().enumerate() {
+        let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+        for (i, read) in CaseReader::open(file, names)?.enumerate() {
+            let (line, case) = read?;
             let mut c = base.clone();
-            c.extend(case);
+            c.extend(&case);
             let value = match infer(&c) {
                 Ok((post, extra)) => {
                     let mut m = Map::new();
@@ -623,31 +702,50 @@ fn answer_cases(
                     m.extend(extra);
                     Value::Object(m)
                 }
-                Err(e) => json!({"case": i, "error": format!("line {line}: {e}")}),
+                Err(e) => json!({"case": i, "error": format!("line {line}: {}", e.detail())}),
             };
-            out.push_str(&serde_json::to_string(&value).expect("JSON values serialise"));
-            out.push('\n');
+            json_line(&mut out, &value)?;
         }
-        return emit(&out);
+        return out.flush().map_err(io_error(Path::new("<stdout>")));
     }
     let (post, extra) = infer(&base)?;
+    let mut m = clg_json(net, &post);
+    m.extend(extra);
     match format {
-        Format::Json => {
-            let mut m = clg_json(net, &post);
-            m.extend(extra);
-            emit(&pretty(&Value::Object(m)))
-        }
-        _ => {
-            let mut out = csv_rows(&net.discrete, &post.marginals);
-            for (j, node) in net.continuous.iter().enumerate() {
-                out.push_str(&format!(
-                    "{},mean,{}\n{},variance,{}\n",
-                    node.name, post.mean[j], node.name, post.variance[j]
-                ));
+        Format::Json => emit(&pretty(&Value::Object(m))),
+        _ => emit(&csv_of_json(&m)),
+    }
+}
+
+/// A JSON number as Rust prints the f64 (`0`, not `0.0`), as the CSV always had it.
+fn number(v: &Value) -> String {
+    v.as_f64().map_or_else(|| v.to_string(), |x| x.to_string())
+}
+
+/// One JSON value on a line of `out`.
+fn json_line(out: &mut impl Write, value: &Value) -> CliResult<()> {
+    serde_json::to_writer(&mut *out, value).map_err(|e| CliError::Usage(format!("<stdout>: {e}")))?;
+    out.write_all(b"\n").map_err(io_error(Path::new("<stdout>")))
+}
+
+/// The CSV form of an answer's JSON: a `variable,state,probability` row per state of every
+/// discrete and softmax node, and `name,mean,x` and `name,variance,y` rows per continuous and
+/// nonlinear one. Made from the JSON so that the two formats always name the same nodes.
+fn csv_of_json(m: &Map<String, Value>) -> String {
+    let mut out = String::from("variable,state,probability\n");
+    for key in ["marginals", "softmax"] {
+        for (var, states) in m.get(key).and_then(Value::as_object).into_iter().flatten() {
+            for (s, p) in states.as_object().into_iter().flatten() {
+                out.push_str(&format!("{var},{s},{}\n", number(p)));
             }
-            emit(&out)
         }
     }
+    for (var, moments) in m.get("continuous").and_then(Value::as_object).into_iter().flatten() {
+        for key in ["mean", "variance"] {
+            out.push_str(&format!("{var},{key},{}\n", number(&moments[key])));
+        }
+    }
+    out
 }
 
 fn run_uai(a: &InferArgs, format: Format, net: &MarkovNet) -> CliResult<()> {

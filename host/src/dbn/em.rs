@@ -91,10 +91,15 @@ fn check(dbn: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions) -> Resul
     }
     let mut observed = 0;
     for (i, s) in data.iter().enumerate() {
-        dbn.check_observations(s).map_err(|e| invalid(format!("sequence {i}: {e}")))?;
+        dbn.check_observations(s).map_err(|e| invalid(format!("sequence {i}: {}", e.detail())))?;
         observed += s.iter().flatten().filter(|x| x.is_some()).count();
     }
-    Ok(observed.max(1))
+    if observed == 0 {
+        // EM would return its random starting tables as if it had learned them.
+        return Err(invalid("every value of the data is missing: EM has nothing to learn from"));
+    }
+    limits::ITERATIONS.check_usize(opts.iterations, "EM")?;
+    Ok(observed)
 }
 
 /// `counts + pseudo` normalised row by row into `cpts`.
@@ -152,7 +157,6 @@ pub fn batch_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions) 
     let mut dbn = init.clone();
     let mut lls = Vec::new();
     let mut objective = Vec::new();
-    limits::ITERATIONS.check_usize(opts.iterations, "EM")?;
     for _ in 0..opts.iterations {
         let (prior, transition, ll) = e_step(&dbn, data)?;
         let obj = ll + log_prior(&dbn, opts.pseudo_count);
@@ -182,7 +186,6 @@ pub fn online_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions)
     let mut objective = vec![lls[0] + log_prior(&dbn, opts.pseudo_count)];
     let mut stats: Option<(Tables, Tables)> = None;
     let mut k = 0usize;
-    limits::ITERATIONS.check_usize(opts.iterations, "EM")?;
     for _ in 0..opts.iterations {
         for (i, s) in data.iter().enumerate() {
             let c = expected_counts(&dbn, s).map_err(|e| invalid(format!("sequence {i}: {e}")))?;
@@ -335,5 +338,16 @@ mod tests {
         let bad = vec![vec![vec![Some(0), None, Some(5)]]];
         assert!(batch_em(&dbn, &bad, &o).unwrap_err().to_string().contains("sequence 0"));
         assert!(online_em(&dbn, &[vec![vec![None; 3]]], &EmOptions { decay: 0.4, ..o }).is_err());
+    }
+
+    #[test]
+    fn data_with_every_value_missing_is_refused() {
+        let truth = tiny(21);
+        let data = sequences(&truth, 3, 5, 1.0, &[]);
+        assert!(data.iter().flatten().flatten().all(Option::is_none));
+        let init = random_cpts(&truth, 5).unwrap();
+        for err in [batch_em(&init, &data, &EmOptions::default()), online_em(&init, &data, &EmOptions::default())] {
+            assert!(err.unwrap_err().to_string().contains("every value of the data is missing"));
+        }
     }
 }

@@ -119,6 +119,24 @@ pub fn parse_model(text: &str, source: &str) -> Result<MarkovNet> {
             }
             log_values.push(x.ln());
         }
+        // A BAYES file's factor is a CPT of its scope's last variable: each run of that
+        // variable's states must be a distribution (an unnormalised one was taken for a
+        // Bayesian network before).
+        if kind == "BAYES"
+            && let Some(&k) = scope_cards.last()
+            && let Some(row) =
+                log_values.chunks(k).position(|r| (r.iter().map(|x| x.exp()).sum::<f64>() - 1.0).abs() > 1e-5)
+        {
+            let sum: f64 = log_values[row * k..(row + 1) * k].iter().map(|x| x.exp()).sum();
+            return Err(t.error(
+                line,
+                format!(
+                    "BAYES factor {i} is the CPT of variable {}, but its row {row} sums to {sum}, not 1 \
+                     (write a MARKOV file for unnormalised factors)",
+                    scope[scope.len() - 1]
+                ),
+            ));
+        }
         factors.push(Factor::new(scope, scope_cards, log_values)?);
     }
     t.end()?;
@@ -394,6 +412,14 @@ mod tests {
         let observed = net.junction_tree().unwrap().calibrate_states(&[(1, 2)]).unwrap();
         assert!((observed.log_prob_evidence - 17f64.ln()).abs() < 1e-12);
         assert_eq!(observed.marginals[1], vec![0.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn an_unnormalised_bayes_file_is_refused_and_the_same_factor_as_markov_is_read() {
+        let err = parse_model("BAYES\n1\n2\n1\n1 0\n2\n0.5 0.6\n", "m.uai").unwrap_err().to_string();
+        assert!(err.contains("m.uai:6: BAYES factor 0 is the CPT of variable 0, but its row 0 sums to 1.1"), "{err}");
+        assert!(parse_model("MARKOV\n1\n2\n1\n1 0\n2\n0.5 0.6\n", "m.uai").is_ok());
+        assert!(parse_model("BAYES\n1\n2\n1\n1 0\n2\n0.4 0.6\n", "m.uai").is_ok());
     }
 
     #[test]

@@ -281,7 +281,10 @@ impl SlamFilter for Ekf {
     /// existence counting against the pose after all of them.
     fn scan(&mut self, t: f64, obs: &[Observation]) -> Result<()> {
         if let Some(o) = obs.iter().find(|o| !(o.range.is_finite() && o.bearing.is_finite() && o.range >= 0.0)) {
-            return Err(invalid(format!("EKF scan at t = {t}: invalid observation {o:?}")));
+            return Err(invalid(format!(
+                "EKF scan at t = {t}: a detection at range {} and bearing {} is not a reading",
+                o.range, o.bearing
+            )));
         }
         let mut seen = vec![false; self.landmark_count()];
         for o in obs {

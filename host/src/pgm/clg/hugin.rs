@@ -57,6 +57,17 @@ enum Tok {
     Punct(char),
 }
 
+/// As an error message quotes it.
+impl std::fmt::Display for Tok {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Tok::Word(w) => write!(f, "{w}"),
+            Tok::Quoted(q) => write!(f, "\"{q}\""),
+            Tok::Punct(c) => write!(f, "'{c}'"),
+        }
+    }
+}
+
 const PUNCT: &str = "{}()=;|,*+-";
 
 fn tokenize(text: &str) -> Plain<Vec<Spanned>> {
@@ -140,14 +151,14 @@ impl Parser {
     fn expect(&mut self, c: char) -> Plain<()> {
         match self.next(&format!("'{c}'"))? {
             (Tok::Punct(d), _) if d == c => Ok(()),
-            (t, line) => Err((line, format!("expected '{c}', found {t:?}"))),
+            (t, line) => Err((line, format!("expected '{c}', found {t}"))),
         }
     }
 
     fn word(&mut self, expected: &str) -> Plain<String> {
         match self.next(expected)? {
             (Tok::Word(w), _) => Ok(w),
-            (t, line) => Err((line, format!("expected {expected}, found {t:?}"))),
+            (t, line) => Err((line, format!("expected {expected}, found {t}"))),
         }
     }
 
@@ -188,7 +199,7 @@ impl Parser {
             self.pos += 1;
             let word = match &t {
                 Tok::Word(w) => w.as_str(),
-                _ => return Err((line, format!("expected net, node or potential, found {t:?}"))),
+                _ => return Err((line, format!("expected net, node or potential, found {t}"))),
             };
             match word {
                 "net" => {
@@ -290,7 +301,7 @@ fn resolve(name: String, nodes: Vec<(String, Kind, usize)>, potentials: Vec<Pote
                     Tok::Word(w) => {
                         w.parse::<f64>().map_err(|_| (*l, format!("data of {}: '{w}' is not a number", p.child)))
                     }
-                    t => Err((*l, format!("data of {}: {t:?} is not a number", p.child))),
+                    t => Err((*l, format!("data of {}: {t} is not a number", p.child))),
                 })
                 .collect::<Plain<Vec<_>>>()?;
             if cpts[i].replace(Cpt { child: i, parents, table }).is_some() {
@@ -367,7 +378,7 @@ fn normals(data: &[Spanned], child: &str, parents: &[&str]) -> Plain<Vec<LinearG
                 out.push(LinearGaussian { intercept, coefficients, variance });
                 i = close + 1;
             }
-            t => return Err((*line, format!("data of {child}: expected normal ( mean, variance ), found {t:?}"))),
+            t => return Err((*line, format!("data of {child}: expected normal ( mean, variance ), found {t}"))),
         }
     }
     Ok(out)
@@ -405,7 +416,8 @@ fn linear(tokens: &[Spanned], parents: &[&str]) -> std::result::Result<(f64, Vec
                         return Err(format!("the mean names {w}, which is not a continuous parent"));
                     }
                 }
-                other => return Err(format!("the mean has {other:?} where a number or parent belongs")),
+                Some(t) => return Err(format!("the mean has {t} where a number or parent belongs")),
+                None => return Err("the mean ends where a number or parent belongs".to_string()),
             }
             i += 1;
             if tokens.get(i).map(|t| &t.0) == Some(&Tok::Punct('*')) {
@@ -420,7 +432,7 @@ fn linear(tokens: &[Spanned], parents: &[&str]) -> std::result::Result<(f64, Vec
         }
         match tokens.get(i).map(|t| &t.0) {
             None | Some(Tok::Punct('+' | '-')) => {}
-            Some(t) => return Err(format!("the mean has {t:?} after a term")),
+            Some(t) => return Err(format!("the mean has {t} after a term")),
         }
     }
     Ok((intercept, coefs))
