@@ -292,3 +292,18 @@ fn csv_output_and_evidence_files_cover_softmax_and_nonlinear_nodes() {
     assert_eq!(line["marginals"], single["marginals"], "{line} vs {single}");
     assert_eq!(line["continuous"], single["continuous"]);
 }
+
+#[test]
+fn a_run_that_probes_the_gpu_prints_nothing_but_its_answer_on_stderr() {
+    // Mesa's device-select layer made libwayland print "XDG_RUNTIME_DIR is invalid" twice.
+    let net = root().join("data/bayesian-networks/clg/crop.json");
+    let o = bel()
+        .arg("infer")
+        .arg(net)
+        .args(["--method", "lw:1000", "--backend", "auto"])
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("XDG_RUNTIME_DIR"), "{}", stderr(&o));
+}

@@ -30,6 +30,15 @@ pub fn io_error(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> CliErr
     move |source| CliError::Io { path: path.display().to_string(), source }
 }
 
+/// Creates `dir` and checks that a file can be written in it, so that a bad `--out` fails
+/// before the work rather than after it.
+pub fn writable_dir(dir: &std::path::Path) -> CliResult<()> {
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    let probe = dir.join(format!(".bel-write-test-{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(io_error(dir))?;
+    std::fs::remove_file(&probe).map_err(io_error(&probe))
+}
+
 #[derive(Parser, Debug)]
 #[command(name = "bel", version, about = "Probabilistic reasoning over sensor data on CPU and GPU")]
 pub struct Cli {

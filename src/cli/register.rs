@@ -39,12 +39,12 @@ pub fn run(a: RegisterArgs) -> CliResult<()> {
         Some(b) => b,
         None => Backend::from_env()?,
     })?;
+    super::writable_dir(&a.out)?;
     let (model, scan) = (mesh(&a.model)?, mesh(&a.scan)?);
     let params = CorrelatedParams { samples: a.samples, ..CorrelatedParams::default() };
     let t = Instant::now();
     let reg = register(&engine, &model, &scan, &params)?;
     let seconds = t.elapsed().as_secs_f64();
-    std::fs::create_dir_all(&a.out).map_err(io_error(&a.out))?;
     let mut csv = String::from("model_vertex,scan_vertex\n");
     // A model vertex the scan lacks has an empty scan_vertex.
     for (i, s) in reg.correspondence.iter().enumerate() {

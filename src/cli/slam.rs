@@ -122,8 +122,8 @@ pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
 }
 
 pub fn run_cli(a: SlamArgs) -> CliResult<()> {
+    super::writable_dir(&a.out)?;
     let (r, engine, ds) = run_args(&a)?;
-    std::fs::create_dir_all(&a.out).map_err(io_error(&a.out))?;
     let mut traj = String::from("time,x,y,heading\n");
     for (t, p) in &r.trajectory {
         traj.push_str(&format!("{t:.3},{:.4},{:.4},{:.5}\n", p[0], p[1], p[2]));
