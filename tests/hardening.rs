@@ -307,3 +307,11 @@ fn a_run_that_probes_the_gpu_prints_nothing_but_its_answer_on_stderr() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!stderr(&o).contains("XDG_RUNTIME_DIR"), "{}", stderr(&o));
 }
+
+#[test]
+fn every_limit_is_documented_in_the_readme_with_its_variable() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    for limit in bel::runtime::limits::ALL {
+        assert!(readme.contains(&format!("`{}`", limit.var)), "README lacks the limit {}", limit.var);
+    }
+}

@@ -27,22 +27,13 @@ pub const MAX_RANGE: f64 = 75.0;
 /// Start: the first GPS fix, heading 36 degrees (the common choice, so maps overlay GPS).
 pub const START_POSE: [f64; 3] = [-67.6493, -41.7142, 36.0 * std::f64::consts::PI / 180.0];
 
-fn read(path: &Path) -> Result<String> {
-    crate::pgm::source::read_text(path)
-}
-
 /// Rows of a headed CSV as numbers; errors name the file and line.
-fn rows(path: &Path, header: &str, columns: usize) -> Result<Vec<Vec<f64>>> {
-    let text = read(path)?;
+fn rows(text: &str, file: &str, header: &str, columns: usize) -> Result<Vec<Vec<f64>>> {
     let mut lines = text.lines().enumerate();
     match lines.next() {
         Some((_, h)) if h.trim() == header => {}
         other => {
-            return Err(invalid(format!(
-                "{}:1: expected header {header:?}, found {:?}",
-                path.display(),
-                other.map(|(_, h)| h)
-            )));
+            return Err(invalid(format!("{file}:1: expected header {header:?}, found {:?}", other.map(|(_, h)| h))));
         }
     }
     lines
@@ -51,10 +42,19 @@ fn rows(path: &Path, header: &str, columns: usize) -> Result<Vec<Vec<f64>>> {
             let v: std::result::Result<Vec<f64>, _> = l.split(',').map(|c| c.trim().parse::<f64>()).collect();
             match v {
                 Ok(v) if v.len() == columns && v.iter().all(|x| x.is_finite()) => Ok(v),
-                _ => Err(invalid(format!("{}:{}: expected {columns} numbers, got {l:?}", path.display(), i + 1))),
+                _ => Err(invalid(format!("{file}:{}: expected {columns} numbers, got {l:?}", i + 1))),
             }
         })
         .collect()
+}
+
+/// The four CSVs of the layout, as text: `odometry.csv`, `laser_scans.csv`,
+/// `tree_detections.csv` and `gps.csv`.
+pub struct Files<'a> {
+    pub odometry: &'a str,
+    pub laser_scans: &'a str,
+    pub tree_detections: &'a str,
+    pub gps: &'a str,
 }
 
 /// Loads `odometry.csv`, `laser_scans.csv`, `tree_detections.csv` and `gps.csv` from `dir`.
@@ -62,14 +62,31 @@ pub fn load(dir: &Path) -> Result<Dataset> {
     load_with(dir, VEHICLE)
 }
 
-/// [`load`] with other vehicle geometry (e.g. the `info.txt` laser offset a = 0.95 m).
+/// [`load`] with other vehicle geometry (e.g. the `info.txt` laser offset a = 0.95 m). The data
+/// set is named `victoria-park` when the directory is, else after the directory.
 pub fn load_with(dir: &Path, vehicle: Ackermann<f64>) -> Result<Dataset> {
-    let odo = rows(&dir.join("odometry.csv"), "time_ms,speed_mps,steering_rad", 3)?;
-    let scans = rows(&dir.join("laser_scans.csv"), "scan,time_ms,n_trees", 3)?;
-    let trees = rows(&dir.join("tree_detections.csv"), "scan,time_ms,range_m,bearing_rad,diameter_m", 5)?;
-    let gps = rows(&dir.join("gps.csv"), "time_ms,x_m,y_m", 3)?;
+    let read = |name: &str| crate::pgm::source::read_text(&dir.join(name));
+    let texts = [read("odometry.csv")?, read("laser_scans.csv")?, read("tree_detections.csv")?, read("gps.csv")?];
+    let files = Files { odometry: &texts[0], laser_scans: &texts[1], tree_detections: &texts[2], gps: &texts[3] };
+    let name = match dir.file_name().and_then(|n| n.to_str()) {
+        Some("victoria-park") => "victoria-park".to_string(),
+        _ => dir.display().to_string(),
+    };
+    parse(&files, &name, vehicle)
+}
+
+/// The stream of the four files' texts; `name` names the data set and, with each file's name,
+/// the errors.
+pub fn parse(files: &Files, name: &str, vehicle: Ackermann<f64>) -> Result<Dataset> {
+    let dir = Path::new(name);
+    let file = |f: &str| dir.join(f).display().to_string();
+    let odo = rows(files.odometry, &file("odometry.csv"), "time_ms,speed_mps,steering_rad", 3)?;
+    let scans = rows(files.laser_scans, &file("laser_scans.csv"), "scan,time_ms,n_trees", 3)?;
+    let trees =
+        rows(files.tree_detections, &file("tree_detections.csv"), "scan,time_ms,range_m,bearing_rad,diameter_m", 5)?;
+    let gps = rows(files.gps, &file("gps.csv"), "time_ms,x_m,y_m", 3)?;
     if odo.len() < 2 || scans.is_empty() {
-        return Err(invalid(format!("{}: no odometry or no scans", dir.display())));
+        return Err(invalid(format!("{name}: no odometry or no scans")));
     }
     let mut events = Vec::with_capacity(odo.len() + scans.len() + gps.len());
     for w in odo.windows(2) {
@@ -101,7 +118,7 @@ pub fn load_with(dir: &Path, vehicle: Ackermann<f64>) -> Result<Dataset> {
     // Stable: at equal times odometry comes before the scan, as in the log.
     events.sort_by(|a, b| a.time().total_cmp(&b.time()));
     Ok(Dataset {
-        name: "victoria-park".into(),
+        name: name.to_string(),
         setup: Setup {
             motion: Motion::Ackermann(vehicle),
             control_noise: CONTROL_NOISE,
@@ -113,4 +130,27 @@ pub fn load_with(dir: &Path, vehicle: Ackermann<f64>) -> Result<Dataset> {
         events,
         truth: None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_data_set_is_named_after_its_directory_and_errors_name_the_file() {
+        let files = Files {
+            odometry: "time_ms,speed_mps,steering_rad\n0,1,0\n25,1,0\n",
+            laser_scans: "scan,time_ms,n_trees\n0,10,1\n",
+            tree_detections: "scan,time_ms,range_m,bearing_rad,diameter_m\n0,10,5,1.5,0.3\n",
+            gps: "time_ms,x_m,y_m\n0,0,0\n",
+        };
+        let ds = parse(&files, "my-park", VEHICLE).unwrap();
+        assert_eq!(ds.name, "my-park");
+        assert_eq!(ds.scans(), 1);
+        let bad = Files { gps: "time_ms,x_m,y_m\n0,zero,0\n", ..files };
+        let err = parse(&bad, "my-park", VEHICLE).unwrap_err().to_string();
+        assert!(err.contains("my-park/gps.csv:2: expected 3 numbers"), "{err}");
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/victoria-park");
+        assert_eq!(load(&dir).unwrap().name, "victoria-park");
+    }
 }
