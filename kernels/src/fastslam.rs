@@ -212,6 +212,11 @@ fn meas_noise(p: &SlamParams) -> M<2, 2> {
     [[p.sigma_r * p.sigma_r, 0.0], [0.0, p.sigma_b * p.sigma_b]]
 }
 
+/// `ln det R` of the measurement noise.
+fn log_det_r(p: &SlamParams) -> f32 {
+    (p.sigma_r * p.sigma_r * p.sigma_b * p.sigma_b).ln()
+}
+
 fn normals4(p: &SlamParams, t: u32, index: u32) -> [f32; 4] {
     let w = philox::draw([p.key_lo, p.key_hi], p.first_particle + t, [p.counter_lo, p.counter_hi], index);
     let a = philox::box_muller(w[0], w[1]);
@@ -308,10 +313,12 @@ impl ParticleObs<'_> {
     /// new-landmark threshold.
     fn best(&self, o: usize, x: [f32; 3], cov: M<3, 3>) -> Option<(usize, f32)> {
         let z = self.z(o);
-        let mut best = (EMPTY_SLOT as usize, NEG_BIG);
+        let mut best = (EMPTY_SLOT as usize, NEG_BIG, 0f32);
         for k in 0..self.p.max_cand as usize {
             let c = self.current(o, k);
-            if c.id == EMPTY_SLOT {
+            // Two detections of one sweep are two objects: a landmark an earlier observation of
+            // this scan took is not a candidate again.
+            if c.id == EMPTY_SLOT || self.assoc[..o].iter().any(|a| a.id == c.id) {
                 continue;
             }
             let Some((h, hx, hm)) = range_bearing(x, [c.x, c.y]) else { continue };
@@ -320,10 +327,16 @@ impl ParticleObs<'_> {
             let Some((inv, log_det)) = inverse2(sym_of(s)) else { continue };
             let ll = gauss_loglik2(innovation(z, h), inv, log_det);
             if ll > best.1 {
-                best = (k, ll);
+                best = (k, ll, log_det);
             }
         }
-        (best.0 != EMPTY_SLOT as usize && best.1 >= self.p.new_loglik).then_some(best)
+        // "New landmark" when the best candidate is too far in Mahalanobis terms: its density
+        // as it would be were the innovation covariance only the measurement noise. On the raw
+        // density a large pose or landmark covariance (FastSLAM 2.0 after a stretch without
+        // detections, a fresh landmark) lowered every candidate below the threshold, so known
+        // landmarks were mapped again and loops did not close.
+        let scaled = best.1 + 0.5 * (best.2 - log_det_r(self.p));
+        (best.0 != EMPTY_SLOT as usize && scaled >= self.p.new_loglik).then_some((best.0, best.1))
     }
 }
 

@@ -214,9 +214,10 @@ struct Best {
 fn best_candidate(t: u32, o: u32, x: vec3<f32>, cov: mat3x3<f32>) -> Best {
     let z = obs_z(o);
     var best = Best(EMPTY_SLOT, NEG_BIG_SLAM);
+    var best_log_det = 0.0;
     for (var k = 0u; k < params.max_cand; k++) {
         let c = current(t, o, k);
-        if c.id == EMPTY_SLOT {
+        if c.id == EMPTY_SLOT || taken(t, o, c.id) {
             continue;
         }
         let rb = range_bearing(x, vec2<f32>(c.x, c.y));
@@ -228,12 +229,27 @@ fn best_candidate(t: u32, o: u32, x: vec3<f32>, cov: mat3x3<f32>) -> Best {
         let ll = gauss_loglik2(innovation(z, rb.z), inv.inv, inv.log_det);
         if ll > best.ll {
             best = Best(k, ll);
+            best_log_det = inv.log_det;
         }
     }
-    if best.ll < params.new_loglik {
+    // New when the best candidate's density, as it would be with the measurement noise alone
+    // as the innovation covariance, is below the threshold (the twin explains why).
+    let r = params.sigma_r * params.sigma_r * params.sigma_b * params.sigma_b;
+    if best.k == EMPTY_SLOT || best.ll + 0.5 * (best_log_det - log(r)) < params.new_loglik {
         best.k = EMPTY_SLOT;
     }
     return best;
+}
+
+// Whether an earlier observation of this scan took landmark `id` (two detections of one sweep
+// are two objects).
+fn taken(t: u32, o: u32, id: u32) -> bool {
+    for (var o1 = 0u; o1 < o; o1++) {
+        if assoc[t * params.n_obs + o1].id == id {
+            return true;
+        }
+    }
+    return false;
 }
 
 fn obs_z(o: u32) -> vec2<f32> {
