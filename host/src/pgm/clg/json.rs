@@ -647,6 +647,11 @@ fn parse_pgmpy(top: &Map<String, Value>) -> Plain<ClgNet> {
     let mut variables = Vec::new();
     for n in &dnames {
         let states = strings(cpds[*n].get("levels"), &format!("cpd of {n}: levels"))?;
+        // Found by fuzzing: a misspelt "levels" left a variable without states, and its CPT
+        // without rows, which panicked when the first row was written.
+        if states.is_empty() {
+            return Err(format!("cpd of {n}: levels is missing or empty; a discrete variable needs its states"));
+        }
         variables.push(Variable { name: n.to_string(), states });
     }
     let dindex = |owner: &str, p: &str| -> Plain<usize> {

@@ -293,6 +293,18 @@ fn random_networks_agree_with_brute_force_enumeration() {
     assert!(with_zero > 50 && observed > 100, "{with_zero} networks with variance 0, {observed} with evidence");
 }
 
+/// Found by `fuzz/`'s clg_json target: a pgmpy file whose discrete cpd misspells "levels"
+/// panicked (index out of bounds) when its CPT's first row was written.
+#[test]
+fn a_pgmpy_discrete_cpd_without_levels_is_refused() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks/clg");
+    let text = std::fs::read_to_string(dir.join("healthcare.json")).unwrap();
+    let at = text.find("\"levels\"").unwrap();
+    let broken = format!("{}\"levsel\"{}", &text[..at], &text[at + "\"levels\"".len()..]);
+    let err = super::json::parse_augmented(&broken, "h.json").unwrap_err().to_string();
+    assert!(err.contains("levels is missing or empty"), "{err}");
+}
+
 #[test]
 fn pgmpy_networks_read_and_infer() {
     let health = clg("healthcare");

@@ -1,0 +1,9 @@
+#![no_main]
+//! Fuzz target: dbn_json (see fuzz/README.md).
+
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    let text = String::from_utf8_lossy(data);
+    let _ = bel_host::dbn::json::parse(&text, "f.json");
+});
