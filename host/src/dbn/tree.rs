@@ -11,6 +11,7 @@
 
 use crate::pgm::Factor;
 use crate::pgm::propagation::{Plan, Shape};
+use crate::pgm::triangulation::{Heuristic, greedy};
 use crate::runtime::{Result, invalid};
 
 /// Cliques of a min-fill triangulation of the scopes' interaction graph, joined by a maximum
@@ -96,47 +97,11 @@ fn scatter_add(src: &[f64], map: &[u32], dst: &mut [f64]) {
     dst[at as usize] += acc;
 }
 
-/// The greedy min-fill elimination of every variable of the graph; returns each variable with
-/// its neighbours when eliminated. Ties go to the smaller clique, then the lower index.
-fn min_fill(adjacent: &mut [Vec<bool>], cards: &[usize], present: &[bool]) -> Vec<Vec<usize>> {
-    let n = adjacent.len();
-    let mut alive: Vec<bool> = present.to_vec();
-    let mut out = Vec::new();
-    loop {
-        let mut best: Option<(usize, f64, usize)> = None;
-        for v in (0..n).filter(|&v| alive[v]) {
-            let nb: Vec<usize> = (0..n).filter(|&u| alive[u] && adjacent[v][u]).collect();
-            let fill =
-                nb.iter().enumerate().map(|(i, &a)| nb[i + 1..].iter().filter(|&&b| !adjacent[a][b]).count()).sum();
-            let weight: f64 = nb.iter().map(|&u| (cards[u] as f64).ln()).sum::<f64>() + (cards[v] as f64).ln();
-            if best.is_none_or(|(f, w, _)| fill < f || (fill == f && weight < w - 1e-12)) {
-                best = Some((fill, weight, v));
-            }
-        }
-        let Some((_, _, v)) = best else { break };
-        let nb: Vec<usize> = (0..n).filter(|&u| alive[u] && adjacent[v][u]).collect();
-        for &a in &nb {
-            for &b in &nb {
-                if a != b {
-                    adjacent[a][b] = true;
-                }
-            }
-        }
-        alive[v] = false;
-        let mut clique = nb;
-        clique.push(v);
-        clique.sort_unstable();
-        out.push(clique);
-    }
-    out
-}
-
 impl StepTree {
     /// Compiles a tree in which each of `scopes` (sets of variable ids below `cards.len()`) lies
     /// in one clique. Errors when a clique table would exceed [`crate::pgm::factor::MAX_ENTRIES`].
     pub(crate) fn compile(cards: &[usize], scopes: &[Vec<usize>]) -> Result<StepTree> {
         let n = cards.len();
-        let mut adjacent = vec![vec![false; n]; n];
         let mut present = vec![false; n];
         for s in scopes {
             for &a in s {
@@ -144,13 +109,16 @@ impl StepTree {
                     return Err(invalid(format!("scope {s:?} names variable {a} of {n}")));
                 }
                 present[a] = true;
-                for &b in s {
-                    adjacent[a][b] |= a != b;
-                }
             }
         }
+        // Min-fill over the variables the scopes name; ties go to the smaller clique, then the
+        // lower index.
+        let present: Vec<usize> = (0..n).filter(|&v| present[v]).collect();
+        let eliminated = greedy(scopes.iter().map(Vec::as_slice), &present, cards, Heuristic::MinFill, None);
         let mut cliques: Vec<Vec<usize>> = Vec::new();
-        for c in min_fill(&mut adjacent, cards, &present) {
+        for (v, mut c) in eliminated {
+            c.push(v);
+            c.sort_unstable();
             if !cliques.iter().any(|d| c.iter().all(|v| d.contains(v))) {
                 cliques.retain(|d| !d.iter().all(|v| c.contains(v)));
                 cliques.push(c);

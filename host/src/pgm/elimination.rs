@@ -9,6 +9,7 @@
 
 use super::factor::Factor;
 use super::network::BayesNet;
+use super::triangulation;
 use crate::runtime::{Result, invalid};
 
 /// What inference returns for one evidence case.
@@ -96,36 +97,34 @@ pub(crate) fn max_product_or_none(
     evidence: &[(usize, usize)],
 ) -> Result<Option<Explanation>> {
     let mut observed = vec![None; cards.len()];
+    // The factors take each variable's first state given, `observed` its last.
+    let mut first = vec![None; cards.len()];
     for &(v, s) in evidence {
         if v >= cards.len() || s >= cards[v] {
             return Err(invalid(format!("evidence {v}={s}: out of range for {} variables", cards.len())));
         }
         observed[v] = Some(s);
+        first[v] = first[v].or(Some(s));
     }
     let mut reduced = factors.to_vec();
     for f in &mut reduced {
-        for &(v, s) in evidence {
-            if f.contains(v) {
-                *f = f.reduce(v, s)?;
-            }
-        }
+        reduce(f, &first)?;
     }
     max_product(cards, reduced, observed)
 }
 
 /// Max-product elimination of `factors` (evidence already applied) and the traceback; `None`
 /// when every assignment has weight 0.
-fn max_product(cards: &[usize], mut factors: Vec<Factor>, observed: Vec<Option<usize>>) -> Result<Option<Explanation>> {
+fn max_product(cards: &[usize], factors: Vec<Factor>, observed: Vec<Option<usize>>) -> Result<Option<Explanation>> {
     let hidden: Vec<usize> = (0..cards.len()).filter(|&v| observed[v].is_none()).collect();
     let order = min_fill_order(&factors, &hidden, cards);
     let mut tables = Vec::with_capacity(order.len());
-    for &v in &order {
-        let (with, without): (Vec<Factor>, Vec<Factor>) = factors.into_iter().partition(|f| f.contains(v));
-        factors = without;
+    let factors = eliminate_each(factors, &order, |v, with| {
         let table = with.iter().try_fold(Factor::one(), |acc, f| acc.product(f))?;
-        factors.push(table.max_out(v)?);
+        let out = table.max_out(v)?;
         tables.push(table);
-    }
+        Ok(Some(out))
+    })?;
     let log_prob = factors.iter().try_fold(Factor::one(), |acc, f| acc.product(f))?.log_total();
     if log_prob == f64::NEG_INFINITY {
         return Ok(None);
@@ -155,15 +154,19 @@ pub(super) fn impossible(evidence: &[(&str, &str)]) -> crate::runtime::BelError 
 fn reduced_factors(net: &BayesNet, observed: &[Option<usize>]) -> Result<Vec<Factor>> {
     let mut factors = net.factors()?;
     for f in &mut factors {
-        for (v, s) in observed.iter().enumerate() {
-            if let Some(s) = *s
-                && f.contains(v)
-            {
-                *f = f.reduce(v, s)?;
-            }
-        }
+        reduce(f, observed)?;
     }
     Ok(factors)
+}
+
+/// `f` with each of its variables that `observed` gives a state fixed there (and dropped).
+fn reduce(f: &mut Factor, observed: &[Option<usize>]) -> Result<()> {
+    for v in f.vars().to_vec() {
+        if let Some(s) = observed.get(v).copied().flatten() {
+            *f = f.reduce(v, s)?;
+        }
+    }
+    Ok(())
 }
 
 /// Evidence as a state index (or `None`) per variable.
@@ -188,16 +191,54 @@ pub(super) fn resolve_evidence(net: &BayesNet, evidence: &[(&str, &str)]) -> Res
 }
 
 /// Sums out `order` one variable at a time and multiplies what is left into one factor.
-fn eliminate(mut factors: Vec<Factor>, order: &[usize]) -> Result<Factor> {
-    for &v in order {
-        let (with, without): (Vec<Factor>, Vec<Factor>) = factors.into_iter().partition(|f| f.contains(v));
-        factors = without;
-        if let Some((first, others)) = with.split_first() {
-            let product = others.iter().try_fold(first.clone(), |acc, f| acc.product(f))?;
-            factors.push(product.sum_out(v)?);
+fn eliminate(factors: Vec<Factor>, order: &[usize]) -> Result<Factor> {
+    eliminate_each(factors, order, sum_out_product)?.iter().try_fold(Factor::one(), |acc, f| acc.product(f))
+}
+
+/// The product of the factors that hold `v` with `v` summed out; `None` when none does.
+pub(crate) fn sum_out_product(v: usize, with: Vec<Factor>) -> Result<Option<Factor>> {
+    let Some((first, others)) = with.split_first() else { return Ok(None) };
+    let product = others.iter().try_fold(first.clone(), |acc, f| acc.product(f))?;
+    product.sum_out(v).map(Some)
+}
+
+/// Bucket elimination: for each variable of `order` in turn, `step` takes the factors that hold
+/// it (in the order a list that drops them and appends each result would hold them) and returns
+/// the factor that replaces them, if any; returns the factors left, in that list's order. Each
+/// factor waits in the bucket of its first variable to go, so a step costs its own factors only.
+pub(crate) fn eliminate_each(
+    factors: Vec<Factor>,
+    order: &[usize],
+    mut step: impl FnMut(usize, Vec<Factor>) -> Result<Option<Factor>>,
+) -> Result<Vec<Factor>> {
+    let n = order.iter().max().map_or(0, |&v| v + 1);
+    let mut position = vec![usize::MAX; n];
+    for (i, &v) in order.iter().enumerate() {
+        position[v] = position[v].min(i);
+    }
+    let mut buckets: Vec<Vec<Factor>> = vec![Vec::new(); order.len()];
+    let mut rest = Vec::new();
+    let mut place = |f: Factor, buckets: &mut Vec<Vec<Factor>>| match f
+        .vars()
+        .iter()
+        .filter_map(|&v| position.get(v))
+        .copied()
+        .min()
+        .filter(|&p| p != usize::MAX)
+    {
+        Some(p) => buckets[p].push(f),
+        None => rest.push(f),
+    };
+    for f in factors {
+        place(f, &mut buckets);
+    }
+    for (i, &v) in order.iter().enumerate() {
+        let with = std::mem::take(&mut buckets[i]);
+        if let Some(f) = step(v, with)? {
+            place(f, &mut buckets);
         }
     }
-    factors.iter().try_fold(Factor::one(), |acc, f| acc.product(f))
+    Ok(rest)
 }
 
 /// A greedy elimination order for `eliminate` over the interaction graph of `factors`: at each
@@ -217,120 +258,19 @@ pub(super) fn min_fill_elimination(
     greedy_elimination(factors, eliminate, cards, Heuristic::MinFill)
 }
 
-/// Greedy rules for the next variable to eliminate; ties go to the smaller clique, then the
-/// lower index. No rule wins everywhere (min-fill gives alarm its smallest tree, weighted
-/// min-fill water's), so the junction tree tries each and keeps the smallest.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Heuristic {
-    /// Fewest edges added between the variable's neighbours.
-    MinFill,
-    /// Smallest table over the variable and its neighbours.
-    MinWeight,
-    /// Least added weight, an added edge `(a, b)` weighing `states(a) * states(b)`.
-    WeightedMinFill,
-}
+pub use super::triangulation::Heuristic;
 
-/// The search behind [`min_fill_order`], returning with each eliminated variable its neighbours
-/// at that moment: variable elimination needs only the order, a junction tree builds its
-/// cliques from these sets (with every variable eliminated they triangulate the graph). The
-/// graph is a bit matrix because a fresh order is found for every query, and counting fill-in
-/// is then a few word operations per neighbour.
+/// The search behind [`min_fill_order`] ([`triangulation::greedy`] over the factors'
+/// scopes), returning with each eliminated variable its neighbours at that moment: variable
+/// elimination needs only the order, a junction tree builds its cliques from these sets (with
+/// every variable eliminated they triangulate the graph).
 pub(super) fn greedy_elimination(
     factors: &[Factor],
     eliminate: &[usize],
     cards: &[usize],
     heuristic: Heuristic,
 ) -> Vec<(usize, Vec<usize>)> {
-    let words = cards.len().div_ceil(64);
-    let mut adjacent = vec![0u64; cards.len() * words];
-    for f in factors {
-        for &a in f.vars() {
-            for &b in f.vars().iter().filter(|&&b| b != a) {
-                adjacent[a * words + b / 64] |= 1 << (b % 64);
-            }
-        }
-    }
-    let neighbours = |row: &[u64]| -> Vec<usize> {
-        let mut n = Vec::new();
-        for (w, &word) in row.iter().enumerate() {
-            let mut bits = word;
-            while bits != 0 {
-                n.push(w * 64 + bits.trailing_zeros() as usize);
-                bits &= bits - 1;
-            }
-        }
-        n
-    };
-    let log_cards: Vec<f64> = cards.iter().map(|&k| (k as f64).ln()).collect();
-    let mut remaining: Vec<usize> = eliminate.to_vec();
-    remaining.sort_unstable();
-    remaining.dedup();
-    let mut order = Vec::with_capacity(remaining.len());
-    // Scores change only around an eliminated variable, so each is kept until then.
-    let mut cached: Vec<Option<(f64, f64)>> = vec![None; cards.len()];
-    loop {
-        let score = |v: usize| {
-            let row = &adjacent[v * words..(v + 1) * words];
-            let n = neighbours(row);
-            // Each missing pair (a, b) is counted from both ends; a itself is in v's row.
-            let missing = n
-                .iter()
-                .map(|&a| {
-                    let other = &adjacent[a * words..(a + 1) * words];
-                    match heuristic {
-                        Heuristic::MinFill => {
-                            f64::from(row.iter().zip(other).map(|(x, y)| (x & !y).count_ones()).sum::<u32>() - 1)
-                        }
-                        Heuristic::MinWeight => 0.0,
-                        Heuristic::WeightedMinFill => {
-                            let mut weight = 0usize;
-                            for (w, (x, y)) in row.iter().zip(other).enumerate() {
-                                let mut bits = x & !y;
-                                while bits != 0 {
-                                    let b = w * 64 + bits.trailing_zeros() as usize;
-                                    weight += if b == a { 0 } else { cards[b] };
-                                    bits &= bits - 1;
-                                }
-                            }
-                            (cards[a] * weight) as f64
-                        }
-                    }
-                })
-                .sum::<f64>();
-            let weight: f64 = n.iter().chain([&v]).map(|&u| log_cards[u]).sum();
-            (missing / 2.0, weight)
-        };
-        for &v in &remaining {
-            if cached[v].is_none() {
-                cached[v] = Some(score(v));
-            }
-        }
-        let Some((at, _)) = remaining
-            .iter()
-            .map(|&v| cached[v].unwrap_or((f64::INFINITY, f64::INFINITY)))
-            .enumerate()
-            .min_by(|(i, (fa, wa)), (j, (fb, wb))| fa.total_cmp(fb).then(wa.total_cmp(wb)).then(i.cmp(j)))
-        else {
-            return order;
-        };
-        let v = remaining.remove(at);
-        let row: Vec<u64> = adjacent[v * words..(v + 1) * words].to_vec();
-        let around = neighbours(&row);
-        for &a in &around {
-            cached[a] = None;
-            for b in neighbours(&adjacent[a * words..(a + 1) * words]) {
-                cached[b] = None;
-            }
-        }
-        for &a in &around {
-            let other = &mut adjacent[a * words..(a + 1) * words];
-            other.iter_mut().zip(&row).for_each(|(x, y)| *x |= y);
-            other[a / 64] &= !(1 << (a % 64));
-            other[v / 64] &= !(1 << (v % 64));
-        }
-        adjacent[v * words..(v + 1) * words].fill(0);
-        order.push((v, around));
-    }
+    triangulation::greedy(factors.iter().map(Factor::vars), eliminate, cards, heuristic, None)
 }
 
 #[cfg(test)]

@@ -17,6 +17,7 @@ pub mod network;
 pub mod propagation;
 pub mod source;
 mod tokens;
+pub(crate) mod triangulation;
 pub mod uai;
 pub mod xmlbif;
 
