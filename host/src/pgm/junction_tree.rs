@@ -7,10 +7,13 @@
 //! with every message rescaled to a largest entry of 1 and the logs of the scales summed, so
 //! nothing underflows; the same plan runs a batch of evidence cases on the GPU.
 
+use rayon::prelude::*;
+
 use super::elimination::{Heuristic, greedy_elimination, impossible, resolve_evidence};
 use super::factor::{Factor, MAX_ENTRIES};
 use super::network::BayesNet;
 use super::propagation::{Likelihoods, Outcome, Plan, Shape};
+use super::triangulation::{CliqueTree, clique_tree};
 use crate::runtime::{Engine, Result, invalid};
 
 /// A compiled network: cliques, the tree joining them and each clique's product of CPTs.
@@ -53,9 +56,10 @@ pub struct Calibrated {
 
 impl JunctionTree {
     /// Compiles `net`. The elimination cliques of a min-fill order over the moral graph (each
-    /// CPT's family made a clique) triangulate it; the maximal ones are joined by a maximum
-    /// spanning tree on separator sizes, which for the cliques of a chordal graph has the
-    /// junction tree property. Each CPT goes to the smallest clique holding its family. Errors
+    /// CPT's family made a clique) triangulate it; the maximal ones are joined along the
+    /// elimination tree ([`super::triangulation::clique_tree`]), which has the junction tree
+    /// property, all in time near-linear in the size of the cliques. Each CPT goes to the
+    /// smallest clique holding its family. Errors
     /// on a network that fails [`BayesNet::validate`] and on a clique table above
     /// [`MAX_ENTRIES`].
     pub fn build(net: &BayesNet) -> Result<JunctionTree> {
@@ -95,29 +99,20 @@ impl JunctionTree {
         let total = |e: &[(usize, Vec<usize>)]| -> f64 {
             e.iter().map(|(v, around)| around.iter().chain([v]).map(|&u| cards[u] as f64).product::<f64>()).sum()
         };
+        // The three searches are independent: one per core.
         let eliminated = [Heuristic::MinFill, Heuristic::WeightedMinFill, Heuristic::MinWeight]
-            .into_iter()
+            .into_par_iter()
             .map(|h| greedy_elimination(families, &all, &cards, h))
+            .collect::<Vec<_>>()
+            .into_iter()
             .min_by(|a, b| total(a).total_cmp(&total(b)))
             .unwrap_or_default();
         let order: Vec<usize> = eliminated.iter().map(|(v, _)| *v).collect();
-
-        let mut candidates: Vec<Vec<usize>> = eliminated
-            .into_iter()
-            .map(|(v, mut around)| {
-                around.push(v);
-                around.sort_unstable();
-                around
-            })
-            .collect();
-        // Larger first, so a clique need only be compared with those kept before it.
-        candidates.sort_by_key(|c| std::cmp::Reverse(c.len()));
-        let mut cliques: Vec<Vec<usize>> = Vec::new();
-        for c in candidates {
-            if !cliques.iter().any(|k| c.iter().all(|v| k.binary_search(v).is_ok())) {
-                cliques.push(c);
-            }
-        }
+        let tree = clique_tree(&eliminated);
+        let holding = tree.holding(n);
+        let CliqueTree { cliques, parent } = tree;
+        let schedule: Vec<usize> = (0..cliques.len()).collect();
+        let m = cliques.len();
         let sizes: Vec<usize> = cliques
             .iter()
             .map(|c| {
@@ -132,40 +127,27 @@ impl JunctionTree {
             })
             .collect::<Result<_>>()?;
 
-        // Prim's algorithm, dense: the clique graph is complete, weighted by separator size.
-        let m = cliques.len();
-        let overlap = |a: &[usize], b: &[usize]| a.iter().filter(|v| b.binary_search(v).is_ok()).count();
-        let mut parent = vec![None; m];
-        let mut in_tree = vec![false; m];
-        let mut best: Vec<(usize, usize)> = vec![(0, 0); m];
-        let mut schedule = Vec::with_capacity(m);
-        for step in 0..m {
-            let next = if step == 0 {
-                0
-            } else {
-                (0..m).filter(|&i| !in_tree[i]).max_by_key(|&i| (best[i].0, std::cmp::Reverse(i))).unwrap_or(0)
-            };
-            in_tree[next] = true;
-            if step > 0 {
-                parent[next] = Some(best[next].1);
-            }
-            schedule.push(next);
-            for i in (0..m).filter(|&i| !in_tree[i]) {
-                let w = overlap(&cliques[i], &cliques[next]);
-                if step == 0 || w > best[i].0 {
-                    best[i] = (w, next);
-                }
-            }
-        }
-
+        // The smallest clique holding every one of `vars` (the first such of equal size), looked
+        // up among the cliques of the one of them in fewest.
         let smallest_holding = |vars: &[usize]| {
-            (0..m).filter(|&i| vars.iter().all(|v| cliques[i].binary_search(v).is_ok())).min_by_key(|&i| sizes[i])
+            let rarest = vars.iter().min_by_key(|&&v| holding[v].len())?;
+            holding[*rarest]
+                .iter()
+                .copied()
+                .filter(|&i| vars.iter().all(|v| cliques[i].binary_search(v).is_ok()))
+                .min_by_key(|&i| sizes[i])
         };
         let home: Vec<usize> = (0..n).map(|v| smallest_holding(&[v]).unwrap_or(0)).collect();
         let mut assigned: Vec<Vec<&Factor>> = vec![Vec::new(); m];
         for family in families {
-            let i = smallest_holding(family.vars())
-                .ok_or_else(|| invalid(format!("junction tree: no clique holds the family {:?}", family.vars())))?;
+            let i = if family.vars().is_empty() {
+                // A constant: every clique holds its (empty) scope.
+                (0..m).min_by_key(|&i| sizes[i])
+            } else {
+                smallest_holding(family.vars())
+            };
+            let i =
+                i.ok_or_else(|| invalid(format!("junction tree: no clique holds the family {:?}", family.vars())))?;
             assigned[i].push(family);
         }
         let shape = Shape { cards: &cards, cliques: &cliques, parent: &parent, schedule: &schedule };
@@ -698,5 +680,47 @@ mod tests {
             compared += 1;
         }
         assert_eq!(compared, 60);
+    }
+
+    /// A binary chain `X0 -> X1 -> ...` with `P(X0 = a) = 0.6` and `P(Xi = X(i-1)) = 0.9`, as
+    /// BIF text.
+    fn chain_bif(n: usize) -> String {
+        use std::fmt::Write;
+        let mut text = format!("network chain{n} {{\n}}\n");
+        for i in 0..n {
+            let _ = writeln!(text, "variable X{i} {{\n  type discrete [ 2 ] {{ a, b }};\n}}");
+        }
+        text.push_str("probability ( X0 ) {\n  table 0.6, 0.4;\n}\n");
+        for i in 1..n {
+            let _ = writeln!(text, "probability ( X{i} | X{} ) {{\n  (a) 0.9, 0.1;\n  (b) 0.1, 0.9;\n}}", i - 1);
+        }
+        text
+    }
+
+    #[test]
+    fn a_200000_variable_chain_is_compiled_and_answered_against_its_closed_form() {
+        // Before the triangulation and the tree went sparse this took minutes (a bit matrix of
+        // n^2 bits, a scan of every variable per step, a dense Prim over the cliques).
+        let n = 200_000;
+        let net = bif::parse(&chain_bif(n), "chain").unwrap();
+        let jt = JunctionTree::build(&net).unwrap();
+        assert_eq!(jt.cliques().len(), n - 1);
+        assert_eq!(jt.largest_clique(), CliqueSize { variables: 2, entries: 4 });
+        // P(Xi = a) = 0.5 + 0.1 * 0.8^i; given X(n-1) = a, Bayes' rule with
+        // P(X(n-1) = a | Xi = a) = 0.5 + 0.5 * 0.8^(n-1-i).
+        let last = format!("X{}", n - 1);
+        let got = jt.calibrate(&[(&last, "a")]).unwrap();
+        let p_end = 0.5 + 0.1 * 0.8f64.powi(n as i32 - 1);
+        assert!((got.log_prob_evidence - p_end.ln()).abs() < 1e-9, "{}", got.log_prob_evidence);
+        for (i, m) in got.marginals.iter().enumerate() {
+            let prior = 0.5 + 0.1 * 0.8f64.powi(i as i32);
+            let want = prior * (0.5 + 0.5 * 0.8f64.powi((n - 1 - i) as i32)) / p_end;
+            assert!((m[0] - want).abs() < 1e-9 && (m[0] + m[1] - 1.0).abs() < 1e-12, "X{i}: {m:?} vs {want}");
+        }
+        // The explanation by max-product elimination: every variable stays at a.
+        let mpe = crate::pgm::most_probable_explanation(&net, &[(&last, "a")]).unwrap();
+        assert!(mpe.states.iter().all(|&s| s == 0));
+        let want = 0.6f64.ln() + (n - 1) as f64 * 0.9f64.ln();
+        assert!((mpe.log_prob - want).abs() < 1e-9 * want.abs(), "{} vs {want}", mpe.log_prob);
     }
 }

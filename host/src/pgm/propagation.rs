@@ -52,13 +52,29 @@ pub(crate) struct Outcome {
 /// Offsets in a clique's table (row-major over `clique`, the last fastest) of every joint
 /// state of `vars` (a subset of `clique`, in any order), the first of `vars` slowest.
 fn offsets(clique: &[usize], cards: &[usize], vars: &[usize]) -> Vec<u32> {
-    let mut out = vec![0u32];
-    for &v in vars {
+    let mut out = Vec::with_capacity(vars.iter().map(|&v| cards[v]).product());
+    append_offsets(&mut out, clique, cards, vars.iter().copied());
+    out
+}
+
+/// [`offsets`], appended to `out`; returns how many.
+fn append_offsets(out: &mut Vec<u32>, clique: &[usize], cards: &[usize], vars: impl Iterator<Item = usize>) -> usize {
+    let start = out.len();
+    out.push(0u32);
+    for v in vars {
         let at = clique.iter().position(|&u| u == v).unwrap_or(0);
         let stride: usize = clique[at + 1..].iter().map(|&u| cards[u]).product();
-        out = out.iter().flat_map(|&o| (0..cards[v]).map(move |d| o + (d * stride) as u32)).collect();
+        // Each offset so far becomes `card` of them, in place from the back.
+        let (len, card) = (out.len() - start, cards[v]);
+        out.resize(start + len * card, 0);
+        for i in (0..len).rev() {
+            let o = out[start + i];
+            for d in (0..card).rev() {
+                out[start + i * card + d] = o + (d * stride) as u32;
+            }
+        }
     }
-    out
+    out.len() - start
 }
 
 /// The shape of a compiled tree: cliques (each ascending), their `parent` links and a
@@ -143,11 +159,13 @@ impl Plan {
         let separator = |i: usize, j: usize| -> Vec<usize> {
             cliques[i].iter().copied().filter(|v| cliques[j].binary_search(v).is_ok()).collect()
         };
+        let separators: Vec<Vec<usize>> =
+            parent.iter().enumerate().map(|(i, p)| p.map_or_else(Vec::new, |p| separator(i, p))).collect();
         let mut up_at = vec![0; cliques.len()];
         let mut down_at = vec![0; cliques.len()];
         for (i, p) in parent.iter().enumerate() {
-            if let Some(p) = *p {
-                let len = scope_len(&separator(i, p));
+            if p.is_some() {
+                let len = scope_len(&separators[i]);
                 up_at[i] = message(len);
                 down_at[i] = message(len);
             }
@@ -160,16 +178,15 @@ impl Plan {
         }
 
         let op = |plan: &mut Plan, clique: usize, vars: &[usize], message: usize| -> TableOp {
-            let rest: Vec<usize> = cliques[clique].iter().copied().filter(|v| !vars.contains(v)).collect();
-            let base = offsets(&cliques[clique], cards, vars);
-            let comp = offsets(&cliques[clique], cards, &rest);
-            let (base_at, comp_at) = (plan.index.len(), plan.index.len() + base.len());
-            plan.index.extend(&base);
-            plan.index.extend(&comp);
+            let c = &cliques[clique];
+            let base_at = plan.index.len();
+            let base_len = append_offsets(&mut plan.index, c, cards, vars.iter().copied());
+            let comp_at = plan.index.len();
+            let comp_len = append_offsets(&mut plan.index, c, cards, c.iter().copied().filter(|v| !vars.contains(v)));
             TableOp {
                 clique: plan.clique_at[clique] as u32,
-                sep_len: base.len() as u32,
-                comp_len: comp.len() as u32,
+                sep_len: base_len as u32,
+                comp_len: comp_len as u32,
                 base_at: base_at as u32,
                 comp_at: comp_at as u32,
                 message: message as u32,
@@ -183,9 +200,9 @@ impl Plan {
         let mut slot = 0u32;
         for &i in schedule.iter().rev() {
             if let Some(p) = parent[i] {
-                let sep = separator(i, p);
-                core.push((Step::Marginalize, TableOp { log_slot: slot, ..op(&mut plan, i, &sep, up_at[i]) }));
-                core.push((Step::Absorb, op(&mut plan, p, &sep, up_at[i])));
+                let sep = &separators[i];
+                core.push((Step::Marginalize, TableOp { log_slot: slot, ..op(&mut plan, i, sep, up_at[i]) }));
+                core.push((Step::Absorb, op(&mut plan, p, sep, up_at[i])));
                 slot += 1;
             }
         }
@@ -193,9 +210,9 @@ impl Plan {
         core.push((Step::Marginalize, TableOp { log_slot: slot, ..op(&mut plan, root, &[], root_at) }));
         for &i in schedule {
             if let Some(p) = parent[i] {
-                let sep = separator(i, p);
-                core.push((Step::Marginalize, op(&mut plan, p, &sep, down_at[i])));
-                core.push((Step::Absorb, TableOp { divisor: up_at[i] as u32, ..op(&mut plan, i, &sep, down_at[i]) }));
+                let sep = &separators[i];
+                core.push((Step::Marginalize, op(&mut plan, p, sep, down_at[i])));
+                core.push((Step::Absorb, TableOp { divisor: up_at[i] as u32, ..op(&mut plan, i, sep, down_at[i]) }));
             }
         }
         for ((c, s), &at) in outputs.iter().zip(&output_at) {
