@@ -155,14 +155,24 @@ impl<'a> Parser<'a, '_> {
         }
     }
 
+    /// [`Parser::words_until`] `;`, each word a probability.
     fn numbers_until_semicolon(&mut self) -> Result<Vec<f64>> {
-        self.words_until(";", "a probability")?
-            .into_iter()
-            .map(|t| match t.text.parse::<f64>() {
-                Ok(p) if p.is_finite() && p >= 0.0 => Ok(p),
-                _ => Err(self.error(t.line, format!("'{}' is not a probability", t.text))),
-            })
-            .collect()
+        let mut numbers = Vec::new();
+        loop {
+            if Parser::is(self.peek(), ";") {
+                self.pos += 1;
+                return Ok(numbers);
+            }
+            if Parser::is(self.peek(), ",") && !numbers.is_empty() {
+                self.pos += 1;
+                continue;
+            }
+            let t = self.word("a probability")?;
+            match t.text.parse::<f64>() {
+                Ok(p) if p.is_finite() && p >= 0.0 => numbers.push(p),
+                _ => return Err(self.error(t.line, format!("'{}' is not a probability", t.text))),
+            }
+        }
     }
 
     /// Skips a `property ...;` statement whose keyword has been consumed.
@@ -295,8 +305,8 @@ impl<'a> Parser<'a, '_> {
 /// Names to indices, with every check that needs the whole file.
 fn resolve(raw: RawFile, source: &str) -> Result<BayesNet> {
     let error = |line: usize, what: String| invalid(format!("{source}:{line}: {what}"));
-    let mut index = HashMap::new();
-    let mut variables = Vec::new();
+    let mut index = HashMap::with_capacity(raw.variables.len());
+    let mut variables = Vec::with_capacity(raw.variables.len());
     for v in &raw.variables {
         if let Some(&i) = index.get(v.name.text) {
             let first: &RawVariable = &raw.variables[i];

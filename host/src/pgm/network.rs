@@ -52,8 +52,9 @@ impl BayesNet {
         if self.cpts.len() != n {
             return Err(invalid(format!("network has {n} variables but {} CPTs", self.cpts.len())));
         }
-        for (i, v) in self.variables.iter().enumerate() {
-            if self.variables[..i].iter().any(|u| u.name == v.name) {
+        let mut names = std::collections::HashSet::with_capacity(n);
+        for v in &self.variables {
+            if !names.insert(v.name.as_str()) {
                 return Err(invalid(format!("two variables are named {}", v.name)));
             }
             if v.states.is_empty() || (0..v.states.len()).any(|j| v.states[..j].contains(&v.states[j])) {

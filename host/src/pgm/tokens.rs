@@ -27,44 +27,85 @@ pub(super) struct Lexicon {
     pub quoted: Kind,
 }
 
-/// The tokens of `text` with their lines; errors on an unterminated string or comment.
+/// The tokens of `text` with their lines; errors on an unterminated string or comment. The scan
+/// runs over bytes, with a table for the ASCII ones (most files hold no others), since files
+/// of hundreds of thousands of variables are tens of megabytes.
 pub(super) fn tokenize<'a>(text: &'a str, source: &str, lex: &Lexicon) -> Result<Vec<Token<'a>>> {
-    let mut tokens = Vec::new();
-    let mut line = 1;
-    let mut rest = text;
-    // A one-character comment marker also ends a word ("x%comment"); a longer one does not.
+    // What an ASCII byte is: 1 whitespace, 2 a delimiter, 3 a quote or a one-byte comment
+    // marker (which also ends a word: "x%comment"; a longer one does not), 0 a word's.
+    let mut class = [0u8; 128];
+    for b in 0..128u8 {
+        if char::from(b).is_whitespace() {
+            class[usize::from(b)] = 1;
+        }
+    }
+    for b in lex.delimiters.bytes().filter(u8::is_ascii) {
+        class[usize::from(b)] = 2;
+    }
+    class[usize::from(b'"')] = 3;
+    if let &[b] = lex.line_comment.as_bytes()
+        && b.is_ascii()
+        && class[usize::from(b)] == 0
+    {
+        class[usize::from(b)] = 3;
+    }
+    let is_delimiter = |c: char| if c.is_ascii() { class[c as usize] == 2 } else { lex.delimiters.contains(c) };
     let ends_word = |c: char| {
-        c.is_whitespace()
-            || lex.delimiters.contains(c)
-            || c == '"'
-            || (lex.line_comment.len() == 1 && lex.line_comment.starts_with(c))
+        if c.is_ascii() { class[c as usize] != 0 } else { c.is_whitespace() || lex.delimiters.contains(c) }
     };
-    while let Some(c) = rest.chars().next() {
+    let bytes = text.as_bytes();
+    // Typical files run to a token per 3 to 6 bytes.
+    let mut tokens = Vec::with_capacity(text.len() / 4);
+    let mut line = 1;
+    let mut at = 0;
+    while at < bytes.len() {
+        let b = bytes[at];
+        let rest = &text[at..];
+        // The character here: the byte itself when ASCII.
+        let c = if b.is_ascii() { char::from(b) } else { rest.chars().next().unwrap_or(' ') };
         if c == '\n' {
             line += 1;
-            rest = &rest[1..];
+            at += 1;
         } else if c.is_whitespace() {
-            rest = &rest[c.len_utf8()..];
-        } else if rest.starts_with(lex.line_comment) {
-            rest = rest.find('\n').map_or("", |i| &rest[i..]);
-        } else if let Some((open, close)) = lex.block_comment.filter(|(open, _)| rest.starts_with(open)) {
+            at += c.len_utf8();
+        } else if lex.line_comment.as_bytes().first() == Some(&b) && rest.starts_with(lex.line_comment) {
+            at = rest.find('\n').map_or(bytes.len(), |i| at + i);
+        } else if let Some((open, close)) =
+            lex.block_comment.filter(|(open, _)| open.as_bytes().first() == Some(&b) && rest.starts_with(open))
+        {
             let end =
                 rest.find(close).ok_or_else(|| invalid(format!("{source}:{line}: unterminated {open} comment")))?;
-            line += rest[..end].matches('\n').count();
-            rest = &rest[end + close.len()..];
+            line += bytes[at..at + end].iter().filter(|&&b| b == b'\n').count();
+            at += end + close.len();
         } else if c == '"' {
             let end =
                 rest[1..].find('"').ok_or_else(|| invalid(format!("{source}:{line}: unterminated quoted string")))?;
             tokens.push(Token { text: &rest[1..=end], line, kind: lex.quoted });
-            line += rest[1..=end].matches('\n').count();
-            rest = &rest[end + 2..];
-        } else if lex.delimiters.contains(c) {
-            tokens.push(Token { text: &rest[..1], line, kind: Kind::Delimiter });
-            rest = &rest[1..];
+            line += bytes[at + 1..=at + end].iter().filter(|&&b| b == b'\n').count();
+            at += end + 2;
+        } else if is_delimiter(c) {
+            tokens.push(Token { text: &rest[..c.len_utf8()], line, kind: Kind::Delimiter });
+            at += c.len_utf8();
         } else {
-            let end = rest.find(ends_word).unwrap_or(rest.len());
+            let mut end = 0;
+            let tail = rest.as_bytes();
+            while end < tail.len() {
+                let b = tail[end];
+                if b.is_ascii() {
+                    if class[usize::from(b)] != 0 {
+                        break;
+                    }
+                    end += 1;
+                } else {
+                    let c = rest[end..].chars().next().unwrap_or(' ');
+                    if ends_word(c) {
+                        break;
+                    }
+                    end += c.len_utf8();
+                }
+            }
             tokens.push(Token { text: &rest[..end], line, kind: Kind::Word });
-            rest = &rest[end..];
+            at += end;
         }
     }
     Ok(tokens)
@@ -107,7 +148,9 @@ impl<'a, 's, G> Cursor<'a, 's, G> {
     }
 
     pub fn expect(&mut self, d: &str) -> Result<Token<'a>> {
-        let t = self.next(&format!("'{d}'"))?;
+        // The expectation is spelt out only for an error: this runs for most tokens of a file.
+        let Some(t) = self.peek() else { return self.next(&format!("'{d}'")) };
+        self.pos += 1;
         if Self::is(Some(t), d) {
             Ok(t)
         } else {

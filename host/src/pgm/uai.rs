@@ -78,17 +78,17 @@ pub fn parse_model(text: &str, source: &str) -> Result<MarkovNet> {
     let n = t.count("the number of variables")?;
     let cards = (0..n)
         .map(|v| {
-            let (line, card) = t.usize(&format!("the cardinality of variable {v}"))?;
+            let (line, card) = t.usize(format_args!("the cardinality of variable {v}"))?;
             if card == 0 { Err(t.error(line, format!("variable {v} has cardinality 0"))) } else { Ok(card) }
         })
         .collect::<Result<Vec<_>>>()?;
     let m = t.count("the number of factors")?;
     let mut scopes = Vec::with_capacity(m);
     for i in 0..m {
-        let k = t.count(&format!("the scope size of factor {i}"))?;
+        let k = t.count(format_args!("the scope size of factor {i}"))?;
         let mut scope = Vec::with_capacity(k);
         for _ in 0..k {
-            let (line, v) = t.usize(&format!("a variable of factor {i}"))?;
+            let (line, v) = t.usize(format_args!("a variable of factor {i}"))?;
             if v >= n {
                 return Err(t.error(line, format!("factor {i} names variable {v}, but there are {n} variables")));
             }
@@ -102,7 +102,7 @@ pub fn parse_model(text: &str, source: &str) -> Result<MarkovNet> {
     let mut factors = Vec::with_capacity(m);
     for (i, scope) in scopes.into_iter().enumerate() {
         let scope_cards: Vec<usize> = scope.iter().map(|&v| cards[v]).collect();
-        let (line, count) = t.usize(&format!("the table size of factor {i}"))?;
+        let (line, count) = t.usize(format_args!("the table size of factor {i}"))?;
         let size = scope_cards.iter().try_fold(1usize, |e, &c| e.checked_mul(c)).filter(|&e| e <= MAX_ENTRIES);
         match size {
             Some(size) if size == count => {}
@@ -113,7 +113,7 @@ pub fn parse_model(text: &str, source: &str) -> Result<MarkovNet> {
         }
         let mut log_values = Vec::with_capacity(count);
         for _ in 0..count {
-            let (line, x) = t.f64(&format!("an entry of factor {i}"))?;
+            let (line, x) = t.f64(format_args!("an entry of factor {i}"))?;
             if !(x.is_finite() && x >= 0.0) {
                 return Err(t.error(line, format!("factor {i} has the entry {x}, not finite and non-negative")));
             }
@@ -136,7 +136,10 @@ pub fn parse_evidence(text: &str, source: &str) -> Result<Vec<(usize, usize)>> {
     let k = t.count("the number of observed variables")?;
     let evidence = (0..k)
         .map(|i| {
-            Ok((t.usize(&format!("observed variable {i}"))?.1, t.usize(&format!("the state of observation {i}"))?.1))
+            Ok((
+                t.usize(format_args!("observed variable {i}"))?.1,
+                t.usize(format_args!("the state of observation {i}"))?.1,
+            ))
         })
         .collect::<Result<_>>()?;
     t.end()?;
@@ -154,8 +157,8 @@ pub fn parse_marginals(text: &str, source: &str) -> Result<Vec<Vec<f64>>> {
     let n = t.count("the number of variables")?;
     let marginals = (0..n)
         .map(|v| {
-            let card = t.count(&format!("the cardinality of variable {v}"))?;
-            (0..card).map(|s| Ok(t.f64(&format!("P(variable {v} = {s})"))?.1)).collect()
+            let card = t.count(format_args!("the cardinality of variable {v}"))?;
+            (0..card).map(|s| Ok(t.f64(format_args!("P(variable {v} = {s})"))?.1)).collect()
         })
         .collect::<Result<_>>()?;
     t.end()?;
@@ -171,7 +174,7 @@ pub fn parse_map(text: &str, source: &str) -> Result<Vec<usize>> {
     let mut t = Tokens::new(text, source);
     t.keyword("MAP")?;
     let n = t.usize("number of variables")?.1;
-    let states = (0..n).map(|v| Ok(t.usize(&format!("state of variable {v}"))?.1)).collect::<Result<_>>()?;
+    let states = (0..n).map(|v| Ok(t.usize(format_args!("state of variable {v}"))?.1)).collect::<Result<_>>()?;
     t.end()?;
     Ok(states)
 }
@@ -215,7 +218,7 @@ impl<'a> Tokens<'a> {
         invalid(format!("{}:{line}: {what}", self.source))
     }
 
-    fn next(&mut self, what: &str) -> Result<(usize, &'a str)> {
+    fn next(&mut self, what: impl std::fmt::Display) -> Result<(usize, &'a str)> {
         let token = self.tokens.get(self.pos).copied();
         self.pos += 1;
         token.ok_or_else(|| self.error(self.last_line, format!("the file ends where {what} was expected")))
@@ -226,7 +229,7 @@ impl<'a> Tokens<'a> {
         if found == word { Ok(()) } else { Err(self.error(line, format!("expected {word}, found {found:?}"))) }
     }
 
-    fn usize(&mut self, what: &str) -> Result<(usize, usize)> {
+    fn usize(&mut self, what: impl std::fmt::Display + Copy) -> Result<(usize, usize)> {
         let (line, word) = self.next(what)?;
         let n = word.parse().map_err(|_| self.error(line, format!("expected {what} (an integer), found {word:?}")))?;
         Ok((line, n))
@@ -234,7 +237,7 @@ impl<'a> Tokens<'a> {
 
     /// A count of things still to be read; each needs at least one token, so a count above the
     /// tokens left is a truncated or corrupt file, caught before anything is allocated for it.
-    fn count(&mut self, what: &str) -> Result<usize> {
+    fn count(&mut self, what: impl std::fmt::Display + Copy) -> Result<usize> {
         let (line, n) = self.usize(what)?;
         let left = self.tokens.len() - self.pos;
         if n > left {
@@ -243,7 +246,7 @@ impl<'a> Tokens<'a> {
         Ok(n)
     }
 
-    fn f64(&mut self, what: &str) -> Result<(usize, f64)> {
+    fn f64(&mut self, what: impl std::fmt::Display + Copy) -> Result<(usize, f64)> {
         let (line, word) = self.next(what)?;
         let x = word.parse().map_err(|_| self.error(line, format!("expected {what} (a number), found {word:?}")))?;
         Ok((line, x))
@@ -445,4 +448,28 @@ mod tests {
     /// The `.MAR` files print six significant digits, so a probability is rounded by at most
     /// 5e-7.
     const MAR_TOLERANCE: f64 = 1e-6;
+
+    #[test]
+    fn a_200000_variable_chain_compiles_from_factors_against_its_closed_form() {
+        use std::fmt::Write;
+        // The chain of the junction tree's BIF test, as a BAYES file.
+        let n = 200_000;
+        let mut text = format!("BAYES\n{n}\n{}\n{n}\n1 0\n", vec!["2"; n].join(" "));
+        for i in 1..n {
+            let _ = writeln!(text, "2 {} {i}", i - 1);
+        }
+        text.push_str("2\n0.6 0.4\n");
+        for _ in 1..n {
+            text.push_str("4\n0.9 0.1 0.1 0.9\n");
+        }
+        let net = parse_model(&text, "chain").unwrap();
+        let got = net.junction_tree().unwrap().calibrate_states(&[(n - 1, 1)]).unwrap();
+        let p_end = 0.5 - 0.1 * 0.8f64.powi(n as i32 - 1);
+        assert!((got.log_prob_evidence - p_end.ln()).abs() < 1e-9);
+        for (i, m) in got.marginals.iter().enumerate() {
+            let prior = 0.5 - 0.1 * 0.8f64.powi(i as i32);
+            let want = prior * (0.5 + 0.5 * 0.8f64.powi((n - 1 - i) as i32)) / p_end;
+            assert!((m[1] - want).abs() < 1e-9, "{i}: {m:?} vs {want}");
+        }
+    }
 }
