@@ -102,6 +102,8 @@
 use crate::pgm::factor::decode;
 use std::path::Path;
 
+use std::collections::HashMap;
+
 use serde_json::{Map, Value, json};
 
 use super::augmented::{AugmentedClg, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode};
@@ -495,11 +497,21 @@ fn parse_bel(top: &Map<String, Value>, nonlinear: &[String]) -> Plain<ClgNet> {
         None => &empty,
         Some(v) => object(v, "continuous")?,
     };
-    let dnames: Vec<&str> = dmap.keys().map(String::as_str).collect();
-    let cnames: Vec<&str> = cmap.keys().map(String::as_str).collect();
+    // Names to positions, the first of a name (the maps' keys are unique, so only the lists'
+    // order matters).
+    let positions = |names: &mut dyn Iterator<Item = &'_ str>| -> HashMap<String, usize> {
+        let mut at = HashMap::new();
+        for (i, n) in names.enumerate() {
+            at.entry(n.to_string()).or_insert(i);
+        }
+        at
+    };
+    let dnames = positions(&mut dmap.keys().map(String::as_str));
+    let cnames = positions(&mut cmap.keys().map(String::as_str));
+    let nonlinear_at = positions(&mut nonlinear.iter().map(String::as_str));
     let dindex = |owner: &str, p: &str| -> Plain<usize> {
-        dnames.iter().position(|n| *n == p).ok_or_else(|| {
-            if cnames.contains(&p) {
+        dnames.get(p).copied().ok_or_else(|| {
+            if cnames.contains_key(p) {
                 format!("{owner}: parent {p} is continuous but is listed as a discrete parent")
             } else {
                 format!("{owner}: unknown parent {p}")
@@ -543,11 +555,11 @@ fn parse_bel(top: &Map<String, Value>, nonlinear: &[String]) -> Plain<ClgNet> {
             .iter()
             .map(|p| {
                 cnames
-                    .iter()
-                    .position(|n| n == p)
-                    .or_else(|| nonlinear.iter().position(|n| n == p).map(|i| cnames.len() + i))
+                    .get(p.as_str())
+                    .copied()
+                    .or_else(|| nonlinear_at.get(p.as_str()).map(|i| cmap.len() + i))
                     .ok_or_else(|| {
-                        if dnames.contains(&p.as_str()) {
+                        if dnames.contains_key(p.as_str()) {
                             format!("{what}: parent {p} is discrete but is listed as a continuous parent")
                         } else {
                             format!("{what}: unknown parent {p}")

@@ -105,12 +105,14 @@ impl ClgNet {
         self.discrete.validate()?;
         let nd = self.discrete.variables.len();
         let nc = self.continuous.len();
+        let mut names: std::collections::HashSet<&str> =
+            self.discrete.variables.iter().map(|v| v.name.as_str()).collect();
         for (i, c) in self.continuous.iter().enumerate() {
             let name = &c.name;
             if name.is_empty() {
                 return Err(invalid(format!("continuous node {i} has an empty name")));
             }
-            if self.continuous[..i].iter().any(|o| &o.name == name) || self.discrete_index(name).is_some() {
+            if !names.insert(name.as_str()) {
                 return Err(invalid(format!("two variables are named {name}")));
             }
             for (j, &p) in c.discrete_parents.iter().enumerate() {

@@ -37,14 +37,23 @@
 //! state `d` of its discrete variables, weighted by `P(d | e)`. That is one collect per
 //! continuous variable instead of LJ's single distribute pass: the cost grows with the number of
 //! continuous variables, which is small in the networks this serves, and one code path (collect)
-//! is easier to trust than two.
+//! is easier to trust than two. The exception is a continuous component (continuous variables
+//! joined by continuous parent links) without discrete parents or deterministic nodes, such as
+//! a linear-Gaussian chain: it is independent of everything else and its posterior a single
+//! Gaussian, so all of its marginals come from one sparse elimination in information form and
+//! one pass back, in time linear on a chain rather than a collect per variable.
+//!
+//! A collect finds the potentials that mention a variable through an index, so each
+//! elimination costs its own potentials; the strong order comes from the shared sparse
+//! triangulation ([`crate::pgm::triangulation`]).
 
 use crate::pgm::factor::decode;
 use std::collections::BTreeSet;
 
 use super::model::{ClgNet, chain_joint};
-use crate::pgm::elimination::min_fill_elimination;
+use crate::pgm::elimination::{eliminate_each, sum_out_product};
 use crate::pgm::factor::Factor;
+use crate::pgm::triangulation::{Heuristic, greedy};
 use crate::runtime::{Result, invalid};
 
 /// The most floating-point numbers one CG potential may hold before inference refuses.
@@ -95,6 +104,11 @@ pub struct ClgJunctionTree {
     order: Vec<usize>,
     cliques: Vec<Vec<usize>>,
     parent: Vec<Option<usize>>,
+    /// Per continuous variable, whether its continuous component (the continuous variables
+    /// joined by continuous parent links) has no discrete parent and no deterministic node:
+    /// such a component is independent of the rest and its posterior Gaussian, found for all of
+    /// its variables at once by [`gaussian_posteriors`].
+    gaussian: Vec<bool>,
 }
 
 impl ClgJunctionTree {
@@ -110,46 +124,22 @@ impl ClgJunctionTree {
         for (r, &c) in topo.iter().enumerate() {
             rank[c] = r;
         }
-        let mut adjacent = vec![vec![false; n]; n];
         let mut families: Vec<Vec<usize>> =
             net.discrete.cpts.iter().map(|cpt| cpt.parents.iter().copied().chain([cpt.child]).collect()).collect();
         for (j, c) in net.continuous.iter().enumerate() {
             let f = c.discrete_parents.iter().copied().chain(c.continuous_parents.iter().map(|&p| nd + p));
             families.push(f.chain([nd + j]).collect());
         }
-        for f in &families {
-            for &a in f {
-                for &b in f {
-                    if a != b {
-                        adjacent[a][b] = true;
-                    }
-                }
-            }
-        }
-        let mut alive = vec![true; n];
+        // Min-fill, continuous variables first; every variable counts as binary, so that ties go
+        // to the fewest neighbours, then to the lower id.
+        let continuous: Vec<bool> = (0..n).map(|v| v >= nd).collect();
+        let all: Vec<usize> = (0..n).collect();
+        let eliminated =
+            greedy(families.iter().map(Vec::as_slice), &all, &vec![2; n], Heuristic::MinFill, Some(&continuous));
         let mut order = Vec::with_capacity(n);
         let mut cliques = Vec::with_capacity(n);
-        for _ in 0..n {
-            let continuous_left = (nd..n).any(|v| alive[v]);
-            let candidates = (0..n).filter(|&v| alive[v] && (v >= nd) == continuous_left);
-            let score = |v: usize| {
-                let nb: Vec<usize> = (0..n).filter(|&u| alive[u] && adjacent[v][u]).collect();
-                let fill =
-                    nb.iter().enumerate().map(|(i, &a)| nb[i + 1..].iter().filter(|&&b| !adjacent[a][b]).count());
-                (fill.sum::<usize>(), nb.len(), v)
-            };
-            let Some(v) = candidates.min_by_key(|&v| score(v)) else { break };
-            let nb: Vec<usize> = (0..n).filter(|&u| alive[u] && adjacent[v][u]).collect();
-            for &a in &nb {
-                for &b in &nb {
-                    if a != b {
-                        adjacent[a][b] = true;
-                    }
-                }
-            }
-            alive[v] = false;
+        for (v, mut clique) in eliminated {
             order.push(v);
-            let mut clique = nb;
             clique.push(v);
             clique.sort_unstable();
             cliques.push(clique);
@@ -166,7 +156,8 @@ impl ClgJunctionTree {
             .zip(&cliques)
             .map(|(&v, c)| c.iter().filter(|&&u| u != v).map(|&u| position[u]).min())
             .collect();
-        Ok(ClgJunctionTree { net: net.clone(), rank, order, cliques, parent })
+        let gaussian = gaussian_components(net);
+        Ok(ClgJunctionTree { net: net.clone(), rank, order, cliques, parent, gaussian })
     }
 
     pub fn network(&self) -> &ClgNet {
@@ -219,11 +210,17 @@ impl ClgJunctionTree {
             .collect::<Result<Vec<_>>>()?;
 
         let mut mixtures = Vec::with_capacity(nc);
+        let gaussian = gaussian_posteriors(net, &self.gaussian, &resolved.observed);
         for x in 0..nc {
             if let Some(value) = resolved.observed[x] {
                 mixtures.push(vec![(1.0, value, 0.0)]);
                 continue;
             }
+            if let Some((mean, variance)) = gaussian.as_ref().and_then(|g| g[x]) {
+                mixtures.push(vec![(1.0, mean, variance)]);
+                continue;
+            }
+            // Else a collect of its own, which keeps x.
             let kept = self.kept_joint(&resolved, &[x], &[])?;
             let joint = kept.posterior(&resolved.factors, &cards)?;
             let mixture = joint
@@ -338,7 +335,7 @@ impl ClgJunctionTree {
                 }
             }
         }
-        let mut pots: Vec<CgPot> = net
+        let initial = net
             .continuous
             .iter()
             .enumerate()
@@ -360,7 +357,11 @@ impl ClgJunctionTree {
                 }
                 CgPot { dvars: node.discrete_parents.clone(), dcards, cvars, heads: vec![j], log_w, regs }
             })
-            .collect();
+            .collect::<Vec<_>>();
+        let mut pots = Pots::new(net.continuous.len());
+        for p in initial {
+            pots.push(p);
+        }
 
         // Unobserved continuous variables, in the strong order.
         for &g in &self.order {
@@ -371,14 +372,14 @@ impl ClgJunctionTree {
             if !needed[v] || observed[v].is_some() || keep.contains(&v) {
                 continue;
             }
-            let mut p = gather(&mut pots, &[v], rank)?;
+            let mut p = pots.gather(&[v], rank)?;
             p.move_to_end(v)?;
             p.drop_last_head();
             pots.push(p);
         }
         let mut kept = None;
         if !keep.is_empty() || !dvars.is_empty() {
-            let mut p = gather(&mut pots, keep, rank)?;
+            let mut p = pots.gather(keep, rank)?;
             let missing: Vec<usize> = dvars.iter().copied().filter(|d| !p.dvars.contains(d)).collect();
             if !missing.is_empty() {
                 p = p.product(&CgPot::constant(&missing, &cards), rank)?;
@@ -386,8 +387,7 @@ impl ClgJunctionTree {
             for &x in keep {
                 p.move_to_end(x)?;
             }
-            kept = Some(pots.len());
-            pots.push(p);
+            kept = Some(pots.push(p));
         }
 
         // Push: observed variables in topological order, each now a regression without tail.
@@ -397,8 +397,10 @@ impl ClgJunctionTree {
             let value = observed[y].unwrap_or(0.0);
             let name = &net.continuous[y].name;
             let p = pots
-                .iter_mut()
-                .find(|p| p.heads.contains(&y))
+                .holding(&[y])
+                .into_iter()
+                .find(|&i| pots.get(i).heads.contains(&y))
+                .map(|i| pots.get_mut(i))
                 .ok_or_else(|| invalid(format!("CLG inference: no potential holds {name}")))?;
             if p.heads[0] != y {
                 return Err(invalid(format!("CLG inference: {name} is not first in its chain when observed")));
@@ -427,13 +429,13 @@ impl ClgJunctionTree {
                 }
             }
             p.heads.remove(0);
-            for p in pots.iter_mut() {
-                p.substitute(y, value);
+            for i in pots.holding(&[y]) {
+                pots.get_mut(i).substitute(y, value);
             }
         }
         let mut factors = Vec::new();
         let mut kept_pot = None;
-        for (i, p) in pots.into_iter().enumerate() {
+        for (i, p) in pots.into_live() {
             if Some(i) == kept {
                 kept_pot = Some(p);
             } else {
@@ -445,6 +447,148 @@ impl ClgJunctionTree {
         }
         Ok((factors, kept_pot))
     }
+}
+
+/// [`ClgJunctionTree::gaussian`] for `net`.
+fn gaussian_components(net: &ClgNet) -> Vec<bool> {
+    let nc = net.continuous.len();
+    let mut root: Vec<usize> = (0..nc).collect();
+    fn find(root: &mut [usize], mut x: usize) -> usize {
+        while root[x] != x {
+            root[x] = root[root[x]];
+            x = root[x];
+        }
+        x
+    }
+    for (j, node) in net.continuous.iter().enumerate() {
+        for &p in &node.continuous_parents {
+            let (a, b) = (find(&mut root, j), find(&mut root, p));
+            root[a.max(b)] = a.min(b);
+        }
+    }
+    let mut pure = vec![true; nc];
+    for (j, node) in net.continuous.iter().enumerate() {
+        let linear_gaussian = node.discrete_parents.is_empty() && node.table.iter().all(|lg| lg.variance > 0.0);
+        if !linear_gaussian {
+            let r = find(&mut root, j);
+            pure[r] = false;
+        }
+    }
+    (0..nc).map(|j| pure[find(&mut root, j)]).collect()
+}
+
+/// The posterior `(mean, variance)` of every unobserved variable of the components marked in
+/// `gaussian`, given the `observed` values: the joint of those variables in information form
+/// (a precision matrix `J` and a vector `h`, one term per node's regression), eliminated in a
+/// min-fill order with scalar pivots (a sparse Cholesky factorisation, as a Kalman filter runs
+/// along a chain) and then read back in reverse order, each variable's mean and covariances
+/// with its later neighbours from theirs (as a smoother does). Time and memory grow with the
+/// cliques of the order, linearly on a chain or tree. `None` when a pivot is not positive, which
+/// the variances' all being positive rules out short of rounding: then the caller's collect.
+fn gaussian_posteriors(net: &ClgNet, gaussian: &[bool], observed: &[Option<f64>]) -> Option<Vec<Option<(f64, f64)>>> {
+    let nc = net.continuous.len();
+    let mut local = vec![usize::MAX; nc];
+    let mut vars = Vec::new();
+    for x in (0..nc).filter(|&x| gaussian[x] && observed[x].is_none()) {
+        local[x] = vars.len();
+        vars.push(x);
+    }
+    let m = vars.len();
+    let mut out = vec![None; nc];
+    if m == 0 {
+        return Some(out);
+    }
+    fn add(row: &mut Vec<(usize, f64)>, b: usize, x: f64) {
+        match row.iter_mut().find(|(c, _)| *c == b) {
+            Some((_, y)) => *y += x,
+            None => row.push((b, x)),
+        }
+    }
+    let get = |row: &[(usize, f64)], b: usize| row.iter().find(|(c, _)| *c == b).map_or(0.0, |e| e.1);
+    let (mut diag, mut h) = (vec![0.0; m], vec![0.0; m]);
+    let mut off: Vec<Vec<(usize, f64)>> = vec![Vec::new(); m];
+    let mut scopes: Vec<Vec<usize>> = Vec::new();
+    for (j, node) in net.continuous.iter().enumerate().filter(|&(j, _)| gaussian[j]) {
+        let lg = &node.table[0];
+        // The residual x_j - intercept - coefficients . parents as sum_u w_u x_u + k over the
+        // unobserved u, its density exp(-(w . x + k)^2 / 2s).
+        let mut w: Vec<(usize, f64)> = Vec::with_capacity(node.continuous_parents.len() + 1);
+        let mut k = -lg.intercept;
+        match observed[j] {
+            Some(x) => k += x,
+            None => w.push((local[j], 1.0)),
+        }
+        for (&p, &b) in node.continuous_parents.iter().zip(&lg.coefficients) {
+            match observed[p] {
+                Some(x) => k -= b * x,
+                None => w.push((local[p], -b)),
+            }
+        }
+        let s = lg.variance;
+        for &(a, wa) in &w {
+            diag[a] += wa * wa / s;
+            h[a] -= wa * k / s;
+            for &(b, wb) in w.iter().filter(|&&(b, _)| b != a) {
+                add(&mut off[a], b, wa * wb / s);
+            }
+        }
+        if !w.is_empty() {
+            scopes.push(w.iter().map(|&(a, _)| a).collect());
+        }
+    }
+    let all: Vec<usize> = (0..m).collect();
+    let eliminated = greedy(scopes.iter().map(Vec::as_slice), &all, &vec![2; m], Heuristic::MinFill, None);
+    // Forward: x_v | later neighbours ~ N(mean + betas . x, variance) at each elimination.
+    let mut conditionals: Vec<(f64, Vec<f64>, f64)> = Vec::with_capacity(m);
+    for (v, around) in &eliminated {
+        let pivot = diag[*v];
+        if !(pivot > 0.0 && pivot.is_finite()) {
+            return None;
+        }
+        let jv: Vec<f64> = around.iter().map(|&a| get(&off[*v], a)).collect();
+        let hv = h[*v];
+        for (i, &a) in around.iter().enumerate() {
+            h[a] -= jv[i] * hv / pivot;
+            diag[a] -= jv[i] * jv[i] / pivot;
+            for (l, &b) in around.iter().enumerate().skip(i + 1) {
+                let d = jv[i] * jv[l] / pivot;
+                add(&mut off[a], b, -d);
+                add(&mut off[b], a, -d);
+            }
+            off[a].retain(|&(b, _)| b != *v);
+        }
+        off[*v] = Vec::new();
+        conditionals.push((hv / pivot, jv.iter().map(|&j| -j / pivot).collect(), 1.0 / pivot));
+    }
+    // Backward: means and covariances, later variables first.
+    let mut position = vec![0; m];
+    for (i, (v, _)) in eliminated.iter().enumerate() {
+        position[*v] = i;
+    }
+    let (mut mean, mut var) = (vec![0.0; m], vec![0.0; m]);
+    // covariance[i][k]: of the i-th eliminated variable with its k-th later neighbour.
+    let mut covariance: Vec<Vec<f64>> = vec![Vec::new(); m];
+    for i in (0..eliminated.len()).rev() {
+        let (v, around) = &eliminated[i];
+        let (mu, betas, variance) = &conditionals[i];
+        mean[*v] = mu + around.iter().zip(betas).map(|(&a, b)| b * mean[a]).sum::<f64>();
+        let cov = |a: usize, b: usize| -> f64 {
+            if a == b {
+                return var[a];
+            }
+            let (x, y) = if position[a] < position[b] { (a, b) } else { (b, a) };
+            let k = eliminated[position[x]].1.binary_search(&y).expect("neighbours of an earlier clique");
+            covariance[position[x]][k]
+        };
+        let row: Vec<f64> =
+            around.iter().map(|&a| around.iter().zip(betas).map(|(&b, beta)| beta * cov(b, a)).sum()).collect();
+        var[*v] = variance + row.iter().zip(betas).map(|(c, b)| b * c).sum::<f64>();
+        covariance[i] = row;
+    }
+    for (i, &x) in vars.iter().enumerate() {
+        out[x] = Some((mean[i], var[i].max(0.0)));
+    }
+    Some(out)
 }
 
 /// Evidence by index: a hard state or `None` per discrete variable, the discrete factors (CPTs,
@@ -550,16 +694,11 @@ pub(crate) fn describe(evidence: &ClgEvidence) -> String {
 /// over exactly `keep` in that order.
 pub(crate) fn sum_product(factors: &[Factor], keep: &[usize], cards: &[usize]) -> Result<Factor> {
     let eliminate: Vec<usize> = (0..cards.len()).filter(|v| !keep.contains(v)).collect();
-    let order = min_fill_elimination(factors, &eliminate, cards);
-    let mut factors = factors.to_vec();
-    for (v, _) in order {
-        let (with, without): (Vec<Factor>, Vec<Factor>) = factors.into_iter().partition(|f| f.contains(v));
-        factors = without;
-        if let Some((first, others)) = with.split_first() {
-            let product = others.iter().try_fold(first.clone(), |acc, f| acc.product(f))?;
-            factors.push(product.sum_out(v)?);
-        }
-    }
+    let order: Vec<usize> = greedy(factors.iter().map(Factor::vars), &eliminate, cards, Heuristic::MinFill, None)
+        .into_iter()
+        .map(|(v, _)| v)
+        .collect();
+    let factors = eliminate_each(factors.to_vec(), &order, sum_out_product)?;
     let start = Factor::new(
         keep.to_vec(),
         keep.iter().map(|&v| cards[v]).collect(),
@@ -591,20 +730,77 @@ struct CgPot {
     regs: Vec<Vec<Reg>>,
 }
 
-/// Removes every potential that mentions any of the continuous `vars` from `pots` and returns
-/// their product (a constant potential when none does).
-fn gather(pots: &mut Vec<CgPot>, vars: &[usize], rank: &[usize]) -> Result<CgPot> {
-    let (with, without): (Vec<CgPot>, Vec<CgPot>) =
-        std::mem::take(pots).into_iter().partition(|p| vars.iter().any(|v| p.cvars.contains(v)));
-    *pots = without;
-    let mut with = with.into_iter();
-    let Some(first) = with.next() else {
-        if vars.is_empty() {
-            return Ok(CgPot::constant(&[], &[]));
+/// The potentials of a collect in the order they were made (the order a list that drops the
+/// ones multiplied and appends each product would hold them), with the potentials that mention
+/// each continuous variable, so that a step finds its own without a scan of them all.
+struct Pots {
+    pots: Vec<Option<CgPot>>,
+    /// Per continuous variable, the potentials made mentioning it (some since multiplied away
+    /// or no longer mentioning it).
+    holders: Vec<Vec<usize>>,
+}
+
+impl Pots {
+    fn new(continuous: usize) -> Pots {
+        Pots { pots: Vec::new(), holders: vec![Vec::new(); continuous] }
+    }
+
+    /// Adds `p`; returns its index.
+    fn push(&mut self, p: CgPot) -> usize {
+        let i = self.pots.len();
+        for &v in &p.cvars {
+            self.holders[v].push(i);
         }
-        return Err(invalid(format!("CLG inference: no potential holds continuous {vars:?}")));
-    };
-    with.try_fold(first, |acc, p| acc.product(&p, rank))
+        self.pots.push(Some(p));
+        i
+    }
+
+    fn get(&self, i: usize) -> &CgPot {
+        self.pots[i].as_ref().expect("a live potential")
+    }
+
+    fn get_mut(&mut self, i: usize) -> &mut CgPot {
+        self.pots[i].as_mut().expect("a live potential")
+    }
+
+    /// The potentials that mention any of `vars`, in order.
+    fn holding(&self, vars: &[usize]) -> Vec<usize> {
+        let mut at: Vec<usize> = vars
+            .iter()
+            .flat_map(|&v| {
+                self.holders[v]
+                    .iter()
+                    .copied()
+                    .filter(move |&i| self.pots[i].as_ref().is_some_and(|p| p.cvars.contains(&v)))
+            })
+            .collect();
+        at.sort_unstable();
+        at.dedup();
+        at
+    }
+
+    /// Removes every potential that mentions any of the continuous `vars` and returns their
+    /// product (a constant potential when none does and `vars` is empty).
+    fn gather(&mut self, vars: &[usize], rank: &[usize]) -> Result<CgPot> {
+        let mut with = self.holding(vars).into_iter().map(|i| self.pots[i].take().expect("a live potential"));
+        let Some(first) = with.next() else {
+            if vars.is_empty() {
+                return Ok(CgPot::constant(&[], &[]));
+            }
+            return Err(invalid(format!("CLG inference: no potential holds continuous {vars:?}")));
+        };
+        let product = with.try_fold(first, |acc, p| acc.product(&p, rank));
+        for &v in vars {
+            // Whatever mentioned v is gone; what mentions it from now on is registered anew.
+            self.holders[v].retain(|&i| self.pots[i].is_some());
+        }
+        product
+    }
+
+    /// The potentials left, in order.
+    fn into_live(self) -> impl Iterator<Item = (usize, CgPot)> {
+        self.pots.into_iter().enumerate().filter_map(|(i, p)| p.map(|p| (i, p)))
+    }
 }
 
 impl CgPot {

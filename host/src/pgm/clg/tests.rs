@@ -539,6 +539,96 @@ fn a_purely_gaussian_network_conditions_exactly() {
     assert!(post.marginals.is_empty());
 }
 
+/// A chain `X0 -> X1 -> ...` in bel's JSON: `X0 ~ N(0, 1)` (or, with a discrete root `D`, `X0 |
+/// D ~ N(-1, 1)` or `N(2, 1)` with `P(D) = (0.3, 0.7)`), then `Xi = a X(i-1) + 5 (1 - a) + N(0, 1 -
+/// a^2)`, so that given the root every `Xi` has variance 1 and `Cov(Xi, Xj) = a^|i-j|`.
+fn chain_json(n: usize, a: f64, discrete_root: bool) -> String {
+    let mut nodes = Vec::with_capacity(n);
+    nodes.push(if discrete_root {
+        r#""X0": { "discrete_parents": ["D"], "continuous_parents": [], "table": [
+            { "given": { "D": "lo" }, "intercept": -1.0, "coefficients": {}, "variance": 1.0 },
+            { "given": { "D": "hi" }, "intercept": 2.0, "coefficients": {}, "variance": 1.0 } ] }"#
+            .to_string()
+    } else {
+        r#""X0": { "continuous_parents": [], "table": [ { "intercept": 0.0, "variance": 1.0 } ] }"#.to_string()
+    });
+    for i in 1..n {
+        nodes.push(format!(
+            r#""X{i}": {{ "continuous_parents": ["X{p}"], "table": [ {{ "intercept": {c:?}, "coefficients": {{ "X{p}": {a:?} }}, "variance": {q:?} }} ] }}"#,
+            p = i - 1,
+            c = 5.0 * (1.0 - a),
+            q = 1.0 - a * a,
+        ));
+    }
+    let discrete =
+        if discrete_root { r#""D": { "states": ["lo", "hi"], "parents": [], "cpt": [0.3, 0.7] }"# } else { "" };
+    format!("{{ \"name\": \"chain\", \"discrete\": {{ {discrete} }}, \"continuous\": {{\n{} }} }}", nodes.join(",\n"))
+}
+
+#[test]
+fn a_100000_node_linear_gaussian_chain_is_answered_against_its_closed_form() {
+    // Before the triangulation went sparse and its Gaussian components got their own two
+    // passes this was cubic: over 8 GB at this size.
+    let (n, a, y) = (100_000, 0.9f64, 7.5);
+    let net = json::parse(&chain_json(n, a, false), "chain").unwrap();
+    let tree = ClgJunctionTree::build(&net).unwrap();
+    let last = format!("X{}", n - 1);
+    let post = tree.infer(&ClgEvidence { continuous: vec![(last, y)], ..Default::default() }).unwrap();
+    // E[Xi] = 5 (1 - a^i); given X(n-1) = y, E[Xi | y] = E[Xi] + a^(n-1-i) (y - E[X(n-1)]) and
+    // Var[Xi | y] = 1 - a^(2(n-1-i)).
+    let prior_mean = |i: usize| 5.0 * (1.0 - a.powi(i as i32));
+    let z = y - prior_mean(n - 1);
+    close(post.log_prob_evidence, -0.5 * (z * z + (2.0 * std::f64::consts::PI).ln()), 1e-9, "log p(e)");
+    for i in 0..n {
+        let k = a.powi((n - 1 - i) as i32);
+        close(post.mean[i], prior_mean(i) + k * z, 1e-9, &format!("mean of X{i}"));
+        close(post.variance[i], 1.0 - k * k, 1e-9, &format!("variance of X{i}"));
+        assert_eq!(post.mixture(i).len(), 1);
+    }
+    // Without evidence the prior.
+    let prior = tree.infer(&ClgEvidence::default()).unwrap();
+    assert_eq!(prior.log_prob_evidence, 0.0);
+    for i in (0..n).step_by(997) {
+        close(prior.mean[i], prior_mean(i), 1e-9, "prior mean");
+        close(prior.variance[i], 1.0, 1e-9, "prior variance");
+    }
+}
+
+#[test]
+fn a_chain_below_a_discrete_root_has_its_exact_mixtures() {
+    let (n, a, y) = (120, 0.98f64, 4.0);
+    let net = json::parse(&chain_json(n, a, true), "chain").unwrap();
+    let tree = ClgJunctionTree::build(&net).unwrap();
+    let last = format!("X{}", n - 1);
+    let post = tree.infer(&ClgEvidence { continuous: vec![(last, y)], ..Default::default() }).unwrap();
+    // Given D = d, the chain of the test above with E[Xi | d] = a^i m(d) + 5 (1 - a^i).
+    let mean_given = |i: usize, m: f64| a.powi(i as i32) * m + 5.0 * (1.0 - a.powi(i as i32));
+    let density = |m: f64| {
+        let z = y - mean_given(n - 1, m);
+        (-0.5 * (z * z + (2.0 * std::f64::consts::PI).ln())).exp()
+    };
+    let joint = [0.3 * density(-1.0), 0.7 * density(2.0)];
+    let total = joint[0] + joint[1];
+    close(post.log_prob_evidence, total.ln(), 1e-12, "log p(e)");
+    close(post.marginals[0][0], joint[0] / total, 1e-12, "P(D = lo | e)");
+    for i in 0..n - 1 {
+        let k = a.powi((n - 1 - i) as i32);
+        let mut want: Vec<(f64, f64, f64)> = [(-1.0, joint[0]), (2.0, joint[1])]
+            .iter()
+            .map(|&(m, w)| (w / total, mean_given(i, m) + k * (y - mean_given(n - 1, m)), 1.0 - k * k))
+            .collect();
+        let mut got = post.mixture(i).to_vec();
+        want.sort_by(|p, q| p.1.total_cmp(&q.1));
+        got.sort_by(|p, q| p.1.total_cmp(&q.1));
+        assert_eq!(got.len(), 2, "X{i}: {got:?}");
+        for (g, w) in got.iter().zip(&want) {
+            close(g.0, w.0, 1e-10, &format!("weight of X{i}"));
+            close(g.1, w.1, 1e-10, &format!("mean of X{i}"));
+            close(g.2, w.2, 1e-10, &format!("variance of X{i}"));
+        }
+    }
+}
+
 /// The exact posterior probability of each enumerated hypothesis, from the exact `P(e)`.
 fn exact_weights(e: &super::Enumerator, log_prob_evidence: f64, log_discrete: f64) -> Vec<f64> {
     e.hypotheses().iter().map(|h| (log_discrete + h.log_prior + h.log_likelihood - log_prob_evidence).exp()).collect()
