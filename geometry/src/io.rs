@@ -40,12 +40,52 @@ fn unsupported(path: &Path, ext: &str) -> GeometryError {
     }
 }
 
-pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|e| GeometryError::io(path, e))
+/// The environment variable that caps the bytes one input file may hold; `bel` lists it with
+/// its other limits (the host's `runtime::limits::INPUT_BYTES` is built from these two).
+pub const INPUT_LIMIT_VAR: &str = "BEL_MAX_INPUT_BYTES";
+/// The cap when [`INPUT_LIMIT_VAR`] is unset: 1 GiB.
+pub const INPUT_LIMIT_DEFAULT: u64 = 1 << 30;
+
+/// The input cap in force: [`INPUT_LIMIT_VAR`] when set to a positive number, else the default.
+fn input_limit() -> Result<u64> {
+    match std::env::var(INPUT_LIMIT_VAR) {
+        Err(_) => Ok(INPUT_LIMIT_DEFAULT),
+        Ok(text) => text.trim().parse::<u64>().ok().filter(|&n| n > 0).ok_or_else(|| {
+            GeometryError::Invalid(format!("{INPUT_LIMIT_VAR}={text:?} is not a positive whole number"))
+        }),
+    }
 }
 
+/// Reads a whole file, refusing one larger than the input cap. The read itself is capped, so a
+/// device file or a pipe that never ends stops at the cap instead of filling the memory.
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    read_bytes_within(path, input_limit()?)
+}
+
+fn read_bytes_within(path: &Path, limit: u64) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let too_large = || {
+        GeometryError::Invalid(format!(
+            "{}: larger than the limit of {limit} bytes of input; set {INPUT_LIMIT_VAR} to raise it",
+            path.display()
+        ))
+    };
+    let file = std::fs::File::open(path).map_err(|e| GeometryError::io(path, e))?;
+    if file.metadata().is_ok_and(|m| m.is_file() && m.len() > limit) {
+        return Err(too_large());
+    }
+    let mut bytes = Vec::new();
+    file.take(limit.saturating_add(1)).read_to_end(&mut bytes).map_err(|e| GeometryError::io(path, e))?;
+    if bytes.len() as u64 > limit {
+        return Err(too_large());
+    }
+    Ok(bytes)
+}
+
+/// [`read_bytes`] as UTF-8 text.
 pub(crate) fn read_text(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|e| GeometryError::io(path, e))
+    String::from_utf8(read_bytes(path)?)
+        .map_err(|e| GeometryError::Invalid(format!("{}: not UTF-8 text: {e}", path.display())))
 }
 
 /// Reads a text mesh format with its `parse(text, file name)`.
@@ -84,4 +124,23 @@ pub(crate) fn index_in_range(index: i64, vertices: usize, file: &str, line: usiz
         ));
     }
     Ok(index as u32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_over_the_cap_and_an_endless_device_are_refused_without_reading_them_whole() {
+        let dir = std::env::temp_dir().join(format!("bel-geometry-cap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("big.off");
+        std::fs::write(&file, vec![b'#'; 4096]).unwrap();
+        assert!(read_bytes_within(&file, 4096).is_ok());
+        let err = read_bytes_within(&file, 4095).unwrap_err().to_string();
+        assert!(err.contains("4095") && err.contains(INPUT_LIMIT_VAR), "{err}");
+        let err = read_bytes_within(Path::new("/dev/zero"), 1 << 20).unwrap_err().to_string();
+        assert!(err.contains("limit"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

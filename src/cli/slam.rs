@@ -136,12 +136,24 @@ pub fn run_cli(a: SlamArgs) -> CliResult<()> {
     }
     let lp = a.out.join("landmarks.csv");
     std::fs::write(&lp, lms).map_err(io_error(&lp))?;
+    if !r.consistency.is_empty() {
+        let mut csv = String::from("time,position_error_m,nees\n");
+        for (t, e, n) in &r.consistency {
+            csv.push_str(&format!("{t:.3},{e:.4},{}\n", n.map_or(String::new(), |n| format!("{n:.4}"))));
+        }
+        let cp = a.out.join("consistency.csv");
+        std::fs::write(&cp, csv).map_err(io_error(&cp))?;
+    }
     let metrics = metrics_json(&r, &engine, &ds, a.laser_a);
     let mp = a.out.join("metrics.json");
     std::fs::write(&mp, serde_json::to_string_pretty(&metrics).expect("json")).map_err(io_error(&mp))?;
     picture(&r, &ds, &a.out)?;
     println!("{}", serde_json::to_string_pretty(&metrics).expect("json"));
-    println!("wrote trajectory.csv, landmarks.csv, metrics.json, map.svg and map.png in {}", a.out.display());
+    println!(
+        "wrote trajectory.csv, landmarks.csv, metrics.json, map.svg and map.png{} in {}",
+        if r.consistency.is_empty() { "" } else { ", consistency.csv" },
+        a.out.display()
+    );
     Ok(())
 }
 

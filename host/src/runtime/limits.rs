@@ -18,7 +18,12 @@ pub struct Limit {
 /// Entries of one probability table or clique (f64: 2 GiB at the default).
 pub const TABLE_ENTRIES: Limit = Limit { var: "BEL_MAX_TABLE_ENTRIES", default: 1 << 28, unit: "entries in one table" };
 /// Bytes of one input file after decompression.
-pub const INPUT_BYTES: Limit = Limit { var: "BEL_MAX_INPUT_BYTES", default: 1 << 30, unit: "bytes of input" };
+/// The mesh readers of `bel-geometry` read the same variable, so the two constants live there.
+pub const INPUT_BYTES: Limit = Limit {
+    var: bel_geometry::io::INPUT_LIMIT_VAR,
+    default: bel_geometry::io::INPUT_LIMIT_DEFAULT,
+    unit: "bytes of input",
+};
 /// Particles of one filter (FastSLAM's or a DBN's).
 pub const PARTICLES: Limit = Limit { var: "BEL_MAX_PARTICLES", default: 10_000_000, unit: "particles" };
 /// Time steps sampled or simulated in one run.

@@ -63,8 +63,17 @@ pub struct RunResult {
     pub rms_truth_m: Option<f64>,
     /// Mean pose NEES over the scans (simulated data only).
     pub mean_nees: Option<f64>,
+    /// Per scan with ground truth: its time, the filter's position error (m) against the truth
+    /// and its pose NEES (`None` where the filter's covariance is not positive definite), so
+    /// when a filter turns inconsistent can be read off, not only whether it did.
+    pub consistency: Vec<(f64, f64, Option<f64>)>,
     pub scans: usize,
     pub seconds: f64,
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let (n, sum) = values.fold((0usize, 0.0), |(n, s), v| (n + 1, s + v));
+    (n > 0).then(|| sum / n as f64)
 }
 
 /// Runs the configured filter over `ds`, calling `progress(scans_done, scans_total)`.
@@ -86,7 +95,7 @@ pub fn run(
     let total = ds.scans();
     let truth = ds.truth.as_ref();
     let mut gps = Vec::new();
-    let mut nees = Vec::new();
+    let mut consistency = Vec::new();
     let mut scans = 0;
     let start = Instant::now();
     for e in &ds.events {
@@ -106,7 +115,8 @@ pub fn run(
                     )));
                 }
                 if let Some(tp) = truth.and_then(|tr| tr.poses.get(scans)) {
-                    nees.extend(pose_nees(est, cov, tp.1));
+                    let error = DVec2::new(est[0] - tp.1[0], est[1] - tp.1[1]).length();
+                    consistency.push((*t, error, pose_nees(est, cov, tp.1)));
                 }
                 scans += 1;
                 progress(scans, total);
@@ -120,7 +130,8 @@ pub fn run(
         particles: if cfg.algorithm == Algorithm::Ekf { 1 } else { cfg.fastslam.particles },
         gps_fit: fit_gps(&trajectory, &gps).ok(),
         rms_truth_m: truth.and_then(|tr| rms_truth(&trajectory, &tr.poses)),
-        mean_nees: (!nees.is_empty()).then(|| nees.iter().sum::<f64>() / nees.len() as f64),
+        mean_nees: mean(consistency.iter().filter_map(|c| c.2)),
+        consistency,
         landmarks: filter.landmarks(),
         trajectory,
         gps,
