@@ -6,6 +6,12 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+/// mimalloc instead of glibc's malloc: reading and compiling a network of 200,000 variables
+/// makes millions of small allocations, and glibc's malloc and free were a third of its
+/// instructions (callgrind on a 20,000-variable chain).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     // Mesa's device-select Vulkan layer connects to Wayland to order the devices, and on a
     // headless machine libwayland prints "XDG_RUNTIME_DIR is invalid" to stderr at every run;

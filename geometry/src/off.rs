@@ -88,7 +88,9 @@ pub fn parse(text: &str, file: &str) -> Result<TriMesh> {
                 format!("face {k}: a face needs 3 or more vertices, found {n}"),
             ));
         }
-        if toks.len() < n + 1 {
+        // `n` is untrusted: `toks.len() - 1 < n`, not `toks.len() < n + 1`, which overflows on a
+        // count of 2^64 - 1 (found by the meshes fuzz target).
+        if toks.len() - 1 < n {
             return Err(GeometryError::parse(
                 file,
                 line,
@@ -119,6 +121,12 @@ mod tests {
         let mut m = grid_plane(3, 1, 0.1);
         m.vertices[0].z = 0.25;
         assert_eq!(parse(&to_string(&m), "m.off").unwrap(), m);
+    }
+
+    #[test]
+    fn a_face_count_of_u64_max_is_an_error() {
+        let err = parse("OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n018446744073709551615\n0 \n4.0", "f.off").unwrap_err();
+        assert!(err.to_string().contains("declares 18446744073709551615 vertices"), "{err}");
     }
 
     #[test]

@@ -50,7 +50,8 @@ pub struct SlamParams {
     pub sigma_r: f32,
     pub sigma_b: f32,
     pub new_loglik: f32,
-    pub pad1: u32,
+    /// Log-weight factor of an observation that starts a new landmark.
+    pub new_weight: f32,
     pub pad2: u32,
     pub pad3: u32,
     pub key_lo: u32,
@@ -348,7 +349,7 @@ fn observe_1(v: &mut ParticleObs<'_>, pose: &mut SlamPose) -> f32 {
         match v.best(o, x, [[0.0; 3]; 3]) {
             None => {
                 v.new_landmark(o, z, x);
-                dlw += v.p.new_loglik;
+                dlw += v.p.new_weight;
             }
             Some((k, ll)) => {
                 v.update_landmark(o, v.current(o, k), z, x, ll, k as u32);
@@ -368,7 +369,7 @@ fn observe_2(v: &mut ParticleObs<'_>, t: u32, pose: &mut SlamPose) -> f32 {
         let Some((k, ll)) = v.best(o, mu, cov) else {
             v.assoc[o] =
                 SlamAssoc { id: NEW_LANDMARK, slot: EMPTY_SLOT, loglik: v.p.new_loglik, ..SlamAssoc::default() };
-            dlw += v.p.new_loglik;
+            dlw += v.p.new_weight;
             continue;
         };
         let c = v.current(o, k);

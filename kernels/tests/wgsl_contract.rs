@@ -36,7 +36,7 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
     });
     layout!(m, fastslam::SlamParams, "SlamParams" {
         particles, first_particle, n_controls, n_obs, max_cand, model, algo, first_control, veh_l, veh_h,
-        veh_a, veh_b, sigma_u1, sigma_u2, sigma_r, sigma_b, new_loglik, pad1, pad2, pad3, key_lo,
+        veh_a, veh_b, sigma_u1, sigma_u2, sigma_r, sigma_b, new_loglik, new_weight, pad2, pad3, key_lo,
         key_hi, counter_lo, counter_hi
     });
     layout!(m, fastslam::SlamPose, "SlamPose" { x, y, theta, pad0, cov, pad1, pad2 });

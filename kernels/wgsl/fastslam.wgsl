@@ -28,7 +28,7 @@ struct SlamParams {
     sigma_r: f32,
     sigma_b: f32,
     new_loglik: f32,
-    pad1: u32,
+    new_weight: f32,
     pad2: u32,
     pad3: u32,
     key_lo: u32,
@@ -267,7 +267,7 @@ fn observe_1(t: u32) {
         let best = best_candidate(t, o, pose, mat3x3<f32>());
         if best.k == EMPTY_SLOT {
             new_landmark(t, o, z, pose);
-            dlw = dlw + params.new_loglik;
+            dlw = dlw + params.new_weight;
         } else {
             update_landmark(t, o, current(t, o, best.k), z, pose, best.ll, best.k);
             dlw = dlw + best.ll;
@@ -288,7 +288,7 @@ fn observe_2(t: u32) {
         let best = best_candidate(t, o, mu, cov);
         if best.k == EMPTY_SLOT {
             assoc[t * params.n_obs + o] = SlamAssoc(NEW_LANDMARK, EMPTY_SLOT, params.new_loglik, 0.0, 0.0, 0.0, 0.0, 0.0);
-            dlw = dlw + params.new_loglik;
+            dlw = dlw + params.new_weight;
             continue;
         }
         let c = current(t, o, best.k);

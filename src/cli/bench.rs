@@ -21,6 +21,7 @@ mod closest;
 mod dbn;
 mod geodesic;
 mod infer;
+mod slam_worlds;
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -32,7 +33,8 @@ pub struct BenchArgs {
 enum BenchWhat {
     /// Items per second of each foundation kernel, per backend and size.
     Kernels(KernelArgs),
-    /// FastSLAM step throughput: a particle sweep and a map-size sweep on simulated worlds.
+    /// FastSLAM step throughput: a particle sweep and a map-size sweep on simulated worlds;
+    /// with `--worlds N`, accuracy instead: EKF and FastSLAM 1.0 and 2.0 on N graded worlds.
     Slam(SlamBenchArgs),
     /// Junction-tree compile and propagation per network, batches of evidence cases per
     /// backend, and pyAgrum beside it (`--peer`).
@@ -73,8 +75,24 @@ struct SlamBenchArgs {
     /// Minimum timed seconds per case (at least 3 scans, at most 200).
     #[arg(long, default_value_t = 1.0)]
     min_seconds: f64,
-    #[arg(long, default_value = "results/bench_slam.json")]
-    out: PathBuf,
+    /// Accuracy instead of throughput: EKF and FastSLAM 1.0 and 2.0 at `--world-particles` on
+    /// this many seeded worlds of graded difficulty (tree density, odometry drift, clutter,
+    /// loop size), written to results/bench_slam_worlds.{json,csv,png} unless `--out` is given.
+    #[arg(long)]
+    worlds: Option<usize>,
+    /// Seed of the first world (world k is seeded with this + k).
+    #[arg(long, default_value_t = 1)]
+    world_seed: u64,
+    /// Particle counts of the accuracy bench.
+    #[arg(long, value_delimiter = ',', default_values_t = [1usize, 10, 100, 1_000])]
+    world_particles: Vec<usize>,
+    /// FastSLAM runs per (world, particle count), with filter seeds 1, 2, ...
+    #[arg(long, default_value_t = 1)]
+    repeats: usize,
+    /// JSON output (a CSV beside it); default results/bench_slam.json, or
+    /// results/bench_slam_worlds.json with `--worlds`.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Serialize)]
@@ -366,6 +384,27 @@ fn time_scans(mut filter: FastSlam, ds: &Dataset, warmup: usize, min_seconds: f6
 }
 
 fn slam(a: SlamBenchArgs) -> CliResult<()> {
+    if let Some(worlds) = a.worlds {
+        let (engines, _) = bench_engines(
+            if a.backend == Which::All { Which::Cpu } else { a.backend },
+            &[std::thread::available_parallelism().map_or(1, |n| n.get())],
+        )?;
+        let engine = engines
+            .into_iter()
+            .next()
+            .map(|(e, _)| e)
+            .ok_or_else(|| CliError::Usage("no engine to run the accuracy bench on (see --backend)".into()))?;
+        let out = a.out.unwrap_or_else(|| PathBuf::from("results/bench_slam_worlds.json"));
+        return slam_worlds::run_worlds(slam_worlds::WorldsBench {
+            worlds,
+            world_seed: a.world_seed,
+            particles: &a.world_particles,
+            repeats: a.repeats,
+            engine,
+            out: &out,
+        });
+    }
+    let out = a.out.unwrap_or_else(|| PathBuf::from("results/bench_slam.json"));
     let version = match a.algo.as_str() {
         "fastslam1" => Version::One,
         "fastslam2" => Version::Two,
@@ -422,5 +461,5 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&out, &doc, &rows)
 }

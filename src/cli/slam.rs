@@ -48,12 +48,19 @@ pub struct SlamArgs {
     /// FastSLAM: log-likelihood below which an observation starts a new landmark.
     #[arg(long)]
     pub new_landmark_loglik: Option<f64>,
+    /// FastSLAM: log-weight factor of an observation that starts a new landmark.
+    #[arg(long)]
+    pub new_landmark_weight: Option<f64>,
     /// FastSLAM: factor on the measurement noise std (default 1.2 for fastslam1, 1 for fastslam2).
     #[arg(long)]
     pub measurement_inflation: Option<f64>,
     /// FastSLAM: candidate gate radius (m).
     #[arg(long)]
     pub gate_radius: Option<f64>,
+    /// FastSLAM: resample when the effective sample size falls below this fraction of the
+    /// particles (default 0.3 for fastslam1, 0.5 for fastslam2).
+    #[arg(long)]
+    pub resample_below: Option<f64>,
     #[arg(long, default_value = "out/slam")]
     pub out: PathBuf,
 }
@@ -109,8 +116,14 @@ pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
     if let Some(v) = a.new_landmark_loglik {
         fastslam.new_landmark_loglik = v;
     }
+    if let Some(v) = a.new_landmark_weight {
+        fastslam.new_landmark_weight = v;
+    }
     if let Some(v) = a.gate_radius {
         fastslam.gate_radius = v;
+    }
+    if let Some(v) = a.resample_below {
+        fastslam.resample_below = v;
     }
     let cfg = RunConfig { algorithm, fastslam, ekf: EkfConfig::default() };
     let bar = ProgressBar::new(ds.scans() as u64)

@@ -41,6 +41,20 @@ pub struct Truth {
     /// The true pose at each scan, in scan order: (time, [x, y, theta]).
     pub poses: Vec<(f64, [f64; 3])>,
     pub landmarks: Vec<DVec2>,
+    /// Per scan, where each detection came from: the landmark's index, `None` for clutter.
+    pub sources: Vec<Vec<Option<u32>>>,
+}
+
+impl Truth {
+    /// The landmarks detected in at least `scans` scans: what a filter can be expected to map
+    /// (a landmark seen once cannot be told from clutter, and existence counting drops it).
+    pub fn landmarks_detected(&self, scans: usize) -> usize {
+        let mut hits = vec![0usize; self.landmarks.len()];
+        for j in self.sources.iter().flatten().flatten() {
+            hits[*j as usize] += 1;
+        }
+        hits.iter().filter(|&&h| h >= scans).count()
+    }
 }
 
 /// The models and noise a filter assumes, as the data set prescribes them.
@@ -160,6 +174,7 @@ impl Dataset {
         self.events.truncate(cut);
         if let Some(t) = &mut self.truth {
             t.poses.truncate(n);
+            t.sources.truncate(n);
         }
         self
     }

@@ -326,10 +326,8 @@ impl SlamFilter for Ekf {
             if *seen {
                 continue;
             }
-            if let Some((z, _, _)) = range_bearing(pose, self.landmark(j))
-                && self.cfg.existence.in_view(&self.setup, z[0], z[1])
-            {
-                self.counts[j] -= self.cfg.existence.miss;
+            if let Some((z, _, _)) = range_bearing(pose, self.landmark(j)) {
+                self.counts[j] = self.cfg.existence.unseen(&self.setup, z[0], z[1], self.counts[j]);
             }
         }
         if self.counts.iter().any(|c| *c < 0) {
@@ -634,6 +632,8 @@ mod tests {
                 (0..11).map(move |k| Observation { range: 5.0 + 6.0 * i as f64, bearing: -1.5 + 0.3 * k as f64 })
             })
             .collect();
+        // Seen twice, so confirmed: the ones the drive below takes out of view stay mapped.
+        ekf.scan(0.0, &grid).unwrap();
         ekf.scan(0.0, &grid).unwrap();
         assert_eq!(ekf.landmark_count(), 132);
         let n = ekf.dim();
@@ -652,7 +652,7 @@ mod tests {
             .collect();
         ekf.scan(1.0, &again).unwrap();
         assert_eq!(ekf.landmark_count(), 132);
-        assert_eq!(ekf.counts.iter().filter(|c| **c == 2).count(), 4, "each re-observation is an association");
+        assert_eq!(ekf.counts.iter().filter(|c| **c == 3).count(), 4, "each re-observation is an association");
 
         // Prediction: P = F P F^T + G Q G^T with F = diag(F_pose, I), G = [G_pose; 0].
         let (x0, p0) = (ekf.x.clone(), ekf.p.clone());

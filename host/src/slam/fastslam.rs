@@ -38,9 +38,12 @@ pub struct FastSlamConfig {
     pub max_candidates: usize,
     /// Radius (m) around an observation's projected point within which landmarks are candidates.
     pub gate_radius: f64,
-    /// An observation whose best candidate log-likelihood is below this starts a new landmark;
-    /// it is also the weight factor (log) such an observation contributes.
+    /// An observation whose best candidate, scored as its density were the innovation
+    /// covariance only the measurement noise, is below this starts a new landmark.
     pub new_landmark_loglik: f64,
+    /// The log-weight factor such an observation contributes: the log density of an
+    /// observation of a landmark not yet mapped.
+    pub new_landmark_weight: f64,
     /// Resample when the effective sample size falls below this fraction of the particles.
     pub resample_below: f64,
     /// Factor on the measurement noise std. FastSLAM 1.0 samples poses from the motion model
@@ -60,6 +63,7 @@ impl Default for FastSlamConfig {
             max_candidates: 8,
             gate_radius: 6.0,
             new_landmark_loglik: -9.0,
+            new_landmark_weight: -9.0,
             resample_below: 0.5,
             measurement_inflation: 1.0,
             existence: Existence::default(),
@@ -125,10 +129,17 @@ impl FastSlam {
         if !cfg.measurement_inflation.is_finite() || cfg.measurement_inflation <= 0.0 {
             return Err(invalid("FastSLAM's measurement_inflation must be positive"));
         }
+        if !(0.0..=1.0).contains(&cfg.resample_below) {
+            return Err(invalid(format!(
+                "FastSLAM's resample_below is a fraction of the particles in [0, 1], got {}",
+                cfg.resample_below
+            )));
+        }
         if cfg.max_candidates == 0
             || !cfg.gate_radius.is_finite()
             || cfg.gate_radius <= 0.0
             || !cfg.new_landmark_loglik.is_finite()
+            || !cfg.new_landmark_weight.is_finite()
         {
             return Err(invalid(
                 "FastSLAM needs max_candidates >= 1, gate_radius > 0 and a finite new-landmark threshold",
@@ -153,6 +164,7 @@ impl FastSlam {
             sigma_r: (setup.measurement_noise[0] * cfg.measurement_inflation) as f32,
             sigma_b: (setup.measurement_noise[1] * cfg.measurement_inflation) as f32,
             new_loglik: cfg.new_landmark_loglik as f32,
+            new_weight: cfg.new_landmark_weight as f32,
             key_lo,
             key_hi,
             ..SlamParams::default()
@@ -285,19 +297,18 @@ impl FastSlam {
                 }
             }
             let (x, y, th) = (p.pose.x as f64, p.pose.y as f64, p.pose.theta as f64);
-            let missed: Vec<(Key, Landmark)> = p
+            let unseen: Vec<(Key, Landmark, i32)> = p
                 .map
                 .near(x as f32, y as f32, ex.visible_range.min(setup.max_range) as f32)
                 .filter(|(_, l)| !touched.iter().any(|(id, _)| *id == l.id))
-                .filter(|(_, l)| {
+                .filter_map(|(kk, l)| {
                     let (dx, dy) = (l.x as f64 - x, l.y as f64 - y);
-                    ex.in_view(&setup, dx.hypot(dy), bel_geometry::angle::wrap(dy.atan2(dx) - th))
+                    let count = ex.unseen(&setup, dx.hypot(dy), bel_geometry::angle::wrap(dy.atan2(dx) - th), l.count);
+                    (count != l.count).then_some((kk, *l, count))
                 })
-                .map(|(kk, l)| (kk, *l))
                 .collect();
-            for (key, mut l) in missed {
-                l.count -= ex.miss;
-                if l.count < 0 { p.map.remove(&key) } else { p.map.update(key, l) }
+            for (key, l, count) in unseen {
+                if count < 0 { p.map.remove(&key) } else { p.map.update(key, Landmark { count, ..l }) }
             }
             p.path = Some(Arc::new(PathNode { t, pose: [p.pose.x, p.pose.y, p.pose.theta], prev: p.path.take() }));
         });

@@ -16,12 +16,14 @@ pub struct Existence {
     pub cap: i32,
     /// Count of a new landmark.
     pub initial: i32,
+    /// Count at which a landmark is confirmed; below it the landmark is provisional.
+    pub confirm: i32,
     pub visible_range: f64,
 }
 
 impl Default for Existence {
     fn default() -> Self {
-        Existence { hit: 1, miss: 1, cap: 20, initial: 1, visible_range: 30.0 }
+        Existence { hit: 1, miss: 1, cap: 20, initial: 1, confirm: 2, visible_range: 30.0 }
     }
 }
 
@@ -29,6 +31,21 @@ impl Existence {
     /// The count after a hit.
     pub fn hit(&self, count: i32) -> i32 {
         (count + self.hit).min(self.cap)
+    }
+
+    /// The count of a landmark the scan did not see, at `range`, `bearing` from the pose; below
+    /// zero, the filter removes it. One miss when it was in view. Out of view a confirmed
+    /// landmark keeps its count, but a provisional one is removed: clutter seen once near the
+    /// edge of the view leaves it at the next scan and would otherwise never be missed and stay
+    /// in the map for good (on the simulated worlds that was a quarter of the map).
+    pub fn unseen(&self, setup: &Setup, range: f64, bearing: f64, count: i32) -> i32 {
+        if self.in_view(setup, range, bearing) {
+            count - self.miss
+        } else if count < self.confirm {
+            -1
+        } else {
+            count
+        }
     }
 
     /// Whether `range`, `bearing` (relative to the heading) is where a landmark should be seen.
@@ -54,4 +71,27 @@ pub trait SlamFilter {
     /// the history of the best particle, which resampling has kept consistent with its map.
     fn trajectory(&self) -> Vec<(f64, [f64; 3])>;
     fn landmarks(&self) -> Vec<LandmarkEstimate>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bel_kernels::slam_model::Motion;
+
+    #[test]
+    fn an_unseen_landmark_loses_a_count_in_view_and_a_provisional_one_out_of_view_is_dropped() {
+        let setup = Setup {
+            motion: Motion::Velocity,
+            control_noise: [0.1, 0.01],
+            measurement_noise: [0.3, 0.01],
+            max_range: 30.0,
+            field_of_view: std::f64::consts::PI,
+            start_pose: [0.0; 3],
+        };
+        let ex = Existence::default();
+        assert_eq!(ex.unseen(&setup, 10.0, 0.2, 5), 4, "in view: one miss");
+        assert_eq!(ex.unseen(&setup, 10.0, 2.0, 5), 5, "confirmed, out of view: kept as it is");
+        assert!(ex.unseen(&setup, 10.0, 2.0, ex.confirm - 1) < 0, "provisional, out of view: dropped");
+        assert!(ex.unseen(&setup, 40.0, 0.0, ex.initial) < 0, "provisional, out of range: dropped");
+    }
 }

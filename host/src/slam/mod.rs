@@ -10,3 +10,4 @@ pub mod metrics;
 pub mod run;
 pub mod sim;
 pub mod victoria;
+pub mod worlds;

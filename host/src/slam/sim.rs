@@ -121,13 +121,9 @@ impl SimConfig {
 
 /// The simulated data set of `cfg`: velocity-model odometry every `odometry_dt`, a scan every
 /// `scan_period`, a GPS fix (0.5 m noise) every second, and the truth.
+/// The truth records which landmark each detection came from, so filters and the sensor can
+/// be scored against it.
 pub fn simulate(cfg: &SimConfig) -> Result<Dataset> {
-    generate(cfg).map(|(data, _)| data)
-}
-
-/// [`simulate`], also returning which landmark each detection came from (`None`: clutter), scan
-/// by scan, so tests can score the sensor against the truth.
-fn generate(cfg: &SimConfig) -> Result<(Dataset, Vec<Vec<Option<u32>>>)> {
     validate(cfg)?;
     let k = key(cfg.seed);
     let mut grid = Grid::new(cfg.area, cfg.max_range);
@@ -177,9 +173,9 @@ fn generate(cfg: &SimConfig) -> Result<(Dataset, Vec<Vec<Option<u32>>>)> {
             start_pose: start,
         },
         events,
-        truth: Some(Truth { poses, landmarks }),
+        truth: Some(Truth { poses, landmarks, sources }),
     };
-    Ok((data, sources))
+    Ok(data)
 }
 
 fn validate(cfg: &SimConfig) -> Result<()> {
@@ -551,10 +547,10 @@ mod tests {
     #[test]
     fn measurement_noise_has_the_configured_spread() {
         let cfg = SimConfig { clutter_rate: 0.0, detection_probability: 1.0, ..SimConfig::default() };
-        let (data, sources) = generate(&cfg).unwrap();
+        let data = simulate(&cfg).unwrap();
         let truth = data.truth.as_ref().unwrap();
         let (mut dr, mut db) = (Vec::new(), Vec::new());
-        for ((obs, from), (_, pose)) in scans(&data).iter().zip(&sources).zip(&truth.poses) {
+        for ((obs, from), (_, pose)) in scans(&data).iter().zip(&truth.sources).zip(&truth.poses) {
             for (o, j) in obs.iter().zip(from) {
                 let m = truth.landmarks[j.expect("no clutter") as usize];
                 let (z, _, _) = range_bearing(*pose, m.to_array()).unwrap();
@@ -583,8 +579,8 @@ mod tests {
     #[test]
     fn clutter_follows_its_rate_and_stays_in_the_sensor_footprint() {
         let cfg = SimConfig { clutter_rate: 3.0, detection_probability: 0.0, ..SimConfig::default() };
-        let (data, sources) = generate(&cfg).unwrap();
-        assert!(sources.iter().flatten().all(Option::is_none));
+        let data = simulate(&cfg).unwrap();
+        assert!(data.truth.as_ref().unwrap().sources.iter().flatten().all(Option::is_none));
         let all: Vec<Observation> = scans(&data).into_iter().flatten().copied().collect();
         let mean = all.len() as f64 / cfg.scans as f64;
         assert!((mean / 3.0 - 1.0).abs() < 0.1, "mean clutter {mean}");
