@@ -60,6 +60,12 @@ pub(super) fn tokenize<'a>(text: &'a str, source: &str, lex: &Lexicon) -> Result
     let mut at = 0;
     while at < bytes.len() {
         let b = bytes[at];
+        // ASCII whitespace, the most common byte, without slicing the text.
+        if b.is_ascii() && class[usize::from(b)] == 1 {
+            line += usize::from(b == b'\n');
+            at += 1;
+            continue;
+        }
         let rest = &text[at..];
         // The character here: the byte itself when ASCII.
         let c = if b.is_ascii() { char::from(b) } else { rest.chars().next().unwrap_or(' ') };
