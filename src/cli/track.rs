@@ -426,21 +426,29 @@ fn track_batch(a: &TrackArgs, dbn: &Dbn, seqs: &[Vec<Vec<Option<usize>>>], path:
     };
     let engine = engine(a.backend)?;
     let mut batch = BkBatch::new(&engine, dbn, &clusters, seqs.len())?;
-    let mut posteriors = String::from("sequence,step,variable,state,probability\n");
+    // Streamed to the file slice by slice: the posteriors are several times the input's size.
+    let posteriors_path = a.out.join("posteriors.csv");
+    let mut posteriors = create(&posteriors_path)?;
+    writeln!(posteriors, "sequence,step,variable,state,probability").map_err(write_error(&posteriors_path))?;
     let start = std::time::Instant::now();
     let mut copying = 0.0;
+    let mut written: std::io::Result<()> = Ok(());
     batch.run(seqs, |t, b| {
         let copy = std::time::Instant::now();
         for (i, m) in b.marginals().iter().enumerate() {
             for (v, p) in m.iter().enumerate() {
                 let var = &dbn.variables[v];
                 for (s, p) in p.iter().enumerate() {
-                    posteriors.push_str(&format!("{i},{t},{},{},{p}\n", var.name, var.states[s]));
+                    if written.is_ok() {
+                        written = writeln!(posteriors, "{i},{t},{},{},{p}", var.name, var.states[s]);
+                    }
                 }
             }
         }
         copying += copy.elapsed().as_secs_f64();
     })?;
+    written.map_err(write_error(&posteriors_path))?;
+    posteriors.flush().map_err(io_error(&posteriors_path))?;
     let seconds = start.elapsed().as_secs_f64() - copying;
     let steps = seqs.first().map_or(0, Vec::len);
     let metrics = json!({
@@ -454,7 +462,6 @@ fn track_batch(a: &TrackArgs, dbn: &Dbn, seqs: &[Vec<Vec<Option<usize>>>], path:
         "log_likelihood": batch.log_likelihood(),
         "note": "a batch reports no KL divergence: run one sequence to compare it with exact filtering",
     });
-    write(&a.out.join("posteriors.csv"), &posteriors)?;
     let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Usage(e.to_string()))?;
     write(&a.out.join("metrics.json"), &(text.clone() + "\n"))?;
     println!("{text}");

@@ -128,18 +128,16 @@ fn csv_problem(e: &csv::Error) -> String {
 /// (one sequence without it). Errors on a file with no rows.
 pub fn collect_sequences<R: Read>(reader: SequenceReader<'_, R>) -> Result<Vec<Vec<Slice>>> {
     let source = reader.source.clone();
-    let mut keys: Vec<String> = Vec::new();
+    // Sequence id -> index in first-seen order; a map, so that many sequences stay linear.
+    let mut index: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     let mut seqs: Vec<Vec<Slice>> = Vec::new();
     for row in reader {
         let (key, obs) = row?;
-        let at = match keys.iter().position(|k| *k == key) {
-            Some(at) => at,
-            None => {
-                keys.push(key);
-                seqs.push(Vec::new());
-                seqs.len() - 1
-            }
-        };
+        let next = seqs.len();
+        let at = *index.entry(key).or_insert(next);
+        if at == next {
+            seqs.push(Vec::new());
+        }
         seqs[at].push(obs);
     }
     if seqs.is_empty() {
