@@ -5,7 +5,7 @@ cd "$(dirname "$0")"
 seconds="${1:-600}"
 mkdir -p logs
 export RUSTC_BOOTSTRAP=1
-targets=(bif xmlbif hugin uai clg_json dbn_json expression sequences meshes victoria)
+targets=(bif xmlbif hugin uai clg_json dbn_json expression sequences evidence_csv meshes victoria)
 cargo fuzz build --sanitizer none 2>&1 | tail -3
 run() {
   nice -n 10 cargo fuzz run --sanitizer none "$1" "corpus/$1" -- \

@@ -177,7 +177,7 @@ fn bel_json_formats_and_expressions_survive_mutations() {
 }
 
 #[test]
-fn sequence_csv_and_mesh_readers_survive_mutations() {
+fn sequence_and_evidence_csv_and_mesh_readers_survive_mutations() {
     let dbn = bel::dbn::builders::bat(1).unwrap();
     let mut csv = String::new();
     let names: Vec<&str> = dbn.variables.iter().filter(|v| v.observed).map(|v| v.name.as_str()).collect();
@@ -187,6 +187,15 @@ fn sequence_csv_and_mesh_readers_survive_mutations() {
     }
     survive("sequences", &[csv.into_bytes()], 1500, |b| {
         let _ = bel::dbn::sequences::parse_sequences(&dbn, &lossy(b), "m.csv");
+    });
+    let crop =
+        bel::pgm::clg::json::parse_augmented(&text("data/bayesian-networks/clg/crop.json"), "crop.json").unwrap();
+    let names = bel::pgm::cases::Vocabulary::of_augmented(&crop);
+    let cases = b"Subsidize,Crop,Price,Buy\nyes,5.0,,\nno,,9.5,yes\n1,,,0\n\"no\",\"1e3\",,\n".to_vec();
+    survive("evidence cases", &[cases], 1500, |b| {
+        if let Ok(reader) = bel::pgm::cases::CaseReader::new(b, "m.csv", &names) {
+            reader.for_each(drop);
+        }
     });
     let ply = std::fs::read(root().join("data/registration/meshes/finger/finger0.ply")).unwrap();
     // The header and the first part of the body: the mutations then reach both.

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use serde_json::{Map, Value, json};
 
+use bel::pgm::cases::{Case, CaseReader, Vocabulary};
 use bel::pgm::uai::{self, MarkovNet};
 use bel::pgm::{
     BayesNet, ClgEvidence, ClgJunctionTree, ClgNet, ClgPosterior, JunctionTree, Likelihoods, bif, clg,
@@ -114,30 +115,6 @@ enum Model {
 
 const SUPPORTED: &str = ".bif, .xml, .xmlbif, .bifxml, .net, .uai, .json (each optionally followed by .gz)";
 
-/// One evidence case by name.
-#[derive(Clone, Debug, Default)]
-struct Case {
-    hard: Vec<(String, String)>,
-    soft: Vec<(String, Vec<f64>)>,
-    continuous: Vec<(String, f64)>,
-}
-
-impl Case {
-    fn hard_refs(&self) -> Vec<(&str, &str)> {
-        self.hard.iter().map(|(v, s)| (v.as_str(), s.as_str())).collect()
-    }
-
-    fn soft_refs(&self) -> Vec<(&str, Vec<f64>)> {
-        self.soft.iter().map(|(v, l)| (v.as_str(), l.clone())).collect()
-    }
-
-    fn extend(&mut self, other: &Case) {
-        self.hard.extend(other.hard.iter().cloned());
-        self.soft.extend(other.soft.iter().cloned());
-        self.continuous.extend(other.continuous.iter().cloned());
-    }
-}
-
 pub fn run(a: InferArgs) -> CliResult<()> {
     let format = match a.format.trim().to_ascii_lowercase().as_str() {
         "json" => Format::Json,
@@ -219,74 +196,6 @@ fn soft_evidence(spec: &str) -> CliResult<Vec<(String, Vec<f64>)>> {
         .collect()
 }
 
-/// What evidence may name: each discrete variable (softmax nodes included) with its states,
-/// and the continuous variables (nonlinear nodes included).
-struct Vocabulary {
-    discrete: Vec<(String, Vec<String>)>,
-    continuous: Vec<String>,
-}
-
-impl Vocabulary {
-    fn of_discrete(net: &BayesNet) -> Vocabulary {
-        let discrete = net.variables.iter().map(|v| (v.name.clone(), v.states.clone())).collect();
-        Vocabulary { discrete, continuous: Vec::new() }
-    }
-
-    fn of_clg(net: &ClgNet) -> Vocabulary {
-        let mut v = Vocabulary::of_discrete(&net.discrete);
-        v.continuous = net.continuous.iter().map(|c| c.name.clone()).collect();
-        v
-    }
-
-    fn of_augmented(net: &clg::AugmentedClg) -> Vocabulary {
-        let mut v = Vocabulary::of_clg(&net.clg);
-        v.discrete.extend(net.softmax.iter().map(|s| (s.name.clone(), s.states.clone())));
-        v.continuous = (0..net.continuous_len()).map(|j| net.continuous_name(j).to_string()).collect();
-        v
-    }
-
-    fn states(&self, name: &str) -> Option<&[String]> {
-        self.discrete.iter().find(|(n, _)| n == name).map(|(_, s)| s.as_slice())
-    }
-
-    fn is_continuous(&self, name: &str) -> bool {
-        self.continuous.iter().any(|c| c == name)
-    }
-
-    /// A discrete value as the variable's state name: the name itself, or the state with that
-    /// index when no state is called so. Unknown variables and states are left to the
-    /// library's errors.
-    fn state_name(&self, name: &str, value: &str) -> String {
-        if let Some(states) = self.states(name)
-            && !states.iter().any(|s| s == value)
-            && let Ok(i) = value.parse::<usize>()
-            && i < states.len()
-        {
-            return states[i].clone();
-        }
-        value.to_string()
-    }
-
-    /// Sorts `NAME=VALUE` pairs into discrete states and continuous values.
-    fn case(&self, items: Vec<(String, String)>) -> CliResult<Case> {
-        let mut case = Case::default();
-        for (name, value) in items {
-            if self.is_continuous(&name) {
-                let x = value.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
-                    CliError::Usage(format!(
-                        "evidence {name}={value}: {name} is continuous and {value:?} is not a number"
-                    ))
-                })?;
-                case.continuous.push((name, x));
-            } else {
-                let state = self.state_name(&name, &value);
-                case.hard.push((name, state));
-            }
-        }
-        Ok(case)
-    }
-}
-
 /// The case given by `--evidence` and `--soft`.
 fn command_line_case(a: &InferArgs, names: &Vocabulary) -> CliResult<Case> {
     let mut case = match &a.evidence {
@@ -297,82 +206,6 @@ fn command_line_case(a: &InferArgs, names: &Vocabulary) -> CliResult<Case> {
         case.soft = soft_evidence(spec)?;
     }
     Ok(case)
-}
-
-/// The cases of a CSV file (RFC 4180, through the `csv` crate), each with its line number,
-/// read one at a time: the header must name variables of the network, each state must be
-/// one of its variable's (by name or index), an empty cell is unobserved.
-struct CaseReader<'a> {
-    file: String,
-    names: &'a Vocabulary,
-    header: Vec<String>,
-    records: csv::StringRecordsIntoIter<Box<dyn std::io::Read>>,
-}
-
-impl<'a> CaseReader<'a> {
-    fn open(path: &Path, names: &'a Vocabulary) -> CliResult<CaseReader<'a>> {
-        let file = path.display().to_string();
-        let f = std::fs::File::open(path).map_err(io_error(path))?;
-        let limit = bel::runtime::limits::INPUT_BYTES.value()?;
-        let reader: Box<dyn std::io::Read> = Box::new(std::io::Read::take(std::io::BufReader::new(f), limit));
-        let mut csv = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(reader);
-        let header: Vec<String> =
-            csv.headers().map_err(|e| CliError::Usage(format!("{file}:1: {e}")))?.iter().map(str::to_string).collect();
-        if header.iter().all(String::is_empty) {
-            return Err(CliError::Usage(format!("{file}: empty; expected a header of variable names")));
-        }
-        for (i, name) in header.iter().enumerate() {
-            if names.states(name).is_none() && !names.is_continuous(name) {
-                return Err(CliError::Usage(format!(
-                    "{file}:1: unknown column {name:?}: the network has no variable {name}"
-                )));
-            }
-            if header[..i].contains(name) {
-                return Err(CliError::Usage(format!("{file}:1: column {name:?} appears twice")));
-            }
-        }
-        Ok(CaseReader { file, names, header, records: csv.into_records() })
-    }
-}
-
-impl Iterator for CaseReader<'_> {
-    type Item = CliResult<(u64, Case)>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        let record = self.records.next()?;
-        Some((|| {
-            let record = record.map_err(|e| {
-                let line = e.position().map_or(0, csv::Position::line);
-                let what = match e.kind() {
-                    csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {
-                        format!("{len} cells, but the header has {expected_len} columns")
-                    }
-                    _ => e.to_string(),
-                };
-                CliError::Usage(format!("{}:{line}: {what}", self.file))
-            })?;
-            let line = record.position().map_or(0, csv::Position::line);
-            let items: Vec<(String, String)> = self
-                .header
-                .iter()
-                .zip(record.iter())
-                .filter(|(_, v)| !v.is_empty())
-                .map(|(n, v)| (n.clone(), v.to_string()))
-                .collect();
-            let case = self.names.case(items).map_err(|e| CliError::Usage(format!("{}:{line}: {e}", self.file)))?;
-            for (name, state) in &case.hard {
-                let states = self.names.states(name).unwrap_or_default();
-                if !states.contains(state) {
-                    return Err(CliError::Usage(format!(
-                        "{}:{line}: {name} has no state {state} (states: {})",
-                        self.file,
-                        states.join(", ")
-                    )));
-                }
-            }
-            Ok((line, case))
-        })())
-    }
 }
 
 /// Cases a batch reads, answers and writes at a time: memory stays flat however many.

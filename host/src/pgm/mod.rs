@@ -8,6 +8,7 @@
 //! (conditional linear Gaussian) nodes, bel's JSON format for them, and exact inference.
 
 pub mod bif;
+pub mod cases;
 pub mod clg;
 pub mod elimination;
 pub mod factor;
