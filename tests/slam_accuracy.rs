@@ -6,16 +6,12 @@
 
 use bel::Engine;
 use bel::slam::data::Dataset;
-use bel::slam::ekf::EkfConfig;
-use bel::slam::fastslam::{FastSlamConfig, Version};
 use bel::slam::run::{Algorithm, RunConfig, RunResult, run};
 use bel::slam::sim::simulate;
 use bel::slam::worlds::world;
 
 fn filter(ds: &Dataset, algorithm: Algorithm, particles: usize) -> RunResult {
-    let version = if algorithm == Algorithm::FastSlam1 { Version::One } else { Version::Two };
-    let fastslam = FastSlamConfig { particles, seed: 1, ..FastSlamConfig::for_version(version) };
-    run(&Engine::cpu(), ds, &RunConfig { algorithm, fastslam, ekf: EkfConfig::default() }, |_, _| {}).unwrap()
+    run(&Engine::cpu(), ds, &RunConfig::new(algorithm, particles, 1), |_, _| {}).unwrap()
 }
 
 /// Before provisional landmarks were dropped when they left the view unconfirmed, every filter

@@ -7,8 +7,6 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use bel::slam::data::Dataset;
-use bel::slam::ekf::EkfConfig;
-use bel::slam::fastslam::{FastSlamConfig, Version};
 use bel::slam::run::{Algorithm, RunConfig, RunResult, run};
 use bel::slam::sim::{SimConfig, simulate};
 use bel::slam::victoria;
@@ -108,8 +106,8 @@ pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
     if let Some(v) = &a.measurement_noise {
         ds.setup.measurement_noise = pair(v, "--measurement-noise")?;
     }
-    let version = if algorithm == Algorithm::FastSlam1 { Version::One } else { Version::Two };
-    let mut fastslam = FastSlamConfig { particles: a.particles, seed: a.seed, ..FastSlamConfig::for_version(version) };
+    let mut cfg = RunConfig::new(algorithm, a.particles, a.seed);
+    let fastslam = &mut cfg.fastslam;
     if let Some(v) = a.measurement_inflation {
         fastslam.measurement_inflation = v;
     }
@@ -125,7 +123,6 @@ pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
     if let Some(v) = a.resample_below {
         fastslam.resample_below = v;
     }
-    let cfg = RunConfig { algorithm, fastslam, ekf: EkfConfig::default() };
     let bar = ProgressBar::new(ds.scans() as u64)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} scans {elapsed} {msg}").expect("template"));
     bar.set_message(format!("{} on {}", algorithm.name(), engine.describe()));

@@ -69,10 +69,8 @@ pub(super) fn tokenize<'a>(text: &'a str, source: &str, lex: &Lexicon) -> Result
         let rest = &text[at..];
         // The character here: the byte itself when ASCII.
         let c = if b.is_ascii() { char::from(b) } else { rest.chars().next().unwrap_or(' ') };
-        if c == '\n' {
-            line += 1;
-            at += 1;
-        } else if c.is_whitespace() {
+        // Non-ASCII whitespace (ASCII whitespace, newlines included, was skipped above).
+        if c.is_whitespace() {
             at += c.len_utf8();
         } else if lex.line_comment.as_bytes().first() == Some(&b) && rest.starts_with(lex.line_comment) {
             at = rest.find('\n').map_or(bytes.len(), |i| at + i);

@@ -27,6 +27,11 @@ impl Algorithm {
             Algorithm::FastSlam2 => "fastslam2",
         }
     }
+
+    /// The FastSLAM version this algorithm runs (EKF-SLAM's settings carry 2.0's, unused).
+    pub fn version(self) -> Version {
+        if self == Algorithm::FastSlam1 { Version::One } else { Version::Two }
+    }
 }
 
 impl FromStr for Algorithm {
@@ -49,6 +54,15 @@ pub struct RunConfig {
     /// FastSLAM settings (`version` is set from `algorithm`).
     pub fastslam: FastSlamConfig,
     pub ekf: EkfConfig,
+}
+
+impl RunConfig {
+    /// `algorithm` with its defaults ([`FastSlamConfig::for_version`], [`EkfConfig::default`]),
+    /// `particles` FastSLAM particles and the filter seed `seed`.
+    pub fn new(algorithm: Algorithm, particles: usize, seed: u64) -> RunConfig {
+        let fastslam = FastSlamConfig { particles, seed, ..FastSlamConfig::for_version(algorithm.version()) };
+        RunConfig { algorithm, fastslam, ekf: EkfConfig::default() }
+    }
 }
 
 /// What a run produced and how well it did.
@@ -88,7 +102,7 @@ pub fn run(
     let mut filter: Box<dyn SlamFilter> = match cfg.algorithm {
         Algorithm::Ekf => Box::new(Ekf::new(setup, cfg.ekf)),
         Algorithm::FastSlam1 | Algorithm::FastSlam2 => {
-            let version = if cfg.algorithm == Algorithm::FastSlam1 { Version::One } else { Version::Two };
+            let version = cfg.algorithm.version();
             Box::new(FastSlam::new(engine.clone(), setup, FastSlamConfig { version, ..cfg.fastslam })?)
         }
     };

@@ -10,10 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use bel::Engine;
-use bel::slam::data::Dataset;
-use bel::slam::ekf::EkfConfig;
-use bel::slam::fastslam::{FastSlamConfig, Version};
-use bel::slam::run::{Algorithm, RunConfig, RunResult, run};
+use bel::slam::run::{Algorithm, RunConfig, run};
 use bel::slam::sim::simulate;
 use bel::slam::worlds::graded;
 
@@ -53,12 +50,6 @@ struct Row {
     seconds: f64,
 }
 
-fn one_run(engine: &Engine, ds: &Dataset, algorithm: Algorithm, particles: usize, seed: u64) -> CliResult<RunResult> {
-    let version = if algorithm == Algorithm::FastSlam1 { Version::One } else { Version::Two };
-    let fastslam = FastSlamConfig { particles, seed, ..FastSlamConfig::for_version(version) };
-    Ok(run(engine, ds, &RunConfig { algorithm, fastslam, ekf: EkfConfig::default() }, |_, _| {})?)
-}
-
 pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
     if b.worlds == 0 || b.repeats == 0 || b.particles.is_empty() || b.particles.contains(&0) {
         return Err(CliError::Usage("--worlds, --repeats and every --particles count must be at least 1".into()));
@@ -81,7 +72,7 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
         let mut ekf_rms = None;
         for (algorithm, m, seed) in cases {
             bar.set_message(format!("{}: {} x {m} (seed {seed})", w.name, algorithm.name()));
-            let r = one_run(&b.engine, &ds, algorithm, m, seed)?;
+            let r = run(&b.engine, &ds, &RunConfig::new(algorithm, m, seed), |_, _| {})?;
             if algorithm == Algorithm::Ekf {
                 ekf_rms = r.rms_truth_m;
             }
