@@ -53,4 +53,22 @@ fn bad_arguments_fail_with_a_message() {
     let out = bel().args(["slam", "--dataset", "/no/such/dir", "--scans", "1"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("odometry.csv"));
+    for bad in ["world:1.5:1", "world:0.5", "world:x:1", "world:0.5:-1"] {
+        let out = bel().args(["slam", "--dataset", bad, "--scans", "1"]).output().unwrap();
+        assert!(!out.status.success(), "{bad}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("world:<difficulty"), "{bad}");
+    }
+}
+
+#[test]
+fn a_graded_world_of_the_slam_bench_runs_by_name() {
+    let out = std::env::temp_dir().join(format!("bel-cli-world-{}", std::process::id()));
+    let args = ["slam", "--dataset", "world:0.5:3", "--algo", "ekf", "--backend", "cpu", "--scans", "200", "--out"];
+    assert!(bel().args(args).arg(&out).status().unwrap().success());
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["dataset"], "world:0.5:3");
+    // The world's truth is carried, so the error against it is reported.
+    assert!(m["rms_truth_m"].as_f64().unwrap() < 2.0, "{m}");
+    std::fs::remove_dir_all(&out).ok();
 }

@@ -9,7 +9,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use bel::slam::data::Dataset;
 use bel::slam::run::{Algorithm, RunConfig, RunResult, run};
 use bel::slam::sim::{SimConfig, simulate};
-use bel::slam::victoria;
+use bel::slam::{victoria, worlds};
 use bel::{Backend, Engine};
 
 use super::plot::{LandmarkDraw, MapPicture, write_map};
@@ -17,8 +17,9 @@ use super::{CliError, CliResult, io_error};
 
 #[derive(Args, Debug)]
 pub struct SlamArgs {
-    /// victoria-park (bundled), sim:<seed> (simulated world) or a directory holding the Victoria
-    /// Park CSV layout.
+    /// victoria-park (bundled), sim:<seed> (simulated world), world:<difficulty>:<seed> (a world
+    /// of `bel bench slam --worlds`: world k of N is difficulty k/(N-1), seed 1 + k) or a
+    /// directory holding the Victoria Park CSV layout.
     #[arg(long, default_value = "victoria-park")]
     pub dataset: String,
     /// fastslam2, fastslam1 or ekf.
@@ -78,6 +79,18 @@ pub fn dataset(spec: &str, laser_a: Option<f64>) -> CliResult<Dataset> {
         let seed =
             seed.parse().map_err(|_| CliError::Usage(format!("sim:<seed> needs an integer seed, got {seed:?}")))?;
         return Ok(simulate(&SimConfig { seed, ..SimConfig::default() })?);
+    }
+    if let Some(rest) = spec.strip_prefix("world:") {
+        let usage = || CliError::Usage(format!("world:<difficulty in [0, 1]>:<seed> expected, got {spec:?}"));
+        let (d, seed) = rest.split_once(':').ok_or_else(usage)?;
+        let d: f64 = d.parse().map_err(|_| usage())?;
+        if !(0.0..=1.0).contains(&d) {
+            return Err(usage());
+        }
+        let seed = seed.parse().map_err(|_| usage())?;
+        let mut ds = simulate(&worlds::world(d, seed).sim)?;
+        ds.name = format!("world:{d}:{seed}");
+        return Ok(ds);
     }
     let dir = if spec == "victoria-park" { data_dir("victoria-park") } else { PathBuf::from(spec) };
     Ok(victoria::load_with(&dir, vehicle)?)
