@@ -10,57 +10,36 @@ use bel::geometry::{TriMesh, read_mesh};
 use bel::kernels::loopy_bp::{BpEdge, NONE};
 use bel_host::registration::{BpProblem, CorrelatedParams, make_task, push_undirected, register, score};
 
-/// Seeded SplitMix64 for building inputs.
-struct Rng(u64);
-
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn uniform(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next_u64() % n as u64) as usize
-    }
-}
-
 /// A random MRF: `n` nodes, `l` labels (the last one missing), `e` undirected edges, every
 /// third edge geodesic with a random table.
 fn random_mrf(seed: u64, n: usize, l: usize, e: usize, damping: f32) -> BpProblem {
-    let mut rng = Rng(seed);
-    let unary: Vec<f32> = (0..n * l).map(|_| 3.0 * rng.uniform()).collect();
+    let mut rng = bel::kernels::philox::Sequence::new(seed);
+    let unary: Vec<f32> = (0..n * l).map(|_| 3.0 * (rng.uniform() as f32)).collect();
     let positions: Vec<[f32; 4]> = (0..n * l)
         .map(|i| {
             let w = if i % l == l - 1 { 0.0 } else { 1.0 };
-            [rng.uniform(), rng.uniform(), rng.uniform(), w]
+            [rng.uniform() as f32, rng.uniform() as f32, rng.uniform() as f32, w]
         })
         .collect();
     let mut edges: Vec<BpEdge> = Vec::new();
     let mut tables = Vec::new();
     let mut seen = std::collections::HashSet::new();
     while edges.len() < 2 * e {
-        let (a, b) = (rng.below(n), rng.below(n));
+        let (a, b) = (rng.below(n as u64) as usize, rng.below(n as u64) as usize);
         if a == b || !seen.insert((a.min(b), a.max(b))) {
             continue;
         }
-        let dist = 0.8 * rng.uniform();
+        let dist = 0.8 * (rng.uniform() as f32);
         let t = if edges.len().is_multiple_of(3) {
             let at = tables.len() as u32;
             for _ in 0..2 * l * l {
-                tables.push(1.5 * rng.uniform());
+                tables.push(1.5 * (rng.uniform() as f32));
             }
             Some([at, at + (l * l) as u32])
         } else {
             None
         };
-        push_undirected(&mut edges, a as u32, b as u32, dist, 2.0 + 4.0 * rng.uniform(), t);
+        push_undirected(&mut edges, a as u32, b as u32, dist, 2.0 + 4.0 * (rng.uniform() as f32), t);
     }
     BpProblem::new(n, l, unary, positions, edges, tables, damping, 0.7, 6.0).unwrap()
 }
@@ -88,24 +67,27 @@ fn gpu_messages_match_the_cpu_twin_after_ten_sweeps() {
 
 /// A random tree on `n` nodes (each node hangs from an earlier one).
 fn random_tree(seed: u64, n: usize, l: usize) -> BpProblem {
-    let mut rng = Rng(seed);
-    let unary: Vec<f32> = (0..n * l).map(|_| 3.0 * rng.uniform()).collect();
-    let positions: Vec<[f32; 4]> =
-        (0..n * l).map(|i| [rng.uniform(), rng.uniform(), rng.uniform(), if i % l == 2 { 0.0 } else { 1.0 }]).collect();
+    let mut rng = bel::kernels::philox::Sequence::new(seed);
+    let unary: Vec<f32> = (0..n * l).map(|_| 3.0 * (rng.uniform() as f32)).collect();
+    let positions: Vec<[f32; 4]> = (0..n * l)
+        .map(|i| [rng.uniform() as f32, rng.uniform() as f32, rng.uniform() as f32, if i % l == 2 { 0.0 } else { 1.0 }])
+        .collect();
     let mut edges = Vec::new();
     let mut tables = Vec::new();
     for v in 1..n {
-        let parent = rng.below(v);
+        let parent = rng.below(v as u64) as usize;
         let t = if v % 2 == 0 {
             let at = tables.len() as u32;
-            for _ in 0..2 * l * l {
-                tables.push(rng.uniform());
-            }
+            let forward: Vec<f32> = (0..l * l).map(|_| rng.uniform() as f32).collect();
+            tables.extend(&forward);
+            // The reverse edge's table is the transpose: one potential seen from either end
+            // (two independent tables are two potentials, and min-sum is then not exact).
+            tables.extend((0..l * l).map(|k| forward[(k % l) * l + k / l]));
             Some([at, at + (l * l) as u32])
         } else {
             None
         };
-        push_undirected(&mut edges, parent as u32, v as u32, 0.5 * rng.uniform(), 3.0, t);
+        push_undirected(&mut edges, parent as u32, v as u32, 0.5 * (rng.uniform() as f32), 3.0, t);
     }
     BpProblem::new(n, l, unary, positions, edges, tables, 0.0, 0.4, 1.5).unwrap()
 }

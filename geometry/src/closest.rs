@@ -86,23 +86,11 @@ mod tests {
     use super::*;
     use crate::ply;
 
-    /// SplitMix64: a seeded, dependency-free source of test queries.
-    struct Rng(u64);
-    impl Rng {
-        fn next_f32(&mut self) -> f32 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
-        }
-    }
-
     #[test]
     fn triangle_regions_match_dense_sampling() {
-        let mut rng = Rng(7);
+        let mut rng = bel_kernels::philox::Sequence::new(7);
         for _ in 0..200 {
-            let mut r = || Vec3A::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
+            let mut r = || Vec3A::new(rng.uniform() as f32, rng.uniform() as f32, rng.uniform() as f32) * 2.0 - 1.0;
             let (a, b, c, p) = (r(), r(), r(), r() * 2.0);
             let d = closest_point_on_triangle(p, a, b, c).distance_squared(p);
             let mut sampled = f32::INFINITY;
@@ -127,9 +115,12 @@ mod tests {
         let bvh = MeshBvh::build(&mesh).unwrap();
         let (lo, hi) = bvh.bounds();
         let ext = hi - lo;
-        let mut rng = Rng(42);
+        let mut rng = bel_kernels::philox::Sequence::new(42);
         let queries: Vec<Vec3> = (0..2000)
-            .map(|_| lo - 0.25 * ext + Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 1.5 * ext)
+            .map(|_| {
+                lo - 0.25 * ext
+                    + Vec3::new(rng.uniform() as f32, rng.uniform() as f32, rng.uniform() as f32) * 1.5 * ext
+            })
             .chain(mesh.vertices.iter().step_by(10).copied())
             .collect();
         let fast = bvh.closest_points(&queries).unwrap();

@@ -30,6 +30,7 @@ use rayon::prelude::*;
 
 use crate::error::{GeometryError, Result};
 use crate::mesh::TriMesh;
+use crate::procrustes;
 
 /// The floor of sigma^2 relative to its initial value (see the module docs).
 const SIGMA2_FLOOR: f64 = 1e-20;
@@ -184,7 +185,7 @@ pub fn rigid<const D: usize>(moving: &[[f64; D]], target: &[[f64; D]], params: &
             ypy += p1 * dot(&yh, &yh);
         }
         let xpx: f64 = target.iter().zip(&post.pt1).map(|(x, &p)| p * norm2(&sub(x, &mu_x))).sum();
-        rot = procrustes_rotation(&a)?;
+        rot = procrustes::rotation(&a)?;
         let tr_ar: f64 = (0..D).map(|i| (0..D).map(|j| a[i][j] * rot[i][j]).sum::<f64>()).sum();
         scale = if params.estimate_scale {
             if ypy <= 0.0 {
@@ -572,30 +573,6 @@ fn leading_eigenpairs(g: &Mat<f64>, k: usize) -> Result<(Mat<f64>, Vec<f64>)> {
     }
     let q = Mat::from_fn(m, cols.len(), |i, j| u[(i, cols[j])]);
     Ok((q, cols.iter().map(|&j| s[j]).collect()))
-}
-
-/// The rotation maximising tr(A^T R) (Umeyama / the paper's Fig. 2): `R = U diag(1, .., det(U V^T)) V^T`
-/// from the SVD `A = U S V^T`; the last sign keeps R a proper rotation rather than a reflection.
-fn procrustes_rotation<const D: usize>(a: &[[f64; D]; D]) -> Result<[[f64; D]; D]> {
-    let am = Mat::<f64>::from_fn(D, D, |i, j| a[i][j]);
-    let svd = am
-        .svd()
-        .map_err(|e| GeometryError::Dense { which: "SVD of the rigid CPD cross-covariance", why: format!("{e:?}") })?;
-    let (u, v) = (svd.U(), svd.V());
-    let det = (u * v.transpose()).determinant();
-    let mut r = [[0.0; D]; D];
-    for (i, row) in r.iter_mut().enumerate() {
-        for (j, e) in row.iter_mut().enumerate() {
-            *e = (0..D).map(|k| u[(i, k)] * v[(j, k)] * if k + 1 == D { det.signum() } else { 1.0 }).sum();
-        }
-    }
-    if r.iter().flatten().any(|e| !e.is_finite()) {
-        return Err(GeometryError::Dense {
-            which: "SVD of the rigid CPD cross-covariance",
-            why: "non-finite result".into(),
-        });
-    }
-    Ok(r)
 }
 
 fn identity<const D: usize>() -> [[f64; D]; D] {

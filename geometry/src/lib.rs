@@ -17,6 +17,7 @@ pub mod obj;
 pub mod off;
 pub mod ply;
 pub mod points;
+pub mod procrustes;
 pub mod rigid2;
 pub mod sampling;
 pub mod vector_state;

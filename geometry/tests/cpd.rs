@@ -34,29 +34,6 @@ fn apply<const D: usize>(r: &[[f64; D]; D], s: f64, t: &[f64; D], p: &[f64; D]) 
     std::array::from_fn(|i| s * (0..D).map(|j| r[i][j] * p[j]).sum::<f64>() + t[i])
 }
 
-/// Splitmix64: a seeded generator, so the tests need no RNG crate and are reproducible.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    fn uniform(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn shuffle<T>(&mut self, v: &mut [T]) {
-        for i in (1..v.len()).rev() {
-            v.swap(i, (self.next() % (i as u64 + 1)) as usize);
-        }
-    }
-}
-
 #[test]
 fn rigid_recovers_a_known_similarity_on_the_fish() {
     let x = fish("cpd_fish_X.csv");
@@ -151,7 +128,7 @@ fn nonrigid_registers_the_fish_pair() {
 #[test]
 fn outlier_weight_absorbs_clutter() {
     let (x, y) = (fish("cpd_fish_X.csv"), fish("cpd_fish_Y.csv"));
-    let mut rng = Rng(7);
+    let mut rng = bel_kernels::philox::Sequence::new(7);
     let mut cluttered = x.clone();
     cluttered.extend((0..40).map(|_| [4.0 * rng.uniform() - 2.0, 4.0 * rng.uniform() - 2.0]));
     cluttered.push([1e6, -1e6]);
@@ -235,7 +212,7 @@ fn finger_vertices_register_with_geodesic_ground_truth() {
     let all0 = cpd::mesh_points(&template);
     let moving: Vec<[f64; 3]> = sample.iter().map(|&v| all0[v as usize]).collect();
 
-    let mut rng = Rng(2024);
+    let mut rng = bel_kernels::philox::Sequence::new(2024);
     let mut perm: Vec<usize> = (0..scan.vertices.len()).collect();
     rng.shuffle(&mut perm);
     // A random rotation of 0.3-0.6 rad about a random axis, and a shift of about the finger's size.

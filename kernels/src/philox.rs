@@ -157,6 +157,66 @@ pub fn box_muller(a: u32, b: u32) -> [f32; 2] {
     [fixed_product(r, c), fixed_product(r, s)]
 }
 
+/// A seeded sequence of Philox words for host code and tests that want "the next number"
+/// rather than counter-addressed draws (test inputs, a registration's random pairs, synthetic
+/// benchmark data): block `n` is `draw(key(seed), 0, n, 0)`. The project's one RNG, so no
+/// SplitMix or other generator is written beside it.
+#[derive(Clone, Debug)]
+pub struct Sequence {
+    key: [u32; 2],
+    block: u64,
+    words: [u32; 4],
+    used: usize,
+}
+
+impl Sequence {
+    pub fn new(seed: u64) -> Sequence {
+        Sequence { key: key(seed), block: 0, words: [0; 4], used: 4 }
+    }
+
+    pub fn next_u32(&mut self) -> u32 {
+        if self.used == 4 {
+            self.words = draw(self.key, 0, counter_words(self.block), 0);
+            self.block += 1;
+            self.used = 0;
+        }
+        self.used += 1;
+        self.words[self.used - 1]
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        (u64::from(self.next_u32()) << 32) | u64::from(self.next_u32())
+    }
+
+    /// Uniform on (0, 1) with 53 random bits, never 0 or 1.
+    pub fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    /// Uniform on [0, n) (by a 128-bit multiply; the bias is below 2^-64 * n), 0 when n is 0.
+    pub fn below(&mut self, n: u64) -> u64 {
+        ((u128::from(self.next_u64()) * u128::from(n)) >> 64) as u64
+    }
+
+    /// Uniform on (lo, hi).
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+
+    /// A uniformly random permutation of `v` (Fisher-Yates).
+    pub fn shuffle<T>(&mut self, v: &mut [T]) {
+        for i in (1..v.len()).rev() {
+            v.swap(i, self.below(i as u64 + 1) as usize);
+        }
+    }
+
+    /// A standard normal (f64 Box-Muller; not the bit-exact integer pipeline the kernels use).
+    pub fn normal(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -226,5 +286,24 @@ mod tests {
         assert!(uniform_from_bits(0) > 0.0);
         assert!(uniform_from_bits(u32::MAX) < 1.0);
         assert_eq!(uniform_from_bits(u32::MAX), 1.0 - 2f32.powi(-24));
+    }
+
+    #[test]
+    fn a_sequence_is_its_seed_s_philox_blocks_in_order() {
+        let mut a = Sequence::new(7);
+        let words: Vec<u32> = (0..8).map(|_| a.next_u32()).collect();
+        let b0 = draw(key(7), 0, counter_words(0), 0);
+        let b1 = draw(key(7), 0, counter_words(1), 0);
+        assert_eq!(words, [b0, b1].concat());
+        let mut s = Sequence::new(3);
+        let u: Vec<f64> = (0..10_000).map(|_| s.uniform()).collect();
+        assert!(u.iter().all(|&x| x > 0.0 && x < 1.0));
+        let mean = u.iter().sum::<f64>() / u.len() as f64;
+        assert!((mean - 0.5).abs() < 0.01, "{mean}");
+        let n: Vec<f64> = (0..10_000).map(|_| s.normal()).collect();
+        let var = n.iter().map(|x| x * x).sum::<f64>() / n.len() as f64;
+        assert!((var - 1.0).abs() < 0.05, "{var}");
+        assert!((0..1000).all(|_| s.below(7) < 7));
+        assert_eq!(s.below(0), 0);
     }
 }

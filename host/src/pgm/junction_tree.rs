@@ -629,15 +629,10 @@ mod tests {
     }
 
     /// A random network on `n` variables (2 to 4 states, up to 3 parents among the earlier
-    /// variables, rows drawn from a xorshift stream), some rows with exact zeros.
+    /// variables, rows drawn from a Philox sequence), some rows with exact zeros.
     fn random_network(seed: u64, n: usize) -> BayesNet {
-        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = bel_kernels::philox::Sequence::new(seed);
+        let mut next = move || rng.uniform();
         let mut variables = Vec::new();
         let mut cpts = Vec::new();
         for v in 0..n {

@@ -489,13 +489,8 @@ mod tests {
 
     #[test]
     fn the_sparse_search_gives_the_dense_one_s_orders_on_random_graphs() {
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = move |k: usize| {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state % k as u64) as usize
-        };
+        let mut rng = bel_kernels::philox::Sequence::new(1);
+        let mut next = move |k: usize| rng.below(k as u64) as usize;
         for _ in 0..200 {
             let n = 2 + next(30);
             let cards: Vec<usize> = (0..n).map(|_| 2 + next(4)).collect();
@@ -546,13 +541,8 @@ mod tests {
 
     #[test]
     fn clique_trees_are_junction_trees_of_maximal_cliques() {
-        let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = move |k: usize| {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state % k as u64) as usize
-        };
+        let mut rng = bel_kernels::philox::Sequence::new(2);
+        let mut next = move |k: usize| rng.below(k as u64) as usize;
         for round in 0..300 {
             let n = 1 + next(25);
             let cards: Vec<usize> = (0..n).map(|_| 2 + next(3)).collect();

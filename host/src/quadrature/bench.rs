@@ -20,24 +20,12 @@ pub struct SyntheticBatch {
     pub families: Vec<f32>,
 }
 
-/// A value in [-1, 1) from an index (splitmix64 finaliser).
-fn unit(i: u64) -> f32 {
-    let mut z = i.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 40) as f32 / (1u64 << 23) as f32 - 1.0
-}
-
 impl SyntheticBatch {
     /// `components` components over 16 softmax families.
     pub fn new(dim: usize, classes: usize, components: usize) -> SyntheticBatch {
         let families = 16;
-        let mut k = 0u64;
-        let mut next = || {
-            k += 1;
-            unit(k)
-        };
+        let mut rng = bel_kernels::philox::Sequence::new(1);
+        let mut next = || (2.0 * rng.uniform() - 1.0) as f32;
         let mut b = SyntheticBatch {
             dim,
             classes,

@@ -27,7 +27,7 @@
 //!    `consistency` sqrt(area) is dropped (taken as missing), worst first. A group of samples
 //!    that slid together onto the wrong part (a finger's tip onto a partial scan's cut end)
 //!    keeps its near potentials happy, but its distances to the rest of the matches are off.
-//! 6. **Dense**: every matched sample gets a local rigid motion (Horn's quaternion method on
+//! 6. **Dense**: every matched sample gets a local rigid motion (a least-squares rigid fit on
 //!    its `local` geodesically nearest matched samples, refitted once without the worst
 //!    quarter); every model vertex moves by the inverse-geodesic-distance weighted blend of its
 //!    `blend` nearest matched samples' motions plus their residuals (linear blend skinning, so
@@ -180,19 +180,6 @@ fn emd(a: &[f32], b: &[f32], upto: usize) -> f32 {
     a[..upto].iter().zip(&b[..upto]).map(|(x, y)| (x - y).abs()).sum::<f32>() / upto as f32
 }
 
-/// A small seeded generator (SplitMix64) for picking far pairs.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-}
-
 fn check(params: &CorrelatedParams, model: &TriMesh, scan: &TriMesh) -> Result<()> {
     model.check().map_err(geo)?;
     scan.check().map_err(geo)?;
@@ -314,7 +301,7 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
             }
         }
     }
-    let mut rng = SplitMix(params.seed);
+    let mut rng = bel_kernels::philox::Sequence::new(params.seed);
     let s_far = params.sigma_far * scan_scale as f32;
     let w_far = 1.0 / (s_far * s_far);
     for i in 0..k {
@@ -322,7 +309,7 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
         let mut tries = 0;
         while added < params.far && tries < 20 * params.far.max(1) {
             tries += 1;
-            let j = (rng.next() % k as u64) as usize;
+            let j = rng.below(k as u64) as usize;
             if j == i || !linked.insert((i.min(j), i.max(j))) {
                 continue;
             }
@@ -420,15 +407,15 @@ fn drop_inconsistent(
     }
 }
 
-/// Horn's fit, refitted once without the worst quarter so a few wrong matches do not tilt it.
-fn trimmed_fit(pairs: &[(Vec3, Vec3)]) -> Rigid {
-    let fit = horn(pairs);
+/// A rigid fit, refitted once without the worst quarter so a few wrong matches do not tilt it.
+fn trimmed_fit(pairs: &[(Vec3, Vec3)]) -> Result<Rigid> {
+    let fit = rigid_fit(pairs)?;
     let res: Vec<f32> = pairs.iter().map(|p| (fit.apply(p.0) - p.1).length()).collect();
     let mut sorted = res.clone();
     sorted.sort_by(f32::total_cmp);
     let cut = sorted[(sorted.len() * 3 / 4).min(sorted.len() - 1)];
     let kept: Vec<(Vec3, Vec3)> = pairs.iter().zip(&res).filter(|(_, r)| **r <= cut).map(|(p, _)| *p).collect();
-    if kept.len() >= 3 { horn(&kept) } else { fit }
+    if kept.len() >= 3 { rigid_fit(&kept) } else { Ok(fit) }
 }
 
 /// Local motions, blending, nearest scan vertex and the missing surface (steps 6 and 7).
@@ -456,10 +443,10 @@ fn densify(
             let mut near: Vec<&(usize, Vec3, Vec3)> = pairs.iter().collect();
             near.sort_by(|a, b| model_geo[i][samples[a.0] as usize].total_cmp(&model_geo[i][samples[b.0] as usize]));
             let local: Vec<(Vec3, Vec3)> = near.iter().take(params.local).map(|p| (p.1, p.2)).collect();
-            let fit = trimmed_fit(&local);
-            (fit, s - fit.apply(m))
+            let fit = trimmed_fit(&local)?;
+            Ok((fit, s - fit.apply(m)))
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let moved: Vec<Vec3> = (0..model.vertices.len())
         .into_par_iter()
         .map(|v| {
@@ -539,77 +526,15 @@ impl Rigid {
     }
 }
 
-/// Least-squares rotation and translation taking the first points onto the second (Horn 1987:
-/// the rotation is the top eigenvector of a symmetric 4 x 4 matrix, found by Jacobi sweeps), so
-/// no SVD library is needed and a reflection can never come out.
-fn horn(pairs: &[(Vec3, Vec3)]) -> Rigid {
-    let n = pairs.len().max(1) as f64;
-    let ca = pairs.iter().fold(glam::DVec3::ZERO, |s, p| s + p.0.as_dvec3()) / n;
-    let cb = pairs.iter().fold(glam::DVec3::ZERO, |s, p| s + p.1.as_dvec3()) / n;
-    let mut s = [[0f64; 3]; 3];
-    for (a, b) in pairs {
-        let (a, b) = (a.as_dvec3() - ca, b.as_dvec3() - cb);
-        let (a, b) = (a.to_array(), b.to_array());
-        for i in 0..3 {
-            for j in 0..3 {
-                s[i][j] += a[i] * b[j];
-            }
-        }
-    }
-    let (sxx, sxy, sxz, syx, syy, syz, szx, szy, szz) =
-        (s[0][0], s[0][1], s[0][2], s[1][0], s[1][1], s[1][2], s[2][0], s[2][1], s[2][2]);
-    let mut q = [
-        [sxx + syy + szz, syz - szy, szx - sxz, sxy - syx],
-        [syz - szy, sxx - syy - szz, sxy + syx, szx + sxz],
-        [szx - sxz, sxy + syx, -sxx + syy - szz, syz + szy],
-        [sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz],
-    ];
-    let mut v = [[0f64; 4]; 4];
-    for (i, row) in v.iter_mut().enumerate() {
-        row[i] = 1.0;
-    }
-    for _ in 0..50 {
-        let off: f64 = (0..4)
-            .flat_map(|i| (0..4).filter(move |&j| j != i).map(move |j| (i, j)))
-            .map(|(i, j)| q[i][j] * q[i][j])
-            .sum();
-        if off < 1e-30 {
-            break;
-        }
-        for p in 0..4 {
-            for r in p + 1..4 {
-                if q[p][r].abs() < 1e-300 {
-                    continue;
-                }
-                let theta = (q[r][r] - q[p][p]) / (2.0 * q[p][r]);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let sn = t * c;
-                for row in q.iter_mut() {
-                    let (a, b) = (row[p], row[r]);
-                    row[p] = c * a - sn * b;
-                    row[r] = sn * a + c * b;
-                }
-                let (qp, qr) = (q[p], q[r]);
-                for kk in 0..4 {
-                    q[p][kk] = c * qp[kk] - sn * qr[kk];
-                    q[r][kk] = sn * qp[kk] + c * qr[kk];
-                }
-                for row in v.iter_mut() {
-                    let (a, b) = (row[p], row[r]);
-                    row[p] = c * a - sn * b;
-                    row[r] = sn * a + c * b;
-                }
-            }
-        }
-    }
-    let top = (0..4).max_by(|&a, &b| q[a][a].total_cmp(&q[b][b])).unwrap_or(0);
-    let (w, x, y, z) = (v[0][top], v[1][top], v[2][top], v[3][top]);
-    let quat = glam::DQuat::from_xyzw(x, y, z, w).normalize();
-    let r = glam::DMat3::from_quat(quat);
-    let t = cb - r * ca;
-    Rigid { r: r.as_mat3(), t: t.as_vec3() }
+/// Least-squares rotation and translation taking the first points onto the second
+/// ([`bel_geometry::procrustes::fit_rigid`], the fit rigid CPD uses too).
+fn rigid_fit(pairs: &[(Vec3, Vec3)]) -> Result<Rigid> {
+    let p: Vec<([f64; 3], [f64; 3])> =
+        pairs.iter().map(|(a, b)| (a.as_dvec3().to_array(), b.as_dvec3().to_array())).collect();
+    let (r, t) = bel_geometry::procrustes::fit_rigid(&p).map_err(geo)?;
+    // `r` is row-major; glam builds from columns.
+    let r = glam::DMat3::from_cols_array_2d(&r).transpose();
+    Ok(Rigid { r: r.as_mat3(), t: glam::DVec3::from_array(t).as_vec3() })
 }
 
 #[cfg(test)]
@@ -617,12 +542,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn horn_recovers_a_rotation() {
+    fn the_rigid_fit_recovers_a_rotation() {
         let r = glam::Mat3::from_quat(glam::Quat::from_euler(glam::EulerRot::XYZ, 2.0, -0.7, 1.3));
         let t = Vec3::new(1.0, -2.0, 0.5);
         let pts = [Vec3::X, Vec3::Y, Vec3::Z, Vec3::new(1.0, 2.0, 3.0), Vec3::new(-1.0, 0.5, 0.2)];
         let pairs: Vec<(Vec3, Vec3)> = pts.iter().map(|&p| (p, r * p + t)).collect();
-        let fit = horn(&pairs);
+        let fit = rigid_fit(&pairs).unwrap();
         for (a, b) in pairs {
             assert!((fit.apply(a) - b).length() < 1e-4);
         }

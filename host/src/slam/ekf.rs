@@ -373,25 +373,6 @@ mod tests {
     use super::super::victoria;
     use super::*;
 
-    /// SplitMix64 with Box-Muller: deterministic test noise without a dependency.
-    struct Rng(u64);
-
-    impl Rng {
-        fn uniform(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            z ^= z >> 31;
-            ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        }
-
-        fn normal(&mut self) -> f64 {
-            let (a, b) = (self.uniform(), self.uniform());
-            (-2.0 * a.ln()).sqrt() * (TAU * b).cos()
-        }
-    }
-
     const DT: f64 = 0.1;
     const SCAN_EVERY: usize = 5;
     const CIRCLE: f64 = 10.0;
@@ -434,7 +415,7 @@ mod tests {
     fn drive(extra: Option<(usize, Observation)>, mut check: impl FnMut(usize, &Ekf, [f64; 3])) -> (Ekf, [f64; 3]) {
         let setup = circle_setup();
         let world = circle_world();
-        let mut rng = Rng(7);
+        let mut rng = bel_kernels::philox::Sequence::new(7);
         let mut ekf = Ekf::new(setup, EkfConfig::default());
         let mut truth = setup.start_pose;
         for step in 0..=STEPS {

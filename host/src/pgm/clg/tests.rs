@@ -86,39 +86,18 @@ fn the_elimination_order_is_strong_and_the_tree_has_a_strong_root() {
     }
 }
 
-/// A small xorshift generator, so the random networks are the same on every run.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-}
-
 /// A random CLG network (continuous nodes stored in a shuffled order, so that index order is
 /// not topological) and an evidence case that never observes a node of variance 0.
 fn random_case(seed: u64) -> (ClgNet, ClgEvidence) {
-    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
-    let nd = 2 + rng.below(3);
-    let nc = 2 + rng.below(4);
+    let mut rng = bel_kernels::philox::Sequence::new(seed);
+    let nd = 2 + rng.below(3) as usize;
+    let nc = 2 + rng.below(4) as usize;
     let mut variables = Vec::new();
     let mut cpts = Vec::new();
     for i in 0..nd {
-        let k = 2 + rng.below(2);
+        let k = 2 + rng.below(2) as usize;
         variables.push(Variable { name: format!("D{i}"), states: (0..k).map(|s| format!("s{s}")).collect() });
-        let parents: Vec<usize> = (0..i).filter(|_| rng.unit() < 0.4).take(2).collect();
+        let parents: Vec<usize> = (0..i).filter(|_| rng.uniform() < 0.4).take(2).collect();
         let rows: usize = parents.iter().map(|&p| variables[p].states.len()).product();
         let mut table = Vec::new();
         for _ in 0..rows {
@@ -132,21 +111,21 @@ fn random_case(seed: u64) -> (ClgNet, ClgEvidence) {
     // Topological position t is stored at index perm[t].
     let mut perm: Vec<usize> = (0..nc).collect();
     for i in (1..nc).rev() {
-        perm.swap(i, rng.below(i + 1));
+        perm.swap(i, rng.below((i + 1) as u64) as usize);
     }
     let mut nodes: Vec<Option<ContinuousNode>> = vec![None; nc];
     let mut deterministic = vec![false; nc];
     for t in 0..nc {
-        let discrete_parents: Vec<usize> = (0..nd).filter(|_| rng.unit() < 0.4).take(2).collect();
-        let continuous_parents: Vec<usize> = (0..t).filter(|_| rng.unit() < 0.6).map(|u| perm[u]).collect();
-        let zero = rng.unit() < 0.25;
+        let discrete_parents: Vec<usize> = (0..nd).filter(|_| rng.uniform() < 0.4).take(2).collect();
+        let continuous_parents: Vec<usize> = (0..t).filter(|_| rng.uniform() < 0.6).map(|u| perm[u]).collect();
+        let zero = rng.uniform() < 0.25;
         deterministic[perm[t]] = zero;
         let rows: usize = discrete_parents.iter().map(|&d| discrete.variables[d].states.len()).product();
         let table = (0..rows)
             .map(|_| LinearGaussian {
                 intercept: rng.range(-2.0, 2.0),
                 coefficients: continuous_parents.iter().map(|_| rng.range(-1.5, 1.5)).collect(),
-                variance: if zero && rng.unit() < 0.7 { 0.0 } else { rng.range(0.2, 2.0) },
+                variance: if zero && rng.uniform() < 0.7 { 0.0 } else { rng.range(0.2, 2.0) },
             })
             .collect();
         nodes[perm[t]] =
@@ -155,17 +134,17 @@ fn random_case(seed: u64) -> (ClgNet, ClgEvidence) {
     let continuous: Vec<ContinuousNode> = nodes.into_iter().map(Option::unwrap).collect();
     let mut evidence = ClgEvidence::default();
     for (j, c) in continuous.iter().enumerate() {
-        if !deterministic[j] && rng.unit() < 0.4 {
+        if !deterministic[j] && rng.uniform() < 0.4 {
             evidence.continuous.push((c.name.clone(), rng.range(-3.0, 3.0)));
         }
     }
-    if rng.unit() < 0.4 {
-        let v = rng.below(nd);
-        let s = rng.below(discrete.variables[v].states.len());
+    if rng.uniform() < 0.4 {
+        let v = rng.below(nd as u64) as usize;
+        let s = rng.below(discrete.variables[v].states.len() as u64) as usize;
         evidence.discrete.push((discrete.variables[v].name.clone(), discrete.variables[v].states[s].clone()));
     }
-    if rng.unit() < 0.3 {
-        let v = rng.below(nd);
+    if rng.uniform() < 0.3 {
+        let v = rng.below(nd as u64) as usize;
         let l = (0..discrete.variables[v].states.len()).map(|_| rng.range(0.0, 1.0)).collect();
         evidence.soft.push((discrete.variables[v].name.clone(), l));
     }
