@@ -53,6 +53,10 @@ fn bad_arguments_fail_with_a_message() {
     let out = bel().args(["slam", "--dataset", "/no/such/dir", "--scans", "1"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("odometry.csv"));
+    // BEL_BACKEND is --backend's default, checked as strictly as the flag.
+    let out = bel().env("BEL_BACKEND", "quantum").args(["slam", "--scans", "1"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("quantum"), "{}", String::from_utf8_lossy(&out.stderr));
     for bad in ["world:1.5:1", "world:0.5", "world:x:1", "world:0.5:-1"] {
         let out = bel().args(["slam", "--dataset", bad, "--scans", "1"]).output().unwrap();
         assert!(!out.status.success(), "{bad}");
@@ -63,8 +67,9 @@ fn bad_arguments_fail_with_a_message() {
 #[test]
 fn a_graded_world_of_the_slam_bench_runs_by_name() {
     let out = std::env::temp_dir().join(format!("bel-cli-world-{}", std::process::id()));
-    let args = ["slam", "--dataset", "world:0.5:3", "--algo", "ekf", "--backend", "cpu", "--scans", "200", "--out"];
-    assert!(bel().args(args).arg(&out).status().unwrap().success());
+    // The backend from BEL_BACKEND, set but empty: auto, as the library reads it.
+    let args = ["slam", "--dataset", "world:0.5:3", "--algo", "ekf", "--scans", "200", "--out"];
+    assert!(bel().env("BEL_BACKEND", "").args(args).arg(&out).status().unwrap().success());
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(m["dataset"], "world:0.5:3");

@@ -57,9 +57,9 @@ struct SoftmaxArgs {
     /// Repetitions of each quadrature run for its time (the median is kept).
     #[arg(long, default_value_t = 50)]
     reps: usize,
-    /// cpu, gpu or auto: where the quadrature and the random numbers run.
-    #[arg(long)]
-    backend: Option<bel::Backend>,
+    /// The quadrature and the random numbers run on this backend.
+    #[command(flatten)]
+    engine: super::engine::EngineArgs,
     #[arg(long, default_value = "out/figure3")]
     out: PathBuf,
 }
@@ -260,10 +260,7 @@ fn enumeration(a: EnumerationArgs) -> CliResult<()> {
 }
 
 fn softmax(a: SoftmaxArgs) -> CliResult<()> {
-    let engine = Engine::new(match a.backend {
-        Some(b) => b,
-        None => bel::Backend::from_env()?,
-    })?;
+    let engine = a.engine.engine()?;
     let net = crop();
     let evidence = ClgEvidence { discrete: vec![("Buy".into(), "yes".into())], ..ClgEvidence::default() };
     // The reference: 64 Gauss-Hermite points in f64, which the test suite holds to a

@@ -10,14 +10,15 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use serde_json::{Map, Value, json};
 
+use bel::Engine;
 use bel::pgm::cases::{Case, CaseReader, Vocabulary};
 use bel::pgm::uai::{self, MarkovNet};
 use bel::pgm::{
     BayesNet, ClgEvidence, ClgJunctionTree, ClgNet, ClgPosterior, JunctionTree, Likelihoods, bif, clg,
     most_probable_explanation, source, xmlbif,
 };
-use bel::{Backend, Engine};
 
+use super::engine::EngineArgs;
 use super::{CliError, CliResult, io_error};
 
 #[derive(Args, Debug)]
@@ -42,10 +43,8 @@ pub struct InferArgs {
     /// json, csv or uai-mar.
     #[arg(long, default_value = "json")]
     pub format: String,
-    /// cpu, gpu or auto, for batches of cases and likelihood weighting's random numbers
-    /// (default: BEL_BACKEND, else auto).
-    #[arg(long)]
-    pub backend: Option<Backend>,
+    #[command(flatten)]
+    pub engine: EngineArgs,
     /// exact, enumerate:K (the K most probable discrete hypotheses a priori, with the bound on
     /// the posterior mass left out) or lw:N (likelihood weighting, N samples); Bayesian and CLG
     /// networks.
@@ -283,13 +282,6 @@ fn uai_mar(marginals: &[Vec<f64>]) -> String {
     out
 }
 
-fn engine(a: &InferArgs) -> CliResult<Engine> {
-    Ok(Engine::new(match a.backend {
-        Some(b) => b,
-        None => Backend::from_env()?,
-    })?)
-}
-
 fn batch_format(format: Format) -> CliResult<()> {
     if format == Format::Json {
         Ok(())
@@ -304,7 +296,7 @@ fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet) -> CliResult<()> 
     let jt = JunctionTree::build(net)?;
     if let Some(file) = &a.evidence_file {
         batch_format(format)?;
-        let engine = engine(a)?;
+        let engine = a.engine.engine()?;
         let mut cases = CaseReader::open(file, &names)?;
         let mut out = std::io::BufWriter::new(std::io::stdout().lock());
         let mut index = 0;
@@ -423,7 +415,7 @@ fn clg_case(
 
 fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliResult<()> {
     let jt = ClgJunctionTree::build(net)?;
-    let engine = if matches!(method, Method::Lw(_)) { engine(a)? } else { Engine::cpu() };
+    let engine = if matches!(method, Method::Lw(_)) { a.engine.engine()? } else { Engine::cpu() };
     answer_cases(a, format, net, &Vocabulary::of_clg(net), |c: &Case| {
         clg_case(&jt, &engine, method, a.seed, &clg_evidence(c))
     })
@@ -434,7 +426,7 @@ fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliRe
 /// replaced by its moments from `--rule`; `lw:N` samples.
 fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method: Method) -> CliResult<()> {
     let rule = parse_rule(&a.rule)?;
-    let engine = engine(a)?;
+    let engine = a.engine.engine()?;
     let tree = match method {
         Method::Exact => Some(clg::AugmentedJunctionTree::build(net, &rule)?.relinearize(a.relinearize)),
         _ if a.relinearize > 0 => {

@@ -2,6 +2,7 @@
 
 mod bench;
 mod chart;
+mod engine;
 mod figure;
 mod figure_registration;
 mod infer;

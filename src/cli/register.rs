@@ -6,13 +6,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use bel::geometry::{TriMesh, read_mesh, write_mesh};
-use bel::{Backend, Engine};
 use bel_host::registration::{CorrelatedParams, register};
 use clap::Args;
 use glam::Vec3;
 use plotters::prelude::*;
 use resvg::{tiny_skia, usvg};
 
+use super::engine::EngineArgs;
 use super::{CliError, CliResult, io_error};
 
 #[derive(Args, Debug)]
@@ -24,8 +24,8 @@ pub struct RegisterArgs {
     /// Model points sampled as MRF nodes.
     #[arg(long, default_value_t = 300)]
     pub samples: usize,
-    #[arg(long)]
-    pub backend: Option<Backend>,
+    #[command(flatten)]
+    pub engine: EngineArgs,
     #[arg(long, default_value = "out/register")]
     pub out: PathBuf,
 }
@@ -35,10 +35,7 @@ fn mesh(path: &Path) -> CliResult<TriMesh> {
 }
 
 pub fn run(a: RegisterArgs) -> CliResult<()> {
-    let engine = Engine::new(match a.backend {
-        Some(b) => b,
-        None => Backend::from_env()?,
-    })?;
+    let engine = a.engine.engine()?;
     super::writable_dir(&a.out)?;
     let (model, scan) = (mesh(&a.model)?, mesh(&a.scan)?);
     let params = CorrelatedParams { samples: a.samples, ..CorrelatedParams::default() };

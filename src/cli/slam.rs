@@ -6,11 +6,13 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use bel::Engine;
 use bel::slam::data::Dataset;
 use bel::slam::run::{Algorithm, RunConfig, RunResult, run};
 use bel::slam::sim::{SimConfig, simulate};
 use bel::slam::{victoria, worlds};
-use bel::{Backend, Engine};
+
+use super::engine::EngineArgs;
 
 use super::plot::{LandmarkDraw, MapPicture, write_map};
 use super::{CliError, CliResult, io_error};
@@ -27,9 +29,8 @@ pub struct SlamArgs {
     pub algo: String,
     #[arg(long, default_value_t = 1)]
     pub particles: usize,
-    /// cpu, gpu or auto (default: BEL_BACKEND, else auto).
-    #[arg(long)]
-    pub backend: Option<Backend>,
+    #[command(flatten)]
+    pub engine: EngineArgs,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Stop after this many scans.
@@ -105,10 +106,7 @@ fn pair(v: &[f64], flag: &str) -> CliResult<[f64; 2]> {
 
 pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
     let algorithm: Algorithm = a.algo.parse()?;
-    let engine = Engine::new(match a.backend {
-        Some(b) => b,
-        None => Backend::from_env()?,
-    })?;
+    let engine = a.engine.engine()?;
     let mut ds = dataset(&a.dataset, a.laser_a)?;
     if let Some(n) = a.scans {
         ds = ds.first_scans(n);

@@ -9,7 +9,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use bel::{Backend, Engine};
+use bel::Engine;
 use bel_host::dbn::boyen_koller::resolve_clusters;
 use bel_host::dbn::em::{EmOptions, batch_em, online_em, random_cpts};
 use bel_host::dbn::sequences::{self, SequenceReader, Slice};
@@ -18,6 +18,7 @@ use clap::Args;
 use serde_json::{Value, json};
 
 use super::chart::{write_kl_curves, write_kl_plot};
+use super::engine::EngineArgs;
 use super::{CliError, CliResult, io_error};
 
 /// Seed of the CPTs of the built-in `bat` and `water` networks unless `--model-seed` says
@@ -34,10 +35,10 @@ pub struct TrackArgs {
     /// of at most 16 entries, `auto`), or pf:N[:lw] (N particles; lw: likelihood weighting).
     #[arg(long, default_value = "bk:ff")]
     pub method: String,
-    /// cpu, gpu or auto: where a particle filter's weights and resampling run, and where
-    /// Boyen-Koller runs a file of several sequences (as one batch).
-    #[arg(long)]
-    pub backend: Option<Backend>,
+    /// A particle filter's weights and resampling, and Boyen-Koller over a file of several
+    /// sequences (as one batch), run on this backend.
+    #[command(flatten)]
+    pub engine: EngineArgs,
     /// Particle filter seed; with --figure, the seed of the sampled sequence.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -151,13 +152,6 @@ pub fn parse_method(dbn: &Dbn, text: &str) -> CliResult<Method> {
     }
 }
 
-fn engine(backend: Option<Backend>) -> CliResult<Engine> {
-    Ok(Engine::new(match backend {
-        Some(b) => b,
-        None => Backend::from_env()?,
-    })?)
-}
-
 fn write(path: &Path, text: &str) -> CliResult<()> {
     if let Some(dir) = path.parent()
         && !dir.as_os_str().is_empty()
@@ -243,7 +237,7 @@ pub fn run_track(a: TrackArgs) -> CliResult<()> {
     } else {
         Box::new(reader.map(|row| row.map(|(_, slice)| slice)))
     };
-    let engine = if matches!(method, Method::Pf { .. }) { engine(a.backend)? } else { Engine::cpu() };
+    let engine = if matches!(method, Method::Pf { .. }) { a.engine.engine()? } else { Engine::cpu() };
     let posteriors_path = a.out.join("posteriors.csv");
     let mut posteriors = create(&posteriors_path)?;
     let mut kl = Decimated::new();
@@ -424,7 +418,7 @@ fn track_batch(a: &TrackArgs, dbn: &Dbn, seqs: &[Vec<Vec<Option<usize>>>], path:
             seqs.len()
         )));
     };
-    let engine = engine(a.backend)?;
+    let engine = a.engine.engine()?;
     let mut batch = BkBatch::new(&engine, dbn, &clusters, seqs.len())?;
     // Streamed to the file slice by slice: the posteriors are several times the input's size.
     let posteriors_path = a.out.join("posteriors.csv");
