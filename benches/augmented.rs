@@ -7,7 +7,8 @@
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
 use bel::Engine;
-use bel_host::pgm::clg::{AugmentedJunctionTree, RandomClg, Stop, augmented, random_augmented};
+use bel_host::pgm::infer::augmented;
+use bel_host::pgm::{AugmentedJunctionTree, RandomClg, Stop, random_augmented};
 use bel_host::quadrature::Rule;
 
 fn inference(c: &mut Criterion) {

@@ -7,7 +7,8 @@ use std::path::Path;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 
-use bel::pgm::{JunctionTree, Likelihoods, bif};
+use bel::pgm::io::bif;
+use bel::pgm::{JunctionTree, Likelihoods};
 use bel::{Backend, Engine};
 
 fn network(name: &str) -> bel::pgm::BayesNet {

@@ -85,7 +85,7 @@ fn asia_marginals_match_the_reference() {
 fn asia_with_dysp_yes_agrees_with_the_library() {
     let asia = data("bayesian-networks/asia.bif");
     let doc: Value = serde_json::from_str(&ok_stdout(&infer(&[path(&asia), "--evidence", "dysp=yes"]))).unwrap();
-    let net = bel::pgm::bif::read(&asia).unwrap();
+    let net = bel::pgm::io::bif::read(&asia).unwrap();
     let cal = bel::pgm::JunctionTree::build(&net).unwrap().calibrate(&[("dysp", "yes")]).unwrap();
     assert!((doc["log_prob_evidence"].as_f64().unwrap() - cal.log_prob_evidence).abs() < 1e-12);
     for (var, p) in net.variables.iter().zip(&cal.marginals) {
@@ -127,8 +127,8 @@ fn uai_mar_round_trips_and_matches_the_reference() {
     let text = ok_stdout(&infer(&[path(&model), "--evidence-file", path(&evid), "--format", "uai-mar"]));
     assert!(text.starts_with("MAR\n"));
     assert_eq!(text.lines().count(), 2);
-    let got = bel::pgm::uai::parse_marginals(&text, "stdout").unwrap();
-    let want = bel::pgm::uai::read_marginals(&data("uai2014/Grids_12.uai.MAR")).unwrap();
+    let got = bel::pgm::io::uai::parse_marginals(&text, "stdout").unwrap();
+    let want = bel::pgm::io::uai::read_marginals(&data("uai2014/Grids_12.uai.MAR")).unwrap();
     assert_eq!(got.len(), want.len());
     for (v, (g, w)) in got.iter().zip(&want).enumerate() {
         assert_eq!(g.len(), w.len());
@@ -174,7 +174,7 @@ fn mpe_matches_the_library() {
     let asia = data("bayesian-networks/asia.bif");
     let doc: Value =
         serde_json::from_str(&ok_stdout(&infer(&[path(&asia), "--mpe", "--evidence", "dysp=yes"]))).unwrap();
-    let net = bel::pgm::bif::read(&asia).unwrap();
+    let net = bel::pgm::io::bif::read(&asia).unwrap();
     let e = bel::pgm::most_probable_explanation(&net, &[("dysp", "yes")]).unwrap();
     assert!((doc["mpe"]["log_prob"].as_f64().unwrap() - e.log_prob).abs() < 1e-12);
     for (var, &s) in net.variables.iter().zip(&e.states) {

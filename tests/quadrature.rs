@@ -5,7 +5,8 @@
 mod common;
 
 use bel::{BelError, Engine};
-use bel_host::quadrature::{Gaussian, MomentsComponent, Rule, SoftmaxBatch, TiltedBatch, softmax_log_prob, tilt_log};
+use bel_host::ops::{MomentsComponent, SoftmaxBatch, TiltedBatch};
+use bel_host::quadrature::{Gaussian, Rule, softmax_log_prob, tilt_log};
 
 /// Owned inputs of a batch.
 struct Batch {
@@ -351,7 +352,7 @@ fn bad_components_get_a_status_and_bad_input_a_typed_error() {
         let t = engine.softmax_moments(&b.view(), &rule).unwrap();
         assert_eq!(t.status, vec![0, 1, 0], "{}", engine.describe());
         assert!(t.log_z.iter().chain(&t.means).chain(&t.covs).all(|v| v.is_finite()));
-        assert_eq!(t.failure(1), Some(bel_host::quadrature::MomentsFailure::NonFinite));
+        assert_eq!(t.failure(1), Some(bel_host::ops::MomentsFailure::NonFinite));
         for c in [0, 2] {
             let e = errors(&good, &t, c);
             assert!(e.0 <= CPU_GPU_LOGZ && e.1 <= CPU_GPU_MOMENTS && e.2 <= CPU_GPU_MOMENTS);
@@ -402,7 +403,8 @@ fn throughput_is_printed() {
 #[test]
 fn augmented_clg_on_gpu_matches_cpu() {
     use bel::pgm::ClgEvidence;
-    use bel::pgm::clg::{AugmentedJunctionTree, Stop, augmented, crop};
+    use bel::pgm::infer::augmented;
+    use bel::pgm::{AugmentedJunctionTree, Stop, crop};
     let net = crop();
     let evidence = ClgEvidence { discrete: vec![("Buy".into(), "yes".into())], ..ClgEvidence::default() };
     for (rule, in_tree) in
@@ -427,7 +429,7 @@ fn augmented_clg_on_gpu_matches_cpu() {
 
 #[test]
 fn augmented_junction_tree_on_gpu_matches_cpu_on_random_networks() {
-    use bel::pgm::clg::{AugmentedJunctionTree, RandomClg, random_augmented};
+    use bel::pgm::{AugmentedJunctionTree, RandomClg, random_augmented};
     let spec = RandomClg { discrete: 5, continuous: 8, states: 2, max_parents: 2, observed: 3 };
     let rule = Rule::GaussHermite { n: 8 };
     for seed in 1..=3 {

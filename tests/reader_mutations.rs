@@ -133,7 +133,7 @@ fn bytes(relatives: &[&str]) -> Vec<Vec<u8>> {
 
 #[test]
 fn bif_xmlbif_hugin_and_uai_readers_survive_mutations() {
-    use bel::pgm::{bif, hugin, uai, xmlbif};
+    use bel::pgm::io::{bif, hugin, uai, xmlbif};
     survive("bif", &bytes(&["data/bayesian-networks/asia.bif", "data/bayesian-networks/child.bif"]), 300, |b| {
         let _ = bif::parse(&lossy(b), "m.bif");
     });
@@ -142,7 +142,6 @@ fn bif_xmlbif_hugin_and_uai_readers_survive_mutations() {
     });
     survive("hugin", &bytes(&["data/bayesian-networks/hugin-net/alarm.net"]), 150, |b| {
         let _ = hugin::parse(&lossy(b), "m.net");
-        let _ = bel::pgm::clg::hugin::parse(&lossy(b), "m.net");
     });
     survive("uai", &bytes(&["data/uai2014/Grids_11.uai", "data/uai2014/DBN_11.uai.evid"]), 150, |b| {
         let _ = uai::parse_model(&lossy(b), "m.uai");
@@ -158,9 +157,9 @@ fn bel_json_formats_and_expressions_survive_mutations() {
         "data/bayesian-networks/clg/crop.json",
     ]);
     survive("clg-json", &clg, 200, |b| {
-        if let Ok(net) = bel::pgm::clg::json::parse_augmented(&lossy(b), "m.json") {
+        if let Ok(net) = bel::pgm::io::json::parse_augmented(&lossy(b), "m.json") {
             // What parses must also compile or be refused cleanly.
-            let _ = bel::pgm::clg::AugmentedJunctionTree::build(&net, &bel::quadrature::Rule::GaussHermite { n: 3 });
+            let _ = bel::pgm::AugmentedJunctionTree::build(&net, &bel::quadrature::Rule::GaussHermite { n: 3 });
         }
     });
     let dbn = bel::dbn::json::write(&bel::dbn::builders::bat(1).unwrap(), None).unwrap();
@@ -170,7 +169,7 @@ fn bel_json_formats_and_expressions_survive_mutations() {
     let parents: Vec<String> = ["X", "Y"].iter().map(|s| s.to_string()).collect();
     let expressions = [b"sqrt((X - 3)^2 + Y^2) + atan2(Y, X) * exp(-X^2) / max(X, 1e-3)".to_vec()];
     survive("expression", &expressions, 2000, |b| {
-        if let Ok(e) = bel::pgm::clg::Expr::parse(&lossy(b), &parents) {
+        if let Ok(e) = bel::pgm::Expr::parse(&lossy(b), &parents) {
             let _ = e.eval(&[0.5, -1.5]);
         }
     });
@@ -188,12 +187,11 @@ fn sequence_and_evidence_csv_and_mesh_readers_survive_mutations() {
     survive("sequences", &[csv.into_bytes()], 1500, |b| {
         let _ = bel::dbn::sequences::parse_sequences(&dbn, &lossy(b), "m.csv");
     });
-    let crop =
-        bel::pgm::clg::json::parse_augmented(&text("data/bayesian-networks/clg/crop.json"), "crop.json").unwrap();
-    let names = bel::pgm::cases::Vocabulary::of_augmented(&crop);
+    let crop = bel::pgm::io::json::parse_augmented(&text("data/bayesian-networks/clg/crop.json"), "crop.json").unwrap();
+    let names = bel::pgm::io::cases::Vocabulary::of_augmented(&crop);
     let cases = b"Subsidize,Crop,Price,Buy\nyes,5.0,,\nno,,9.5,yes\n1,,,0\n\"no\",\"1e3\",,\n".to_vec();
     survive("evidence cases", &[cases], 1500, |b| {
-        if let Ok(reader) = bel::pgm::cases::CaseReader::new(b, "m.csv", &names) {
+        if let Ok(reader) = bel::pgm::io::cases::CaseReader::new(b, "m.csv", &names) {
             reader.for_each(drop);
         }
     });

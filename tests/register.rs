@@ -8,7 +8,8 @@ use std::time::Instant;
 use bel::Engine;
 use bel::geometry::{TriMesh, read_mesh};
 use bel::kernels::loopy_bp::{BpEdge, NONE};
-use bel_host::registration::{BpProblem, CorrelatedParams, make_task, push_undirected, register, score};
+use bel_host::pgm::infer::loopy_bp::{BpProblem, push_undirected};
+use bel_host::registration::{CorrelatedParams, make_task, register, score};
 
 /// A random MRF: `n` nodes, `l` labels (the last one missing), `e` undirected edges, every
 /// third edge geodesic with a random table.

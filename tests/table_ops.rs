@@ -6,7 +6,8 @@ mod common;
 use std::path::Path;
 
 use bel::Engine;
-use bel::pgm::{JunctionTree, Likelihoods, bif};
+use bel::pgm::io::bif;
+use bel::pgm::{JunctionTree, Likelihoods};
 
 fn network(name: &str) -> bel::pgm::BayesNet {
     bif::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/bayesian-networks/{name}"))).unwrap()

@@ -5,5 +5,5 @@ use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);
-    let _ = bel_host::pgm::bif::parse(&text, "f.bif");
+    let _ = bel_host::pgm::io::bif::parse(&text, "f.bif");
 });

@@ -4,12 +4,12 @@
 
 use libfuzzer_sys::fuzz_target;
 
-use bel_host::pgm::cases::{CaseReader, Vocabulary};
+use bel_host::pgm::io::cases::{CaseReader, Vocabulary};
 
 fuzz_target!(|data: &[u8]| {
     thread_local! {
         static CROP: Vocabulary = Vocabulary::of_augmented(
-            &bel_host::pgm::clg::json::parse_augmented(
+            &bel_host::pgm::io::json::parse_augmented(
                 include_str!("../../data/bayesian-networks/clg/crop.json"),
                 "crop.json",
             )

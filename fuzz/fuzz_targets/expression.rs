@@ -6,7 +6,7 @@ use libfuzzer_sys::fuzz_target;
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);
     let parents = ["X".to_string(), "Y".to_string()];
-    if let Ok(e) = bel_host::pgm::clg::Expr::parse(&text, &parents) {
+    if let Ok(e) = bel_host::pgm::Expr::parse(&text, &parents) {
         let _ = e.eval(&[0.5, -1.5]);
     }
 });

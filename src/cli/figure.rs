@@ -1,11 +1,11 @@
 //! The research report's hybrid-network figures.
 //!
 //! - `bel figure enumeration`: Lerner & Parr's Figure 2 on seeded random CLG networks
-//!   (`bel::pgm::clg::random`): the L1 distance of the discrete posterior to the exact one
+//!   (`bel::pgm::model::random`): the L1 distance of the discrete posterior to the exact one
 //!   against the number of enumerated hypotheses, and the share of runs whose most likely
 //!   hypothesis is among the exact three most likely, for the anytime enumeration and for
 //!   likelihood weighting given the same time.
-//! - `bel figure softmax`: Figure 3 on the crop network (`bel::pgm::clg::crop`): the error of
+//! - `bel figure softmax`: Figure 3 on the crop network (`bel::pgm::crop`): the error of
 //!   the Price query against the time spent, for the quadrature method at several rules and for
 //!   likelihood weighting at several sample counts.
 
@@ -17,8 +17,9 @@ use serde::Serialize;
 
 use bel::Engine;
 use bel::pgm::ClgEvidence;
-use bel::pgm::clg::{
-    AugmentedJunctionTree, ClgJunctionTree, Enumerator, RandomClg, Stop, augmented, crop, likelihood_weighting,
+use bel::pgm::infer::augmented;
+use bel::pgm::{
+    AugmentedJunctionTree, ClgJunctionTree, Enumerator, RandomClg, Stop, crop, likelihood_weighting,
     likelihood_weighting_augmented, random_clg,
 };
 use bel::quadrature::Rule;
@@ -248,7 +249,7 @@ fn enumeration(a: EnumerationArgs) -> CliResult<()> {
     write_chart(&a.out.join("figure2.svg"), &a.out.join("figure2.png"), &title, &panels)?;
     let doc = serde_json::json!({
         "figure": "Lerner & Parr (2001) Figure 2",
-        "generator": format!("bel::pgm::clg::random_clg {spec:?}, seeds {}..{}", a.seed, a.seed + a.networks as u64),
+        "generator": format!("bel::pgm::random_clg {spec:?}, seeds {}..{}", a.seed, a.seed + a.networks as u64),
         "machine": machine(),
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "summary": summary,
@@ -324,7 +325,7 @@ fn softmax(a: SoftmaxArgs) -> CliResult<()> {
     write_chart(&a.out.join("figure3.svg"), &a.out.join("figure3.png"), title, &panels)?;
     let doc = serde_json::json!({
         "figure": "Lerner, Segal & Koller (2001), in the research report's Figure 3",
-        "network": "bel::pgm::clg::crop",
+        "network": "bel::pgm::crop",
         "reference": { "price_mean": price, "price_variance": reference.variance[1], "subsidy": subsidy, "rule": "GH64 f64" },
         "backend": engine.describe(),
         "machine": machine(),

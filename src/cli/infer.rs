@@ -11,11 +11,14 @@ use clap::Args;
 use serde_json::{Map, Value, json};
 
 use bel::Engine;
-use bel::pgm::cases::{Case, CaseReader, Vocabulary};
-use bel::pgm::uai::{self, MarkovNet};
+use bel::pgm::infer::augmented;
+use bel::pgm::io::cases::{Case, CaseReader, Vocabulary};
+use bel::pgm::io::uai;
+use bel::pgm::io::{bif, hugin, json, source, xmlbif};
 use bel::pgm::{
-    BayesNet, ClgEvidence, ClgJunctionTree, ClgNet, ClgPosterior, JunctionTree, Likelihoods, bif, clg,
-    most_probable_explanation, source, xmlbif,
+    AugmentedClg, AugmentedJunctionTree, BayesNet, ClgEvidence, ClgJunctionTree, ClgNet, ClgPosterior, Enumerator,
+    JunctionTree, Likelihoods, MarkovNet, Stop, likelihood_weighting, likelihood_weighting_augmented,
+    most_probable_explanation,
 };
 
 use super::engine::EngineArgs;
@@ -108,7 +111,7 @@ enum Model {
     Discrete(BayesNet),
     Clg(ClgNet),
     /// A CLG network with softmax nodes.
-    Augmented(clg::AugmentedClg),
+    Augmented(AugmentedClg),
     Uai(MarkovNet),
 }
 
@@ -156,9 +159,9 @@ fn load(path: &Path) -> CliResult<Model> {
     Ok(match ext.as_str() {
         "bif" => Model::Discrete(bif::read(path)?),
         "xml" | "xmlbif" | "bifxml" => Model::Discrete(xmlbif::read(path)?),
-        "net" => split(clg::hugin::parse(&source::read_text(path)?, &name)?),
+        "net" => split(hugin::parse(&source::read_text(path)?, &name)?),
         "json" => {
-            let net = clg::json::parse_augmented(&source::read_text(path)?, &name)?;
+            let net = json::parse_augmented(&source::read_text(path)?, &name)?;
             if net.softmax.is_empty() && net.nonlinear.is_empty() { split(net.clg) } else { Model::Augmented(net) }
         }
         "uai" => Model::Uai(uai::read_model(path)?),
@@ -370,8 +373,8 @@ fn clg_case(
     match method {
         Method::Exact => Ok((jt.infer(evidence)?, extra)),
         Method::Enumerate(k) => {
-            let mut e = clg::Enumerator::new(net, evidence)?;
-            e.run(clg::Stop { hypotheses: Some(k), ..clg::Stop::default() })?;
+            let mut e = Enumerator::new(net, evidence)?;
+            e.run(Stop { hypotheses: Some(k), ..Stop::default() })?;
             let post = e.posterior()?;
             extra.insert("method".into(), json!(format!("enumerate:{k}")));
             extra.insert("hypotheses".into(), json!(post.hypotheses));
@@ -397,7 +400,7 @@ fn clg_case(
             Ok((posterior, extra))
         }
         Method::Lw(n) => {
-            let w = clg::likelihood_weighting(engine, net, evidence, n, seed)?;
+            let w = likelihood_weighting(engine, net, evidence, n, seed)?;
             extra.insert("method".into(), json!(format!("lw:{n}")));
             extra.insert("samples".into(), json!(w.samples));
             extra.insert("effective_samples".into(), json!(w.effective_samples));
@@ -424,11 +427,11 @@ fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliRe
 /// A network with softmax or nonlinear nodes: `exact` runs the augmented strong junction tree,
 /// `enumerate:K` the K most probable hypotheses, each softmax product and nonlinear family
 /// replaced by its moments from `--rule`; `lw:N` samples.
-fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method: Method) -> CliResult<()> {
+fn run_augmented(a: &InferArgs, format: Format, net: &AugmentedClg, method: Method) -> CliResult<()> {
     let rule = parse_rule(&a.rule)?;
     let engine = a.engine.engine()?;
     let tree = match method {
-        Method::Exact => Some(clg::AugmentedJunctionTree::build(net, &rule)?.relinearize(a.relinearize)),
+        Method::Exact => Some(AugmentedJunctionTree::build(net, &rule)?.relinearize(a.relinearize)),
         _ if a.relinearize > 0 => {
             return Err(CliError::Usage("--relinearize is for --method exact (the augmented junction tree)".into()));
         }
@@ -438,7 +441,7 @@ fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method:
         let evidence = clg_evidence(c);
         let (posterior, softmax) = match method {
             Method::Lw(n) => {
-                let w = clg::likelihood_weighting_augmented(&engine, net, &evidence, n, a.seed)?;
+                let w = likelihood_weighting_augmented(&engine, net, &evidence, n, a.seed)?;
                 let p = ClgPosterior {
                     log_prob_evidence: w.log_prob_evidence,
                     marginals: w.marginals,
@@ -452,10 +455,10 @@ fn run_augmented(a: &InferArgs, format: Format, net: &clg::AugmentedClg, method:
                 let post = match (&tree, method) {
                     (Some(tree), _) => tree.infer(&engine, &evidence)?,
                     (None, Method::Enumerate(k)) => {
-                        let stop = clg::Stop { hypotheses: Some(k), ..clg::Stop::default() };
-                        clg::augmented::infer(&engine, net, &evidence, &rule, stop)?
+                        let stop = Stop { hypotheses: Some(k), ..Stop::default() };
+                        augmented::infer(&engine, net, &evidence, &rule, stop)?
                     }
-                    (None, _) => clg::augmented::infer(&engine, net, &evidence, &rule, clg::Stop::default())?,
+                    (None, _) => augmented::infer(&engine, net, &evidence, &rule, Stop::default())?,
                 };
                 let p = ClgPosterior {
                     log_prob_evidence: post.log_prob_evidence,

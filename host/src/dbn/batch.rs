@@ -16,7 +16,7 @@ use super::boyen_koller::{Clusters, resolve_clusters};
 use super::exact::SliceModel;
 use super::model::Dbn;
 use super::tree::{Calibration, StepTree};
-use crate::pgm::propagation::{Likelihoods, Outcome, Plan};
+use crate::pgm::infer::propagation::{Likelihoods, Outcome, Plan};
 use crate::runtime::{Engine, Result, invalid};
 
 /// A slice model with its plan.

@@ -149,7 +149,7 @@ impl SliceModel {
     /// This slice as a flat plan for a batch of cases (see [`StepTree::plan`]), whose outputs
     /// are each current variable's single slot, then the output scopes: what
     /// [`SliceModel::marginals_from`] and the next step's inputs need.
-    pub(crate) fn plan(&self) -> Result<crate::pgm::propagation::Plan> {
+    pub(crate) fn plan(&self) -> Result<crate::pgm::infer::propagation::Plan> {
         let first_single = self.n_in + self.n;
         let slots: Vec<usize> = (first_single..self.tree.slots()).collect();
         self.tree.plan(&self.cards, &self.base, &slots)
@@ -420,7 +420,7 @@ fn forward_backward<T>(
 pub(crate) mod tests {
     use super::*;
     use crate::pgm::JunctionTree;
-    use crate::pgm::factor::row_of;
+    use crate::pgm::model::factor::row_of;
 
     /// Marginals per slice, per variable, per state.
     pub(crate) type Marginals = Vec<Vec<Vec<f64>>>;

@@ -82,7 +82,7 @@ struct FileTransition {
 
 /// Reads a 2TBN from a JSON file; errors name the file.
 pub fn read(path: &Path) -> Result<Dbn> {
-    let text = crate::pgm::source::read_text(path)?;
+    let text = crate::pgm::io::source::read_text(path)?;
     parse(&text, &path.display().to_string())
 }
 

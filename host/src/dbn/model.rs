@@ -2,11 +2,8 @@
 //! transition CPTs that tie slice `t` to slice `t - 1`. Unrolled, they define a Bayesian network
 //! over any number of slices, which is how the tests check the filters.
 
-use crate::pgm::network::{BayesNet, Cpt, Variable};
+use crate::pgm::model::network::{BayesNet, Cpt, ROW_SUM_TOLERANCE, Variable};
 use crate::runtime::{Result, invalid, limits};
-
-/// Rows may miss 1 by this much: JSON files written with a few decimals still load.
-pub const ROW_SUM_TOLERANCE: f64 = 1e-6;
 
 /// A variable of one slice. `observed` marks the sensors: [`Dbn::observations`] keeps their
 /// values and hides the rest, and the filters report the hidden ones.

@@ -10,8 +10,8 @@
 //! live in a [`Calibration`] that the caller keeps, so a step allocates nothing.
 
 use crate::pgm::Factor;
-use crate::pgm::propagation::{Plan, Shape};
-use crate::pgm::triangulation::{Heuristic, greedy};
+use crate::pgm::infer::propagation::{Plan, Shape};
+use crate::pgm::infer::triangulation::{Heuristic, greedy};
 use crate::runtime::{Result, invalid};
 
 /// Cliques of a min-fill triangulation of the scopes' interaction graph, joined by a maximum
@@ -99,7 +99,7 @@ fn scatter_add(src: &[f64], map: &[u32], dst: &mut [f64]) {
 
 impl StepTree {
     /// Compiles a tree in which each of `scopes` (sets of variable ids below `cards.len()`) lies
-    /// in one clique. Errors when a clique table would exceed [`crate::pgm::factor::MAX_ENTRIES`].
+    /// in one clique. Errors when a clique table would exceed [`crate::pgm::model::factor::MAX_ENTRIES`].
     pub(crate) fn compile(cards: &[usize], scopes: &[Vec<usize>]) -> Result<StepTree> {
         let n = cards.len();
         let mut present = vec![false; n];
@@ -130,7 +130,7 @@ impl StepTree {
         let mut sizes = Vec::with_capacity(cliques.len());
         for c in &cliques {
             match c.iter().try_fold(1usize, |e, &v| e.checked_mul(cards[v])) {
-                Some(e) if e <= crate::pgm::factor::MAX_ENTRIES && e <= u32::MAX as usize => sizes.push(e),
+                Some(e) if e <= crate::pgm::model::factor::MAX_ENTRIES && e <= u32::MAX as usize => sizes.push(e),
                 _ => return Err(invalid(format!("a clique over {} variables is too large to tabulate", c.len()))),
             }
         }

@@ -4,7 +4,7 @@ use bel_kernels::moments::{
     moments_cpu, packed_len,
 };
 
-use crate::quadrature::{Rule, SoftmaxBatch, TiltedBatch};
+use super::moments_batch::{SoftmaxBatch, TiltedBatch};
 use crate::runtime::{BelError, Binding, Engine, Result, dispatch, invalid};
 
 /// Components per window granule: keeps every per-component binding's offset a multiple of
@@ -67,12 +67,19 @@ fn validate(batch: &SoftmaxBatch<'_>, points: &[f32], weights: &[f32]) -> Result
     Ok(())
 }
 
+/// A quadrature rule as the moments kernel takes it: its points (`len * dim` f32, row by row)
+/// and weights in dimension `dim`. [`crate::quadrature::Rule`] is one; the kernel layer names
+/// only this, not the algorithms above it.
+pub trait QuadratureRule {
+    fn points_and_weights_f32(&self, dim: usize) -> Result<(Vec<f32>, Vec<f32>)>;
+}
+
 impl Engine {
     /// Softmax-tilted moments of every component with the quadrature `rule` (see
     /// [`bel_kernels::moments`] for the method and its tolerance). Shapes, limits (dim <= 8,
     /// classes <= 16, rule points <= 4096), indices and finiteness are checked up front; a
     /// component whose result overflows or whose Z is not positive gets a status, not a NaN.
-    pub fn softmax_moments(&self, batch: &SoftmaxBatch<'_>, rule: &Rule) -> Result<TiltedBatch> {
+    pub fn softmax_moments(&self, batch: &SoftmaxBatch<'_>, rule: &impl QuadratureRule) -> Result<TiltedBatch> {
         let (points, weights) = rule.points_and_weights_f32(batch.dim)?;
         self.softmax_moments_with(batch, &points, &weights)
     }

@@ -1,30 +1,37 @@
-//! Probabilistic graphical models: discrete Bayesian networks ([`network`]), read and written
-//! as BIF ([`bif`]) and read from XMLBIF ([`xmlbif`]) and Hugin `.net` ([`hugin`]), their
-//! tables as log-space factors ([`factor`]), and exact inference by variable elimination
-//! ([`elimination`]): posterior marginals, `log P(evidence)` and the most probable explanation;
-//! [`junction_tree`] compiles a network once so that each evidence case, hard or soft, costs two
-//! passes of messages for all marginals. [`uai`] reads the UAI competition's Markov networks,
-//! which [`JunctionTree::from_factors`] compiles from bare factors. [`clg`] adds continuous
-//! (conditional linear Gaussian) nodes, bel's JSON format for them, and exact inference.
+//! Probabilistic graphical models, in three layers that import only downwards:
+//!
+//! - [`model`]: what a network is and what makes it valid: discrete Bayesian networks
+//!   ([`BayesNet`]), log-space factors ([`Factor`]), Markov networks as bare factors, CLG
+//!   networks ([`ClgNet`]) and augmented ones with softmax and nonlinear nodes
+//!   ([`AugmentedClg`]), the expressions of nonlinear CPDs, evidence, and seeded random
+//!   networks to measure on.
+//! - [`io`]: file formats, each reader with errors that name the file and line: BIF, XMLBIF,
+//!   Hugin `.net` (discrete and CG nodes), the UAI competition's files, bel's JSON for hybrid
+//!   networks (and pgmpy's), the evidence CSV, and the size-checked source reader.
+//! - [`infer`]: exact inference by variable elimination (marginals, `log P(evidence)`, the
+//!   most probable explanation) and by junction tree (one compilation, two passes per evidence
+//!   case), both over one triangulation; on CLG networks the strong junction tree (Lauritzen &
+//!   Jensen 2001) and the anytime enumeration of discrete hypotheses; on augmented ones the
+//!   same two after quadrature; likelihood weighting as the sampling baseline.
 
-pub mod bif;
-pub mod cases;
-pub mod clg;
-pub mod elimination;
-pub mod factor;
-pub mod hugin;
-pub mod junction_tree;
-pub mod network;
-pub mod propagation;
-pub mod source;
-mod tokens;
-pub(crate) mod triangulation;
-pub mod uai;
-pub mod xmlbif;
+pub mod infer;
+pub mod io;
+pub mod model;
 
-pub use clg::{ClgEvidence, ClgJunctionTree, ClgNet, ClgPosterior, ContinuousNode, LinearGaussian};
-pub use elimination::{Explanation, Posteriors, most_probable_explanation, posteriors};
-pub use factor::Factor;
-pub use junction_tree::{Calibrated, CliqueSize, JunctionTree};
-pub use network::{BayesNet, Cpt, Variable};
-pub use propagation::Likelihoods;
+pub use infer::augmented::AugmentedPosterior;
+pub use infer::augmented_junction_tree::AugmentedJunctionTree;
+pub use infer::elimination::{Explanation, Posteriors, most_probable_explanation, posteriors};
+pub use infer::enumerate::{Enumerated, Enumerator, Hypothesis, Stop};
+pub use infer::junction_tree::{Calibrated, CliqueSize, JunctionTree};
+pub use infer::likelihood_weighting::{Weighted, likelihood_weighting, likelihood_weighting_augmented};
+pub use infer::linearize::linearize;
+pub use infer::propagation::Likelihoods;
+pub use infer::strong_junction_tree::{ClgJunctionTree, ClgPosterior, Component};
+pub use model::augmented::{AugmentedClg, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode, crop};
+pub use model::clg::{ClgNet, ContinuousNode, LinearGaussian};
+pub use model::evidence::ClgEvidence;
+pub use model::expression::Expr;
+pub use model::factor::Factor;
+pub use model::markov::MarkovNet;
+pub use model::network::{BayesNet, Cpt, Variable};
+pub use model::random::{RandomClg, random_augmented, random_clg};

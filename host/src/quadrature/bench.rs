@@ -3,9 +3,9 @@
 
 use std::time::Instant;
 
-use super::batch::{MomentsComponent, SoftmaxBatch};
 use super::rules::Rule;
 use crate::Engine;
+use crate::ops::{MomentsComponent, SoftmaxBatch};
 use crate::runtime::Result;
 
 /// Owned synthetic inputs: deterministic (a fixed integer hash, no RNG state), well-conditioned

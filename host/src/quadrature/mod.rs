@@ -8,12 +8,10 @@
 //! f64 from closures. The batched f32 kernel for softmax factors over many mixture components is
 //! [`Engine::softmax_moments`](crate::Engine::softmax_moments).
 
-pub mod batch;
 pub mod bench;
 pub mod moments;
 pub mod rules;
 
-pub use batch::{MomentsComponent, MomentsFailure, SoftmaxBatch, TiltedBatch};
 pub use bench::{SyntheticBatch, Throughput, bench_points};
 pub use moments::{Gaussian, JointGaussian, Tilted, nonlinear_joint, softmax_log_prob, tilt, tilt_log, tilt_log_with};
 pub use rules::{MAX_SMOLYAK_LEVEL, Rule, gauss_hermite};

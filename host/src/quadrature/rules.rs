@@ -357,6 +357,12 @@ fn tridiagonal_ql(d: &mut [f64], e: &mut [f64], z: &mut [f64]) -> Result<()> {
     Ok(())
 }
 
+impl crate::ops::QuadratureRule for Rule {
+    fn points_and_weights_f32(&self, dim: usize) -> Result<(Vec<f32>, Vec<f32>)> {
+        Rule::points_and_weights_f32(self, dim)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -47,7 +47,7 @@ use bel_kernels::loopy_bp::BpEdge;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::mrf::{BpProblem, push_undirected};
+use crate::pgm::infer::loopy_bp::{BpProblem, push_undirected};
 use crate::runtime::{Engine, Result, invalid};
 
 /// Knobs of [`register`]; the defaults are the ones measured on the finger and cactus pairs (a

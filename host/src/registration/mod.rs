@@ -4,8 +4,6 @@
 
 pub mod benchmark;
 pub mod correlated;
-pub mod mrf;
 
 pub use benchmark::{Score, Task, cut, make_task, score, score_many};
 pub use correlated::{CorrelatedParams, Registration, register};
-pub use mrf::{BpProblem, push_undirected};

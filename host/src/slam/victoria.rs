@@ -65,7 +65,7 @@ pub fn load(dir: &Path) -> Result<Dataset> {
 /// [`load`] with other vehicle geometry (e.g. the `info.txt` laser offset a = 0.95 m). The data
 /// set is named `victoria-park` when the directory is, else after the directory.
 pub fn load_with(dir: &Path, vehicle: Ackermann<f64>) -> Result<Dataset> {
-    let read = |name: &str| crate::pgm::source::read_text(&dir.join(name));
+    let read = |name: &str| crate::pgm::io::source::read_text(&dir.join(name));
     let texts = [read("odometry.csv")?, read("laser_scans.csv")?, read("tree_detections.csv")?, read("gps.csv")?];
     let files = Files { odometry: &texts[0], laser_scans: &texts[1], tree_detections: &texts[2], gps: &texts[3] };
     let name = match dir.file_name().and_then(|n| n.to_str()) {

@@ -8,7 +8,8 @@ use std::time::Instant;
 use clap::Args;
 use serde::Serialize;
 
-use bel::pgm::{JunctionTree, Likelihoods, bif, uai};
+use bel::pgm::io::{bif, uai};
+use bel::pgm::{JunctionTree, Likelihoods};
 use bel::{Backend, Engine};
 
 use super::{CliError, CliResult, Which, machine, median_timed, python_peer, write_outputs};

@@ -409,7 +409,7 @@ mod tests {
     use std::path::Path;
 
     use super::*;
-    use crate::pgm::bif;
+    use crate::pgm::io::bif;
 
     /// The search as it was before it went sparse: a bit matrix, every remaining vertex scored
     /// at each step. Kept as the reference the sparse one must agree with.

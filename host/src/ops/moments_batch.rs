@@ -1,5 +1,6 @@
 //! The batch types of [`Engine::softmax_moments`](crate::Engine::softmax_moments): inputs as
-//! the kernel binds them, results flat per component.
+//! the kernel binds them, results flat per component (they live with their kernel, and the
+//! quadrature algorithms build them).
 
 pub use bel_kernels::moments::MomentsComponent;
 use bel_kernels::moments::{OUT_COV, OUT_MEAN, OUT_STRIDE, STATUS_NONPOSITIVE, packed_len};
@@ -26,7 +27,7 @@ pub struct SoftmaxBatch<'a> {
 pub enum MomentsFailure {
     /// An intermediate or result overflowed f32 (e.g. huge logits or scales).
     NonFinite,
-    /// The rule's signed weights gave Z <= 0 (see [`Rule::Stroud5`](super::Rule::Stroud5)).
+    /// The rule's signed weights gave Z <= 0 (see [`Rule::Stroud5`](crate::quadrature::Rule::Stroud5)).
     NonPositive,
 }
 

@@ -23,17 +23,14 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use super::network::{BayesNet, Cpt, Variable};
-use super::tokens::{Cursor, Kind, Lexicon, Token, tokenize};
+use crate::pgm::io::tokens::{Cursor, Kind, Lexicon, Token, tokenize};
+use crate::pgm::model::network::{BayesNet, Cpt, ROW_SUM_TOLERANCE, Variable};
 use crate::runtime::limits::{self, checked_product};
 use crate::runtime::{BelError, Result, invalid};
 
-/// How far a CPT row's sum may stray from 1: the published tables are rounded to a few digits.
-pub const ROW_SUM_TOLERANCE: f64 = 1e-6;
-
 /// Reads a BIF file; errors name the file and line.
 pub fn read(path: &Path) -> Result<BayesNet> {
-    let text = super::source::read_text(path)?;
+    let text = crate::pgm::io::source::read_text(path)?;
     parse(&text, &path.display().to_string())
 }
 
@@ -107,8 +104,7 @@ pub fn write(net: &BayesNet) -> Result<String> {
     Ok(out)
 }
 
-const LEXICON: Lexicon =
-    Lexicon { delimiters: "{}()[],;|", line_comment: "//", block_comment: Some(("/*", "*/")), quoted: Kind::Word };
+const LEXICON: Lexicon = Lexicon { delimiters: "{}()[],;|", line_comment: "//", block_comment: Some(("/*", "*/")) };
 
 struct RawVariable<'a> {
     name: Token<'a>,

@@ -13,25 +13,25 @@
 //!
 //! `node` and `discrete node` declare discrete nodes (their `states` are required),
 //! `continuous node` a continuous one. A discrete potential's `data` is as in
-//! [`crate::pgm::hugin`]: the first parent outermost, the child's distribution innermost. A
+//! [`crate::pgm::io::hugin`]: the first parent outermost, the child's distribution innermost. A
 //! continuous potential lists its discrete and continuous parents in any mix; its `data` holds
 //! one `normal ( mean, variance )` per state of the discrete parents, in the order listed with
-//! the first outermost (the layout of [`super::ContinuousNode::table`]), where `mean` is linear
+//! the first outermost (the layout of [`crate::pgm::ContinuousNode::table`]), where `mean` is linear
 //! in the continuous parents (`a + b * Y - c * Z`, with `b * Y`, `Y * b`, `Y` and `-Y` all
 //! accepted) and the second argument is a **variance**, as in Hugin. Attributes other than
 //! `states` and `data` are skipped, and `%` starts a comment to the end of the line. Decision and
 //! utility nodes and OOBN classes are refused. The plain discrete reader
-//! [`crate::pgm::hugin`] still refuses continuous nodes; this one reads discrete files too.
+//! [`crate::pgm::io::hugin`] still refuses continuous nodes; this one reads discrete files too.
 
 use std::path::Path;
 
-use super::model::{ClgNet, ContinuousNode, LinearGaussian};
-use crate::pgm::network::{BayesNet, Cpt, Variable};
+use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian};
+use crate::pgm::model::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{Result, invalid};
 
 /// Reads a Hugin `.net` file that may have CG nodes; errors name the file and line.
 pub fn read(path: &Path) -> Result<ClgNet> {
-    let text = crate::pgm::source::read_text(path)?;
+    let text = crate::pgm::io::source::read_text(path)?;
     parse(&text, &path.display().to_string())
 }
 
@@ -436,4 +436,71 @@ fn linear(tokens: &[Spanned], parents: &[&str]) -> std::result::Result<(f64, Vec
         }
     }
     Ok((intercept, coefs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEAD: &str = "net\n{\n}\nnode A\n{\n  states = ( \"x\" \"y\" );\n}\n\
+                        node B { states = (\"u\" \"v\"); label = \"b\"; position = (10 20); }\n\
+                        potential ( A ) { data = ( 0.2 0.8 ); }\n";
+
+    #[test]
+    fn skips_comments_labels_and_other_attributes() {
+        let text = format!(
+            "{HEAD}% potential ( B ) {{ data = ( 1 0 ); }}\npotential ( B | A ) % the child innermost\n\
+             {{ data = (( 0.5 0.5 ) % x\n ( 1 0 )); experience = ( 1 1 ); }}\n"
+        );
+        let net = parse(&text, "t.net").unwrap().discrete;
+        assert_eq!(net.variables[1].states, ["u", "v"]);
+        assert_eq!(net.cpts[1].parents, [0]);
+        assert_eq!(net.cpts[1].table, [0.5, 0.5, 1.0, 0.0]);
+        assert_eq!(net.cpts[0].table, [0.2, 0.8]);
+    }
+
+    /// The malformed discrete files the former discrete-only reader was tested on: each is an
+    /// error that names the file and what is wrong.
+    #[test]
+    fn malformed_discrete_files_are_located_errors() {
+        let cases = [
+            (format!("{HEAD}potential ( B | A )\n{{\n  data = ((0.5 0.5)\n (0.4 0.5));\n}}\n"), "[0.4, 0.5]"),
+            (format!("{HEAD}potential ( B | A ) {{ data = ((0.5 0.5)(0.5)); }}\n"), "B"),
+            (format!("{HEAD}potential ( B | C ) {{ data = ((0.5 0.5)); }}\n"), "C"),
+            (format!("{HEAD}potential ( B | A ) {{ data = ((0.5 abc)(1 0)); }}\n"), "abc"),
+            (format!("{HEAD}potential ( B | A ) {{ data = ((1.5 -0.5)(1 0)); }}\n"), "B"),
+            (HEAD.to_string(), "B"),
+            (format!("{HEAD}potential ( B ) {{ data = (1 0); }}\npotential ( B ) {{ data = (1 0); }}\n"), "B"),
+            (format!("{HEAD}potential ( B | B ) {{ data = ((1 0)(0 1)); }}\n"), "B"),
+            (
+                "node A { states = (\"x\" \"y\"); }\nnode B { states = (\"u\" \"v\"); }\n\
+                 potential ( A | B ) { data = ((1 0)(0 1)); }\npotential ( B | A ) { data = ((1 0)(0 1)); }\n"
+                    .to_string(),
+                "cycle",
+            ),
+            (format!("{HEAD}decision node D {{ states = (\"go\" \"stay\"); }}\n"), "decision"),
+            (format!("{HEAD}utility U {{ }}\n"), "utility"),
+            (format!("{HEAD}class C {{ }}\n"), "class"),
+            (format!("{HEAD}potential ( B ) {{ }}\n"), "B"),
+            (format!("{HEAD}node C {{ label = \"c\"; }}\n"), "C"),
+            (format!("{HEAD}node A {{ states = (\"z\"); }}\n"), "A"),
+            (format!("{HEAD}node C {{ label = \"never closed; }}\n"), "quoted"),
+            (format!("{HEAD}node C {{\n states = (\"x\");\n"), "end"),
+            (format!("{HEAD}edge A B;\n"), "edge"),
+        ];
+        let wrong: Vec<String> = cases
+            .iter()
+            .filter_map(|(text, want)| {
+                let got = parse(text, "bad.net").map(|_| "accepted".to_string()).unwrap_or_else(|e| e.to_string());
+                (!(got.contains("bad.net") && got.contains(want))).then(|| format!("{want:?} not in {got:?}"))
+            })
+            .collect();
+        assert!(wrong.is_empty(), "{wrong:#?}");
+    }
+
+    #[test]
+    fn read_names_a_missing_file() {
+        let err = read(Path::new("/nonexistent/x.net")).unwrap_err().to_string();
+        assert!(err.contains("/nonexistent/x.net"), "{err}");
+    }
 }

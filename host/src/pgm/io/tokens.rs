@@ -1,12 +1,11 @@
-//! The token cursor the BIF and Hugin `.net` readers share: both languages are words,
-//! quoted strings and one-character delimiters, and both report `file:line: what is wrong`.
+//! The BIF reader's tokens and cursor: words (a double-quoted string is one word),
+//! one-character delimiters and comments, with lines for `file:line: what is wrong`.
 
 use crate::runtime::{BelError, Result, invalid};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum Kind {
     Word,
-    Quoted,
     Delimiter,
 }
 
@@ -23,8 +22,6 @@ pub(super) struct Lexicon {
     /// Starts a comment to the end of the line.
     pub line_comment: &'static str,
     pub block_comment: Option<(&'static str, &'static str)>,
-    /// What a double-quoted string counts as.
-    pub quoted: Kind,
 }
 
 /// The tokens of `text` with their lines; errors on an unterminated string or comment. The scan
@@ -84,7 +81,7 @@ pub(super) fn tokenize<'a>(text: &'a str, source: &str, lex: &Lexicon) -> Result
         } else if c == '"' {
             let end =
                 rest[1..].find('"').ok_or_else(|| invalid(format!("{source}:{line}: unterminated quoted string")))?;
-            tokens.push(Token { text: &rest[1..=end], line, kind: lex.quoted });
+            tokens.push(Token { text: &rest[1..=end], line, kind: Kind::Word });
             line += bytes[at + 1..=at + end].iter().filter(|&&b| b == b'\n').count();
             at += end + 2;
         } else if is_delimiter(c) {

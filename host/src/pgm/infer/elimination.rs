@@ -7,9 +7,9 @@
 //! marginals, is the tool for large ones, and this simpler algorithm is the reference to check
 //! one against. All tables are in log space ([`Factor`]), so nothing underflows.
 
-use super::factor::Factor;
-use super::network::BayesNet;
-use super::triangulation;
+use crate::pgm::infer::triangulation;
+use crate::pgm::model::factor::Factor;
+use crate::pgm::model::network::BayesNet;
 use crate::runtime::{Result, invalid};
 
 /// What inference returns for one evidence case.
@@ -258,7 +258,7 @@ pub(super) fn min_fill_elimination(
     greedy_elimination(factors, eliminate, cards, Heuristic::MinFill)
 }
 
-pub use super::triangulation::Heuristic;
+pub use crate::pgm::infer::triangulation::Heuristic;
 
 /// The search behind [`min_fill_order`] ([`triangulation::greedy`] over the factors'
 /// scopes), returning with each eliminated variable its neighbours at that moment: variable
@@ -278,8 +278,8 @@ mod tests {
     use std::path::Path;
 
     use super::*;
-    use crate::pgm::bif;
-    use crate::pgm::factor::row_of;
+    use crate::pgm::io::bif;
+    use crate::pgm::model::factor::row_of;
 
     fn network(name: &str) -> BayesNet {
         bif::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../data/bayesian-networks/{name}.bif"))).unwrap()

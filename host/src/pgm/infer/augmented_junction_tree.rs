@@ -27,17 +27,20 @@
 //!
 //! The cost is that of the root: its configurations times the quadrature points. On a GPU
 //! engine the tilts of all configurations are one batch of the `moments` kernel, as for the
-//! hypotheses of [`super::augmented::infer`].
+//! hypotheses of [`crate::pgm::infer::augmented::infer`].
 
-use super::augmented::{
-    AugmentedClg, AugmentedPosterior, Reduced, Track, observed_softmax, reduce, softmax_marginal, split_evidence,
-    tilt_tracks, update, with_nonlinear_evidence,
+use crate::pgm::infer::augmented::{
+    AugmentedPosterior, Reduced, Track, observed_softmax, reduce, softmax_marginal, split_evidence, tilt_tracks,
+    update, with_nonlinear_evidence,
 };
-use super::enumerate::Conditioned;
-use super::linearize::{linearize, regression};
-use super::model::ClgNet;
-use super::strong_junction_tree::{ClgEvidence, ClgJunctionTree, KeptJoint, Resolved, describe, resolve, sum_product};
-use crate::pgm::factor::{decode, row_of};
+
+use crate::pgm::infer::enumerate::Conditioned;
+use crate::pgm::infer::linearize::{linearize, regression};
+use crate::pgm::infer::strong_junction_tree::{ClgJunctionTree, KeptJoint, Resolved, describe, resolve, sum_product};
+use crate::pgm::model::augmented::AugmentedClg;
+use crate::pgm::model::clg::ClgNet;
+use crate::pgm::model::evidence::ClgEvidence;
+use crate::pgm::model::factor::{decode, row_of};
 use crate::quadrature::Rule;
 use crate::runtime::{Engine, Result, invalid, limits};
 

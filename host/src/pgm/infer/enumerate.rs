@@ -28,12 +28,13 @@ use std::time::Instant;
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 
-use super::model::{ClgNet, chain_joint};
-use super::strong_junction_tree::{ClgEvidence, resolve};
-use crate::pgm::elimination::{Explanation, max_product_or_none};
-use crate::pgm::factor::Factor;
-use crate::pgm::factor::row_of;
-use crate::pgm::junction_tree::JunctionTree;
+use crate::pgm::infer::elimination::{Explanation, max_product_or_none};
+use crate::pgm::infer::junction_tree::JunctionTree;
+use crate::pgm::infer::strong_junction_tree::resolve;
+use crate::pgm::model::clg::{ClgNet, chain_joint};
+use crate::pgm::model::evidence::ClgEvidence;
+use crate::pgm::model::factor::Factor;
+use crate::pgm::model::factor::row_of;
 use crate::runtime::{Result, invalid};
 
 /// One enumerated joint assignment of the discrete variables and its Gaussian.
@@ -144,7 +145,7 @@ pub struct Enumerator {
 
 impl Enumerator {
     /// Prepares the enumeration of `net` given `evidence`. Errors as
-    /// [`super::ClgJunctionTree::infer`] does on bad evidence, and when the discrete evidence
+    /// [`crate::pgm::ClgJunctionTree::infer`] does on bad evidence, and when the discrete evidence
     /// is impossible.
     pub fn new(net: &ClgNet, evidence: &ClgEvidence) -> Result<Enumerator> {
         net.validate()?;

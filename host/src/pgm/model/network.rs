@@ -1,9 +1,11 @@
 //! Discrete Bayesian networks as the readers produce them and inference consumes them.
 
-use super::bif::ROW_SUM_TOLERANCE;
-use super::factor::Factor;
-use crate::pgm::factor::row_of;
+use crate::pgm::model::factor::Factor;
+use crate::pgm::model::factor::row_of;
 use crate::runtime::{Result, invalid};
+
+/// How far a CPT row's sum may stray from 1: the published tables are rounded to a few digits.
+pub const ROW_SUM_TOLERANCE: f64 = 1e-6;
 
 /// A discrete variable and the names of its states, in the order its tables use.
 #[derive(Clone, Debug, PartialEq)]

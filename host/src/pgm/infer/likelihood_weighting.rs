@@ -12,11 +12,14 @@
 
 use std::collections::HashMap;
 
-use super::augmented::{AugmentedClg, NonlinearNode, SoftmaxNode, Split, split_evidence};
-use super::model::ClgNet;
-use super::strong_junction_tree::{ClgEvidence, resolve};
-use crate::pgm::factor::row_of;
-use crate::pgm::network::draw;
+use crate::pgm::infer::augmented::{Split, split_evidence};
+
+use crate::pgm::infer::strong_junction_tree::resolve;
+use crate::pgm::model::augmented::{AugmentedClg, NonlinearNode, SoftmaxNode};
+use crate::pgm::model::clg::ClgNet;
+use crate::pgm::model::evidence::ClgEvidence;
+use crate::pgm::model::factor::row_of;
+use crate::pgm::model::network::draw;
 use crate::quadrature::softmax_log_prob;
 use crate::runtime::{Engine, Result, invalid, limits};
 
@@ -42,7 +45,7 @@ pub struct Weighted {
 }
 
 /// Likelihood weighting of `net` given `evidence` with `samples` samples from `seed`. Errors on
-/// bad evidence (as [`super::ClgJunctionTree::infer`]), on zero samples and when every sample
+/// bad evidence (as [`crate::pgm::ClgJunctionTree::infer`]), on zero samples and when every sample
 /// has weight 0.
 pub fn likelihood_weighting(
     engine: &Engine,

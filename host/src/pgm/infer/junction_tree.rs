@@ -1,19 +1,19 @@
 //! Exact inference on a junction tree: the network is compiled once (moralised, triangulated by
 //! min-fill, its maximal cliques joined into a tree) and every evidence case is then two passes
 //! of messages over that tree, which gives all marginals at the cost of about two
-//! eliminations, where [`super::elimination::posteriors`] pays one per variable.
+//! eliminations, where [`crate::pgm::infer::elimination::posteriors`] pays one per variable.
 //!
-//! Propagation is Hugin's, on the flat plan of [`super::propagation`]: tables in linear space
+//! Propagation is Hugin's, on the flat plan of [`crate::pgm::infer::propagation`]: tables in linear space
 //! with every message rescaled to a largest entry of 1 and the logs of the scales summed, so
 //! nothing underflows; the same plan runs a batch of evidence cases on the GPU.
 
 use rayon::prelude::*;
 
-use super::elimination::{Heuristic, greedy_elimination, impossible, resolve_evidence};
-use super::factor::{Factor, MAX_ENTRIES};
-use super::network::BayesNet;
-use super::propagation::{Likelihoods, Outcome, Plan, Shape};
-use super::triangulation::{CliqueTree, clique_tree};
+use crate::pgm::infer::elimination::{Heuristic, greedy_elimination, impossible, resolve_evidence};
+use crate::pgm::infer::propagation::{Likelihoods, Outcome, Plan, Shape};
+use crate::pgm::infer::triangulation::{CliqueTree, clique_tree};
+use crate::pgm::model::factor::{Factor, MAX_ENTRIES};
+use crate::pgm::model::network::BayesNet;
 use crate::runtime::{Engine, Result, invalid};
 
 /// A compiled network: cliques, the tree joining them and each clique's product of CPTs.
@@ -47,7 +47,7 @@ pub struct CliqueSize {
 pub struct Calibrated {
     /// Natural log of the probability of the evidence (with soft evidence, of the product of the
     /// CPTs and the likelihoods summed over every state), exactly 0 without any evidence, as in
-    /// [`super::elimination::Posteriors`]; from [`JunctionTree::calibrate_states`], the log of
+    /// [`crate::pgm::infer::elimination::Posteriors`]; from [`JunctionTree::calibrate_states`], the log of
     /// the factors' total weight agreeing with the evidence (a Markov network's `log Z(e)`).
     pub log_prob_evidence: f64,
     /// `marginals[v][s] = P(variable v is in state s | evidence)`, in the network's order.
@@ -57,7 +57,7 @@ pub struct Calibrated {
 impl JunctionTree {
     /// Compiles `net`. The elimination cliques of a min-fill order over the moral graph (each
     /// CPT's family made a clique) triangulate it; the maximal ones are joined along the
-    /// elimination tree ([`super::triangulation::clique_tree`]), which has the junction tree
+    /// elimination tree ([`crate::pgm::infer::triangulation::clique_tree`]), which has the junction tree
     /// property, all in time near-linear in the size of the cliques. Each CPT goes to the
     /// smallest clique holding its family. Errors
     /// on a network that fails [`BayesNet::validate`] or has no variables, and on a clique table above
@@ -193,7 +193,7 @@ impl JunctionTree {
     }
 
     /// Posterior marginals and `log P(evidence)` given hard evidence as `(variable, state)`
-    /// names. Errors as [`super::elimination::posteriors`] does.
+    /// names. Errors as [`crate::pgm::infer::elimination::posteriors`] does.
     pub fn calibrate(&self, evidence: &[(&str, &str)]) -> Result<Calibrated> {
         self.calibrate_soft(evidence, &[])
     }
@@ -322,9 +322,10 @@ mod tests {
     use std::path::Path;
 
     use super::*;
-    use crate::pgm::factor::row_of;
-    use crate::pgm::network::{Cpt, Variable};
-    use crate::pgm::{bif, posteriors};
+    use crate::pgm::io::bif;
+    use crate::pgm::model::factor::row_of;
+    use crate::pgm::model::network::{Cpt, Variable};
+    use crate::pgm::posteriors;
 
     const BUNDLED: [&str; 11] = [
         "asia",

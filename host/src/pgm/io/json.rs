@@ -66,7 +66,7 @@
 //!   `x = f(parents) + N(0, variance)`: `discrete_parents`, `continuous_parents` (continuous
 //!   or other nonlinear nodes) and a `table` with one entry per joint state of the discrete
 //!   parents (`given`), each with `f`, an expression over the continuous parents' names (the
-//!   language of [`super::expression`]), and `variance`. Continuous, nonlinear and softmax
+//!   language of [`crate::pgm::model::expression`]), and `variance`. Continuous, nonlinear and softmax
 //!   nodes may all name nonlinear nodes as parents; the graph of continuous nodes, nonlinear
 //!   ones included, must be acyclic.
 //!
@@ -99,22 +99,22 @@
 //! - `gaussian`: continuous parents only, `coefficients` a map from `"(Intercept)"` and each
 //!   parent to a number, and `variance` (taken as a variance, as the key says).
 
-use crate::pgm::factor::decode;
+use crate::pgm::model::factor::decode;
 use std::path::Path;
 
 use std::collections::HashMap;
 
 use serde_json::{Map, Value, json};
 
-use super::augmented::{AugmentedClg, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode};
-use super::expression::Expr;
-use super::model::{ClgNet, ContinuousNode, LinearGaussian, joint_states};
-use crate::pgm::network::{BayesNet, Cpt, Variable};
+use crate::pgm::model::augmented::{AugmentedClg, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode};
+use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian, joint_states};
+use crate::pgm::model::expression::Expr;
+use crate::pgm::model::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{Result, invalid};
 
 /// Reads a CLG network from a JSON file in either dialect; errors name the file.
 pub fn read(path: &Path) -> Result<ClgNet> {
-    let text = crate::pgm::source::read_text(path)?;
+    let text = crate::pgm::io::source::read_text(path)?;
     parse(&text, &path.display().to_string())
 }
 
@@ -171,7 +171,7 @@ pub fn parse_augmented(text: &str, source: &str) -> Result<AugmentedClg> {
 
 /// [`parse_augmented`] of a file.
 pub fn read_augmented(path: &Path) -> Result<AugmentedClg> {
-    let text = crate::pgm::source::read_text(path)?;
+    let text = crate::pgm::io::source::read_text(path)?;
     parse_augmented(&text, &path.display().to_string())
 }
 

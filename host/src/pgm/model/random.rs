@@ -26,10 +26,10 @@
 
 use bel_kernels::philox;
 
-use super::augmented::{AugmentedClg, Softmax, SoftmaxNode};
-use super::model::{ClgNet, ContinuousNode, LinearGaussian};
-use super::strong_junction_tree::ClgEvidence;
-use crate::pgm::network::{BayesNet, Cpt, Variable, draw};
+use crate::pgm::model::augmented::{AugmentedClg, Softmax, SoftmaxNode};
+use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian};
+use crate::pgm::model::evidence::ClgEvidence;
+use crate::pgm::model::network::{BayesNet, Cpt, Variable, draw};
 use crate::quadrature::softmax_log_prob;
 use crate::runtime::{Result, invalid};
 

@@ -2,11 +2,13 @@
 
 use std::path::{Path, PathBuf};
 
-use super::json;
-use super::model::{ClgNet, ContinuousNode, LinearGaussian};
-use super::strong_junction_tree::{ClgEvidence, ClgJunctionTree, ClgPosterior};
-use crate::pgm::network::{BayesNet, Cpt, Variable};
-use crate::pgm::{bif, elimination};
+use crate::pgm::infer::elimination;
+use crate::pgm::infer::strong_junction_tree::{ClgJunctionTree, ClgPosterior};
+use crate::pgm::io::bif;
+use crate::pgm::io::json;
+use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian};
+use crate::pgm::model::evidence::ClgEvidence;
+use crate::pgm::model::network::{BayesNet, Cpt, Variable};
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks").join(name)
@@ -280,7 +282,7 @@ fn a_pgmpy_discrete_cpd_without_levels_is_refused() {
     let text = std::fs::read_to_string(dir.join("healthcare.json")).unwrap();
     let at = text.find("\"levels\"").unwrap();
     let broken = format!("{}\"levsel\"{}", &text[..at], &text[at + "\"levels\"".len()..]);
-    let err = super::json::parse_augmented(&broken, "h.json").unwrap_err().to_string();
+    let err = crate::pgm::io::json::parse_augmented(&broken, "h.json").unwrap_err().to_string();
     assert!(err.contains("levels is missing or empty"), "{err}");
 }
 
@@ -467,8 +469,8 @@ fn bad_input_is_an_error_that_names_the_problem() {
 
 #[test]
 fn hugin_cg_syntax_reads_the_incinerator() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/pgm/clg/testdata/incinerator.net");
-    let net = super::hugin::read(&path).unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/pgm/infer/testdata/incinerator.net");
+    let net = crate::pgm::io::hugin::read(&path).unwrap();
     assert_eq!(net, clg("incinerator"));
 
     let text = std::fs::read_to_string(&path).unwrap();
@@ -488,11 +490,11 @@ fn hugin_cg_syntax_reads_the_incinerator() {
         (text.replace("potential ( B ) {", "potential ( B | E ) {"), "discrete node B has the continuous parent E"),
         (text.replace("continuous node Mout { }", "continuous node Mout {"), "cg.net:32: expected '='"),
     ] {
-        let got = super::hugin::parse(&broken, "cg.net").unwrap_err().to_string();
+        let got = crate::pgm::io::hugin::parse(&broken, "cg.net").unwrap_err().to_string();
         assert!(got.contains("cg.net") && got.contains(want), "expected {want:?} in {got:?}");
     }
     // A discrete Hugin file reads as a CLG network without continuous nodes.
-    let alarm = super::hugin::read(&data("hugin-net/alarm.net")).unwrap();
+    let alarm = crate::pgm::io::hugin::read(&data("hugin-net/alarm.net")).unwrap();
     assert!(alarm.continuous.is_empty());
     assert_eq!(alarm.discrete.variables, bif::read(&data("alarm.bif")).unwrap().variables);
 }
@@ -621,13 +623,13 @@ fn a_chain_below_a_discrete_root_has_its_exact_mixtures() {
 }
 
 /// The exact posterior probability of each enumerated hypothesis, from the exact `P(e)`.
-fn exact_weights(e: &super::Enumerator, log_prob_evidence: f64, log_discrete: f64) -> Vec<f64> {
+fn exact_weights(e: &crate::pgm::Enumerator, log_prob_evidence: f64, log_discrete: f64) -> Vec<f64> {
     e.hypotheses().iter().map(|h| (log_discrete + h.log_prior + h.log_likelihood - log_prob_evidence).exp()).collect()
 }
 
 #[test]
 fn enumeration_is_ordered_bounded_and_converges_to_exact() {
-    use super::enumerate::{Enumerator, Stop};
+    use crate::pgm::infer::enumerate::{Enumerator, Stop};
     let mut checked_bounds = 0;
     for seed in 1..=120 {
         let (net, evidence) = random_case(seed);
@@ -690,7 +692,7 @@ fn enumeration_is_ordered_bounded_and_converges_to_exact() {
 
 #[test]
 fn likelihood_weighting_converges_to_exact() {
-    use super::likelihood_weighting::likelihood_weighting;
+    use crate::pgm::infer::likelihood_weighting::likelihood_weighting;
     let engine = crate::runtime::Engine::cpu();
     let mut compared = 0;
     for seed in 1..=25 {
@@ -732,8 +734,8 @@ fn likelihood_weighting_converges_to_exact() {
 }
 
 /// D -> X -> (Y observed, Z); softmax S(X, Z) with 3 states; softmax T(X) chosen by D.
-fn small_augmented() -> super::AugmentedClg {
-    use super::{Softmax, SoftmaxNode};
+fn small_augmented() -> crate::pgm::AugmentedClg {
+    use crate::pgm::{Softmax, SoftmaxNode};
     let discrete = BayesNet {
         name: "aug".into(),
         variables: vec![Variable { name: "D".into(), states: vec!["d0".into(), "d1".into()] }],
@@ -780,7 +782,11 @@ fn small_augmented() -> super::AugmentedClg {
             ],
         },
     ];
-    super::AugmentedClg { clg: ClgNet { name: "aug".into(), discrete, continuous }, softmax, nonlinear: Vec::new() }
+    crate::pgm::AugmentedClg {
+        clg: ClgNet { name: "aug".into(), discrete, continuous },
+        softmax,
+        nonlinear: Vec::new(),
+    }
 }
 
 /// Brute-force posterior of [`small_augmented`] given Y = 1.4 and optionally S = s2, by a
@@ -818,14 +824,14 @@ fn small_augmented_by_grid(s_observed: bool) -> (f64, [f64; 4], f64, f64) {
 
 #[test]
 fn augmented_clg_moments_match_brute_force_integration() {
-    use super::augmented::infer;
-    use super::enumerate::Stop;
+    use crate::pgm::infer::augmented::infer;
+    use crate::pgm::infer::enumerate::Stop;
     use crate::quadrature::Rule;
     let net = small_augmented();
     net.validate().unwrap();
     let engine = crate::runtime::Engine::cpu();
     let rule = Rule::GaussHermite { n: 24 };
-    let tree = super::AugmentedJunctionTree::build(&net, &rule).unwrap();
+    let tree = crate::pgm::AugmentedJunctionTree::build(&net, &rule).unwrap();
     for (s_observed, in_tree) in [(true, false), (false, false), (true, true), (false, true)] {
         let mut evidence = ClgEvidence { continuous: vec![("Y".into(), 1.4)], ..ClgEvidence::default() };
         if s_observed {
@@ -866,7 +872,7 @@ fn augmented_clg_moments_match_brute_force_integration() {
     let (p_d0, _, _, _) = small_augmented_by_grid(true);
     let err = (rough.marginals[0][0] - p_d0).abs();
     assert!(err > 1e-6 && err < 0.1, "unscented error {err}");
-    let in_tree = super::AugmentedJunctionTree::build(&net, &Rule::Unscented3).unwrap().infer(&engine, &evidence);
+    let in_tree = crate::pgm::AugmentedJunctionTree::build(&net, &Rule::Unscented3).unwrap().infer(&engine, &evidence);
     close(in_tree.unwrap().marginals[0][0], rough.marginals[0][0], 1e-12, "unscented in the tree");
     // Bad input.
     let bad = ClgEvidence { discrete: vec![("S".into(), "s9".into())], ..ClgEvidence::default() };
@@ -881,7 +887,7 @@ fn augmented_clg_moments_match_brute_force_integration() {
 
 #[test]
 fn likelihood_weighting_handles_softmax_nodes() {
-    use super::likelihood_weighting::likelihood_weighting_augmented;
+    use crate::pgm::infer::likelihood_weighting::likelihood_weighting_augmented;
     let net = small_augmented();
     let engine = crate::runtime::Engine::cpu();
     let evidence = ClgEvidence {
@@ -905,7 +911,7 @@ fn likelihood_weighting_handles_softmax_nodes() {
 
 #[test]
 fn augmented_json_round_trips_and_rejects_bad_softmax_nodes() {
-    let net = super::crop();
+    let net = crate::pgm::crop();
     let text = json::write_augmented(&net).unwrap();
     let back = json::parse_augmented(&text, "crop").unwrap();
     assert_eq!(back, net);
@@ -920,8 +926,8 @@ fn augmented_json_round_trips_and_rejects_bad_softmax_nodes() {
 }
 
 /// D -> A (linear); R = f_D(A) + noise and Q = exp(-R) + noise (nonlinear, Q a child of R).
-fn nonlinear_net(f: [super::NonlinearFn; 2]) -> super::AugmentedClg {
-    use super::{NonlinearCpd, NonlinearFn, NonlinearNode};
+fn nonlinear_net(f: [crate::pgm::NonlinearFn; 2]) -> crate::pgm::AugmentedClg {
+    use crate::pgm::{NonlinearCpd, NonlinearFn, NonlinearNode};
     let discrete = BayesNet {
         name: "nl".into(),
         variables: vec![Variable { name: "D".into(), states: vec!["d0".into(), "d1".into()] }],
@@ -943,14 +949,14 @@ fn nonlinear_net(f: [super::NonlinearFn; 2]) -> super::AugmentedClg {
         continuous_parents: vec![0],
         table: vec![NonlinearCpd { f: f0, variance: 0.04 }, NonlinearCpd { f: f1, variance: 0.09 }],
     };
-    let exp = super::Expr::parse("exp(-R)", &["R".to_string()]).unwrap();
+    let exp = crate::pgm::Expr::parse("exp(-R)", &["R".to_string()]).unwrap();
     let q = NonlinearNode {
         name: "Q".into(),
         discrete_parents: vec![],
         continuous_parents: vec![1],
         table: vec![NonlinearCpd { f: NonlinearFn::Expression(exp), variance: 0.01 }],
     };
-    super::AugmentedClg {
+    crate::pgm::AugmentedClg {
         clg: ClgNet { name: "nl".into(), discrete, continuous: vec![a] },
         softmax: Vec::new(),
         nonlinear: vec![r, q],
@@ -996,9 +1002,9 @@ fn nonlinear_prior_by_grid(moments: impl Fn(f64, f64, f64) -> (f64, f64)) -> (f6
 
 #[test]
 fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
-    use super::augmented::infer;
-    use super::enumerate::Stop;
-    use super::{Expr, NonlinearFn};
+    use crate::pgm::infer::augmented::infer;
+    use crate::pgm::infer::enumerate::Stop;
+    use crate::pgm::{Expr, NonlinearFn};
     use crate::quadrature::Rule;
     let engine = crate::runtime::Engine::cpu();
     let a = vec!["A".to_string()];
@@ -1010,7 +1016,7 @@ fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
     // mixture's mean and variance of R and Q are the exact ones, up to quadrature.
     let rule = Rule::GaussHermite { n: 40 };
     let post = infer(&engine, &net, &ClgEvidence::default(), &rule, Stop::default()).unwrap();
-    let tree = super::AugmentedJunctionTree::build(&net, &rule).unwrap();
+    let tree = crate::pgm::AugmentedJunctionTree::build(&net, &rule).unwrap();
     let in_tree = tree.infer(&engine, &ClgEvidence::default()).unwrap();
     let (er, var_r) = nonlinear_prior_by_grid(|_, f, noise| (f, f * f + noise));
     close(post.mean[1], er, 1e-8, "E[R]");
@@ -1028,7 +1034,7 @@ fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
     let net = nonlinear_net([lin("2 * A - 1"), lin("-A + 0.5")]);
     let evidence = ClgEvidence { continuous: vec![("R".into(), 0.7)], ..ClgEvidence::default() };
     let post = infer(&engine, &net, &evidence, &Rule::Unscented3, Stop::default()).unwrap();
-    let in_tree = super::AugmentedJunctionTree::build(&net, &Rule::Unscented3).unwrap().infer(&engine, &evidence);
+    let in_tree = crate::pgm::AugmentedJunctionTree::build(&net, &Rule::Unscented3).unwrap().infer(&engine, &evidence);
     let in_tree = in_tree.unwrap();
     let clg = with_linear_r(&net.clg);
     let exact = ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
@@ -1057,19 +1063,19 @@ fn nonlinear_cpds_get_exact_moments_and_linear_ones_exact_posteriors() {
 
 #[test]
 fn likelihood_weighting_samples_nonlinear_nodes() {
-    use super::likelihood_weighting::likelihood_weighting_augmented;
-    use super::{Expr, NonlinearFn};
+    use crate::pgm::infer::likelihood_weighting::likelihood_weighting_augmented;
+    use crate::pgm::{Expr, NonlinearFn};
     let a = vec!["A".to_string()];
     let f = |t: &str| NonlinearFn::Expression(Expr::parse(t, &a).unwrap());
     let net = nonlinear_net([f("sqrt(A^2 + 1)"), f("sin(2 * A)")]);
     let engine = crate::runtime::Engine::cpu();
     let lw = likelihood_weighting_augmented(&engine, &net, &ClgEvidence::default(), 200_000, 3).unwrap();
-    let exact = super::augmented::infer(
+    let exact = crate::pgm::infer::augmented::infer(
         &engine,
         &net,
         &ClgEvidence::default(),
         &crate::quadrature::Rule::GaussHermite { n: 40 },
-        super::enumerate::Stop::default(),
+        crate::pgm::infer::enumerate::Stop::default(),
     )
     .unwrap();
     // A and R have exact moments under the quadrature; Q = exp(-R) is computed from R's
@@ -1084,7 +1090,7 @@ fn likelihood_weighting_samples_nonlinear_nodes() {
 
 #[test]
 fn nonlinear_nodes_round_trip_through_json() {
-    use super::{Expr, NonlinearFn};
+    use crate::pgm::{Expr, NonlinearFn};
     let a = vec!["A".to_string()];
     let f = |t: &str| NonlinearFn::Expression(Expr::parse(t, &a).unwrap());
     let net = nonlinear_net([f("sqrt(A^2 + 1)"), f("sin(2 * A)")]);
@@ -1097,13 +1103,13 @@ fn nonlinear_nodes_round_trip_through_json() {
     assert!(json::write_augmented(&closure).unwrap_err().to_string().contains("closure"));
 }
 
-/// A random augmented network ([`super::random_augmented`]: 4 binary discrete, 6 continuous
+/// A random augmented network ([`crate::pgm::random_augmented`]: 4 binary discrete, 6 continuous
 /// of which 2 observed, 2 observed softmax nodes) with a nonlinear node `N` over X0 and X1, an
 /// observed softmax node over `N` and X3, and an unobserved one, `U`, over X4 and `N`.
-fn random_augmented(seed: u64) -> (super::AugmentedClg, ClgEvidence) {
-    use super::{Expr, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode};
-    let spec = super::RandomClg { discrete: 4, continuous: 6, states: 2, max_parents: 2, observed: 2 };
-    let (mut net, mut evidence) = super::random_augmented(&spec, 2, seed).unwrap();
+fn random_augmented(seed: u64) -> (crate::pgm::AugmentedClg, ClgEvidence) {
+    use crate::pgm::{Expr, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode};
+    let spec = crate::pgm::RandomClg { discrete: 4, continuous: 6, states: 2, max_parents: 2, observed: 2 };
+    let (mut net, mut evidence) = crate::pgm::random_augmented(&spec, 2, seed).unwrap();
     let names: Vec<String> = ["X0", "X1"].map(String::from).to_vec();
     let expr = |t: &str| NonlinearFn::Expression(Expr::parse(t, &names).unwrap());
     net.nonlinear.push(NonlinearNode {
@@ -1136,14 +1142,14 @@ fn random_augmented(seed: u64) -> (super::AugmentedClg, ClgEvidence) {
 
 #[test]
 fn augmented_junction_tree_agrees_with_exhaustive_enumeration() {
-    use super::enumerate::Stop;
+    use crate::pgm::infer::enumerate::Stop;
     use crate::quadrature::Rule;
     let engine = crate::runtime::Engine::cpu();
     let rule = Rule::GaussHermite { n: 6 };
     for seed in 1..=6 {
         let (net, evidence) = random_augmented(seed);
         net.validate().unwrap();
-        let tree = super::AugmentedJunctionTree::build(&net, &rule).unwrap();
+        let tree = crate::pgm::AugmentedJunctionTree::build(&net, &rule).unwrap();
         // Each observed softmax node alone (exact up to quadrature in both), then all together
         // (tilted one after another in both).
         let mut cases: Vec<ClgEvidence> = evidence
@@ -1162,7 +1168,7 @@ fn augmented_junction_tree_agrees_with_exhaustive_enumeration() {
         let moved = moved.fold(0.0, f64::max);
         assert!(moved > 1e-2, "seed {seed}: the softmax evidence moved the posterior by {moved} only");
         for case in &cases {
-            let want = super::augmented::infer(&engine, &net, case, &rule, Stop::default()).unwrap();
+            let want = crate::pgm::infer::augmented::infer(&engine, &net, case, &rule, Stop::default()).unwrap();
             let got = tree.infer(&engine, case).unwrap();
             let what = |s: &str| format!("seed {seed}, evidence {:?}: {s}", case.discrete);
             assert!(want.exhausted && want.hypotheses == 16);
@@ -1190,7 +1196,7 @@ fn augmented_junction_tree_agrees_with_exhaustive_enumeration() {
 
 /// [`nonlinear_net`] without Q and with a linear child of the nonlinear R:
 /// `Y = 2 R - A + 1 + N(0, 0.25)` (continuous node 1; R is node 2 in the combined numbering).
-fn linear_child_net(f: [super::NonlinearFn; 2]) -> super::AugmentedClg {
+fn linear_child_net(f: [crate::pgm::NonlinearFn; 2]) -> crate::pgm::AugmentedClg {
     let mut net = nonlinear_net(f);
     net.nonlinear.truncate(1);
     net.clg.continuous.push(ContinuousNode {
@@ -1204,9 +1210,9 @@ fn linear_child_net(f: [super::NonlinearFn; 2]) -> super::AugmentedClg {
 
 #[test]
 fn linear_children_of_nonlinear_nodes() {
-    use super::enumerate::Stop;
-    use super::likelihood_weighting::likelihood_weighting_augmented;
-    use super::{AugmentedJunctionTree, Expr, NonlinearFn};
+    use crate::pgm::infer::enumerate::Stop;
+    use crate::pgm::infer::likelihood_weighting::likelihood_weighting_augmented;
+    use crate::pgm::{AugmentedJunctionTree, Expr, NonlinearFn};
     use crate::quadrature::Rule;
     let engine = crate::runtime::Engine::cpu();
     let a = vec!["A".to_string()];
@@ -1221,7 +1227,7 @@ fn linear_children_of_nonlinear_nodes() {
     let exact = ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
     let tree = AugmentedJunctionTree::build(&net, &rule).unwrap();
     let in_tree = tree.infer(&engine, &evidence).unwrap();
-    let enumerated = super::augmented::infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
+    let enumerated = crate::pgm::infer::augmented::infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
     // Re-linearising a linear f under the posterior finds the same regression.
     let relinearized = tree.clone().relinearize(3).infer(&engine, &evidence).unwrap();
     for post in [&in_tree, &enumerated, &relinearized] {
@@ -1258,7 +1264,7 @@ fn linear_children_of_nonlinear_nodes() {
     close(prior.variance[1], var_y, 1e-8, "Var Y");
     // Given Y, the tree and the enumeration run the same approximation.
     let post = tree.infer(&engine, &evidence).unwrap();
-    let enumerated = super::augmented::infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
+    let enumerated = crate::pgm::infer::augmented::infer(&engine, &net, &evidence, &rule, Stop::default()).unwrap();
     close(post.marginals[0][1], enumerated.marginals[0][1], 1e-10, "P(D = d1 | Y)");
     for x in 0..3 {
         close(post.mean[x], enumerated.mean[x], 1e-10, "mean given Y");

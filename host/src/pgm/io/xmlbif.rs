@@ -19,19 +19,19 @@
 //! `PROPERTY` elements and XML comments are skipped, and a `<!DOCTYPE>` with the format's DTD is
 //! allowed, as JavaBayes writes one.
 //!
-//! The rest of the module is what this reader and [`super::hugin`] share: both name a child and
+//! The rest of the module is what this reader and [`crate::pgm::io::hugin`] share: both name a child and
 //! its parents and give one flat table, so the checks that need the whole file live here once.
 
 use std::collections::HashMap;
 use std::path::Path;
 
-use super::bif::ROW_SUM_TOLERANCE;
-use super::network::{BayesNet, Cpt, Variable};
+use crate::pgm::model::network::ROW_SUM_TOLERANCE;
+use crate::pgm::model::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{BelError, Result, invalid};
 
 /// Reads an XMLBIF file; errors name the file and line.
 pub fn read(path: &Path) -> Result<BayesNet> {
-    let text = super::source::read_text(path)?;
+    let text = crate::pgm::io::source::read_text(path)?;
     parse(&text, &path.display().to_string())
 }
 
@@ -249,7 +249,8 @@ fn parent_states(mut config: usize, parents: &[usize], variables: &[Variable]) -
 #[cfg(test)]
 pub(super) mod tests {
     use super::*;
-    use crate::pgm::{bif, elimination};
+    use crate::pgm::infer::elimination;
+    use crate::pgm::io::bif;
 
     pub(crate) fn data(name: &str) -> std::path::PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks").join(name)

@@ -10,7 +10,7 @@
 
 use bel_kernels::table_ops::{LOG_ZERO, NONE, Step, TableOp};
 
-use super::factor::Factor;
+use crate::pgm::model::factor::Factor;
 use crate::runtime::{Engine, Result, invalid};
 
 /// One case's evidence: a likelihood over the states of each listed variable (hard evidence is

@@ -8,52 +8,9 @@
 
 use std::path::Path;
 
-use super::elimination::{Explanation, max_product_assignment};
-use super::factor::{Factor, MAX_ENTRIES};
-use super::junction_tree::JunctionTree;
+use crate::pgm::model::factor::{Factor, MAX_ENTRIES};
+use crate::pgm::model::markov::MarkovNet;
 use crate::runtime::{Result, invalid};
-
-/// A model as a UAI file gives it: cardinalities and factors whose product is the unnormalised
-/// joint. A `BAYES` file's CPTs are read the same way (their product is the joint, with total
-/// 1), so inference needs no second type.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MarkovNet {
-    pub cards: Vec<usize>,
-    pub factors: Vec<Factor>,
-}
-
-impl MarkovNet {
-    pub fn junction_tree(&self) -> Result<JunctionTree> {
-        JunctionTree::from_factors(self.cards.clone(), &self.factors)
-    }
-
-    /// The competition's MAP task: an assignment maximising the product of the factors given
-    /// hard evidence, by max-product elimination.
-    pub fn most_probable_explanation(&self, evidence: &[(usize, usize)]) -> Result<Explanation> {
-        max_product_assignment(&self.cards, &self.factors, evidence)
-    }
-
-    /// The natural log of the product of the factors at a full assignment, which is how MAP
-    /// answers are compared (ties are common). Errors on a wrong length or a state out of range.
-    pub fn log_score(&self, states: &[usize]) -> Result<f64> {
-        if states.len() != self.cards.len() || states.iter().zip(&self.cards).any(|(&s, &k)| s >= k) {
-            return Err(invalid(format!(
-                "an assignment of {} states does not fit {} variables with cardinalities {:?}",
-                states.len(),
-                self.cards.len(),
-                self.cards
-            )));
-        }
-        Ok(self
-            .factors
-            .iter()
-            .map(|f| {
-                let at = f.vars().iter().zip(f.cards()).fold(0, |i, (&v, &k)| i * k + states[v]);
-                f.log_values()[at]
-            })
-            .sum())
-    }
-}
 
 /// A `.PR` answer: `log10 Z(e)` as printed, and half a unit in its last printed digit, the
 /// most that the printing can have rounded away (the files print six significant digits, so
@@ -214,7 +171,7 @@ pub fn parse_pr(text: &str, source: &str) -> Result<PrAnswer> {
 }
 
 fn read(path: &Path) -> Result<String> {
-    super::source::read_text(path)
+    crate::pgm::io::source::read_text(path)
 }
 
 /// The tokens of a file with their line numbers, read front to back.
@@ -284,6 +241,7 @@ mod tests {
     use std::time::Instant;
 
     use super::*;
+    use crate::pgm::infer::junction_tree::JunctionTree;
 
     /// The problems this tree solves in about two seconds or less; the others but linkage_14
     /// (whose tree does not fit in memory) take 5 to 40 s each and are checked by

@@ -6,8 +6,8 @@
 use std::io::Read;
 use std::path::Path;
 
-use super::clg::AugmentedClg;
-use super::{BayesNet, ClgNet};
+use crate::pgm::AugmentedClg;
+use crate::pgm::{BayesNet, ClgNet};
 use crate::runtime::{Result, invalid, limits};
 
 /// One evidence case by name.

@@ -45,28 +45,20 @@
 //!
 //! A collect finds the potentials that mention a variable through an index, so each
 //! elimination costs its own potentials; the strong order comes from the shared sparse
-//! triangulation ([`crate::pgm::triangulation`]).
+//! triangulation ([`crate::pgm::infer::triangulation`]).
 
-use crate::pgm::factor::decode;
+use crate::pgm::model::factor::decode;
 use std::collections::BTreeSet;
 
-use super::model::{ClgNet, chain_joint};
-use crate::pgm::elimination::{eliminate_each, sum_out_product};
-use crate::pgm::factor::Factor;
-use crate::pgm::triangulation::{Heuristic, greedy};
+use crate::pgm::infer::elimination::{eliminate_each, sum_out_product};
+use crate::pgm::infer::triangulation::{Heuristic, greedy};
+use crate::pgm::model::clg::{ClgNet, chain_joint};
+use crate::pgm::model::evidence::ClgEvidence;
+use crate::pgm::model::factor::Factor;
 use crate::runtime::{Result, invalid};
 
 /// The most floating-point numbers one CG potential may hold before inference refuses.
 pub const MAX_POTENTIAL_SIZE: usize = 1 << 26;
-
-/// Evidence for one inference, by name: hard discrete states, soft (likelihood) vectors on
-/// discrete variables, and observed values of continuous variables.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct ClgEvidence {
-    pub discrete: Vec<(String, String)>,
-    pub soft: Vec<(String, Vec<f64>)>,
-    pub continuous: Vec<(String, f64)>,
-}
 
 /// One Gaussian component of a continuous posterior: `(weight, mean, variance)`.
 pub type Component = (f64, f64, f64);
@@ -257,7 +249,7 @@ impl ClgJunctionTree {
     /// root of a collect that eliminates everything else): for each of its configurations a
     /// log weight and a Gaussian over `keep` (in that order). The potential ranges over `dvars`
     /// too, so that a factor over those and `keep` can be multiplied in afterwards; that is how
-    /// the softmax factors of [`super::augmented_junction_tree`] enter the tree. The discrete
+    /// the softmax factors of [`crate::pgm::infer::augmented_junction_tree`] enter the tree. The discrete
     /// factors the collect leaves elsewhere come with it, to be summed with the CPTs.
     pub(crate) fn kept_joint(&self, resolved: &Resolved, keep: &[usize], dvars: &[usize]) -> Result<KeptJoint> {
         let net = &self.net;

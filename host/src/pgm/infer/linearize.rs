@@ -21,23 +21,24 @@
 //!
 //! The prior is the right place to linearise where the evidence says little about the parents;
 //! where it pins them down (a nonlinear sensor that is read), a regression fitted over the whole
-//! prior is poor near the posterior. [`super::AugmentedJunctionTree::relinearize`] fits it
+//! prior is poor near the posterior. [`crate::pgm::AugmentedJunctionTree::relinearize`] fits it
 //! again under the parents' posterior, iterated, which is what an iterated posterior
 //! linearisation filter does; `regression` serves both.
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 
-use super::augmented::{AugmentedClg, NonlinearCpd, NonlinearNode};
-use super::model::{ClgNet, ContinuousNode, LinearGaussian};
-use super::strong_junction_tree::{ClgEvidence, ClgJunctionTree, resolve};
-use crate::pgm::factor::decode;
+use crate::pgm::infer::strong_junction_tree::{ClgJunctionTree, resolve};
+use crate::pgm::model::augmented::{AugmentedClg, NonlinearCpd, NonlinearNode};
+use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian};
+use crate::pgm::model::evidence::ClgEvidence;
+use crate::pgm::model::factor::decode;
 use crate::quadrature::{Gaussian, Rule, nonlinear_joint};
 use crate::runtime::{Result, invalid};
 
 /// The CLG network of `net`'s linear nodes followed by its nonlinear nodes as linear-Gaussian
 /// ones (continuous node `nc + i` is nonlinear node `i`, the numbering of
-/// [`super::SoftmaxNode::continuous_parents`]), linearised with `rule`. Errors on an invalid
+/// [`crate::pgm::SoftmaxNode::continuous_parents`]), linearised with `rule`. Errors on an invalid
 /// network, a nonlinear node whose parents' prior covariance is singular under some
 /// configuration, and an `f` that is not finite at a quadrature point.
 pub fn linearize(net: &AugmentedClg, rule: &Rule) -> Result<ClgNet> {

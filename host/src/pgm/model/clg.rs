@@ -4,8 +4,8 @@
 //! discrete parents. Discrete variables have discrete parents only, which is what keeps every
 //! posterior a finite mixture of Gaussians.
 
-use crate::pgm::factor::MAX_ENTRIES;
-use crate::pgm::network::BayesNet;
+use crate::pgm::model::factor::MAX_ENTRIES;
+use crate::pgm::model::network::BayesNet;
 use crate::runtime::{Result, invalid};
 
 /// The number of joint states of variables with these cardinalities, or `None` when that
