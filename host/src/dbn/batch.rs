@@ -170,12 +170,12 @@ impl<'e> BkBatch<'e> {
             let factors = lowered.model.factors(&inputs, observation, &[])?;
             cases.push(factors.into_iter().map(|(slot, t)| (slot, t.to_vec())).collect());
         }
-        let outcomes = lowered.plan.run(Some(self.engine), &cases)?;
+        let outcomes = lowered.plan.run(self.engine, &cases)?;
         let totals: Vec<Option<f64>> = match (&self.overlap, self.beliefs.is_empty()) {
             (Some(o), false) => {
                 let cases: Vec<Likelihoods> =
                     self.beliefs.iter().map(|b| b.iter().cloned().enumerate().collect()).collect();
-                o.plan.run(Some(self.engine), &cases)?.into_iter().map(|o| o.map(|o| o.log_prob_evidence)).collect()
+                o.plan.run(self.engine, &cases)?.into_iter().map(|o| o.map(|o| o.log_prob_evidence)).collect()
             }
             _ => vec![Some(0.0); self.sequences],
         };

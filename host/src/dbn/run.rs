@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use super::boyen_koller::{BkFilter, Clusters, kl_divergence};
 use super::exact::ExactFilter;
+use super::filter::Filter;
 use super::model::Dbn;
 use super::particle::ParticleFilter;
 use crate::runtime::{Engine, Result};
@@ -103,30 +104,6 @@ pub struct Summary {
 pub const CHUNK: usize = 4096;
 
 /// The filter [`track_stream`] runs.
-enum Running<'e> {
-    Exact(Box<ExactFilter>),
-    Bk(Box<BkFilter>),
-    Pf(Box<ParticleFilter<'e>>),
-}
-
-impl Running<'_> {
-    fn step(&mut self, obs: &[Option<usize>]) -> Result<f64> {
-        match self {
-            Running::Exact(f) => f.step(obs),
-            Running::Bk(f) => f.step(obs),
-            Running::Pf(f) => f.step(obs),
-        }
-    }
-
-    fn marginals(&self) -> &[Vec<f64>] {
-        match self {
-            Running::Exact(f) => f.marginals(),
-            Running::Bk(f) => f.marginals(),
-            Running::Pf(f) => f.marginals(),
-        }
-    }
-}
-
 /// [`track_with`] over a stream of slices read [`CHUNK`] at a time: `each(t, marginals, kl)`
 /// gets every slice's filtered marginals as soon as its chunk is done, with its divergence
 /// from exact filtering where that is computed (see [`Track::kl`]), so memory stays flat
@@ -141,11 +118,11 @@ pub fn track_stream(
     mut each: impl FnMut(usize, &[Vec<f64>], Option<f64>) -> Result<()>,
 ) -> Result<Summary> {
     let start = Instant::now();
-    let mut f = match method {
-        Method::Exact => Running::Exact(Box::new(ExactFilter::new(dbn)?)),
-        Method::Bk(clusters) => Running::Bk(Box::new(BkFilter::new(dbn, clusters)?)),
+    let mut f: Box<dyn Filter + '_> = match method {
+        Method::Exact => Box::new(ExactFilter::new(dbn)?),
+        Method::Bk(clusters) => Box::new(BkFilter::new(dbn, clusters)?),
         &Method::Pf { particles, likelihood_weighted } => {
-            Running::Pf(Box::new(ParticleFilter::new(dbn, engine, particles, likelihood_weighted, seed)?))
+            Box::new(ParticleFilter::new(dbn, engine, particles, likelihood_weighted, seed)?)
         }
     };
     let mut seconds = start.elapsed().as_secs_f64();
@@ -194,11 +171,7 @@ pub fn track_stream(
         }
         steps += chunk.len();
     }
-    let (log_likelihood, largest_clique) = match &f {
-        Running::Exact(f) => (f.log_likelihood(), f.largest_clique()),
-        Running::Bk(f) => (f.log_likelihood(), f.largest_clique()),
-        Running::Pf(f) => (f.log_likelihood(), 0),
-    };
+    let (log_likelihood, largest_clique) = (f.log_likelihood(), f.largest_clique());
     Ok(Summary { steps, log_likelihood, seconds, compared, kl_seconds, largest_clique })
 }
 

@@ -11,7 +11,7 @@
 
 use crate::pgm::Factor;
 use crate::pgm::infer::propagation::{Plan, Shape};
-use crate::pgm::infer::triangulation::{Heuristic, greedy};
+use crate::pgm::infer::triangulation::{CliqueTree, Heuristic, clique_tree, greedy};
 use crate::runtime::{Result, invalid};
 
 /// Cliques of a min-fill triangulation of the scopes' interaction graph, joined by a maximum
@@ -115,17 +115,12 @@ impl StepTree {
         // lower index.
         let present: Vec<usize> = (0..n).filter(|&v| present[v]).collect();
         let eliminated = greedy(scopes.iter().map(Vec::as_slice), &present, cards, Heuristic::MinFill, None);
-        let mut cliques: Vec<Vec<usize>> = Vec::new();
-        for (v, mut c) in eliminated {
-            c.push(v);
-            c.sort_unstable();
-            if !cliques.iter().any(|d| c.iter().all(|v| d.contains(v))) {
-                cliques.retain(|d| !d.iter().all(|v| c.contains(v)));
-                cliques.push(c);
-            }
-        }
+        // The junction tree of the elimination's maximal cliques, root first (the one builder
+        // every junction tree in bel uses).
+        let CliqueTree { mut cliques, mut parent } = clique_tree(&eliminated);
         if cliques.is_empty() {
             cliques.push(Vec::new());
+            parent.push(None);
         }
         let mut sizes = Vec::with_capacity(cliques.len());
         for c in &cliques {
@@ -134,26 +129,8 @@ impl StepTree {
                 _ => return Err(invalid(format!("a clique over {} variables is too large to tabulate", c.len()))),
             }
         }
-        // Prim's maximum spanning tree on separator sizes; separators of size 0 join components.
         let k = cliques.len();
-        let sep = |a: usize, b: usize| cliques[a].iter().filter(|v| cliques[b].contains(v)).count();
-        let mut parent = vec![None; k];
-        let mut in_tree = vec![false; k];
-        let mut best: Vec<(usize, usize)> = (0..k).map(|c| (sep(0, c), 0)).collect();
-        in_tree[0] = true;
-        let mut schedule = vec![0];
-        for _ in 1..k {
-            let c = (0..k).filter(|&c| !in_tree[c]).max_by_key(|&c| (best[c].0, usize::MAX - c)).unwrap_or(0);
-            in_tree[c] = true;
-            parent[c] = Some(best[c].1);
-            schedule.push(c);
-            for d in (0..k).filter(|&d| !in_tree[d]) {
-                let s = sep(c, d);
-                if s > best[d].0 {
-                    best[d] = (s, c);
-                }
-            }
-        }
+        let schedule: Vec<usize> = (0..k).collect();
         let mut children = vec![Vec::new(); k];
         let mut up_map = vec![Vec::new(); k];
         let mut down_map = vec![Vec::new(); k];

@@ -5,9 +5,6 @@ use glam::Vec3;
 
 use crate::runtime::{BelError, Binding, Engine, Result, dispatch, invalid};
 
-/// Queries per window granule: keeps every binding's offset a multiple of 256 bytes.
-const GRANULE: usize = 256;
-
 impl Engine {
     /// The closest point of `bvh`'s mesh to each query (see `bel_kernels::closest_point`): the
     /// CPU twin on a CPU engine, the WGSL kernel on a GPU, one query per invocation. Errors on a
@@ -44,8 +41,8 @@ impl Engine {
             let q = gpu.upload(&packed);
             let out = gpu.storage(32 * n as u64);
             let mut enc = gpu.encoder();
-            let per = dispatch::items_per_window(limit, 32, GRANULE);
-            for (s, e) in dispatch::windows(n, per, GRANULE) {
+            let per = dispatch::items_per_window(limit, 32, dispatch::GRANULE);
+            for (s, e) in dispatch::windows(n, per, dispatch::GRANULE) {
                 let (s64, m) = (s as u64, (e - s) as u64);
                 let params = ClosestParams { count: m as u32, ..ClosestParams::default() };
                 let bindings = [

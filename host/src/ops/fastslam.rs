@@ -7,9 +7,6 @@ use bytemuck::Pod;
 
 use crate::runtime::{Binding, Engine, Gpu, Result, dispatch, invalid};
 
-/// Particles per window granule: keeps every per-particle binding offset 256-byte aligned.
-const GRANULE: usize = 256;
-
 /// A non-empty upload (WGSL bindings need at least one element).
 fn upload_nonempty<T: Pod + Default>(gpu: &Gpu, data: &[T]) -> wgpu::Buffer {
     if data.is_empty() { gpu.upload(&[T::default()]) } else { gpu.upload(data) }
@@ -43,10 +40,11 @@ impl Engine {
             let c = upload_nonempty(gpu, controls);
             let p = gpu.upload(&poses[..n]);
             let mut enc = gpu.encoder();
-            let per = dispatch::items_per_window(gpu.max_binding_bytes(), size_of::<SlamPose>(1) as usize, GRANULE);
+            let per =
+                dispatch::items_per_window(gpu.max_binding_bytes(), size_of::<SlamPose>(1) as usize, dispatch::GRANULE);
             let runs = dispatch::windows(params.n_controls as usize, MAX_CONTROLS_PER_DISPATCH, 1);
             for (c0, c1) in if runs.is_empty() { vec![(0, 0)] } else { runs } {
-                for (s, e) in dispatch::windows(n, per, GRANULE) {
+                for (s, e) in dispatch::windows(n, per, dispatch::GRANULE) {
                     let w = SlamParams {
                         particles: (e - s) as u32,
                         first_particle: params.first_particle + s as u32,
@@ -109,8 +107,8 @@ impl Engine {
             let d = gpu.storage(size_of::<f32>(n));
             let mut enc = gpu.encoder();
             let widest = size_of::<SlamLandmark>(no * k).max(size_of::<SlamPose>(1)) as usize;
-            let per = dispatch::items_per_window(gpu.max_binding_bytes(), widest, GRANULE);
-            for (s, e) in dispatch::windows(n, per, GRANULE) {
+            let per = dispatch::items_per_window(gpu.max_binding_bytes(), widest, dispatch::GRANULE);
+            for (s, e) in dispatch::windows(n, per, dispatch::GRANULE) {
                 let m = e - s;
                 let w = SlamParams { particles: m as u32, first_particle: params.first_particle + s as u32, ..*params };
                 let b = [

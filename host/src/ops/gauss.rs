@@ -3,9 +3,6 @@ use bel_kernels::gauss_logpdf::{GaussLogPdf, GaussParams, MAX_DIM, STATUS_NONFIN
 
 use crate::runtime::{BelError, Binding, Engine, Result, dispatch, invalid};
 
-/// Items per window granule: keeps every binding's offset a multiple of 256 bytes.
-const GRANULE: usize = 256;
-
 /// Why an item's density could not be evaluated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GaussFailure {
@@ -59,8 +56,8 @@ impl Engine {
             let c = gpu.upload(cov);
             let out = gpu.storage(8 * n as u64);
             let mut enc = gpu.encoder();
-            let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4 * tri.max(2), GRANULE);
-            for (s, e) in dispatch::windows(n, per, GRANULE) {
+            let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4 * tri.max(2), dispatch::GRANULE);
+            for (s, e) in dispatch::windows(n, per, dispatch::GRANULE) {
                 let m = (e - s) as u64;
                 let (s64, d, t) = (s as u64, dim as u64, tri as u64);
                 let params = GaussParams { count: m as u32, dim: dim as u32, pad0: 0, pad1: 0 };

@@ -7,10 +7,6 @@ use bel_kernels::moments::{
 use super::moments_batch::{SoftmaxBatch, TiltedBatch};
 use crate::runtime::{BelError, Binding, Engine, Result, dispatch, invalid};
 
-/// Components per window granule: keeps every per-component binding's offset a multiple of
-/// 256 bytes (the largest storage-offset alignment wgpu allows a device to ask for).
-const GRANULE: usize = 256;
-
 fn validate(batch: &SoftmaxBatch<'_>, points: &[f32], weights: &[f32]) -> Result<()> {
     let (d, k) = (batch.dim, batch.classes);
     if !(1..=MAX_DIM).contains(&d) {
@@ -124,8 +120,8 @@ impl Engine {
             let lanes = lanes_per_component(weights.len());
             let per_workgroup = (WG / lanes) as u64;
             let mut enc = gpu.encoder();
-            let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4 * OUT_STRIDE, GRANULE);
-            for (s, e) in dispatch::windows(n, per, GRANULE) {
+            let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4 * OUT_STRIDE, dispatch::GRANULE);
+            for (s, e) in dispatch::windows(n, per, dispatch::GRANULE) {
                 let (s, m) = (s as u64, (e - s) as u64);
                 let params = MomentsParams {
                     count: m as u32,

@@ -4,6 +4,12 @@
 
 use super::error::{BelError, Result};
 
+/// Items per window granule of the kernels whose bindings hold whole 4-byte words per item:
+/// windows of a multiple of 256 items keep every binding's byte offset a multiple of 256, the
+/// largest storage-offset alignment wgpu lets a device ask for. (`rng` and the weights
+/// reduction use coarser granules of their own, for their per-block layouts.)
+pub const GRANULE: usize = 256;
+
 /// Workgroup grid for `workgroups` workgroups: x capped at `max_per_dim`, the rest folded into
 /// y. Kernels compute their linear index as `gid.x + gid.y * nwg.x * WG` and guard it.
 pub fn grid(workgroups: u32, max_per_dim: u32) -> Result<[u32; 3]> {

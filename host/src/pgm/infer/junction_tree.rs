@@ -204,7 +204,7 @@ impl JunctionTree {
     /// is the same as hard evidence.
     pub fn calibrate_soft(&self, hard: &[(&str, &str)], soft: &[(&str, Vec<f64>)]) -> Result<Calibrated> {
         let case = self.likelihoods(hard, soft)?;
-        self.propagate(None, std::slice::from_ref(&case))?.pop().flatten().ok_or_else(|| {
+        self.propagate(&Engine::cpu(), std::slice::from_ref(&case))?.pop().flatten().ok_or_else(|| {
             if soft.is_empty() {
                 impossible(hard)
             } else {
@@ -272,7 +272,7 @@ impl JunctionTree {
         }
         let case: Likelihoods =
             observed.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(self.cards[v], s)))).collect();
-        let out = self.plan.run(None, std::slice::from_ref(&case))?.pop().flatten().ok_or_else(|| {
+        let out = self.plan.run(&Engine::cpu(), std::slice::from_ref(&case))?.pop().flatten().ok_or_else(|| {
             let pairs: Vec<String> = hard.iter().map(|(v, s)| format!("{v}={s}")).collect();
             invalid(format!("evidence {} is impossible: its total weight is 0", pairs.join(", ")))
         })?;
@@ -285,7 +285,7 @@ impl JunctionTree {
     /// built from a network, a case without evidence has `log_prob_evidence` 0 exactly, as in
     /// [`JunctionTree::calibrate`].
     pub fn calibrate_batch(&self, engine: &Engine, cases: &[Likelihoods]) -> Result<Vec<Option<Calibrated>>> {
-        self.propagate(Some(engine), cases)
+        self.propagate(engine, cases)
     }
 
     /// Each clique's posterior joint given hard evidence, normalised, over the variables of
@@ -295,7 +295,7 @@ impl JunctionTree {
         self.plan.beliefs(&case, &self.cards, &self.cliques)?.ok_or_else(|| impossible(hard))
     }
 
-    fn propagate(&self, engine: Option<&Engine>, cases: &[Likelihoods]) -> Result<Vec<Option<Calibrated>>> {
+    fn propagate(&self, engine: &Engine, cases: &[Likelihoods]) -> Result<Vec<Option<Calibrated>>> {
         let outcomes = self.plan.run(engine, cases)?;
         Ok(outcomes
             .into_iter()

@@ -265,21 +265,18 @@ impl Plan {
 
     /// Propagates every case: on the CPU in f64, on a GPU engine in f32. `None` for a case
     /// whose evidence has probability 0.
-    pub(crate) fn run(&self, engine: Option<&Engine>, cases: &[Likelihoods]) -> Result<Vec<Option<Outcome>>> {
+    pub(crate) fn run(&self, engine: &Engine, cases: &[Likelihoods]) -> Result<Vec<Option<Outcome>>> {
         let (steps, mut messages) = self.prepare(cases)?;
         let mut logs = vec![0.0; cases.len() * self.log_len];
-        match engine {
-            Some(e) => e.table_plan(
-                &steps,
-                &self.index,
-                &self.potentials,
-                self.message_len,
-                self.log_len,
-                &mut messages,
-                &mut logs,
-            )?,
-            None => bel_kernels::table_ops::run_plan(&steps, &self.index, &self.potentials, &mut messages, &mut logs),
-        }
+        engine.table_plan(
+            &steps,
+            &self.index,
+            &self.potentials,
+            self.message_len,
+            self.log_len,
+            &mut messages,
+            &mut logs,
+        )?;
         let impossible = f64::from(LOG_ZERO) / 2.0;
         Ok(messages
             .chunks(self.message_len.max(1))
