@@ -11,14 +11,11 @@ use clap::Args;
 use serde_json::{Map, Value, json};
 
 use bel::Engine;
-use bel::pgm::infer::augmented;
 use bel::pgm::io::cases::{Case, CaseReader, Vocabulary};
 use bel::pgm::io::uai;
-use bel::pgm::io::{bif, hugin, json, source, xmlbif};
 use bel::pgm::{
-    AugmentedClg, AugmentedJunctionTree, BayesNet, ClgEvidence, ClgJunctionTree, ClgNet, ClgPosterior, Enumerator,
-    JunctionTree, Likelihoods, MarkovNet, Stop, likelihood_weighting, likelihood_weighting_augmented,
-    most_probable_explanation,
+    Answer, AugmentedClg, BayesNet, ClgEvidence, ClgNet, How, Likelihoods, MarkovNet, Method, Model, Options, Query,
+    most_probable_explanation, read_model,
 };
 
 use super::engine::EngineArgs;
@@ -82,22 +79,9 @@ fn parse_rule(text: &str) -> CliResult<bel::quadrature::Rule> {
 }
 
 /// What `--method` asks for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Method {
-    Exact,
-    Enumerate(usize),
-    Lw(usize),
-}
-
 fn parse_method(text: &str) -> CliResult<Method> {
-    let bad = || CliError::Usage(format!("unknown --method {text:?}: exact, enumerate:K or lw:N (K, N > 0)"));
-    let count = |n: &str| n.parse::<usize>().ok().filter(|&n| n > 0).ok_or_else(bad);
-    match text.split_once(':') {
-        None if text == "exact" => Ok(Method::Exact),
-        Some(("enumerate", k)) => Ok(Method::Enumerate(count(k)?)),
-        Some(("lw", n)) => Ok(Method::Lw(count(n)?)),
-        _ => Err(bad()),
-    }
+    text.parse()
+        .map_err(|_| CliError::Usage(format!("unknown --method {text:?}: exact, enumerate:K or lw:N (K, N > 0)")))
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -107,16 +91,6 @@ enum Format {
     UaiMar,
 }
 
-enum Model {
-    Discrete(BayesNet),
-    Clg(ClgNet),
-    /// A CLG network with softmax nodes.
-    Augmented(AugmentedClg),
-    Uai(MarkovNet),
-}
-
-const SUPPORTED: &str = ".bif, .xml, .xmlbif, .bifxml, .net, .uai, .json (each optionally followed by .gz)";
-
 pub fn run(a: InferArgs) -> CliResult<()> {
     let format = match a.format.trim().to_ascii_lowercase().as_str() {
         "json" => Format::Json,
@@ -124,7 +98,7 @@ pub fn run(a: InferArgs) -> CliResult<()> {
         "uai-mar" | "mar" => Format::UaiMar,
         other => return Err(CliError::Usage(format!("unknown --format {other:?}: use json, csv or uai-mar"))),
     };
-    let model = load(&a.network)?;
+    let model = read_model(&a.network)?;
     if a.mpe && format != Format::Json {
         return Err(CliError::Usage("--mpe is printed in JSON only: use --format json".into()));
     }
@@ -132,43 +106,36 @@ pub fn run(a: InferArgs) -> CliResult<()> {
     if method != Method::Exact && a.mpe {
         return Err(CliError::Usage("--mpe is exact: leave out --method or use --method exact".into()));
     }
-    match model {
-        Model::Uai(_) if method != Method::Exact => {
-            Err(CliError::Usage("--method enumerate and lw take Bayesian and CLG networks, not .uai models".into()))
+    if a.relinearize > 0 && !(matches!(model, Model::Augmented(_)) && method == Method::Exact) {
+        return Err(CliError::Usage("--relinearize is for --method exact (the augmented junction tree)".into()));
+    }
+    let options = Options { seed: a.seed, rule: parse_rule(&a.rule)?, relinearize: a.relinearize };
+    let query = match (&model, method) {
+        (Model::Markov(_), Method::Enumerate(_) | Method::LikelihoodWeighting(_)) => {
+            return Err(CliError::Usage(
+                "--method enumerate and lw take Bayesian and CLG networks, not .uai models".into(),
+            ));
         }
-        Model::Uai(net) => run_uai(&a, format, &net),
-        Model::Discrete(net) if method == Method::Exact => run_discrete(&a, format, &net),
+        _ => Query::new(&model, method, options)?,
+    };
+    match &model {
+        Model::Markov(net) => run_uai(&a, format, net, &query),
+        Model::Discrete(net) if method == Method::Exact => run_discrete(&a, format, net, &query),
         // A discrete network is a CLG network without continuous nodes.
         Model::Discrete(discrete) => {
-            run_clg(&a, format, &ClgNet { name: discrete.name.clone(), discrete, continuous: Vec::new() }, method)
+            let net = ClgNet { name: discrete.name.clone(), discrete: discrete.clone(), continuous: Vec::new() };
+            answer_cases(clg_engine(&a, method)?, &a, format, &net, &Vocabulary::of_clg(&net), &query, |_| Map::new())
         }
-        Model::Clg(net) => run_clg(&a, format, &net, method),
-        Model::Augmented(net) => run_augmented(&a, format, &net, method),
+        Model::Clg(net) => {
+            answer_cases(clg_engine(&a, method)?, &a, format, net, &Vocabulary::of_clg(net), &query, |_| Map::new())
+        }
+        Model::Augmented(net) => {
+            let names = Vocabulary::of_augmented(net);
+            answer_cases(a.engine.engine()?, &a, format, &net.clg, &names, &query, |answer| {
+                augmented_json(&a, net, answer)
+            })
+        }
     }
-}
-
-fn load(path: &Path) -> CliResult<Model> {
-    let ext = source::format_extension(path).ok_or_else(|| {
-        CliError::Usage(format!(
-            "{}: no extension to tell the network format by; supported: {SUPPORTED}",
-            path.display()
-        ))
-    })?;
-    let name = path.display().to_string();
-    let split = |net: ClgNet| if net.continuous.is_empty() { Model::Discrete(net.discrete) } else { Model::Clg(net) };
-    Ok(match ext.as_str() {
-        "bif" => Model::Discrete(bif::read(path)?),
-        "xml" | "xmlbif" | "bifxml" => Model::Discrete(xmlbif::read(path)?),
-        "net" => split(hugin::parse(&source::read_text(path)?, &name)?),
-        "json" => {
-            let net = json::parse_augmented(&source::read_text(path)?, &name)?;
-            if net.softmax.is_empty() && net.nonlinear.is_empty() { split(net.clg) } else { Model::Augmented(net) }
-        }
-        "uai" => Model::Uai(uai::read_model(path)?),
-        other => {
-            return Err(CliError::Usage(format!("{name}: unknown network format .{other}; supported: {SUPPORTED}")));
-        }
-    })
 }
 
 /// `NAME=VALUE` items separated by commas.
@@ -239,7 +206,7 @@ fn discrete_json(net: &BayesNet, log_prob_evidence: f64, marginals: &[Vec<f64>])
     m
 }
 
-fn clg_json(net: &ClgNet, post: &ClgPosterior) -> Map<String, Value> {
+fn clg_json(net: &ClgNet, post: &Answer) -> Map<String, Value> {
     let mut m = discrete_json(&net.discrete, post.log_prob_evidence, &post.marginals);
     let continuous: Map<String, Value> = net
         .continuous
@@ -293,10 +260,10 @@ fn batch_format(format: Format) -> CliResult<()> {
     }
 }
 
-fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet) -> CliResult<()> {
+fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet, query: &Query) -> CliResult<()> {
     let names = Vocabulary::of_discrete(net);
     let base = command_line_case(a, &names)?;
-    let jt = JunctionTree::build(net)?;
+    let jt = query.junction_tree().expect("an exact query on a discrete network has its junction tree");
     if let Some(file) = &a.evidence_file {
         batch_format(format)?;
         let engine = a.engine.engine()?;
@@ -340,7 +307,7 @@ fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet) -> CliResult<()> 
         }
         return out.flush().map_err(io_error(Path::new("<stdout>")));
     }
-    let cal = jt.calibrate_soft(&base.hard_refs(), &base.soft_refs())?;
+    let cal = query.answer(&Engine::cpu(), &clg_evidence(&base))?;
     match format {
         Format::Json => {
             let mut m = discrete_json(net, cal.log_prob_evidence, &cal.marginals);
@@ -354,160 +321,82 @@ fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet) -> CliResult<()> 
     }
 }
 
+/// A CLG network's engine: only likelihood weighting's random numbers run on a backend.
+fn clg_engine(a: &InferArgs, method: Method) -> CliResult<Engine> {
+    if matches!(method, Method::LikelihoodWeighting(_)) { a.engine.engine() } else { Ok(Engine::cpu()) }
+}
+
 fn clg_evidence(c: &Case) -> ClgEvidence {
     ClgEvidence { discrete: c.hard.clone(), soft: c.soft.clone(), continuous: c.continuous.clone() }
 }
 
-/// One case by `method`: the posterior (for an enumeration, `log_prob_evidence` is its lower
-/// bound and the mixtures are the hypotheses' Gaussians) and what the method adds to the
-/// JSON.
-fn clg_case(
-    jt: &ClgJunctionTree,
-    engine: &Engine,
-    method: Method,
-    seed: u64,
-    evidence: &ClgEvidence,
-) -> bel::Result<(ClgPosterior, Map<String, Value>)> {
-    let net = jt.network();
+/// What an approximate method adds to a CLG network's JSON.
+fn how_json(how: &How, method: Method) -> Map<String, Value> {
     let mut extra = Map::new();
-    match method {
-        Method::Exact => Ok((jt.infer(evidence)?, extra)),
-        Method::Enumerate(k) => {
-            let mut e = Enumerator::new(net, evidence)?;
-            e.run(Stop { hypotheses: Some(k), ..Stop::default() })?;
-            let post = e.posterior()?;
+    match (how, method) {
+        (How::Enumerated { hypotheses, exhausted, remaining_prior, posterior_bound }, Method::Enumerate(k)) => {
             extra.insert("method".into(), json!(format!("enumerate:{k}")));
-            extra.insert("hypotheses".into(), json!(post.hypotheses));
-            extra.insert("remaining_prior".into(), json!(post.remaining_prior));
-            extra.insert("posterior_bound".into(), json!(post.posterior_bound));
-            extra.insert("exhausted".into(), json!(post.exhausted));
-            let hs = e.hypotheses();
-            let logs: Vec<f64> = hs.iter().map(|h| h.log_prior + h.log_likelihood).collect();
-            let top = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let total: f64 = logs.iter().map(|l| (l - top).exp()).sum();
-            let mixtures = (0..net.continuous.len())
-                .map(|x| {
-                    hs.iter().zip(&logs).map(|(h, l)| ((l - top).exp() / total, h.mean[x], h.variance[x])).collect()
-                })
-                .collect();
-            let posterior = ClgPosterior {
-                log_prob_evidence: post.log_prob_evidence_lower,
-                marginals: post.marginals,
-                mean: post.mean,
-                variance: post.variance,
-                mixtures,
-            };
-            Ok((posterior, extra))
+            extra.insert("hypotheses".into(), json!(hypotheses));
+            extra.insert("remaining_prior".into(), json!(remaining_prior));
+            extra.insert("posterior_bound".into(), json!(posterior_bound));
+            extra.insert("exhausted".into(), json!(exhausted));
         }
-        Method::Lw(n) => {
-            let w = likelihood_weighting(engine, net, evidence, n, seed)?;
+        (How::Sampled { samples, effective_samples }, Method::LikelihoodWeighting(n)) => {
             extra.insert("method".into(), json!(format!("lw:{n}")));
-            extra.insert("samples".into(), json!(w.samples));
-            extra.insert("effective_samples".into(), json!(w.effective_samples));
-            let posterior = ClgPosterior {
-                log_prob_evidence: w.log_prob_evidence,
-                marginals: w.marginals,
-                mean: w.mean,
-                variance: w.variance,
-                mixtures: Vec::new(),
-            };
-            Ok((posterior, extra))
+            extra.insert("samples".into(), json!(samples));
+            extra.insert("effective_samples".into(), json!(effective_samples));
         }
+        _ => {}
     }
+    extra
 }
 
-fn run_clg(a: &InferArgs, format: Format, net: &ClgNet, method: Method) -> CliResult<()> {
-    let jt = ClgJunctionTree::build(net)?;
-    let engine = if matches!(method, Method::Lw(_)) { a.engine.engine()? } else { Engine::cpu() };
-    answer_cases(a, format, net, &Vocabulary::of_clg(net), |c: &Case| {
-        clg_case(&jt, &engine, method, a.seed, &clg_evidence(c))
-    })
-}
-
-/// A network with softmax or nonlinear nodes: `exact` runs the augmented strong junction tree,
-/// `enumerate:K` the K most probable hypotheses, each softmax product and nonlinear family
-/// replaced by its moments from `--rule`; `lw:N` samples.
-fn run_augmented(a: &InferArgs, format: Format, net: &AugmentedClg, method: Method) -> CliResult<()> {
-    let rule = parse_rule(&a.rule)?;
-    let engine = a.engine.engine()?;
-    let tree = match method {
-        Method::Exact => Some(AugmentedJunctionTree::build(net, &rule)?.relinearize(a.relinearize)),
-        _ if a.relinearize > 0 => {
-            return Err(CliError::Usage("--relinearize is for --method exact (the augmented junction tree)".into()));
-        }
-        _ => None,
-    };
-    let infer = |c: &Case| -> bel::Result<(ClgPosterior, Map<String, Value>)> {
-        let evidence = clg_evidence(c);
-        let (posterior, softmax) = match method {
-            Method::Lw(n) => {
-                let w = likelihood_weighting_augmented(&engine, net, &evidence, n, a.seed)?;
-                let p = ClgPosterior {
-                    log_prob_evidence: w.log_prob_evidence,
-                    marginals: w.marginals,
-                    mean: w.mean,
-                    variance: w.variance,
-                    mixtures: Vec::new(),
-                };
-                (p, w.softmax_marginals)
-            }
-            Method::Exact | Method::Enumerate(_) => {
-                let post = match (&tree, method) {
-                    (Some(tree), _) => tree.infer(&engine, &evidence)?,
-                    (None, Method::Enumerate(k)) => {
-                        let stop = Stop { hypotheses: Some(k), ..Stop::default() };
-                        augmented::infer(&engine, net, &evidence, &rule, stop)?
-                    }
-                    (None, _) => augmented::infer(&engine, net, &evidence, &rule, Stop::default())?,
-                };
-                let p = ClgPosterior {
-                    log_prob_evidence: post.log_prob_evidence,
-                    marginals: post.marginals,
-                    mean: post.mean,
-                    variance: post.variance,
-                    mixtures: Vec::new(),
-                };
-                (p, post.softmax_marginals)
-            }
-        };
-        let mut extra = Map::new();
-        let nodes: Map<String, Value> = net
-            .softmax
-            .iter()
-            .zip(&softmax)
-            .map(|(node, m)| {
-                let states: Map<String, Value> =
-                    node.states.iter().zip(m).map(|(s, p)| (s.clone(), json!(p))).collect();
-                (node.name.clone(), Value::Object(states))
-            })
-            .collect();
-        extra.insert("softmax".into(), Value::Object(nodes));
-        // Every continuous variable, the nonlinear ones too (this replaces the CLG part's map).
-        let continuous: Map<String, Value> = (0..net.continuous_len())
-            .map(|j| {
-                let name = net.continuous_name(j).to_string();
-                (name, json!({"mean": posterior.mean[j], "variance": posterior.variance[j]}))
-            })
-            .collect();
-        extra.insert("continuous".into(), Value::Object(continuous));
-        extra.insert("method".into(), json!(a.method));
-        if !matches!(method, Method::Lw(_)) {
-            extra.insert("rule".into(), json!(a.rule));
-        }
-        Ok((posterior, extra))
-    };
-    answer_cases(a, format, &net.clg, &Vocabulary::of_augmented(net), infer)
+/// An augmented network's JSON additions: the softmax nodes' marginals, every continuous
+/// variable (the nonlinear ones too; this replaces the CLG part's map), the method and rule.
+fn augmented_json(a: &InferArgs, net: &AugmentedClg, answer: &Answer) -> Map<String, Value> {
+    let mut extra = Map::new();
+    let nodes: Map<String, Value> = net
+        .softmax
+        .iter()
+        .zip(&answer.softmax_marginals)
+        .map(|(node, m)| {
+            let states: Map<String, Value> = node.states.iter().zip(m).map(|(s, p)| (s.clone(), json!(p))).collect();
+            (node.name.clone(), Value::Object(states))
+        })
+        .collect();
+    extra.insert("softmax".into(), Value::Object(nodes));
+    let continuous: Map<String, Value> = (0..net.continuous_len())
+        .map(|j| {
+            let name = net.continuous_name(j).to_string();
+            (name, json!({"mean": answer.mean[j], "variance": answer.variance[j]}))
+        })
+        .collect();
+    extra.insert("continuous".into(), Value::Object(continuous));
+    extra.insert("method".into(), json!(a.method));
+    if !a.method.starts_with("lw:") {
+        extra.insert("rule".into(), json!(a.rule));
+    }
+    extra
 }
 
 /// Answers the command line's case, or each case of `--evidence-file` as a JSON line, with
 /// `infer` (the posterior and what its method adds to the JSON).
 fn answer_cases(
+    engine: Engine,
     a: &InferArgs,
     format: Format,
     net: &ClgNet,
     names: &Vocabulary,
-    infer: impl Fn(&Case) -> bel::Result<(ClgPosterior, Map<String, Value>)>,
+    query: &Query,
+    extra: impl Fn(&Answer) -> Map<String, Value>,
 ) -> CliResult<()> {
+    let infer = |c: &Case| -> bel::Result<Map<String, Value>> {
+        let answer = query.answer(&engine, &clg_evidence(c))?;
+        let mut m = clg_json(net, &answer);
+        m.extend(how_json(&answer.how, query.method()));
+        m.extend(extra(&answer));
+        Ok(m)
+    };
     if a.mpe {
         return Err(CliError::Usage("--mpe needs a discrete network; this one has continuous nodes".into()));
     }
@@ -523,11 +412,10 @@ fn answer_cases(
             let mut c = base.clone();
             c.extend(&case);
             let value = match infer(&c) {
-                Ok((post, extra)) => {
+                Ok(answer) => {
                     let mut m = Map::new();
                     m.insert("case".into(), json!(i));
-                    m.extend(clg_json(net, &post));
-                    m.extend(extra);
+                    m.extend(answer);
                     Value::Object(m)
                 }
                 Err(e) => json!({"case": i, "error": format!("line {line}: {}", e.detail())}),
@@ -536,9 +424,7 @@ fn answer_cases(
         }
         return out.flush().map_err(io_error(Path::new("<stdout>")));
     }
-    let (post, extra) = infer(&base)?;
-    let mut m = clg_json(net, &post);
-    m.extend(extra);
+    let m = infer(&base)?;
     match format {
         Format::Json => emit(&pretty(&Value::Object(m))),
         _ => emit(&csv_of_json(&m)),
@@ -576,7 +462,7 @@ fn csv_of_json(m: &Map<String, Value>) -> String {
     out
 }
 
-fn run_uai(a: &InferArgs, format: Format, net: &MarkovNet) -> CliResult<()> {
+fn run_uai(a: &InferArgs, format: Format, net: &MarkovNet, query: &Query) -> CliResult<()> {
     if a.soft.is_some() {
         return Err(CliError::Usage("--soft is not available for .uai models: give --evidence by index".into()));
     }
@@ -596,7 +482,8 @@ fn run_uai(a: &InferArgs, format: Format, net: &MarkovNet) -> CliResult<()> {
             }
         }
     }
-    let cal = net.junction_tree()?.calibrate_states(&evidence)?;
+    let hard = evidence.iter().map(|&(v, s)| (v.to_string(), s.to_string())).collect();
+    let cal = query.answer(&Engine::cpu(), &ClgEvidence { discrete: hard, ..ClgEvidence::default() })?;
     // Variables and states of a UAI model are named by their indices.
     let names = BayesNet {
         name: String::new(),

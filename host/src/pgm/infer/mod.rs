@@ -10,6 +10,7 @@ pub mod linearize;
 pub mod loopy_bp;
 pub mod markov;
 pub mod propagation;
+pub mod query;
 pub mod strong_junction_tree;
 pub(crate) mod triangulation;
 
