@@ -16,26 +16,26 @@ impl Engine {
         bvh.check_depth().map_err(|e| invalid(e.to_string()))?;
         let packed: Vec<ClosestQuery> = queries.iter().map(|q| ClosestQuery { p: q.to_array(), pad: 0 }).collect();
         let n = packed.len();
-        let Some(gpu) = self.device() else {
+        let cpu = |()| {
             let mut out = vec![ClosestHit::default(); n];
-            self.on_cpu(|| closest_cpu(bvh.nodes(), bvh.triangles(), &packed, &mut out));
-            return Ok(out.into_iter().map(ClosestPoint::from).collect());
+            closest_cpu(bvh.nodes(), bvh.triangles(), &packed, &mut out);
+            Ok(out.into_iter().map(ClosestPoint::from).collect())
         };
-        if n == 0 {
-            return Ok(Vec::new());
-        }
-        let bytes = |b: &[u8]| b.len() as u64;
-        let (node_bytes, tri_bytes) =
-            (bytes(bytemuck::cast_slice(bvh.nodes())), bytes(bytemuck::cast_slice(bvh.triangles())));
-        let limit = gpu.max_binding_bytes();
-        if node_bytes.max(tri_bytes) > limit {
-            return Err(BelError::TooLarge {
-                what: "BVH of one mesh".into(),
-                needed: node_bytes.max(tri_bytes),
-                limit,
-            });
-        }
-        gpu.scoped(|| {
+        self.run((), cpu, |gpu, ()| {
+            if n == 0 {
+                return Ok(Vec::new());
+            }
+            let bytes = |b: &[u8]| b.len() as u64;
+            let (node_bytes, tri_bytes) =
+                (bytes(bytemuck::cast_slice(bvh.nodes())), bytes(bytemuck::cast_slice(bvh.triangles())));
+            let limit = gpu.max_binding_bytes();
+            if node_bytes.max(tri_bytes) > limit {
+                return Err(BelError::TooLarge {
+                    what: "BVH of one mesh".into(),
+                    needed: node_bytes.max(tri_bytes),
+                    limit,
+                });
+            }
             let nodes = gpu.upload(bvh.nodes());
             let tris = gpu.upload(bvh.triangles());
             let q = gpu.upload(&packed);

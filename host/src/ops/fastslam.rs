@@ -29,14 +29,14 @@ impl Engine {
         if poses.len() < n || controls.len() < params.n_controls as usize {
             return Err(invalid("fastslam_predict: fewer poses or controls than the parameters say"));
         }
-        let Some(gpu) = self.device() else {
-            self.on_cpu(|| predict_cpu(params, controls, poses));
-            return Ok(());
+        let cpu = |poses| {
+            predict_cpu(params, controls, poses);
+            Ok(())
         };
-        if n == 0 {
-            return Ok(());
-        }
-        gpu.scoped(|| {
+        self.run(poses, cpu, |gpu, poses| {
+            if n == 0 {
+                return Ok(());
+            }
             let c = upload_nonempty(gpu, controls);
             let p = gpu.upload(&poses[..n]);
             let mut enc = gpu.encoder();
@@ -92,14 +92,14 @@ impl Engine {
         if obs.len() < no || cands.len() < n * no * k || poses.len() < n || assoc.len() < n * no || dlogw.len() < n {
             return Err(invalid("fastslam_observe: buffers shorter than the parameters say"));
         }
-        let Some(gpu) = self.device() else {
-            self.on_cpu(|| observe_cpu(params, obs, cands, poses, assoc, dlogw));
-            return Ok(());
+        let cpu = |(poses, assoc, dlogw)| {
+            observe_cpu(params, obs, cands, poses, assoc, dlogw);
+            Ok(())
         };
-        if n == 0 {
-            return Ok(());
-        }
-        gpu.scoped(|| {
+        self.run((poses, assoc, dlogw), cpu, |gpu, (poses, assoc, dlogw)| {
+            if n == 0 {
+                return Ok(());
+            }
             let o = upload_nonempty(gpu, &obs[..no]);
             let c = upload_nonempty(gpu, &cands[..n * no * k]);
             let p = gpu.upload(&poses[..n]);

@@ -40,18 +40,22 @@ impl Engine {
             )));
         }
         let n = resid.len() / dim;
-        let Some(gpu) = self.device() else {
+        let cpu = |()| {
             let mut out = vec![GaussLogPdf::default(); n];
-            self.on_cpu(|| gauss_logpdf_cpu(dim, resid, cov, &mut out));
-            return Ok(out);
+            gauss_logpdf_cpu(dim, resid, cov, &mut out);
+            Ok(out)
         };
-        if n == 0 {
-            return Ok(Vec::new());
-        }
-        if n > u32::MAX as usize {
-            return Err(BelError::TooLarge { what: "Gaussian batch".into(), needed: n as u64, limit: u32::MAX.into() });
-        }
-        gpu.scoped(|| {
+        self.run((), cpu, |gpu, ()| {
+            if n == 0 {
+                return Ok(Vec::new());
+            }
+            if n > u32::MAX as usize {
+                return Err(BelError::TooLarge {
+                    what: "Gaussian batch".into(),
+                    needed: n as u64,
+                    limit: u32::MAX.into(),
+                });
+            }
             let r = gpu.upload(resid);
             let c = gpu.upload(cov);
             let out = gpu.storage(8 * n as u64);

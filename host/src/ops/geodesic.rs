@@ -24,23 +24,21 @@ impl Engine {
             }
             d
         };
-        let Some(gpu) = self.device() else {
-            return Ok(self.on_cpu(|| {
-                let mut a = start(sources);
-                let mut b = a.clone();
-                while relax_cpu(offsets, neighbours, &weights, &a, &mut b) {
-                    std::mem::swap(&mut a, &mut b);
-                }
-                b
-            }));
+        let cpu = |()| {
+            let mut a = start(sources);
+            let mut b = a.clone();
+            while relax_cpu(offsets, neighbours, &weights, &a, &mut b) {
+                std::mem::swap(&mut a, &mut b);
+            }
+            Ok(b)
         };
-        let limit = gpu.max_binding_bytes();
-        let per_batch = ((limit / (4 * n as u64)) as usize).clamp(1, sources.len());
-        if n as u64 * 4 > limit {
-            return Err(BelError::TooLarge { what: "distances of one source".into(), needed: 4 * n as u64, limit });
-        }
-        let mut out = Vec::with_capacity(sources.len() * n);
-        gpu.scoped(|| {
+        self.run((), cpu, |gpu, ()| {
+            let limit = gpu.max_binding_bytes();
+            let per_batch = ((limit / (4 * n as u64)) as usize).clamp(1, sources.len());
+            if n as u64 * 4 > limit {
+                return Err(BelError::TooLarge { what: "distances of one source".into(), needed: 4 * n as u64, limit });
+            }
+            let mut out = Vec::with_capacity(sources.len() * n);
             let off = gpu.upload(offsets);
             let nb = gpu.upload(neighbours);
             let w = gpu.upload(&weights);
@@ -79,8 +77,7 @@ impl Engine {
                 gpu.recycle([a, b, flag]);
             }
             gpu.recycle([off, nb, w]);
-            Ok(())
-        })?;
-        Ok(out)
+            Ok(out)
+        })
     }
 }

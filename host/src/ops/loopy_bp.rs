@@ -15,19 +15,19 @@ impl Engine {
     pub fn loopy_bp_sweep(&self, problem: &BpProblem, messages: &[f32], sweeps: usize) -> Result<Vec<f32>> {
         problem.check_messages(messages)?;
         let input = problem.input();
-        let Some(gpu) = self.device() else {
+        let cpu = |()| {
             let mut old = messages.to_vec();
             let mut new = vec![0f32; old.len()];
             for _ in 0..sweeps {
-                self.on_cpu(|| bel_kernels::loopy_bp::bp_messages_cpu(&input, &old, &mut new));
+                bel_kernels::loopy_bp::bp_messages_cpu(&input, &old, &mut new);
                 std::mem::swap(&mut old, &mut new);
             }
-            return Ok(old);
+            Ok(old)
         };
-        if sweeps == 0 || messages.is_empty() {
-            return Ok(messages.to_vec());
-        }
-        gpu.scoped(|| {
+        self.run((), cpu, |gpu, ()| {
+            if sweeps == 0 || messages.is_empty() {
+                return Ok(messages.to_vec());
+            }
             let params = problem.params();
             let bytes = |n: usize| 4 * n as u64;
             let edges = gpu.upload(&problem.edges);

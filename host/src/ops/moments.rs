@@ -99,15 +99,15 @@ impl Engine {
             weights,
         };
         let n = batch.components.len();
-        let Some(gpu) = self.device() else {
+        let cpu = |()| {
             let mut raw = vec![0f32; n * OUT_STRIDE];
-            self.on_cpu(|| moments_cpu(&input, &mut raw));
-            return Ok(TiltedBatch::from_raw(batch.dim, &raw));
+            moments_cpu(&input, &mut raw);
+            Ok(TiltedBatch::from_raw(batch.dim, &raw))
         };
-        if n == 0 {
-            return Ok(TiltedBatch { dim: batch.dim, ..TiltedBatch::default() });
-        }
-        let raw = gpu.scoped(|| {
+        self.run((), cpu, |gpu, ()| {
+            if n == 0 {
+                return Ok(TiltedBatch { dim: batch.dim, ..TiltedBatch::default() });
+            }
             let (d, tri) = (batch.dim as u64, packed_len(batch.dim) as u64);
             let means = gpu.upload(batch.means);
             let chols = gpu.upload(batch.chols);
@@ -153,8 +153,7 @@ impl Engine {
             }
             let mut read = gpu.submit_and_read::<f32>(enc, &[(&out, 0, stride * n as u64)])?;
             gpu.recycle([means, chols, comps, fams, pts, wts, out]);
-            Ok(read.remove(0))
-        })?;
-        Ok(TiltedBatch::from_raw(batch.dim, &raw))
+            Ok(TiltedBatch::from_raw(batch.dim, &read.remove(0)))
+        })
     }
 }

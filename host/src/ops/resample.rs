@@ -57,19 +57,17 @@ impl Engine {
     pub fn resample(&self, weights: &[f32], scheme: Scheme, seed: u64, stream: u32, counter: u64) -> Result<Vec<u32>> {
         validate(weights)?;
         let n = weights.len();
-        let Some(gpu) = self.device() else {
-            return self.on_cpu(|| {
-                let cum = weight_prefix_cpu(weights);
-                let total = cum[n - 1];
-                if total == 0 {
-                    return Err(zero_total());
-                }
-                let mut anc = vec![0u32; n];
-                search_cpu(&search_params(scheme, seed, stream, counter, total, n), &cum, &mut anc);
-                Ok(anc)
-            });
+        let cpu = |()| {
+            let cum = weight_prefix_cpu(weights);
+            let total = cum[n - 1];
+            if total == 0 {
+                return Err(zero_total());
+            }
+            let mut anc = vec![0u32; n];
+            search_cpu(&search_params(scheme, seed, stream, counter, total, n), &cum, &mut anc);
+            Ok(anc)
         };
-        gpu.scoped(|| resample_gpu(gpu, weights, search_params(scheme, seed, stream, counter, 0, n)))
+        self.run((), cpu, |gpu, ()| resample_gpu(gpu, weights, search_params(scheme, seed, stream, counter, 0, n)))
     }
 }
 

@@ -34,15 +34,15 @@ impl Engine {
             blocks: (end - start).div_ceil(4) as u32,
             len: (end - start) as u32,
         };
-        let Some(gpu) = self.device() else {
+        let cpu = |()| {
             let mut out = vec![0f32; n];
-            self.on_cpu(|| fill_cpu(&params(0, n), dist, &mut out));
-            return Ok(out);
+            fill_cpu(&params(0, n), dist, &mut out);
+            Ok(out)
         };
-        if n == 0 {
-            return Ok(Vec::new());
-        }
-        gpu.scoped(|| {
+        self.run((), cpu, |gpu, ()| {
+            if n == 0 {
+                return Ok(Vec::new());
+            }
             let out = gpu.storage(4 * n as u64);
             let mut enc = gpu.encoder();
             let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4, GRANULE);

@@ -19,23 +19,23 @@ impl Engine {
         messages: &mut [f64],
         logs: &mut [f64],
     ) -> Result<()> {
-        let Some(gpu) = self.device() else {
-            self.on_cpu(|| bel_kernels::table_ops::run_plan(steps, index, potentials, messages, logs));
-            return Ok(());
+        let cpu = |(messages, logs)| {
+            bel_kernels::table_ops::run_plan(steps, index, potentials, messages, logs);
+            Ok(())
         };
-        let potentials: Vec<f32> = potentials.iter().map(|&p| p as f32).collect();
-        let cases = messages.len() / message_len.max(1);
-        let per_entry = gpu.max_binding_bytes() / 4;
-        let largest = potentials.len().max(message_len).max(log_len) as u64;
-        if largest > per_entry {
-            return Err(BelError::TooLarge {
-                what: "junction tree tables of one case".into(),
-                needed: largest * 4,
-                limit: gpu.max_binding_bytes(),
-            });
-        }
-        let per_chunk = ((per_entry / largest) as usize).clamp(1, 1 << 16);
-        gpu.scoped(|| {
+        self.run((messages, logs), cpu, |gpu, (messages, logs)| {
+            let potentials: Vec<f32> = potentials.iter().map(|&p| p as f32).collect();
+            let cases = messages.len() / message_len.max(1);
+            let per_entry = gpu.max_binding_bytes() / 4;
+            let largest = potentials.len().max(message_len).max(log_len) as u64;
+            if largest > per_entry {
+                return Err(BelError::TooLarge {
+                    what: "junction tree tables of one case".into(),
+                    needed: largest * 4,
+                    limit: gpu.max_binding_bytes(),
+                });
+            }
+            let per_chunk = ((per_entry / largest) as usize).clamp(1, 1 << 16);
             let pot = gpu.upload(&potentials);
             let idx = gpu.upload(index);
             for first in (0..cases).step_by(per_chunk) {

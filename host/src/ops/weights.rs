@@ -35,15 +35,16 @@ impl Engine {
         if logw.is_empty() {
             return Err(invalid("no log-weights to reduce"));
         }
-        let state = match self.device() {
-            None => self.on_cpu(|| lse_reduce_cpu(logw)),
-            Some(gpu) => gpu.scoped(|| {
+        let state = self.run(
+            (),
+            |()| Ok(lse_reduce_cpu(logw)),
+            |gpu, ()| {
                 let l = gpu.upload(logw);
                 let s = gpu_reduce(gpu, &l, logw.len())?;
                 gpu.recycle([l]);
                 Ok(s)
-            })?,
-        };
+            },
+        )?;
         checked(state, logw.len())
     }
 
@@ -53,13 +54,13 @@ impl Engine {
             return Err(invalid("no log-weights to normalise"));
         }
         let n = logw.len();
-        let Some(gpu) = self.device() else {
-            let state = checked(self.on_cpu(|| lse_reduce_cpu(logw)), n)?;
+        let cpu = |()| {
+            let state = checked(lse_reduce_cpu(logw), n)?;
             let mut weights = vec![0f32; n];
-            self.on_cpu(|| normalize_cpu(logw, state.log_total(), &mut weights));
-            return Ok(Normalized { log_total: state.log_total(), ess: state.ess(), weights });
+            normalize_cpu(logw, state.log_total(), &mut weights);
+            Ok(Normalized { log_total: state.log_total(), ess: state.ess(), weights })
         };
-        gpu.scoped(|| {
+        self.run((), cpu, |gpu, ()| {
             let l = gpu.upload(logw);
             let state = checked(gpu_reduce(gpu, &l, n)?, n)?;
             let w = gpu.storage(4 * n as u64);

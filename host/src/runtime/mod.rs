@@ -111,4 +111,21 @@ impl Engine {
             None => f(),
         }
     }
+
+    /// The one place an operation's backend is chosen (every `ops` call goes through it):
+    /// on a CPU engine `cpu` runs the kernel's twin on this engine's threads; on a GPU engine
+    /// `gpu` uploads, records and reads back inside the device's error scopes, so a validation
+    /// or out-of-memory error comes back as a [`BelError`], never a panic. `io` is what the
+    /// operation writes in place (its `&mut` slices), handed to whichever side runs.
+    pub(crate) fn run<S: Send, T: Send>(
+        &self,
+        io: S,
+        cpu: impl FnOnce(S) -> Result<T> + Send,
+        gpu: impl FnOnce(&Gpu, S) -> Result<T>,
+    ) -> Result<T> {
+        match self.device() {
+            None => self.on_cpu(|| cpu(io)),
+            Some(g) => g.scoped(|| gpu(g, io)),
+        }
+    }
 }
