@@ -53,3 +53,23 @@ fn pipelines_and_buffers_are_reused() {
     assert_eq!(gpu.pipelines_compiled(), compiled, "no recompilation");
     assert_eq!(gpu.pool().pooled(), pooled, "the same buffers came back");
 }
+
+#[test]
+fn a_binding_off_its_kernel_s_slots_is_an_error_before_recording() {
+    use bel::kernels::RNG;
+    use bel::kernels::rng::RngParams;
+    use bel_host::runtime::Binding;
+    let gpu = common::gpu().device().expect("a GPU engine");
+    let out = gpu.storage(16);
+    let params = RngParams { blocks: 1, len: 4, ..RngParams::default() };
+    let record = |params_binding: u32, index: u32| {
+        let mut enc = gpu.encoder();
+        let b = [Binding { index, buffer: &out, offset: 0, size: 16 }];
+        gpu.record(&mut enc, (&RNG, "fill_uniform"), params_binding, &params, &b, 1)
+    };
+    assert!(record(0, 1).is_ok());
+    let wrong = |e: BelError| e.to_string();
+    assert!(wrong(record(1, 1).unwrap_err()).contains("not a uniform slot"));
+    assert!(wrong(record(0, 7).unwrap_err()).contains("binding 7 is not a storage slot"));
+    assert!(wrong(record(0, 0).unwrap_err()).contains("not a storage slot"));
+}

@@ -210,3 +210,36 @@ fn constants_agree_across_the_two_sides() {
 fn gauss_logpdf_src() -> &'static str {
     bel_kernels::GAUSS_LOGPDF.file.source
 }
+
+/// Every kernel's declared slots are the module's group-0 bindings: the same indices, names
+/// and address spaces (uniform, storage read, storage read-write), so the runtime's check of
+/// each recorded binding against the slots is a check against the WGSL.
+#[test]
+fn every_kernel_s_slots_are_its_wgsl_bindings() {
+    use bel_kernels::Access;
+    for k in KERNELS {
+        let module = parse_and_validate(k.name, &k.source());
+        let mut declared: Vec<(u32, String, Access)> = module
+            .global_variables
+            .iter()
+            .filter_map(|(_, gv)| {
+                let rb = gv.binding.as_ref()?;
+                assert_eq!(rb.group, 0, "{}: {:?} is outside group 0", k.name, gv.name);
+                let access = match gv.space {
+                    naga::AddressSpace::Uniform => Access::Uniform,
+                    naga::AddressSpace::Storage { access } if access.contains(naga::StorageAccess::STORE) => {
+                        Access::ReadWrite
+                    }
+                    naga::AddressSpace::Storage { .. } => Access::Read,
+                    other => panic!("{}: {:?} in unexpected space {other:?}", k.name, gv.name),
+                };
+                Some((rb.binding, gv.name.clone().unwrap_or_default(), access))
+            })
+            .collect();
+        declared.sort_by_key(|d| d.0);
+        let slots: Vec<(u32, String, Access)> =
+            k.slots.iter().map(|s| (s.binding, s.name.to_string(), s.access)).collect();
+        assert_eq!(slots, declared, "{}: the slots table and the WGSL disagree", k.name);
+        assert!(k.slots.windows(2).all(|w| w[0].binding < w[1].binding), "{}: slots not ascending", k.name);
+    }
+}

@@ -9,7 +9,7 @@ use wgpu::util::DeviceExt;
 
 use super::error::{BelError, Result};
 use super::pool::BufferPool;
-use bel_kernels::Kernel;
+use bel_kernels::{Access, Kernel};
 
 /// How to pick and drive the device; `from_env` reads `BEL_ADAPTER`.
 #[derive(Clone, Debug, Default)]
@@ -321,6 +321,7 @@ impl Gpu {
             return Ok(());
         }
         let grid = super::dispatch::grid(workgroups, self.max_workgroups_per_dim)?;
+        check_slots(kernel, entry, params_binding, storage)?;
         for b in storage {
             if b.size > self.max_binding_bytes {
                 return Err(BelError::TooLarge {
@@ -404,4 +405,24 @@ impl Gpu {
         self.pool.release(staging);
         Ok(out)
     }
+}
+
+/// Checks what an operation binds against its kernel's declared slots (which
+/// `kernels/tests/wgsl_contract.rs` checks against the WGSL): the parameter block on a uniform
+/// slot, every buffer on a storage slot, no slot twice.
+fn check_slots(kernel: &Kernel, entry: &str, params_binding: u32, storage: &[Binding<'_>]) -> Result<()> {
+    let bad = |what: String| Err(BelError::Gpu(format!("{}::{entry}: {what}", kernel.name)));
+    if kernel.slot(params_binding).map(|s| s.access) != Some(Access::Uniform) {
+        return bad(format!("binding {params_binding} is not a uniform slot for the parameters"));
+    }
+    for (i, b) in storage.iter().enumerate() {
+        match kernel.slot(b.index) {
+            Some(s) if s.access != Access::Uniform => {}
+            _ => return bad(format!("binding {} is not a storage slot", b.index)),
+        }
+        if b.index == params_binding || storage[..i].iter().any(|o| o.index == b.index) {
+            return bad(format!("binding {} is bound twice", b.index));
+        }
+    }
+    Ok(())
 }
