@@ -6,7 +6,9 @@
 use bel_kernels::philox;
 use serde_json::Value;
 
+use super::hybrid::{ContinuousVar, GaussianCpd, HybridDbn};
 use super::model::{Dbn, SliceVar, TemporalCpt};
+use crate::pgm::model::clg::LinearGaussian;
 use crate::runtime::{Result, invalid};
 
 const BAT: &str = include_str!("../../../data/bayesian-networks/dbn/bat_structure.json");
@@ -143,6 +145,58 @@ pub fn from_structure(text: &str, source: &str, seed: u64) -> Result<Dbn> {
     let dbn = Dbn { name, variables, prior, transition };
     dbn.validate().map_err(|e| bad(e.to_string()))?;
     Ok(dbn)
+}
+
+/// A switching linear dynamical system: a target on a line whose manoeuvre `Mode` (cruise,
+/// accelerate, brake; it keeps its mode with probability 0.9 per step) sets the acceleration
+/// of `Velocity` (0, +0.5, -0.5 per step, noise variance 0.01), `Position` integrates the
+/// previous velocity (noise variance 0.001), and a range sensor `Measured` sees the position
+/// with noise variance 0.25. Written to `data/bayesian-networks/dbn/manoeuvring_target.json`.
+pub fn manoeuvring_target() -> HybridDbn {
+    let stay: Vec<f64> = (0..3).flat_map(|from| (0..3).map(move |to| if to == from { 0.9 } else { 0.05 })).collect();
+    let mode = SliceVar {
+        name: "Mode".into(),
+        states: vec!["cruise".into(), "accelerate".into(), "brake".into()],
+        observed: false,
+    };
+    let discrete = Dbn {
+        name: "manoeuvring_target".into(),
+        variables: vec![mode],
+        prior: vec![TemporalCpt { previous: vec![], current: vec![], table: vec![0.8, 0.1, 0.1] }],
+        transition: vec![TemporalCpt { previous: vec![0], current: vec![], table: stay }],
+    };
+    let lg =
+        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
+    let cpd = |discrete: Vec<usize>, previous: Vec<usize>, current: Vec<usize>, table: Vec<LinearGaussian>| {
+        GaussianCpd { discrete, previous, current, table }
+    };
+    let (velocity, position) = (0, 1);
+    let continuous = vec![
+        ContinuousVar {
+            name: "Velocity".into(),
+            observed: false,
+            prior: cpd(vec![], vec![], vec![], vec![lg(0.0, vec![], 1.0)]),
+            transition: cpd(
+                vec![0],
+                vec![velocity],
+                vec![],
+                [0.0, 0.5, -0.5].iter().map(|&a| lg(a, vec![1.0], 0.01)).collect(),
+            ),
+        },
+        ContinuousVar {
+            name: "Position".into(),
+            observed: false,
+            prior: cpd(vec![], vec![], vec![], vec![lg(0.0, vec![], 1.0)]),
+            transition: cpd(vec![], vec![position, velocity], vec![], vec![lg(0.0, vec![1.0, 1.0], 0.001)]),
+        },
+        ContinuousVar {
+            name: "Measured".into(),
+            observed: true,
+            prior: cpd(vec![], vec![], vec![position], vec![lg(0.0, vec![1.0], 0.25)]),
+            transition: cpd(vec![], vec![], vec![position], vec![lg(0.0, vec![1.0], 0.25)]),
+        },
+    ];
+    HybridDbn { discrete, continuous }
 }
 
 #[cfg(test)]

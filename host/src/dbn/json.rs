@@ -37,12 +37,38 @@
 //!
 //! The writer emits this shape with numbers in shortest round-trip form, so writing and
 //! reading back gives an equal network.
+//!
+//! **Hybrid 2TBNs** ([`HybridDbn`], [`parse_hybrid`], [`write_hybrid`]) are the same file with a
+//! `continuous` section of conditional linear-Gaussian variables:
+//!
+//! ```json
+//!  "continuous": [
+//!   {
+//!    "name": "Velocity",
+//!    "observed": false,
+//!    "prior": { "discrete": [], "current": [],
+//!               "table": [ { "intercept": 0, "coefficients": [], "variance": 1 } ] },
+//!    "transition": { "discrete": ["Mode"], "previous": ["Velocity"], "current": [],
+//!                    "table": [ { "intercept": 0, "coefficients": [1], "variance": 0.01 },
+//!                               { "intercept": 0.5, "coefficients": [1], "variance": 0.01 } ] }
+//!   }
+//!  ]
+//! ```
+//!
+//! - `discrete` are discrete variables of the same slice; `table` has one regression per joint
+//!   state of them, the first slowest. `previous` are continuous variables of slice `t - 1`
+//!   (the prior has none, and may leave the key out), `current` of slice `t`; `coefficients`
+//!   run over `previous` then `current`. Variances are variances, not standard deviations.
+//! - A plain DBN file is a hybrid file without continuous variables; [`parse`] refuses a file
+//!   that has some, so that a hybrid model is never silently read as its discrete part.
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use super::hybrid::{ContinuousVar, GaussianCpd, HybridDbn};
 use super::model::{Dbn, SliceVar, TemporalCpt};
+use crate::pgm::model::clg::LinearGaussian;
 use crate::runtime::{Result, invalid};
 
 #[derive(Serialize, Deserialize)]
@@ -52,6 +78,36 @@ struct FileDbn {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     description: Option<String>,
     variables: Vec<FileVar>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    continuous: Vec<FileContinuous>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileContinuous {
+    name: String,
+    #[serde(default)]
+    observed: bool,
+    prior: FileGaussian,
+    transition: FileGaussian,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileGaussian {
+    discrete: Vec<String>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    previous: Vec<String>,
+    current: Vec<String>,
+    table: Vec<FileRegression>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileRegression {
+    intercept: f64,
+    coefficients: Vec<f64>,
+    variance: f64,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -86,9 +142,21 @@ pub fn read(path: &Path) -> Result<Dbn> {
     parse(&text, &path.display().to_string())
 }
 
-/// Parses a 2TBN from JSON text; `source` (a file name) starts every error message.
+/// Parses a 2TBN from JSON text; `source` (a file name) starts every error message. A file
+/// with continuous variables is an error (read it with [`parse_hybrid`]).
 pub fn parse(text: &str, source: &str) -> Result<Dbn> {
     let file: FileDbn = serde_json::from_str(text).map_err(|e| invalid(format!("{source}: {e}")))?;
+    if let Some(c) = file.continuous.first() {
+        return Err(invalid(format!(
+            "{source}: continuous variable {} makes this a hybrid DBN: read it as one",
+            c.name
+        )));
+    }
+    discrete_part(&file, source)
+}
+
+/// The discrete 2TBN of a parsed file, validated.
+fn discrete_part(file: &FileDbn, source: &str) -> Result<Dbn> {
     let names: Vec<&str> = file.variables.iter().map(|v| v.name.as_str()).collect();
     let index = |of: &str, list: &str, name: &str| {
         names
@@ -108,15 +176,112 @@ pub fn parse(text: &str, source: &str) -> Result<Dbn> {
         let current = t.current.iter().map(|p| index(&v.name, "transition.current", p)).collect::<Result<_>>()?;
         transition.push(TemporalCpt { previous, current, table: t.table.clone() });
     }
-    let dbn = Dbn { name: file.name, variables, prior, transition };
+    let dbn = Dbn { name: file.name.clone(), variables, prior, transition };
     dbn.validate().map_err(|e| invalid(format!("{source}: {}", e.detail())))?;
     Ok(dbn)
+}
+
+/// Reads a hybrid 2TBN (the format above with its `continuous` section); errors name the file.
+pub fn read_hybrid(path: &Path) -> Result<HybridDbn> {
+    let text = crate::pgm::io::source::read_text(path)?;
+    parse_hybrid(&text, &path.display().to_string())
+}
+
+/// Parses a hybrid 2TBN; errors start with `source` and name the variable, the key and the
+/// problem.
+pub fn parse_hybrid(text: &str, source: &str) -> Result<HybridDbn> {
+    let file: FileDbn = serde_json::from_str(text).map_err(|e| invalid(format!("{source}: {e}")))?;
+    let discrete = discrete_part(&file, source)?;
+    let continuous_names: Vec<&str> = file.continuous.iter().map(|c| c.name.as_str()).collect();
+    let mut continuous = Vec::with_capacity(file.continuous.len());
+    for c in &file.continuous {
+        let cpd = |key: &str, g: &FileGaussian| -> Result<GaussianCpd> {
+            let named = |list: &str, names: &[String], find: &dyn Fn(&str) -> Option<usize>, kind: &str| {
+                names
+                    .iter()
+                    .map(|n| {
+                        find(n).ok_or_else(|| {
+                            invalid(format!(
+                                "{source}: {key}.{list} of {} names {n}, which is not a {kind} variable",
+                                c.name
+                            ))
+                        })
+                    })
+                    .collect::<Result<Vec<usize>>>()
+            };
+            let in_continuous = |n: &str| continuous_names.iter().position(|m| *m == n);
+            let in_discrete = |n: &str| discrete.variable_index(n);
+            Ok(GaussianCpd {
+                discrete: named("discrete", &g.discrete, &in_discrete, "discrete")?,
+                previous: named("previous", &g.previous, &in_continuous, "continuous")?,
+                current: named("current", &g.current, &in_continuous, "continuous")?,
+                table: g
+                    .table
+                    .iter()
+                    .map(|r| LinearGaussian {
+                        intercept: r.intercept,
+                        coefficients: r.coefficients.clone(),
+                        variance: r.variance,
+                    })
+                    .collect(),
+            })
+        };
+        continuous.push(ContinuousVar {
+            name: c.name.clone(),
+            observed: c.observed,
+            prior: cpd("prior", &c.prior)?,
+            transition: cpd("transition", &c.transition)?,
+        });
+    }
+    let net = HybridDbn { discrete, continuous };
+    net.validate().map_err(|e| invalid(format!("{source}: {}", e.detail())))?;
+    Ok(net)
+}
+
+/// A hybrid 2TBN as JSON in the format above. Errors on a network that fails
+/// [`HybridDbn::validate`].
+pub fn write_hybrid(net: &HybridDbn, description: Option<&str>) -> Result<String> {
+    net.validate()?;
+    let mut file = file_of(&net.discrete, description);
+    let dname = |v: &usize| net.discrete.variables[*v].name.clone();
+    let cname = |v: &usize| net.continuous[*v].name.clone();
+    let gaussian = |g: &GaussianCpd| FileGaussian {
+        discrete: g.discrete.iter().map(dname).collect(),
+        previous: g.previous.iter().map(cname).collect(),
+        current: g.current.iter().map(cname).collect(),
+        table: g
+            .table
+            .iter()
+            .map(|lg| FileRegression {
+                intercept: lg.intercept,
+                coefficients: lg.coefficients.clone(),
+                variance: lg.variance,
+            })
+            .collect(),
+    };
+    file.continuous = net
+        .continuous
+        .iter()
+        .map(|c| FileContinuous {
+            name: c.name.clone(),
+            observed: c.observed,
+            prior: gaussian(&c.prior),
+            transition: gaussian(&c.transition),
+        })
+        .collect();
+    serde_json::to_string_pretty(&file).map_err(|e| invalid(format!("writing DBN {}: {e}", net.discrete.name)))
 }
 
 /// The network as JSON in the format above; `description` is written when given. Errors on a
 /// network that fails [`Dbn::validate`].
 pub fn write(dbn: &Dbn, description: Option<&str>) -> Result<String> {
     dbn.validate()?;
+    let file = file_of(dbn, description);
+    serde_json::to_string_pretty(&file).map_err(|e| invalid(format!("writing DBN {}: {e}", dbn.name)))
+}
+
+/// The file form of a validated discrete 2TBN.
+fn file_of(dbn: &Dbn, description: Option<&str>) -> FileDbn {
     let name = |v: &usize| dbn.variables[*v].name.clone();
     let variables = dbn
         .variables
@@ -137,8 +302,7 @@ pub fn write(dbn: &Dbn, description: Option<&str>) -> Result<String> {
             },
         })
         .collect();
-    let file = FileDbn { name: dbn.name.clone(), description: description.map(str::to_string), variables };
-    serde_json::to_string_pretty(&file).map_err(|e| invalid(format!("writing DBN {}: {e}", dbn.name)))
+    FileDbn { name: dbn.name.clone(), description: description.map(str::to_string), variables, continuous: Vec::new() }
 }
 
 #[cfg(test)]
@@ -207,5 +371,51 @@ mod tests {
         }
         let missing = read(Path::new("/nonexistent/dbn.json")).unwrap_err().to_string();
         assert!(missing.contains("/nonexistent/dbn.json"), "{missing}");
+    }
+
+    fn bundled(name: &str) -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks/dbn").join(name)
+    }
+
+    #[test]
+    fn the_bundled_manoeuvring_target_is_the_builder_s_and_round_trips() {
+        let net = read_hybrid(&bundled("manoeuvring_target.json")).unwrap();
+        assert_eq!(net, crate::dbn::builders::manoeuvring_target());
+        let text = write_hybrid(&net, Some("round trip")).unwrap();
+        assert_eq!(parse_hybrid(&text, "rt.json").unwrap(), net);
+        // A plain DBN reads as a hybrid one without continuous variables, and a hybrid file is
+        // never read as its discrete part.
+        let plain = parse_hybrid(UMBRELLA, "u.json").unwrap();
+        assert!(plain.continuous.is_empty() && plain.discrete == parse(UMBRELLA, "u.json").unwrap());
+        let err = parse(&text, "h.json").unwrap_err().to_string();
+        assert!(err.contains("h.json: continuous variable Velocity makes this a hybrid DBN"), "{err}");
+    }
+
+    #[test]
+    fn hybrid_errors_name_the_file_the_variable_the_key_and_the_problem() {
+        let text = std::fs::read_to_string(bundled("manoeuvring_target.json")).unwrap();
+        let good: serde_json::Value = serde_json::from_str(&text).unwrap();
+        type Edit = fn(&mut serde_json::Value);
+        let cases: [(Edit, &str); 4] = [
+            (
+                |v| v["continuous"][1]["transition"]["previous"][1] = "Speed".into(),
+                "transition.previous of Position names Speed, which is not a continuous variable",
+            ),
+            (
+                |v| v["continuous"][0]["transition"]["discrete"][0] = "Gear".into(),
+                "transition.discrete of Velocity names Gear",
+            ),
+            (
+                |v| v["continuous"][2]["prior"]["table"][0]["variance"] = (-0.25).into(),
+                "Measured: prior: regression 0: variance -0.25",
+            ),
+            (|v| v["continuous"][0]["prior"]["table"][0]["intercpt"] = 0.0.into(), "unknown field `intercpt`"),
+        ];
+        for (edit, want) in cases {
+            let mut broken = good.clone();
+            edit(&mut broken);
+            let err = parse_hybrid(&broken.to_string(), "bad.json").unwrap_err().to_string();
+            assert!(err.contains("bad.json: ") && err.contains(want), "expected {want:?} in {err:?}");
+        }
     }
 }

@@ -256,7 +256,7 @@ impl Dbn {
 }
 
 /// A variable on a cycle of `current` parents, if there is one (Kahn's algorithm).
-fn first_on_cycle(cpts: &[TemporalCpt]) -> Option<usize> {
+pub(crate) fn first_on_cycle(cpts: &[TemporalCpt]) -> Option<usize> {
     let n = cpts.len();
     let placed = Dbn::topological_order(cpts);
     if placed.len() == n {

@@ -1,0 +1,251 @@
+//! Hybrid two-slice temporal networks: a discrete 2TBN ([`Dbn`]: modes, faults with
+//! persistence arcs, discrete sensors) plus conditional linear-Gaussian continuous variables
+//! whose parents are discrete variables of their slice and continuous variables of the previous
+//! and the current slice. Read and written as the DBN JSON with a `continuous` section
+//! ([`crate::dbn::json::parse_hybrid`]). Discrete variables have no continuous parents (a
+//! softmax CPD would give them some; those and nonlinear CPDs are not in the format yet).
+
+use super::model::{Dbn, TemporalCpt, first_on_cycle};
+use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian};
+use crate::runtime::{Result, invalid};
+
+/// `x = intercept + coefficients . (previous.., current..) + N(0, variance)`, one regression
+/// per joint state of `discrete` (the first parent slowest).
+#[derive(Clone, Debug, PartialEq)]
+pub struct GaussianCpd {
+    /// Discrete parents in the same slice, indices into the discrete part's variables.
+    pub discrete: Vec<usize>,
+    /// Continuous parents in slice `t - 1` (none in the prior), indices into
+    /// [`HybridDbn::continuous`]; a variable may name itself.
+    pub previous: Vec<usize>,
+    /// Continuous parents in slice `t`.
+    pub current: Vec<usize>,
+    /// Coefficients over `previous` then `current`.
+    pub table: Vec<LinearGaussian>,
+}
+
+/// A continuous variable of one slice; `observed` marks a sensor.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ContinuousVar {
+    pub name: String,
+    pub observed: bool,
+    /// The CPD in slice 0.
+    pub prior: GaussianCpd,
+    /// The CPD in every later slice.
+    pub transition: GaussianCpd,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct HybridDbn {
+    pub discrete: Dbn,
+    pub continuous: Vec<ContinuousVar>,
+}
+
+impl HybridDbn {
+    pub fn continuous_index(&self, name: &str) -> Option<usize> {
+        self.continuous.iter().position(|c| c.name == name)
+    }
+
+    /// The discrete part's checks, then each continuous variable's: a name no other variable
+    /// has; parents in range and not repeated, no `previous` parent in the prior, a variable
+    /// not its own current parent; one regression per discrete parent state with one finite
+    /// coefficient per continuous parent, a finite intercept and a finite variance `>= 0`;
+    /// and each slice's graph of current continuous parents acyclic. Errors name the variable.
+    pub fn validate(&self) -> Result<()> {
+        self.discrete.validate()?;
+        let cards = self.discrete.cardinalities();
+        let nc = self.continuous.len();
+        for (i, c) in self.continuous.iter().enumerate() {
+            if self.discrete.variable_index(&c.name).is_some() || self.continuous[..i].iter().any(|o| o.name == c.name)
+            {
+                return Err(invalid(format!("continuous variable {}: the name is taken", c.name)));
+            }
+            for (which, cpd) in [("prior", &c.prior), ("transition", &c.transition)] {
+                let bad = |what: String| invalid(format!("continuous variable {}: {which}: {what}", c.name));
+                let repeated = |v: &[usize]| v.iter().enumerate().any(|(j, p)| v[..j].contains(p));
+                if cpd.discrete.iter().any(|&d| d >= cards.len()) || repeated(&cpd.discrete) {
+                    return Err(bad(format!("discrete parents {:?} out of range or repeated", cpd.discrete)));
+                }
+                if which == "prior" && !cpd.previous.is_empty() {
+                    return Err(bad("slice 0 has no previous slice to take parents from".into()));
+                }
+                if cpd.previous.iter().any(|&p| p >= nc) || repeated(&cpd.previous) {
+                    return Err(bad(format!("previous parents {:?} out of range or repeated", cpd.previous)));
+                }
+                if cpd.current.iter().any(|&p| p >= nc || p == i) || repeated(&cpd.current) {
+                    return Err(bad(format!(
+                        "current parents {:?} out of range, repeated or the variable itself",
+                        cpd.current
+                    )));
+                }
+                let rows: usize = cpd.discrete.iter().map(|&d| cards[d]).product();
+                if cpd.table.len() != rows {
+                    return Err(bad(format!("{} regressions for {rows} discrete parent states", cpd.table.len())));
+                }
+                let k = cpd.previous.len() + cpd.current.len();
+                for (r, lg) in cpd.table.iter().enumerate() {
+                    if lg.coefficients.len() != k {
+                        return Err(bad(format!(
+                            "regression {r} has {} coefficients for {k} continuous parents",
+                            lg.coefficients.len()
+                        )));
+                    }
+                    if !(lg.intercept.is_finite() && lg.coefficients.iter().all(|v| v.is_finite())) {
+                        return Err(bad(format!("regression {r}: an intercept or coefficient is not finite")));
+                    }
+                    if !(lg.variance.is_finite() && lg.variance >= 0.0) {
+                        return Err(bad(format!("regression {r}: variance {} is not finite and >= 0", lg.variance)));
+                    }
+                }
+            }
+        }
+        for transition in [false, true] {
+            if let Some(v) = first_on_cycle(&self.graph(transition)) {
+                let which = if transition { "transition" } else { "prior" };
+                return Err(invalid(format!(
+                    "the {which} slice's continuous graph has a cycle through {}",
+                    self.continuous[v].name
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The CLG network of the first `slices` slices (variables `name_t`, as [`Dbn::unroll`]
+    /// names them): exact inference on it ([`crate::pgm::ClgJunctionTree`]) is the reference
+    /// the hybrid filters are held to. Errors on a network that fails [`HybridDbn::validate`].
+    pub fn unroll(&self, slices: usize) -> Result<ClgNet> {
+        self.validate()?;
+        let discrete = self.discrete.unroll(slices)?;
+        let (nd, nc) = (self.discrete.variables.len(), self.continuous.len());
+        let mut continuous = Vec::with_capacity(nc * slices);
+        for t in 0..slices {
+            for c in &self.continuous {
+                let cpd = if t == 0 { &c.prior } else { &c.transition };
+                continuous.push(ContinuousNode {
+                    name: format!("{}_{t}", c.name),
+                    discrete_parents: cpd.discrete.iter().map(|&d| t * nd + d).collect(),
+                    continuous_parents: cpd
+                        .previous
+                        .iter()
+                        .map(|&p| (t - 1) * nc + p)
+                        .chain(cpd.current.iter().map(|&p| t * nc + p))
+                        .collect(),
+                    table: cpd.table.clone(),
+                });
+            }
+        }
+        let net = ClgNet { name: format!("{}_unrolled_{slices}", self.discrete.name), discrete, continuous };
+        net.validate()?;
+        Ok(net)
+    }
+
+    /// Continuous variables in an order where every current parent comes first (slice 0's
+    /// graph, or every later slice's).
+    pub fn continuous_order(&self, transition: bool) -> Vec<usize> {
+        Dbn::topological_order(&self.graph(transition))
+    }
+
+    /// The continuous variables' current-slice graph in the discrete part's CPT shape, so the
+    /// DBN's cycle search and ordering serve both.
+    fn graph(&self, transition: bool) -> Vec<TemporalCpt> {
+        self.continuous
+            .iter()
+            .map(|c| {
+                let cpd = if transition { &c.transition } else { &c.prior };
+                TemporalCpt { previous: Vec::new(), current: cpd.current.clone(), table: Vec::new() }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dbn::builders::manoeuvring_target;
+
+    #[test]
+    fn the_manoeuvring_target_is_valid_and_ordered_parents_first() {
+        let net = manoeuvring_target();
+        net.validate().unwrap();
+        let order = net.continuous_order(false);
+        let at = |name: &str| order.iter().position(|&v| v == net.continuous_index(name).unwrap()).unwrap();
+        assert!(at("Position") < at("Measured"));
+        assert_eq!(net.continuous_order(true).len(), 3);
+    }
+
+    #[test]
+    fn each_broken_invariant_is_an_error_naming_the_variable() {
+        type Break = fn(&mut HybridDbn);
+        let cases: [(Break, &str); 8] = [
+            (|n| n.continuous[1].name = "Mode".into(), "continuous variable Mode: the name is taken"),
+            (|n| n.continuous[0].transition.discrete = vec![3], "Velocity: transition: discrete parents [3]"),
+            (|n| n.continuous[0].prior.previous = vec![0], "Velocity: prior: slice 0 has no previous slice"),
+            (|n| n.continuous[2].transition.current = vec![2], "Measured: transition: current parents [2]"),
+            (
+                |n| n.continuous[0].transition.table.pop().map_or((), |_| ()),
+                "2 regressions for 3 discrete parent states",
+            ),
+            (|n| n.continuous[1].transition.table[0].coefficients.pop().map_or((), |_| ()), "1 coefficients for 2"),
+            (|n| n.continuous[2].prior.table[0].variance = -1.0, "variance -1 is not finite and >= 0"),
+            (
+                |n| n.continuous[1].transition.current = vec![2],
+                "transition slice's continuous graph has a cycle through",
+            ),
+        ];
+        for (break_it, want) in cases {
+            let mut net = manoeuvring_target();
+            break_it(&mut net);
+            if want.contains("cycle") {
+                // Position <- Measured <- Position: give the regression its coefficient.
+                net.continuous[1].transition.table[0].coefficients.push(1.0);
+            }
+            let err = net.validate().unwrap_err().to_string();
+            assert!(err.contains(want), "expected {want:?} in {err:?}");
+        }
+    }
+
+    /// With the manoeuvre observed the model is one linear-Gaussian chain, so the unrolled
+    /// network's exact posterior is a Kalman filter's, computed here by hand.
+    #[test]
+    fn the_unrolled_network_is_a_kalman_filter_when_the_mode_is_known() {
+        let net = manoeuvring_target();
+        let steps = 4;
+        let clg = net.unroll(steps).unwrap();
+        assert_eq!((clg.discrete.variables.len(), clg.continuous.len()), (steps, 3 * steps));
+        let modes = [0usize, 1, 1, 2];
+        let z = [0.3, 0.1, 1.2, 1.9];
+        let states = ["cruise", "accelerate", "brake"];
+        let evidence = crate::pgm::ClgEvidence {
+            discrete: (0..steps).map(|t| (format!("Mode_{t}"), states[modes[t]].to_string())).collect(),
+            soft: Vec::new(),
+            continuous: (0..steps).map(|t| (format!("Measured_{t}"), z[t])).collect(),
+        };
+        let post = crate::pgm::ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
+        // Kalman filter on (position, velocity), then smoothing is not needed for the last slice.
+        let accel = [0.0, 0.5, -0.5];
+        let (mut m, mut p) = ([0.0f64, 0.0], [[1.0f64, 0.0], [0.0, 1.0]]);
+        for t in 0..steps {
+            if t > 0 {
+                // x_t = F x_{t-1} + (0, a) + noise, F = [[1, 1], [0, 1]], Q = diag(0.001, 0.01).
+                m = [m[0] + m[1], m[1] + accel[modes[t]]];
+                let fp = [[p[0][0] + p[1][0], p[0][1] + p[1][1]], [p[1][0], p[1][1]]];
+                p = [[fp[0][0] + fp[0][1] + 0.001, fp[0][1]], [fp[1][0] + fp[1][1], fp[1][1] + 0.01]];
+            }
+            // z = position + N(0, 0.25).
+            let s = p[0][0] + 0.25;
+            let k = [p[0][0] / s, p[1][0] / s];
+            let innovation = z[t] - m[0];
+            m = [m[0] + k[0] * innovation, m[1] + k[1] * innovation];
+            p = [
+                [p[0][0] - k[0] * p[0][0], p[0][1] - k[0] * p[0][1]],
+                [p[1][0] - k[1] * p[0][0], p[1][1] - k[1] * p[0][1]],
+            ];
+        }
+        let last = |name: &str| clg.continuous_index(&format!("{name}_{}", steps - 1)).unwrap();
+        assert!((post.mean[last("Position")] - m[0]).abs() < 1e-9, "{} vs {}", post.mean[last("Position")], m[0]);
+        assert!((post.mean[last("Velocity")] - m[1]).abs() < 1e-9);
+        assert!((post.variance[last("Position")] - p[0][0]).abs() < 1e-9);
+        assert!((post.variance[last("Velocity")] - p[1][1]).abs() < 1e-9);
+    }
+}
