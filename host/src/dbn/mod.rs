@@ -18,6 +18,7 @@ pub mod em;
 pub mod exact;
 pub mod filter;
 pub mod hybrid;
+pub mod hybrid_exact;
 pub mod json;
 pub mod model;
 pub mod particle;
