@@ -140,6 +140,33 @@ impl HybridDbn {
         Ok(net)
     }
 
+    /// `steps` slices drawn by forward sampling: the discrete part as [`Dbn::sample`] draws it
+    /// from `seed`, then each slice's continuous variables in order from a Philox sequence keyed
+    /// by `seed` (a stream of its own), so a seed gives the same run on every machine. Every
+    /// value is returned; the caller hides what is not observed.
+    pub fn sample(&self, seed: u64, steps: usize) -> Result<Vec<(Vec<usize>, Vec<f64>)>> {
+        self.validate()?;
+        let states = self.discrete.sample(seed, steps)?;
+        let cards = self.discrete.cardinalities();
+        let mut rng = bel_kernels::philox::Sequence::new(seed ^ 0x6879_6272_6964_0000);
+        let orders = [self.continuous_order(false), self.continuous_order(true)];
+        let mut out: Vec<(Vec<usize>, Vec<f64>)> = Vec::with_capacity(steps);
+        for (t, d) in states.into_iter().enumerate() {
+            let mut x = vec![0.0; self.continuous.len()];
+            for &c in &orders[usize::from(t > 0)] {
+                let cpd = if t == 0 { &self.continuous[c].prior } else { &self.continuous[c].transition };
+                let row = cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
+                let lg = &cpd.table[row];
+                let prev = out.last().map(|(_, x)| x.as_slice()).unwrap_or(&[]);
+                let parents = cpd.previous.iter().map(|&p| prev[p]).chain(cpd.current.iter().map(|&p| x[p]));
+                let mean = lg.intercept + parents.zip(&lg.coefficients).map(|(v, a)| a * v).sum::<f64>();
+                x[c] = mean + lg.variance.sqrt() * rng.normal();
+            }
+            out.push((d, x));
+        }
+        Ok(out)
+    }
+
     /// Continuous variables in an order where every current parent comes first (slice 0's
     /// graph, or every later slice's).
     pub fn continuous_order(&self, transition: bool) -> Vec<usize> {

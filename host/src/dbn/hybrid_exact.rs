@@ -7,6 +7,13 @@
 //! exponential, and a cap turns the blow-up into an error. This is the reference the
 //! approximate trackers are measured against, and it equals exact inference on the unrolled
 //! CLG network ([`HybridDbn::unroll`]; tested to 1e-9).
+//!
+//! The same filter bounded to `K` hypotheses is the tracker of Lerner, Parr, Koller and Biswas
+//! (AAAI 2000) in its two simplest reductions ([`Reduction`]): greedy pruning to the `K`
+//! heaviest, and collapsing, which merges hypotheses of the same discrete assignment by moment
+//! matching, cheapest first by Runnalls' (2007) bound on the KL divergence a merge adds, so the
+//! slots freed keep hypotheses that are distinctly different. Weight smoothing over a lag and
+//! the factored decomposition are not built yet.
 
 use super::hybrid::{GaussianCpd, HybridDbn};
 use crate::runtime::{BelError, Result, invalid};
@@ -29,19 +36,39 @@ struct Hypothesis {
     cov: Vec<f64>,
 }
 
+/// What a step does when it holds more hypotheses than its bound.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reduction {
+    /// Keep every history; more than `cap` is an error.
+    Exact { cap: usize },
+    /// Keep the `K` heaviest.
+    Prune(usize),
+    /// Merge same-assignment hypotheses, cheapest first, down to `K` (pruning the lightest when
+    /// more than `K` distinct assignments remain).
+    Collapse(usize),
+}
+
 pub struct HistoryFilter<'n> {
     net: &'n HybridDbn,
-    cap: usize,
+    reduction: Reduction,
     hypotheses: Vec<Hypothesis>,
     log_likelihood: f64,
     steps: usize,
 }
 
 impl<'n> HistoryFilter<'n> {
-    /// A filter that errors once a step would hold more than `cap` histories.
+    /// The exact filter, which errors once a step would hold more than `cap` histories.
     pub fn new(net: &'n HybridDbn, cap: usize) -> Result<HistoryFilter<'n>> {
+        Self::with_reduction(net, Reduction::Exact { cap })
+    }
+
+    /// The filter bounded by `reduction`.
+    pub fn with_reduction(net: &'n HybridDbn, reduction: Reduction) -> Result<HistoryFilter<'n>> {
         net.validate()?;
-        Ok(HistoryFilter { net, cap, hypotheses: Vec::new(), log_likelihood: 0.0, steps: 0 })
+        if matches!(reduction, Reduction::Prune(0) | Reduction::Collapse(0)) {
+            return Err(invalid("a bounded hybrid filter keeps at least one hypothesis"));
+        }
+        Ok(HistoryFilter { net, reduction, hypotheses: Vec::new(), log_likelihood: 0.0, steps: 0 })
     }
 
     pub fn hypotheses(&self) -> usize {
@@ -93,11 +120,13 @@ impl<'n> HistoryFilter<'n> {
                 }
                 let (mean, cov, log_density) = self.continuous_step(h, d, &order, evidence, transition)?;
                 next.push(Hypothesis { states: d.clone(), log_weight: h.log_weight + log_p + log_density, mean, cov });
-                if next.len() > self.cap {
+                if let Reduction::Exact { cap } = self.reduction
+                    && next.len() > cap
+                {
                     return Err(BelError::TooLarge {
                         what: "discrete histories of the exact hybrid filter".into(),
                         needed: (previous.len() * assignments.len()) as u64,
-                        limit: self.cap as u64,
+                        limit: cap as u64,
                     });
                 }
             }
@@ -110,6 +139,11 @@ impl<'n> HistoryFilter<'n> {
         next.retain(|h| h.log_weight > f64::NEG_INFINITY);
         for h in &mut next {
             h.log_weight -= log_total;
+        }
+        match self.reduction {
+            Reduction::Exact { .. } => {}
+            Reduction::Prune(k) => prune(&mut next, k),
+            Reduction::Collapse(k) => collapse(&mut next, k, self.net.continuous.len()),
         }
         self.hypotheses = next;
         self.log_likelihood += log_total;
@@ -217,6 +251,101 @@ impl<'n> HistoryFilter<'n> {
     }
 }
 
+/// Keeps the `k` heaviest hypotheses, renormalised.
+fn prune(hs: &mut Vec<Hypothesis>, k: usize) {
+    if hs.len() <= k {
+        return;
+    }
+    hs.sort_by(|a, b| b.log_weight.total_cmp(&a.log_weight));
+    hs.truncate(k);
+    renormalise(hs);
+}
+
+fn renormalise(hs: &mut [Hypothesis]) {
+    let top = hs.iter().map(|h| h.log_weight).fold(f64::NEG_INFINITY, f64::max);
+    let log_total = top + hs.iter().map(|h| (h.log_weight - top).exp()).sum::<f64>().ln();
+    for h in hs {
+        h.log_weight -= log_total;
+    }
+}
+
+/// The moment-matched merge of two weighted Gaussians (the mixture's weight, mean and
+/// covariance, exactly).
+fn merged(a: &Hypothesis, b: &Hypothesis, n: usize) -> Hypothesis {
+    let (wa, wb) = (a.log_weight.exp(), b.log_weight.exp());
+    let w = wa + wb;
+    let mean: Vec<f64> = (0..n).map(|i| (wa * a.mean[i] + wb * b.mean[i]) / w).collect();
+    let cov = (0..n * n)
+        .map(|ij| {
+            let (i, j) = (ij / n, ij % n);
+            let term = |h: &Hypothesis, wh: f64| wh * (h.cov[ij] + (h.mean[i] - mean[i]) * (h.mean[j] - mean[j]));
+            (term(a, wa) + term(b, wb)) / w
+        })
+        .collect();
+    Hypothesis { states: a.states.clone(), log_weight: w.ln(), mean, cov }
+}
+
+/// `ln det` of the covariance's block over `dims` by Cholesky; `None` when not positive.
+fn log_det(cov: &[f64], n: usize, dims: &[usize]) -> Option<f64> {
+    let k = dims.len();
+    let mut l = vec![0.0; k * k];
+    let mut out = 0.0;
+    for j in 0..k {
+        let d = cov[dims[j] * n + dims[j]] - (0..j).map(|p| l[j * k + p] * l[j * k + p]).sum::<f64>();
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        l[j * k + j] = d.sqrt();
+        out += d.ln();
+        for i in j + 1..k {
+            let v = cov[dims[i] * n + dims[j]] - (0..j).map(|p| l[i * k + p] * l[j * k + p]).sum::<f64>();
+            l[i * k + j] = v / l[j * k + j];
+        }
+    }
+    Some(out)
+}
+
+/// Runnalls' upper bound on the KL divergence that merging `a` and `b` adds to the mixture:
+/// `((wa + wb) ln det P - wa ln det Pa - wb ln det Pb) / 2`, over the variables with variance
+/// in either (an observed variable has none).
+fn merge_cost(a: &Hypothesis, b: &Hypothesis, n: usize) -> f64 {
+    let m = merged(a, b, n);
+    let dims: Vec<usize> = (0..n).filter(|&i| a.cov[i * n + i].max(b.cov[i * n + i]) > 1e-12).collect();
+    let (wa, wb) = (a.log_weight.exp(), b.log_weight.exp());
+    match (log_det(&m.cov, n, &dims), log_det(&a.cov, n, &dims), log_det(&b.cov, n, &dims)) {
+        (Some(lm), Some(la), Some(lb)) => 0.5 * ((wa + wb) * lm - wa * la - wb * lb),
+        // A degenerate block: fall back to the weighted distance between the means.
+        _ => {
+            let d2: f64 = dims.iter().map(|&i| (a.mean[i] - b.mean[i]).powi(2)).sum();
+            0.5 * wa * wb / (wa + wb) * d2
+        }
+    }
+}
+
+/// Merges same-assignment pairs, cheapest first, until at most `k` hypotheses remain; then
+/// prunes the lightest if distinct assignments alone are more than `k`.
+fn collapse(hs: &mut Vec<Hypothesis>, k: usize, n: usize) {
+    while hs.len() > k {
+        let mut best: Option<(f64, usize, usize)> = None;
+        for i in 0..hs.len() {
+            for j in i + 1..hs.len() {
+                if hs[i].states != hs[j].states {
+                    continue;
+                }
+                let c = merge_cost(&hs[i], &hs[j], n);
+                if best.is_none_or(|(b, _, _)| c < b) {
+                    best = Some((c, i, j));
+                }
+            }
+        }
+        let Some((_, i, j)) = best else { break };
+        let m = merged(&hs[i], &hs[j], n);
+        hs.swap_remove(j);
+        hs[i] = m;
+    }
+    prune(hs, k);
+}
+
 /// Every joint assignment of the slice's discrete variables that agrees with the observed ones.
 fn assignments(cards: &[usize], observed: &[Option<usize>]) -> Vec<Vec<usize>> {
     let mut out = vec![Vec::new()];
@@ -291,5 +420,96 @@ mod tests {
         }
         assert_eq!(g.hypotheses(), 1);
         assert_eq!(g.discrete_marginals()[0], vec![0.0, 1.0, 0.0]);
+    }
+
+    /// A bound at least the number of histories changes nothing; a merge keeps the mixture's
+    /// moments; collapsing to K and pruning to K both keep at most K and stay normalised.
+    #[test]
+    fn bounded_filters_equal_exact_when_the_bound_is_loose_and_merge_by_moments() {
+        let net = manoeuvring_target();
+        let z = [0.2, 0.1, 0.9, 2.1];
+        let slice = |zt: f64| HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(zt)] };
+        let mut exact = HistoryFilter::new(&net, 1000).unwrap();
+        let mut loose = [
+            HistoryFilter::with_reduction(&net, Reduction::Prune(81)).unwrap(),
+            HistoryFilter::with_reduction(&net, Reduction::Collapse(81)).unwrap(),
+        ];
+        let mut tight = [
+            HistoryFilter::with_reduction(&net, Reduction::Prune(3)).unwrap(),
+            HistoryFilter::with_reduction(&net, Reduction::Collapse(3)).unwrap(),
+        ];
+        for &zt in &z {
+            exact.step(&slice(zt)).unwrap();
+            for f in loose.iter_mut().chain(tight.iter_mut()) {
+                f.step(&slice(zt)).unwrap();
+            }
+            for f in &loose {
+                assert_eq!(f.discrete_marginals(), exact.discrete_marginals());
+                assert_eq!(f.continuous_moments(), exact.continuous_moments());
+            }
+            for f in &tight {
+                assert!(f.hypotheses() <= 3);
+                let total: f64 = f.discrete_marginals()[0].iter().sum();
+                assert!((total - 1.0).abs() < 1e-12, "{total}");
+            }
+        }
+        // Collapsing to 3 keeps one hypothesis per mode: the modes' marginals are exact's at the
+        // first step and the mixture moments are preserved by every merge.
+        let n = 3;
+        let a = Hypothesis {
+            states: vec![0],
+            log_weight: 0.3f64.ln(),
+            mean: vec![1.0, 0.0, 0.0],
+            cov: vec![1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0],
+        };
+        let b = Hypothesis {
+            states: vec![0],
+            log_weight: 0.5f64.ln(),
+            mean: vec![-1.0, 2.0, 0.0],
+            cov: vec![0.5, 0.1, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 0.0],
+        };
+        let m = merged(&a, &b, n);
+        let (wa, wb) = (0.3, 0.5);
+        for i in 0..n {
+            let mean = (wa * a.mean[i] + wb * b.mean[i]) / (wa + wb);
+            assert!((m.mean[i] - mean).abs() < 1e-12);
+            let second =
+                (wa * (a.cov[i * n + i] + a.mean[i].powi(2)) + wb * (b.cov[i * n + i] + b.mean[i].powi(2))) / (wa + wb);
+            assert!((m.cov[i * n + i] - (second - mean * mean)).abs() < 1e-12);
+        }
+        assert!((m.log_weight.exp() - 0.8).abs() < 1e-12);
+        assert!(merge_cost(&a, &b, n) > 0.0 && merge_cost(&a, &a, n).abs() < 1e-12);
+    }
+
+    /// On sampled runs of the manoeuvring target, collapsing to K keeps the mode marginals
+    /// closer to exact than pruning to K (mean L1 over 20 runs of 8 steps at K = 3, measured
+    /// when written: collapsing 0.010, pruning 0.24; pruning to 3 histories drops the modes it
+    /// will need a few steps later).
+    #[test]
+    fn collapsing_beats_pruning_on_the_manoeuvring_target() {
+        let net = manoeuvring_target();
+        let k = 3;
+        let (mut l1_prune, mut l1_collapse, mut n) = (0.0, 0.0, 0);
+        for seed in 1..=20 {
+            let run = net.sample(seed, 8).unwrap();
+            let mut exact = HistoryFilter::new(&net, 10_000).unwrap();
+            let mut prune = HistoryFilter::with_reduction(&net, Reduction::Prune(k)).unwrap();
+            let mut collapse = HistoryFilter::with_reduction(&net, Reduction::Collapse(k)).unwrap();
+            for (_, x) in &run {
+                let slice = HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(x[2])] };
+                exact.step(&slice).unwrap();
+                prune.step(&slice).unwrap();
+                collapse.step(&slice).unwrap();
+                let e = exact.discrete_marginals();
+                let l1 = |f: &HistoryFilter| {
+                    f.discrete_marginals()[0].iter().zip(&e[0]).map(|(a, b)| (a - b).abs()).sum::<f64>()
+                };
+                l1_prune += l1(&prune);
+                l1_collapse += l1(&collapse);
+                n += 1;
+            }
+        }
+        let (p, c) = (l1_prune / n as f64, l1_collapse / n as f64);
+        assert!(c < 0.05 && 5.0 * c < p, "mean L1: collapse {c}, prune {p}");
     }
 }
