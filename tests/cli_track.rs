@@ -192,3 +192,21 @@ fn a_file_of_sequences_is_tracked_as_one_batch() {
     assert!(!err.status.success());
     assert!(String::from_utf8_lossy(&err.stderr).contains("Boyen-Koller only"));
 }
+
+#[test]
+fn sample_writes_a_hybrid_dbn_s_sensors_or_with_all_its_truth() {
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bayesian-networks/dbn/manoeuvring_target.json");
+    let sensors = ok(&bel(&["sample", model, "--steps", "5", "--seed", "2"]));
+    let lines: Vec<&str> = sensors.lines().collect();
+    assert_eq!(lines[0], "Measured");
+    assert_eq!(lines.len(), 6);
+    assert!(lines[1..].iter().all(|l| l.parse::<f64>().is_ok_and(f64::is_finite)), "{sensors}");
+    let all = ok(&bel(&["sample", model, "--steps", "5", "--seed", "2", "--all", "--sequences", "2"]));
+    let lines: Vec<&str> = all.lines().collect();
+    assert_eq!(lines[0], "sequence,Mode,Velocity,Position,Measured");
+    assert_eq!(lines.len(), 11);
+    // The same seed draws the same run: the sensor column of sequence 0 is the first run's.
+    let measured: Vec<&str> = lines[1..6].iter().map(|l| l.rsplit(',').next().unwrap()).collect();
+    assert_eq!(measured, sensors.lines().skip(1).collect::<Vec<_>>());
+    assert!(lines[1..].iter().all(|l| ["cruise", "accelerate", "brake"].contains(&l.split(',').nth(1).unwrap())));
+}

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use bel::Engine;
 use bel_host::dbn::boyen_koller::resolve_clusters;
 use bel_host::dbn::em::{EmOptions, batch_em, online_em, random_cpts};
+use bel_host::dbn::hybrid::HybridDbn;
 use bel_host::dbn::sequences::{self, SequenceReader, Slice};
 use bel_host::dbn::{BkBatch, Clusters, Dbn, Method, builders, json, track_stream, track_with};
 use clap::Args;
@@ -384,6 +385,12 @@ fn best_seconds(dbn: &Dbn, obs: &[Vec<Option<usize>>], method: &Method) -> CliRe
 }
 
 pub fn run_sample(a: SampleArgs) -> CliResult<()> {
+    if a.model.ends_with(".json") && Path::new(&a.model).exists() {
+        let text = bel::pgm::io::source::read_text(Path::new(&a.model))?;
+        if serde_json::from_str::<Value>(&text).is_ok_and(|v| v.get("continuous").is_some()) {
+            return sample_hybrid(&a, &json::parse_hybrid(&text, &a.model)?);
+        }
+    }
     let dbn = load_model(&a.model, a.model_seed)?;
     let keep: Vec<usize> = (0..dbn.variables.len()).filter(|&v| a.all || dbn.variables[v].observed).collect();
     let many = a.sequences > 1;
@@ -405,6 +412,33 @@ pub fn run_sample(a: SampleArgs) -> CliResult<()> {
             }
             writeln!(out, "{}", row.join(",")).map_err(write_error(&out_name))
         })?;
+    }
+    out.flush().map_err(io_error(&out_name))
+}
+
+/// `bel sample` on a hybrid DBN: discrete variables by state name, continuous ones as numbers,
+/// the observed ones (every one with `--all`, the hidden truth beside the sensors).
+fn sample_hybrid(a: &SampleArgs, net: &HybridDbn) -> CliResult<()> {
+    let d: Vec<usize> =
+        (0..net.discrete.variables.len()).filter(|&v| a.all || net.discrete.variables[v].observed).collect();
+    let c: Vec<usize> = (0..net.continuous.len()).filter(|&v| a.all || net.continuous[v].observed).collect();
+    let many = a.sequences > 1;
+    let out_name = a.out.as_ref().map_or_else(|| PathBuf::from("<stdout>"), PathBuf::clone);
+    let mut out: Box<dyn Write> = match &a.out {
+        Some(path) => Box::new(create(path)?),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+    };
+    let mut header: Vec<&str> = if many { vec!["sequence"] } else { Vec::new() };
+    header.extend(d.iter().map(|&v| net.discrete.variables[v].name.as_str()));
+    header.extend(c.iter().map(|&v| net.continuous[v].name.as_str()));
+    writeln!(out, "{}", header.join(",")).map_err(io_error(&out_name))?;
+    for i in 0..a.sequences {
+        for (states, values) in net.sample(a.seed + i as u64, a.steps)? {
+            let mut row: Vec<String> = if many { vec![i.to_string()] } else { Vec::new() };
+            row.extend(d.iter().map(|&v| net.discrete.variables[v].states[states[v]].clone()));
+            row.extend(c.iter().map(|&v| values[v].to_string()));
+            writeln!(out, "{}", row.join(",")).map_err(write_error(&out_name))?;
+        }
     }
     out.flush().map_err(io_error(&out_name))
 }
