@@ -199,6 +199,97 @@ pub fn manoeuvring_target() -> HybridDbn {
     HybridDbn { discrete, continuous }
 }
 
+/// Two coupled tanks with 3 persistent component faults and 2 persistent sensor faults, the
+/// seed's diagnosis setting in small (written to `data/bayesian-networks/dbn/two_tanks.json`).
+/// Per step of 1 s: tank 1 takes the pump's inflow (0.2 m/s, 0.06 when `Pump` is degraded)
+/// and passes `0.1 (h1 - h2)` to tank 2 through the valve (a fifth of that when `Valve` is
+/// clogged); tank 2 drains `0.05 h2` (three times that with a `Leak`). Sensors read the
+/// levels with noise variance 0.0025; `Bias1` adds 0.3 m to the first, `Stuck2` freezes the
+/// second at 0.5 m. Every fault starts with probability 0.02 per step and then stays.
+pub fn two_tanks() -> HybridDbn {
+    let fault = |name: &str| SliceVar { name: name.into(), states: vec!["ok".into(), "fault".into()], observed: false };
+    let names = ["Pump", "Valve", "Leak", "Bias1", "Stuck2"];
+    let discrete = Dbn {
+        name: "two_tanks".into(),
+        variables: names.iter().map(|n| fault(n)).collect(),
+        prior: names.iter().map(|_| TemporalCpt { previous: vec![], current: vec![], table: vec![1.0, 0.0] }).collect(),
+        transition: (0..names.len())
+            .map(|v| TemporalCpt { previous: vec![v], current: vec![], table: vec![0.98, 0.02, 0.0, 1.0] })
+            .collect(),
+    };
+    let (pump, valve, leak, bias1, stuck2) = (0, 1, 2, 3, 4);
+    let lg =
+        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
+    let (h1, h2) = (0, 1);
+    let level0 = |mean: f64| GaussianCpd {
+        discrete: vec![],
+        previous: vec![],
+        current: vec![],
+        table: vec![lg(mean, vec![], 0.01)],
+    };
+    // h1' = h1 + inflow - k (h1 - h2); rows over (Pump, Valve), the first slowest.
+    let tank1 = (0..4)
+        .map(|row| {
+            let inflow = if row / 2 == 1 { 0.06 } else { 0.2 };
+            let k = if row % 2 == 1 { 0.02 } else { 0.1 };
+            lg(inflow, vec![1.0 - k, k], 1e-4)
+        })
+        .collect();
+    // h2' = h2 + k (h1 - h2) - drain h2; rows over (Valve, Leak).
+    let tank2 = (0..4)
+        .map(|row| {
+            let k = if row / 2 == 1 { 0.02 } else { 0.1 };
+            let drain = if row % 2 == 1 { 0.15 } else { 0.05 };
+            lg(0.0, vec![k, 1.0 - k - drain], 1e-4)
+        })
+        .collect();
+    let sensor = |discrete: Vec<usize>, parent: usize, table: Vec<LinearGaussian>| GaussianCpd {
+        discrete,
+        previous: vec![],
+        current: vec![parent],
+        table,
+    };
+    let y1 = vec![lg(0.0, vec![1.0], 0.0025), lg(0.3, vec![1.0], 0.0025)];
+    let y2 = vec![lg(0.0, vec![1.0], 0.0025), lg(0.5, vec![0.0], 0.0025)];
+    let continuous = vec![
+        ContinuousVar {
+            name: "Level1".into(),
+            observed: false,
+            prior: level0(2.0),
+            transition: GaussianCpd {
+                discrete: vec![pump, valve],
+                previous: vec![h1, h2],
+                current: vec![],
+                table: tank1,
+            },
+        },
+        ContinuousVar {
+            name: "Level2".into(),
+            observed: false,
+            prior: level0(1.0),
+            transition: GaussianCpd {
+                discrete: vec![valve, leak],
+                previous: vec![h1, h2],
+                current: vec![],
+                table: tank2,
+            },
+        },
+        ContinuousVar {
+            name: "Sensor1".into(),
+            observed: true,
+            prior: sensor(vec![bias1], h1, y1.clone()),
+            transition: sensor(vec![bias1], h1, y1),
+        },
+        ContinuousVar {
+            name: "Sensor2".into(),
+            observed: true,
+            prior: sensor(vec![stuck2], h2, y2.clone()),
+            transition: sensor(vec![stuck2], h2, y2),
+        },
+    ];
+    HybridDbn { discrete, continuous }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

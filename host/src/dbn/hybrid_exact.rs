@@ -512,4 +512,28 @@ mod tests {
         let (p, c) = (l1_prune / n as f64, l1_collapse / n as f64);
         assert!(c < 0.05 && 5.0 * c < p, "mean L1: collapse {c}, prune {p}");
     }
+
+    /// The two tanks with a leak from step 4: collapsing to one hypothesis per fault
+    /// assignment (32) finds it from the levels alone and clears the other four faults.
+    #[test]
+    fn the_two_tanks_leak_is_diagnosed() {
+        let net = crate::dbn::builders::two_tanks();
+        let (mut h1, mut h2) = (2.0f64, 1.0f64);
+        let mut f = HistoryFilter::with_reduction(&net, Reduction::Collapse(32)).unwrap();
+        for t in 0..14 {
+            if t > 0 {
+                let drain = if t >= 4 { 0.15 } else { 0.05 };
+                let flow = 0.1 * (h1 - h2);
+                (h1, h2) = (h1 + 0.2 - flow, h2 + flow - drain * h2);
+            }
+            let slice = HybridSlice { discrete: vec![None; 5], continuous: vec![None, None, Some(h1), Some(h2)] };
+            f.step(&slice).unwrap();
+        }
+        let m = f.discrete_marginals();
+        assert!(m[2][1] > 0.9, "P(Leak) = {}", m[2][1]);
+        for v in [0, 1, 3, 4] {
+            assert!(m[v][1] < 0.1, "P({}) = {}", net.discrete.variables[v].name, m[v][1]);
+        }
+        assert!(f.hypotheses() <= 32);
+    }
 }

@@ -379,6 +379,7 @@ mod tests {
 
     #[test]
     fn the_bundled_manoeuvring_target_is_the_builder_s_and_round_trips() {
+        assert_eq!(read_hybrid(&bundled("two_tanks.json")).unwrap(), crate::dbn::builders::two_tanks());
         let net = read_hybrid(&bundled("manoeuvring_target.json")).unwrap();
         assert_eq!(net, crate::dbn::builders::manoeuvring_target());
         let text = write_hybrid(&net, Some("round trip")).unwrap();
