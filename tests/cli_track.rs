@@ -210,3 +210,29 @@ fn sample_writes_a_hybrid_dbn_s_sensors_or_with_all_its_truth() {
     assert_eq!(measured, sensors.lines().skip(1).collect::<Vec<_>>());
     assert!(lines[1..].iter().all(|l| ["cruise", "accelerate", "brake"].contains(&l.split(',').nth(1).unwrap())));
 }
+
+#[test]
+fn track_runs_the_hybrid_filters_on_a_sampled_sequence() {
+    let dir = scratch("hybrid");
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bayesian-networks/dbn/manoeuvring_target.json");
+    let obs = dir.join("obs.csv");
+    ok(&bel(&["sample", model, "--steps", "6", "--seed", "4", "--out", p(&obs)]));
+    for (method, most) in [("exact", 729), ("collapse:3", 3), ("prune:2", 2)] {
+        let out = dir.join(method.replace(':', "_"));
+        ok(&bel(&["track", model, p(&obs), "--method", method, "--out", p(&out)]));
+        let m = metrics(&out);
+        assert_eq!(m["max_hypotheses"], most, "{method}: {m}");
+        assert_eq!(m["steps"], 6);
+        let text = std::fs::read_to_string(out.join("posteriors.csv")).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "step,variable,state,probability,mean,variance");
+        assert_eq!(lines.len(), 1 + 6 * (3 + 3), "{method}");
+        for t in 0..6 {
+            let p: f64 =
+                lines[1 + 6 * t..4 + 6 * t].iter().map(|l| l.split(',').nth(3).unwrap().parse::<f64>().unwrap()).sum();
+            assert!((p - 1.0).abs() < 1e-9, "{method} step {t}: {p}");
+        }
+    }
+    let out = bel(&["track", model, p(&obs), "--method", "bk:ff", "--out", p(&dir)]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("exact, prune:K or collapse:K"));
+}

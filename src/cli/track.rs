@@ -13,6 +13,8 @@ use bel::Engine;
 use bel_host::dbn::boyen_koller::resolve_clusters;
 use bel_host::dbn::em::{EmOptions, batch_em, online_em, random_cpts};
 use bel_host::dbn::hybrid::HybridDbn;
+use bel_host::dbn::hybrid_exact::{HistoryFilter, Reduction};
+use bel_host::dbn::hybrid_sequences;
 use bel_host::dbn::sequences::{self, SequenceReader, Slice};
 use bel_host::dbn::{BkBatch, Clusters, Dbn, Method, builders, json, track_stream, track_with};
 use clap::Args;
@@ -222,6 +224,9 @@ impl Decimated {
 }
 
 pub fn run_track(a: TrackArgs) -> CliResult<()> {
+    if let Some(net) = hybrid_model(&a.model)? {
+        return track_hybrid(&a, &net);
+    }
     let dbn = load_model(&a.model, a.model_seed)?;
     if a.figure {
         return figure(&dbn, &a);
@@ -385,11 +390,8 @@ fn best_seconds(dbn: &Dbn, obs: &[Vec<Option<usize>>], method: &Method) -> CliRe
 }
 
 pub fn run_sample(a: SampleArgs) -> CliResult<()> {
-    if a.model.ends_with(".json") && Path::new(&a.model).exists() {
-        let text = bel::pgm::io::source::read_text(Path::new(&a.model))?;
-        if serde_json::from_str::<Value>(&text).is_ok_and(|v| v.get("continuous").is_some()) {
-            return sample_hybrid(&a, &json::parse_hybrid(&text, &a.model)?);
-        }
+    if let Some(net) = hybrid_model(&a.model)? {
+        return sample_hybrid(&a, &net);
     }
     let dbn = load_model(&a.model, a.model_seed)?;
     let keep: Vec<usize> = (0..dbn.variables.len()).filter(|&v| a.all || dbn.variables[v].observed).collect();
@@ -415,6 +417,71 @@ pub fn run_sample(a: SampleArgs) -> CliResult<()> {
     }
     out.flush().map_err(io_error(&out_name))
 }
+
+/// The hybrid DBN in `model` when it is a JSON file with a `continuous` section.
+fn hybrid_model(model: &str) -> CliResult<Option<HybridDbn>> {
+    if !(model.ends_with(".json") && Path::new(model).exists()) {
+        return Ok(None);
+    }
+    let text = bel::pgm::io::source::read_text(Path::new(model))?;
+    if !serde_json::from_str::<Value>(&text).is_ok_and(|v| v.get("continuous").is_some()) {
+        return Ok(None);
+    }
+    Ok(Some(json::parse_hybrid(&text, model)?))
+}
+
+/// `bel track` on a hybrid DBN: `exact` (every discrete history), `prune:K` or `collapse:K`;
+/// writes `posteriors.csv` (a probability row per discrete state, a mean and variance row per
+/// continuous variable, every step) and `metrics.json`.
+fn track_hybrid(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
+    let bad =
+        || CliError::Usage(format!("unknown method {:?} for a hybrid DBN: exact, prune:K or collapse:K", a.method));
+    let count = |k: &str| k.parse::<usize>().ok().filter(|&k| k > 0).ok_or_else(bad);
+    let reduction = match a.method.split_once(':') {
+        None if a.method == "exact" => Reduction::Exact { cap: EXACT_HISTORIES },
+        Some(("prune", k)) => Reduction::Prune(count(k)?),
+        Some(("collapse", k)) => Reduction::Collapse(count(k)?),
+        _ => return Err(bad()),
+    };
+    let path = a.observations.as_ref().ok_or_else(|| CliError::Usage("bel track needs an observations CSV".into()))?;
+    let slices = hybrid_sequences::read(net, path)?;
+    super::writable_dir(&a.out)?;
+    let posteriors_path = a.out.join("posteriors.csv");
+    let mut out = create(&posteriors_path)?;
+    writeln!(out, "step,variable,state,probability,mean,variance").map_err(write_error(&posteriors_path))?;
+    let start = std::time::Instant::now();
+    let mut filter = HistoryFilter::with_reduction(net, reduction)?;
+    let mut most = 0;
+    for (t, slice) in slices.iter().enumerate() {
+        filter.step(slice).map_err(|e| CliError::Usage(format!("{}: step {t}: {}", path.display(), e.detail())))?;
+        most = most.max(filter.hypotheses());
+        for (v, p) in filter.discrete_marginals().iter().enumerate() {
+            let var = &net.discrete.variables[v];
+            for (s, p) in var.states.iter().zip(p) {
+                writeln!(out, "{t},{},{s},{p},,", var.name).map_err(write_error(&posteriors_path))?;
+            }
+        }
+        let (mean, variance) = filter.continuous_moments();
+        for (c, var) in net.continuous.iter().enumerate() {
+            writeln!(out, "{t},{},,,{},{}", var.name, mean[c], variance[c]).map_err(write_error(&posteriors_path))?;
+        }
+    }
+    out.flush().map_err(io_error(&posteriors_path))?;
+    let metrics = json!({
+        "model": net.discrete.name,
+        "method": a.method,
+        "steps": slices.len(),
+        "seconds": start.elapsed().as_secs_f64(),
+        "max_hypotheses": most,
+        "log_likelihood": filter.log_likelihood(),
+    });
+    write(&a.out.join("metrics.json"), &format!("{}\n", serde_json::to_string_pretty(&metrics).unwrap_or_default()))?;
+    println!("{}", serde_json::to_string_pretty(&metrics).unwrap_or_default());
+    Ok(())
+}
+
+/// Histories the exact hybrid filter may hold before `bel track` stops with an error.
+const EXACT_HISTORIES: usize = 1 << 20;
 
 /// `bel sample` on a hybrid DBN: discrete variables by state name, continuous ones as numbers,
 /// the observed ones (every one with `--all`, the hidden truth beside the sensors).

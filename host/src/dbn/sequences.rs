@@ -113,7 +113,7 @@ impl<R: Read> Iterator for SequenceReader<'_, R> {
 }
 
 /// What the `csv` crate found wrong, in words (its own display carries the position twice).
-fn csv_problem(e: &csv::Error) -> String {
+pub(crate) fn csv_problem(e: &csv::Error) -> String {
     match e.kind() {
         csv::ErrorKind::UnequalLengths { expected_len, len, .. } => {
             format!("{len} fields, the header has {expected_len}")
