@@ -396,14 +396,7 @@ pub fn run_sample(a: SampleArgs) -> CliResult<()> {
     let dbn = load_model(&a.model, a.model_seed)?;
     let keep: Vec<usize> = (0..dbn.variables.len()).filter(|&v| a.all || dbn.variables[v].observed).collect();
     let many = a.sequences > 1;
-    let out_name = a.out.as_ref().map_or_else(|| PathBuf::from("<stdout>"), PathBuf::clone);
-    let mut out: Box<dyn Write> = match &a.out {
-        Some(path) => Box::new(create(path)?),
-        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
-    };
-    let mut header: Vec<&str> = if many { vec!["sequence"] } else { Vec::new() };
-    header.extend(keep.iter().map(|&v| dbn.variables[v].name.as_str()));
-    writeln!(out, "{}", header.join(",")).map_err(io_error(&out_name))?;
+    let (out_name, mut out) = sample_output(&a, keep.iter().map(|&v| dbn.variables[v].name.as_str()))?;
     // Drawn and written one slice at a time: memory stays flat whatever --steps says.
     for i in 0..a.sequences {
         dbn.sample_each(a.seed + i as u64, a.steps, |x| {
@@ -483,6 +476,20 @@ fn track_hybrid(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
 /// Histories the exact hybrid filter may hold before `bel track` stops with an error.
 const EXACT_HISTORIES: usize = 1 << 20;
 
+/// `bel sample`'s output (`--out` or standard output) with its header written: a `sequence`
+/// column when there are several, then `columns`.
+fn sample_output<'c>(a: &SampleArgs, columns: impl Iterator<Item = &'c str>) -> CliResult<(PathBuf, Box<dyn Write>)> {
+    let out_name = a.out.as_ref().map_or_else(|| PathBuf::from("<stdout>"), PathBuf::clone);
+    let mut out: Box<dyn Write> = match &a.out {
+        Some(path) => Box::new(create(path)?),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+    };
+    let mut header: Vec<&str> = if a.sequences > 1 { vec!["sequence"] } else { Vec::new() };
+    header.extend(columns);
+    writeln!(out, "{}", header.join(",")).map_err(io_error(&out_name))?;
+    Ok((out_name, out))
+}
+
 /// `bel sample` on a hybrid DBN: discrete variables by state name, continuous ones as numbers,
 /// the observed ones (every one with `--all`, the hidden truth beside the sensors).
 fn sample_hybrid(a: &SampleArgs, net: &HybridDbn) -> CliResult<()> {
@@ -490,15 +497,8 @@ fn sample_hybrid(a: &SampleArgs, net: &HybridDbn) -> CliResult<()> {
         (0..net.discrete.variables.len()).filter(|&v| a.all || net.discrete.variables[v].observed).collect();
     let c: Vec<usize> = (0..net.continuous.len()).filter(|&v| a.all || net.continuous[v].observed).collect();
     let many = a.sequences > 1;
-    let out_name = a.out.as_ref().map_or_else(|| PathBuf::from("<stdout>"), PathBuf::clone);
-    let mut out: Box<dyn Write> = match &a.out {
-        Some(path) => Box::new(create(path)?),
-        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
-    };
-    let mut header: Vec<&str> = if many { vec!["sequence"] } else { Vec::new() };
-    header.extend(d.iter().map(|&v| net.discrete.variables[v].name.as_str()));
-    header.extend(c.iter().map(|&v| net.continuous[v].name.as_str()));
-    writeln!(out, "{}", header.join(",")).map_err(io_error(&out_name))?;
+    let names = d.iter().map(|&v| net.discrete.variables[v].name.as_str());
+    let (out_name, mut out) = sample_output(a, names.chain(c.iter().map(|&v| net.continuous[v].name.as_str())))?;
     for i in 0..a.sequences {
         for (states, values) in net.sample(a.seed + i as u64, a.steps)? {
             let mut row: Vec<String> = if many { vec![i.to_string()] } else { Vec::new() };

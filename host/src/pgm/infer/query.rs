@@ -36,84 +36,44 @@ pub trait Posterior {
     }
 }
 
-impl Posterior for Calibrated {
-    fn log_prob_evidence(&self) -> f64 {
-        self.log_prob_evidence
-    }
-    fn marginals(&self) -> &[Vec<f64>] {
-        &self.marginals
-    }
+/// `Posterior` for a result type from its field names: `log_prob_evidence` and `marginals`,
+/// and `mean` and `variance` where it has continuous variables.
+macro_rules! posterior {
+    ($ty:ty, $log:ident) => {
+        impl Posterior for $ty {
+            fn log_prob_evidence(&self) -> f64 {
+                self.$log
+            }
+            fn marginals(&self) -> &[Vec<f64>] {
+                &self.marginals
+            }
+        }
+    };
+    ($ty:ty, $log:ident, moments) => {
+        impl Posterior for $ty {
+            fn log_prob_evidence(&self) -> f64 {
+                self.$log
+            }
+            fn marginals(&self) -> &[Vec<f64>] {
+                &self.marginals
+            }
+            fn mean(&self) -> &[f64] {
+                &self.mean
+            }
+            fn variance(&self) -> &[f64] {
+                &self.variance
+            }
+        }
+    };
 }
 
-impl Posterior for Posteriors {
-    fn log_prob_evidence(&self) -> f64 {
-        self.log_prob_evidence
-    }
-    fn marginals(&self) -> &[Vec<f64>] {
-        &self.marginals
-    }
-}
-
-impl Posterior for ClgPosterior {
-    fn log_prob_evidence(&self) -> f64 {
-        self.log_prob_evidence
-    }
-    fn marginals(&self) -> &[Vec<f64>] {
-        &self.marginals
-    }
-    fn mean(&self) -> &[f64] {
-        &self.mean
-    }
-    fn variance(&self) -> &[f64] {
-        &self.variance
-    }
-}
-
-impl Posterior for AugmentedPosterior {
-    fn log_prob_evidence(&self) -> f64 {
-        self.log_prob_evidence
-    }
-    fn marginals(&self) -> &[Vec<f64>] {
-        &self.marginals
-    }
-    fn mean(&self) -> &[f64] {
-        &self.mean
-    }
-    fn variance(&self) -> &[f64] {
-        &self.variance
-    }
-}
-
-/// The enumerated part: `log P(evidence)` is its lower bound.
-impl Posterior for Enumerated {
-    fn log_prob_evidence(&self) -> f64 {
-        self.log_prob_evidence_lower
-    }
-    fn marginals(&self) -> &[Vec<f64>] {
-        &self.marginals
-    }
-    fn mean(&self) -> &[f64] {
-        &self.mean
-    }
-    fn variance(&self) -> &[f64] {
-        &self.variance
-    }
-}
-
-impl Posterior for Weighted {
-    fn log_prob_evidence(&self) -> f64 {
-        self.log_prob_evidence
-    }
-    fn marginals(&self) -> &[Vec<f64>] {
-        &self.marginals
-    }
-    fn mean(&self) -> &[f64] {
-        &self.mean
-    }
-    fn variance(&self) -> &[f64] {
-        &self.variance
-    }
-}
+posterior!(Calibrated, log_prob_evidence);
+posterior!(Posteriors, log_prob_evidence);
+posterior!(ClgPosterior, log_prob_evidence, moments);
+posterior!(AugmentedPosterior, log_prob_evidence, moments);
+// The enumerated part: `log P(evidence)` is its lower bound.
+posterior!(Enumerated, log_prob_evidence_lower, moments);
+posterior!(Weighted, log_prob_evidence, moments);
 
 /// How a query is answered.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
