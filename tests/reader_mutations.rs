@@ -243,7 +243,7 @@ fn the_hybrid_dbn_readers_survive_mutations() {
     let net = bel::dbn::builders::manoeuvring_target();
     let sequences = [b"Mode,Measured,Velocity\ncruise,0.5,\n,1.25,0.1\nbrake,,\n".to_vec()];
     survive("hybrid_sequences", &sequences, 300, |b| {
-        let _ = bel::dbn::hybrid_sequences::parse(&net, b, "m.csv");
+        let _ = bel::dbn::hybrid::sequences::parse(&net, b, "m.csv");
     });
     survive("hybrid_json", &bytes(&["data/bayesian-networks/dbn/two_tanks.json"]), 150, |b| {
         if let Ok(net) = bel::dbn::json::parse_hybrid(&lossy(b), "m.json") {

@@ -3,7 +3,7 @@
 //! filtered exactly over two empty slices) when the input starts with `{`, else the hybrid
 //! observations CSV against the manoeuvring target.
 
-use bel_host::dbn::hybrid_exact::{HistoryFilter, HybridSlice};
+use bel_host::dbn::hybrid::{HistoryFilter, HybridSlice, HybridTracker};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
@@ -22,7 +22,7 @@ fuzz_target!(|data: &[u8]| {
     } else {
         thread_local! { static NET: bel_host::dbn::hybrid::HybridDbn = bel_host::dbn::builders::manoeuvring_target(); }
         NET.with(|net| {
-            let _ = bel_host::dbn::hybrid_sequences::parse(net, data, "f.csv");
+            let _ = bel_host::dbn::hybrid::sequences::parse(net, data, "f.csv");
         });
     }
 });

@@ -290,6 +290,39 @@ pub fn two_tanks() -> HybridDbn {
     HybridDbn { discrete, continuous }
 }
 
+/// The delayed-evidence case of the hybrid trackers' tests: a persistent `Fault` (onset
+/// probability 0.05 per step) sets a hidden `Stage0` to 1 instead of 0; `Stage1` ..
+/// `Stage{delay}` each copy the previous stage of the previous step, and `Sensor` reads the
+/// last stage with noise variance 0.01, so the fault's signature shows `delay` steps after
+/// its onset. The stages' noise variance is 1e-4.
+pub fn delayed_fault(delay: usize) -> HybridDbn {
+    let discrete = Dbn {
+        name: format!("delayed_fault_{delay}"),
+        variables: vec![SliceVar { name: "Fault".into(), states: vec!["ok".into(), "fault".into()], observed: false }],
+        prior: vec![TemporalCpt { previous: vec![], current: vec![], table: vec![1.0, 0.0] }],
+        transition: vec![TemporalCpt { previous: vec![0], current: vec![], table: vec![0.95, 0.05, 0.0, 1.0] }],
+    };
+    let lg =
+        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
+    let cpd = |discrete: Vec<usize>, previous: Vec<usize>, current: Vec<usize>, table: Vec<LinearGaussian>| {
+        GaussianCpd { discrete, previous, current, table }
+    };
+    let by_fault = || cpd(vec![0], vec![], vec![], vec![lg(0.0, vec![], 1e-4), lg(1.0, vec![], 1e-4)]);
+    let mut continuous =
+        vec![ContinuousVar { name: "Stage0".into(), observed: false, prior: by_fault(), transition: by_fault() }];
+    for s in 1..=delay {
+        continuous.push(ContinuousVar {
+            name: format!("Stage{s}"),
+            observed: false,
+            prior: cpd(vec![], vec![], vec![], vec![lg(0.0, vec![], 1e-4)]),
+            transition: cpd(vec![], vec![s - 1], vec![], vec![lg(0.0, vec![1.0], 1e-4)]),
+        });
+    }
+    let read = || cpd(vec![], vec![], vec![delay], vec![lg(0.0, vec![1.0], 0.01)]);
+    continuous.push(ContinuousVar { name: "Sensor".into(), observed: true, prior: read(), transition: read() });
+    HybridDbn { discrete, continuous }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -18,8 +18,6 @@ pub mod em;
 pub mod exact;
 pub mod filter;
 pub mod hybrid;
-pub mod hybrid_exact;
-pub mod hybrid_sequences;
 pub mod json;
 pub mod model;
 pub mod particle;

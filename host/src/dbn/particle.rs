@@ -38,14 +38,14 @@ pub const RESAMPLE_BELOW: f64 = 0.5;
 
 /// One CPT with the multipliers that turn the parents' states into its row.
 #[derive(Clone, Debug)]
-struct Family {
+pub(crate) struct Family {
     /// `(parent, in previous slice, stride)`.
     parents: Vec<(usize, bool, usize)>,
     table: Vec<f64>,
 }
 
 impl Family {
-    fn new(cpt: &TemporalCpt, cards: &[usize]) -> Family {
+    pub(crate) fn new(cpt: &TemporalCpt, cards: &[usize]) -> Family {
         let list: Vec<(usize, bool)> =
             cpt.previous.iter().map(|&p| (p, true)).chain(cpt.current.iter().map(|&p| (p, false))).collect();
         let mut stride = 1;
@@ -60,6 +60,59 @@ impl Family {
     fn row(&self, previous: &[u8], current: &[u8]) -> usize {
         self.parents.iter().map(|&(p, prev, s)| s * usize::from(if prev { previous[p] } else { current[p] })).sum()
     }
+}
+
+/// Draws particle `index`'s slice `x` variable by variable in `order` from its CPT row (the
+/// slice's `families`, the variables' `cards`) given
+/// the previous slice `prev` (empty in slice 0) and the slice so far; a variable observed and
+/// `clamped` is set to its observation and its CPT entry joins the weight, one observed but
+/// not clamped is drawn and the weight is 0 unless the draw hit it. Variable `v`'s uniform is
+/// word `v % 4` of Philox block `DRAW_STREAM + v / 4` at `(key, counter, index)`. Returns the
+/// log of the weight factor.
+pub(crate) fn draw_slice(
+    (families, order, cards): (&[Family], &[usize], &[usize]),
+    prev: &[u8],
+    x: &mut [u8],
+    observation: &[Option<usize>],
+    clamped: impl Fn(usize) -> bool,
+    (key, counter, index): ([u32; 2], [u32; 2], u32),
+) -> f64 {
+    // The Philox block of the last variable group drawn: a block serves four variables.
+    let mut cached = (u32::MAX, [0u32; 4]);
+    let mut l = 0.0f64;
+    for &v in order {
+        let f = &families[v];
+        let k = cards[v];
+        let row = &f.table[f.row(prev, x) * k..][..k];
+        x[v] = match observation[v].filter(|_| clamped(v)) {
+            Some(s) => {
+                l += row[s].ln();
+                s as u8
+            }
+            None => {
+                let block = DRAW_STREAM + (v / 4) as u32;
+                if cached.0 != block {
+                    cached = (block, philox::draw(key, block, counter, index));
+                }
+                let u = f64::from(cached.1[v % 4]) / 4294967296.0;
+                let mut acc = 0.0;
+                let s = row
+                    .iter()
+                    .position(|&p| {
+                        acc += p;
+                        u < acc
+                    })
+                    .unwrap_or(k - 1);
+                if let Some(o) = observation[v]
+                    && o != s
+                {
+                    l = f64::NEG_INFINITY;
+                }
+                s as u8
+            }
+        };
+    }
+    l
 }
 
 /// A particle filter over one observation sequence, a slice at a time.
@@ -150,42 +203,14 @@ impl<'e> ParticleFilter<'e> {
         let mut dlogw = vec![0f32; self.n];
         self.scratch.par_chunks_mut(vars).zip(dlogw.par_iter_mut()).enumerate().for_each(|(i, (x, dl))| {
             let prev = if first { &[][..] } else { &previous[i * vars..(i + 1) * vars] };
-            // The Philox block of the last variable group drawn: a block serves four variables.
-            let mut cached = (u32::MAX, [0u32; 4]);
-            let mut l = 0.0f64;
-            for &v in order {
-                let f = &families[v];
-                let k = cards[v];
-                let row = &f.table[f.row(prev, x) * k..][..k];
-                let clamp = observation[v].filter(|_| lw || sensor[v]);
-                x[v] = match clamp {
-                    Some(s) => {
-                        l += row[s].ln();
-                        s as u8
-                    }
-                    None => {
-                        let block = DRAW_STREAM + (v / 4) as u32;
-                        if cached.0 != block {
-                            cached = (block, philox::draw(key, block, counter, i as u32));
-                        }
-                        let u = f64::from(cached.1[v % 4]) / 4294967296.0;
-                        let mut acc = 0.0;
-                        let s = row
-                            .iter()
-                            .position(|&p| {
-                                acc += p;
-                                u < acc
-                            })
-                            .unwrap_or(k - 1);
-                        if let Some(o) = observation[v]
-                            && o != s
-                        {
-                            l = f64::NEG_INFINITY;
-                        }
-                        s as u8
-                    }
-                };
-            }
+            let l = draw_slice(
+                (families, order, cards),
+                prev,
+                x,
+                observation,
+                |v| lw || sensor[v],
+                (key, counter, i as u32),
+            );
             *dl = l as f32;
         });
         std::mem::swap(&mut self.states, &mut self.scratch);

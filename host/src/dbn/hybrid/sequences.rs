@@ -7,9 +7,8 @@
 use std::io::Read;
 use std::path::Path;
 
-use super::hybrid::HybridDbn;
-use super::hybrid_exact::HybridSlice;
-use super::sequences::csv_problem;
+use super::model::{HybridDbn, HybridSlice};
+use crate::dbn::sequences::csv_problem;
 use crate::runtime::{Result, invalid, limits};
 
 /// A column: a discrete variable or a continuous one.

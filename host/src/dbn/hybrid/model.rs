@@ -5,9 +5,17 @@
 //! ([`crate::dbn::json::parse_hybrid`]). Discrete variables have no continuous parents (a
 //! softmax CPD would give them some; those and nonlinear CPDs are not in the format yet).
 
-use super::model::{Dbn, TemporalCpt, first_on_cycle};
+use crate::dbn::model::{Dbn, TemporalCpt, first_on_cycle};
 use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian};
 use crate::runtime::{Result, invalid};
+
+/// One slice's evidence: a state or `None` per discrete variable, a value or `None` per
+/// continuous one.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct HybridSlice {
+    pub discrete: Vec<Option<usize>>,
+    pub continuous: Vec<Option<f64>>,
+}
 
 /// `x = intercept + coefficients . (previous.., current..) + N(0, variance)`, one regression
 /// per joint state of `discrete` (the first parent slowest).

@@ -1,0 +1,231 @@
+//! Exact filtering of a hybrid 2TBN by enumerating discrete histories: the belief state is a
+//! set of hypotheses, each a distinct history of the slices' discrete assignments with its
+//! weight and the joint Gaussian of the slice's continuous variables given that history and
+//! the evidence so far. Histories ending in the same assignment are not merged (their
+//! Gaussians differ), so the count multiplies by the number of discrete assignments a step
+//! allows; with persistent faults that is polynomial in the steps, with free switching
+//! exponential, and a cap turns the blow-up into an error. This is the reference the
+//! approximate trackers are measured against, and it equals exact inference on the unrolled
+//! CLG network ([`HybridDbn::unroll`]; tested to 1e-9).
+//!
+//! The same filter bounded to `K` hypotheses is the tracker of Lerner, Parr, Koller and Biswas
+//! (AAAI 2000) in its two simplest reductions ([`Reduction`]): greedy pruning to the `K`
+//! heaviest, and collapsing, which merges hypotheses of the same discrete assignment by moment
+//! matching, cheapest first by Runnalls' (2007) bound on the KL divergence a merge adds, so the
+//! slots freed keep hypotheses that are distinctly different. Collapsing with the number of
+//! joint assignments as `K` is GPB2. Weight smoothing over a lag is [`super::smooth`].
+
+use super::HybridTracker;
+use super::hypothesis::{self, Hypothesis, Reduction, expand, reduce};
+use super::model::{HybridDbn, HybridSlice};
+use crate::runtime::Result;
+
+pub struct HistoryFilter<'n> {
+    net: &'n HybridDbn,
+    reduction: Reduction,
+    hypotheses: Vec<Hypothesis>,
+    log_likelihood: f64,
+    steps: usize,
+}
+
+impl<'n> HistoryFilter<'n> {
+    /// The exact filter, which errors once a step would hold more than `cap` histories.
+    pub fn new(net: &'n HybridDbn, cap: usize) -> Result<HistoryFilter<'n>> {
+        Self::with_reduction(net, Reduction::Exact { cap })
+    }
+
+    /// The filter bounded by `reduction`.
+    pub fn with_reduction(net: &'n HybridDbn, reduction: Reduction) -> Result<HistoryFilter<'n>> {
+        net.validate()?;
+        reduction.check()?;
+        Ok(HistoryFilter { net, reduction, hypotheses: Vec::new(), log_likelihood: 0.0, steps: 0 })
+    }
+
+    /// `ln P(evidence so far)`.
+    pub fn log_likelihood(&self) -> f64 {
+        self.log_likelihood
+    }
+}
+
+impl HybridTracker for HistoryFilter<'_> {
+    /// Errors on evidence of the wrong shape or out of range, on impossible evidence, on an
+    /// observed continuous variable whose variance is 0 under a history, and past the cap.
+    fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
+        let cap = match self.reduction {
+            Reduction::Exact { cap } => Some(cap),
+            _ => None,
+        };
+        let (mut next, log_total) = expand(self.net, &self.hypotheses, self.steps, evidence, cap)?;
+        reduce(&mut next, self.reduction, self.net.continuous.len());
+        self.hypotheses = next;
+        self.log_likelihood += log_total;
+        self.steps += 1;
+        Ok(log_total)
+    }
+
+    fn hypotheses(&self) -> usize {
+        self.hypotheses.len()
+    }
+
+    fn discrete_marginals(&self) -> Vec<Vec<f64>> {
+        hypothesis::discrete_marginals(&self.net.discrete.cardinalities(), &self.hypotheses)
+    }
+
+    fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
+        hypothesis::continuous_moments(self.net.continuous.len(), &self.hypotheses)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dbn::builders::manoeuvring_target;
+    use crate::dbn::hybrid::{HybridSlice, HybridTracker};
+    use crate::pgm::{ClgEvidence, ClgJunctionTree};
+
+    /// The history filter after `steps` slices equals exact inference on the unrolled network.
+    #[test]
+    fn the_history_filter_equals_the_unrolled_network_s_exact_posterior() {
+        let net = manoeuvring_target();
+        let z = [0.2, 0.1, 0.9, 2.1, 3.6];
+        let mut f = HistoryFilter::new(&net, 10_000).unwrap();
+        for (t, &zt) in z.iter().enumerate() {
+            let slice = HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(zt)] };
+            f.step(&slice).unwrap();
+            let steps = t + 1;
+            let clg = net.unroll(steps).unwrap();
+            let evidence = ClgEvidence {
+                continuous: (0..steps).map(|s| (format!("Measured_{s}"), z[s])).collect(),
+                ..ClgEvidence::default()
+            };
+            let exact = ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
+            let mode = clg.discrete_index(&format!("Mode_{t}")).unwrap();
+            let got = f.discrete_marginals();
+            for s in 0..3 {
+                assert!(
+                    (got[0][s] - exact.marginals[mode][s]).abs() < 1e-9,
+                    "t {t}: {got:?} vs {:?}",
+                    exact.marginals[mode]
+                );
+            }
+            let (mean, var) = f.continuous_moments();
+            for (c, name) in ["Velocity", "Position"].iter().enumerate() {
+                let j = clg.continuous_index(&format!("{name}_{t}")).unwrap();
+                assert!((mean[c] - exact.mean[j]).abs() < 1e-9, "t {t} {name}: {} vs {}", mean[c], exact.mean[j]);
+                assert!((var[c] - exact.variance[j]).abs() < 1e-9, "t {t} {name}: {} vs {}", var[c], exact.variance[j]);
+            }
+            assert!((f.log_likelihood() - exact.log_prob_evidence).abs() < 1e-9);
+            assert_eq!(f.hypotheses(), 3usize.pow(steps as u32));
+        }
+    }
+
+    #[test]
+    fn bad_slices_and_the_cap_are_errors() {
+        let net = manoeuvring_target();
+        // Three modes: 3, then 9 histories fit a cap of 9; the third step's 27 do not.
+        let mut f = HistoryFilter::new(&net, 9).unwrap();
+        assert!(f.step(&HybridSlice { discrete: vec![None], continuous: vec![None] }).is_err());
+        assert!(f.step(&HybridSlice { discrete: vec![Some(3)], continuous: vec![None; 3] }).is_err());
+        let slice = HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(0.0)] };
+        f.step(&slice).unwrap();
+        f.step(&slice).unwrap();
+        let err = f.step(&slice).unwrap_err().to_string();
+        assert!(err.contains("discrete histories"), "{err}");
+        // An observed mode leaves one history per step.
+        let mut g = HistoryFilter::new(&net, 1).unwrap();
+        for _ in 0..5 {
+            g.step(&HybridSlice { discrete: vec![Some(1)], continuous: vec![None, None, Some(1.0)] }).unwrap();
+        }
+        assert_eq!(g.hypotheses(), 1);
+        assert_eq!(g.discrete_marginals()[0], vec![0.0, 1.0, 0.0]);
+    }
+
+    /// A bound at least the number of histories changes nothing; collapsing to K and pruning
+    /// to K both keep at most K and stay normalised.
+    #[test]
+    fn bounded_filters_equal_exact_when_the_bound_is_loose() {
+        let net = manoeuvring_target();
+        let z = [0.2, 0.1, 0.9, 2.1];
+        let slice = |zt: f64| HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(zt)] };
+        let mut exact = HistoryFilter::new(&net, 1000).unwrap();
+        let mut loose = [
+            HistoryFilter::with_reduction(&net, Reduction::Prune(81)).unwrap(),
+            HistoryFilter::with_reduction(&net, Reduction::Collapse(81)).unwrap(),
+        ];
+        let mut tight = [
+            HistoryFilter::with_reduction(&net, Reduction::Prune(3)).unwrap(),
+            HistoryFilter::with_reduction(&net, Reduction::Collapse(3)).unwrap(),
+        ];
+        for &zt in &z {
+            exact.step(&slice(zt)).unwrap();
+            for f in loose.iter_mut().chain(tight.iter_mut()) {
+                f.step(&slice(zt)).unwrap();
+            }
+            for f in &loose {
+                assert_eq!(f.discrete_marginals(), exact.discrete_marginals());
+                assert_eq!(f.continuous_moments(), exact.continuous_moments());
+            }
+            for f in &tight {
+                assert!(f.hypotheses() <= 3);
+                let total: f64 = f.discrete_marginals()[0].iter().sum();
+                assert!((total - 1.0).abs() < 1e-12, "{total}");
+            }
+        }
+    }
+
+    /// On sampled runs of the manoeuvring target, collapsing to K keeps the mode marginals
+    /// closer to exact than pruning to K (mean L1 over 20 runs of 8 steps at K = 3, measured
+    /// when written: collapsing 0.010, pruning 0.24; pruning to 3 histories drops the modes it
+    /// will need a few steps later).
+    #[test]
+    fn collapsing_beats_pruning_on_the_manoeuvring_target() {
+        let net = manoeuvring_target();
+        let k = 3;
+        let (mut l1_prune, mut l1_collapse, mut n) = (0.0, 0.0, 0);
+        for seed in 1..=20 {
+            let run = net.sample(seed, 8).unwrap();
+            let mut exact = HistoryFilter::new(&net, 10_000).unwrap();
+            let mut prune = HistoryFilter::with_reduction(&net, Reduction::Prune(k)).unwrap();
+            let mut collapse = HistoryFilter::with_reduction(&net, Reduction::Collapse(k)).unwrap();
+            for (_, x) in &run {
+                let slice = HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(x[2])] };
+                exact.step(&slice).unwrap();
+                prune.step(&slice).unwrap();
+                collapse.step(&slice).unwrap();
+                let e = exact.discrete_marginals();
+                let l1 = |f: &HistoryFilter| {
+                    f.discrete_marginals()[0].iter().zip(&e[0]).map(|(a, b)| (a - b).abs()).sum::<f64>()
+                };
+                l1_prune += l1(&prune);
+                l1_collapse += l1(&collapse);
+                n += 1;
+            }
+        }
+        let (p, c) = (l1_prune / n as f64, l1_collapse / n as f64);
+        assert!(c < 0.05 && 5.0 * c < p, "mean L1: collapse {c}, prune {p}");
+    }
+
+    /// The two tanks with a leak from step 4: collapsing to one hypothesis per fault
+    /// assignment (32) finds it from the levels alone and clears the other four faults.
+    #[test]
+    fn the_two_tanks_leak_is_diagnosed() {
+        let net = crate::dbn::builders::two_tanks();
+        let (mut h1, mut h2) = (2.0f64, 1.0f64);
+        let mut f = HistoryFilter::with_reduction(&net, Reduction::Collapse(32)).unwrap();
+        for t in 0..14 {
+            if t > 0 {
+                let drain = if t >= 4 { 0.15 } else { 0.05 };
+                let flow = 0.1 * (h1 - h2);
+                (h1, h2) = (h1 + 0.2 - flow, h2 + flow - drain * h2);
+            }
+            let slice = HybridSlice { discrete: vec![None; 5], continuous: vec![None, None, Some(h1), Some(h2)] };
+            f.step(&slice).unwrap();
+        }
+        let m = f.discrete_marginals();
+        assert!(m[2][1] > 0.9, "P(Leak) = {}", m[2][1]);
+        for v in [0, 1, 3, 4] {
+            assert!(m[v][1] < 0.1, "P({}) = {}", net.discrete.variables[v].name, m[v][1]);
+        }
+        assert!(f.hypotheses() <= 32);
+    }
+}

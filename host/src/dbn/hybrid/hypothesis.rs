@@ -1,0 +1,397 @@
+//! The belief state the hybrid filters share: weighted hypotheses, each a slice's discrete
+//! assignment with the joint Gaussian of the slice's continuous variables given its history
+//! and the evidence; one step's exact expansion of a set of them under a slice's evidence
+//! ([`expand`]); and the reductions that bound the set ([`Reduction`], [`reduce`]).
+
+use super::model::{GaussianCpd, HybridDbn, HybridSlice};
+use crate::dbn::model::TemporalCpt;
+use crate::runtime::{BelError, Result, invalid};
+
+/// A history's end: its slice's discrete assignment, log-weight, and the Gaussian of the
+/// slice's continuous variables (covariance row-major).
+#[derive(Clone, Debug)]
+pub(crate) struct Hypothesis {
+    pub states: Vec<usize>,
+    pub log_weight: f64,
+    /// The log-weight a reduction ranks by and merges by: the filtered weight unless a
+    /// smoother ([`super::smooth`]) replaced it with one that has seen later evidence.
+    pub rank: f64,
+    /// Which hypothesis of the set it was expanded from descends from: [`expand`] copies it,
+    /// so a smoother can sum a hypothesis' descendants.
+    pub root: usize,
+    pub mean: Vec<f64>,
+    pub cov: Vec<f64>,
+}
+
+impl Hypothesis {
+    /// The one hypothesis before slice 0: no assignment, no continuous variables.
+    fn empty() -> Hypothesis {
+        Hypothesis { states: Vec::new(), log_weight: 0.0, rank: 0.0, root: 0, mean: Vec::new(), cov: Vec::new() }
+    }
+}
+
+/// What a step does when it holds more hypotheses than its bound.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reduction {
+    /// Keep every history; more than `cap` is an error.
+    Exact { cap: usize },
+    /// Keep the `K` heaviest.
+    Prune(usize),
+    /// Merge same-assignment hypotheses, cheapest first, down to `K` (pruning the lightest when
+    /// more than `K` distinct assignments remain).
+    Collapse(usize),
+}
+
+impl Reduction {
+    /// Errors on a bound of 0.
+    pub(crate) fn check(self) -> Result<()> {
+        if matches!(self, Reduction::Prune(0) | Reduction::Collapse(0) | Reduction::Exact { cap: 0 }) {
+            return Err(invalid("a hybrid filter keeps at least one hypothesis"));
+        }
+        Ok(())
+    }
+}
+
+/// Errors unless `evidence` has an entry per variable and its discrete states are in range.
+pub(crate) fn check_slice(net: &HybridDbn, evidence: &HybridSlice) -> Result<()> {
+    let cards = net.discrete.cardinalities();
+    let nc = net.continuous.len();
+    if evidence.discrete.len() != cards.len() || evidence.continuous.len() != nc {
+        return Err(invalid(format!(
+            "a hybrid slice needs {} discrete and {nc} continuous entries, got {} and {}",
+            cards.len(),
+            evidence.discrete.len(),
+            evidence.continuous.len()
+        )));
+    }
+    if let Some((v, s)) =
+        evidence.discrete.iter().enumerate().find_map(|(v, s)| s.filter(|&s| s >= cards[v]).map(|s| (v, s)))
+    {
+        return Err(invalid(format!("state {s} of {} is out of range", net.discrete.variables[v].name)));
+    }
+    Ok(())
+}
+
+/// `ln P(d | previous)` of a slice's discrete assignment `d` under `cpts` (the prior's, with
+/// `previous` empty, or the transition's).
+pub(crate) fn assignment_log_p(cpts: &[TemporalCpt], cards: &[usize], previous: &[usize], d: &[usize]) -> f64 {
+    cpts.iter()
+        .enumerate()
+        .map(|(v, cpt)| {
+            let row = cpt.previous.iter().map(|&p| (p, previous[p])).chain(cpt.current.iter().map(|&p| (p, d[p])));
+            let at = row.fold(0, |i, (p, s)| i * cards[p] + s) * cards[v] + d[v];
+            cpt.table[at].ln()
+        })
+        .sum()
+}
+
+/// Every successor of every hypothesis in `previous` (ignored at slice 0) under the slice's
+/// evidence, with weights normalised in log space, and `ln P(this slice's evidence | the
+/// earlier evidence)`. Successors inherit their parent's `root`; their `rank` is their weight.
+/// Errors on a bad slice, on evidence impossible under every successor, on an observed
+/// variable with variance 0, and when more than `cap` successors are possible.
+pub(crate) fn expand(
+    net: &HybridDbn,
+    previous: &[Hypothesis],
+    slice: usize,
+    evidence: &HybridSlice,
+    cap: Option<usize>,
+) -> Result<(Vec<Hypothesis>, f64)> {
+    check_slice(net, evidence)?;
+    let cards = net.discrete.cardinalities();
+    let transition = slice > 0;
+    let root = [Hypothesis::empty()];
+    let previous: &[Hypothesis] = if transition { previous } else { &root };
+    let cpts = if transition { &net.discrete.transition } else { &net.discrete.prior };
+    let order = net.continuous_order(transition);
+    let assignments = assignments(&cards, &evidence.discrete);
+    let mut next = Vec::new();
+    for h in previous {
+        for d in &assignments {
+            let log_p = assignment_log_p(cpts, &cards, &h.states, d);
+            if log_p == f64::NEG_INFINITY {
+                continue;
+            }
+            let (mean, cov, log_density) = continuous_step(net, h, d, &order, evidence, transition)?;
+            let log_weight = h.log_weight + log_p + log_density;
+            next.push(Hypothesis { states: d.clone(), log_weight, rank: log_weight, root: h.root, mean, cov });
+            if let Some(cap) = cap
+                && next.len() > cap
+            {
+                return Err(BelError::TooLarge {
+                    what: "discrete histories of the exact hybrid filter".into(),
+                    needed: (previous.len() * assignments.len()) as u64,
+                    limit: cap as u64,
+                });
+            }
+        }
+    }
+    next.retain(|h| h.log_weight > f64::NEG_INFINITY);
+    if next.is_empty() {
+        return Err(invalid(format!("slice {slice}: the evidence is impossible under every history")));
+    }
+    let log_total = renormalise(&mut next);
+    Ok((next, log_total))
+}
+
+/// The slice's continuous Gaussian under history `h` extended by `d` (the prior's CPDs unless
+/// `transition`), conditioned on the slice's continuous evidence, and that evidence's
+/// log-density: one Kalman prediction and one scalar update per observed variable.
+pub(crate) fn continuous_step(
+    net: &HybridDbn,
+    h: &Hypothesis,
+    d: &[usize],
+    order: &[usize],
+    evidence: &HybridSlice,
+    transition: bool,
+) -> Result<(Vec<f64>, Vec<f64>, f64)> {
+    let cards = net.discrete.cardinalities();
+    let nc = net.continuous.len();
+    // The joint over (previous slice, this slice): 2 nc variables, the previous ones first.
+    let m = 2 * nc;
+    let mut mean = vec![0.0; m];
+    let mut cov = vec![0.0; m * m];
+    if transition {
+        for i in 0..nc {
+            mean[i] = h.mean[i];
+            for j in 0..nc {
+                cov[i * m + j] = h.cov[i * nc + j];
+            }
+        }
+    }
+    for &c in order {
+        let var = &net.continuous[c];
+        let cpd: &GaussianCpd = if transition { &var.transition } else { &var.prior };
+        let row = cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
+        let lg = &cpd.table[row];
+        let parents: Vec<usize> = cpd.previous.iter().copied().chain(cpd.current.iter().map(|&p| nc + p)).collect();
+        let x = nc + c;
+        mean[x] = lg.intercept + parents.iter().zip(&lg.coefficients).map(|(&p, a)| a * mean[p]).sum::<f64>();
+        for j in 0..m {
+            if j == x {
+                continue;
+            }
+            let v: f64 = parents.iter().zip(&lg.coefficients).map(|(&p, a)| a * cov[p * m + j]).sum();
+            cov[x * m + j] = v;
+            cov[j * m + x] = v;
+        }
+        let own: f64 = parents.iter().zip(&lg.coefficients).map(|(&p, a)| a * cov[p * m + x]).sum();
+        cov[x * m + x] = own + lg.variance;
+    }
+    let mut log_density = 0.0;
+    for (c, value) in evidence.continuous.iter().enumerate() {
+        let Some(value) = *value else { continue };
+        let x = nc + c;
+        let s = cov[x * m + x];
+        if s.is_nan() || s <= 0.0 {
+            return Err(invalid(format!(
+                "{} is observed but has variance {s} under a history: its density is not defined",
+                net.continuous[c].name
+            )));
+        }
+        let r = value - mean[x];
+        log_density += -0.5 * (r * r / s + s.ln() + (2.0 * std::f64::consts::PI).ln());
+        let k: Vec<f64> = (0..m).map(|i| cov[i * m + x] / s).collect();
+        let row: Vec<f64> = (0..m).map(|j| cov[x * m + j]).collect();
+        for i in 0..m {
+            mean[i] += k[i] * r;
+            for j in 0..m {
+                cov[i * m + j] -= k[i] * row[j];
+            }
+        }
+    }
+    let slice_mean = mean[nc..].to_vec();
+    let slice_cov =
+        (0..nc).flat_map(|i| (0..nc).map(move |j| (i, j))).map(|(i, j)| cov[(nc + i) * m + nc + j]).collect();
+    Ok((slice_mean, slice_cov, log_density))
+}
+
+/// Bounds `hs` as `reduction` says (the exact filter's cap is checked by [`expand`]).
+pub(crate) fn reduce(hs: &mut Vec<Hypothesis>, reduction: Reduction, n: usize) {
+    match reduction {
+        Reduction::Exact { .. } => {}
+        Reduction::Prune(k) => prune(hs, k),
+        Reduction::Collapse(k) => collapse(hs, k, n),
+    }
+}
+
+/// Keeps the `k` of highest rank, renormalised.
+pub(crate) fn prune(hs: &mut Vec<Hypothesis>, k: usize) {
+    if hs.len() <= k {
+        return;
+    }
+    hs.sort_by(|a, b| b.rank.total_cmp(&a.rank));
+    hs.truncate(k);
+    renormalise(hs);
+}
+
+/// Normalises the log-weights in log space; returns the log of their former total.
+pub(crate) fn renormalise(hs: &mut [Hypothesis]) -> f64 {
+    let top = hs.iter().map(|h| h.log_weight).fold(f64::NEG_INFINITY, f64::max);
+    let log_total = top + hs.iter().map(|h| (h.log_weight - top).exp()).sum::<f64>().ln();
+    for h in hs {
+        h.log_weight -= log_total;
+    }
+    log_total
+}
+
+/// The weight, mean and covariance of the mixture of `parts` (weight, hypothesis), exactly:
+/// moment matching.
+pub(crate) fn moment_match(parts: &[(f64, &Hypothesis)], n: usize) -> (f64, Vec<f64>, Vec<f64>) {
+    let w: f64 = parts.iter().map(|p| p.0).sum();
+    let mean: Vec<f64> = (0..n).map(|i| parts.iter().map(|(wh, h)| wh * h.mean[i]).sum::<f64>() / w).collect();
+    let cov = (0..n * n)
+        .map(|ij| {
+            let (i, j) = (ij / n, ij % n);
+            let term = |h: &Hypothesis| h.cov[ij] + (h.mean[i] - mean[i]) * (h.mean[j] - mean[j]);
+            parts.iter().map(|(wh, h)| wh * term(h)).sum::<f64>() / w
+        })
+        .collect();
+    (w, mean, cov)
+}
+
+/// The moment-matched merge of two hypotheses of one assignment: the Gaussian from their
+/// filtered weights, the rank the sum of their ranks.
+fn merged(a: &Hypothesis, b: &Hypothesis, n: usize) -> Hypothesis {
+    let (w, mean, cov) = moment_match(&[(a.log_weight.exp(), a), (b.log_weight.exp(), b)], n);
+    let (ra, rb) = (a.rank.max(b.rank), a.rank.min(b.rank));
+    let rank = if ra == f64::NEG_INFINITY { ra } else { ra + (rb - ra).exp().ln_1p() };
+    Hypothesis { states: a.states.clone(), log_weight: w.ln(), rank, root: a.root, mean, cov }
+}
+
+/// `ln det` of the covariance's block over `dims` by Cholesky; `None` when not positive.
+fn log_det(cov: &[f64], n: usize, dims: &[usize]) -> Option<f64> {
+    let k = dims.len();
+    let mut l = vec![0.0; k * k];
+    let mut out = 0.0;
+    for j in 0..k {
+        let d = cov[dims[j] * n + dims[j]] - (0..j).map(|p| l[j * k + p] * l[j * k + p]).sum::<f64>();
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        l[j * k + j] = d.sqrt();
+        out += d.ln();
+        for i in j + 1..k {
+            let v = cov[dims[i] * n + dims[j]] - (0..j).map(|p| l[i * k + p] * l[j * k + p]).sum::<f64>();
+            l[i * k + j] = v / l[j * k + j];
+        }
+    }
+    Some(out)
+}
+
+/// Runnalls' upper bound on the KL divergence that merging `a` and `b` adds to the mixture
+/// weighted by rank: `((wa + wb) ln det P - wa ln det Pa - wb ln det Pb) / 2`, over the
+/// variables with variance in either (an observed variable has none).
+fn merge_cost(a: &Hypothesis, b: &Hypothesis, n: usize) -> f64 {
+    let (wa, wb) = (a.rank.exp(), b.rank.exp());
+    if wa + wb == 0.0 {
+        // Neither has weight left given the later evidence: merging them loses nothing.
+        return 0.0;
+    }
+    let (_, _, cov) = moment_match(&[(wa, a), (wb, b)], n);
+    let dims: Vec<usize> = (0..n).filter(|&i| a.cov[i * n + i].max(b.cov[i * n + i]) > 1e-12).collect();
+    match (log_det(&cov, n, &dims), log_det(&a.cov, n, &dims), log_det(&b.cov, n, &dims)) {
+        (Some(lm), Some(la), Some(lb)) => 0.5 * ((wa + wb) * lm - wa * la - wb * lb),
+        // A degenerate block: fall back to the weighted distance between the means.
+        _ => {
+            let d2: f64 = dims.iter().map(|&i| (a.mean[i] - b.mean[i]).powi(2)).sum();
+            0.5 * wa * wb / (wa + wb) * d2
+        }
+    }
+}
+
+/// Merges same-assignment pairs, cheapest first, until at most `k` hypotheses remain; then
+/// prunes the lowest-ranked if distinct assignments alone are more than `k`.
+fn collapse(hs: &mut Vec<Hypothesis>, k: usize, n: usize) {
+    while hs.len() > k {
+        let mut best: Option<(f64, usize, usize)> = None;
+        for i in 0..hs.len() {
+            for j in i + 1..hs.len() {
+                if hs[i].states != hs[j].states {
+                    continue;
+                }
+                let c = merge_cost(&hs[i], &hs[j], n);
+                if best.is_none_or(|(b, _, _)| c < b) {
+                    best = Some((c, i, j));
+                }
+            }
+        }
+        let Some((_, i, j)) = best else { break };
+        let m = merged(&hs[i], &hs[j], n);
+        hs.swap_remove(j);
+        hs[i] = m;
+    }
+    prune(hs, k);
+}
+
+/// Every joint assignment of the slice's discrete variables that agrees with the observed ones.
+pub(crate) fn assignments(cards: &[usize], observed: &[Option<usize>]) -> Vec<Vec<usize>> {
+    let mut out = vec![Vec::new()];
+    for (v, &k) in cards.iter().enumerate() {
+        let states: Vec<usize> = match observed[v] {
+            Some(s) => vec![s],
+            None => (0..k).collect(),
+        };
+        out = out.into_iter().flat_map(|a| states.iter().map(move |&s| [a.clone(), vec![s]].concat())).collect();
+    }
+    out
+}
+
+/// `P(discrete variable v = s)` under the mixture `hs`, `[v][s]`.
+pub(crate) fn discrete_marginals(cards: &[usize], hs: &[Hypothesis]) -> Vec<Vec<f64>> {
+    let mut out: Vec<Vec<f64>> = cards.iter().map(|&k| vec![0.0; k]).collect();
+    for h in hs {
+        let w = h.log_weight.exp();
+        for (v, &s) in h.states.iter().enumerate() {
+            out[v][s] += w;
+        }
+    }
+    out
+}
+
+/// The mixture's mean and variance of each of the `nc` continuous variables.
+pub(crate) fn continuous_moments(nc: usize, hs: &[Hypothesis]) -> (Vec<f64>, Vec<f64>) {
+    let (mut mean, mut second) = (vec![0.0; nc], vec![0.0; nc]);
+    for h in hs {
+        let w = h.log_weight.exp();
+        for c in 0..nc {
+            mean[c] += w * h.mean[c];
+            second[c] += w * (h.cov[c * nc + c] + h.mean[c] * h.mean[c]);
+        }
+    }
+    let variance = (0..nc).map(|c| (second[c] - mean[c] * mean[c]).max(0.0)).collect();
+    (mean, variance)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A merge keeps the mixture's weight, mean and variances; merging a hypothesis with itself
+    /// costs nothing and two different ones cost something.
+    #[test]
+    fn a_merge_keeps_the_mixture_s_moments() {
+        let n = 3;
+        let h = |w: f64, mean: Vec<f64>, cov: Vec<f64>| Hypothesis {
+            states: vec![0],
+            log_weight: w.ln(),
+            rank: w.ln(),
+            root: 0,
+            mean,
+            cov,
+        };
+        let a = h(0.3, vec![1.0, 0.0, 0.0], vec![1.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0]);
+        let b = h(0.5, vec![-1.0, 2.0, 0.0], vec![0.5, 0.1, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        let m = merged(&a, &b, n);
+        let (wa, wb) = (0.3, 0.5);
+        for i in 0..n {
+            let mean = (wa * a.mean[i] + wb * b.mean[i]) / (wa + wb);
+            assert!((m.mean[i] - mean).abs() < 1e-12);
+            let second =
+                (wa * (a.cov[i * n + i] + a.mean[i].powi(2)) + wb * (b.cov[i * n + i] + b.mean[i].powi(2))) / (wa + wb);
+            assert!((m.cov[i * n + i] - (second - mean * mean)).abs() < 1e-12);
+        }
+        assert!((m.log_weight.exp() - 0.8).abs() < 1e-12 && (m.rank.exp() - 0.8).abs() < 1e-12);
+        assert!(merge_cost(&a, &b, n) > 0.0 && merge_cost(&a, &a, n).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,37 @@
+//! Hybrid dynamic Bayesian networks and their filters: the model ([`model`]: a discrete 2TBN
+//! with conditional linear-Gaussian continuous variables), observation sequences
+//! ([`sequences`]), and trackers that share one interface ([`HybridTracker`]): the exact
+//! filter over discrete histories and its bounded versions ([`exact`]), weight smoothing over
+//! a lag ([`smooth`]), and the baselines IMM ([`imm`]) and Rao-Blackwellised particle
+//! filtering ([`rbpf`]). Their common belief state and reductions are [`hypothesis`]'s.
+
+pub mod exact;
+mod hypothesis;
+pub mod imm;
+pub mod model;
+pub mod rbpf;
+pub mod sequences;
+pub mod smooth;
+
+pub use exact::HistoryFilter;
+pub use hypothesis::Reduction;
+pub use imm::Imm;
+pub use model::{ContinuousVar, GaussianCpd, HybridDbn, HybridSlice};
+pub use rbpf::Rbpf;
+pub use smooth::SmoothedFilter;
+
+use crate::runtime::Result;
+
+/// A filter of a hybrid DBN: fed one slice of evidence at a time, it answers the discrete
+/// marginals and continuous moments given the evidence so far.
+pub trait HybridTracker {
+    /// Advances by one slice; returns `ln P(this slice's evidence | the earlier evidence)` as
+    /// the filter estimates it.
+    fn step(&mut self, evidence: &HybridSlice) -> Result<f64>;
+    /// Hypotheses (or particles) in the belief state now.
+    fn hypotheses(&self) -> usize;
+    /// `P(discrete variable v = s | evidence so far)`, `[v][s]`.
+    fn discrete_marginals(&self) -> Vec<Vec<f64>>;
+    /// The mean and variance of every continuous variable given the evidence so far.
+    fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>);
+}

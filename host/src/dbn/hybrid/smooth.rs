@@ -1,0 +1,182 @@
+//! The bounded hybrid filter with its reductions decided by smoothed weights (Lerner, Parr,
+//! Koller and Biswas, AAAI 2000: "smoothing of hypothesis weights"): a fault whose signature
+//! shows `d` steps after its onset is, at its onset, a light hypothesis that greedy pruning
+//! drops before the evidence for it arrives. Here the reduction of step `t - L` waits until
+//! step `t` and ranks the hypotheses by their weight given the evidence up to `t`, found by a
+//! backward pass over the lag window on the weights only: each hypothesis' weight times the
+//! likelihood of the window's evidence under the descendants it keeps in a forward run over the
+//! window (bounded to as many hypotheses as were expanded). The Gaussians are not smoothed,
+//! and the kept hypotheses keep their filtered weights: what the later evidence changes is
+//! which ones are kept or merged, not the filtered belief they give.
+//!
+//! A step costs the window's forward run twice (once from the expanded set to rank it, once
+//! from the committed set to give the belief now), `L` times a plain bounded step.
+
+use std::collections::VecDeque;
+
+use super::HybridTracker;
+use super::hypothesis::{self, Hypothesis, Reduction, check_slice, expand, prune, reduce};
+use super::model::{HybridDbn, HybridSlice};
+use crate::runtime::{Result, invalid};
+
+pub struct SmoothedFilter<'n> {
+    net: &'n HybridDbn,
+    reduction: Reduction,
+    lag: usize,
+    /// The reduced belief at the last step whose reduction is decided.
+    committed: Vec<Hypothesis>,
+    committed_steps: usize,
+    committed_log_likelihood: f64,
+    /// The evidence of the steps after the committed one, oldest first (at most `lag`).
+    window: VecDeque<HybridSlice>,
+    /// The belief now: the committed set carried through the window.
+    current: Vec<Hypothesis>,
+    log_likelihood: f64,
+}
+
+impl<'n> SmoothedFilter<'n> {
+    /// A filter bounded by `reduction` (prune or collapse) whose reductions see `lag` steps of
+    /// later evidence; a lag of 0 is the plain bounded filter.
+    pub fn new(net: &'n HybridDbn, reduction: Reduction, lag: usize) -> Result<SmoothedFilter<'n>> {
+        net.validate()?;
+        reduction.check()?;
+        if matches!(reduction, Reduction::Exact { .. }) {
+            return Err(invalid("weight smoothing bounds the hypotheses: prune or collapse, not exact"));
+        }
+        Ok(SmoothedFilter {
+            net,
+            reduction,
+            lag,
+            committed: Vec::new(),
+            committed_steps: 0,
+            committed_log_likelihood: 0.0,
+            window: VecDeque::with_capacity(lag + 1),
+            current: Vec::new(),
+            log_likelihood: 0.0,
+        })
+    }
+
+    /// Decides the oldest window step's reduction with the window's later evidence.
+    fn commit(&mut self) -> Result<()> {
+        let Some(evidence) = self.window.pop_front() else { return Ok(()) };
+        let (mut expanded, log_total) = expand(self.net, &self.committed, self.committed_steps, &evidence, None)?;
+        if !self.window.is_empty() {
+            for (i, h) in expanded.iter_mut().enumerate() {
+                h.root = i;
+            }
+            let mut ahead = expanded.clone();
+            for (i, slice) in self.window.iter().enumerate() {
+                let (mut next, _) = expand(self.net, &ahead, self.committed_steps + 1 + i, slice, None)?;
+                prune(&mut next, expanded.len());
+                ahead = next;
+            }
+            let mut smoothed = vec![f64::NEG_INFINITY; expanded.len()];
+            for h in &ahead {
+                let s = &mut smoothed[h.root];
+                let (hi, lo) = (s.max(h.log_weight), s.min(h.log_weight));
+                *s = if lo == f64::NEG_INFINITY { hi } else { hi + (lo - hi).exp().ln_1p() };
+            }
+            for (h, s) in expanded.iter_mut().zip(smoothed) {
+                h.rank = s;
+            }
+        }
+        reduce(&mut expanded, self.reduction, self.net.continuous.len());
+        self.committed = expanded;
+        self.committed_steps += 1;
+        self.committed_log_likelihood += log_total;
+        Ok(())
+    }
+}
+
+impl HybridTracker for SmoothedFilter<'_> {
+    fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
+        check_slice(self.net, evidence)?;
+        self.window.push_back(evidence.clone());
+        if self.window.len() > self.lag {
+            self.commit()?;
+        }
+        let mut belief = self.committed.clone();
+        let mut log_likelihood = self.committed_log_likelihood;
+        for (i, slice) in self.window.iter().enumerate() {
+            let (mut next, log_total) = expand(self.net, &belief, self.committed_steps + i, slice, None)?;
+            reduce(&mut next, self.reduction, self.net.continuous.len());
+            belief = next;
+            log_likelihood += log_total;
+        }
+        let increment = log_likelihood - self.log_likelihood;
+        self.current = belief;
+        self.log_likelihood = log_likelihood;
+        Ok(increment)
+    }
+
+    fn hypotheses(&self) -> usize {
+        self.current.len()
+    }
+
+    fn discrete_marginals(&self) -> Vec<Vec<f64>> {
+        hypothesis::discrete_marginals(&self.net.discrete.cardinalities(), &self.current)
+    }
+
+    fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
+        hypothesis::continuous_moments(self.net.continuous.len(), &self.current)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dbn::builders::{delayed_fault, manoeuvring_target};
+    use crate::dbn::hybrid::HistoryFilter;
+
+    /// A lag of 0 is the plain bounded filter: the same belief to the bit (the log-likelihood
+    /// increment is a difference of totals here, so to rounding).
+    #[test]
+    fn lag_zero_is_the_bounded_filter() {
+        let net = manoeuvring_target();
+        for reduction in [Reduction::Prune(3), Reduction::Collapse(4)] {
+            let mut plain = HistoryFilter::with_reduction(&net, reduction).unwrap();
+            let mut smoothed = SmoothedFilter::new(&net, reduction, 0).unwrap();
+            for (_, x) in net.sample(3, 12).unwrap() {
+                let slice = HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(x[2])] };
+                assert!((plain.step(&slice).unwrap() - smoothed.step(&slice).unwrap()).abs() < 1e-12);
+                assert_eq!(plain.discrete_marginals(), smoothed.discrete_marginals());
+                assert_eq!(plain.continuous_moments(), smoothed.continuous_moments());
+            }
+        }
+        assert!(SmoothedFilter::new(&net, Reduction::Exact { cap: 10 }, 2).is_err());
+        assert!(SmoothedFilter::new(&net, Reduction::Prune(0), 2).is_err());
+    }
+
+    /// The delayed-evidence case: a fault from step 6 whose signature reaches the sensor 3
+    /// steps later. At the step the signature shows, greedy pruning to 2 hypotheses has dropped
+    /// the onset it needs (P(fault) at most 0.1); smoothing the weights over a lag of 3 kept it
+    /// (at least 0.9), as the exact filter says.
+    #[test]
+    fn weight_smoothing_keeps_a_fault_whose_signature_is_delayed() {
+        let (delay, onset) = (3, 6);
+        let net = delayed_fault(delay);
+        let sensor = net.continuous_index("Sensor").unwrap();
+        let nc = net.continuous.len();
+        let signature = onset + delay;
+        let slices: Vec<HybridSlice> = (0..=signature)
+            .map(|t| {
+                let mut continuous = vec![None; nc];
+                continuous[sensor] = Some(if t >= signature { 1.0 } else { 0.0 });
+                HybridSlice { discrete: vec![None], continuous }
+            })
+            .collect();
+        let fault_at_end = |f: &mut dyn HybridTracker| {
+            for s in &slices {
+                f.step(s).unwrap();
+            }
+            f.discrete_marginals()[0][1]
+        };
+        let exact = fault_at_end(&mut HistoryFilter::new(&net, 1000).unwrap());
+        let pruned = fault_at_end(&mut HistoryFilter::with_reduction(&net, Reduction::Prune(2)).unwrap());
+        let smoothed_prune = fault_at_end(&mut SmoothedFilter::new(&net, Reduction::Prune(2), delay).unwrap());
+        let smoothed_collapse = fault_at_end(&mut SmoothedFilter::new(&net, Reduction::Collapse(2), delay).unwrap());
+        assert!(exact > 0.99, "exact {exact}");
+        assert!(pruned <= 0.1, "pruning {pruned}");
+        assert!(smoothed_prune >= 0.9 && smoothed_collapse >= 0.9, "{smoothed_prune} {smoothed_collapse}");
+    }
+}
