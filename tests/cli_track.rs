@@ -196,18 +196,19 @@ fn a_file_of_sequences_is_tracked_as_one_batch() {
 #[test]
 fn sample_writes_a_hybrid_dbn_s_sensors_or_with_all_its_truth() {
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bayesian-networks/dbn/manoeuvring_target.json");
-    let sensors = ok(&bel(&["sample", model, "--steps", "5", "--seed", "2"]));
-    let lines: Vec<&str> = sensors.lines().collect();
-    assert_eq!(lines[0], "Measured");
+    let sampled = ok(&bel(&["sample", model, "--steps", "5", "--seed", "2"]));
+    let lines: Vec<&str> = sampled.lines().collect();
+    assert_eq!(lines[0], "Measured,true:Mode,true:Velocity,true:Position");
     assert_eq!(lines.len(), 6);
-    assert!(lines[1..].iter().all(|l| l.parse::<f64>().is_ok_and(f64::is_finite)), "{sensors}");
+    let sensors: Vec<&str> = lines.iter().map(|l| l.split(',').next().unwrap()).collect();
+    assert!(sensors[1..].iter().all(|l| l.parse::<f64>().is_ok_and(f64::is_finite)), "{sampled}");
     let all = ok(&bel(&["sample", model, "--steps", "5", "--seed", "2", "--all", "--sequences", "2"]));
     let lines: Vec<&str> = all.lines().collect();
     assert_eq!(lines[0], "sequence,Mode,Velocity,Position,Measured");
     assert_eq!(lines.len(), 11);
     // The same seed draws the same run: the sensor column of sequence 0 is the first run's.
     let measured: Vec<&str> = lines[1..6].iter().map(|l| l.rsplit(',').next().unwrap()).collect();
-    assert_eq!(measured, sensors.lines().skip(1).collect::<Vec<_>>());
+    assert_eq!(measured, sensors[1..]);
     assert!(lines[1..].iter().all(|l| ["cruise", "accelerate", "brake"].contains(&l.split(',').nth(1).unwrap())));
 }
 
@@ -217,12 +218,21 @@ fn track_runs_the_hybrid_filters_on_a_sampled_sequence() {
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bayesian-networks/dbn/manoeuvring_target.json");
     let obs = dir.join("obs.csv");
     ok(&bel(&["sample", model, "--steps", "6", "--seed", "4", "--out", p(&obs)]));
-    for (method, most) in [("exact", 729), ("collapse:3", 3), ("prune:2", 2)] {
+    for (method, most) in
+        [("exact", 729), ("collapse:3", 3), ("prune:2", 2), ("hybrid:3:lag=2", 3), ("imm", 3), ("rbpf:50", 50)]
+    {
         let out = dir.join(method.replace(':', "_"));
         ok(&bel(&["track", model, p(&obs), "--method", method, "--out", p(&out)]));
         let m = metrics(&out);
         assert_eq!(m["max_hypotheses"], most, "{method}: {m}");
         assert_eq!(m["steps"], 6);
+        // Held to the exact filter and to the sampled truth: exact agrees with itself.
+        let l1 = m["exact"]["mean_l1"].as_f64().unwrap();
+        // (pruning to 2 of 3 modes loses much; the others keep a hypothesis per mode.)
+        let bound = if method == "prune:2" { 2.0 } else { 0.3 };
+        assert!(if method == "exact" { l1 == 0.0 } else { l1 > 0.0 && l1 < bound }, "{method}: {m}");
+        assert!(m["truth"]["p_true"].as_f64().is_some_and(|p| p > 0.0 && p <= 1.0), "{m}");
+        assert!(out.join("tracking.png").exists());
         let text = std::fs::read_to_string(out.join("posteriors.csv")).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0], "step,variable,state,probability,mean,variance");
@@ -234,5 +244,5 @@ fn track_runs_the_hybrid_filters_on_a_sampled_sequence() {
         }
     }
     let out = bel(&["track", model, p(&obs), "--method", "bk:ff", "--out", p(&dir)]);
-    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("exact, prune:K or collapse:K"));
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown hybrid method \"bk:ff\""));
 }

@@ -5,6 +5,7 @@ mod chart;
 mod engine;
 mod figure;
 mod figure_registration;
+mod hybrid;
 mod infer;
 mod info;
 mod plot;

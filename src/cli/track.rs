@@ -12,9 +12,6 @@ use std::path::{Path, PathBuf};
 use bel::Engine;
 use bel_host::dbn::boyen_koller::resolve_clusters;
 use bel_host::dbn::em::{EmOptions, batch_em, online_em, random_cpts};
-use bel_host::dbn::hybrid::HybridDbn;
-use bel_host::dbn::hybrid::sequences as hybrid_sequences;
-use bel_host::dbn::hybrid::{HistoryFilter, HybridTracker, Reduction};
 use bel_host::dbn::sequences::{self, SequenceReader, Slice};
 use bel_host::dbn::{BkBatch, Clusters, Dbn, Method, builders, json, track_stream, track_with};
 use clap::Args;
@@ -22,6 +19,7 @@ use serde_json::{Value, json};
 
 use super::chart::{write_kl_curves, write_kl_plot};
 use super::engine::EngineArgs;
+use super::hybrid;
 use super::{CliError, CliResult, io_error};
 
 /// Seed of the CPTs of the built-in `bat` and `water` networks unless `--model-seed` says
@@ -36,6 +34,8 @@ pub struct TrackArgs {
     pub observations: Option<PathBuf>,
     /// exact, bk[:ff|auto|auto:ENTRIES|A+B,C+D] (bk alone: one cluster per connected group
     /// of at most 16 entries, `auto`), or pf:N[:lw] (N particles; lw: likelihood weighting).
+    /// On a hybrid DBN: exact, hybrid:K[:lag=L] (collapsing to K hypotheses, reductions
+    /// ranked by weights smoothed over L steps), prune:K[:lag=L], gpb2, imm or rbpf:N.
     #[arg(long, default_value = "bk:ff")]
     pub method: String,
     /// A particle filter's weights and resampling, and Boyen-Koller over a file of several
@@ -155,7 +155,7 @@ pub fn parse_method(dbn: &Dbn, text: &str) -> CliResult<Method> {
     }
 }
 
-fn write(path: &Path, text: &str) -> CliResult<()> {
+pub(super) fn write(path: &Path, text: &str) -> CliResult<()> {
     if let Some(dir) = path.parent()
         && !dir.as_os_str().is_empty()
     {
@@ -171,7 +171,7 @@ fn stats(kl: &[f64]) -> (f64, f64) {
 
 /// A file created before the work starts (so an unwritable `--out` fails at once), written
 /// through a buffer.
-fn create(path: &Path) -> CliResult<std::io::BufWriter<std::fs::File>> {
+pub(super) fn create(path: &Path) -> CliResult<std::io::BufWriter<std::fs::File>> {
     if let Some(dir) = path.parent()
         && !dir.as_os_str().is_empty()
     {
@@ -224,8 +224,8 @@ impl Decimated {
 }
 
 pub fn run_track(a: TrackArgs) -> CliResult<()> {
-    if let Some(net) = hybrid_model(&a.model)? {
-        return track_hybrid(&a, &net);
+    if let Some(net) = hybrid::model(&a.model)? {
+        return hybrid::track(&a, &net);
     }
     let dbn = load_model(&a.model, a.model_seed)?;
     if a.figure {
@@ -311,7 +311,7 @@ pub fn run_track(a: TrackArgs) -> CliResult<()> {
     Ok(())
 }
 
-fn write_error(path: &Path) -> impl Fn(std::io::Error) -> bel::BelError + '_ {
+pub(super) fn write_error(path: &Path) -> impl Fn(std::io::Error) -> bel::BelError + '_ {
     move |e| bel::BelError::InvalidInput(format!("{}: {e}", path.display()))
 }
 
@@ -390,8 +390,8 @@ fn best_seconds(dbn: &Dbn, obs: &[Vec<Option<usize>>], method: &Method) -> CliRe
 }
 
 pub fn run_sample(a: SampleArgs) -> CliResult<()> {
-    if let Some(net) = hybrid_model(&a.model)? {
-        return sample_hybrid(&a, &net);
+    if let Some(net) = hybrid::model(&a.model)? {
+        return hybrid::sample(&a, &net);
     }
     let dbn = load_model(&a.model, a.model_seed)?;
     let keep: Vec<usize> = (0..dbn.variables.len()).filter(|&v| a.all || dbn.variables[v].observed).collect();
@@ -411,74 +411,12 @@ pub fn run_sample(a: SampleArgs) -> CliResult<()> {
     out.flush().map_err(io_error(&out_name))
 }
 
-/// The hybrid DBN in `model` when it is a JSON file with a `continuous` section.
-fn hybrid_model(model: &str) -> CliResult<Option<HybridDbn>> {
-    if !(model.ends_with(".json") && Path::new(model).exists()) {
-        return Ok(None);
-    }
-    let text = bel::pgm::io::source::read_text(Path::new(model))?;
-    if !serde_json::from_str::<Value>(&text).is_ok_and(|v| v.get("continuous").is_some()) {
-        return Ok(None);
-    }
-    Ok(Some(json::parse_hybrid(&text, model)?))
-}
-
-/// `bel track` on a hybrid DBN: `exact` (every discrete history), `prune:K` or `collapse:K`;
-/// writes `posteriors.csv` (a probability row per discrete state, a mean and variance row per
-/// continuous variable, every step) and `metrics.json`.
-fn track_hybrid(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
-    let bad =
-        || CliError::Usage(format!("unknown method {:?} for a hybrid DBN: exact, prune:K or collapse:K", a.method));
-    let count = |k: &str| k.parse::<usize>().ok().filter(|&k| k > 0).ok_or_else(bad);
-    let reduction = match a.method.split_once(':') {
-        None if a.method == "exact" => Reduction::Exact { cap: EXACT_HISTORIES },
-        Some(("prune", k)) => Reduction::Prune(count(k)?),
-        Some(("collapse", k)) => Reduction::Collapse(count(k)?),
-        _ => return Err(bad()),
-    };
-    let path = a.observations.as_ref().ok_or_else(|| CliError::Usage("bel track needs an observations CSV".into()))?;
-    let slices = hybrid_sequences::read(net, path)?;
-    super::writable_dir(&a.out)?;
-    let posteriors_path = a.out.join("posteriors.csv");
-    let mut out = create(&posteriors_path)?;
-    writeln!(out, "step,variable,state,probability,mean,variance").map_err(write_error(&posteriors_path))?;
-    let start = std::time::Instant::now();
-    let mut filter = HistoryFilter::with_reduction(net, reduction)?;
-    let mut most = 0;
-    for (t, slice) in slices.iter().enumerate() {
-        filter.step(slice).map_err(|e| CliError::Usage(format!("{}: step {t}: {}", path.display(), e.detail())))?;
-        most = most.max(filter.hypotheses());
-        for (v, p) in filter.discrete_marginals().iter().enumerate() {
-            let var = &net.discrete.variables[v];
-            for (s, p) in var.states.iter().zip(p) {
-                writeln!(out, "{t},{},{s},{p},,", var.name).map_err(write_error(&posteriors_path))?;
-            }
-        }
-        let (mean, variance) = filter.continuous_moments();
-        for (c, var) in net.continuous.iter().enumerate() {
-            writeln!(out, "{t},{},,,{},{}", var.name, mean[c], variance[c]).map_err(write_error(&posteriors_path))?;
-        }
-    }
-    out.flush().map_err(io_error(&posteriors_path))?;
-    let metrics = json!({
-        "model": net.discrete.name,
-        "method": a.method,
-        "steps": slices.len(),
-        "seconds": start.elapsed().as_secs_f64(),
-        "max_hypotheses": most,
-        "log_likelihood": filter.log_likelihood(),
-    });
-    write(&a.out.join("metrics.json"), &format!("{}\n", serde_json::to_string_pretty(&metrics).unwrap_or_default()))?;
-    println!("{}", serde_json::to_string_pretty(&metrics).unwrap_or_default());
-    Ok(())
-}
-
-/// Histories the exact hybrid filter may hold before `bel track` stops with an error.
-const EXACT_HISTORIES: usize = 1 << 20;
-
 /// `bel sample`'s output (`--out` or standard output) with its header written: a `sequence`
 /// column when there are several, then `columns`.
-fn sample_output<'c>(a: &SampleArgs, columns: impl Iterator<Item = &'c str>) -> CliResult<(PathBuf, Box<dyn Write>)> {
+pub(super) fn sample_output<'c>(
+    a: &SampleArgs,
+    columns: impl Iterator<Item = &'c str>,
+) -> CliResult<(PathBuf, Box<dyn Write>)> {
     let out_name = a.out.as_ref().map_or_else(|| PathBuf::from("<stdout>"), PathBuf::clone);
     let mut out: Box<dyn Write> = match &a.out {
         Some(path) => Box::new(create(path)?),
@@ -488,26 +426,6 @@ fn sample_output<'c>(a: &SampleArgs, columns: impl Iterator<Item = &'c str>) -> 
     header.extend(columns);
     writeln!(out, "{}", header.join(",")).map_err(io_error(&out_name))?;
     Ok((out_name, out))
-}
-
-/// `bel sample` on a hybrid DBN: discrete variables by state name, continuous ones as numbers,
-/// the observed ones (every one with `--all`, the hidden truth beside the sensors).
-fn sample_hybrid(a: &SampleArgs, net: &HybridDbn) -> CliResult<()> {
-    let d: Vec<usize> =
-        (0..net.discrete.variables.len()).filter(|&v| a.all || net.discrete.variables[v].observed).collect();
-    let c: Vec<usize> = (0..net.continuous.len()).filter(|&v| a.all || net.continuous[v].observed).collect();
-    let many = a.sequences > 1;
-    let names = d.iter().map(|&v| net.discrete.variables[v].name.as_str());
-    let (out_name, mut out) = sample_output(a, names.chain(c.iter().map(|&v| net.continuous[v].name.as_str())))?;
-    for i in 0..a.sequences {
-        for (states, values) in net.sample(a.seed + i as u64, a.steps)? {
-            let mut row: Vec<String> = if many { vec![i.to_string()] } else { Vec::new() };
-            row.extend(d.iter().map(|&v| net.discrete.variables[v].states[states[v]].clone()));
-            row.extend(c.iter().map(|&v| values[v].to_string()));
-            writeln!(out, "{}", row.join(",")).map_err(write_error(&out_name))?;
-        }
-    }
-    out.flush().map_err(io_error(&out_name))
 }
 
 /// Many sequences at once: Boyen-Koller on a [`BkBatch`] on the chosen backend.

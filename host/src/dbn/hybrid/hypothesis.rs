@@ -250,13 +250,26 @@ pub(crate) fn moment_match(parts: &[(f64, &Hypothesis)], n: usize) -> (f64, Vec<
     (w, mean, cov)
 }
 
+/// `(e^(a - top), e^(b - top), top)` with `top` the larger: two log-weights as weights that
+/// cannot both underflow.
+fn relative(a: f64, b: f64) -> (f64, f64, f64) {
+    let top = a.max(b);
+    if top == f64::NEG_INFINITY { (0.0, 0.0, top) } else { ((a - top).exp(), (b - top).exp(), top) }
+}
+
 /// The moment-matched merge of two hypotheses of one assignment: the Gaussian from their
-/// filtered weights, the rank the sum of their ranks.
+/// filtered weights, the rank the sum of their ranks (both summed in log space).
 fn merged(a: &Hypothesis, b: &Hypothesis, n: usize) -> Hypothesis {
-    let (w, mean, cov) = moment_match(&[(a.log_weight.exp(), a), (b.log_weight.exp(), b)], n);
-    let (ra, rb) = (a.rank.max(b.rank), a.rank.min(b.rank));
-    let rank = if ra == f64::NEG_INFINITY { ra } else { ra + (rb - ra).exp().ln_1p() };
-    Hypothesis { states: a.states.clone(), log_weight: w.ln(), rank, root: a.root, mean, cov }
+    let (wa, wb, top) = relative(a.log_weight, b.log_weight);
+    let (w, mean, cov) = if wa + wb > 0.0 {
+        moment_match(&[(wa, a), (wb, b)], n)
+    } else {
+        // Both weightless: any Gaussian of the two serves, and the rank decides its fate.
+        (0.0, a.mean.clone(), a.cov.clone())
+    };
+    let (ra, rb, rank_top) = relative(a.rank, b.rank);
+    let rank = rank_top + (ra + rb).ln();
+    Hypothesis { states: a.states.clone(), log_weight: top + w.ln(), rank, root: a.root, mean, cov }
 }
 
 /// `ln det` of the covariance's block over `dims` by Cholesky; `None` when not positive.
@@ -283,8 +296,9 @@ fn log_det(cov: &[f64], n: usize, dims: &[usize]) -> Option<f64> {
 /// weighted by rank: `((wa + wb) ln det P - wa ln det Pa - wb ln det Pb) / 2`, over the
 /// variables with variance in either (an observed variable has none).
 fn merge_cost(a: &Hypothesis, b: &Hypothesis, n: usize) -> f64 {
-    let (wa, wb) = (a.rank.exp(), b.rank.exp());
-    if wa + wb == 0.0 {
+    let (wa, wb, top) = relative(a.rank, b.rank);
+    let (wa, wb) = (wa * top.exp(), wb * top.exp());
+    if wa + wb == 0.0 || !(wa + wb).is_finite() {
         // Neither has weight left given the later evidence: merging them loses nothing.
         return 0.0;
     }
@@ -300,27 +314,88 @@ fn merge_cost(a: &Hypothesis, b: &Hypothesis, n: usize) -> f64 {
     }
 }
 
+/// A candidate merge in [`collapse`]'s queue: its cost, the pair, and the pair's versions
+/// when it was costed (a merge bumps the survivor's version, so stale entries are skipped).
+struct Candidate {
+    cost: f64,
+    pair: (usize, usize),
+    versions: (u32, u32),
+}
+
+impl PartialEq for Candidate {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == std::cmp::Ordering::Equal
+    }
+}
+impl Eq for Candidate {}
+impl PartialOrd for Candidate {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Candidate {
+    /// Reversed, so that the standard max-heap pops the cheapest merge (then the lowest pair).
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        other.cost.total_cmp(&self.cost).then_with(|| other.pair.cmp(&self.pair))
+    }
+}
+
 /// Merges same-assignment pairs, cheapest first, until at most `k` hypotheses remain; then
-/// prunes the lowest-ranked if distinct assignments alone are more than `k`.
+/// prunes the lowest-ranked if distinct assignments alone are more than `k`. The pair costs
+/// sit in a priority queue: each merge costs the survivor against the rest of its group only,
+/// so a reduction from `m` hypotheses in groups of `g` costs `O(m g log m)` pair costs rather
+/// than a scan of every pair per merge.
 fn collapse(hs: &mut Vec<Hypothesis>, k: usize, n: usize) {
-    while hs.len() > k {
-        let mut best: Option<(f64, usize, usize)> = None;
-        for i in 0..hs.len() {
-            for j in i + 1..hs.len() {
-                if hs[i].states != hs[j].states {
-                    continue;
-                }
-                let c = merge_cost(&hs[i], &hs[j], n);
-                if best.is_none_or(|(b, _, _)| c < b) {
-                    best = Some((c, i, j));
-                }
+    if hs.len() <= k {
+        return;
+    }
+    let mut groups: std::collections::HashMap<&[usize], Vec<usize>> = std::collections::HashMap::new();
+    for (i, h) in hs.iter().enumerate() {
+        groups.entry(h.states.as_slice()).or_default().push(i);
+    }
+    let mut group_of = vec![0; hs.len()];
+    let members: Vec<Vec<usize>> = groups.into_values().collect();
+    for (g, m) in members.iter().enumerate() {
+        for &i in m {
+            group_of[i] = g;
+        }
+    }
+    let mut heap = std::collections::BinaryHeap::new();
+    for m in &members {
+        for (a, &i) in m.iter().enumerate() {
+            for &j in &m[a + 1..] {
+                heap.push(Candidate { cost: merge_cost(&hs[i], &hs[j], n), pair: (i, j), versions: (0, 0) });
             }
         }
-        let Some((_, i, j)) = best else { break };
-        let m = merged(&hs[i], &hs[j], n);
-        hs.swap_remove(j);
-        hs[i] = m;
     }
+    let (mut alive, mut version) = (vec![true; hs.len()], vec![0u32; hs.len()]);
+    let mut count = hs.len();
+    while count > k {
+        let Some(Candidate { pair: (i, j), versions, .. }) = heap.pop() else { break };
+        if !(alive[i] && alive[j]) || versions != (version[i], version[j]) {
+            continue;
+        }
+        hs[i] = merged(&hs[i], &hs[j], n);
+        alive[j] = false;
+        version[i] += 1;
+        count -= 1;
+        for &o in &members[group_of[i]] {
+            if o != i && alive[o] {
+                let (a, b) = (i.min(o), i.max(o));
+                heap.push(Candidate {
+                    cost: merge_cost(&hs[a], &hs[b], n),
+                    pair: (a, b),
+                    versions: (version[a], version[b]),
+                });
+            }
+        }
+    }
+    let mut at = 0;
+    hs.retain(|_| {
+        at += 1;
+        alive[at - 1]
+    });
+    renormalise(hs);
     prune(hs, k);
 }
 

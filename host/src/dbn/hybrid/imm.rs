@@ -41,17 +41,21 @@ impl HybridTracker for Imm<'_> {
         let nc = net.continuous.len();
         let mut next = Vec::new();
         for j in assignments(&cards, &evidence.discrete) {
-            let parts: Vec<(f64, &Hypothesis)> = self
+            // The mixing weights in log space, taken relative to the largest before exp.
+            let logs: Vec<f64> = self
                 .modes
                 .iter()
-                .map(|h| ((h.log_weight + assignment_log_p(&net.discrete.transition, &cards, &h.states, &j)).exp(), h))
-                .filter(|p| p.0 > 0.0)
+                .map(|h| h.log_weight + assignment_log_p(&net.discrete.transition, &cards, &h.states, &j))
                 .collect();
-            if parts.is_empty() {
+            let top = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if top == f64::NEG_INFINITY {
                 continue;
             }
+            let parts: Vec<(f64, &Hypothesis)> =
+                logs.iter().zip(&self.modes).map(|(l, h)| ((l - top).exp(), h)).filter(|p| p.0 > 0.0).collect();
             let (w, mean, cov) = moment_match(&parts, nc);
-            let mixed = Hypothesis { states: j.clone(), log_weight: w.ln(), rank: w.ln(), root: 0, mean, cov };
+            let log_w = top + w.ln();
+            let mixed = Hypothesis { states: j.clone(), log_weight: log_w, rank: log_w, root: 0, mean, cov };
             let (mean, cov, log_density) = continuous_step(net, &mixed, &j, &order, evidence, true)?;
             let log_weight = mixed.log_weight + log_density;
             next.push(Hypothesis { states: j, log_weight, rank: log_weight, root: 0, mean, cov });

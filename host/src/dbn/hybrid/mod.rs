@@ -3,13 +3,15 @@
 //! ([`sequences`]), and trackers that share one interface ([`HybridTracker`]): the exact
 //! filter over discrete histories and its bounded versions ([`exact`]), weight smoothing over
 //! a lag ([`smooth`]), and the baselines IMM ([`imm`]) and Rao-Blackwellised particle
-//! filtering ([`rbpf`]). Their common belief state and reductions are [`hypothesis`]'s.
+//! filtering ([`rbpf`]); [`run`] names them ([`run::Method`]), runs one over a sequence and
+//! measures the result. Their common belief state and reductions are [`hypothesis`]'s.
 
 pub mod exact;
 mod hypothesis;
 pub mod imm;
 pub mod model;
 pub mod rbpf;
+pub mod run;
 pub mod sequences;
 pub mod smooth;
 

@@ -1,9 +1,13 @@
-//! One observed sequence of a hybrid 2TBN as CSV (RFC 4180, through the `csv` crate), the
-//! shape `bel sample` writes: a header of variable names (discrete or continuous, any subset,
-//! any order), then one row per slice; a discrete cell is a state name, a continuous cell a
-//! finite number, an empty cell unobserved. Errors give the file and line. The input is read
-//! up to [`limits::INPUT_BYTES`].
+//! Observed sequences of a hybrid 2TBN as CSV (RFC 4180, through the `csv` crate), the shape
+//! `bel sample` writes: a header of variable names (discrete or continuous, any subset, any
+//! order), optionally `true:NAME` columns holding a hidden variable's sampled truth (read
+//! apart from the evidence, to score a tracker against) and a `sequence` column that splits
+//! several sequences (keyed in order of first appearance, as the discrete reader does); then
+//! one row per slice. A discrete cell is a state name, a continuous cell a finite number, an
+//! empty cell unobserved. Errors give the file and line. The input is read up to
+//! [`limits::INPUT_BYTES`].
 
+use std::collections::HashMap;
 use std::io::Read;
 use std::path::Path;
 
@@ -11,22 +15,39 @@ use super::model::{HybridDbn, HybridSlice};
 use crate::dbn::sequences::csv_problem;
 use crate::runtime::{Result, invalid, limits};
 
-/// A column: a discrete variable or a continuous one.
-#[derive(Clone, Copy, PartialEq)]
-enum Column {
-    Discrete(usize),
-    Continuous(usize),
+/// One sequence: the evidence per slice, and the truth the file gives (`None` where it gives
+/// none; every entry `None` without `true:` columns).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct HybridSequence {
+    pub evidence: Vec<HybridSlice>,
+    pub truth: Vec<HybridSlice>,
 }
 
-/// Reads every slice of `path`.
-pub fn read(net: &HybridDbn, path: &Path) -> Result<Vec<HybridSlice>> {
+impl HybridSequence {
+    /// Whether any cell of truth was given.
+    pub fn has_truth(&self) -> bool {
+        self.truth.iter().any(|t| t.discrete.iter().any(Option::is_some) || t.continuous.iter().any(Option::is_some))
+    }
+}
+
+/// A column: a discrete variable or a continuous one, as evidence or as truth, or the key.
+#[derive(Clone, Copy, PartialEq)]
+enum Column {
+    Discrete(usize, bool),
+    Continuous(usize, bool),
+    Sequence,
+}
+
+/// Reads every sequence of `path`.
+pub fn read(net: &HybridDbn, path: &Path) -> Result<Vec<HybridSequence>> {
     let file = std::fs::File::open(path).map_err(|e| invalid(format!("{}: {e}", path.display())))?;
     let limit = limits::INPUT_BYTES.value()?;
     parse(net, std::io::BufReader::new(file).take(limit), &path.display().to_string())
 }
 
-/// Reads every slice from `reader`; `source` names it in errors.
-pub fn parse(net: &HybridDbn, reader: impl Read, source: &str) -> Result<Vec<HybridSlice>> {
+/// Reads every sequence from `reader`; `source` names it in errors. Errors on a file without
+/// rows.
+pub fn parse(net: &HybridDbn, reader: impl Read, source: &str) -> Result<Vec<HybridSequence>> {
     let mut csv = csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).from_reader(reader);
     let bad = |line: u64, what: String| invalid(format!("{source}:{line}: {what}"));
     let header = csv.headers().map_err(|e| bad(1, csv_problem(&e)))?.clone();
@@ -35,10 +56,15 @@ pub fn parse(net: &HybridDbn, reader: impl Read, source: &str) -> Result<Vec<Hyb
     }
     let mut columns = Vec::with_capacity(header.len());
     for name in header.iter() {
-        let column = match (net.discrete.variable_index(name), net.continuous_index(name)) {
-            (Some(v), _) => Column::Discrete(v),
-            (None, Some(c)) => Column::Continuous(c),
-            (None, None) => return Err(bad(1, format!("{name:?} is not a variable of {}", net.discrete.name))),
+        let (var, truth) = match name.strip_prefix("true:") {
+            Some(var) => (var, true),
+            None => (name, false),
+        };
+        let column = match (net.discrete.variable_index(var), net.continuous_index(var)) {
+            _ if name == "sequence" => Column::Sequence,
+            (Some(v), _) => Column::Discrete(v, truth),
+            (None, Some(c)) => Column::Continuous(c, truth),
+            (None, None) => return Err(bad(1, format!("{var:?} is not a variable of {}", net.discrete.name))),
         };
         if columns.contains(&column) {
             return Err(bad(1, format!("{name} appears twice")));
@@ -46,37 +72,52 @@ pub fn parse(net: &HybridDbn, reader: impl Read, source: &str) -> Result<Vec<Hyb
         columns.push(column);
     }
     let (nd, nc) = (net.discrete.variables.len(), net.continuous.len());
-    let mut slices = Vec::new();
+    let empty = HybridSlice { discrete: vec![None; nd], continuous: vec![None; nc] };
+    let mut sequences: Vec<HybridSequence> = Vec::new();
+    let mut index: HashMap<String, usize> = HashMap::new();
+    let mut rows = 0usize;
     for (i, record) in csv.records().enumerate() {
         let line = i as u64 + 2;
         let record = record.map_err(|e| bad(line, csv_problem(&e)))?;
-        limits::STEPS.check_usize(slices.len() + 1, "a hybrid sequence")?;
-        let mut slice = HybridSlice { discrete: vec![None; nd], continuous: vec![None; nc] };
+        rows += 1;
+        limits::STEPS.check_usize(rows, "a hybrid sequence file")?;
+        let (mut slice, mut truth) = (empty.clone(), empty.clone());
+        let mut key = String::new();
         for (cell, column) in record.iter().zip(&columns) {
             if cell.is_empty() {
                 continue;
             }
             match *column {
-                Column::Discrete(v) => {
+                Column::Sequence => key = cell.to_string(),
+                Column::Discrete(v, is_truth) => {
                     let var = &net.discrete.variables[v];
                     let s = var
                         .states
                         .iter()
                         .position(|s| s == cell)
                         .ok_or_else(|| bad(line, format!("{cell:?} is not a state of {}", var.name)))?;
-                    slice.discrete[v] = Some(s);
+                    if is_truth { &mut truth } else { &mut slice }.discrete[v] = Some(s);
                 }
-                Column::Continuous(c) => {
+                Column::Continuous(c, is_truth) => {
                     let x: f64 = cell.parse().ok().filter(|x: &f64| x.is_finite()).ok_or_else(|| {
                         bad(line, format!("{cell:?} is not a finite number for {}", net.continuous[c].name))
                     })?;
-                    slice.continuous[c] = Some(x);
+                    if is_truth { &mut truth } else { &mut slice }.continuous[c] = Some(x);
                 }
             }
         }
-        slices.push(slice);
+        let next = index.len();
+        let at = *index.entry(key).or_insert(next);
+        if at == sequences.len() {
+            sequences.push(HybridSequence::default());
+        }
+        sequences[at].evidence.push(slice);
+        sequences[at].truth.push(truth);
     }
-    Ok(slices)
+    if sequences.is_empty() {
+        return Err(bad(2, "no rows, expected one per slice".into()));
+    }
+    Ok(sequences)
 }
 
 #[cfg(test)]
@@ -88,7 +129,10 @@ mod tests {
     fn a_sampled_sequence_reads_back_and_bad_cells_are_located() {
         let net = manoeuvring_target();
         let text = "Mode,Measured\ncruise,0.5\n,1.25\nbrake,\n";
-        let slices = parse(&net, text.as_bytes(), "s.csv").unwrap();
+        let sequences = parse(&net, text.as_bytes(), "s.csv").unwrap();
+        assert_eq!(sequences.len(), 1);
+        assert!(!sequences[0].has_truth());
+        let slices = &sequences[0].evidence;
         assert_eq!(slices.len(), 3);
         assert_eq!(slices[0], HybridSlice { discrete: vec![Some(0)], continuous: vec![None, None, Some(0.5)] });
         assert_eq!(slices[1].discrete, vec![None]);
@@ -100,9 +144,30 @@ mod tests {
             ("Measured\n1\nNaN\n", "s.csv:3: \"NaN\" is not a finite number for Measured"),
             ("Mode,Measured\ncruise\n", "s.csv:2: 1 fields, the header has 2"),
             ("", "s.csv:1: empty file"),
+            ("Mode\n", "s.csv:2: no rows"),
+            ("true:Speed\n", "s.csv:1: \"Speed\" is not a variable"),
+            ("true:Mode,Mode,true:Mode\n", "s.csv:1: true:Mode appears twice"),
+            ("true:Mode\nfly\n", "s.csv:2: \"fly\" is not a state of Mode"),
         ] {
             let err = parse(&net, bad.as_bytes(), "s.csv").unwrap_err().to_string();
             assert!(err.contains(want), "expected {want:?} in {err:?}");
         }
+    }
+
+    /// Truth columns are read apart from the evidence; a `sequence` column splits the rows
+    /// into sequences in order of first appearance.
+    #[test]
+    fn truth_columns_and_several_sequences() {
+        let net = manoeuvring_target();
+        let text = "sequence,Measured,true:Mode,true:Position\nb,0.5,brake,0.4\na,1.0,cruise,\nb,0.7,brake,0.6\n";
+        let sequences = parse(&net, text.as_bytes(), "s.csv").unwrap();
+        assert_eq!(sequences.len(), 2);
+        let (b, a) = (&sequences[0], &sequences[1]);
+        assert_eq!(b.evidence.len(), 2);
+        assert_eq!(a.evidence.len(), 1);
+        assert!(b.has_truth());
+        assert_eq!(b.evidence[1], HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(0.7)] });
+        assert_eq!(b.truth[1], HybridSlice { discrete: vec![Some(2)], continuous: vec![None, Some(0.6), None] });
+        assert_eq!(a.truth[0].continuous, vec![None; 3]);
     }
 }

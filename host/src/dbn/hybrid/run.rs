@@ -1,0 +1,266 @@
+//! One entry point for every hybrid tracker: a [`Method`] parsed from the CLI's spelling, run
+//! over a sequence into a [`Track`] (every step's marginals and moments, the hypotheses held,
+//! the seconds), and the measures that hold one track to another ([`Agreement`]: to the exact
+//! filter) or to the sampled truth ([`Accuracy`]).
+
+use std::fmt;
+use std::str::FromStr;
+use std::time::Instant;
+
+use super::hypothesis::assignments;
+use super::{HistoryFilter, HybridDbn, HybridSlice, HybridTracker, Imm, Rbpf, Reduction, SmoothedFilter};
+use crate::runtime::{BelError, Engine, Result, invalid};
+
+/// Histories the exact filter may hold before it stops with an error.
+pub const EXACT_HISTORIES: usize = 1 << 20;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Every discrete history ([`HistoryFilter::new`], capped at [`EXACT_HISTORIES`]).
+    Exact,
+    /// At most `K` hypotheses ([`Reduction::Prune`] or [`Reduction::Collapse`]), the
+    /// reductions ranked by weights smoothed over `lag` steps (0: filtered weights).
+    Bounded {
+        reduction: Reduction,
+        lag: usize,
+    },
+    /// GPB2: collapse to one hypothesis per joint discrete assignment.
+    Gpb2,
+    Imm,
+    /// `particles` Rao-Blackwellised particles.
+    Rbpf {
+        particles: usize,
+    },
+}
+
+impl FromStr for Method {
+    type Err = BelError;
+
+    /// `exact`, `prune:K`, `collapse:K` or `hybrid:K` (the same: Lerner's tracker), each
+    /// with an optional `:lag=L`; `gpb2`, `imm`, `rbpf:N`.
+    fn from_str(text: &str) -> Result<Method> {
+        let bad = || {
+            invalid(format!(
+                "unknown hybrid method {text:?}: exact, prune:K, collapse:K or hybrid:K (each with an optional \
+                 :lag=L), gpb2, imm or rbpf:N"
+            ))
+        };
+        let count = |k: &str| k.parse::<usize>().ok().filter(|&k| k > 0).ok_or_else(bad);
+        let parts: Vec<&str> = text.split(':').collect();
+        match parts.as_slice() {
+            ["exact"] => Ok(Method::Exact),
+            ["gpb2"] => Ok(Method::Gpb2),
+            ["imm"] => Ok(Method::Imm),
+            ["rbpf", n] => Ok(Method::Rbpf { particles: count(n)? }),
+            [kind @ ("prune" | "collapse" | "hybrid"), k, rest @ ..] => {
+                let k = count(k)?;
+                let reduction = if *kind == "prune" { Reduction::Prune(k) } else { Reduction::Collapse(k) };
+                let lag = match rest {
+                    [] => 0,
+                    [lag] => lag.strip_prefix("lag=").and_then(|l| l.parse().ok()).ok_or_else(bad)?,
+                    _ => return Err(bad()),
+                };
+                Ok(Method::Bounded { reduction, lag })
+            }
+            _ => Err(bad()),
+        }
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Method::Exact => write!(f, "exact"),
+            Method::Gpb2 => write!(f, "gpb2"),
+            Method::Imm => write!(f, "imm"),
+            Method::Rbpf { particles } => write!(f, "rbpf:{particles}"),
+            Method::Bounded { reduction, lag } => {
+                match reduction {
+                    Reduction::Prune(k) => write!(f, "prune:{k}")?,
+                    Reduction::Collapse(k) => write!(f, "hybrid:{k}")?,
+                    Reduction::Exact { cap } => write!(f, "exact:{cap}")?,
+                }
+                if lag > 0 { write!(f, ":lag={lag}") } else { Ok(()) }
+            }
+        }
+    }
+}
+
+/// The tracker `method` names; `engine` and `seed` serve the particle filter.
+pub fn tracker<'n>(
+    net: &'n HybridDbn,
+    method: Method,
+    engine: &Engine,
+    seed: u64,
+) -> Result<Box<dyn HybridTracker + 'n>> {
+    Ok(match method {
+        Method::Exact => Box::new(HistoryFilter::new(net, EXACT_HISTORIES)?),
+        Method::Bounded { reduction, lag: 0 } => Box::new(HistoryFilter::with_reduction(net, reduction)?),
+        Method::Bounded { reduction, lag } => Box::new(SmoothedFilter::new(net, reduction, lag)?),
+        Method::Gpb2 => {
+            let all = assignments(&net.discrete.cardinalities(), &vec![None; net.discrete.variables.len()]);
+            Box::new(HistoryFilter::with_reduction(net, Reduction::Collapse(all.len()))?)
+        }
+        Method::Imm => Box::new(Imm::new(net)?),
+        Method::Rbpf { particles } => Box::new(Rbpf::new(net, engine.clone(), particles, seed)?),
+    })
+}
+
+/// Every step's answer of one tracker over one sequence.
+#[derive(Clone, Debug, Default)]
+pub struct Track {
+    /// `marginals[t][v][s]`.
+    pub marginals: Vec<Vec<Vec<f64>>>,
+    /// `means[t][c]` and `variances[t][c]` of every continuous variable.
+    pub means: Vec<Vec<f64>>,
+    pub variances: Vec<Vec<f64>>,
+    pub hypotheses: Vec<usize>,
+    pub log_likelihood: f64,
+    pub seconds: f64,
+}
+
+/// Runs `method` over `slices`. Errors name the step.
+pub fn track(net: &HybridDbn, method: Method, engine: &Engine, seed: u64, slices: &[HybridSlice]) -> Result<Track> {
+    let start = Instant::now();
+    let mut filter = tracker(net, method, engine, seed)?;
+    let mut out = Track::default();
+    for (t, slice) in slices.iter().enumerate() {
+        out.log_likelihood += filter.step(slice).map_err(|e| match e {
+            BelError::InvalidInput(m) => invalid(format!("step {t}: {m}")),
+            other => other,
+        })?;
+        out.marginals.push(filter.discrete_marginals());
+        let (mean, variance) = filter.continuous_moments();
+        out.means.push(mean);
+        out.variances.push(variance);
+        out.hypotheses.push(filter.hypotheses());
+    }
+    out.seconds = start.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// How close an approximate track is to the exact one.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Agreement {
+    /// Mean and largest L1 distance between the discrete marginals, per variable and step.
+    pub mean_l1: f64,
+    pub max_l1: f64,
+    /// Mean `KL(exact || approximate)` per variable and step, the approximate probabilities
+    /// floored at 1e-12 so that a state a reduction dropped costs a finite amount.
+    pub mean_kl: f64,
+    /// Root mean square difference of the hidden continuous variables' means.
+    pub rms_mean: f64,
+}
+
+/// `approximate` held to `exact`, over the steps and variables both have.
+pub fn agreement(net: &HybridDbn, exact: &Track, approximate: &Track) -> Agreement {
+    let (mut l1, mut max_l1, mut kl, mut n) = (0.0, 0.0f64, 0.0, 0usize);
+    for (e, a) in exact.marginals.iter().zip(&approximate.marginals) {
+        for (pe, pa) in e.iter().zip(a) {
+            let d: f64 = pe.iter().zip(pa).map(|(x, y)| (x - y).abs()).sum();
+            l1 += d;
+            max_l1 = max_l1.max(d);
+            kl += pe.iter().zip(pa).filter(|(x, _)| **x > 0.0).map(|(x, y)| x * (x / y.max(1e-12)).ln()).sum::<f64>();
+            n += 1;
+        }
+    }
+    let hidden: Vec<usize> = (0..net.continuous.len()).filter(|&c| !net.continuous[c].observed).collect();
+    let (mut sq, mut m) = (0.0, 0usize);
+    for (e, a) in exact.means.iter().zip(&approximate.means) {
+        for &c in &hidden {
+            sq += (e[c] - a[c]).powi(2);
+            m += 1;
+        }
+    }
+    let per = |x: f64, k: usize| if k > 0 { x / k as f64 } else { 0.0 };
+    Agreement { mean_l1: per(l1, n), max_l1, mean_kl: per(kl, n), rms_mean: per(sq, m).sqrt() }
+}
+
+/// How well a track follows the sampled truth.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Accuracy {
+    /// Mean probability given to each hidden discrete variable's true state.
+    pub p_true: f64,
+    /// Root mean square error of the hidden continuous variables' means.
+    pub rms_truth: f64,
+}
+
+/// `track` against `truth` (one slice per step, `None` where no truth is known).
+pub fn accuracy(track: &Track, truth: &[HybridSlice]) -> Accuracy {
+    let (mut p, mut n, mut sq, mut m) = (0.0, 0usize, 0.0, 0usize);
+    for (t, slice) in truth.iter().enumerate().take(track.marginals.len()) {
+        for (v, s) in slice.discrete.iter().enumerate() {
+            if let Some(s) = *s {
+                p += track.marginals[t][v][s];
+                n += 1;
+            }
+        }
+        for (c, x) in slice.continuous.iter().enumerate() {
+            if let Some(x) = *x {
+                sq += (track.means[t][c] - x).powi(2);
+                m += 1;
+            }
+        }
+    }
+    let per = |x: f64, k: usize| if k > 0 { x / k as f64 } else { f64::NAN };
+    Accuracy { p_true: per(p, n), rms_truth: per(sq, m).sqrt() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dbn::builders::manoeuvring_target;
+
+    #[test]
+    fn methods_parse_print_and_refuse_bad_spellings() {
+        for text in ["exact", "prune:3", "hybrid:20", "hybrid:20:lag=4", "prune:5:lag=2", "gpb2", "imm", "rbpf:100"] {
+            let m: Method = text.parse().unwrap();
+            assert_eq!(m.to_string(), text);
+        }
+        assert_eq!("collapse:7".parse::<Method>().unwrap().to_string(), "hybrid:7");
+        for bad in ["", "prune", "prune:0", "hybrid:3:lag", "hybrid:3:lag=x", "rbpf:-1", "imm:2", "bk"] {
+            assert!(bad.parse::<Method>().is_err(), "{bad}");
+        }
+    }
+
+    /// A track agrees with itself exactly; the measures see a pruned track's loss.
+    #[test]
+    fn agreement_and_accuracy_measure_what_they_say() {
+        let net = manoeuvring_target();
+        let run = net.sample(5, 8).unwrap();
+        let slices: Vec<HybridSlice> = run
+            .iter()
+            .map(|(_, x)| HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(x[2])] })
+            .collect();
+        let truth: Vec<HybridSlice> = run
+            .iter()
+            .map(|(d, x)| HybridSlice { discrete: vec![Some(d[0])], continuous: vec![Some(x[0]), Some(x[1]), None] })
+            .collect();
+        let engine = Engine::cpu();
+        let exact = track(&net, Method::Exact, &engine, 1, &slices).unwrap();
+        let same = agreement(&net, &exact, &exact);
+        assert_eq!((same.mean_l1, same.max_l1, same.mean_kl, same.rms_mean), (0.0, 0.0, 0.0, 0.0));
+        let pruned = track(&net, "prune:1".parse().unwrap(), &engine, 1, &slices).unwrap();
+        let a = agreement(&net, &exact, &pruned);
+        assert!(a.mean_l1 > 0.0 && a.max_l1 >= a.mean_l1 && a.mean_kl > 0.0 && a.rms_mean > 0.0, "{a:?}");
+        assert_eq!(pruned.hypotheses, vec![1; 8]);
+        let acc = accuracy(&exact, &truth);
+        assert!(acc.p_true > 0.0 && acc.p_true <= 1.0 && acc.rms_truth.is_finite(), "{acc:?}");
+        // Against its own most probable modes and its own means: at least 1/3 and no error.
+        let own: Vec<HybridSlice> = (0..8)
+            .map(|t| {
+                let p = &exact.marginals[t][0];
+                let best = (0..3).max_by(|&a, &b| p[a].total_cmp(&p[b])).unwrap();
+                HybridSlice {
+                    discrete: vec![Some(best)],
+                    continuous: exact.means[t].iter().map(|&m| Some(m)).collect(),
+                }
+            })
+            .collect();
+        let acc = accuracy(&exact, &own);
+        assert!(acc.p_true >= 1.0 / 3.0 && acc.rms_truth == 0.0, "{acc:?}");
+        let bad = [HybridSlice { discrete: vec![None], continuous: vec![None] }];
+        let err = track(&net, Method::Imm, &engine, 1, &bad).unwrap_err().to_string();
+        assert!(err.contains("step 0"), "{err}");
+    }
+}

@@ -1,0 +1,238 @@
+//! `bel track` and `bel sample` on a hybrid DBN (`bel_host::dbn::hybrid`): the file is a DBN
+//! JSON with a `continuous` section. Tracking runs every sequence of the observations CSV (in
+//! parallel), holds each to the exact filter where that is feasible and to the truth where the
+//! CSV has `true:` columns, and writes `posteriors.csv`, `metrics.json` and `tracking.png`.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use bel_host::dbn::hybrid::HybridDbn;
+use bel_host::dbn::hybrid::run::{self as hybrid_run, Accuracy, Agreement, Method, Track};
+use bel_host::dbn::hybrid::sequences::{self, HybridSequence};
+use bel_host::dbn::json;
+use rayon::prelude::*;
+use serde_json::{Value, json};
+
+use super::chart::{Panel, write_chart};
+use super::track::{SampleArgs, TrackArgs, create, sample_output, write, write_error};
+use super::{CliError, CliResult, io_error};
+
+/// The hybrid DBN in `model` when it is a JSON file with a `continuous` section.
+pub fn model(model: &str) -> CliResult<Option<HybridDbn>> {
+    if !(model.ends_with(".json") && Path::new(model).exists()) {
+        return Ok(None);
+    }
+    let text = bel::pgm::io::source::read_text(Path::new(model))?;
+    if !serde_json::from_str::<Value>(&text).is_ok_and(|v| v.get("continuous").is_some()) {
+        return Ok(None);
+    }
+    Ok(Some(json::parse_hybrid(&text, model)?))
+}
+
+/// Runs `method` on every sequence (the particle filter's seed is `seed + sequence`).
+fn run_all(
+    net: &HybridDbn,
+    method: Method,
+    engine: &bel::Engine,
+    seed: u64,
+    sequences: &[HybridSequence],
+) -> bel::Result<Vec<Track>> {
+    sequences
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| {
+            hybrid_run::track(net, method, engine, seed + i as u64, &s.evidence).map_err(|e| match e {
+                bel::BelError::InvalidInput(m) if sequences.len() > 1 => {
+                    bel::BelError::InvalidInput(format!("sequence {i}: {m}"))
+                }
+                other => other,
+            })
+        })
+        .collect()
+}
+
+/// `bel track` on a hybrid DBN (methods: [`Method`]'s spellings).
+pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
+    let method: Method = a.method.parse().map_err(|e: bel::BelError| CliError::Usage(e.detail()))?;
+    let path = a.observations.as_ref().ok_or_else(|| CliError::Usage("bel track needs an observations CSV".into()))?;
+    let seqs = sequences::read(net, path)?;
+    super::writable_dir(&a.out)?;
+    let engine = if matches!(method, Method::Rbpf { .. }) { a.engine.engine()? } else { bel::Engine::cpu() };
+    let located = |e: bel::BelError| CliError::Usage(format!("{}: {}", path.display(), e.detail()));
+    let start = std::time::Instant::now();
+    let tracks = run_all(net, method, &engine, a.seed, &seqs).map_err(located)?;
+    let wall = start.elapsed().as_secs_f64();
+    // The exact filter as the reference, where its histories fit.
+    let exact = if method == Method::Exact {
+        Ok(tracks.clone())
+    } else {
+        run_all(net, Method::Exact, &engine, a.seed, &seqs).map_err(|e| e.detail())
+    };
+    write_posteriors(net, &a.out.join("posteriors.csv"), &tracks)?;
+    let steps: usize = tracks.iter().map(|t| t.marginals.len()).sum();
+    let hypotheses: Vec<usize> = tracks.iter().flat_map(|t| t.hypotheses.iter().copied()).collect();
+    let mut metrics = json!({
+        "model": net.discrete.name,
+        "method": method.to_string(),
+        "sequences": seqs.len(),
+        "steps": steps,
+        "seconds": wall,
+        "sequence_steps_per_second": steps as f64 / wall.max(1e-12),
+        "max_hypotheses": hypotheses.iter().copied().max().unwrap_or(0),
+        "mean_hypotheses": hypotheses.iter().sum::<usize>() as f64 / hypotheses.len().max(1) as f64,
+        "log_likelihood": tracks.iter().map(|t| t.log_likelihood).sum::<f64>(),
+    });
+    match &exact {
+        Ok(exact) => {
+            let a = mean_agreement(net, exact, &tracks);
+            metrics["exact"] = json!({
+                "mean_l1": a.mean_l1, "max_l1": a.max_l1, "mean_kl": a.mean_kl, "rms_mean": a.rms_mean,
+            });
+        }
+        Err(why) => metrics["exact"] = json!({ "infeasible": why }),
+    }
+    if seqs.iter().any(HybridSequence::has_truth) {
+        let acc = mean_accuracy(&tracks, &seqs);
+        metrics["truth"] = json!({ "p_true": acc.p_true, "rms_truth": acc.rms_truth });
+    }
+    let text = format!("{}\n", serde_json::to_string_pretty(&metrics).unwrap_or_default());
+    write(&a.out.join("metrics.json"), &text)?;
+    figure(net, &a.out, &method, &tracks[0], exact.as_ref().ok().map(|e| &e[0]), &seqs[0])?;
+    print!("{text}");
+    Ok(())
+}
+
+/// The mean over sequences of each measure of [`hybrid_run::agreement`] (the largest L1 is
+/// the largest of all).
+fn mean_agreement(net: &HybridDbn, exact: &[Track], tracks: &[Track]) -> Agreement {
+    let all: Vec<Agreement> = exact.iter().zip(tracks).map(|(e, t)| hybrid_run::agreement(net, e, t)).collect();
+    let n = all.len().max(1) as f64;
+    Agreement {
+        mean_l1: all.iter().map(|a| a.mean_l1).sum::<f64>() / n,
+        max_l1: all.iter().map(|a| a.max_l1).fold(0.0, f64::max),
+        mean_kl: all.iter().map(|a| a.mean_kl).sum::<f64>() / n,
+        rms_mean: (all.iter().map(|a| a.rms_mean.powi(2)).sum::<f64>() / n).sqrt(),
+    }
+}
+
+/// The mean over the sequences with truth of [`hybrid_run::accuracy`].
+fn mean_accuracy(tracks: &[Track], seqs: &[HybridSequence]) -> Accuracy {
+    let all: Vec<Accuracy> = tracks
+        .iter()
+        .zip(seqs)
+        .filter(|(_, s)| s.has_truth())
+        .map(|(t, s)| hybrid_run::accuracy(t, &s.truth))
+        .collect();
+    let n = all.len().max(1) as f64;
+    let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
+    Accuracy {
+        p_true: all.iter().map(|a| finite(a.p_true)).sum::<f64>() / n,
+        rms_truth: (all.iter().map(|a| finite(a.rms_truth).powi(2)).sum::<f64>() / n).sqrt(),
+    }
+}
+
+/// A probability row per discrete state and a mean and variance row per continuous
+/// variable, every step; a leading `sequence` column when there are several.
+fn write_posteriors(net: &HybridDbn, path: &Path, tracks: &[Track]) -> CliResult<()> {
+    let mut out = create(path)?;
+    let many = tracks.len() > 1;
+    let lead = |i: usize| if many { format!("{i},") } else { String::new() };
+    let head = if many { "sequence," } else { "" };
+    writeln!(out, "{head}step,variable,state,probability,mean,variance").map_err(write_error(path))?;
+    for (i, track) in tracks.iter().enumerate() {
+        for t in 0..track.marginals.len() {
+            for (v, p) in track.marginals[t].iter().enumerate() {
+                let var = &net.discrete.variables[v];
+                for (s, p) in var.states.iter().zip(p) {
+                    writeln!(out, "{}{t},{},{s},{p},,", lead(i), var.name).map_err(write_error(path))?;
+                }
+            }
+            for (c, var) in net.continuous.iter().enumerate() {
+                let (m, v) = (track.means[t][c], track.variances[t][c]);
+                writeln!(out, "{}{t},{},,,{m},{v}", lead(i), var.name).map_err(write_error(path))?;
+            }
+        }
+    }
+    out.flush().map_err(io_error(path))
+}
+
+/// `tracking.png` (and `.svg`) of the first sequence: a panel of the method's probabilities
+/// of every state but each discrete variable's first (a fault's "fault", a mode's manoeuvres),
+/// then the exact filter's where feasible, then the truth as 0/1 where the CSV has it.
+fn figure(
+    net: &HybridDbn,
+    dir: &Path,
+    method: &Method,
+    track: &Track,
+    exact: Option<&Track>,
+    seq: &HybridSequence,
+) -> CliResult<()> {
+    let labels: Vec<(usize, usize, String)> = net
+        .discrete
+        .variables
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| !v.observed)
+        .flat_map(|(i, v)| {
+            v.states.iter().enumerate().skip(1).map(move |(s, name)| (i, s, format!("{}={name}", v.name)))
+        })
+        .collect();
+    let panel = |what: String, p: &dyn Fn(usize, usize, usize) -> Option<f64>| Panel {
+        x_desc: "step".into(),
+        y_desc: what,
+        log_x: false,
+        log_y: false,
+        legend_low: false,
+        curves: labels
+            .iter()
+            .map(|(v, s, l)| {
+                let points = (0..track.marginals.len()).filter_map(|t| p(t, *v, *s).map(|y| (t as f64, y))).collect();
+                (l.clone(), points)
+            })
+            .collect(),
+    };
+    let mut panels =
+        vec![panel(format!("P(state | evidence so far), {method}"), &|t, v, s| Some(track.marginals[t][v][s]))];
+    if let Some(exact) = exact {
+        panels.push(panel("P(state | evidence so far), exact".into(), &|t, v, s| Some(exact.marginals[t][v][s])));
+    }
+    if seq.has_truth() {
+        panels.push(panel("true state (1 = in it)".into(), &|t, v, s| {
+            seq.truth[t].discrete[v].map(|x| f64::from(u8::from(x == s)))
+        }));
+    }
+    let title = format!("{}: {method}", net.discrete.name);
+    write_chart(&dir.join("tracking.svg"), &dir.join("tracking.png"), &title, &panels)
+}
+
+/// `bel sample` on a hybrid DBN: the sensors, discrete by state name and continuous as
+/// numbers, with every hidden variable's truth in a `true:NAME` column beside them; with
+/// `--all` every variable as evidence.
+pub fn sample(a: &SampleArgs, net: &HybridDbn) -> CliResult<()> {
+    let d: Vec<usize> =
+        (0..net.discrete.variables.len()).filter(|&v| a.all || net.discrete.variables[v].observed).collect();
+    let c: Vec<usize> = (0..net.continuous.len()).filter(|&v| a.all || net.continuous[v].observed).collect();
+    let hd: Vec<usize> = (0..net.discrete.variables.len()).filter(|v| !d.contains(v)).collect();
+    let hc: Vec<usize> = (0..net.continuous.len()).filter(|v| !c.contains(v)).collect();
+    let names: Vec<String> = d
+        .iter()
+        .map(|&v| net.discrete.variables[v].name.clone())
+        .chain(c.iter().map(|&v| net.continuous[v].name.clone()))
+        .chain(hd.iter().map(|&v| format!("true:{}", net.discrete.variables[v].name)))
+        .chain(hc.iter().map(|&v| format!("true:{}", net.continuous[v].name)))
+        .collect();
+    let many = a.sequences > 1;
+    let (out_name, mut out): (PathBuf, _) = sample_output(a, names.iter().map(String::as_str))?;
+    for i in 0..a.sequences {
+        for (states, values) in net.sample(a.seed + i as u64, a.steps)? {
+            let mut row: Vec<String> = if many { vec![i.to_string()] } else { Vec::new() };
+            let state = |v: usize| net.discrete.variables[v].states[states[v]].clone();
+            row.extend(d.iter().map(|&v| state(v)));
+            row.extend(c.iter().map(|&v| values[v].to_string()));
+            row.extend(hd.iter().map(|&v| state(v)));
+            row.extend(hc.iter().map(|&v| values[v].to_string()));
+            writeln!(out, "{}", row.join(",")).map_err(write_error(&out_name))?;
+        }
+    }
+    out.flush().map_err(io_error(&out_name))
+}
