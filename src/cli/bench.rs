@@ -20,6 +20,7 @@ mod bp;
 mod closest;
 mod dbn;
 mod geodesic;
+mod hybrid;
 mod infer;
 mod slam_worlds;
 
@@ -42,6 +43,9 @@ enum BenchWhat {
     /// Boyen-Koller sequence-steps per second: one sequence at a time and batches of
     /// sequences per backend.
     Dbn(dbn::DbnBenchArgs),
+    /// Hybrid DBN trackers (bounded, smoothed, GPB2, IMM, RBPF) held to the exact filter and
+    /// the sampled truth over many sequences per bundled model, with their seconds.
+    Hybrid(hybrid::HybridBenchArgs),
     /// Closest-point queries per second through the BVH per backend, and parry3d beside it
     /// (`--peer`).
     Closest(closest::ClosestBenchArgs),
@@ -199,6 +203,7 @@ pub fn run(args: BenchArgs) -> CliResult<()> {
         BenchWhat::Slam(a) => slam(a),
         BenchWhat::Infer(a) => infer::run(a),
         BenchWhat::Dbn(a) => dbn::run(a),
+        BenchWhat::Hybrid(a) => hybrid::run(a),
         BenchWhat::Closest(a) => closest::run(a),
         BenchWhat::Geodesic(a) => geodesic::run(a),
         BenchWhat::Bp(a) => bp::run(a),

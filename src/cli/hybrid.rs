@@ -7,10 +7,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use bel_host::dbn::hybrid::HybridDbn;
-use bel_host::dbn::hybrid::run::{self as hybrid_run, Accuracy, Agreement, Method, Track};
+use bel_host::dbn::hybrid::run::{self as hybrid_run, Method, Track};
 use bel_host::dbn::hybrid::sequences::{self, HybridSequence};
 use bel_host::dbn::json;
-use rayon::prelude::*;
 use serde_json::{Value, json};
 
 use super::chart::{Panel, write_chart};
@@ -29,28 +28,6 @@ pub fn model(model: &str) -> CliResult<Option<HybridDbn>> {
     Ok(Some(json::parse_hybrid(&text, model)?))
 }
 
-/// Runs `method` on every sequence (the particle filter's seed is `seed + sequence`).
-fn run_all(
-    net: &HybridDbn,
-    method: Method,
-    engine: &bel::Engine,
-    seed: u64,
-    sequences: &[HybridSequence],
-) -> bel::Result<Vec<Track>> {
-    sequences
-        .par_iter()
-        .enumerate()
-        .map(|(i, s)| {
-            hybrid_run::track(net, method, engine, seed + i as u64, &s.evidence).map_err(|e| match e {
-                bel::BelError::InvalidInput(m) if sequences.len() > 1 => {
-                    bel::BelError::InvalidInput(format!("sequence {i}: {m}"))
-                }
-                other => other,
-            })
-        })
-        .collect()
-}
-
 /// `bel track` on a hybrid DBN (methods: [`Method`]'s spellings).
 pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     let method: Method = a.method.parse().map_err(|e: bel::BelError| CliError::Usage(e.detail()))?;
@@ -60,13 +37,13 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     let engine = if matches!(method, Method::Rbpf { .. }) { a.engine.engine()? } else { bel::Engine::cpu() };
     let located = |e: bel::BelError| CliError::Usage(format!("{}: {}", path.display(), e.detail()));
     let start = std::time::Instant::now();
-    let tracks = run_all(net, method, &engine, a.seed, &seqs).map_err(located)?;
+    let tracks = hybrid_run::track_many(net, method, &engine, a.seed, &seqs).map_err(located)?;
     let wall = start.elapsed().as_secs_f64();
     // The exact filter as the reference, where its histories fit.
     let exact = if method == Method::Exact {
         Ok(tracks.clone())
     } else {
-        run_all(net, Method::Exact, &engine, a.seed, &seqs).map_err(|e| e.detail())
+        hybrid_run::track_many(net, Method::Exact, &engine, a.seed, &seqs).map_err(|e| e.detail())
     };
     write_posteriors(net, &a.out.join("posteriors.csv"), &tracks)?;
     let steps: usize = tracks.iter().map(|t| t.marginals.len()).sum();
@@ -84,7 +61,7 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     });
     match &exact {
         Ok(exact) => {
-            let a = mean_agreement(net, exact, &tracks);
+            let a = hybrid_run::mean_agreement(net, exact, &tracks);
             metrics["exact"] = json!({
                 "mean_l1": a.mean_l1, "max_l1": a.max_l1, "mean_kl": a.mean_kl, "rms_mean": a.rms_mean,
             });
@@ -92,7 +69,7 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
         Err(why) => metrics["exact"] = json!({ "infeasible": why }),
     }
     if seqs.iter().any(HybridSequence::has_truth) {
-        let acc = mean_accuracy(&tracks, &seqs);
+        let acc = hybrid_run::mean_accuracy(&tracks, &seqs);
         metrics["truth"] = json!({ "p_true": acc.p_true, "rms_truth": acc.rms_truth });
     }
     let text = format!("{}\n", serde_json::to_string_pretty(&metrics).unwrap_or_default());
@@ -100,35 +77,6 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     figure(net, &a.out, &method, &tracks[0], exact.as_ref().ok().map(|e| &e[0]), &seqs[0])?;
     print!("{text}");
     Ok(())
-}
-
-/// The mean over sequences of each measure of [`hybrid_run::agreement`] (the largest L1 is
-/// the largest of all).
-fn mean_agreement(net: &HybridDbn, exact: &[Track], tracks: &[Track]) -> Agreement {
-    let all: Vec<Agreement> = exact.iter().zip(tracks).map(|(e, t)| hybrid_run::agreement(net, e, t)).collect();
-    let n = all.len().max(1) as f64;
-    Agreement {
-        mean_l1: all.iter().map(|a| a.mean_l1).sum::<f64>() / n,
-        max_l1: all.iter().map(|a| a.max_l1).fold(0.0, f64::max),
-        mean_kl: all.iter().map(|a| a.mean_kl).sum::<f64>() / n,
-        rms_mean: (all.iter().map(|a| a.rms_mean.powi(2)).sum::<f64>() / n).sqrt(),
-    }
-}
-
-/// The mean over the sequences with truth of [`hybrid_run::accuracy`].
-fn mean_accuracy(tracks: &[Track], seqs: &[HybridSequence]) -> Accuracy {
-    let all: Vec<Accuracy> = tracks
-        .iter()
-        .zip(seqs)
-        .filter(|(_, s)| s.has_truth())
-        .map(|(t, s)| hybrid_run::accuracy(t, &s.truth))
-        .collect();
-    let n = all.len().max(1) as f64;
-    let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
-    Accuracy {
-        p_true: all.iter().map(|a| finite(a.p_true)).sum::<f64>() / n,
-        rms_truth: (all.iter().map(|a| finite(a.rms_truth).powi(2)).sum::<f64>() / n).sqrt(),
-    }
 }
 
 /// A probability row per discrete state and a mean and variance row per continuous

@@ -323,6 +323,96 @@ pub fn delayed_fault(delay: usize) -> HybridDbn {
     HybridDbn { discrete, continuous }
 }
 
+/// A seeded random hybrid 2TBN for tests: `discrete` binary variables, each persistent (it
+/// keeps its state with probability 0.8-0.98, slice 0 drawn from a random prior) and each
+/// after the first with the previous variable as a current parent; `continuous` hidden
+/// variables, each a regression on one random discrete parent (an intercept per state in
+/// [-1, 1]), its own previous value (coefficient 0.5-1), the previous variable's previous
+/// value and, every other one, the previous variable's current value (coefficients in
+/// [-0.3, 0.3]), noise variance 0.01-0.1; and a sensor per hidden variable reading it with
+/// noise variance 0.05-0.2, the last sensor with a bias of 0.5 set by the first discrete
+/// variable. Every number comes from a Philox sequence keyed by `seed`.
+pub fn random_hybrid(seed: u64, discrete: usize, continuous: usize) -> HybridDbn {
+    let mut rng = philox::Sequence::new(seed ^ 0x7261_6e64_6879_6200);
+    let variables = (0..discrete)
+        .map(|v| SliceVar { name: format!("D{v}"), states: vec!["a".into(), "b".into()], observed: false })
+        .collect();
+    let mut prior = Vec::new();
+    let mut transition = Vec::new();
+    for v in 0..discrete {
+        let current: Vec<usize> = if v > 0 { vec![v - 1] } else { vec![] };
+        let rows = 1 << current.len();
+        let row = |rng: &mut philox::Sequence| {
+            let p = rng.range(0.1, 0.9);
+            [p, 1.0 - p]
+        };
+        prior.push(TemporalCpt {
+            previous: vec![],
+            current: current.clone(),
+            table: (0..rows).flat_map(|_| row(&mut rng)).collect(),
+        });
+        // Rows over (previous self, current parent), the first slowest; the state is kept with
+        // probability `stay`, whatever the current parent says.
+        let table = (0..2 * rows)
+            .flat_map(|r| {
+                let stay = rng.range(0.8, 0.98);
+                if r / rows == 0 { [stay, 1.0 - stay] } else { [1.0 - stay, stay] }
+            })
+            .collect();
+        transition.push(TemporalCpt { previous: vec![v], current, table });
+    }
+    let discrete_part = Dbn { name: format!("random_hybrid_{seed}"), variables, prior, transition };
+    let lg =
+        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
+    let mut vars = Vec::new();
+    for c in 0..continuous {
+        let parent = (discrete > 0).then(|| rng.below(discrete as u64) as usize);
+        let states = if parent.is_some() { 2 } else { 1 };
+        let variance = rng.range(0.01, 0.1);
+        let prior_table = (0..states).map(|_| lg(rng.range(-1.0, 1.0), vec![], 0.5)).collect();
+        let mut previous = vec![c];
+        let mut current = Vec::new();
+        if c > 0 {
+            previous.push(c - 1);
+            if c % 2 == 0 {
+                current.push(c - 1);
+            }
+        }
+        let table = (0..states)
+            .map(|_| {
+                let mut k = vec![rng.range(0.5, 1.0)];
+                k.extend((1..previous.len() + current.len()).map(|_| rng.range(-0.3, 0.3)));
+                lg(rng.range(-1.0, 1.0), k, variance)
+            })
+            .collect();
+        let discrete_parents: Vec<usize> = parent.into_iter().collect();
+        vars.push(ContinuousVar {
+            name: format!("X{c}"),
+            observed: false,
+            prior: GaussianCpd {
+                discrete: discrete_parents.clone(),
+                previous: vec![],
+                current: vec![],
+                table: prior_table,
+            },
+            transition: GaussianCpd { discrete: discrete_parents, previous, current, table },
+        });
+    }
+    for c in 0..continuous {
+        let noise = rng.range(0.05, 0.2);
+        let biased = c + 1 == continuous && discrete > 0;
+        let table: Vec<LinearGaussian> = if biased {
+            vec![lg(0.0, vec![1.0], noise), lg(0.5, vec![1.0], noise)]
+        } else {
+            vec![lg(0.0, vec![1.0], noise)]
+        };
+        let cpd =
+            GaussianCpd { discrete: if biased { vec![0] } else { vec![] }, previous: vec![], current: vec![c], table };
+        vars.push(ContinuousVar { name: format!("Y{c}"), observed: true, prior: cpd.clone(), transition: cpd });
+    }
+    HybridDbn { discrete: discrete_part, continuous: vars }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -378,8 +378,9 @@ mod tests {
     }
 
     #[test]
-    fn the_bundled_manoeuvring_target_is_the_builder_s_and_round_trips() {
+    fn the_bundled_hybrid_models_are_the_builders_and_round_trip() {
         assert_eq!(read_hybrid(&bundled("two_tanks.json")).unwrap(), crate::dbn::builders::two_tanks());
+        assert_eq!(read_hybrid(&bundled("delayed_fault.json")).unwrap(), crate::dbn::builders::delayed_fault(3));
         let net = read_hybrid(&bundled("manoeuvring_target.json")).unwrap();
         assert_eq!(net, crate::dbn::builders::manoeuvring_target());
         let text = write_hybrid(&net, Some("round trip")).unwrap();

@@ -119,6 +119,49 @@ mod tests {
         }
     }
 
+    /// The same on seeded random hybrid 2TBNs (several discrete parents, current continuous
+    /// parents, a sensor with a discrete bias), with some sensors and discrete states observed.
+    #[test]
+    fn the_history_filter_equals_the_unrolled_network_on_random_models() {
+        for seed in 1..=6 {
+            let net = crate::dbn::builders::random_hybrid(seed, 2, 3);
+            net.validate().unwrap();
+            let run = net.sample(seed, 4).unwrap();
+            let mut f = HistoryFilter::new(&net, 100_000).unwrap();
+            let mut evidence = ClgEvidence::default();
+            for (t, (d, x)) in run.iter().enumerate() {
+                let mut slice = HybridSlice { discrete: vec![None; 2], continuous: vec![None; 6] };
+                for (c, &value) in x.iter().enumerate().skip(3) {
+                    if (t + c) % 3 != 0 {
+                        slice.continuous[c] = Some(value);
+                        evidence.continuous.push((format!("{}_{t}", net.continuous[c].name), value));
+                    }
+                }
+                if t == 2 {
+                    slice.discrete[1] = Some(d[1]);
+                    evidence.discrete.push((format!("D1_{t}"), net.discrete.variables[1].states[d[1]].clone()));
+                }
+                f.step(&slice).unwrap();
+                let clg = net.unroll(t + 1).unwrap();
+                let exact = ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
+                let got = f.discrete_marginals();
+                for (v, p) in got.iter().enumerate() {
+                    let i = clg.discrete_index(&format!("D{v}_{t}")).unwrap();
+                    for (a, b) in p.iter().zip(&exact.marginals[i]) {
+                        assert!((a - b).abs() < 1e-9, "seed {seed} t {t} D{v}");
+                    }
+                }
+                let (mean, var) = f.continuous_moments();
+                for (c, var_c) in var.iter().enumerate() {
+                    let j = clg.continuous_index(&format!("{}_{t}", net.continuous[c].name)).unwrap();
+                    assert!((mean[c] - exact.mean[j]).abs() < 1e-9, "seed {seed} t {t} c {c}");
+                    assert!((var_c - exact.variance[j]).abs() < 1e-9, "seed {seed} t {t} c {c}");
+                }
+                assert!((f.log_likelihood() - exact.log_prob_evidence).abs() < 1e-9, "seed {seed} t {t}");
+            }
+        }
+    }
+
     #[test]
     fn bad_slices_and_the_cap_are_errors() {
         let net = manoeuvring_target();

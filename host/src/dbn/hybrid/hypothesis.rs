@@ -272,29 +272,61 @@ fn merged(a: &Hypothesis, b: &Hypothesis, n: usize) -> Hypothesis {
     Hypothesis { states: a.states.clone(), log_weight: top + w.ln(), rank, root: a.root, mean, cov }
 }
 
-/// `ln det` of the covariance's block over `dims` by Cholesky; `None` when not positive.
-fn log_det(cov: &[f64], n: usize, dims: &[usize]) -> Option<f64> {
+/// The Cholesky factor (row-major, lower) of the covariance's block over `dims` and its
+/// `ln det`; `None` when the block is not positive definite.
+fn cholesky(cov: &[f64], n: usize, dims: &[usize]) -> Option<(Vec<f64>, f64)> {
     let k = dims.len();
     let mut l = vec![0.0; k * k];
-    let mut out = 0.0;
+    let mut log_det = 0.0;
     for j in 0..k {
         let d = cov[dims[j] * n + dims[j]] - (0..j).map(|p| l[j * k + p] * l[j * k + p]).sum::<f64>();
         if d.is_nan() || d <= 0.0 {
             return None;
         }
         l[j * k + j] = d.sqrt();
-        out += d.ln();
+        log_det += d.ln();
         for i in j + 1..k {
             let v = cov[dims[i] * n + dims[j]] - (0..j).map(|p| l[i * k + p] * l[j * k + p]).sum::<f64>();
             l[i * k + j] = v / l[j * k + j];
         }
     }
-    Some(out)
+    Some((l, log_det))
 }
 
-/// Runnalls' upper bound on the KL divergence that merging `a` and `b` adds to the mixture
-/// weighted by rank: `((wa + wb) ln det P - wa ln det Pa - wb ln det Pb) / 2`, over the
-/// variables with variance in either (an observed variable has none).
+/// `x` with `L L^T x = rhs`.
+fn solve(l: &[f64], k: usize, rhs: &[f64]) -> Vec<f64> {
+    let mut y = rhs.to_vec();
+    for i in 0..k {
+        y[i] = (y[i] - (0..i).map(|p| l[i * k + p] * y[p]).sum::<f64>()) / l[i * k + i];
+    }
+    for i in (0..k).rev() {
+        y[i] = (y[i] - (i + 1..k).map(|p| l[p * k + i] * y[p]).sum::<f64>()) / l[i * k + i];
+    }
+    y
+}
+
+/// `KL(N(mean_h, cov_h) || N(mean_m, l l^T))` over `dims`, with `l` the Cholesky factor of the
+/// second's covariance; `None` when the first's block is not positive definite.
+fn gaussian_kl(h: &Hypothesis, m: &Hypothesis, (l, log_det_m): (&[f64], f64), n: usize, dims: &[usize]) -> Option<f64> {
+    let k = dims.len();
+    let (_, log_det_h) = cholesky(&h.cov, n, dims)?;
+    let mut trace = 0.0;
+    for j in 0..k {
+        let column: Vec<f64> = dims.iter().map(|&i| h.cov[i * n + dims[j]]).collect();
+        trace += solve(l, k, &column)[j];
+    }
+    let d: Vec<f64> = dims.iter().map(|&i| m.mean[i] - h.mean[i]).collect();
+    let quad: f64 = d.iter().zip(solve(l, k, &d)).map(|(a, b)| a * b).sum();
+    Some(0.5 * (trace + quad - k as f64 + log_det_m - log_det_h))
+}
+
+/// What merging `a` and `b` costs: `ra KL(a || m) + rb KL(b || m)`, with `m` their merge (the
+/// moment match by filtered weight) and `ra`, `rb` their rank weights, an upper bound on the
+/// KL divergence the merge adds to the mixture weighted by rank (KL is jointly convex). With
+/// ranks equal to the weights it is Runnalls' (2007) bound
+/// `((wa + wb) ln det P - wa ln det Pa - wb ln det Pb) / 2`; with smoothed ranks it also counts how far a merge with a hypothesis
+/// the later evidence discredits moves one it supports. Over the variables with variance in
+/// either (an observed variable has none).
 fn merge_cost(a: &Hypothesis, b: &Hypothesis, n: usize) -> f64 {
     let (wa, wb, top) = relative(a.rank, b.rank);
     let (wa, wb) = (wa * top.exp(), wb * top.exp());
@@ -302,12 +334,16 @@ fn merge_cost(a: &Hypothesis, b: &Hypothesis, n: usize) -> f64 {
         // Neither has weight left given the later evidence: merging them loses nothing.
         return 0.0;
     }
-    let (_, _, cov) = moment_match(&[(wa, a), (wb, b)], n);
+    let m = merged(a, b, n);
     let dims: Vec<usize> = (0..n).filter(|&i| a.cov[i * n + i].max(b.cov[i * n + i]) > 1e-12).collect();
-    match (log_det(&cov, n, &dims), log_det(&a.cov, n, &dims), log_det(&b.cov, n, &dims)) {
-        (Some(lm), Some(la), Some(lb)) => 0.5 * ((wa + wb) * lm - wa * la - wb * lb),
+    let kl = cholesky(&m.cov, n, &dims).and_then(|(l, log_det)| {
+        let to = |h| gaussian_kl(h, &m, (&l, log_det), n, &dims);
+        Some(wa * to(a)? + wb * to(b)?)
+    });
+    match kl {
+        Some(kl) => kl.max(0.0),
         // A degenerate block: fall back to the weighted distance between the means.
-        _ => {
+        None => {
             let d2: f64 = dims.iter().map(|&i| (a.mean[i] - b.mean[i]).powi(2)).sum();
             0.5 * wa * wb / (wa + wb) * d2
         }
@@ -468,5 +504,29 @@ mod tests {
         }
         assert!((m.log_weight.exp() - 0.8).abs() < 1e-12 && (m.rank.exp() - 0.8).abs() < 1e-12);
         assert!(merge_cost(&a, &b, n) > 0.0 && merge_cost(&a, &a, n).abs() < 1e-12);
+        // With ranks equal to the weights the cost is Runnalls' bound, over the two variables
+        // with variance.
+        let dims = [0, 1];
+        let ld = |h: &Hypothesis| cholesky(&h.cov, n, &dims).unwrap().1;
+        let runnalls = 0.5 * ((wa + wb) * ld(&m) - wa * ld(&a) - wb * ld(&b));
+        assert!((merge_cost(&a, &b, n) - runnalls).abs() < 1e-12, "{} vs {runnalls}", merge_cost(&a, &b, n));
+    }
+
+    /// Two hypotheses whose weights underflow `exp` merge in log space into a finite
+    /// Gaussian of their summed weight (this gave a NaN variance on the two tanks before).
+    #[test]
+    fn weights_below_exp_s_range_merge_finitely() {
+        let h = |mean: f64| Hypothesis {
+            states: vec![0],
+            log_weight: -1000.0,
+            rank: -1000.0,
+            root: 0,
+            mean: vec![mean],
+            cov: vec![1.0],
+        };
+        let m = merged(&h(0.0), &h(2.0), 1);
+        assert!((m.log_weight - (-1000.0 + 2f64.ln())).abs() < 1e-9 && (m.rank - m.log_weight).abs() < 1e-9);
+        assert!((m.mean[0] - 1.0).abs() < 1e-12 && (m.cov[0] - 2.0).abs() < 1e-12, "{m:?}");
+        assert!(merge_cost(&h(0.0), &h(2.0), 1).is_finite());
     }
 }

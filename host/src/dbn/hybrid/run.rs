@@ -7,7 +7,10 @@ use std::fmt;
 use std::str::FromStr;
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use super::hypothesis::assignments;
+use super::sequences::HybridSequence;
 use super::{HistoryFilter, HybridDbn, HybridSlice, HybridTracker, Imm, Rbpf, Reduction, SmoothedFilter};
 use crate::runtime::{BelError, Engine, Result, invalid};
 
@@ -160,7 +163,14 @@ pub fn agreement(net: &HybridDbn, exact: &Track, approximate: &Track) -> Agreeme
             let d: f64 = pe.iter().zip(pa).map(|(x, y)| (x - y).abs()).sum();
             l1 += d;
             max_l1 = max_l1.max(d);
-            kl += pe.iter().zip(pa).filter(|(x, _)| **x > 0.0).map(|(x, y)| x * (x / y.max(1e-12)).ln()).sum::<f64>();
+            // (rounding can take an exact agreement a hair below 0)
+            kl += pe
+                .iter()
+                .zip(pa)
+                .filter(|(x, _)| **x > 0.0)
+                .map(|(x, y)| x * (x / y.max(1e-12)).ln())
+                .sum::<f64>()
+                .max(0.0);
             n += 1;
         }
     }
@@ -204,6 +214,54 @@ pub fn accuracy(track: &Track, truth: &[HybridSlice]) -> Accuracy {
     }
     let per = |x: f64, k: usize| if k > 0 { x / k as f64 } else { f64::NAN };
     Accuracy { p_true: per(p, n), rms_truth: per(sq, m).sqrt() }
+}
+
+/// Runs `method` on every sequence, in parallel (the particle filter's seed is `seed + i` for
+/// sequence `i`); errors name the sequence when there are several.
+pub fn track_many(
+    net: &HybridDbn,
+    method: Method,
+    engine: &Engine,
+    seed: u64,
+    sequences: &[HybridSequence],
+) -> Result<Vec<Track>> {
+    sequences
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| {
+            track(net, method, engine, seed + i as u64, &s.evidence).map_err(|e| match e {
+                BelError::InvalidInput(m) if sequences.len() > 1 => {
+                    BelError::InvalidInput(format!("sequence {i}: {m}"))
+                }
+                other => other,
+            })
+        })
+        .collect()
+}
+
+/// The mean over sequences of each measure of [`agreement`] (the largest L1 is
+/// the largest of all).
+pub fn mean_agreement(net: &HybridDbn, exact: &[Track], tracks: &[Track]) -> Agreement {
+    let all: Vec<Agreement> = exact.iter().zip(tracks).map(|(e, t)| agreement(net, e, t)).collect();
+    let n = all.len().max(1) as f64;
+    Agreement {
+        mean_l1: all.iter().map(|a| a.mean_l1).sum::<f64>() / n,
+        max_l1: all.iter().map(|a| a.max_l1).fold(0.0, f64::max),
+        mean_kl: all.iter().map(|a| a.mean_kl).sum::<f64>() / n,
+        rms_mean: (all.iter().map(|a| a.rms_mean.powi(2)).sum::<f64>() / n).sqrt(),
+    }
+}
+
+/// The mean over the sequences with truth of [`accuracy`].
+pub fn mean_accuracy(tracks: &[Track], seqs: &[HybridSequence]) -> Accuracy {
+    let all: Vec<Accuracy> =
+        tracks.iter().zip(seqs).filter(|(_, s)| s.has_truth()).map(|(t, s)| accuracy(t, &s.truth)).collect();
+    let n = all.len().max(1) as f64;
+    let finite = |x: f64| if x.is_finite() { x } else { 0.0 };
+    Accuracy {
+        p_true: all.iter().map(|a| finite(a.p_true)).sum::<f64>() / n,
+        rms_truth: (all.iter().map(|a| finite(a.rms_truth).powi(2)).sum::<f64>() / n).sqrt(),
+    }
 }
 
 #[cfg(test)]
