@@ -168,7 +168,7 @@ pub fn manoeuvring_target() -> HybridDbn {
     let lg =
         |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
     let cpd = |discrete: Vec<usize>, previous: Vec<usize>, current: Vec<usize>, table: Vec<LinearGaussian>| {
-        GaussianCpd { discrete, previous, current, table }
+        GaussianCpd { discrete, previous, current, table, nonlinear: vec![] }
     };
     let (velocity, position) = (0, 1);
     let continuous = vec![
@@ -226,6 +226,7 @@ pub fn two_tanks() -> HybridDbn {
         previous: vec![],
         current: vec![],
         table: vec![lg(mean, vec![], 0.01)],
+        nonlinear: vec![],
     };
     // h1' = h1 + inflow - k (h1 - h2); rows over (Pump, Valve), the first slowest.
     let tank1 = (0..4)
@@ -248,6 +249,7 @@ pub fn two_tanks() -> HybridDbn {
         previous: vec![],
         current: vec![parent],
         table,
+        nonlinear: vec![],
     };
     let y1 = vec![lg(0.0, vec![1.0], 0.0025), lg(0.3, vec![1.0], 0.0025)];
     let y2 = vec![lg(0.0, vec![1.0], 0.0025), lg(0.5, vec![0.0], 0.0025)];
@@ -261,6 +263,7 @@ pub fn two_tanks() -> HybridDbn {
                 previous: vec![h1, h2],
                 current: vec![],
                 table: tank1,
+                nonlinear: vec![],
             },
         },
         ContinuousVar {
@@ -272,6 +275,7 @@ pub fn two_tanks() -> HybridDbn {
                 previous: vec![h1, h2],
                 current: vec![],
                 table: tank2,
+                nonlinear: vec![],
             },
         },
         ContinuousVar {
@@ -305,7 +309,7 @@ pub fn delayed_fault(delay: usize) -> HybridDbn {
     let lg =
         |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
     let cpd = |discrete: Vec<usize>, previous: Vec<usize>, current: Vec<usize>, table: Vec<LinearGaussian>| {
-        GaussianCpd { discrete, previous, current, table }
+        GaussianCpd { discrete, previous, current, table, nonlinear: vec![] }
     };
     let by_fault = || cpd(vec![0], vec![], vec![], vec![lg(0.0, vec![], 1e-4), lg(1.0, vec![], 1e-4)]);
     let mut continuous =
@@ -394,8 +398,9 @@ pub fn random_hybrid(seed: u64, discrete: usize, continuous: usize) -> HybridDbn
                 previous: vec![],
                 current: vec![],
                 table: prior_table,
+                nonlinear: vec![],
             },
-            transition: GaussianCpd { discrete: discrete_parents, previous, current, table },
+            transition: GaussianCpd { discrete: discrete_parents, previous, current, table, nonlinear: vec![] },
         });
     }
     for c in 0..continuous {
@@ -406,8 +411,13 @@ pub fn random_hybrid(seed: u64, discrete: usize, continuous: usize) -> HybridDbn
         } else {
             vec![lg(0.0, vec![1.0], noise)]
         };
-        let cpd =
-            GaussianCpd { discrete: if biased { vec![0] } else { vec![] }, previous: vec![], current: vec![c], table };
+        let cpd = GaussianCpd {
+            discrete: if biased { vec![0] } else { vec![] },
+            previous: vec![],
+            current: vec![c],
+            table,
+            nonlinear: vec![],
+        };
         vars.push(ContinuousVar { name: format!("Y{c}"), observed: true, prior: cpd.clone(), transition: cpd });
     }
     HybridDbn { discrete: discrete_part, continuous: vars }

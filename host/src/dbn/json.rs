@@ -59,6 +59,11 @@
 //!   state of them, the first slowest. `previous` are continuous variables of slice `t - 1`
 //!   (the prior has none, and may leave the key out), `current` of slice `t`; `coefficients`
 //!   run over `previous` then `current`. Variances are variances, not standard deviations.
+//! - A regression may add a nonlinear term `f`, an expression (the language of
+//!   [`crate::pgm::model::expression`]) over the parents, a previous-slice parent named
+//!   `prev_NAME`: `{ "intercept": 0, "variance": 0.01, "f": "0.5 * exp(-2 / prev_Temp)" }`
+//!   (`coefficients` may then be left out, all 0). The filters take it through quadrature
+//!   (statistical linearisation); the unrolled CLG network cannot hold it.
 //! - A plain DBN file is a hybrid file without continuous variables; [`parse`] refuses a file
 //!   that has some, so that a hybrid model is never silently read as its discrete part.
 
@@ -69,6 +74,7 @@ use serde::{Deserialize, Serialize};
 use super::hybrid::{ContinuousVar, GaussianCpd, HybridDbn};
 use super::model::{Dbn, SliceVar, TemporalCpt};
 use crate::pgm::model::clg::LinearGaussian;
+use crate::pgm::model::expression::Expr;
 use crate::runtime::{Result, invalid};
 
 #[derive(Serialize, Deserialize)]
@@ -106,8 +112,12 @@ struct FileGaussian {
 #[serde(deny_unknown_fields)]
 struct FileRegression {
     intercept: f64,
+    /// May be left out (all 0) when `f` is given.
+    #[serde(default)]
     coefficients: Vec<f64>,
     variance: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    f: Option<String>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -211,19 +221,45 @@ pub fn parse_hybrid(text: &str, source: &str) -> Result<HybridDbn> {
             };
             let in_continuous = |n: &str| continuous_names.iter().position(|m| *m == n);
             let in_discrete = |n: &str| discrete.variable_index(n);
+            let previous = named("previous", &g.previous, &in_continuous, "continuous")?;
+            let current = named("current", &g.current, &in_continuous, "continuous")?;
+            // The nonlinear terms' parents: `prev_NAME` for the previous slice's.
+            let parents: Vec<String> =
+                g.previous.iter().map(|n| format!("prev_{n}")).chain(g.current.iter().cloned()).collect();
+            let mut nonlinear = Vec::with_capacity(g.table.len());
+            for (r, row) in g.table.iter().enumerate() {
+                nonlinear.push(
+                    row.f
+                        .as_deref()
+                        .map(|f| {
+                            Expr::parse(f, &parents).map_err(|e| {
+                                invalid(format!("{source}: {key}.table[{r}].f of {}: {}", c.name, e.detail()))
+                            })
+                        })
+                        .transpose()?,
+                );
+            }
+            if nonlinear.iter().all(Option::is_none) {
+                nonlinear.clear();
+            }
             Ok(GaussianCpd {
                 discrete: named("discrete", &g.discrete, &in_discrete, "discrete")?,
-                previous: named("previous", &g.previous, &in_continuous, "continuous")?,
-                current: named("current", &g.current, &in_continuous, "continuous")?,
+                previous,
+                current,
                 table: g
                     .table
                     .iter()
                     .map(|r| LinearGaussian {
                         intercept: r.intercept,
-                        coefficients: r.coefficients.clone(),
+                        coefficients: if r.f.is_some() && r.coefficients.is_empty() {
+                            vec![0.0; parents.len()]
+                        } else {
+                            r.coefficients.clone()
+                        },
                         variance: r.variance,
                     })
                     .collect(),
+                nonlinear,
             })
         };
         continuous.push(ContinuousVar {
@@ -252,10 +288,12 @@ pub fn write_hybrid(net: &HybridDbn, description: Option<&str>) -> Result<String
         table: g
             .table
             .iter()
-            .map(|lg| FileRegression {
+            .enumerate()
+            .map(|(r, lg)| FileRegression {
                 intercept: lg.intercept,
                 coefficients: lg.coefficients.clone(),
                 variance: lg.variance,
+                f: g.nonlinear_term(r).map(|f| f.text().to_string()),
             })
             .collect(),
     };
@@ -393,12 +431,30 @@ mod tests {
         assert!(err.contains("h.json: continuous variable Velocity makes this a hybrid DBN"), "{err}");
     }
 
+    /// A nonlinear term reads (coefficients left out read as 0), writes and reads back equal;
+    /// sampling sees it.
+    #[test]
+    fn nonlinear_terms_round_trip() {
+        let text = std::fs::read_to_string(bundled("manoeuvring_target.json")).unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        let row = &mut v["continuous"][1]["transition"]["table"][0];
+        row["f"] = "0.1 * prev_Velocity^2".into();
+        row.as_object_mut().unwrap().remove("coefficients");
+        let net = parse_hybrid(&v.to_string(), "nl.json").unwrap();
+        let cpd = &net.continuous[1].transition;
+        assert_eq!(cpd.table[0].coefficients, vec![0.0, 0.0]);
+        assert_eq!(cpd.nonlinear_term(0).unwrap().text(), "0.1 * prev_Velocity^2");
+        let again = parse_hybrid(&write_hybrid(&net, None).unwrap(), "rt.json").unwrap();
+        assert_eq!(again, net);
+        assert!(net.sample(1, 3).is_ok());
+    }
+
     #[test]
     fn hybrid_errors_name_the_file_the_variable_the_key_and_the_problem() {
         let text = std::fs::read_to_string(bundled("manoeuvring_target.json")).unwrap();
         let good: serde_json::Value = serde_json::from_str(&text).unwrap();
         type Edit = fn(&mut serde_json::Value);
-        let cases: [(Edit, &str); 4] = [
+        let cases: [(Edit, &str); 5] = [
             (
                 |v| v["continuous"][1]["transition"]["previous"][1] = "Speed".into(),
                 "transition.previous of Position names Speed, which is not a continuous variable",
@@ -412,6 +468,10 @@ mod tests {
                 "Measured: prior: regression 0: variance -0.25",
             ),
             (|v| v["continuous"][0]["prior"]["table"][0]["intercpt"] = 0.0.into(), "unknown field `intercpt`"),
+            (
+                |v| v["continuous"][1]["transition"]["table"][0]["f"] = "prev_Speed^2".into(),
+                "transition.table[0].f of Position: expression \"prev_Speed^2\"",
+            ),
         ];
         for (edit, want) in cases {
             let mut broken = good.clone();

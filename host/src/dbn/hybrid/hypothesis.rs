@@ -5,6 +5,9 @@
 
 use super::model::{GaussianCpd, HybridDbn, HybridSlice};
 use crate::dbn::model::TemporalCpt;
+use crate::pgm::model::clg::LinearGaussian;
+use crate::pgm::model::expression::Expr;
+use crate::quadrature::{Gaussian, Rule, nonlinear_joint};
 use crate::runtime::{BelError, Result, invalid};
 
 /// A history's end: its slice's discrete assignment, log-weight, and the Gaussian of the
@@ -163,8 +166,16 @@ pub(crate) fn continuous_step(
         let var = &net.continuous[c];
         let cpd: &GaussianCpd = if transition { &var.transition } else { &var.prior };
         let row = cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
-        let lg = &cpd.table[row];
         let parents: Vec<usize> = cpd.previous.iter().copied().chain(cpd.current.iter().map(|&p| nc + p)).collect();
+        let linearised;
+        let lg = match cpd.nonlinear_term(row) {
+            Some(f) => {
+                linearised = linearise(&cpd.table[row], f, &parents, (&mean, &cov, m))
+                    .map_err(|e| invalid(format!("{}'s nonlinear term: {}", var.name, e.detail())))?;
+                &linearised
+            }
+            None => &cpd.table[row],
+        };
         let x = nc + c;
         mean[x] = lg.intercept + parents.iter().zip(&lg.coefficients).map(|(&p, a)| a * mean[p]).sum::<f64>();
         for j in 0..m {
@@ -204,6 +215,51 @@ pub(crate) fn continuous_step(
     let slice_cov =
         (0..nc).flat_map(|i| (0..nc).map(move |j| (i, j))).map(|(i, j)| cov[(nc + i) * m + nc + j]).collect();
     Ok((slice_mean, slice_cov, log_density))
+}
+
+/// The regression that stands for `lg` plus the nonlinear term `f` under the parents' Gaussian
+/// (their entries `parents` of the joint `(mean, cov, m)`): statistical linearisation, with
+/// `E[f]`, `Cov(parents, f)` and `Var(f)` by quadrature (Gauss-Hermite with 5 points per
+/// parent up to 3 parents, degree 9; a level-2 Smolyak grid, degree 5, above). The slope is
+/// `B = P^-1 Cov(parents, f)` and what `B` leaves of `Var(f)` joins the noise, so the joint of
+/// the parents and the child has the moments the quadrature found. A block with a parent known
+/// exactly gets a diagonal of 1e-12 (relative) to keep its factorisation.
+fn linearise(
+    lg: &LinearGaussian,
+    f: &Expr,
+    parents: &[usize],
+    joint: (&[f64], &[f64], usize),
+) -> Result<LinearGaussian> {
+    let (mean, cov, m) = joint;
+    let k = parents.len();
+    if k == 0 {
+        let value = f.eval(&[]);
+        if !value.is_finite() {
+            return Err(invalid(format!("f() = {value} is not finite")));
+        }
+        return Ok(LinearGaussian { intercept: lg.intercept + value, ..lg.clone() });
+    }
+    let mu: Vec<f64> = parents.iter().map(|&p| mean[p]).collect();
+    let mut block: Vec<f64> = parents.iter().flat_map(|&i| parents.iter().map(move |&j| cov[i * m + j])).collect();
+    let scale = (0..k).map(|i| block[i * k + i]).fold(1.0, f64::max);
+    for i in 0..k {
+        block[i * k + i] += 1e-12 * scale;
+    }
+    let gauss = Gaussian::new(mu.clone(), &block)?;
+    let rule = if k <= 3 { Rule::GaussHermite { n: 5 } } else { Rule::Smolyak { level: 2 } };
+    let j = nonlinear_joint(&gauss, &rule, 1, |x, y| y[0] = f.eval(x), &[0.0])?;
+    let n = k + 1;
+    let c_pf: Vec<f64> = (0..k).map(|i| j.cov[i * n + k]).collect();
+    let dims: Vec<usize> = (0..k).collect();
+    let (l, _) = cholesky(&block, k, &dims).ok_or_else(|| invalid("the parents' covariance is not positive"))?;
+    let slope = solve(&l, k, &c_pf);
+    let explained: f64 = slope.iter().zip(&c_pf).map(|(b, c)| b * c).sum();
+    let offset: f64 = slope.iter().zip(&mu).map(|(b, x)| b * x).sum();
+    Ok(LinearGaussian {
+        intercept: lg.intercept + j.mean[k] - offset,
+        coefficients: lg.coefficients.iter().zip(&slope).map(|(a, b)| a + b).collect(),
+        variance: lg.variance + (j.cov[k * n + k] - explained).max(0.0),
+    })
 }
 
 /// Bounds `hs` as `reduction` says (the exact filter's cap is checked by [`expand`]).
@@ -528,5 +584,111 @@ mod tests {
         assert!((m.log_weight - (-1000.0 + 2f64.ln())).abs() < 1e-9 && (m.rank - m.log_weight).abs() < 1e-9);
         assert!((m.mean[0] - 1.0).abs() < 1e-12 && (m.cov[0] - 2.0).abs() < 1e-12, "{m:?}");
         assert!(merge_cost(&h(0.0), &h(2.0), 1).is_finite());
+    }
+
+    /// `X` starts at N(1, 0.25) and stays (noise 0.01); `Z` is `f(previous X)` plus noise 0.01,
+    /// `Y` a sensor of `X` (noise 0.04); one discrete variable that nothing depends on.
+    fn squared(f: &str) -> HybridDbn {
+        use crate::dbn::hybrid::ContinuousVar;
+        use crate::dbn::{Dbn, SliceVar, TemporalCpt};
+        let lg = |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian {
+            intercept,
+            coefficients,
+            variance,
+        };
+        let cpd = |previous: Vec<usize>, current: Vec<usize>, lg: LinearGaussian, f: Option<&str>| {
+            let names: Vec<String> =
+                previous.iter().map(|_| "prev_X".to_string()).chain(current.iter().map(|_| "X".into())).collect();
+            GaussianCpd {
+                discrete: vec![],
+                nonlinear: f.map(|f| vec![Some(Expr::parse(f, &names).unwrap())]).unwrap_or_default(),
+                previous,
+                current,
+                table: vec![lg],
+            }
+        };
+        let var =
+            |name: &str, observed, prior, transition| ContinuousVar { name: name.into(), observed, prior, transition };
+        HybridDbn {
+            discrete: Dbn {
+                name: "squared".into(),
+                variables: vec![SliceVar { name: "D".into(), states: vec!["a".into(), "b".into()], observed: false }],
+                prior: vec![TemporalCpt { previous: vec![], current: vec![], table: vec![1.0, 0.0] }],
+                transition: vec![TemporalCpt { previous: vec![0], current: vec![], table: vec![1.0, 0.0, 0.0, 1.0] }],
+            },
+            continuous: vec![
+                var(
+                    "X",
+                    false,
+                    cpd(vec![], vec![], lg(1.0, vec![], 0.25), None),
+                    cpd(vec![0], vec![], lg(0.0, vec![1.0], 0.01), None),
+                ),
+                var(
+                    "Z",
+                    false,
+                    cpd(vec![], vec![], lg(0.0, vec![], 1.0), None),
+                    cpd(vec![0], vec![], lg(0.0, vec![0.0], 0.01), Some(f)),
+                ),
+                var(
+                    "Y",
+                    true,
+                    cpd(vec![], vec![0], lg(0.0, vec![1.0], 0.04), None),
+                    cpd(vec![], vec![0], lg(0.0, vec![1.0], 0.04), None),
+                ),
+            ],
+        }
+    }
+
+    /// A nonlinear term's prediction has the exact moments of a polynomial under the
+    /// quadrature's degree: Z = X^2 + e with X ~ N(1, 0.25) has mean 1.25 and variance
+    /// 2 (0.25)^2 + 4 (0.25) + 0.01 = 1.135. A linear term written as an expression gives the
+    /// linear regression's answers to 1e-9, with evidence.
+    #[test]
+    fn nonlinear_terms_are_linearised_by_quadrature() {
+        let net = squared("prev_X^2");
+        net.validate().unwrap();
+        let none = HybridSlice { discrete: vec![None], continuous: vec![None; 3] };
+        let (h, _) = expand(&net, &[], 0, &none, None).unwrap();
+        let (h, _) = expand(&net, &h, 1, &none, None).unwrap();
+        let (mean, var) = continuous_moments(3, &h);
+        // (to 1e-9: the factorisation's 1e-12 diagonal)
+        assert!((mean[1] - 1.25).abs() < 1e-9 && (var[1] - 1.135).abs() < 1e-9, "{mean:?} {var:?}");
+        let linear = {
+            let mut n = squared("0");
+            n.continuous[1].transition.nonlinear.clear();
+            n.continuous[1].transition.table[0] =
+                LinearGaussian { intercept: 1.0, coefficients: vec![2.0], variance: 0.01 };
+            n
+        };
+        let as_expression = squared("2 * prev_X + 1");
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for t in 0..4 {
+            let seen = HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(0.9 + 0.1 * t as f64)] };
+            let (na, la) = expand(&linear, &a, t, &seen, None).unwrap();
+            let (nb, lb) = expand(&as_expression, &b, t, &seen, None).unwrap();
+            assert!((la - lb).abs() < 1e-9);
+            let (ma, va) = continuous_moments(3, &na);
+            let (mb, vb) = continuous_moments(3, &nb);
+            for c in 0..3 {
+                assert!((ma[c] - mb[c]).abs() < 1e-9 && (va[c] - vb[c]).abs() < 1e-9, "t {t} c {c}");
+            }
+            (a, b) = (na, nb);
+        }
+        // Sampling evaluates the term; the unrolled CLG network refuses it.
+        let noiseless = {
+            let mut n = squared("prev_X^2");
+            n.continuous[1].transition.table[0].variance = 0.0;
+            n
+        };
+        let run = noiseless.sample(3, 4).unwrap();
+        for w in run.windows(2) {
+            assert!((w[1].1[1] - w[0].1[0].powi(2)).abs() < 1e-12);
+        }
+        let err = net.unroll(2).unwrap_err().to_string();
+        assert!(err.contains("Z has a nonlinear term"), "{err}");
+        // A term that is not finite under the quadrature is an error naming the variable.
+        let (h, _) = expand(&squared("1 / (prev_X - prev_X)"), &[], 0, &none, None).unwrap();
+        let err = expand(&squared("1 / (prev_X - prev_X)"), &h, 1, &none, None).unwrap_err().to_string();
+        assert!(err.contains("Z's nonlinear term") && err.contains("not finite"), "{err}");
     }
 }

@@ -2,11 +2,14 @@
 //! persistence arcs, discrete sensors) plus conditional linear-Gaussian continuous variables
 //! whose parents are discrete variables of their slice and continuous variables of the previous
 //! and the current slice. Read and written as the DBN JSON with a `continuous` section
-//! ([`crate::dbn::json::parse_hybrid`]). Discrete variables have no continuous parents (a
-//! softmax CPD would give them some; those and nonlinear CPDs are not in the format yet).
+//! ([`crate::dbn::json::parse_hybrid`]). A regression may add a nonlinear term `f(parents)`
+//! (an expression, [`crate::pgm::model::expression`]), which the filters take through the
+//! quadrature of the hybrid approximations. Discrete variables have no continuous parents (a
+//! softmax CPD would give them some; those are not in the format yet).
 
 use crate::dbn::model::{Dbn, TemporalCpt, first_on_cycle};
 use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian};
+use crate::pgm::model::expression::Expr;
 use crate::runtime::{Result, invalid};
 
 /// One slice's evidence: a state or `None` per discrete variable, a value or `None` per
@@ -17,8 +20,9 @@ pub struct HybridSlice {
     pub continuous: Vec<Option<f64>>,
 }
 
-/// `x = intercept + coefficients . (previous.., current..) + N(0, variance)`, one regression
-/// per joint state of `discrete` (the first parent slowest).
+/// `x = intercept + coefficients . (previous.., current..) + f(previous.., current..) +
+/// N(0, variance)`, one regression per joint state of `discrete` (the first parent slowest),
+/// the nonlinear term `f` absent unless `nonlinear` gives one for that row.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GaussianCpd {
     /// Discrete parents in the same slice, indices into the discrete part's variables.
@@ -30,6 +34,22 @@ pub struct GaussianCpd {
     pub current: Vec<usize>,
     /// Coefficients over `previous` then `current`.
     pub table: Vec<LinearGaussian>,
+    /// Empty, or one entry per row of `table`: the row's nonlinear term, an expression whose
+    /// parents are `previous` then `current` (named `prev_NAME` and `NAME` in the file).
+    pub nonlinear: Vec<Option<Expr>>,
+}
+
+impl GaussianCpd {
+    /// Row `row`'s nonlinear term, if it has one.
+    pub fn nonlinear_term(&self, row: usize) -> Option<&Expr> {
+        self.nonlinear.get(row).and_then(Option::as_ref)
+    }
+
+    /// The names its nonlinear terms give the parents: `prev_NAME` for a previous-slice one.
+    pub fn parent_names(&self, continuous: &[ContinuousVar]) -> Vec<String> {
+        let prev = self.previous.iter().map(|&p| format!("prev_{}", continuous[p].name));
+        prev.chain(self.current.iter().map(|&p| continuous[p].name.clone())).collect()
+    }
 }
 
 /// A continuous variable of one slice; `observed` marks a sensor.
@@ -90,6 +110,9 @@ impl HybridDbn {
                 if cpd.table.len() != rows {
                     return Err(bad(format!("{} regressions for {rows} discrete parent states", cpd.table.len())));
                 }
+                if !(cpd.nonlinear.is_empty() || cpd.nonlinear.len() == rows) {
+                    return Err(bad(format!("{} nonlinear terms for {rows} regressions", cpd.nonlinear.len())));
+                }
                 let k = cpd.previous.len() + cpd.current.len();
                 for (r, lg) in cpd.table.iter().enumerate() {
                     if lg.coefficients.len() != k {
@@ -124,6 +147,16 @@ impl HybridDbn {
     /// the hybrid filters are held to. Errors on a network that fails [`HybridDbn::validate`].
     pub fn unroll(&self, slices: usize) -> Result<ClgNet> {
         self.validate()?;
+        if let Some(c) = self
+            .continuous
+            .iter()
+            .find(|c| [&c.prior, &c.transition].iter().any(|cpd| cpd.nonlinear.iter().any(Option::is_some)))
+        {
+            return Err(invalid(format!(
+                "continuous variable {} has a nonlinear term, which a CLG network cannot hold",
+                c.name
+            )));
+        }
         let discrete = self.discrete.unroll(slices)?;
         let (nd, nc) = (self.discrete.variables.len(), self.continuous.len());
         let mut continuous = Vec::with_capacity(nc * slices);
@@ -166,8 +199,11 @@ impl HybridDbn {
                 let row = cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
                 let lg = &cpd.table[row];
                 let prev = out.last().map(|(_, x)| x.as_slice()).unwrap_or(&[]);
-                let parents = cpd.previous.iter().map(|&p| prev[p]).chain(cpd.current.iter().map(|&p| x[p]));
-                let mean = lg.intercept + parents.zip(&lg.coefficients).map(|(v, a)| a * v).sum::<f64>();
+                let parents: Vec<f64> =
+                    cpd.previous.iter().map(|&p| prev[p]).chain(cpd.current.iter().map(|&p| x[p])).collect();
+                let mean = lg.intercept
+                    + parents.iter().zip(&lg.coefficients).map(|(v, a)| a * v).sum::<f64>()
+                    + cpd.nonlinear_term(row).map_or(0.0, |f| f.eval(&parents));
                 x[c] = mean + lg.variance.sqrt() * rng.normal();
             }
             out.push((d, x));
