@@ -16,13 +16,14 @@
 //! joint assignments as `K` is GPB2. Weight smoothing over a lag is [`super::smooth`].
 
 use super::HybridTracker;
-use super::hypothesis::{self, Hypothesis, Reduction, expand, reduce};
+use super::hypothesis::{self, Expansion, Hypothesis, Reduction, expand, reduce};
 use super::model::{HybridDbn, HybridSlice};
-use crate::runtime::Result;
+use crate::runtime::{Result, invalid};
 
 pub struct HistoryFilter<'n> {
     net: &'n HybridDbn,
     reduction: Reduction,
+    successors: Option<usize>,
     hypotheses: Vec<Hypothesis>,
     log_likelihood: f64,
     steps: usize,
@@ -38,7 +39,17 @@ impl<'n> HistoryFilter<'n> {
     pub fn with_reduction(net: &'n HybridDbn, reduction: Reduction) -> Result<HistoryFilter<'n>> {
         net.validate()?;
         reduction.check()?;
-        Ok(HistoryFilter { net, reduction, hypotheses: Vec::new(), log_likelihood: 0.0, steps: 0 })
+        Ok(HistoryFilter { net, reduction, successors: None, hypotheses: Vec::new(), log_likelihood: 0.0, steps: 0 })
+    }
+
+    /// Expands each hypothesis into at most `m` successors, its most probable under the prior
+    /// given its past ([`Expansion`]); errors on 0 and on the exact filter.
+    pub fn with_successors(mut self, m: usize) -> Result<Self> {
+        if m == 0 || matches!(self.reduction, Reduction::Exact { .. }) {
+            return Err(invalid("a bounded filter expands each hypothesis into at least one successor"));
+        }
+        self.successors = Some(m);
+        Ok(self)
     }
 
     /// `ln P(evidence so far)`.
@@ -55,7 +66,8 @@ impl HybridTracker for HistoryFilter<'_> {
             Reduction::Exact { cap } => Some(cap),
             _ => None,
         };
-        let (mut next, log_total) = expand(self.net, &self.hypotheses, self.steps, evidence, cap)?;
+        let how = Expansion { cap, successors: self.successors };
+        let (mut next, log_total) = expand(self.net, &self.hypotheses, self.steps, evidence, how)?;
         reduce(&mut next, self.reduction, self.net.continuous.len());
         self.hypotheses = next;
         self.log_likelihood += log_total;
@@ -249,12 +261,32 @@ mod tests {
     }
 
     /// The two tanks with a leak from step 4: collapsing to one hypothesis per fault
-    /// assignment (32) finds it from the levels alone and clears the other four faults.
+    /// assignment (32) finds it from the levels alone and clears the other four faults, with
+    /// every successor expanded or only the 6 most probable of each hypothesis (no change, or
+    /// one more fault); one successor (no change) never sees the fault.
     #[test]
     fn the_two_tanks_leak_is_diagnosed() {
+        for successors in [None, Some(6)] {
+            let m = diagnose(successors);
+            assert!(m[2][1] > 0.9, "{successors:?}: P(Leak) = {}", m[2][1]);
+            for v in [0, 1, 3, 4] {
+                assert!(m[v][1] < 0.1, "{successors:?}: P(fault {v}) = {}", m[v][1]);
+            }
+        }
+        assert!(diagnose(Some(1)).iter().all(|p| p[1] == 0.0));
+        let net = crate::dbn::builders::two_tanks();
+        assert!(HistoryFilter::with_reduction(&net, Reduction::Collapse(3)).unwrap().with_successors(0).is_err());
+        assert!(HistoryFilter::new(&net, 10).unwrap().with_successors(2).is_err());
+    }
+
+    /// The fault marginals after 14 steps of the leaking tanks, collapsed to 32.
+    fn diagnose(successors: Option<usize>) -> Vec<Vec<f64>> {
         let net = crate::dbn::builders::two_tanks();
         let (mut h1, mut h2) = (2.0f64, 1.0f64);
         let mut f = HistoryFilter::with_reduction(&net, Reduction::Collapse(32)).unwrap();
+        if let Some(m) = successors {
+            f = f.with_successors(m).unwrap();
+        }
         for t in 0..14 {
             if t > 0 {
                 let drain = if t >= 4 { 0.15 } else { 0.05 };
@@ -264,11 +296,7 @@ mod tests {
             let slice = HybridSlice { discrete: vec![None; 5], continuous: vec![None, None, Some(h1), Some(h2)] };
             f.step(&slice).unwrap();
         }
-        let m = f.discrete_marginals();
-        assert!(m[2][1] > 0.9, "P(Leak) = {}", m[2][1]);
-        for v in [0, 1, 3, 4] {
-            assert!(m[v][1] < 0.1, "P({}) = {}", net.discrete.variables[v].name, m[v][1]);
-        }
         assert!(f.hypotheses() <= 32);
+        f.discrete_marginals()
     }
 }

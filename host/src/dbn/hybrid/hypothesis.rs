@@ -88,17 +88,28 @@ pub(crate) fn assignment_log_p(cpts: &[TemporalCpt], cards: &[usize], previous: 
         .sum()
 }
 
-/// Every successor of every hypothesis in `previous` (ignored at slice 0) under the slice's
-/// evidence, with weights normalised in log space, and `ln P(this slice's evidence | the
-/// earlier evidence)`. Successors inherit their parent's `root`; their `rank` is their weight.
-/// Errors on a bad slice, on evidence impossible under every successor, on an observed
-/// variable with variance 0, and when more than `cap` successors are possible.
+/// How a step expands: at most `successors` successors of each hypothesis, its most probable
+/// ones under the prior given its past (the transition's CPTs at its assignment: the seed's
+/// footnote 1), or all; and at most `cap` in all, beyond which it is an error (the exact
+/// filter's guard).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Expansion {
+    pub cap: Option<usize>,
+    pub successors: Option<usize>,
+}
+
+/// The successors of every hypothesis in `previous` (ignored at slice 0) that `how` allows,
+/// under the slice's evidence, with weights normalised in log space, and `ln P(this slice's
+/// evidence | the earlier evidence)` (over the successors kept). Successors inherit their
+/// parent's `root`; their `rank` is their weight. The prior of every assignment is evaluated;
+/// the Kalman steps, the cost, only for those kept. Errors on a bad slice, on evidence
+/// impossible under every successor, on an observed variable with variance 0, and past the cap.
 pub(crate) fn expand(
     net: &HybridDbn,
     previous: &[Hypothesis],
     slice: usize,
     evidence: &HybridSlice,
-    cap: Option<usize>,
+    how: Expansion,
 ) -> Result<(Vec<Hypothesis>, f64)> {
     check_slice(net, evidence)?;
     let cards = net.discrete.cardinalities();
@@ -110,15 +121,23 @@ pub(crate) fn expand(
     let assignments = assignments(&cards, &evidence.discrete);
     let mut next = Vec::new();
     for h in previous {
-        for d in &assignments {
-            let log_p = assignment_log_p(cpts, &cards, &h.states, d);
-            if log_p == f64::NEG_INFINITY {
-                continue;
-            }
+        let mut successors: Vec<(&Vec<usize>, f64)> = assignments
+            .iter()
+            .map(|d| (d, assignment_log_p(cpts, &cards, &h.states, d)))
+            .filter(|(_, log_p)| *log_p > f64::NEG_INFINITY)
+            .collect();
+        if let Some(m) = how.successors
+            && successors.len() > m
+        {
+            // The most probable under the prior given the past, ties in enumeration order.
+            successors.sort_by(|a, b| b.1.total_cmp(&a.1));
+            successors.truncate(m);
+        }
+        for (d, log_p) in successors {
             let (mean, cov, log_density) = continuous_step(net, h, d, &order, evidence, transition)?;
             let log_weight = h.log_weight + log_p + log_density;
             next.push(Hypothesis { states: d.clone(), log_weight, rank: log_weight, root: h.root, mean, cov });
-            if let Some(cap) = cap
+            if let Some(cap) = how.cap
                 && next.len() > cap
             {
                 return Err(BelError::TooLarge {
@@ -189,31 +208,31 @@ pub(crate) fn continuous_step(
         let own: f64 = parents.iter().zip(&lg.coefficients).map(|(&p, a)| a * cov[p * m + x]).sum();
         cov[x * m + x] = own + lg.variance;
     }
+    // The evidence is on this slice only: condition its block, a quarter of the joint.
+    let mut slice_mean = mean[nc..].to_vec();
+    let mut slice_cov: Vec<f64> =
+        (0..nc).flat_map(|i| (0..nc).map(move |j| (i, j))).map(|(i, j)| cov[(nc + i) * m + nc + j]).collect();
     let mut log_density = 0.0;
-    for (c, value) in evidence.continuous.iter().enumerate() {
+    for (x, value) in evidence.continuous.iter().enumerate() {
         let Some(value) = *value else { continue };
-        let x = nc + c;
-        let s = cov[x * m + x];
+        let s = slice_cov[x * nc + x];
         if s.is_nan() || s <= 0.0 {
             return Err(invalid(format!(
                 "{} is observed but has variance {s} under a history: its density is not defined",
-                net.continuous[c].name
+                net.continuous[x].name
             )));
         }
-        let r = value - mean[x];
+        let r = value - slice_mean[x];
         log_density += -0.5 * (r * r / s + s.ln() + (2.0 * std::f64::consts::PI).ln());
-        let k: Vec<f64> = (0..m).map(|i| cov[i * m + x] / s).collect();
-        let row: Vec<f64> = (0..m).map(|j| cov[x * m + j]).collect();
-        for i in 0..m {
-            mean[i] += k[i] * r;
-            for j in 0..m {
-                cov[i * m + j] -= k[i] * row[j];
+        let row: Vec<f64> = slice_cov[x * nc..(x + 1) * nc].to_vec();
+        for i in 0..nc {
+            let k = row[i] / s;
+            slice_mean[i] += k * r;
+            for j in 0..nc {
+                slice_cov[i * nc + j] -= k * row[j];
             }
         }
     }
-    let slice_mean = mean[nc..].to_vec();
-    let slice_cov =
-        (0..nc).flat_map(|i| (0..nc).map(move |j| (i, j))).map(|(i, j)| cov[(nc + i) * m + nc + j]).collect();
     Ok((slice_mean, slice_cov, log_density))
 }
 
@@ -648,8 +667,8 @@ mod tests {
         let net = squared("prev_X^2");
         net.validate().unwrap();
         let none = HybridSlice { discrete: vec![None], continuous: vec![None; 3] };
-        let (h, _) = expand(&net, &[], 0, &none, None).unwrap();
-        let (h, _) = expand(&net, &h, 1, &none, None).unwrap();
+        let (h, _) = expand(&net, &[], 0, &none, Expansion::default()).unwrap();
+        let (h, _) = expand(&net, &h, 1, &none, Expansion::default()).unwrap();
         let (mean, var) = continuous_moments(3, &h);
         // (to 1e-9: the factorisation's 1e-12 diagonal)
         assert!((mean[1] - 1.25).abs() < 1e-9 && (var[1] - 1.135).abs() < 1e-9, "{mean:?} {var:?}");
@@ -664,8 +683,8 @@ mod tests {
         let (mut a, mut b) = (Vec::new(), Vec::new());
         for t in 0..4 {
             let seen = HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(0.9 + 0.1 * t as f64)] };
-            let (na, la) = expand(&linear, &a, t, &seen, None).unwrap();
-            let (nb, lb) = expand(&as_expression, &b, t, &seen, None).unwrap();
+            let (na, la) = expand(&linear, &a, t, &seen, Expansion::default()).unwrap();
+            let (nb, lb) = expand(&as_expression, &b, t, &seen, Expansion::default()).unwrap();
             assert!((la - lb).abs() < 1e-9);
             let (ma, va) = continuous_moments(3, &na);
             let (mb, vb) = continuous_moments(3, &nb);
@@ -687,8 +706,9 @@ mod tests {
         let err = net.unroll(2).unwrap_err().to_string();
         assert!(err.contains("Z has a nonlinear term"), "{err}");
         // A term that is not finite under the quadrature is an error naming the variable.
-        let (h, _) = expand(&squared("1 / (prev_X - prev_X)"), &[], 0, &none, None).unwrap();
-        let err = expand(&squared("1 / (prev_X - prev_X)"), &h, 1, &none, None).unwrap_err().to_string();
+        let (h, _) = expand(&squared("1 / (prev_X - prev_X)"), &[], 0, &none, Expansion::default()).unwrap();
+        let err =
+            expand(&squared("1 / (prev_X - prev_X)"), &h, 1, &none, Expansion::default()).unwrap_err().to_string();
         assert!(err.contains("Z's nonlinear term") && err.contains("not finite"), "{err}");
     }
 }

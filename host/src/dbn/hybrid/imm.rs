@@ -7,7 +7,8 @@
 
 use super::HybridTracker;
 use super::hypothesis::{
-    self, Hypothesis, assignment_log_p, assignments, check_slice, continuous_step, expand, moment_match, renormalise,
+    self, Expansion, Hypothesis, assignment_log_p, assignments, check_slice, continuous_step, expand, moment_match,
+    renormalise,
 };
 use super::model::{HybridDbn, HybridSlice};
 use crate::runtime::{Result, invalid};
@@ -30,7 +31,7 @@ impl HybridTracker for Imm<'_> {
         check_slice(self.net, evidence)?;
         if self.steps == 0 {
             // Slice 0 has one history per assignment: the exact filter's first step.
-            let (modes, log_total) = expand(self.net, &[], 0, evidence, None)?;
+            let (modes, log_total) = expand(self.net, &[], 0, evidence, Expansion::default())?;
             self.modes = modes;
             self.steps = 1;
             return Ok(log_total);

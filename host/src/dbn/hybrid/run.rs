@@ -22,10 +22,12 @@ pub enum Method {
     /// Every discrete history ([`HistoryFilter::new`], capped at [`EXACT_HISTORIES`]).
     Exact,
     /// At most `K` hypotheses ([`Reduction::Prune`] or [`Reduction::Collapse`]), the
-    /// reductions ranked by weights smoothed over `lag` steps (0: filtered weights).
+    /// reductions ranked by weights smoothed over `lag` steps (0: filtered weights), each
+    /// hypothesis expanded into its `successors` most probable successors (`None`: all).
     Bounded {
         reduction: Reduction,
         lag: usize,
+        successors: Option<usize>,
     },
     /// GPB2: collapse to one hypothesis per joint discrete assignment.
     Gpb2,
@@ -40,12 +42,12 @@ impl FromStr for Method {
     type Err = BelError;
 
     /// `exact`, `prune:K`, `collapse:K` or `hybrid:K` (the same: Lerner's tracker), each
-    /// with an optional `:lag=L`; `gpb2`, `imm`, `rbpf:N`.
+    /// with optional `:lag=L` and `:succ=M`; `gpb2`, `imm`, `rbpf:N`.
     fn from_str(text: &str) -> Result<Method> {
         let bad = || {
             invalid(format!(
-                "unknown hybrid method {text:?}: exact, prune:K, collapse:K or hybrid:K (each with an optional \
-                 :lag=L), gpb2, imm or rbpf:N"
+                "unknown hybrid method {text:?}: exact, prune:K, collapse:K or hybrid:K (each with optional \
+                 :lag=L and :succ=M), gpb2, imm or rbpf:N"
             ))
         };
         let count = |k: &str| k.parse::<usize>().ok().filter(|&k| k > 0).ok_or_else(bad);
@@ -58,12 +60,15 @@ impl FromStr for Method {
             [kind @ ("prune" | "collapse" | "hybrid"), k, rest @ ..] => {
                 let k = count(k)?;
                 let reduction = if *kind == "prune" { Reduction::Prune(k) } else { Reduction::Collapse(k) };
-                let lag = match rest {
-                    [] => 0,
-                    [lag] => lag.strip_prefix("lag=").and_then(|l| l.parse().ok()).ok_or_else(bad)?,
-                    _ => return Err(bad()),
-                };
-                Ok(Method::Bounded { reduction, lag })
+                let (mut lag, mut successors) = (None, None);
+                for option in rest {
+                    match option.split_once('=') {
+                        Some(("lag", l)) if lag.is_none() => lag = Some(l.parse().map_err(|_| bad())?),
+                        Some(("succ", m)) if successors.is_none() => successors = Some(count(m)?),
+                        _ => return Err(bad()),
+                    }
+                }
+                Ok(Method::Bounded { reduction, lag: lag.unwrap_or(0), successors })
             }
             _ => Err(bad()),
         }
@@ -77,13 +82,19 @@ impl fmt::Display for Method {
             Method::Gpb2 => write!(f, "gpb2"),
             Method::Imm => write!(f, "imm"),
             Method::Rbpf { particles } => write!(f, "rbpf:{particles}"),
-            Method::Bounded { reduction, lag } => {
+            Method::Bounded { reduction, lag, successors } => {
                 match reduction {
                     Reduction::Prune(k) => write!(f, "prune:{k}")?,
                     Reduction::Collapse(k) => write!(f, "hybrid:{k}")?,
                     Reduction::Exact { cap } => write!(f, "exact:{cap}")?,
                 }
-                if lag > 0 { write!(f, ":lag={lag}") } else { Ok(()) }
+                if lag > 0 {
+                    write!(f, ":lag={lag}")?;
+                }
+                match successors {
+                    Some(m) => write!(f, ":succ={m}"),
+                    None => Ok(()),
+                }
             }
         }
     }
@@ -98,8 +109,20 @@ pub fn tracker<'n>(
 ) -> Result<Box<dyn HybridTracker + 'n>> {
     Ok(match method {
         Method::Exact => Box::new(HistoryFilter::new(net, EXACT_HISTORIES)?),
-        Method::Bounded { reduction, lag: 0 } => Box::new(HistoryFilter::with_reduction(net, reduction)?),
-        Method::Bounded { reduction, lag } => Box::new(SmoothedFilter::new(net, reduction, lag)?),
+        Method::Bounded { reduction, lag: 0, successors } => {
+            let f = HistoryFilter::with_reduction(net, reduction)?;
+            Box::new(match successors {
+                Some(m) => f.with_successors(m)?,
+                None => f,
+            })
+        }
+        Method::Bounded { reduction, lag, successors } => {
+            let f = SmoothedFilter::new(net, reduction, lag)?;
+            Box::new(match successors {
+                Some(m) => f.with_successors(m)?,
+                None => f,
+            })
+        }
         Method::Gpb2 => {
             let all = assignments(&net.discrete.cardinalities(), &vec![None; net.discrete.variables.len()]);
             Box::new(HistoryFilter::with_reduction(net, Reduction::Collapse(all.len()))?)
@@ -271,12 +294,36 @@ mod tests {
 
     #[test]
     fn methods_parse_print_and_refuse_bad_spellings() {
-        for text in ["exact", "prune:3", "hybrid:20", "hybrid:20:lag=4", "prune:5:lag=2", "gpb2", "imm", "rbpf:100"] {
+        for text in [
+            "exact",
+            "prune:3",
+            "hybrid:20",
+            "hybrid:20:lag=4",
+            "prune:5:lag=2",
+            "hybrid:5:succ=2",
+            "hybrid:5:lag=1:succ=3",
+        ]
+        .into_iter()
+        .chain(["gpb2", "imm", "rbpf:100"])
+        {
             let m: Method = text.parse().unwrap();
             assert_eq!(m.to_string(), text);
         }
         assert_eq!("collapse:7".parse::<Method>().unwrap().to_string(), "hybrid:7");
-        for bad in ["", "prune", "prune:0", "hybrid:3:lag", "hybrid:3:lag=x", "rbpf:-1", "imm:2", "bk"] {
+        assert_eq!("hybrid:7:succ=2:lag=1".parse::<Method>().unwrap().to_string(), "hybrid:7:lag=1:succ=2");
+        for bad in [
+            "",
+            "prune",
+            "prune:0",
+            "hybrid:3:lag",
+            "hybrid:3:lag=x",
+            "hybrid:3:succ=0",
+            "hybrid:3:lag=1:lag=2",
+            "rbpf:-1",
+        ]
+        .into_iter()
+        .chain(["imm:2", "bk"])
+        {
             assert!(bad.parse::<Method>().is_err(), "{bad}");
         }
     }

@@ -15,13 +15,14 @@
 use std::collections::VecDeque;
 
 use super::HybridTracker;
-use super::hypothesis::{self, Hypothesis, Reduction, check_slice, expand, prune, reduce};
+use super::hypothesis::{self, Expansion, Hypothesis, Reduction, check_slice, expand, prune, reduce};
 use super::model::{HybridDbn, HybridSlice};
 use crate::runtime::{Result, invalid};
 
 pub struct SmoothedFilter<'n> {
     net: &'n HybridDbn,
     reduction: Reduction,
+    how: Expansion,
     lag: usize,
     /// The reduced belief at the last step whose reduction is decided.
     committed: Vec<Hypothesis>,
@@ -46,6 +47,7 @@ impl<'n> SmoothedFilter<'n> {
         Ok(SmoothedFilter {
             net,
             reduction,
+            how: Expansion::default(),
             lag,
             committed: Vec::new(),
             committed_steps: 0,
@@ -56,17 +58,26 @@ impl<'n> SmoothedFilter<'n> {
         })
     }
 
+    /// Expands each hypothesis into at most `m` successors ([`Expansion`]); errors on 0.
+    pub fn with_successors(mut self, m: usize) -> Result<Self> {
+        if m == 0 {
+            return Err(invalid("a bounded filter expands each hypothesis into at least one successor"));
+        }
+        self.how.successors = Some(m);
+        Ok(self)
+    }
+
     /// Decides the oldest window step's reduction with the window's later evidence.
     fn commit(&mut self) -> Result<()> {
         let Some(evidence) = self.window.pop_front() else { return Ok(()) };
-        let (mut expanded, log_total) = expand(self.net, &self.committed, self.committed_steps, &evidence, None)?;
+        let (mut expanded, log_total) = expand(self.net, &self.committed, self.committed_steps, &evidence, self.how)?;
         if !self.window.is_empty() {
             for (i, h) in expanded.iter_mut().enumerate() {
                 h.root = i;
             }
             let mut ahead = expanded.clone();
             for (i, slice) in self.window.iter().enumerate() {
-                let (mut next, _) = expand(self.net, &ahead, self.committed_steps + 1 + i, slice, None)?;
+                let (mut next, _) = expand(self.net, &ahead, self.committed_steps + 1 + i, slice, self.how)?;
                 prune(&mut next, expanded.len());
                 ahead = next;
             }
@@ -98,7 +109,7 @@ impl HybridTracker for SmoothedFilter<'_> {
         let mut belief = self.committed.clone();
         let mut log_likelihood = self.committed_log_likelihood;
         for (i, slice) in self.window.iter().enumerate() {
-            let (mut next, log_total) = expand(self.net, &belief, self.committed_steps + i, slice, None)?;
+            let (mut next, log_total) = expand(self.net, &belief, self.committed_steps + i, slice, self.how)?;
             reduce(&mut next, self.reduction, self.net.continuous.len());
             belief = next;
             log_likelihood += log_total;
