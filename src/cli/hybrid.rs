@@ -37,13 +37,13 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     let engine = if matches!(method, Method::Rbpf { .. }) { a.engine.engine()? } else { bel::Engine::cpu() };
     let located = |e: bel::BelError| CliError::Usage(format!("{}: {}", path.display(), e.detail()));
     let start = std::time::Instant::now();
-    let tracks = hybrid_run::track_many(net, method, &engine, a.seed, &seqs).map_err(located)?;
+    let tracks = hybrid_run::track_many(net, &method, &engine, a.seed, &seqs).map_err(located)?;
     let wall = start.elapsed().as_secs_f64();
     // The exact filter as the reference, where its histories fit.
     let exact = if method == Method::Exact {
         Ok(tracks.clone())
     } else {
-        hybrid_run::track_many(net, Method::Exact, &engine, a.seed, &seqs).map_err(|e| e.detail())
+        hybrid_run::track_many(net, &Method::Exact, &engine, a.seed, &seqs).map_err(|e| e.detail())
     };
     write_posteriors(net, &a.out.join("posteriors.csv"), &tracks)?;
     let steps: usize = tracks.iter().map(|t| t.marginals.len()).sum();

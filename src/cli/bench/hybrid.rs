@@ -103,12 +103,12 @@ pub fn run(a: HybridBenchArgs) -> CliResult<()> {
         let net = load(name)?;
         let seqs = sample(&net, a.sequences, steps)?;
         let start = Instant::now();
-        let exact = hybrid_run::track_many(&net, Method::Exact, &engine, 1, &seqs)?;
+        let exact = hybrid_run::track_many(&net, &Method::Exact, &engine, 1, &seqs)?;
         let exact_seconds = start.elapsed().as_secs_f64();
-        for (text, &method) in
+        for (text, method) in
             std::iter::once(&"exact".to_string()).chain(&a.methods).zip(std::iter::once(&Method::Exact).chain(&methods))
         {
-            let (tracks, seconds) = if method == Method::Exact {
+            let (tracks, seconds) = if *method == Method::Exact {
                 (exact.clone(), exact_seconds)
             } else {
                 let start = Instant::now();

@@ -23,7 +23,7 @@ use crate::runtime::{Result, invalid};
 pub struct HistoryFilter<'n> {
     net: &'n HybridDbn,
     reduction: Reduction,
-    successors: Option<usize>,
+    how: Expansion,
     hypotheses: Vec<Hypothesis>,
     log_likelihood: f64,
     steps: usize,
@@ -39,16 +39,21 @@ impl<'n> HistoryFilter<'n> {
     pub fn with_reduction(net: &'n HybridDbn, reduction: Reduction) -> Result<HistoryFilter<'n>> {
         net.validate()?;
         reduction.check()?;
-        Ok(HistoryFilter { net, reduction, successors: None, hypotheses: Vec::new(), log_likelihood: 0.0, steps: 0 })
+        let cap = match reduction {
+            Reduction::Exact { cap } => Some(cap),
+            _ => None,
+        };
+        let how = Expansion { cap, successors: None };
+        Ok(HistoryFilter { net, reduction, how, hypotheses: Vec::new(), log_likelihood: 0.0, steps: 0 })
     }
 
     /// Expands each hypothesis into at most `m` successors, its most probable under the prior
     /// given its past ([`Expansion`]); errors on 0 and on the exact filter.
     pub fn with_successors(mut self, m: usize) -> Result<Self> {
-        if m == 0 || matches!(self.reduction, Reduction::Exact { .. }) {
-            return Err(invalid("a bounded filter expands each hypothesis into at least one successor"));
+        if matches!(self.reduction, Reduction::Exact { .. }) {
+            return Err(invalid("the exact filter expands every successor"));
         }
-        self.successors = Some(m);
+        self.how = self.how.with_successors(m)?;
         Ok(self)
     }
 
@@ -62,12 +67,7 @@ impl HybridTracker for HistoryFilter<'_> {
     /// Errors on evidence of the wrong shape or out of range, on impossible evidence, on an
     /// observed continuous variable whose variance is 0 under a history, and past the cap.
     fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
-        let cap = match self.reduction {
-            Reduction::Exact { cap } => Some(cap),
-            _ => None,
-        };
-        let how = Expansion { cap, successors: self.successors };
-        let (mut next, log_total) = expand(self.net, &self.hypotheses, self.steps, evidence, how)?;
+        let (mut next, log_total) = expand(self.net, &self.hypotheses, self.steps, evidence, self.how)?;
         reduce(&mut next, self.reduction, self.net.continuous.len());
         self.hypotheses = next;
         self.log_likelihood += log_total;

@@ -53,6 +53,15 @@ impl Reduction {
         }
         Ok(())
     }
+
+    /// [`Self::check`], and errors on the exact filter: `what` bounds the hypotheses.
+    pub(crate) fn check_bounded(self, what: &str) -> Result<()> {
+        self.check()?;
+        if matches!(self, Reduction::Exact { .. }) {
+            return Err(invalid(format!("{what} bounds the hypotheses: prune or collapse, not exact")));
+        }
+        Ok(())
+    }
 }
 
 /// Errors unless `evidence` has an entry per variable and its discrete states are in range.
@@ -96,6 +105,16 @@ pub(crate) fn assignment_log_p(cpts: &[TemporalCpt], cards: &[usize], previous: 
 pub struct Expansion {
     pub cap: Option<usize>,
     pub successors: Option<usize>,
+}
+
+impl Expansion {
+    /// The same with at most `m` successors per hypothesis; errors on 0.
+    pub fn with_successors(self, m: usize) -> Result<Expansion> {
+        if m == 0 {
+            return Err(invalid("a bounded filter expands each hypothesis into at least one successor"));
+        }
+        Ok(Expansion { successors: Some(m), ..self })
+    }
 }
 
 /// The successors of every hypothesis in `previous` (ignored at slice 0) that `how` allows,

@@ -2,11 +2,12 @@
 //! with conditional linear-Gaussian continuous variables), observation sequences
 //! ([`sequences`]), and trackers that share one interface ([`HybridTracker`]): the exact
 //! filter over discrete histories and its bounded versions ([`exact`]), weight smoothing over
-//! a lag ([`smooth`]), and the baselines IMM ([`imm`]) and Rao-Blackwellised particle
+//! a lag ([`smooth`]), the factored belief state over subsystems ([`factored`]), and the baselines IMM ([`imm`]) and Rao-Blackwellised particle
 //! filtering ([`rbpf`]); [`run`] names them ([`run::Method`]), runs one over a sequence and
 //! measures the result. Their common belief state and reductions are [`hypothesis`]'s.
 
 pub mod exact;
+pub mod factored;
 mod hypothesis;
 pub mod imm;
 pub mod model;
@@ -16,6 +17,7 @@ pub mod sequences;
 pub mod smooth;
 
 pub use exact::HistoryFilter;
+pub use factored::FactoredFilter;
 pub use hypothesis::Reduction;
 pub use imm::Imm;
 pub use model::{ContinuousVar, GaussianCpd, HybridDbn, HybridSlice};

@@ -11,23 +11,27 @@ use rayon::prelude::*;
 
 use super::hypothesis::assignments;
 use super::sequences::HybridSequence;
-use super::{HistoryFilter, HybridDbn, HybridSlice, HybridTracker, Imm, Rbpf, Reduction, SmoothedFilter};
+use super::{
+    FactoredFilter, HistoryFilter, HybridDbn, HybridSlice, HybridTracker, Imm, Rbpf, Reduction, SmoothedFilter,
+};
 use crate::runtime::{BelError, Engine, Result, invalid};
 
 /// Histories the exact filter may hold before it stops with an error.
 pub const EXACT_HISTORIES: usize = 1 << 20;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Method {
     /// Every discrete history ([`HistoryFilter::new`], capped at [`EXACT_HISTORIES`]).
     Exact,
     /// At most `K` hypotheses ([`Reduction::Prune`] or [`Reduction::Collapse`]), the
     /// reductions ranked by weights smoothed over `lag` steps (0: filtered weights), each
-    /// hypothesis expanded into its `successors` most probable successors (`None`: all).
+    /// hypothesis expanded into its `successors` most probable successors (`None`: all); with
+    /// `subsystems` (variable names), the factored belief state, `K` per subsystem.
     Bounded {
         reduction: Reduction,
         lag: usize,
         successors: Option<usize>,
+        subsystems: Option<Vec<Vec<String>>>,
     },
     /// GPB2: collapse to one hypothesis per joint discrete assignment.
     Gpb2,
@@ -42,12 +46,13 @@ impl FromStr for Method {
     type Err = BelError;
 
     /// `exact`, `prune:K`, `collapse:K` or `hybrid:K` (the same: Lerner's tracker), each
-    /// with optional `:lag=L` and `:succ=M`; `gpb2`, `imm`, `rbpf:N`.
+    /// with optional `:lag=L`, `:succ=M` and `:decompose=A+B/C+D` (subsystems of variable
+    /// names; not with a lag); `gpb2`, `imm`, `rbpf:N`.
     fn from_str(text: &str) -> Result<Method> {
         let bad = || {
             invalid(format!(
                 "unknown hybrid method {text:?}: exact, prune:K, collapse:K or hybrid:K (each with optional \
-                 :lag=L and :succ=M), gpb2, imm or rbpf:N"
+                 :lag=L, :succ=M and :decompose=A+B/C+D), gpb2, imm or rbpf:N"
             ))
         };
         let count = |k: &str| k.parse::<usize>().ok().filter(|&k| k > 0).ok_or_else(bad);
@@ -60,15 +65,22 @@ impl FromStr for Method {
             [kind @ ("prune" | "collapse" | "hybrid"), k, rest @ ..] => {
                 let k = count(k)?;
                 let reduction = if *kind == "prune" { Reduction::Prune(k) } else { Reduction::Collapse(k) };
-                let (mut lag, mut successors) = (None, None);
+                let (mut lag, mut successors, mut subsystems) = (None, None, None);
                 for option in rest {
                     match option.split_once('=') {
                         Some(("lag", l)) if lag.is_none() => lag = Some(l.parse().map_err(|_| bad())?),
                         Some(("succ", m)) if successors.is_none() => successors = Some(count(m)?),
+                        Some(("decompose", d)) if subsystems.is_none() && !d.is_empty() => {
+                            subsystems = Some(d.split('/').map(|s| s.split('+').map(String::from).collect()).collect())
+                        }
                         _ => return Err(bad()),
                     }
                 }
-                Ok(Method::Bounded { reduction, lag: lag.unwrap_or(0), successors })
+                let lag = lag.unwrap_or(0);
+                if lag > 0 && subsystems.is_some() {
+                    return Err(invalid(format!("{text}: weight smoothing and decomposition do not combine yet")));
+                }
+                Ok(Method::Bounded { reduction, lag, successors, subsystems })
             }
             _ => Err(bad()),
         }
@@ -82,7 +94,7 @@ impl fmt::Display for Method {
             Method::Gpb2 => write!(f, "gpb2"),
             Method::Imm => write!(f, "imm"),
             Method::Rbpf { particles } => write!(f, "rbpf:{particles}"),
-            Method::Bounded { reduction, lag, successors } => {
+            Method::Bounded { reduction, lag, successors, ref subsystems } => {
                 match reduction {
                     Reduction::Prune(k) => write!(f, "prune:{k}")?,
                     Reduction::Collapse(k) => write!(f, "hybrid:{k}")?,
@@ -91,8 +103,14 @@ impl fmt::Display for Method {
                 if lag > 0 {
                     write!(f, ":lag={lag}")?;
                 }
-                match successors {
-                    Some(m) => write!(f, ":succ={m}"),
+                if let Some(m) = successors {
+                    write!(f, ":succ={m}")?;
+                }
+                match subsystems {
+                    Some(s) => {
+                        let parts: Vec<String> = s.iter().map(|p| p.join("+")).collect();
+                        write!(f, ":decompose={}", parts.join("/"))
+                    }
                     None => Ok(()),
                 }
             }
@@ -103,20 +121,27 @@ impl fmt::Display for Method {
 /// The tracker `method` names; `engine` and `seed` serve the particle filter.
 pub fn tracker<'n>(
     net: &'n HybridDbn,
-    method: Method,
+    method: &Method,
     engine: &Engine,
     seed: u64,
 ) -> Result<Box<dyn HybridTracker + 'n>> {
-    Ok(match method {
+    Ok(match *method {
         Method::Exact => Box::new(HistoryFilter::new(net, EXACT_HISTORIES)?),
-        Method::Bounded { reduction, lag: 0, successors } => {
+        Method::Bounded { reduction, successors, subsystems: Some(ref parts), .. } => {
+            let f = FactoredFilter::new(net, reduction, parts)?;
+            Box::new(match successors {
+                Some(m) => f.with_successors(m)?,
+                None => f,
+            })
+        }
+        Method::Bounded { reduction, lag: 0, successors, .. } => {
             let f = HistoryFilter::with_reduction(net, reduction)?;
             Box::new(match successors {
                 Some(m) => f.with_successors(m)?,
                 None => f,
             })
         }
-        Method::Bounded { reduction, lag, successors } => {
+        Method::Bounded { reduction, lag, successors, .. } => {
             let f = SmoothedFilter::new(net, reduction, lag)?;
             Box::new(match successors {
                 Some(m) => f.with_successors(m)?,
@@ -146,7 +171,7 @@ pub struct Track {
 }
 
 /// Runs `method` over `slices`. Errors name the step.
-pub fn track(net: &HybridDbn, method: Method, engine: &Engine, seed: u64, slices: &[HybridSlice]) -> Result<Track> {
+pub fn track(net: &HybridDbn, method: &Method, engine: &Engine, seed: u64, slices: &[HybridSlice]) -> Result<Track> {
     let start = Instant::now();
     let mut filter = tracker(net, method, engine, seed)?;
     let mut out = Track::default();
@@ -243,7 +268,7 @@ pub fn accuracy(track: &Track, truth: &[HybridSlice]) -> Accuracy {
 /// sequence `i`); errors name the sequence when there are several.
 pub fn track_many(
     net: &HybridDbn,
-    method: Method,
+    method: &Method,
     engine: &Engine,
     seed: u64,
     sequences: &[HybridSequence],
@@ -302,6 +327,7 @@ mod tests {
             "prune:5:lag=2",
             "hybrid:5:succ=2",
             "hybrid:5:lag=1:succ=3",
+            "hybrid:4:decompose=A+B/C",
         ]
         .into_iter()
         .chain(["gpb2", "imm", "rbpf:100"])
@@ -319,6 +345,8 @@ mod tests {
             "hybrid:3:lag=x",
             "hybrid:3:succ=0",
             "hybrid:3:lag=1:lag=2",
+            "hybrid:3:lag=1:decompose=A/B",
+            "hybrid:3:decompose=",
             "rbpf:-1",
         ]
         .into_iter()
@@ -342,10 +370,10 @@ mod tests {
             .map(|(d, x)| HybridSlice { discrete: vec![Some(d[0])], continuous: vec![Some(x[0]), Some(x[1]), None] })
             .collect();
         let engine = Engine::cpu();
-        let exact = track(&net, Method::Exact, &engine, 1, &slices).unwrap();
+        let exact = track(&net, &Method::Exact, &engine, 1, &slices).unwrap();
         let same = agreement(&net, &exact, &exact);
         assert_eq!((same.mean_l1, same.max_l1, same.mean_kl, same.rms_mean), (0.0, 0.0, 0.0, 0.0));
-        let pruned = track(&net, "prune:1".parse().unwrap(), &engine, 1, &slices).unwrap();
+        let pruned = track(&net, &"prune:1".parse().unwrap(), &engine, 1, &slices).unwrap();
         let a = agreement(&net, &exact, &pruned);
         assert!(a.mean_l1 > 0.0 && a.max_l1 >= a.mean_l1 && a.mean_kl > 0.0 && a.rms_mean > 0.0, "{a:?}");
         assert_eq!(pruned.hypotheses, vec![1; 8]);
@@ -365,7 +393,7 @@ mod tests {
         let acc = accuracy(&exact, &own);
         assert!(acc.p_true >= 1.0 / 3.0 && acc.rms_truth == 0.0, "{acc:?}");
         let bad = [HybridSlice { discrete: vec![None], continuous: vec![None] }];
-        let err = track(&net, Method::Imm, &engine, 1, &bad).unwrap_err().to_string();
+        let err = track(&net, &Method::Imm, &engine, 1, &bad).unwrap_err().to_string();
         assert!(err.contains("step 0"), "{err}");
     }
 }

@@ -17,7 +17,7 @@ use std::collections::VecDeque;
 use super::HybridTracker;
 use super::hypothesis::{self, Expansion, Hypothesis, Reduction, check_slice, expand, prune, reduce};
 use super::model::{HybridDbn, HybridSlice};
-use crate::runtime::{Result, invalid};
+use crate::runtime::Result;
 
 pub struct SmoothedFilter<'n> {
     net: &'n HybridDbn,
@@ -40,10 +40,7 @@ impl<'n> SmoothedFilter<'n> {
     /// later evidence; a lag of 0 is the plain bounded filter.
     pub fn new(net: &'n HybridDbn, reduction: Reduction, lag: usize) -> Result<SmoothedFilter<'n>> {
         net.validate()?;
-        reduction.check()?;
-        if matches!(reduction, Reduction::Exact { .. }) {
-            return Err(invalid("weight smoothing bounds the hypotheses: prune or collapse, not exact"));
-        }
+        reduction.check_bounded("weight smoothing")?;
         Ok(SmoothedFilter {
             net,
             reduction,
@@ -60,10 +57,7 @@ impl<'n> SmoothedFilter<'n> {
 
     /// Expands each hypothesis into at most `m` successors ([`Expansion`]); errors on 0.
     pub fn with_successors(mut self, m: usize) -> Result<Self> {
-        if m == 0 {
-            return Err(invalid("a bounded filter expands each hypothesis into at least one successor"));
-        }
-        self.how.successors = Some(m);
+        self.how = self.how.with_successors(m)?;
         Ok(self)
     }
 

@@ -1,0 +1,280 @@
+//! The factored hybrid belief state, the continuous extension of Boyen-Koller (Lerner, Parr,
+//! Koller and Biswas, AAAI 2000, "decomposition"): the variables are split into subsystems, and
+//! each keeps its own bounded mixture of hypotheses over its discrete variables and a Gaussian
+//! over its continuous ones. A step multiplies the subsystems' mixtures into joint hypotheses
+//! (block-diagonal Gaussians: the weak links between subsystems are what the last projection
+//! dropped), expands and conditions them exactly, then projects the result back onto each
+//! subsystem: the successors restricted to the subsystem's variables, those that share the
+//! subsystem's new assignment and its hypothesis they came from merged by moment matching
+//! (which sums out the other subsystems, exactly in weight and moments), and the rest reduced
+//! to `K` as the unfactored filter reduces. `K` per subsystem represents up to `K^S` joint
+//! hypotheses; the product a step expands is capped at [`PRODUCT_CAP`]. The subsystems are
+//! given by the user.
+
+use super::HybridTracker;
+use std::collections::HashMap;
+
+use super::hypothesis::{self, Expansion, Hypothesis, Reduction, expand, moment_match, reduce};
+use super::model::{HybridDbn, HybridSlice};
+use crate::runtime::{BelError, Result, invalid};
+
+/// The most joint hypotheses a step multiplies out of the subsystems' mixtures.
+pub const PRODUCT_CAP: usize = 1 << 16;
+
+pub struct FactoredFilter<'n> {
+    net: &'n HybridDbn,
+    reduction: Reduction,
+    how: Expansion,
+    /// The subsystem of each discrete variable and of each continuous one.
+    discrete_of: Vec<usize>,
+    continuous_of: Vec<usize>,
+    /// Each subsystem's hypotheses, full-length with the other subsystems' entries 0.
+    parts: Vec<Vec<Hypothesis>>,
+    log_likelihood: f64,
+    steps: usize,
+}
+
+impl<'n> FactoredFilter<'n> {
+    /// `subsystems` lists variable names (discrete or continuous); each variable must be in
+    /// exactly one. `reduction` (prune or collapse) bounds each subsystem's mixture.
+    pub fn new(net: &'n HybridDbn, reduction: Reduction, subsystems: &[Vec<String>]) -> Result<FactoredFilter<'n>> {
+        net.validate()?;
+        reduction.check_bounded("a factored filter")?;
+        let (nd, nc) = (net.discrete.variables.len(), net.continuous.len());
+        let (mut discrete_of, mut continuous_of) = (vec![usize::MAX; nd], vec![usize::MAX; nc]);
+        for (s, names) in subsystems.iter().enumerate() {
+            for name in names {
+                let slot = match (net.discrete.variable_index(name), net.continuous_index(name)) {
+                    (Some(v), _) => &mut discrete_of[v],
+                    (None, Some(c)) => &mut continuous_of[c],
+                    (None, None) => {
+                        return Err(invalid(format!(
+                            "subsystem {s}: {name:?} is not a variable of {}",
+                            net.discrete.name
+                        )));
+                    }
+                };
+                if *slot != usize::MAX {
+                    return Err(invalid(format!("{name} is in two subsystems")));
+                }
+                *slot = s;
+            }
+        }
+        let missing = discrete_of
+            .iter()
+            .zip(&net.discrete.variables)
+            .map(|(&s, v)| (s, &v.name))
+            .chain(continuous_of.iter().zip(&net.continuous).map(|(&s, v)| (s, &v.name)))
+            .find(|(s, _)| *s == usize::MAX);
+        if let Some((_, name)) = missing {
+            return Err(invalid(format!("{name} is in no subsystem: every variable needs one")));
+        }
+        Ok(FactoredFilter {
+            net,
+            reduction,
+            how: Expansion::default(),
+            discrete_of,
+            continuous_of,
+            parts: vec![Vec::new(); subsystems.len()],
+            log_likelihood: 0.0,
+            steps: 0,
+        })
+    }
+
+    /// Expands each joint hypothesis into at most `m` successors ([`Expansion`]); errors on 0.
+    pub fn with_successors(mut self, m: usize) -> Result<Self> {
+        self.how = self.how.with_successors(m)?;
+        Ok(self)
+    }
+
+    /// `ln P(evidence so far)` as the factored filter estimates it.
+    pub fn log_likelihood(&self) -> f64 {
+        self.log_likelihood
+    }
+
+    /// Every combination of one hypothesis per subsystem, as a joint hypothesis with a
+    /// block-diagonal Gaussian whose `root` is its combination's index, and each combination's
+    /// pick (the subsystems' hypotheses it took).
+    fn product(&self) -> Result<(Vec<Hypothesis>, Vec<Vec<usize>>)> {
+        let sizes: Vec<usize> = self.parts.iter().map(Vec::len).collect();
+        let total = sizes.iter().try_fold(1usize, |a, &b| a.checked_mul(b)).unwrap_or(usize::MAX);
+        if total > PRODUCT_CAP {
+            return Err(BelError::TooLarge {
+                what: "joint hypotheses of the factored hybrid filter's subsystems".into(),
+                needed: total as u64,
+                limit: PRODUCT_CAP as u64,
+            });
+        }
+        let nc = self.net.continuous.len();
+        let mut out = Vec::with_capacity(total);
+        let mut picks = Vec::with_capacity(total);
+        let mut pick = vec![0usize; sizes.len()];
+        for index in 0..total {
+            let part = |s: usize| &self.parts[s][pick[s]];
+            let states = self.discrete_of.iter().enumerate().map(|(v, &s)| part(s).states[v]).collect();
+            let mean = self.continuous_of.iter().enumerate().map(|(c, &s)| part(s).mean[c]).collect();
+            let cov = (0..nc * nc)
+                .map(|ij| {
+                    let (i, j) = (ij / nc, ij % nc);
+                    let s = self.continuous_of[i];
+                    if self.continuous_of[j] == s { part(s).cov[ij] } else { 0.0 }
+                })
+                .collect();
+            let log_weight: f64 = (0..sizes.len()).map(|s| part(s).log_weight).sum();
+            out.push(Hypothesis { states, log_weight, rank: log_weight, root: index, mean, cov });
+            picks.push(pick.clone());
+            // The next combination, the last subsystem fastest.
+            for s in (0..sizes.len()).rev() {
+                pick[s] += 1;
+                if pick[s] < sizes[s] {
+                    break;
+                }
+                pick[s] = 0;
+            }
+        }
+        Ok((out, picks))
+    }
+
+    /// Subsystem `s`'s projection of the successors `next` of the combinations `picks`: each
+    /// restricted to `s`, and those with one assignment of `s` and one parent in `s` merged.
+    fn project(&self, next: &[Hypothesis], picks: &[Vec<usize>], s: usize) -> Vec<Hypothesis> {
+        let nc = self.net.continuous.len();
+        let mut groups: HashMap<(Vec<usize>, usize), Vec<usize>> = HashMap::new();
+        let mut order = Vec::new();
+        for (i, h) in next.iter().enumerate() {
+            let own: Vec<usize> =
+                h.states.iter().zip(&self.discrete_of).map(|(&x, &o)| if o == s { x } else { 0 }).collect();
+            let parent = picks.get(h.root).map_or(0, |p| p[s]);
+            let key = (own, parent);
+            if !groups.contains_key(&key) {
+                order.push(key.clone());
+            }
+            groups.entry(key).or_default().push(i);
+        }
+        order
+            .into_iter()
+            .map(|key| {
+                let members = &groups[&key];
+                let top = members.iter().map(|&i| next[i].log_weight).fold(f64::NEG_INFINITY, f64::max);
+                let parts: Vec<(f64, &Hypothesis)> =
+                    members.iter().map(|&i| ((next[i].log_weight - top).exp(), &next[i])).collect();
+                let (w, mean, cov) = moment_match(&parts, nc);
+                let log_weight = top + w.ln();
+                self.restrict(&Hypothesis { states: key.0, log_weight, rank: log_weight, root: 0, mean, cov }, s)
+            })
+            .collect()
+    }
+
+    /// `h` restricted to subsystem `s`: the other subsystems' states, means and covariances 0.
+    fn restrict(&self, h: &Hypothesis, s: usize) -> Hypothesis {
+        let nc = self.net.continuous.len();
+        let own = |c: usize| self.continuous_of[c] == s;
+        Hypothesis {
+            states: h.states.iter().zip(&self.discrete_of).map(|(&x, &o)| if o == s { x } else { 0 }).collect(),
+            log_weight: h.log_weight,
+            rank: h.rank,
+            root: 0,
+            mean: h.mean.iter().enumerate().map(|(c, &m)| if own(c) { m } else { 0.0 }).collect(),
+            cov: (0..nc * nc).map(|ij| if own(ij / nc) && own(ij % nc) { h.cov[ij] } else { 0.0 }).collect(),
+        }
+    }
+}
+
+impl HybridTracker for FactoredFilter<'_> {
+    fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
+        let (joint, picks) = if self.steps == 0 { (Vec::new(), Vec::new()) } else { self.product()? };
+        let (next, log_total) = expand(self.net, &joint, self.steps, evidence, self.how)?;
+        let nc = self.net.continuous.len();
+        for s in 0..self.parts.len() {
+            let mut part = self.project(&next, &picks, s);
+            reduce(&mut part, self.reduction, nc);
+            self.parts[s] = part;
+        }
+        self.log_likelihood += log_total;
+        self.steps += 1;
+        Ok(log_total)
+    }
+
+    fn hypotheses(&self) -> usize {
+        self.parts.iter().map(Vec::len).sum()
+    }
+
+    fn discrete_marginals(&self) -> Vec<Vec<f64>> {
+        let cards = self.net.discrete.cardinalities();
+        let each: Vec<Vec<Vec<f64>>> = self.parts.iter().map(|p| hypothesis::discrete_marginals(&cards, p)).collect();
+        self.discrete_of.iter().enumerate().map(|(v, &s)| each[s][v].clone()).collect()
+    }
+
+    fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
+        let nc = self.net.continuous.len();
+        let each: Vec<(Vec<f64>, Vec<f64>)> =
+            self.parts.iter().map(|p| hypothesis::continuous_moments(nc, p)).collect();
+        self.continuous_of.iter().enumerate().map(|(c, &s)| (each[s].0[c], each[s].1[c])).unzip()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dbn::builders::two_tanks;
+    use crate::dbn::hybrid::HistoryFilter;
+
+    fn names(list: &[&str]) -> Vec<String> {
+        list.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// The leaking tanks' levels (leak from step 4) as 14 slices of sensor readings.
+    fn leaking() -> Vec<HybridSlice> {
+        let (mut h1, mut h2) = (2.0f64, 1.0f64);
+        (0..14)
+            .map(|t| {
+                if t > 0 {
+                    let drain = if t >= 4 { 0.15 } else { 0.05 };
+                    let flow = 0.1 * (h1 - h2);
+                    (h1, h2) = (h1 + 0.2 - flow, h2 + flow - drain * h2);
+                }
+                HybridSlice { discrete: vec![None; 5], continuous: vec![None, None, Some(h1), Some(h2)] }
+            })
+            .collect()
+    }
+
+    /// One subsystem holding every variable is the unfactored filter.
+    #[test]
+    fn one_subsystem_is_the_unfactored_filter() {
+        let net = two_tanks();
+        let all = names(&["Pump", "Valve", "Leak", "Bias1", "Stuck2", "Level1", "Level2", "Sensor1", "Sensor2"]);
+        for reduction in [Reduction::Prune(8), Reduction::Collapse(8)] {
+            let mut plain = HistoryFilter::with_reduction(&net, reduction).unwrap();
+            let mut factored = FactoredFilter::new(&net, reduction, std::slice::from_ref(&all)).unwrap();
+            for slice in &leaking() {
+                assert_eq!(plain.step(slice).unwrap(), factored.step(slice).unwrap());
+                assert_eq!(plain.discrete_marginals(), factored.discrete_marginals());
+                assert_eq!(plain.continuous_moments(), factored.continuous_moments());
+            }
+        }
+    }
+
+    /// Two subsystems, one per tank with its faults and sensor (the valve, which couples them,
+    /// with the first), keep 8 hypotheses each and still diagnose the leak; bad subsystem lists
+    /// are errors.
+    #[test]
+    fn two_subsystems_diagnose_the_leak() {
+        let net = two_tanks();
+        let split =
+            [names(&["Pump", "Valve", "Bias1", "Level1", "Sensor1"]), names(&["Leak", "Stuck2", "Level2", "Sensor2"])];
+        let mut f = FactoredFilter::new(&net, Reduction::Collapse(8), &split).unwrap();
+        for slice in &leaking() {
+            f.step(slice).unwrap();
+            assert!(f.hypotheses() <= 16);
+        }
+        let m = f.discrete_marginals();
+        assert!(m[2][1] > 0.9, "P(Leak) = {}", m[2][1]);
+        for v in [0, 1, 3, 4] {
+            assert!(m[v][1] < 0.1, "P(fault {v}) = {}", m[v][1]);
+        }
+        let err = |s: &[Vec<String>]| FactoredFilter::new(&net, Reduction::Prune(2), s).err().unwrap().to_string();
+        assert!(err(&[names(&["Pump", "Pump"])]).contains("Pump is in two subsystems"));
+        assert!(err(&[names(&["Pmp"])]).contains("\"Pmp\" is not a variable"));
+        assert!(err(&split[..1]).contains("Leak is in no subsystem"));
+    }
+}
