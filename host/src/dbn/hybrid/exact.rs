@@ -14,9 +14,18 @@
 //! matching, cheapest first by Runnalls' (2007) bound on the KL divergence a merge adds, so the
 //! slots freed keep hypotheses that are distinctly different. Collapsing with the number of
 //! joint assignments as `K` is GPB2. Weight smoothing over a lag is [`super::smooth`].
+//!
+//! With a smoothing lag `L` ([`HistoryFilter::with_smoothing_lag`]) the filter also keeps, for
+//! the last `L` steps, each hypothesis' assignment and the one it was expanded from, and
+//! answers `P(discrete state at t - L | evidence up to t)` by summing each hypothesis' weight
+//! back along its ancestry: exact fixed-lag smoothing of the discrete marginals for the exact
+//! filter (tested against the unrolled network), and the smoothed marginals of what it kept for
+//! a bounded one.
 
 use super::HybridTracker;
 use super::hypothesis::{self, Expansion, Hypothesis, Reduction, expand, reduce};
+use std::collections::VecDeque;
+
 use super::model::{HybridDbn, HybridSlice};
 use crate::runtime::{Result, invalid};
 
@@ -27,6 +36,10 @@ pub struct HistoryFilter<'n> {
     hypotheses: Vec<Hypothesis>,
     log_likelihood: f64,
     steps: usize,
+    /// The smoothing lag, and per step of the last `lag` (oldest first) each hypothesis'
+    /// assignment and its parent's index in the step before.
+    lag: usize,
+    past: VecDeque<Vec<(Vec<usize>, usize)>>,
 }
 
 impl<'n> HistoryFilter<'n> {
@@ -44,7 +57,51 @@ impl<'n> HistoryFilter<'n> {
             _ => None,
         };
         let how = Expansion { cap, successors: None };
-        Ok(HistoryFilter { net, reduction, how, hypotheses: Vec::new(), log_likelihood: 0.0, steps: 0 })
+        Ok(HistoryFilter {
+            net,
+            reduction,
+            how,
+            hypotheses: Vec::new(),
+            log_likelihood: 0.0,
+            steps: 0,
+            lag: 0,
+            past: VecDeque::new(),
+        })
+    }
+
+    /// Keeps the ancestry of the last `lag` steps, for [`Self::smoothed_marginals`].
+    pub fn with_smoothing_lag(mut self, lag: usize) -> Self {
+        self.lag = lag;
+        self
+    }
+
+    /// `P(discrete variable v = s at step t - L | evidence up to t)`, `[v][s]`, with `t` the
+    /// last step and `L` the smoothing lag; `None` before step `L` (and without a lag, the
+    /// filtered marginals).
+    pub fn smoothed_marginals(&self) -> Option<Vec<Vec<f64>>> {
+        if self.steps <= self.lag {
+            return None;
+        }
+        let mut weight: Vec<f64> = self.hypotheses.iter().map(|h| h.log_weight.exp()).collect();
+        let mut states: Vec<&[usize]> = self.hypotheses.iter().map(|h| h.states.as_slice()).collect();
+        // `past` ends with the last step's entries; walk back `lag` parents.
+        for back in (0..self.lag).rev() {
+            let (newer, older) = (&self.past[back + 1], &self.past[back]);
+            let mut up = vec![0.0; older.len()];
+            for (w, (_, parent)) in weight.iter().zip(newer) {
+                up[*parent] += w;
+            }
+            weight = up;
+            states = older.iter().map(|(s, _)| s.as_slice()).collect();
+        }
+        let cards = self.net.discrete.cardinalities();
+        let mut out: Vec<Vec<f64>> = cards.iter().map(|&k| vec![0.0; k]).collect();
+        for (w, st) in weight.iter().zip(states) {
+            for (v, &x) in st.iter().enumerate() {
+                out[v][x] += w;
+            }
+        }
+        Some(out)
     }
 
     /// Expands each hypothesis into at most `m` successors, its most probable under the prior
@@ -67,8 +124,17 @@ impl HybridTracker for HistoryFilter<'_> {
     /// Errors on evidence of the wrong shape or out of range, on impossible evidence, on an
     /// observed continuous variable whose variance is 0 under a history, and past the cap.
     fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
+        for (i, h) in self.hypotheses.iter_mut().enumerate() {
+            h.root = i;
+        }
         let (mut next, log_total) = expand(self.net, &self.hypotheses, self.steps, evidence, self.how)?;
         reduce(&mut next, self.reduction, self.net.continuous.len());
+        if self.lag > 0 {
+            self.past.push_back(next.iter().map(|h| (h.states.clone(), h.root)).collect());
+            if self.past.len() > self.lag + 1 {
+                self.past.pop_front();
+            }
+        }
         self.hypotheses = next;
         self.log_likelihood += log_total;
         self.steps += 1;
@@ -170,6 +236,36 @@ mod tests {
                     assert!((var_c - exact.variance[j]).abs() < 1e-9, "seed {seed} t {t} c {c}");
                 }
                 assert!((f.log_likelihood() - exact.log_prob_evidence).abs() < 1e-9, "seed {seed} t {t}");
+            }
+        }
+    }
+
+    /// Fixed-lag smoothing: with lag 2, the mode marginal of step t - 2 given the evidence up
+    /// to t equals the unrolled network's `Mode_{t-2}` posterior; with lag 0 it is the filter's.
+    #[test]
+    fn fixed_lag_smoothing_equals_the_unrolled_network() {
+        let net = manoeuvring_target();
+        let z = [0.2, 0.1, 0.9, 2.1, 3.6, 5.0];
+        let mut f = HistoryFilter::new(&net, 10_000).unwrap().with_smoothing_lag(2);
+        let mut g = HistoryFilter::new(&net, 10_000).unwrap();
+        for (t, &zt) in z.iter().enumerate() {
+            let slice = HybridSlice { discrete: vec![None], continuous: vec![None, None, Some(zt)] };
+            f.step(&slice).unwrap();
+            g.step(&slice).unwrap();
+            assert_eq!(g.smoothed_marginals().unwrap(), g.discrete_marginals());
+            let Some(smoothed) = f.smoothed_marginals() else {
+                assert!(t < 2);
+                continue;
+            };
+            let clg = net.unroll(t + 1).unwrap();
+            let evidence = ClgEvidence {
+                continuous: (0..=t).map(|s| (format!("Measured_{s}"), z[s])).collect(),
+                ..ClgEvidence::default()
+            };
+            let exact = ClgJunctionTree::build(&clg).unwrap().infer(&evidence).unwrap();
+            let mode = clg.discrete_index(&format!("Mode_{}", t - 2)).unwrap();
+            for (a, b) in smoothed[0].iter().zip(&exact.marginals[mode]) {
+                assert!((a - b).abs() < 1e-9, "t {t}: {smoothed:?} vs {:?}", exact.marginals[mode]);
             }
         }
     }
