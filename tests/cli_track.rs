@@ -243,6 +243,18 @@ fn track_runs_the_hybrid_filters_on_a_sampled_sequence() {
             assert!((p - 1.0).abs() < 1e-9, "{method} step {t}: {p}");
         }
     }
+    // Fixed-lag smoothing: a row per mode of each step with 2 steps after it, summing to 1.
+    let out = dir.join("smoothed");
+    ok(&bel(&["track", model, p(&obs), "--method", "hybrid:3", "--smooth-lag", "2", "--out", p(&out)]));
+    let text = std::fs::read_to_string(out.join("smoothed.csv")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "step,variable,state,probability");
+    assert_eq!(lines.len(), 1 + 4 * 3);
+    for t in 0..4 {
+        let p: f64 =
+            lines[1 + 3 * t..4 + 3 * t].iter().map(|l| l.rsplit(',').next().unwrap().parse::<f64>().unwrap()).sum();
+        assert!((p - 1.0).abs() < 1e-9, "step {t}: {p}");
+    }
     let out = bel(&["track", model, p(&obs), "--method", "bk:ff", "--out", p(&dir)]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown hybrid method \"bk:ff\""));
 }

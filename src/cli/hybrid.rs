@@ -46,6 +46,14 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
         hybrid_run::track_many(net, &Method::Exact, &engine, a.seed, &seqs).map_err(|e| e.detail())
     };
     write_posteriors(net, &a.out.join("posteriors.csv"), &tracks)?;
+    if let Some(lag) = a.smooth_lag {
+        let smoothed: Vec<Vec<Vec<Vec<f64>>>> = seqs
+            .iter()
+            .map(|s| hybrid_run::smooth_exact(net, &s.evidence, lag))
+            .collect::<bel::Result<_>>()
+            .map_err(located)?;
+        write_smoothed(net, &a.out.join("smoothed.csv"), &smoothed)?;
+    }
     let steps: usize = tracks.iter().map(|t| t.marginals.len()).sum();
     let hypotheses: Vec<usize> = tracks.iter().flat_map(|t| t.hypotheses.iter().copied()).collect();
     let mut metrics = json!({
@@ -98,6 +106,26 @@ fn write_posteriors(net: &HybridDbn, path: &Path, tracks: &[Track]) -> CliResult
             for (c, var) in net.continuous.iter().enumerate() {
                 let (m, v) = (track.means[t][c], track.variances[t][c]);
                 writeln!(out, "{}{t},{},,,{m},{v}", lead(i), var.name).map_err(write_error(path))?;
+            }
+        }
+    }
+    out.flush().map_err(io_error(path))
+}
+
+/// `smoothed.csv`: `[sequence,]step,variable,state,probability` per discrete state of every
+/// step that has the lag's steps after it.
+fn write_smoothed(net: &HybridDbn, path: &Path, smoothed: &[Vec<Vec<Vec<f64>>>]) -> CliResult<()> {
+    let mut out = create(path)?;
+    let many = smoothed.len() > 1;
+    let head = if many { "sequence," } else { "" };
+    writeln!(out, "{head}step,variable,state,probability").map_err(write_error(path))?;
+    for (i, seq) in smoothed.iter().enumerate() {
+        let lead = if many { format!("{i},") } else { String::new() };
+        for (t, marginals) in seq.iter().enumerate() {
+            for (var, p) in net.discrete.variables.iter().zip(marginals) {
+                for (s, p) in var.states.iter().zip(p) {
+                    writeln!(out, "{lead}{t},{},{s},{p}", var.name).map_err(write_error(path))?;
+                }
             }
         }
     }

@@ -52,6 +52,10 @@ pub struct TrackArgs {
     /// Boyen & Koller's Figure 1: exact and three BK representations on a sampled sequence.
     #[arg(long)]
     pub figure: bool,
+    /// On a hybrid DBN, also write `smoothed.csv`: the exact filter's P(discrete state at t |
+    /// evidence up to t + L) for this lag L.
+    #[arg(long)]
+    pub smooth_lag: Option<usize>,
     /// Slices sampled for --figure.
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
@@ -229,6 +233,9 @@ pub fn run_track(a: TrackArgs) -> CliResult<()> {
         return hybrid::track(&a, &net);
     }
     let dbn = load_model(&a.model, a.model_seed)?;
+    if a.smooth_lag.is_some() {
+        return Err(CliError::Usage("--smooth-lag is for hybrid DBNs".into()));
+    }
     if a.figure {
         return figure(&dbn, &a);
     }

@@ -170,16 +170,21 @@ pub struct Track {
     pub seconds: f64,
 }
 
+/// An input error located at step `t`.
+fn at_step(t: usize) -> impl FnOnce(BelError) -> BelError {
+    move |e| match e {
+        BelError::InvalidInput(m) => invalid(format!("step {t}: {m}")),
+        other => other,
+    }
+}
+
 /// Runs `method` over `slices`. Errors name the step.
 pub fn track(net: &HybridDbn, method: &Method, engine: &Engine, seed: u64, slices: &[HybridSlice]) -> Result<Track> {
     let start = Instant::now();
     let mut filter = tracker(net, method, engine, seed)?;
     let mut out = Track::default();
     for (t, slice) in slices.iter().enumerate() {
-        out.log_likelihood += filter.step(slice).map_err(|e| match e {
-            BelError::InvalidInput(m) => invalid(format!("step {t}: {m}")),
-            other => other,
-        })?;
+        out.log_likelihood += filter.step(slice).map_err(at_step(t))?;
         out.marginals.push(filter.discrete_marginals());
         let (mean, variance) = filter.continuous_moments();
         out.means.push(mean);
@@ -187,6 +192,18 @@ pub fn track(net: &HybridDbn, method: &Method, engine: &Engine, seed: u64, slice
         out.hypotheses.push(filter.hypotheses());
     }
     out.seconds = start.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// Exact fixed-lag smoothing over a sequence: entry `t` is `P(discrete state at t | evidence
+/// up to t + lag)`, `[v][s]`, for every step that has `lag` steps after it.
+pub fn smooth_exact(net: &HybridDbn, slices: &[HybridSlice], lag: usize) -> Result<Vec<Vec<Vec<f64>>>> {
+    let mut filter = HistoryFilter::new(net, EXACT_HISTORIES)?.with_smoothing_lag(lag);
+    let mut out = Vec::with_capacity(slices.len().saturating_sub(lag));
+    for (t, slice) in slices.iter().enumerate() {
+        filter.step(slice).map_err(at_step(t))?;
+        out.extend(filter.smoothed_marginals());
+    }
     Ok(out)
 }
 
