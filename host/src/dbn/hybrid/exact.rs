@@ -282,6 +282,14 @@ mod tests {
         f.step(&slice).unwrap();
         let err = f.step(&slice).unwrap_err().to_string();
         assert!(err.contains("discrete histories"), "{err}");
+        // 8 discrete variables and 300 continuous ones: the second step's 256 x 256 successors
+        // would hold 5.9e9 entries, refused before allocating.
+        let wide = crate::dbn::builders::random_hybrid(2, 8, 150);
+        let mut w = HistoryFilter::new(&wide, 1 << 30).unwrap();
+        let none = HybridSlice { discrete: vec![None; 8], continuous: vec![None; 300] };
+        w.step(&none).unwrap();
+        let err = w.step(&none).unwrap_err().to_string();
+        assert!(err.contains("Gaussians of a hybrid filter step's successors"), "{err}");
         // An observed mode leaves one history per step.
         let mut g = HistoryFilter::new(&net, 1).unwrap();
         for _ in 0..5 {

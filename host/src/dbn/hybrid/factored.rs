@@ -14,7 +14,7 @@
 use super::HybridTracker;
 use std::collections::HashMap;
 
-use super::hypothesis::{self, Expansion, Hypothesis, Reduction, expand, moment_match, reduce};
+use super::hypothesis::{self, Expansion, Hypothesis, Reduction, check_gaussians, expand, moment_match, reduce};
 use super::model::{HybridDbn, HybridSlice};
 use crate::runtime::{BelError, Result, invalid};
 
@@ -106,6 +106,7 @@ impl<'n> FactoredFilter<'n> {
             });
         }
         let nc = self.net.continuous.len();
+        check_gaussians(total, nc, "the factored filter's joint hypotheses")?;
         let mut out = Vec::with_capacity(total);
         let mut picks = Vec::with_capacity(total);
         let mut pick = vec![0usize; sizes.len()];

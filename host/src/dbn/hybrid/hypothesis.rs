@@ -8,7 +8,7 @@ use crate::dbn::model::TemporalCpt;
 use crate::pgm::model::clg::LinearGaussian;
 use crate::pgm::model::expression::Expr;
 use crate::quadrature::{Gaussian, Rule, nonlinear_joint};
-use crate::runtime::{BelError, Result, invalid};
+use crate::runtime::{BelError, Result, invalid, limits};
 
 /// A history's end: its slice's discrete assignment, log-weight, and the Gaussian of the
 /// slice's continuous variables (covariance row-major).
@@ -138,6 +138,11 @@ pub(crate) fn expand(
     let cpts = if transition { &net.discrete.transition } else { &net.discrete.prior };
     let order = net.continuous_order(transition);
     let assignments = assignments(&cards, &evidence.discrete);
+    // Sized before allocating: every successor holds a Gaussian of `nc (nc + 1)` entries.
+    let per_parent = how.successors.map_or(assignments.len(), |m| m.min(assignments.len()));
+    let most = how.cap.map_or(usize::MAX, |c| c.saturating_add(1)).min(previous.len().saturating_mul(per_parent));
+    let nc = net.continuous.len();
+    check_gaussians(most, nc, "a hybrid filter step's successors")?;
     let mut next = Vec::new();
     for h in previous {
         let mut successors: Vec<(&Vec<usize>, f64)> = assignments
@@ -173,6 +178,13 @@ pub(crate) fn expand(
     }
     let log_total = renormalise(&mut next);
     Ok((next, log_total))
+}
+
+/// Errors unless `count` Gaussians over `nc` variables (mean and covariance) fit the table
+/// limit ([`limits::TABLE_ENTRIES`]).
+pub(crate) fn check_gaussians(count: usize, nc: usize, what: &str) -> Result<()> {
+    let entries = limits::checked_product([count, nc * nc + nc]).and_then(|e| usize::try_from(e).ok());
+    limits::TABLE_ENTRIES.check_usize(entries.unwrap_or(usize::MAX), &format!("the Gaussians of {what}"))
 }
 
 /// The slice's continuous Gaussian under history `h` extended by `d` (the prior's CPDs unless

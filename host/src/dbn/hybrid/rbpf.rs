@@ -17,7 +17,7 @@ use bel_kernels::resample::Scheme;
 use rayon::prelude::*;
 
 use super::HybridTracker;
-use super::hypothesis::{self, Hypothesis, check_slice, continuous_step};
+use super::hypothesis::{self, Hypothesis, check_gaussians, check_slice, continuous_step};
 use super::model::{HybridDbn, HybridSlice};
 use crate::dbn::Dbn;
 use crate::dbn::particle::{Family, RESAMPLE_BELOW, RESAMPLE_STREAM, draw_slice};
@@ -45,6 +45,7 @@ impl<'n> Rbpf<'n> {
             return Err(invalid(format!("{particles} particles: need between 1 and 2^32 - 1")));
         }
         limits::PARTICLES.check_usize(particles, "the Rao-Blackwellised particle filter")?;
+        check_gaussians(particles, net.continuous.len(), "the Rao-Blackwellised particles")?;
         let dbn = &net.discrete;
         let cards = dbn.cardinalities();
         if let Some(v) = cards.iter().position(|&k| k > 256) {
@@ -212,6 +213,11 @@ mod tests {
             assert!(m[0] == 0.0 && m[1] == 0.0 && (m[2] - 1.0).abs() < 1e-12, "{m:?}");
         }
         assert!(Rbpf::new(&net, Engine::cpu(), 0, 1).is_err());
+        // 1,000 particles of 600 continuous variables are 3.6e8 entries: past the table limit
+        // before anything is allocated.
+        let wide = crate::dbn::builders::random_hybrid(1, 1, 300);
+        let err = Rbpf::new(&wide, Engine::cpu(), 1000, 1).err().unwrap().to_string();
+        assert!(err.contains("Gaussians of the Rao-Blackwellised particles"), "{err}");
         assert!(f.step(&HybridSlice { discrete: vec![None], continuous: vec![None] }).is_err());
     }
 }
