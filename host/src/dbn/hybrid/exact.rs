@@ -23,7 +23,7 @@
 //! a bounded one.
 
 use super::HybridTracker;
-use super::hypothesis::{self, Expansion, Hypothesis, Reduction, expand, reduce};
+use super::hypothesis::{Expansion, Hypothesis, Reduction, expand, reduce};
 use std::collections::VecDeque;
 
 use super::model::{HybridDbn, HybridSlice};
@@ -145,13 +145,7 @@ impl HybridTracker for HistoryFilter<'_> {
         self.hypotheses.len()
     }
 
-    fn discrete_marginals(&self) -> Vec<Vec<f64>> {
-        hypothesis::discrete_marginals(&self.net.discrete.cardinalities(), &self.hypotheses)
-    }
-
-    fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
-        hypothesis::continuous_moments(self.net.continuous.len(), &self.hypotheses)
-    }
+    mixture_answers!(hypotheses);
 }
 
 #[cfg(test)]

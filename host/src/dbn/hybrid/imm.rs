@@ -7,7 +7,7 @@
 
 use super::HybridTracker;
 use super::hypothesis::{
-    self, Expansion, Hypothesis, assignment_log_p, assignments, check_slice, continuous_step, expand, moment_match,
+    Expansion, Hypothesis, assignment_log_p, assignments, check_slice, continuous_step, expand, moment_match,
     renormalise,
 };
 use super::model::{HybridDbn, HybridSlice};
@@ -75,13 +75,7 @@ impl HybridTracker for Imm<'_> {
         self.modes.len()
     }
 
-    fn discrete_marginals(&self) -> Vec<Vec<f64>> {
-        hypothesis::discrete_marginals(&self.net.discrete.cardinalities(), &self.modes)
-    }
-
-    fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
-        hypothesis::continuous_moments(self.net.continuous.len(), &self.modes)
-    }
+    mixture_answers!(modes);
 }
 
 #[cfg(test)]

@@ -6,6 +6,20 @@
 //! filtering ([`rbpf`]); [`run`] names them ([`run::Method`]), runs one over a sequence and
 //! measures the result. Their common belief state and reductions are [`hypothesis`]'s.
 
+/// The two answers of a [`HybridTracker`] whose belief state is the one mixture of hypotheses
+/// in field `$field`: its discrete marginals and continuous moments.
+macro_rules! mixture_answers {
+    ($field:ident) => {
+        fn discrete_marginals(&self) -> Vec<Vec<f64>> {
+            super::hypothesis::discrete_marginals(&self.net.discrete.cardinalities(), &self.$field)
+        }
+
+        fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
+            super::hypothesis::continuous_moments(self.net.continuous.len(), &self.$field)
+        }
+    };
+}
+
 pub mod exact;
 pub mod factored;
 mod hypothesis;

@@ -133,13 +133,7 @@ impl HybridTracker for Rbpf<'_> {
         self.n
     }
 
-    fn discrete_marginals(&self) -> Vec<Vec<f64>> {
-        hypothesis::discrete_marginals(&self.net.discrete.cardinalities(), &self.particles)
-    }
-
-    fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
-        hypothesis::continuous_moments(self.net.continuous.len(), &self.particles)
-    }
+    mixture_answers!(particles);
 }
 
 #[cfg(test)]

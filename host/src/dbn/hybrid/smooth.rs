@@ -15,7 +15,7 @@
 use std::collections::VecDeque;
 
 use super::HybridTracker;
-use super::hypothesis::{self, Expansion, Hypothesis, Reduction, check_slice, expand, prune, reduce};
+use super::hypothesis::{Expansion, Hypothesis, Reduction, check_slice, expand, prune, reduce};
 use super::model::{HybridDbn, HybridSlice};
 use crate::runtime::Result;
 
@@ -118,13 +118,7 @@ impl HybridTracker for SmoothedFilter<'_> {
         self.current.len()
     }
 
-    fn discrete_marginals(&self) -> Vec<Vec<f64>> {
-        hypothesis::discrete_marginals(&self.net.discrete.cardinalities(), &self.current)
-    }
-
-    fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
-        hypothesis::continuous_moments(self.net.continuous.len(), &self.current)
-    }
+    mixture_answers!(current);
 }
 
 #[cfg(test)]
