@@ -3,28 +3,14 @@
 //! particle filter, EM writing a model that reads back, and bad input.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use serde_json::Value;
 
-fn bel(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_bel")).args(args).output().expect("run bel")
-}
-
-fn ok(out: &Output) -> String {
-    assert!(out.status.success(), "bel failed: {}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout.clone()).unwrap()
-}
+mod common;
+use common::cli::{bel, ok, p};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("bel-cli-track-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().unwrap()
+    common::cli::scratch("cli-track", name)
 }
 
 fn metrics(dir: &Path) -> Value {

@@ -2,6 +2,7 @@
 //! call ([`runtime`]), the kernel operations algorithms use ([`ops`]), and the algorithms.
 
 pub mod dbn;
+pub mod diagnosis;
 pub mod ops;
 pub mod pgm;
 pub mod quadrature;

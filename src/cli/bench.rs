@@ -19,6 +19,7 @@ use super::{CliError, CliResult, io_error};
 mod bp;
 mod closest;
 mod dbn;
+mod diagnosis;
 mod geodesic;
 mod hybrid;
 mod infer;
@@ -46,6 +47,10 @@ enum BenchWhat {
     /// Hybrid DBN trackers (bounded, smoothed, GPB2, IMM, RBPF) held to the exact filter and
     /// the sampled truth over many sequences per bundled model, with their seconds.
     Hybrid(hybrid::HybridBenchArgs),
+    /// Fault diagnosis on the RWGS-like plant: detection delay, false alarms, isolation, state
+    /// error and seconds per step per tracker over seeded scenarios; `--sizes` for the cost
+    /// against the plant's size.
+    Diagnosis(diagnosis::DiagnosisBenchArgs),
     /// Closest-point queries per second through the BVH per backend, and parry3d beside it
     /// (`--peer`).
     Closest(closest::ClosestBenchArgs),
@@ -204,6 +209,7 @@ pub fn run(args: BenchArgs) -> CliResult<()> {
         BenchWhat::Infer(a) => infer::run(a),
         BenchWhat::Dbn(a) => dbn::run(a),
         BenchWhat::Hybrid(a) => hybrid::run(a),
+        BenchWhat::Diagnosis(a) => diagnosis::run(a),
         BenchWhat::Closest(a) => closest::run(a),
         BenchWhat::Geodesic(a) => geodesic::run(a),
         BenchWhat::Bp(a) => bp::run(a),

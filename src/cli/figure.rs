@@ -42,6 +42,9 @@ enum FigureWhat {
     Softmax(SoftmaxArgs),
     /// Princeton-benchmark curves of correlated correspondence and CPD on the bundled meshes.
     Registration(super::figure_registration::RegistrationFigureArgs),
+    /// Figure 5: P(heater shutdown) on the RWGS-like plant for the hybrid tracker, ten
+    /// particle-filter runs given its time, and the exact filter on a reduced plant.
+    Diagnosis(super::figure_diagnosis::DiagnosisFigureArgs),
 }
 
 #[derive(Args, Debug)]
@@ -117,6 +120,7 @@ pub fn run(a: FigureArgs) -> CliResult<()> {
         FigureWhat::Enumeration(e) => enumeration(e),
         FigureWhat::Softmax(s) => softmax(s),
         FigureWhat::Registration(r) => super::figure_registration::run(r),
+        FigureWhat::Diagnosis(d) => super::figure_diagnosis::run(d),
     }
 }
 

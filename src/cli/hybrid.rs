@@ -10,14 +10,22 @@ use bel_host::dbn::hybrid::HybridDbn;
 use bel_host::dbn::hybrid::run::{self as hybrid_run, Method, Track};
 use bel_host::dbn::hybrid::sequences::{self, HybridSequence};
 use bel_host::dbn::json;
+use bel_host::diagnosis::{self, PlantConfig, Scenario};
 use serde_json::{Value, json};
 
 use super::chart::{Panel, write_chart};
 use super::track::{SampleArgs, TrackArgs, create, sample_output, write, write_error};
 use super::{CliError, CliResult, io_error};
 
-/// The hybrid DBN in `model` when it is a JSON file with a `continuous` section.
+/// The model name of the RWGS-like plant ([`bel::diagnosis`]), built in code.
+pub const PLANT: &str = "rwgs";
+
+/// The hybrid DBN in `model` when it is a JSON file with a `continuous` section, or the
+/// plant's name.
 pub fn model(model: &str) -> CliResult<Option<HybridDbn>> {
+    if model == PLANT {
+        return Ok(Some(diagnosis::plant(&PlantConfig::default())?.net));
+    }
     if !(model.ends_with(".json") && Path::new(model).exists()) {
         return Ok(None);
     }
@@ -184,7 +192,41 @@ fn figure(
 /// `bel sample` on a hybrid DBN: the sensors, discrete by state name and continuous as
 /// numbers, with every hidden variable's truth in a `true:NAME` column beside them; with
 /// `--all` every variable as evidence.
-pub fn sample(a: &SampleArgs, net: &HybridDbn) -> CliResult<()> {
+/// `bel sample rwgs`: the plant of `--zones` zones, drawn from its fault priors or, with
+/// `--scenario`, run with the faults the scenario injects.
+pub fn sample_plant(a: &SampleArgs) -> CliResult<()> {
+    let plant = diagnosis::plant(&PlantConfig { zones: a.zones, ..PlantConfig::default() })?;
+    let Some(name) = &a.scenario else {
+        return sample(a, &plant.net, |seed| Ok(plant.net.sample(seed, a.steps)?));
+    };
+    let named = Scenario::standard(a.steps);
+    if name != "random" && !named.iter().any(|s| &s.name == name) {
+        let known: Vec<&str> = named.iter().map(|s| s.name.as_str()).collect();
+        return Err(CliError::Usage(format!("unknown scenario {name:?}: {}, or random", known.join(", "))));
+    }
+    sample(a, &plant.net, |seed| {
+        let scenario = match named.iter().find(|s| &s.name == name) {
+            Some(s) => s.clone(),
+            None => Scenario::random(seed, a.steps, &plant.config.faults),
+        };
+        let run = diagnosis::simulate(&plant, &scenario, seed)?;
+        Ok(run
+            .truth
+            .iter()
+            .map(|t| {
+                let states = t.discrete.iter().map(|s| s.expect("the truth is complete")).collect();
+                (states, t.continuous.iter().map(|v| v.expect("the truth is complete")).collect())
+            })
+            .collect())
+    })
+}
+
+/// The runs `draw(seed)` gives (each slice's discrete states and continuous values) as CSV.
+pub fn sample(
+    a: &SampleArgs,
+    net: &HybridDbn,
+    draw: impl Fn(u64) -> CliResult<Vec<(Vec<usize>, Vec<f64>)>>,
+) -> CliResult<()> {
     let d: Vec<usize> =
         (0..net.discrete.variables.len()).filter(|&v| a.all || net.discrete.variables[v].observed).collect();
     let c: Vec<usize> = (0..net.continuous.len()).filter(|&v| a.all || net.continuous[v].observed).collect();
@@ -200,7 +242,7 @@ pub fn sample(a: &SampleArgs, net: &HybridDbn) -> CliResult<()> {
     let many = a.sequences > 1;
     let (out_name, mut out): (PathBuf, _) = sample_output(a, names.iter().map(String::as_str))?;
     for i in 0..a.sequences {
-        for (states, values) in net.sample(a.seed + i as u64, a.steps)? {
+        for (states, values) in draw(a.seed + i as u64)? {
             let mut row: Vec<String> = if many { vec![i.to_string()] } else { Vec::new() };
             let state = |v: usize| net.discrete.variables[v].states[states[v]].clone();
             row.extend(d.iter().map(|&v| state(v)));

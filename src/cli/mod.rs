@@ -4,6 +4,7 @@ mod bench;
 mod chart;
 mod engine;
 mod figure;
+mod figure_diagnosis;
 mod figure_registration;
 mod hybrid;
 mod infer;

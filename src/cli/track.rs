@@ -83,6 +83,16 @@ pub struct SampleArgs {
     /// Output CSV (default: standard output).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// With the model `rwgs` (the RWGS-like plant, `bel::diagnosis`): a run with injected
+    /// faults instead of a draw from the model's fault priors: heater_shutdown,
+    /// compressor_degradation, pressure_sensor_bias, flow_controller_and_thermocouple,
+    /// nominal, nominal_with_hold, or random (one seeded scenario per sequence).
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// The plant's bed zones with the model `rwgs` (77: 8 discrete and 176 continuous
+    /// variables per slice).
+    #[arg(long, default_value_t = 77)]
+    pub zones: usize,
 }
 
 #[derive(Args, Debug)]
@@ -398,8 +408,14 @@ fn best_seconds(dbn: &Dbn, obs: &[Vec<Option<usize>>], method: &Method) -> CliRe
 }
 
 pub fn run_sample(a: SampleArgs) -> CliResult<()> {
+    if a.model == hybrid::PLANT {
+        return hybrid::sample_plant(&a);
+    }
+    if a.scenario.is_some() {
+        return Err(CliError::Usage(format!("--scenario runs the model {}, not {}", hybrid::PLANT, a.model)));
+    }
     if let Some(net) = hybrid::model(&a.model)? {
-        return hybrid::sample(&a, &net);
+        return hybrid::sample(&a, &net, |seed| Ok(net.sample(seed, a.steps)?));
     }
     let dbn = load_model(&a.model, a.model_seed)?;
     let keep: Vec<usize> = (0..dbn.variables.len()).filter(|&v| a.all || dbn.variables[v].observed).collect();

@@ -3,6 +3,8 @@
 // Each test binary uses a subset of the helpers.
 #![allow(dead_code)]
 
+pub mod cli;
+
 use std::sync::OnceLock;
 
 use bel::{Engine, GpuOptions};

@@ -190,6 +190,12 @@ pub(crate) fn check_gaussians(count: usize, nc: usize, what: &str) -> Result<()>
 /// The slice's continuous Gaussian under history `h` extended by `d` (the prior's CPDs unless
 /// `transition`), conditioned on the slice's continuous evidence, and that evidence's
 /// log-density: one Kalman prediction and one scalar update per observed variable.
+///
+/// An observed variable that is no variable's current parent and has no previous-slice
+/// parent (a plain sensor reading) is not predicted into the joint: it is applied as a
+/// measurement of its parents, whose block is all its update touches. On a plant whose slice is
+/// half sensors this halves the Gaussian the updates run over, a quarter of the work; the
+/// result is the same (the sensor's own entries are its value, with no variance).
 pub(crate) fn continuous_step(
     net: &HybridDbn,
     h: &Hypothesis,
@@ -200,32 +206,48 @@ pub(crate) fn continuous_step(
 ) -> Result<(Vec<f64>, Vec<f64>, f64)> {
     let cards = net.discrete.cardinalities();
     let nc = net.continuous.len();
-    // The joint over (previous slice, this slice): 2 nc variables, the previous ones first.
+    let cpd_of = |c: usize| -> &GaussianCpd {
+        let var = &net.continuous[c];
+        if transition { &var.transition } else { &var.prior }
+    };
+    let row_of = |cpd: &GaussianCpd| cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
+    let mut is_parent = vec![false; nc];
+    for c in 0..nc {
+        for &p in &cpd_of(c).current {
+            is_parent[p] = true;
+        }
+    }
+    let reading = |c: usize| {
+        net.continuous[c].observed && evidence.continuous[c].is_some() && !is_parent[c] && cpd_of(c).previous.is_empty()
+    };
+    // The joint over (previous slice, this slice's variables but the readings): previous first.
     let m = 2 * nc;
     let mut mean = vec![0.0; m];
     let mut cov = vec![0.0; m * m];
     if transition {
         for i in 0..nc {
             mean[i] = h.mean[i];
-            for j in 0..nc {
-                cov[i * m + j] = h.cov[i * nc + j];
-            }
+            cov[i * m..i * m + nc].copy_from_slice(&h.cov[i * nc..(i + 1) * nc]);
         }
     }
-    for &c in order {
-        let var = &net.continuous[c];
-        let cpd: &GaussianCpd = if transition { &var.transition } else { &var.prior };
-        let row = cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
+    let regression = |c: usize, mean: &[f64], cov: &[f64]| -> Result<(LinearGaussian, Vec<usize>)> {
+        let cpd = cpd_of(c);
+        let row = row_of(cpd);
         let parents: Vec<usize> = cpd.previous.iter().copied().chain(cpd.current.iter().map(|&p| nc + p)).collect();
-        let linearised;
         let lg = match cpd.nonlinear_term(row) {
-            Some(f) => {
-                linearised = linearise(&cpd.table[row], f, &parents, (&mean, &cov, m))
-                    .map_err(|e| invalid(format!("{}'s nonlinear term: {}", var.name, e.detail())))?;
-                &linearised
-            }
-            None => &cpd.table[row],
+            Some(f) => linearise(&cpd.table[row], f, &parents, (mean, cov, m))
+                .map_err(|e| invalid(format!("{}'s nonlinear term: {}", net.continuous[c].name, e.detail())))?,
+            None => cpd.table[row].clone(),
         };
+        Ok((lg, parents))
+    };
+    let mut readings = Vec::new();
+    for &c in order {
+        if reading(c) {
+            readings.push(c);
+            continue;
+        }
+        let (lg, parents) = regression(c, &mean, &cov)?;
         let x = nc + c;
         mean[x] = lg.intercept + parents.iter().zip(&lg.coefficients).map(|(&p, a)| a * mean[p]).sum::<f64>();
         for j in 0..m {
@@ -239,29 +261,78 @@ pub(crate) fn continuous_step(
         let own: f64 = parents.iter().zip(&lg.coefficients).map(|(&p, a)| a * cov[p * m + x]).sum();
         cov[x * m + x] = own + lg.variance;
     }
-    // The evidence is on this slice only: condition its block, a quarter of the joint.
-    let mut slice_mean = mean[nc..].to_vec();
-    let mut slice_cov: Vec<f64> =
-        (0..nc).flat_map(|i| (0..nc).map(move |j| (i, j))).map(|(i, j)| cov[(nc + i) * m + nc + j]).collect();
+    // The readings' regressions at the predicted moments (as for the variables in the joint,
+    // whose nonlinear terms are linearised before any evidence), over slice positions.
+    let measurements: Vec<(usize, LinearGaussian, Vec<usize>)> = readings
+        .iter()
+        .map(|&c| regression(c, &mean, &cov).map(|(lg, parents)| (c, lg, parents.iter().map(|p| p - nc).collect())))
+        .collect::<Result<_>>()?;
+    // The evidence is on this slice only: condition the block of the variables kept.
+    let kept: Vec<usize> = (0..nc).filter(|&c| !reading(c)).collect();
+    let k = kept.len();
+    let mut at = vec![usize::MAX; nc];
+    for (i, &c) in kept.iter().enumerate() {
+        at[c] = i;
+    }
+    let mut block_mean: Vec<f64> = kept.iter().map(|&c| mean[nc + c]).collect();
+    let mut block: Vec<f64> =
+        kept.iter().flat_map(|&i| kept.iter().map(move |&j| (i, j))).map(|(i, j)| cov[(nc + i) * m + nc + j]).collect();
+    drop(cov);
     let mut log_density = 0.0;
-    for (x, value) in evidence.continuous.iter().enumerate() {
-        let Some(value) = *value else { continue };
-        let s = slice_cov[x * nc + x];
-        if s.is_nan() || s <= 0.0 {
-            return Err(invalid(format!(
-                "{} is observed but has variance {s} under a history: its density is not defined",
-                net.continuous[x].name
-            )));
-        }
-        let r = value - slice_mean[x];
+    let undefined = |c: usize, s: f64| {
+        invalid(format!(
+            "{} is observed but has variance {s} under a history: its density is not defined",
+            net.continuous[c].name
+        ))
+    };
+    // One scalar update: `gain_row` is Cov(block, y), `s` Var(y), `r` the innovation.
+    let mut update = |block_mean: &mut [f64], block: &mut [f64], gain_row: &[f64], s: f64, r: f64| {
         log_density += -0.5 * (r * r / s + s.ln() + (2.0 * std::f64::consts::PI).ln());
-        let row: Vec<f64> = slice_cov[x * nc..(x + 1) * nc].to_vec();
-        for i in 0..nc {
-            let k = row[i] / s;
-            slice_mean[i] += k * r;
-            for j in 0..nc {
-                slice_cov[i * nc + j] -= k * row[j];
+        for i in 0..k {
+            let g = gain_row[i] / s;
+            block_mean[i] += g * r;
+            let row = &mut block[i * k..(i + 1) * k];
+            for (b, c) in row.iter_mut().zip(gain_row) {
+                *b -= g * c;
             }
+        }
+    };
+    for (&c, value) in kept.iter().zip(kept.iter().map(|&c| evidence.continuous[c])) {
+        let Some(value) = value else { continue };
+        let x = at[c];
+        let s = block[x * k + x];
+        if s.is_nan() || s <= 0.0 {
+            return Err(undefined(c, s));
+        }
+        let row: Vec<f64> = block[x * k..(x + 1) * k].to_vec();
+        let r = value - block_mean[x];
+        update(&mut block_mean, &mut block, &row, s, r);
+    }
+    for (c, lg, parents) in &measurements {
+        let value = evidence.continuous[*c].expect("a reading has a value");
+        let mut gain_row = vec![0.0; k];
+        let mut predicted = lg.intercept;
+        for (&p, a) in parents.iter().zip(&lg.coefficients) {
+            let i = at[p];
+            predicted += a * block_mean[i];
+            for (g, b) in gain_row.iter_mut().zip(&block[i * k..(i + 1) * k]) {
+                *g += a * b;
+            }
+        }
+        let s = lg.variance + parents.iter().zip(&lg.coefficients).map(|(&p, a)| a * gain_row[at[p]]).sum::<f64>();
+        if s.is_nan() || s <= 0.0 {
+            return Err(undefined(*c, s));
+        }
+        update(&mut block_mean, &mut block, &gain_row, s, value - predicted);
+    }
+    let mut slice_mean = vec![0.0; nc];
+    let mut slice_cov = vec![0.0; nc * nc];
+    for c in 0..nc {
+        slice_mean[c] = if at[c] == usize::MAX { evidence.continuous[c].unwrap_or(0.0) } else { block_mean[at[c]] };
+    }
+    for (i, &a) in kept.iter().enumerate() {
+        for (j, &b) in kept.iter().enumerate() {
+            slice_cov[a * nc + b] = block[i * k + j];
         }
     }
     Ok((slice_mean, slice_cov, log_density))

@@ -45,6 +45,21 @@ impl GaussianCpd {
         self.nonlinear.get(row).and_then(Option::as_ref)
     }
 
+    /// Its parents' values, `previous` (from the previous slice's values `prev`) then
+    /// `current` (from this slice's `current`).
+    pub fn parent_values(&self, prev: &[f64], current: &[f64]) -> Vec<f64> {
+        self.previous.iter().map(|&p| prev[p]).chain(self.current.iter().map(|&p| current[p])).collect()
+    }
+
+    /// Row `row`'s mean at parent values `parents` ([`Self::parent_values`]), its nonlinear
+    /// term included.
+    pub fn mean(&self, row: usize, parents: &[f64]) -> f64 {
+        let lg = &self.table[row];
+        lg.intercept
+            + parents.iter().zip(&lg.coefficients).map(|(v, a)| a * v).sum::<f64>()
+            + self.nonlinear_term(row).map_or(0.0, |f| f.eval(parents))
+    }
+
     /// The names its nonlinear terms give the parents: `prev_NAME` for a previous-slice one.
     pub fn parent_names(&self, continuous: &[ContinuousVar]) -> Vec<String> {
         let prev = self.previous.iter().map(|&p| format!("prev_{}", continuous[p].name));
@@ -197,14 +212,9 @@ impl HybridDbn {
             for &c in &orders[usize::from(t > 0)] {
                 let cpd = if t == 0 { &self.continuous[c].prior } else { &self.continuous[c].transition };
                 let row = cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
-                let lg = &cpd.table[row];
                 let prev = out.last().map(|(_, x)| x.as_slice()).unwrap_or(&[]);
-                let parents: Vec<f64> =
-                    cpd.previous.iter().map(|&p| prev[p]).chain(cpd.current.iter().map(|&p| x[p])).collect();
-                let mean = lg.intercept
-                    + parents.iter().zip(&lg.coefficients).map(|(v, a)| a * v).sum::<f64>()
-                    + cpd.nonlinear_term(row).map_or(0.0, |f| f.eval(&parents));
-                x[c] = mean + lg.variance.sqrt() * rng.normal();
+                let mean = cpd.mean(row, &cpd.parent_values(prev, &x));
+                x[c] = mean + cpd.table[row].variance.sqrt() * rng.normal();
             }
             out.push((d, x));
         }
