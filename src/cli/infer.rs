@@ -11,11 +11,12 @@ use clap::Args;
 use serde_json::{Map, Value, json};
 
 use bel::Engine;
+use bel::pgm::io::answer as answer_json;
 use bel::pgm::io::cases::{Case, CaseReader, Vocabulary};
 use bel::pgm::io::uai;
 use bel::pgm::{
-    Answer, AugmentedClg, BayesNet, ClgEvidence, ClgNet, How, Likelihoods, MarkovNet, Method, Model, Options, Query,
-    most_probable_explanation, read_model,
+    BayesNet, ClgEvidence, ClgNet, Likelihoods, MarkovNet, Method, Model, Options, Query, most_probable_explanation,
+    read_model,
 };
 
 use super::engine::EngineArgs;
@@ -65,17 +66,7 @@ pub struct InferArgs {
 }
 
 fn parse_rule(text: &str) -> CliResult<bel::quadrature::Rule> {
-    use bel::quadrature::Rule;
-    let bad = || CliError::Usage(format!("unknown --rule {text:?}: gh:N (N > 0), ut3, stroud5 or smolyak:K"));
-    match text.split_once(':') {
-        Some(("gh", n)) => Ok(Rule::GaussHermite { n: n.parse().ok().filter(|&n| n > 0).ok_or_else(bad)? }),
-        Some(("smolyak", k)) => Ok(Rule::Smolyak {
-            level: k.parse().ok().filter(|&k| k <= bel::quadrature::MAX_SMOLYAK_LEVEL).ok_or_else(bad)?,
-        }),
-        None if text == "ut3" => Ok(Rule::Unscented3),
-        None if text == "stroud5" => Ok(Rule::Stroud5),
-        _ => Err(bad()),
-    }
+    text.parse().map_err(|e: bel::BelError| CliError::Usage(format!("--rule: {}", e.detail())))
 }
 
 /// What `--method` asks for.
@@ -124,16 +115,15 @@ pub fn run(a: InferArgs) -> CliResult<()> {
         // A discrete network is a CLG network without continuous nodes.
         Model::Discrete(discrete) => {
             let net = ClgNet { name: discrete.name.clone(), discrete: discrete.clone(), continuous: Vec::new() };
-            answer_cases(clg_engine(&a, method)?, &a, format, &net, &Vocabulary::of_clg(&net), &query, |_| Map::new())
+            let names = Vocabulary::of_clg(&net);
+            answer_cases(clg_engine(&a, method)?, &a, format, &Model::Clg(net), &names, &query, Map::new())
         }
         Model::Clg(net) => {
-            answer_cases(clg_engine(&a, method)?, &a, format, net, &Vocabulary::of_clg(net), &query, |_| Map::new())
+            answer_cases(clg_engine(&a, method)?, &a, format, &model, &Vocabulary::of_clg(net), &query, Map::new())
         }
         Model::Augmented(net) => {
             let names = Vocabulary::of_augmented(net);
-            answer_cases(a.engine.engine()?, &a, format, &net.clg, &names, &query, |answer| {
-                augmented_json(&a, net, answer)
-            })
+            answer_cases(a.engine.engine()?, &a, format, &model, &names, &query, augmented_json(&a))
         }
     }
 }
@@ -187,35 +177,6 @@ fn emit(text: &str) -> CliResult<()> {
 
 fn pretty(v: &Value) -> String {
     format!("{}\n", serde_json::to_string_pretty(v).expect("JSON values serialise"))
-}
-
-/// The marginals of `net`'s variables, by name, in the network's order.
-fn marginals_json(net: &BayesNet, marginals: &[Vec<f64>]) -> Value {
-    let mut m = Map::new();
-    for (var, p) in net.variables.iter().zip(marginals) {
-        let states: Map<String, Value> = var.states.iter().zip(p).map(|(s, &p)| (s.clone(), json!(p))).collect();
-        m.insert(var.name.clone(), Value::Object(states));
-    }
-    Value::Object(m)
-}
-
-fn discrete_json(net: &BayesNet, log_prob_evidence: f64, marginals: &[Vec<f64>]) -> Map<String, Value> {
-    let mut m = Map::new();
-    m.insert("log_prob_evidence".into(), json!(log_prob_evidence));
-    m.insert("marginals".into(), marginals_json(net, marginals));
-    m
-}
-
-fn clg_json(net: &ClgNet, post: &Answer) -> Map<String, Value> {
-    let mut m = discrete_json(&net.discrete, post.log_prob_evidence, &post.marginals);
-    let continuous: Map<String, Value> = net
-        .continuous
-        .iter()
-        .enumerate()
-        .map(|(j, node)| (node.name.clone(), json!({"mean": post.mean[j], "variance": post.variance[j]})))
-        .collect();
-    m.insert("continuous".into(), Value::Object(continuous));
-    m
 }
 
 fn mpe_json(net: &BayesNet, case: &Case) -> CliResult<Value> {
@@ -292,7 +253,7 @@ fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet, query: &Query) ->
                     Some(cal) => {
                         let mut m = Map::new();
                         m.insert("case".into(), json!(index));
-                        m.extend(discrete_json(net, cal.log_prob_evidence, &cal.marginals));
+                        m.extend(answer_json::discrete(net, cal.log_prob_evidence, &cal.marginals));
                         if a.mpe {
                             m.insert("mpe".into(), mpe_json(net, c)?);
                         }
@@ -310,7 +271,7 @@ fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet, query: &Query) ->
     let cal = query.answer(&Engine::cpu(), &clg_evidence(&base))?;
     match format {
         Format::Json => {
-            let mut m = discrete_json(net, cal.log_prob_evidence, &cal.marginals);
+            let mut m = answer_json::discrete(net, cal.log_prob_evidence, &cal.marginals);
             if a.mpe {
                 m.insert("mpe".into(), mpe_json(net, &base)?);
             }
@@ -330,48 +291,9 @@ fn clg_evidence(c: &Case) -> ClgEvidence {
     ClgEvidence { discrete: c.hard.clone(), soft: c.soft.clone(), continuous: c.continuous.clone() }
 }
 
-/// What an approximate method adds to a CLG network's JSON.
-fn how_json(how: &How, method: Method) -> Map<String, Value> {
+/// What `bel infer` adds to an augmented network's answer: the method and rule it was given.
+fn augmented_json(a: &InferArgs) -> Map<String, Value> {
     let mut extra = Map::new();
-    match (how, method) {
-        (How::Enumerated { hypotheses, exhausted, remaining_prior, posterior_bound }, Method::Enumerate(k)) => {
-            extra.insert("method".into(), json!(format!("enumerate:{k}")));
-            extra.insert("hypotheses".into(), json!(hypotheses));
-            extra.insert("remaining_prior".into(), json!(remaining_prior));
-            extra.insert("posterior_bound".into(), json!(posterior_bound));
-            extra.insert("exhausted".into(), json!(exhausted));
-        }
-        (How::Sampled { samples, effective_samples }, Method::LikelihoodWeighting(n)) => {
-            extra.insert("method".into(), json!(format!("lw:{n}")));
-            extra.insert("samples".into(), json!(samples));
-            extra.insert("effective_samples".into(), json!(effective_samples));
-        }
-        _ => {}
-    }
-    extra
-}
-
-/// An augmented network's JSON additions: the softmax nodes' marginals, every continuous
-/// variable (the nonlinear ones too; this replaces the CLG part's map), the method and rule.
-fn augmented_json(a: &InferArgs, net: &AugmentedClg, answer: &Answer) -> Map<String, Value> {
-    let mut extra = Map::new();
-    let nodes: Map<String, Value> = net
-        .softmax
-        .iter()
-        .zip(&answer.softmax_marginals)
-        .map(|(node, m)| {
-            let states: Map<String, Value> = node.states.iter().zip(m).map(|(s, p)| (s.clone(), json!(p))).collect();
-            (node.name.clone(), Value::Object(states))
-        })
-        .collect();
-    extra.insert("softmax".into(), Value::Object(nodes));
-    let continuous: Map<String, Value> = (0..net.continuous_len())
-        .map(|j| {
-            let name = net.continuous_name(j).to_string();
-            (name, json!({"mean": answer.mean[j], "variance": answer.variance[j]}))
-        })
-        .collect();
-    extra.insert("continuous".into(), Value::Object(continuous));
     extra.insert("method".into(), json!(a.method));
     if !a.method.starts_with("lw:") {
         extra.insert("rule".into(), json!(a.rule));
@@ -385,16 +307,15 @@ fn answer_cases(
     engine: Engine,
     a: &InferArgs,
     format: Format,
-    net: &ClgNet,
+    model: &Model,
     names: &Vocabulary,
     query: &Query,
-    extra: impl Fn(&Answer) -> Map<String, Value>,
+    extra: Map<String, Value>,
 ) -> CliResult<()> {
     let infer = |c: &Case| -> bel::Result<Map<String, Value>> {
         let answer = query.answer(&engine, &clg_evidence(c))?;
-        let mut m = clg_json(net, &answer);
-        m.extend(how_json(&answer.how, query.method()));
-        m.extend(extra(&answer));
+        let mut m = answer_json::answer(model, query.method(), &answer);
+        m.extend(extra.clone());
         Ok(m)
     };
     if a.mpe {
@@ -484,20 +405,10 @@ fn run_uai(a: &InferArgs, format: Format, net: &MarkovNet, query: &Query) -> Cli
     }
     let hard = evidence.iter().map(|&(v, s)| (v.to_string(), s.to_string())).collect();
     let cal = query.answer(&Engine::cpu(), &ClgEvidence { discrete: hard, ..ClgEvidence::default() })?;
-    // Variables and states of a UAI model are named by their indices.
-    let names = BayesNet {
-        name: String::new(),
-        variables: net
-            .cards
-            .iter()
-            .enumerate()
-            .map(|(v, &c)| bel::pgm::Variable { name: v.to_string(), states: (0..c).map(|s| s.to_string()).collect() })
-            .collect(),
-        cpts: Vec::new(),
-    };
+    let names = net.index_names();
     match format {
         Format::Json => {
-            let mut doc = discrete_json(&names, cal.log_prob_evidence, &cal.marginals);
+            let mut doc = answer_json::discrete(&names, cal.log_prob_evidence, &cal.marginals);
             if a.mpe {
                 // The competition's MAP task: the states by index, and the log of the
                 // unnormalised product of the factors there.

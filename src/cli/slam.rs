@@ -9,8 +9,6 @@ use indicatif::{ProgressBar, ProgressStyle};
 use bel::Engine;
 use bel::slam::data::Dataset;
 use bel::slam::run::{Algorithm, RunConfig, RunResult, run};
-use bel::slam::sim::{SimConfig, simulate};
-use bel::slam::{victoria, worlds};
 
 use super::engine::EngineArgs;
 
@@ -72,29 +70,7 @@ pub fn data_dir(name: &str) -> PathBuf {
 }
 
 pub fn dataset(spec: &str, laser_a: Option<f64>) -> CliResult<Dataset> {
-    let mut vehicle = victoria::VEHICLE;
-    if let Some(a) = laser_a {
-        vehicle.a = a;
-    }
-    if let Some(seed) = spec.strip_prefix("sim:") {
-        let seed =
-            seed.parse().map_err(|_| CliError::Usage(format!("sim:<seed> needs an integer seed, got {seed:?}")))?;
-        return Ok(simulate(&SimConfig { seed, ..SimConfig::default() })?);
-    }
-    if let Some(rest) = spec.strip_prefix("world:") {
-        let usage = || CliError::Usage(format!("world:<difficulty in [0, 1]>:<seed> expected, got {spec:?}"));
-        let (d, seed) = rest.split_once(':').ok_or_else(usage)?;
-        let d: f64 = d.parse().map_err(|_| usage())?;
-        if !(0.0..=1.0).contains(&d) {
-            return Err(usage());
-        }
-        let seed = seed.parse().map_err(|_| usage())?;
-        let mut ds = simulate(&worlds::world(d, seed).sim)?;
-        ds.name = format!("world:{d}:{seed}");
-        return Ok(ds);
-    }
-    let dir = if spec == "victoria-park" { data_dir("victoria-park") } else { PathBuf::from(spec) };
-    Ok(victoria::load_with(&dir, vehicle)?)
+    Ok(bel::slam::source::open(spec, laser_a, &data_dir("victoria-park"))?)
 }
 
 fn pair(v: &[f64], flag: &str) -> CliResult<[f64; 2]> {

@@ -136,38 +136,9 @@ fn read_sequences(dbn: &Dbn, path: &Path) -> CliResult<Vec<Vec<Slice>>> {
     Ok(sequences::read_sequences(dbn, path)?)
 }
 
-/// `exact`, `bk[:..]` or `pf:N[:lw]` (see [`TrackArgs::method`]).
+/// `exact`, `bk[:..]` or `pf:N[:lw]` (see [`TrackArgs::method`]), a usage error otherwise.
 pub fn parse_method(dbn: &Dbn, text: &str) -> CliResult<Method> {
-    let bad = || CliError::Usage(format!("unknown method {text:?}: exact, bk[:ff|auto|auto:N|A+B,C+D] or pf:N[:lw]"));
-    let (head, rest) = text.split_once(':').unwrap_or((text, ""));
-    match head {
-        "exact" if rest.is_empty() => Ok(Method::Exact),
-        "bk" => {
-            let clusters = match rest {
-                "" | "auto" => Clusters::Auto { max_entries: 16 },
-                "ff" => Clusters::FullyFactored,
-                "whole" => Clusters::Whole,
-                r if r.starts_with("auto:") => {
-                    Clusters::Auto { max_entries: r[5..].parse().ok().filter(|&n| n > 0).ok_or_else(bad)? }
-                }
-                groups => Clusters::Named(
-                    groups.split(',').map(|g| g.split('+').map(|s| s.trim().to_string()).collect()).collect(),
-                ),
-            };
-            resolve_clusters(dbn, &clusters)?;
-            Ok(Method::Bk(clusters))
-        }
-        "pf" => {
-            let (n, lw) = rest.split_once(':').unwrap_or((rest, ""));
-            let particles = n.parse().ok().filter(|&n| n > 0).ok_or_else(bad)?;
-            match lw {
-                "" => Ok(Method::Pf { particles, likelihood_weighted: false }),
-                "lw" => Ok(Method::Pf { particles, likelihood_weighted: true }),
-                _ => Err(bad()),
-            }
-        }
-        _ => Err(bad()),
-    }
+    Method::parse(dbn, text).map_err(|e| CliError::Usage(e.detail()))
 }
 
 pub(super) fn write(path: &Path, text: &str) -> CliResult<()> {

@@ -3,12 +3,12 @@
 
 use std::time::Instant;
 
-use super::boyen_koller::{BkFilter, Clusters, kl_divergence};
+use super::boyen_koller::{BkFilter, Clusters, kl_divergence, resolve_clusters};
 use super::exact::ExactFilter;
 use super::filter::Filter;
 use super::model::Dbn;
 use super::particle::ParticleFilter;
-use crate::runtime::{Engine, Result};
+use crate::runtime::{Engine, Result, invalid};
 
 /// Above this many interface entries [`track`] does not run the exact filter beside an
 /// approximation (1 Mi entries, 8 MiB per table).
@@ -25,6 +25,44 @@ pub enum Method {
         particles: usize,
         likelihood_weighted: bool,
     },
+}
+
+impl Method {
+    /// `exact`; `bk` (clusters found automatically, cliques up to 16 entries), `bk:ff` (fully
+    /// factored), `bk:whole`, `bk:auto:N` or `bk:A+B,C+D` (named clusters, checked against
+    /// `dbn`); `pf:N` or `pf:N:lw` (likelihood-weighted proposals).
+    pub fn parse(dbn: &Dbn, text: &str) -> Result<Method> {
+        let bad = || invalid(format!("unknown method {text:?}: exact, bk[:ff|auto|auto:N|A+B,C+D] or pf:N[:lw]"));
+        let (head, rest) = text.split_once(':').unwrap_or((text, ""));
+        match head {
+            "exact" if rest.is_empty() => Ok(Method::Exact),
+            "bk" => {
+                let clusters = match rest {
+                    "" | "auto" => Clusters::Auto { max_entries: 16 },
+                    "ff" => Clusters::FullyFactored,
+                    "whole" => Clusters::Whole,
+                    r if r.starts_with("auto:") => {
+                        Clusters::Auto { max_entries: r[5..].parse().ok().filter(|&n| n > 0).ok_or_else(bad)? }
+                    }
+                    groups => Clusters::Named(
+                        groups.split(',').map(|g| g.split('+').map(|s| s.trim().to_string()).collect()).collect(),
+                    ),
+                };
+                resolve_clusters(dbn, &clusters)?;
+                Ok(Method::Bk(clusters))
+            }
+            "pf" => {
+                let (n, lw) = rest.split_once(':').unwrap_or((rest, ""));
+                let particles = n.parse().ok().filter(|&n| n > 0).ok_or_else(bad)?;
+                match lw {
+                    "" => Ok(Method::Pf { particles, likelihood_weighted: false }),
+                    "lw" => Ok(Method::Pf { particles, likelihood_weighted: true }),
+                    _ => Err(bad()),
+                }
+            }
+            _ => Err(bad()),
+        }
+    }
 }
 
 /// A filter's run over a sequence.

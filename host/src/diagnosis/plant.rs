@@ -156,6 +156,31 @@ pub struct Plant {
     pub mid_zone: usize,
 }
 
+impl Plant {
+    /// The plant's components as subsystems for the factored tracker
+    /// ([`crate::dbn::hybrid::FactoredFilter`]), each with its faults and the variables it
+    /// holds: the reactor (heater, bed, thermocouples, reaction, composition; the mode, which
+    /// sets the heater), the recycle loop (compressor, valve, pressures, flows and their
+    /// sensors), and the supply with the water train (flow controllers, separator,
+    /// electrolyser). Faults the plant does not model are left out; a component left with no
+    /// variable is dropped.
+    pub fn subsystems(&self) -> Vec<Vec<String>> {
+        let loop_vars = ["Eta", "Ps", "Pd", "Fc", "Fm", "yPs", "yPd", "yFc"];
+        let supply = ["FCO2", "FH2", "W", "E", "O2", "yFCO2", "yFH2", "yW", "yE", "yO2"];
+        let faults = |of: &[Fault]| -> Vec<String> {
+            of.iter().filter(|f| self.config.faults.contains(f)).map(|f| f.name().to_string()).collect()
+        };
+        let mut reactor = faults(&[Fault::Heater, Fault::Thermocouple]);
+        reactor.extend(["Mode", "Q", "R", "X", "yX"].map(String::from));
+        reactor.extend((0..self.config.zones).flat_map(|z| [zone(z), thermocouple(z)]));
+        let mut recycle = faults(&[Fault::Compressor, Fault::RecycleValve, Fault::PressureSensor]);
+        recycle.extend(loop_vars.map(String::from));
+        let mut water = faults(&[Fault::FlowController, Fault::Electrolyser]);
+        water.extend(supply.map(String::from));
+        vec![reactor, recycle, water]
+    }
+}
+
 // Component parameters (units in the module docs).
 const Q_RUN: f64 = 8.0;
 const Q_HOLD: f64 = 4.0;
@@ -550,6 +575,21 @@ mod tests {
         }
         assert!(Fault::parse("compressor").is_ok());
         assert!(Fault::parse("boiler").unwrap_err().to_string().contains("Heater"));
+    }
+
+    #[test]
+    fn the_components_hold_every_variable_once() {
+        for cfg in [PlantConfig::default(), PlantConfig::reduced()] {
+            let p = plant(&cfg).unwrap();
+            let mut names: Vec<String> = p.subsystems().concat();
+            let all = p.net.discrete.variables.len() + p.net.continuous.len();
+            names.sort();
+            names.dedup();
+            assert_eq!(names.len(), all);
+            assert!(
+                names.iter().all(|n| p.net.discrete.variable_index(n).is_some() || p.net.continuous_index(n).is_some())
+            );
+        }
     }
 
     #[test]

@@ -51,6 +51,24 @@ pub enum Rule {
 /// The highest Smolyak level: its largest 1-D rule has `MAX_SMOLYAK_LEVEL + 1` points.
 pub const MAX_SMOLYAK_LEVEL: usize = 20;
 
+impl std::str::FromStr for Rule {
+    type Err = crate::runtime::BelError;
+
+    /// `gh:N` (N > 0), `ut3`, `stroud5` or `smolyak:K` (K up to [`MAX_SMOLYAK_LEVEL`]).
+    fn from_str(text: &str) -> Result<Rule> {
+        let bad = || invalid(format!("unknown rule {text:?}: gh:N (N > 0), ut3, stroud5 or smolyak:K"));
+        match text.split_once(':') {
+            Some(("gh", n)) => Ok(Rule::GaussHermite { n: n.parse().ok().filter(|&n| n > 0).ok_or_else(bad)? }),
+            Some(("smolyak", k)) => {
+                Ok(Rule::Smolyak { level: k.parse().ok().filter(|&k| k <= MAX_SMOLYAK_LEVEL).ok_or_else(bad)? })
+            }
+            None if text == "ut3" => Ok(Rule::Unscented3),
+            None if text == "stroud5" => Ok(Rule::Stroud5),
+            _ => Err(bad()),
+        }
+    }
+}
+
 impl Rule {
     /// The total polynomial degree the rule integrates exactly (it fails for some monomial of
     /// the next degree, which the tests check).

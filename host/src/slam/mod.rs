@@ -9,5 +9,6 @@ pub mod map;
 pub mod metrics;
 pub mod run;
 pub mod sim;
+pub mod source;
 pub mod victoria;
 pub mod worlds;

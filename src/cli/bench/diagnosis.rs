@@ -26,8 +26,9 @@ pub struct DiagnosisBenchArgs {
     /// Bed zones: 77 is the seed's 8 + 176 variables.
     #[arg(long, default_value_t = 77)]
     zones: usize,
-    /// Trackers, as `bel track --method` takes them.
-    #[arg(long, value_delimiter = ',', default_values_t = ["hybrid:10:succ=8", "prune:10:succ=8", "hybrid:3:succ=8", "rbpf:80", "rbpf:800"].map(String::from))]
+    /// Trackers, as `bel track --method` takes them; `decompose=components` factors the
+    /// belief state by the plant's three components.
+    #[arg(long, value_delimiter = ',', default_values_t = ["hybrid:3:succ=8", "prune:3:succ=8", "hybrid:10:succ=8", "prune:10:succ=8", "rbpf:40", "rbpf:240"].map(String::from))]
     methods: Vec<String>,
     /// Also run the first method on the plant whose pressure loop is cut by a one-slice
     /// delay instead of the fixed point, on the same runs.
@@ -60,8 +61,17 @@ struct DiagnosisRow {
     seconds_per_step: f64,
 }
 
-fn methods(texts: &[String]) -> CliResult<Vec<(String, Method)>> {
-    texts.iter().map(|t| Ok((t.clone(), t.parse().map_err(|e: bel::BelError| CliError::Usage(e.detail()))?))).collect()
+/// The methods `texts` name on `plant`; `decompose=components` stands for the plant's
+/// components ([`Plant::subsystems`]).
+fn methods(plant: &Plant, texts: &[String]) -> CliResult<Vec<(String, Method)>> {
+    let components = plant.subsystems().iter().map(|s| s.join("+")).collect::<Vec<_>>().join("/");
+    texts
+        .iter()
+        .map(|t| {
+            let spelled = t.replace("decompose=components", &format!("decompose={components}"));
+            Ok((t.clone(), spelled.parse().map_err(|e: bel::BelError| CliError::Usage(e.detail()))?))
+        })
+        .collect()
 }
 
 fn rows_for(plant: &Plant, scenarios: &[Scenario], method: &(String, Method)) -> CliResult<DiagnosisRow> {
@@ -119,11 +129,11 @@ fn print(r: &DiagnosisRow) {
 }
 
 pub fn run(a: DiagnosisBenchArgs) -> CliResult<()> {
-    let methods = methods(&a.methods)?;
     let mut rows = Vec::new();
     let start = Instant::now();
     if a.sizes.is_empty() {
         let plant = diagnosis::plant(&PlantConfig { zones: a.zones, ..PlantConfig::default() })?;
+        let methods = methods(&plant, &a.methods)?;
         let scenarios: Vec<Scenario> =
             (1..=a.scenarios as u64).map(|s| Scenario::random(s, a.steps, &plant.config.faults)).collect();
         for m in &methods {
@@ -142,6 +152,7 @@ pub fn run(a: DiagnosisBenchArgs) -> CliResult<()> {
     } else {
         for &zones in &a.sizes {
             let plant = diagnosis::plant(&PlantConfig { zones, ..PlantConfig::default() })?;
+            let methods = methods(&plant, &a.methods)?;
             let scenario = [Scenario { steps: a.steps, ..Scenario::heater_shutdown() }];
             for m in &methods {
                 let r = rows_for(&plant, &scenario, m)?;

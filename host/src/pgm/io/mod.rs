@@ -2,6 +2,7 @@
 //! written) into [`crate::pgm::model`]'s types; readers cap their input by
 //! [`crate::runtime::limits`] and name the file and line in errors.
 
+pub mod answer;
 pub mod bif;
 pub mod cases;
 pub mod hugin;

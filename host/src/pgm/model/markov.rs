@@ -15,6 +15,24 @@ pub struct MarkovNet {
 }
 
 impl MarkovNet {
+    /// A network without tables whose variables and states are named by their indices (a UAI
+    /// model names neither), for answers that go by name.
+    pub fn index_names(&self) -> super::network::BayesNet {
+        super::network::BayesNet {
+            name: String::new(),
+            variables: self
+                .cards
+                .iter()
+                .enumerate()
+                .map(|(v, &c)| super::network::Variable {
+                    name: v.to_string(),
+                    states: (0..c).map(|s| s.to_string()).collect(),
+                })
+                .collect(),
+            cpts: Vec::new(),
+        }
+    }
+
     /// The natural log of the product of the factors at a full assignment, which is how MAP
     /// answers are compared (ties are common). Errors on a wrong length or a state out of range.
     pub fn log_score(&self, states: &[usize]) -> Result<f64> {

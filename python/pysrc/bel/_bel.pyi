@@ -1,0 +1,78 @@
+"""Type stubs of the extension module behind ``bel``."""
+
+from typing import Any, Optional, Sequence, Union
+
+import numpy as np
+import numpy.typing as npt
+
+Evidence = dict[str, Union[str, float, Sequence[float]]]
+
+class BelError(Exception):
+    """An error bel reports (bad input, a size past a limit, a device failure)."""
+
+class Network:
+    """A network read once: BIF, XMLBIF, Hugin .net, UAI or bel's JSON (optionally .gz)."""
+
+    def __init__(self, path: str) -> None: ...
+    @property
+    def kind(self) -> str:
+        """``discrete``, ``clg``, ``augmented`` or ``markov``."""
+    @property
+    def variables(self) -> list[tuple[str, list[str]]]:
+        """The discrete variables in the network's order, each ``(name, states)``."""
+    def infer(
+        self,
+        evidence: Optional[Evidence] = None,
+        *,
+        method: str = "exact",
+        backend: Optional[str] = None,
+        seed: int = 1,
+    ) -> dict[str, Any]:
+        """The posterior as ``bel infer`` prints it: ``log_prob_evidence``, ``marginals``
+        (``{variable: {state: p}}``) and, with continuous nodes, ``continuous``
+        (``{name: {"mean", "variance"}}``). A string is a state, a number a continuous value,
+        a list a likelihood vector. ``method``: ``exact``, ``enumerate:K`` or ``lw:N``."""
+    def infer_batch(
+        self, evidence: npt.NDArray[np.int64], *, backend: Optional[str] = None
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Exact marginals ``[cases, variables, states]`` and log P(e) ``[cases]`` of a discrete
+        network; ``evidence[i, v]`` is a state index or -1. An impossible case has log P(e)
+        ``-inf`` and zero marginals."""
+
+def infer(
+    path: str,
+    evidence: Optional[Evidence] = None,
+    *,
+    method: str = "exact",
+    backend: Optional[str] = None,
+    seed: int = 1,
+) -> dict[str, Any]:
+    """``Network(path).infer(evidence, ...)``."""
+
+def track(
+    model: str,
+    observations: str,
+    *,
+    method: str = "exact",
+    backend: Optional[str] = None,
+    seed: int = 1,
+) -> list[dict[str, Any]]:
+    """Every sequence of an observations CSV through a DBN or hybrid DBN JSON: per sequence
+    ``marginals`` ``[steps, variables, states]``, ``log_likelihood``, ``seconds``, and for a
+    hybrid DBN ``means`` and ``variances`` ``[steps, continuous variables]``."""
+
+def slam(
+    dataset: str = "victoria-park",
+    *,
+    algo: str = "fastslam2",
+    particles: int = 1,
+    seed: int = 1,
+    backend: Optional[str] = None,
+    scans: Optional[int] = None,
+) -> dict[str, Any]:
+    """A SLAM run: ``trajectory`` ``[poses, 4]`` (t, x, y, heading), ``landmarks``
+    ``[landmarks, 2]``, ``rms_gps_m``, ``rms_truth_m``, ``mean_nees``, ``scans``, ``seconds``."""
+
+def quadrature(rule: str, dim: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Nodes ``[n, dim]`` and weights ``[n]`` of ``gh:N``, ``ut3``, ``stroud5`` or ``smolyak:K``
+    for the standard normal."""

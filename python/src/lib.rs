@@ -1,0 +1,428 @@
+//! `bel._bel`, the extension module behind the Python package `bel`: the library's front
+//! doors (`bel::pgm::infer`, `bel::dbn::run`, `bel::dbn::hybrid::run`, `bel::slam::run`,
+//! `bel::quadrature`) with numpy arrays in and out and the GIL released while bel works.
+//! Errors are `bel.BelError` with the message the CLI prints.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use bel::dbn::hybrid::run::{self as hybrid_run, Method as HybridMethod};
+use bel::pgm::infer::junction_tree::JunctionTree;
+use bel::pgm::infer::query::{Answer, How, Method, Options, Query};
+use bel::pgm::io::{answer as answer_json, read_model};
+use bel::pgm::model::Model;
+use bel::pgm::model::evidence::ClgEvidence;
+use bel::slam::run::{Algorithm, RunConfig};
+use bel::{Backend, Engine};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+pyo3::create_exception!(
+    _bel,
+    BelError,
+    PyException,
+    "An error bel reports (bad input, a size past a limit, a device failure), with the CLI's message."
+);
+
+/// An array and one value per row of it: marginals and log P(e), or points and weights.
+type Pair<'py, A> = (Bound<'py, A>, Bound<'py, PyArray1<f64>>);
+
+fn fail(e: bel::BelError) -> PyErr {
+    BelError::new_err(e.to_string())
+}
+
+fn usage(message: String) -> PyErr {
+    fail(bel::BelError::InvalidInput(message))
+}
+
+/// The engine `backend` names (`cpu`, `gpu`, `auto`), `BEL_BACKEND` when `None`.
+fn engine(backend: Option<&str>) -> PyResult<Engine> {
+    let b = match backend {
+        Some(text) => text.parse::<Backend>().map_err(fail)?,
+        None => Backend::from_env().map_err(fail)?,
+    };
+    Engine::new(b).map_err(fail)
+}
+
+/// A JSON value as the Python object `json.loads` makes of it, built directly (a round trip
+/// through JSON text took half of a small query's time).
+fn to_python<'py>(py: Python<'py>, value: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
+    use serde_json::Value;
+    Ok(match value {
+        Value::Null => py.None().into_bound(py),
+        Value::Bool(b) => b.into_pyobject(py)?.to_owned().into_any(),
+        Value::Number(n) => match n.as_i64() {
+            Some(i) => i.into_pyobject(py)?.into_any(),
+            None => n.as_f64().unwrap_or(f64::NAN).into_pyobject(py)?.into_any(),
+        },
+        Value::String(t) => t.into_pyobject(py)?.into_any(),
+        Value::Array(items) => {
+            let list = PyList::empty(py);
+            for item in items {
+                list.append(to_python(py, item)?)?;
+            }
+            list.into_any()
+        }
+        Value::Object(map) => {
+            let dict = PyDict::new(py);
+            for (k, v) in map {
+                dict.set_item(k, to_python(py, v)?)?;
+            }
+            dict.into_any()
+        }
+    })
+}
+
+/// A network read once and reused: `bel.Network(path)` for any format bel reads.
+#[pyclass(frozen, module = "bel._bel")]
+struct Network {
+    model: Arc<Model>,
+    /// A discrete network's junction tree, compiled once for every query on it.
+    tree: Option<Arc<JunctionTree>>,
+    path: String,
+}
+
+/// Evidence from a dict: a string is a discrete state, a number a continuous value, a list of
+/// numbers a likelihood vector over the variable's states (soft evidence).
+fn evidence(dict: Option<&Bound<'_, PyDict>>) -> PyResult<ClgEvidence> {
+    let mut e = ClgEvidence::default();
+    for (k, v) in dict.into_iter().flat_map(|d| d.iter()) {
+        let name: String = k.extract()?;
+        if let Ok(state) = v.extract::<String>() {
+            e.discrete.push((name, state));
+        } else if let Ok(x) = v.extract::<f64>() {
+            e.continuous.push((name, x));
+        } else if let Ok(l) = v.extract::<Vec<f64>>() {
+            e.soft.push((name, l));
+        } else {
+            return Err(usage(format!(
+                "evidence on {name}: give a state name, a number or a list of likelihoods, not {}",
+                v.get_type().name()?
+            )));
+        }
+    }
+    Ok(e)
+}
+
+fn kind(model: &Model) -> &'static str {
+    match model {
+        Model::Discrete(_) => "discrete",
+        Model::Clg(_) => "clg",
+        Model::Augmented(_) => "augmented",
+        Model::Markov(_) => "markov",
+    }
+}
+
+#[pymethods]
+impl Network {
+    #[new]
+    fn new(py: Python<'_>, path: &str) -> PyResult<Network> {
+        let (model, tree) = py
+            .detach(|| {
+                let model = read_model(Path::new(path))?;
+                let tree = match &model {
+                    Model::Discrete(_) => {
+                        Query::new(&model, Method::Exact, Options::default())?.junction_tree().cloned()
+                    }
+                    _ => None,
+                };
+                Ok::<_, bel::BelError>((model, tree))
+            })
+            .map_err(fail)?;
+        Ok(Network { model: Arc::new(model), tree: tree.map(Arc::new), path: path.to_string() })
+    }
+
+    /// `discrete`, `clg`, `augmented` or `markov`.
+    #[getter]
+    fn kind(&self) -> &'static str {
+        kind(&self.model)
+    }
+
+    /// The discrete variables in the network's order, each `(name, [states])` (a UAI model's
+    /// by index).
+    #[getter]
+    fn variables(&self) -> Vec<(String, Vec<String>)> {
+        let net = match &*self.model {
+            Model::Discrete(n) => n.clone(),
+            Model::Clg(n) => n.discrete.clone(),
+            Model::Augmented(n) => n.clg.discrete.clone(),
+            Model::Markov(n) => n.index_names(),
+        };
+        net.variables.into_iter().map(|v| (v.name, v.states)).collect()
+    }
+
+    /// The posterior given `evidence`, as `bel infer` prints it: `log_prob_evidence`,
+    /// `marginals` as `{variable: {state: p}}`, and for continuous nodes `continuous` as
+    /// `{name: {"mean", "variance"}}`. `method`: `exact`, `enumerate:K` or `lw:N`.
+    #[pyo3(signature = (evidence=None, *, method="exact", backend=None, seed=1))]
+    fn infer<'py>(
+        &self,
+        py: Python<'py>,
+        evidence: Option<&Bound<'py, PyDict>>,
+        method: &str,
+        backend: Option<&str>,
+        seed: u64,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let e = self::evidence(evidence)?;
+        let method: Method = method.parse().map_err(fail)?;
+        let engine = engine(backend)?;
+        let (model, tree) = (self.model.clone(), self.tree.clone());
+        let answer = py
+            .detach(|| {
+                let a = match (&tree, method) {
+                    (Some(jt), Method::Exact) if e.continuous.is_empty() => {
+                        let hard: Vec<(&str, &str)> =
+                            e.discrete.iter().map(|(v, s)| (v.as_str(), s.as_str())).collect();
+                        let soft: Vec<(&str, Vec<f64>)> = e.soft.iter().map(|(v, l)| (v.as_str(), l.clone())).collect();
+                        Answer::from_posterior(&jt.calibrate_soft(&hard, &soft)?, How::Exact)
+                    }
+                    _ => Query::new(&model, method, Options { seed, ..Options::default() })?.answer(&engine, &e)?,
+                };
+                Ok(answer_json::answer(&model, method, &a))
+            })
+            .map_err(fail)?;
+        to_python(py, &serde_json::Value::Object(answer))
+    }
+
+    /// Exact marginals of a discrete network for many cases at once: `evidence[i, v]` is the
+    /// observed state index of variable `v` (the network's order) in case `i`, or -1. Returns
+    /// `(marginals, log_prob_evidence)`: `marginals[i, v, s]` (states past a variable's own
+    /// count are 0) and one log P(e) per case, `-inf` (with zero marginals) where the case's
+    /// evidence is impossible. On a GPU engine the cases run in f32, many per dispatch.
+    #[pyo3(signature = (evidence, *, backend=None))]
+    fn infer_batch<'py>(
+        &self,
+        py: Python<'py>,
+        evidence: PyReadonlyArray2<'py, i64>,
+        backend: Option<&str>,
+    ) -> PyResult<Pair<'py, PyArray3<f64>>> {
+        let Model::Discrete(net) = &*self.model else {
+            return Err(usage(format!("{}: infer_batch takes a discrete Bayesian network", self.path)));
+        };
+        let cards: Vec<usize> = net.variables.iter().map(|v| v.states.len()).collect();
+        let shape = evidence.shape();
+        if shape[1] != cards.len() {
+            return Err(usage(format!(
+                "evidence has {} columns for the {} variables of {}",
+                shape[1],
+                cards.len(),
+                self.path
+            )));
+        }
+        let rows = evidence.as_array();
+        let mut cases = Vec::with_capacity(shape[0]);
+        for (i, row) in rows.outer_iter().enumerate() {
+            let mut case = Vec::new();
+            for (v, &s) in row.iter().enumerate() {
+                if s == -1 {
+                    continue;
+                }
+                if s < 0 || s as usize >= cards[v] {
+                    return Err(usage(format!(
+                        "case {i}: state {s} of {} is out of range 0..{} (or -1 for unobserved)",
+                        net.variables[v].name, cards[v]
+                    )));
+                }
+                let mut one_hot = vec![0.0; cards[v]];
+                one_hot[s as usize] = 1.0;
+                case.push((v, one_hot));
+            }
+            cases.push(case);
+        }
+        let engine = engine(backend)?;
+        let jt = self.tree.clone().expect("a discrete network's tree is compiled when it is read");
+        let width = cards.iter().copied().max().unwrap_or(0);
+        let (marginals, logs) = py
+            .detach(|| {
+                let results = jt.calibrate_batch(&engine, &cases)?;
+                let mut flat = vec![0.0; results.len() * cards.len() * width];
+                let mut logs = vec![f64::NEG_INFINITY; results.len()];
+                for (i, r) in results.iter().enumerate() {
+                    let Some(cal) = r else { continue };
+                    logs[i] = cal.log_prob_evidence;
+                    for (v, p) in cal.marginals.iter().enumerate() {
+                        let at = (i * cards.len() + v) * width;
+                        flat[at..at + p.len()].copy_from_slice(p);
+                    }
+                }
+                Ok::<_, bel::BelError>((flat, logs))
+            })
+            .map_err(fail)?;
+        let m = PyArray1::from_vec(py, marginals).reshape([shape[0], cards.len(), width])?;
+        Ok((m, PyArray1::from_vec(py, logs)))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("bel.Network({:?}, kind={:?})", self.path, kind(&self.model))
+    }
+}
+
+/// `bel.infer(path, evidence)`: [`Network::infer`] on the network in `path`.
+#[pyfunction]
+#[pyo3(signature = (path, evidence=None, *, method="exact", backend=None, seed=1))]
+fn infer<'py>(
+    py: Python<'py>,
+    path: &str,
+    evidence: Option<&Bound<'py, PyDict>>,
+    method: &str,
+    backend: Option<&str>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyAny>> {
+    Network::new(py, path)?.infer(py, evidence, method, backend, seed)
+}
+
+/// Steps as an array `[steps, variables, states]` (zero past a variable's state count).
+fn steps_array<'py>(py: Python<'py>, marginals: &[Vec<Vec<f64>>]) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let vars = marginals.first().map_or(0, Vec::len);
+    let width = marginals.iter().flatten().map(Vec::len).max().unwrap_or(0);
+    let mut flat = vec![0.0; marginals.len() * vars * width];
+    for (t, step) in marginals.iter().enumerate() {
+        for (v, p) in step.iter().enumerate() {
+            let at = (t * vars + v) * width;
+            flat[at..at + p.len()].copy_from_slice(p);
+        }
+    }
+    PyArray1::from_vec(py, flat).reshape([marginals.len(), vars, width])
+}
+
+fn rows_array<'py>(py: Python<'py>, rows: &[Vec<f64>]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let width = rows.first().map_or(0, Vec::len);
+    PyArray1::from_vec(py, rows.concat()).reshape([rows.len(), width])
+}
+
+/// Filters every sequence of an observations CSV through a DBN or a hybrid DBN (a DBN JSON
+/// file, with a `continuous` section for a hybrid one; or `bat` / `water`, the seeded DBNs of
+/// `bel track`, tables from `model_seed`). `method`: for a DBN `exact`, `bk[..]`
+/// or `pf:N[:lw]`; for a hybrid DBN `exact`, `hybrid:K[..]`, `prune:K[..]`, `gpb2`, `imm` or
+/// `rbpf:N`, as `bel track` takes them. Returns one dict per sequence: `marginals`
+/// `[steps, variables, states]`, `log_likelihood`, `seconds`, and for a hybrid DBN the
+/// continuous `means` and `variances` `[steps, variables]`.
+#[pyfunction]
+#[pyo3(signature = (model, observations, *, method="exact", backend=None, seed=1, model_seed=2024))]
+fn track<'py>(
+    py: Python<'py>,
+    model: &str,
+    observations: &str,
+    method: &str,
+    backend: Option<&str>,
+    seed: u64,
+    model_seed: u64,
+) -> PyResult<Bound<'py, PyList>> {
+    let builtin = match model {
+        "bat" => Some(bel::dbn::builders::bat(model_seed)),
+        "water" => Some(bel::dbn::builders::water(model_seed)),
+        _ => None,
+    };
+    let text = match builtin {
+        Some(_) => String::new(),
+        None => py.detach(|| bel::pgm::io::source::read_text(Path::new(model))).map_err(fail)?,
+    };
+    let hybrid = serde_json::from_str::<serde_json::Value>(&text).is_ok_and(|v| v.get("continuous").is_some());
+    let engine = engine(backend)?;
+    let out = PyList::empty(py);
+    if hybrid {
+        let net = bel::dbn::json::parse_hybrid(&text, model).map_err(fail)?;
+        let m: HybridMethod = method.parse().map_err(fail)?;
+        let tracks = py
+            .detach(|| {
+                let seqs = bel::dbn::hybrid::sequences::read(&net, Path::new(observations))?;
+                hybrid_run::track_many(&net, &m, &engine, seed, &seqs)
+            })
+            .map_err(fail)?;
+        for t in tracks {
+            let d = PyDict::new(py);
+            d.set_item("marginals", steps_array(py, &t.marginals)?)?;
+            d.set_item("means", rows_array(py, &t.means)?)?;
+            d.set_item("variances", rows_array(py, &t.variances)?)?;
+            d.set_item("log_likelihood", t.log_likelihood)?;
+            d.set_item("seconds", t.seconds)?;
+            out.append(d)?;
+        }
+    } else {
+        let dbn = match builtin {
+            Some(net) => net.map_err(fail)?,
+            None => bel::dbn::json::parse(&text, model).map_err(fail)?,
+        };
+        let m = bel::dbn::Method::parse(&dbn, method).map_err(fail)?;
+        let tracks = py
+            .detach(|| {
+                let seqs = bel::dbn::sequences::read_sequences(&dbn, Path::new(observations))?;
+                seqs.iter().map(|s| bel::dbn::track_with(&dbn, s, &m, &engine, seed)).collect::<bel::Result<Vec<_>>>()
+            })
+            .map_err(fail)?;
+        for t in tracks {
+            let d = PyDict::new(py);
+            d.set_item("marginals", steps_array(py, &t.marginals)?)?;
+            d.set_item("log_likelihood", t.log_likelihood)?;
+            d.set_item("seconds", t.seconds)?;
+            out.append(d)?;
+        }
+    }
+    Ok(out)
+}
+
+/// A SLAM run: `dataset` is `victoria-park` (the bundled data), `sim:SEED`,
+/// `world:DIFFICULTY:SEED` or a folder in the Victoria Park CSV layout; `algo` `fastslam2`,
+/// `fastslam1` or `ekf`. Returns `trajectory` `[poses, 4]` (t, x, y, heading), `landmarks`
+/// `[landmarks, 2]`, `rms_gps_m`, `rms_truth_m` and `mean_nees` (None where the data set has
+/// no GPS or truth), `scans` and `seconds`.
+#[pyfunction]
+#[pyo3(signature = (dataset="victoria-park", *, algo="fastslam2", particles=1, seed=1, backend=None, scans=None))]
+fn slam<'py>(
+    py: Python<'py>,
+    dataset: &str,
+    algo: &str,
+    particles: usize,
+    seed: u64,
+    backend: Option<&str>,
+    scans: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let algorithm: Algorithm = algo.parse().map_err(fail)?;
+    let engine = engine(backend)?;
+    let r = py
+        .detach(|| {
+            // The checkout's bundled data; a folder may be given instead.
+            let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/victoria-park");
+            let mut ds = bel::slam::source::open(dataset, None, &bundled)?;
+            if let Some(n) = scans {
+                ds = ds.first_scans(n);
+            }
+            bel::slam::run::run(&engine, &ds, &RunConfig::new(algorithm, particles, seed), |_, _| {})
+        })
+        .map_err(fail)?;
+    let d = PyDict::new(py);
+    let traj: Vec<Vec<f64>> = r.trajectory.iter().map(|(t, p)| vec![*t, p[0], p[1], p[2]]).collect();
+    d.set_item("trajectory", rows_array(py, &traj)?)?;
+    let lms: Vec<Vec<f64>> = r.landmarks.iter().map(|l| l.xy.to_vec()).collect();
+    d.set_item("landmarks", rows_array(py, &lms)?)?;
+    d.set_item("rms_gps_m", r.gps_fit.as_ref().map(|f| f.rms_m))?;
+    d.set_item("rms_truth_m", r.rms_truth_m)?;
+    d.set_item("mean_nees", r.mean_nees)?;
+    d.set_item("scans", r.scans)?;
+    d.set_item("seconds", r.seconds)?;
+    Ok(d)
+}
+
+/// The nodes and weights of a quadrature rule for the standard normal in `dim` dimensions:
+/// `gh:N` (Gauss-Hermite, N points per dimension), `ut3`, `stroud5` or `smolyak:K`, as
+/// `bel infer --rule` takes them. Returns `(points [n, dim], weights [n])`.
+#[pyfunction]
+fn quadrature<'py>(py: Python<'py>, rule: &str, dim: usize) -> PyResult<Pair<'py, PyArray2<f64>>> {
+    let rule: bel::quadrature::Rule = rule.parse().map_err(fail)?;
+    let (points, weights) = py.detach(|| rule.points_and_weights(dim)).map_err(fail)?;
+    let n = points.len();
+    Ok((PyArray1::from_vec(py, points.concat()).reshape([n, dim])?, PyArray1::from_vec(py, weights)))
+}
+
+#[pymodule]
+fn _bel(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("BelError", m.py().get_type::<BelError>())?;
+    m.add_class::<Network>()?;
+    m.add_function(wrap_pyfunction!(infer, m)?)?;
+    m.add_function(wrap_pyfunction!(track, m)?)?;
+    m.add_function(wrap_pyfunction!(slam, m)?)?;
+    m.add_function(wrap_pyfunction!(quadrature, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,159 @@
+"""The Python module against the ``bel`` CLI and against pyAgrum, on the bundled data."""
+
+import json
+import math
+import os
+import subprocess
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bel
+
+ROOT = Path(__file__).resolve().parents[2]
+NETS = ROOT / "data" / "bayesian-networks"
+
+
+def cli():
+    """The bel binary of this checkout (BEL_BIN, else target/release, else target/debug)."""
+    for candidate in [os.environ.get("BEL_BIN"), ROOT / "target/release/bel", ROOT / "target/debug/bel"]:
+        if candidate and Path(candidate).exists():
+            return str(candidate)
+    pytest.fail("no bel binary: cargo build --release first (or set BEL_BIN)")
+
+
+def run_cli(*args):
+    out = subprocess.run([cli(), *map(str, args)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def close(a, b, tol):
+    """Nested dicts of numbers equal within tol."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(close(a[k], b[k], tol) for k in a)
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return abs(a - b) <= tol
+    return a == b
+
+
+def test_infer_is_the_clis_answer():
+    for net, evidence in [("asia.bif", {"xray": "yes", "smoke": "yes"}), ("alarm.bif", {"HR": "HIGH"})]:
+        mine = bel.infer(str(NETS / net), evidence)
+        flags = ",".join(f"{k}={v}" for k, v in evidence.items())
+        theirs = json.loads(run_cli("infer", NETS / net, "--evidence", flags))
+        assert close(mine, theirs, 1e-12), (net, mine, theirs)
+
+
+def test_a_clg_network_answers_with_its_moments():
+    path = NETS / "clg" / "incinerator.json"
+    mine = bel.infer(str(path))
+    theirs = json.loads(run_cli("infer", path))
+    assert close(mine, theirs, 1e-12)
+    assert mine["continuous"], "a CLG network has continuous nodes"
+
+
+def test_marginals_agree_with_pyagrum():
+    gum = pytest.importorskip("pyagrum")
+    for net, evidence in [("alarm.bif", {"HR": "HIGH", "SAO2": "LOW"}), ("insurance.bif", {"Age": "Adolescent", "DrivQuality": "Poor"})]:
+        mine = bel.infer(str(NETS / net), evidence)
+        bn = gum.loadBN(str(NETS / net))
+        ie = gum.LazyPropagation(bn)
+        ie.setEvidence(evidence)
+        ie.makeInference()
+        # pyAgrum's BIF reader rounds CPT entries by up to 3e-8.
+        assert abs(math.log(ie.evidenceProbability()) - mine["log_prob_evidence"]) < 1e-5
+        for name, states in mine["marginals"].items():
+            posterior = ie.posterior(name)
+            labels = list(bn.variable(name).labels())
+            for s, p in states.items():
+                assert abs(posterior[labels.index(s)] - p) < 1e-6, (net, name, s)
+
+
+def test_a_batch_equals_its_cases_one_by_one():
+    net = bel.Network(str(NETS / "alarm.bif"))
+    rng = np.random.default_rng(7)
+    cards = [len(states) for _, states in net.variables]
+    evidence = np.full((40, len(cards)), -1, dtype=np.int64)
+    for i in range(40):
+        for v in rng.choice(len(cards), size=4, replace=False):
+            evidence[i, v] = rng.integers(cards[v])
+    marginals, log_p = net.infer_batch(evidence, backend="cpu")
+    assert marginals.shape == (40, len(cards), max(cards)) and log_p.shape == (40,)
+    names = [n for n, _ in net.variables]
+    for i in range(0, 40, 7):
+        one = net.infer({names[v]: net.variables[v][1][s] for v, s in enumerate(evidence[i]) if s >= 0})
+        assert abs(one["log_prob_evidence"] - log_p[i]) < 1e-9
+        for v, (name, states) in enumerate(net.variables):
+            assert np.allclose([one["marginals"][name][s] for s in states], marginals[i, v, : len(states)], atol=1e-12)
+
+
+def test_bad_input_raises_the_clis_message():
+    with pytest.raises(bel.BelError) as e:
+        bel.infer(str(NETS / "asia.bif"), {"xray": "maybe"})
+    out = subprocess.run([cli(), "infer", NETS / "asia.bif", "--evidence", "xray=maybe"], capture_output=True, text=True)
+    assert out.returncode != 0
+    assert str(e.value) in out.stderr
+    with pytest.raises(bel.BelError, match="no such file|No such file|cannot read|not found"):
+        bel.Network(str(NETS / "missing.bif"))
+    with pytest.raises(bel.BelError):
+        bel.Network(str(NETS / "alarm.bif")).infer_batch(np.zeros((2, 3), dtype=np.int64))
+
+
+def test_hybrid_tracking_is_the_clis(tmp_path):
+    model = NETS / "dbn" / "two_tanks.json"
+    obs = tmp_path / "obs.csv"
+    run_cli("sample", model, "--steps", "8", "--sequences", "2", "--seed", "4", "--out", obs)
+    tracks = bel.track(str(model), str(obs), method="hybrid:5")
+    out = tmp_path / "out"
+    run_cli("track", model, obs, "--method", "hybrid:5", "--out", out)
+    rows = [line.split(",") for line in (out / "posteriors.csv").read_text().splitlines()[1:]]
+    assert len(tracks) == 2
+    variables = [name for name in json.loads(model.read_text())["variables"]]
+    for seq, step, var, state, p, *_ in rows:
+        if state == "fault":
+            names = [v["name"] for v in variables]
+            assert abs(tracks[int(seq)]["marginals"][int(step), names.index(var), 1] - float(p)) < 1e-12
+    assert tracks[0]["means"].shape == (8, 4)
+
+
+def test_a_dbn_tracks_like_the_cli(tmp_path):
+    obs = tmp_path / "obs.csv"
+    run_cli("sample", "bat", "--steps", "30", "--seed", "2", "--out", obs)
+    out = tmp_path / "out"
+    run_cli("track", "bat", obs, "--method", "bk:ff", "--out", out)
+    mine = bel.track("bat", str(obs), method="bk:ff")[0]
+    assert mine["marginals"].shape[:2] == (30, 28)
+    assert np.allclose(mine["marginals"].sum(axis=2), 1.0)
+    cli_metrics = json.loads((out / "metrics.json").read_text())
+    assert abs(cli_metrics["log_likelihood"] - mine["log_likelihood"]) < 1e-9
+
+
+def test_slam_returns_arrays_and_the_clis_error():
+    r = bel.slam("sim:1", algo="ekf", scans=150, backend="cpu")
+    assert r["trajectory"].shape == (150, 4) and r["landmarks"].shape[1] == 2
+    assert r["rms_truth_m"] is not None and r["rms_truth_m"] < 1.0
+    with pytest.raises(bel.BelError, match="integer seed"):
+        bel.slam("sim:x")
+
+
+def test_quadrature_integrates_the_standard_normal():
+    points, weights = bel.quadrature("gh:5", 2)
+    assert points.shape == (25, 2) and abs(weights.sum() - 1.0) < 1e-12
+    assert abs((weights * points[:, 0] ** 2).sum() - 1.0) < 1e-12
+    assert abs((weights * points[:, 0] ** 4).sum() - 3.0) < 1e-10
+    with pytest.raises(bel.BelError, match="unknown rule"):
+        bel.quadrature("gh:0", 2)
+
+
+def test_threads_run_bel_at_once():
+    net = bel.Network(str(NETS / "alarm.bif"))
+    results = []
+    threads = [threading.Thread(target=lambda: results.append(net.infer({"HR": "LOW"}))) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(results) == 4 and all(r == results[0] for r in results)
