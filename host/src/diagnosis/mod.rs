@@ -75,6 +75,24 @@ mod tests {
     }
 
     #[test]
+    fn healthy_readings_that_happen_to_agree_are_not_a_stuck_thermocouple() {
+        // Two fault-free runs of the 200-scenario bench where hybrid:3 took two close
+        // successive readings of the middle thermocouple for a stuck one (P = 0.93 at step
+        // 15, 0.83 at step 2) while the stuck model allowed 0.1 °C of noise.
+        let p = plant(&PlantConfig::default()).unwrap();
+        let v = p.config.faults.iter().position(|f| *f == Fault::Thermocouple).unwrap();
+        for (seed, through) in [(66, 17), (93, 4)] {
+            let s = Scenario::random(seed, 30, &p.config.faults);
+            assert!(s.faults.is_empty(), "{}", s.name);
+            let seq = simulate(&p, &s, seed).unwrap();
+            let t = track(&p.net, &"hybrid:3:succ=8".parse().unwrap(), &Engine::cpu(), 1, &seq.evidence[..through])
+                .unwrap();
+            let worst = t.marginals.iter().map(|m| m[v][1]).fold(0.0, f64::max);
+            assert!(worst < 0.5, "seed {seed}: P(thermocouple stuck) reached {worst}");
+        }
+    }
+
+    #[test]
     fn every_standard_fault_is_found_and_isolated() {
         let p = small();
         for s in Scenario::standard(24) {

@@ -195,6 +195,12 @@ const FCO2_SET: f64 = 1.0;
 const FH2_SET: f64 = 3.0;
 const FLOW_LAG: f64 = 0.2;
 const PRESSURE_BIAS: f64 = 15.0;
+/// A stuck thermocouple repeats its last reading to within 1e-5 °C (a stuck digitised
+/// reading repeats exactly). With a looser 0.1 °C, two successive healthy readings that
+/// happened to agree that closely read as a stuck sensor: 3 of the 4 false alarms of hybrid:3
+/// on 200 scenarios (one pair agreed to 0.0006 °C, which 0.001 °C would still have taken for
+/// a stuck sensor).
+const STUCK_VARIANCE: f64 = 1e-10;
 /// The node pressures' noise variance (kPa²) about the loop's state, in the model and the
 /// simulator alike.
 pub const PRESSURE_VARIANCE: f64 = 0.25;
@@ -423,7 +429,11 @@ pub fn plant(config: &PlantConfig) -> Result<Plant> {
         let (t, y) = (zone(z), thermocouple(z));
         let cpd = if z == mid {
             b.cpd(&[f(Fault::Thermocouple)], &[&ym], &[&tm], |r| {
-                if r.on(Fault::Thermocouple) { lg(0.0, vec![1.0, 0.0], 0.01) } else { lg(0.0, vec![0.0, 1.0], 4.0) }
+                if r.on(Fault::Thermocouple) {
+                    lg(0.0, vec![1.0, 0.0], STUCK_VARIANCE)
+                } else {
+                    lg(0.0, vec![0.0, 1.0], 4.0)
+                }
             })
         } else {
             read(&t, 4.0)
@@ -532,7 +542,8 @@ mod tests {
         let text = write_hybrid(&p.net, None).unwrap();
         assert_eq!(parse_hybrid(&text, "rwgs.json").unwrap(), p.net);
         let bundled = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/bayesian-networks/dbn/rwgs.json");
-        assert_eq!(crate::dbn::json::read_hybrid(std::path::Path::new(bundled)).unwrap(), p.net);
+        let read = crate::dbn::json::read_hybrid(std::path::Path::new(bundled)).unwrap();
+        assert!(read == p.net, "data/bayesian-networks/dbn/rwgs.json is not the builder's plant: regenerate it");
         let small = plant(&PlantConfig { zones: 5, ..PlantConfig::reduced() }).unwrap();
         assert_eq!((small.net.discrete.variables.len(), small.net.continuous.len()), (2, 32));
     }
