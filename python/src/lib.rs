@@ -292,9 +292,36 @@ fn rows_array<'py>(py: Python<'py>, rows: &[Vec<f64>]) -> PyResult<Bound<'py, Py
     PyArray1::from_vec(py, rows.concat()).reshape([rows.len(), width])
 }
 
+/// A temporal model: a DBN or a hybrid DBN.
+enum Temporal {
+    Discrete(bel::dbn::Dbn),
+    Hybrid(bel::dbn::hybrid::HybridDbn),
+}
+
+/// The temporal model `model` names: a DBN JSON file (a hybrid one with a `continuous`
+/// section), `bat` / `water` (seeded tables from `model_seed`) or `rwgs` (the diagnosis plant).
+fn temporal(py: Python<'_>, model: &str, model_seed: u64) -> PyResult<Temporal> {
+    py.detach(|| -> bel::Result<Temporal> {
+        Ok(match model {
+            "bat" => Temporal::Discrete(bel::dbn::builders::bat(model_seed)?),
+            "water" => Temporal::Discrete(bel::dbn::builders::water(model_seed)?),
+            "rwgs" => Temporal::Hybrid(bel::diagnosis::plant(&bel::diagnosis::PlantConfig::default())?.net),
+            path => {
+                let text = bel::pgm::io::source::read_text(Path::new(path))?;
+                if serde_json::from_str::<serde_json::Value>(&text).is_ok_and(|v| v.get("continuous").is_some()) {
+                    Temporal::Hybrid(bel::dbn::json::parse_hybrid(&text, path)?)
+                } else {
+                    Temporal::Discrete(bel::dbn::json::parse(&text, path)?)
+                }
+            }
+        })
+    })
+    .map_err(fail)
+}
+
 /// Filters every sequence of an observations CSV through a DBN or a hybrid DBN (a DBN JSON
-/// file, with a `continuous` section for a hybrid one; or `bat` / `water`, the seeded DBNs of
-/// `bel track`, tables from `model_seed`). `method`: for a DBN `exact`, `bk[..]`
+/// file, with a `continuous` section for a hybrid one; `bat` / `water`, the seeded DBNs of
+/// `bel track`, tables from `model_seed`; or `rwgs`, the diagnosis plant). `method`: for a DBN `exact`, `bk[..]`
 /// or `pf:N[:lw]`; for a hybrid DBN `exact`, `hybrid:K[..]`, `prune:K[..]`, `gpb2`, `imm` or
 /// `rbpf:N`, as `bel track` takes them. Returns one dict per sequence: `marginals`
 /// `[steps, variables, states]`, `log_likelihood`, `seconds`, and for a hybrid DBN the
@@ -310,57 +337,79 @@ fn track<'py>(
     seed: u64,
     model_seed: u64,
 ) -> PyResult<Bound<'py, PyList>> {
-    let builtin = match model {
-        "bat" => Some(bel::dbn::builders::bat(model_seed)),
-        "water" => Some(bel::dbn::builders::water(model_seed)),
-        _ => None,
-    };
-    let text = match builtin {
-        Some(_) => String::new(),
-        None => py.detach(|| bel::pgm::io::source::read_text(Path::new(model))).map_err(fail)?,
-    };
-    let hybrid = serde_json::from_str::<serde_json::Value>(&text).is_ok_and(|v| v.get("continuous").is_some());
+    let net = temporal(py, model, model_seed)?;
     let engine = engine(backend)?;
     let out = PyList::empty(py);
-    if hybrid {
-        let net = bel::dbn::json::parse_hybrid(&text, model).map_err(fail)?;
-        let m: HybridMethod = method.parse().map_err(fail)?;
-        let tracks = py
-            .detach(|| {
-                let seqs = bel::dbn::hybrid::sequences::read(&net, Path::new(observations))?;
-                hybrid_run::track_many(&net, &m, &engine, seed, &seqs)
-            })
-            .map_err(fail)?;
-        for t in tracks {
-            let d = PyDict::new(py);
-            d.set_item("marginals", steps_array(py, &t.marginals)?)?;
-            d.set_item("means", rows_array(py, &t.means)?)?;
-            d.set_item("variances", rows_array(py, &t.variances)?)?;
-            d.set_item("log_likelihood", t.log_likelihood)?;
-            d.set_item("seconds", t.seconds)?;
-            out.append(d)?;
+    match net {
+        Temporal::Hybrid(net) => {
+            let m: HybridMethod = method.parse().map_err(fail)?;
+            let tracks = py
+                .detach(|| {
+                    let seqs = bel::dbn::hybrid::sequences::read(&net, Path::new(observations))?;
+                    hybrid_run::track_many(&net, &m, &engine, seed, &seqs)
+                })
+                .map_err(fail)?;
+            for t in tracks {
+                let d = PyDict::new(py);
+                d.set_item("marginals", steps_array(py, &t.marginals)?)?;
+                d.set_item("means", rows_array(py, &t.means)?)?;
+                d.set_item("variances", rows_array(py, &t.variances)?)?;
+                d.set_item("log_likelihood", t.log_likelihood)?;
+                d.set_item("seconds", t.seconds)?;
+                out.append(d)?;
+            }
         }
-    } else {
-        let dbn = match builtin {
-            Some(net) => net.map_err(fail)?,
-            None => bel::dbn::json::parse(&text, model).map_err(fail)?,
-        };
-        let m = bel::dbn::Method::parse(&dbn, method).map_err(fail)?;
-        let tracks = py
-            .detach(|| {
-                let seqs = bel::dbn::sequences::read_sequences(&dbn, Path::new(observations))?;
-                seqs.iter().map(|s| bel::dbn::track_with(&dbn, s, &m, &engine, seed)).collect::<bel::Result<Vec<_>>>()
-            })
-            .map_err(fail)?;
-        for t in tracks {
-            let d = PyDict::new(py);
-            d.set_item("marginals", steps_array(py, &t.marginals)?)?;
-            d.set_item("log_likelihood", t.log_likelihood)?;
-            d.set_item("seconds", t.seconds)?;
-            out.append(d)?;
+        Temporal::Discrete(dbn) => {
+            let m = bel::dbn::Method::parse(&dbn, method).map_err(fail)?;
+            let tracks = py
+                .detach(|| {
+                    let seqs = bel::dbn::sequences::read_sequences(&dbn, Path::new(observations))?;
+                    seqs.iter()
+                        .map(|s| bel::dbn::track_with(&dbn, s, &m, &engine, seed))
+                        .collect::<bel::Result<Vec<_>>>()
+                })
+                .map_err(fail)?;
+            for t in tracks {
+                let d = PyDict::new(py);
+                d.set_item("marginals", steps_array(py, &t.marginals)?)?;
+                d.set_item("log_likelihood", t.log_likelihood)?;
+                d.set_item("seconds", t.seconds)?;
+                out.append(d)?;
+            }
         }
     }
     Ok(out)
+}
+
+/// A sequence of `steps` slices drawn from a DBN or hybrid DBN (as [`track`] names them),
+/// every variable included: `discrete` `[steps, variables]` state indices with
+/// `discrete_names`, and for a hybrid DBN `continuous` `[steps, variables]` with
+/// `continuous_names`. The draws are `bel sample --all`'s for the same seed.
+#[pyfunction]
+#[pyo3(signature = (model, steps, *, seed=1, model_seed=2024))]
+fn sample<'py>(py: Python<'py>, model: &str, steps: usize, seed: u64, model_seed: u64) -> PyResult<Bound<'py, PyDict>> {
+    let net = temporal(py, model, model_seed)?;
+    let d = PyDict::new(py);
+    let states = |rows: Vec<Vec<usize>>, width: usize| -> PyResult<Bound<'py, PyArray2<i64>>> {
+        let flat: Vec<i64> = rows.concat().into_iter().map(|s| s as i64).collect();
+        PyArray1::from_vec(py, flat).reshape([rows.len(), width])
+    };
+    match net {
+        Temporal::Discrete(dbn) => {
+            let rows = py.detach(|| dbn.sample(seed, steps)).map_err(fail)?;
+            d.set_item("discrete", states(rows, dbn.variables.len())?)?;
+            d.set_item("discrete_names", dbn.variables.iter().map(|v| v.name.clone()).collect::<Vec<_>>())?;
+        }
+        Temporal::Hybrid(net) => {
+            let run = py.detach(|| net.sample(seed, steps)).map_err(fail)?;
+            let (discrete, continuous): (Vec<Vec<usize>>, Vec<Vec<f64>>) = run.into_iter().unzip();
+            d.set_item("discrete", states(discrete, net.discrete.variables.len())?)?;
+            d.set_item("discrete_names", net.discrete.variables.iter().map(|v| v.name.clone()).collect::<Vec<_>>())?;
+            d.set_item("continuous", rows_array(py, &continuous)?)?;
+            d.set_item("continuous_names", net.continuous.iter().map(|c| c.name.clone()).collect::<Vec<_>>())?;
+        }
+    }
+    Ok(d)
 }
 
 /// A SLAM run: `dataset` is `victoria-park` (the bundled data), `sim:SEED`,
@@ -422,6 +471,7 @@ fn _bel(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Network>()?;
     m.add_function(wrap_pyfunction!(infer, m)?)?;
     m.add_function(wrap_pyfunction!(track, m)?)?;
+    m.add_function(wrap_pyfunction!(sample, m)?)?;
     m.add_function(wrap_pyfunction!(slam, m)?)?;
     m.add_function(wrap_pyfunction!(quadrature, m)?)?;
     Ok(())

@@ -131,6 +131,24 @@ def test_a_dbn_tracks_like_the_cli(tmp_path):
     assert abs(cli_metrics["log_likelihood"] - mine["log_likelihood"]) < 1e-9
 
 
+def test_samples_are_the_clis_draws(tmp_path):
+    model = NETS / "dbn" / "two_tanks.json"
+    out = tmp_path / "all.csv"
+    run_cli("sample", model, "--all", "--steps", "6", "--seed", "3", "--out", out)
+    lines = out.read_text().splitlines()
+    header, rows = lines[0].split(","), [line.split(",") for line in lines[1:]]
+    mine = bel.sample(str(model), 6, seed=3)
+    assert mine["discrete"].shape == (6, 5) and mine["continuous"].shape == (6, 4)
+    for t, row in enumerate(rows):
+        for c, name in enumerate(mine["continuous_names"]):
+            assert float(row[header.index(name)]) == mine["continuous"][t, c]
+        states = json.loads(model.read_text())["variables"]
+        for v, name in enumerate(mine["discrete_names"]):
+            assert row[header.index(name)] == states[v]["states"][mine["discrete"][t, v]]
+    bat = bel.sample("bat", 10, seed=2)
+    assert bat["discrete"].shape == (10, 28) and "continuous" not in bat
+
+
 def test_slam_returns_arrays_and_the_clis_error():
     r = bel.slam("sim:1", algo="ekf", scans=150, backend="cpu")
     assert r["trajectory"].shape == (150, 4) and r["landmarks"].shape[1] == 2

@@ -56,10 +56,17 @@ def track(
     method: str = "exact",
     backend: Optional[str] = None,
     seed: int = 1,
+    model_seed: int = 2024,
 ) -> list[dict[str, Any]]:
     """Every sequence of an observations CSV through a DBN or hybrid DBN JSON: per sequence
     ``marginals`` ``[steps, variables, states]``, ``log_likelihood``, ``seconds``, and for a
     hybrid DBN ``means`` and ``variances`` ``[steps, continuous variables]``."""
+
+def sample(model: str, steps: int, *, seed: int = 1, model_seed: int = 2024) -> dict[str, Any]:
+    """A sequence from a DBN or hybrid DBN (a JSON file, ``bat``, ``water`` or ``rwgs``), every
+    variable: ``discrete`` ``[steps, variables]`` state indices and ``discrete_names``, and for
+    a hybrid DBN ``continuous`` ``[steps, variables]`` and ``continuous_names``; the draws of
+    ``bel sample --all`` with the same seed."""
 
 def slam(
     dataset: str = "victoria-park",
