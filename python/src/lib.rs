@@ -412,6 +412,42 @@ fn sample<'py>(py: Python<'py>, model: &str, steps: usize, seed: u64, model_seed
     Ok(d)
 }
 
+/// EM from partially observed sequences (an observations CSV, a `sequence` column separating
+/// several) on a DBN's structure (as [`track`] names it), from CPTs drawn with `seed`: batch
+/// EM, or stepwise online EM with `online`. Returns `model` (the learned DBN as bel's JSON, what
+/// `bel learn` writes; `bel.track` reads it back from a file), `log_likelihood` (one entry per
+/// iteration and one after the last) and `sequences`.
+#[pyfunction]
+#[pyo3(signature = (model, observations, *, iterations=100, online=false, seed=1, model_seed=2024))]
+fn learn<'py>(
+    py: Python<'py>,
+    model: &str,
+    observations: &str,
+    iterations: usize,
+    online: bool,
+    seed: u64,
+    model_seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    use bel::dbn::em::{EmOptions, batch_em, online_em, random_cpts};
+    let Temporal::Discrete(structure) = temporal(py, model, model_seed)? else {
+        return Err(usage(format!("{model}: EM learns a discrete DBN's CPTs, not a hybrid DBN's")));
+    };
+    let (text, logs, count) = py
+        .detach(|| {
+            let data = bel::dbn::sequences::read_sequences(&structure, Path::new(observations))?;
+            let init = random_cpts(&structure, seed)?;
+            let opts = EmOptions { iterations, ..EmOptions::default() };
+            let r = if online { online_em(&init, &data, &opts)? } else { batch_em(&init, &data, &opts)? };
+            Ok::<_, bel::BelError>((bel::dbn::json::write(&r.dbn, None)?, r.log_likelihood, data.len()))
+        })
+        .map_err(fail)?;
+    let d = PyDict::new(py);
+    d.set_item("model", text)?;
+    d.set_item("log_likelihood", PyArray1::from_vec(py, logs))?;
+    d.set_item("sequences", count)?;
+    Ok(d)
+}
+
 /// A SLAM run: `dataset` is `victoria-park` (the bundled data), `sim:SEED`,
 /// `world:DIFFICULTY:SEED` or a folder in the Victoria Park CSV layout; `algo` `fastslam2`,
 /// `fastslam1` or `ekf`. Returns `trajectory` `[poses, 4]` (t, x, y, heading), `landmarks`
@@ -472,6 +508,7 @@ fn _bel(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(infer, m)?)?;
     m.add_function(wrap_pyfunction!(track, m)?)?;
     m.add_function(wrap_pyfunction!(sample, m)?)?;
+    m.add_function(wrap_pyfunction!(learn, m)?)?;
     m.add_function(wrap_pyfunction!(slam, m)?)?;
     m.add_function(wrap_pyfunction!(quadrature, m)?)?;
     Ok(())

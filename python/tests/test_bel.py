@@ -149,6 +149,19 @@ def test_samples_are_the_clis_draws(tmp_path):
     assert bat["discrete"].shape == (10, 28) and "continuous" not in bat
 
 
+def test_learning_is_the_clis(tmp_path):
+    obs = tmp_path / "obs.csv"
+    run_cli("sample", "water", "--steps", "60", "--sequences", "3", "--seed", "5", "--out", obs)
+    learned = tmp_path / "learned.json"
+    cli = json.loads(run_cli("learn", "water", obs, "--out", learned, "--iterations", "20"))
+    mine = bel.learn("water", str(obs), iterations=20)
+    assert mine["sequences"] == cli["sequences"] == 3
+    assert np.allclose(mine["log_likelihood"], cli["log_likelihood"], rtol=0, atol=1e-9)
+    assert json.loads(mine["model"])["variables"] == json.loads(learned.read_text())["variables"]
+    with pytest.raises(bel.BelError, match="hybrid"):
+        bel.learn(str(NETS / "dbn" / "two_tanks.json"), str(obs))
+
+
 def test_slam_returns_arrays_and_the_clis_error():
     r = bel.slam("sim:1", algo="ekf", scans=150, backend="cpu")
     assert r["trajectory"].shape == (150, 4) and r["landmarks"].shape[1] == 2

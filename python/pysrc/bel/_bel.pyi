@@ -68,6 +68,19 @@ def sample(model: str, steps: int, *, seed: int = 1, model_seed: int = 2024) -> 
     a hybrid DBN ``continuous`` ``[steps, variables]`` and ``continuous_names``; the draws of
     ``bel sample --all`` with the same seed."""
 
+def learn(
+    model: str,
+    observations: str,
+    *,
+    iterations: int = 100,
+    online: bool = False,
+    seed: int = 1,
+    model_seed: int = 2024,
+) -> dict[str, Any]:
+    """EM on a DBN's structure from an observations CSV: ``model`` (the learned DBN as bel's
+    JSON text, what ``bel learn`` writes), ``log_likelihood`` (per iteration, then final) and
+    ``sequences``."""
+
 def slam(
     dataset: str = "victoria-park",
     *,
