@@ -448,6 +448,48 @@ fn learn<'py>(
     Ok(d)
 }
 
+/// Correlated-correspondence registration of the model mesh onto the scan mesh (PLY, OBJ or
+/// OFF), as `bel register` runs it with `samples` MRF nodes (default: `bel register`'s).
+/// Returns `correspondence` `[model vertices]` (the scan vertex of each, -1 where the scan
+/// lacks it), `deformed` `[model vertices, 3]` (the model moved into the scan's pose),
+/// `completed` `[vertices, 3]` and `completed_faces` `[faces, 3]` (the scan with its missing
+/// surface filled in), `energy` and `bp_iterations`.
+#[pyfunction]
+#[pyo3(signature = (model, scan, *, samples=None, backend=None))]
+fn register<'py>(
+    py: Python<'py>,
+    model: &str,
+    scan: &str,
+    samples: Option<usize>,
+    backend: Option<&str>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use bel::registration::{CorrelatedParams, register};
+    let engine = engine(backend)?;
+    let read =
+        |path: &str| bel::geometry::read_mesh(path).map_err(|e| bel::BelError::InvalidInput(format!("{path}: {e}")));
+    let r = py
+        .detach(|| {
+            let (m, s) = (read(model)?, read(scan)?);
+            let defaults = CorrelatedParams::default();
+            let params = CorrelatedParams { samples: samples.unwrap_or(defaults.samples), ..defaults };
+            register(&engine, &m, &s, &params)
+        })
+        .map_err(fail)?;
+    let points = |mesh: &bel::geometry::TriMesh| -> Vec<Vec<f64>> {
+        mesh.vertices.iter().map(|v| vec![f64::from(v.x), f64::from(v.y), f64::from(v.z)]).collect()
+    };
+    let d = PyDict::new(py);
+    let correspondence: Vec<i64> = r.correspondence.iter().map(|c| c.map_or(-1, i64::from)).collect();
+    d.set_item("correspondence", PyArray1::from_vec(py, correspondence))?;
+    d.set_item("deformed", rows_array(py, &points(&r.deformed))?)?;
+    d.set_item("completed", rows_array(py, &points(&r.completed))?)?;
+    let faces: Vec<i64> = r.completed.faces.iter().flatten().map(|&v| i64::from(v)).collect();
+    d.set_item("completed_faces", PyArray1::from_vec(py, faces).reshape([r.completed.faces.len(), 3])?)?;
+    d.set_item("energy", r.energy)?;
+    d.set_item("bp_iterations", r.bp_iterations)?;
+    Ok(d)
+}
+
 /// A SLAM run: `dataset` is `victoria-park` (the bundled data), `sim:SEED`,
 /// `world:DIFFICULTY:SEED` or a folder in the Victoria Park CSV layout; `algo` `fastslam2`,
 /// `fastslam1` or `ekf`. Returns `trajectory` `[poses, 4]` (t, x, y, heading), `landmarks`
@@ -509,6 +551,7 @@ fn _bel(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(track, m)?)?;
     m.add_function(wrap_pyfunction!(sample, m)?)?;
     m.add_function(wrap_pyfunction!(learn, m)?)?;
+    m.add_function(wrap_pyfunction!(register, m)?)?;
     m.add_function(wrap_pyfunction!(slam, m)?)?;
     m.add_function(wrap_pyfunction!(quadrature, m)?)?;
     Ok(())

@@ -162,6 +162,20 @@ def test_learning_is_the_clis(tmp_path):
         bel.learn(str(NETS / "dbn" / "two_tanks.json"), str(obs))
 
 
+def test_registration_is_the_clis(tmp_path):
+    meshes = ROOT / "data" / "registration" / "meshes" / "finger"
+    out = tmp_path / "reg"
+    run_cli("register", meshes / "finger0.ply", meshes / "finger1.ply", "--samples", "100", "--backend", "cpu", "--out", out)
+    mine = bel.register(str(meshes / "finger0.ply"), str(meshes / "finger1.ply"), samples=100, backend="cpu")
+    rows = [line.split(",") for line in (out / "correspondences.csv").read_text().splitlines()[1:]]
+    assert len(rows) == len(mine["correspondence"]) == mine["deformed"].shape[0]
+    for model_vertex, scan_vertex in rows:
+        assert mine["correspondence"][int(model_vertex)] == (int(scan_vertex) if scan_vertex else -1)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert abs(metrics["energy"] - mine["energy"]) <= 1e-9 * max(1.0, abs(metrics["energy"]))
+    assert mine["completed_faces"].shape[1] == 3 and mine["completed"].shape[1] == 3
+
+
 def test_slam_returns_arrays_and_the_clis_error():
     r = bel.slam("sim:1", algo="ekf", scans=150, backend="cpu")
     assert r["trajectory"].shape == (150, 4) and r["landmarks"].shape[1] == 2

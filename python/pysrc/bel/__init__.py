@@ -12,6 +12,6 @@ prints. ``backend`` is ``"cpu"``, ``"gpu"`` or ``"auto"`` (default: ``BEL_BACKEN
     0.4888
 """
 
-from ._bel import BelError, Network, infer, learn, quadrature, sample, slam, track
+from ._bel import BelError, Network, infer, learn, quadrature, register, sample, slam, track
 
-__all__ = ["BelError", "Network", "infer", "learn", "quadrature", "sample", "slam", "track"]
+__all__ = ["BelError", "Network", "infer", "learn", "quadrature", "register", "sample", "slam", "track"]

@@ -81,6 +81,14 @@ def learn(
     JSON text, what ``bel learn`` writes), ``log_likelihood`` (per iteration, then final) and
     ``sequences``."""
 
+def register(
+    model: str, scan: str, *, samples: Optional[int] = None, backend: Optional[str] = None
+) -> dict[str, Any]:
+    """Correlated-correspondence registration of a model mesh onto a scan (PLY, OBJ, OFF):
+    ``correspondence`` ``[model vertices]`` (-1 where the scan lacks one), ``deformed``
+    ``[model vertices, 3]``, ``completed`` and ``completed_faces``, ``energy``,
+    ``bp_iterations``."""
+
 def slam(
     dataset: str = "victoria-park",
     *,
