@@ -85,7 +85,7 @@ fn guard(f: impl FnOnce() -> Result<(), (BelStatus, String)>) -> BelStatus {
 }
 
 fn bel_error(e: BelError) -> (BelStatus, String) {
-    (status_of(&e), e.to_string())
+    (status_of(&e), e.detail())
 }
 
 fn null(what: &str) -> (BelStatus, String) {
@@ -287,32 +287,9 @@ pub unsafe extern "C" fn bel_infer(
                 format!("marginals holds {marginals_len} entries; {cases} cases need {need}"),
             ));
         }
-        let nv = cards.len();
         // SAFETY: the caller passes `cases x variables` entries.
-        let rows = unsafe { std::slice::from_raw_parts(evidence, cases * nv) };
-        let mut batch = Vec::with_capacity(cases);
-        for (i, row) in rows.chunks(nv.max(1)).take(cases).enumerate() {
-            let mut case = Vec::new();
-            for (v, &s) in row.iter().enumerate() {
-                if s == -1 {
-                    continue;
-                }
-                if s < 0 || s as usize >= cards[v] {
-                    return Err((
-                        BelStatus::InvalidInput,
-                        format!(
-                            "case {i}: state {s} of {} is out of range 0..{} (or -1)",
-                            n.names[v].0.to_string_lossy(),
-                            cards[v]
-                        ),
-                    ));
-                }
-                let mut one_hot = vec![0.0; cards[v]];
-                one_hot[s as usize] = 1.0;
-                case.push((v, one_hot));
-            }
-            batch.push(case);
-        }
+        let rows = unsafe { std::slice::from_raw_parts(evidence, cases * cards.len()) };
+        let batch = if cases == 0 { Vec::new() } else { n.tree.index_cases(rows).map_err(bel_error)? };
         // SAFETY: as documented.
         let cpu = Engine::cpu();
         let e = unsafe { engine.as_ref() }.map_or(&cpu, |e| &e.engine);

@@ -4,7 +4,7 @@
 //! Errors are `bel.BelError` with the message the CLI prints.
 
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use bel::dbn::hybrid::run::{self as hybrid_run, Method as HybridMethod};
 use bel::pgm::infer::junction_tree::JunctionTree;
@@ -37,13 +37,22 @@ fn usage(message: String) -> PyErr {
     fail(bel::BelError::InvalidInput(message))
 }
 
-/// The engine `backend` names (`cpu`, `gpu`, `auto`), `BEL_BACKEND` when `None`.
+/// The engine `backend` names (`cpu`, `gpu`, `auto`), `BEL_BACKEND` when `None`, made once
+/// per process and shared: a GPU engine opens a device, which takes far longer than the
+/// queries it then answers (engines are cheap clones of one handle).
 fn engine(backend: Option<&str>) -> PyResult<Engine> {
+    static ENGINES: OnceLock<Mutex<Vec<(Backend, Engine)>>> = OnceLock::new();
     let b = match backend {
         Some(text) => text.parse::<Backend>().map_err(fail)?,
         None => Backend::from_env().map_err(fail)?,
     };
-    Engine::new(b).map_err(fail)
+    let mut made = ENGINES.get_or_init(Mutex::default).lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some((_, e)) = made.iter().find(|(k, _)| *k == b) {
+        return Ok(e.clone());
+    }
+    let e = Engine::new(b).map_err(fail)?;
+    made.push((b, e.clone()));
+    Ok(e)
 }
 
 /// A JSON value as the Python object `json.loads` makes of it, built directly (a round trip
@@ -211,47 +220,20 @@ impl Network {
                 self.path
             )));
         }
-        let rows = evidence.as_array();
-        let mut cases = Vec::with_capacity(shape[0]);
-        for (i, row) in rows.outer_iter().enumerate() {
-            let mut case = Vec::new();
-            for (v, &s) in row.iter().enumerate() {
-                if s == -1 {
-                    continue;
-                }
-                if s < 0 || s as usize >= cards[v] {
-                    return Err(usage(format!(
-                        "case {i}: state {s} of {} is out of range 0..{} (or -1 for unobserved)",
-                        net.variables[v].name, cards[v]
-                    )));
-                }
-                let mut one_hot = vec![0.0; cards[v]];
-                one_hot[s as usize] = 1.0;
-                case.push((v, one_hot));
-            }
-            cases.push(case);
-        }
+        let rows: Vec<i64> = evidence.as_array().iter().copied().collect();
         let engine = engine(backend)?;
         let jt = self.tree.clone().expect("a discrete network's tree is compiled when it is read");
-        let width = cards.iter().copied().max().unwrap_or(0);
-        let (marginals, logs) = py
+        let results = py
             .detach(|| {
-                let results = jt.calibrate_batch(&engine, &cases)?;
-                let mut flat = vec![0.0; results.len() * cards.len() * width];
-                let mut logs = vec![f64::NEG_INFINITY; results.len()];
-                for (i, r) in results.iter().enumerate() {
-                    let Some(cal) = r else { continue };
-                    logs[i] = cal.log_prob_evidence;
-                    for (v, p) in cal.marginals.iter().enumerate() {
-                        let at = (i * cards.len() + v) * width;
-                        flat[at..at + p.len()].copy_from_slice(p);
-                    }
-                }
-                Ok::<_, bel::BelError>((flat, logs))
+                let cases = jt.index_cases(&rows)?;
+                jt.calibrate_batch(&engine, &cases)
             })
             .map_err(fail)?;
-        let m = PyArray1::from_vec(py, marginals).reshape([shape[0], cards.len(), width])?;
-        Ok((m, PyArray1::from_vec(py, logs)))
+        let zeros: Vec<Vec<f64>> = cards.iter().map(|&c| vec![0.0; c]).collect();
+        let marginals: Vec<&[Vec<f64>]> =
+            results.iter().map(|r| r.as_ref().map_or(zeros.as_slice(), |c| c.marginals.as_slice())).collect();
+        let logs = results.iter().map(|r| r.as_ref().map_or(f64::NEG_INFINITY, |c| c.log_prob_evidence)).collect();
+        Ok((padded(py, &marginals, &cards)?, PyArray1::from_vec(py, logs)))
     }
 
     fn __repr__(&self) -> String {
@@ -273,18 +255,25 @@ fn infer<'py>(
     Network::new(py, path)?.infer(py, evidence, method, backend, seed)
 }
 
-/// Steps as an array `[steps, variables, states]` (zero past a variable's state count).
-fn steps_array<'py>(py: Python<'py>, marginals: &[Vec<Vec<f64>>]) -> PyResult<Bound<'py, PyArray3<f64>>> {
-    let vars = marginals.first().map_or(0, Vec::len);
-    let width = marginals.iter().flatten().map(Vec::len).max().unwrap_or(0);
-    let mut flat = vec![0.0; marginals.len() * vars * width];
-    for (t, step) in marginals.iter().enumerate() {
-        for (v, p) in step.iter().enumerate() {
-            let at = (t * vars + v) * width;
+/// Items of per-variable probability vectors as one array `[items, variables, states]`,
+/// `cards` the variables' state counts (entries past a variable's own count are 0).
+fn padded<'py>(py: Python<'py>, items: &[&[Vec<f64>]], cards: &[usize]) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let width = cards.iter().copied().max().unwrap_or(0);
+    let mut flat = vec![0.0; items.len() * cards.len() * width];
+    for (i, item) in items.iter().enumerate() {
+        for (v, p) in item.iter().enumerate() {
+            let at = (i * cards.len() + v) * width;
             flat[at..at + p.len()].copy_from_slice(p);
         }
     }
-    PyArray1::from_vec(py, flat).reshape([marginals.len(), vars, width])
+    PyArray1::from_vec(py, flat).reshape([items.len(), cards.len(), width])
+}
+
+/// A track's marginals, `[steps, variables, states]`.
+fn steps_array<'py>(py: Python<'py>, marginals: &[Vec<Vec<f64>>]) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let cards: Vec<usize> = marginals.first().map_or_else(Vec::new, |m| m.iter().map(Vec::len).collect());
+    let items: Vec<&[Vec<f64>]> = marginals.iter().map(Vec::as_slice).collect();
+    padded(py, &items, &cards)
 }
 
 fn rows_array<'py>(py: Python<'py>, rows: &[Vec<f64>]) -> PyResult<Bound<'py, PyArray2<f64>>> {

@@ -128,7 +128,7 @@ pub fn simulate(plant: &Plant, scenario: &Scenario, seed: u64) -> Result<HybridS
         for &c in &orders[usize::from(t > 0)] {
             let var = &net.continuous[c];
             let cpd = if t == 0 { &var.prior } else { &var.transition };
-            let row = cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
+            let row = cpd.row(&cards, &d);
             let pressure = c == ps || c == pd;
             let sd = if pressure { PRESSURE_VARIANCE.sqrt() } else { cpd.table[row].variance.sqrt() };
             let noise = sd * rng.normal();

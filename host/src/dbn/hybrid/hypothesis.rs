@@ -210,7 +210,6 @@ pub(crate) fn continuous_step(
         let var = &net.continuous[c];
         if transition { &var.transition } else { &var.prior }
     };
-    let row_of = |cpd: &GaussianCpd| cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
     let mut is_parent = vec![false; nc];
     for c in 0..nc {
         for &p in &cpd_of(c).current {
@@ -232,7 +231,7 @@ pub(crate) fn continuous_step(
     }
     let regression = |c: usize, mean: &[f64], cov: &[f64]| -> Result<(LinearGaussian, Vec<usize>)> {
         let cpd = cpd_of(c);
-        let row = row_of(cpd);
+        let row = cpd.row(&cards, d);
         let parents: Vec<usize> = cpd.previous.iter().copied().chain(cpd.current.iter().map(|&p| nc + p)).collect();
         let lg = match cpd.nonlinear_term(row) {
             Some(f) => linearise(&cpd.table[row], f, &parents, (mean, cov, m))

@@ -45,6 +45,12 @@ impl GaussianCpd {
         self.nonlinear.get(row).and_then(Option::as_ref)
     }
 
+    /// The row of `table` for the slice's discrete states `d` (indexed by variable; `cards`
+    /// their cardinalities), the first discrete parent slowest.
+    pub fn row(&self, cards: &[usize], d: &[usize]) -> usize {
+        self.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p])
+    }
+
     /// Its parents' values, `previous` (from the previous slice's values `prev`) then
     /// `current` (from this slice's `current`).
     pub fn parent_values(&self, prev: &[f64], current: &[f64]) -> Vec<f64> {
@@ -211,7 +217,7 @@ impl HybridDbn {
             let mut x = vec![0.0; self.continuous.len()];
             for &c in &orders[usize::from(t > 0)] {
                 let cpd = if t == 0 { &self.continuous[c].prior } else { &self.continuous[c].transition };
-                let row = cpd.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p]);
+                let row = cpd.row(&cards, &d);
                 let prev = out.last().map(|(_, x)| x.as_slice()).unwrap_or(&[]);
                 let mean = cpd.mean(row, &cpd.parent_values(prev, &x));
                 x[c] = mean + cpd.table[row].variance.sqrt() * rng.normal();

@@ -279,6 +279,37 @@ impl JunctionTree {
         Ok(Calibrated { log_prob_evidence: out.log_prob_evidence, marginals: out.marginals })
     }
 
+    /// Evidence cases given as state indices, row by row with one entry per variable in the
+    /// network's order, -1 where a variable is unobserved: each case's likelihoods for
+    /// [`Self::calibrate_batch`] (the form in which numpy arrays and C callers hand them over).
+    /// Errors on a length that is not whole rows and on a state out of range, naming the case
+    /// and the variable.
+    pub fn index_cases(&self, evidence: &[i64]) -> Result<Vec<Likelihoods>> {
+        let nv = self.cards.len();
+        if nv == 0 || !evidence.len().is_multiple_of(nv) {
+            return Err(invalid(format!("{} evidence entries are not whole rows of {nv} variables", evidence.len())));
+        }
+        let name = |v: usize| self.net.as_ref().map_or_else(|| v.to_string(), |n| n.variables[v].name.clone());
+        evidence
+            .chunks(nv)
+            .enumerate()
+            .map(|(i, row)| {
+                row.iter()
+                    .enumerate()
+                    .filter(|(_, s)| **s != -1)
+                    .map(|(v, &s)| match usize::try_from(s) {
+                        Ok(s) if s < self.cards[v] => Ok((v, one_hot(self.cards[v], s))),
+                        _ => Err(invalid(format!(
+                            "case {i}: state {s} of {} is out of range 0..{} (or -1 for unobserved)",
+                            name(v),
+                            self.cards[v]
+                        ))),
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
     /// Many evidence cases against this one compiled tree, on `engine`: the CPU twin in f64
     /// (cases in parallel), or a GPU in f32, many cases per dispatch (within the tolerance of
     /// `bel_kernels::table_ops`). `None` for a case whose evidence is impossible. For a tree
@@ -577,6 +608,22 @@ mod tests {
         for (g, w) in got.marginals.iter().flatten().zip(want.1.iter().flatten()) {
             assert!((g - w).abs() < tol, "{what}: {g} vs {w}");
         }
+    }
+
+    #[test]
+    fn cases_by_index_are_the_cases_by_name() {
+        let net = network("asia");
+        let jt = JunctionTree::build(&net).unwrap();
+        let nv = net.variables.len();
+        let at = |name: &str| net.variables.iter().position(|v| v.name == name).unwrap();
+        let mut rows = vec![-1i64; 2 * nv];
+        rows[at("xray")] = net.variables[at("xray")].states.iter().position(|s| s == "yes").unwrap() as i64;
+        let cases = jt.index_cases(&rows).unwrap();
+        assert_eq!(cases[0], jt.likelihoods(&[("xray", "yes")], &[]).unwrap());
+        assert!(cases[1].is_empty());
+        rows[nv] = 5;
+        assert!(jt.index_cases(&rows).unwrap_err().to_string().contains("case 1: state 5 of asia"));
+        assert!(jt.index_cases(&rows[..nv + 1]).unwrap_err().to_string().contains("whole rows"));
     }
 
     #[test]
