@@ -9,6 +9,7 @@ mod figure_registration;
 mod hybrid;
 mod infer;
 mod info;
+mod network_data;
 mod plot;
 mod register;
 mod slam;
@@ -63,9 +64,9 @@ pub enum Command {
     Register(register::RegisterArgs),
     /// Filter a DBN observation sequence (exact, Boyen-Koller, particles); --figure: Boyen & Koller's Figure 1
     Track(track::TrackArgs),
-    /// Sample a DBN sequence as CSV
+    /// Sample DBN sequences, or cases of a Bayesian or CLG network, as CSV
     Sample(track::SampleArgs),
-    /// Learn a DBN's CPTs by EM from partially observed sequences
+    /// Learn the CPTs of a DBN or a Bayesian network from data with missing values (counts or EM)
     Learn(track::LearnArgs),
     /// Reproduce a figure of the research report (enumeration: Lerner & Parr's Figure 2)
     Figure(figure::FigureArgs),

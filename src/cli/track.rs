@@ -20,6 +20,7 @@ use serde_json::{Value, json};
 use super::chart::{write_kl_curves, write_kl_plot};
 use super::engine::EngineArgs;
 use super::hybrid;
+use super::network_data;
 use super::{CliError, CliResult, io_error};
 
 /// Seed of the CPTs of the built-in `bat` and `water` networks unless `--model-seed` says
@@ -65,10 +66,19 @@ pub struct TrackArgs {
 
 #[derive(Args, Debug)]
 pub struct SampleArgs {
-    /// A DBN JSON file, or `bat` / `water`.
+    /// A DBN JSON file, `bat`, `water` or `rwgs`, or a network file of any format `bel infer`
+    /// reads (BIF, XMLBIF, Hugin .net, UAI BAYES, bel's JSON: discrete, CLG or augmented),
+    /// sampled forwards as independent cases.
     pub model: String,
+    /// Time steps of each DBN sequence.
     #[arg(long, default_value_t = 100)]
     pub steps: usize,
+    /// Independent cases drawn from a network file (one CSV row each).
+    #[arg(long, default_value_t = 1000)]
+    pub cases: usize,
+    /// Share of the written cells left empty (missing completely at random), in [0, 1].
+    #[arg(long, default_value_t = 0.0)]
+    pub missing: f64,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     #[arg(long, default_value_t = MODEL_SEED)]
@@ -97,13 +107,23 @@ pub struct SampleArgs {
 
 #[derive(Args, Debug)]
 pub struct LearnArgs {
-    /// The structure to learn: a DBN JSON file, or `bat` / `water`.
+    /// The structure to learn: a DBN JSON file, `bat` / `water`, or a discrete Bayesian
+    /// network file (BIF, XMLBIF, Hugin .net, UAI BAYES, bel's JSON).
     pub model: String,
-    /// Training sequences as CSV (a `sequence` column separates several).
+    /// Training data as CSV: DBN sequences (a `sequence` column separates several), or a
+    /// network's cases (a header naming any of its variables); an empty cell is missing.
     pub data: PathBuf,
-    /// Where the learned network is written, as DBN JSON.
+    /// Where the learned network is written: DBN JSON, or for a network .bif or .json.
     #[arg(long)]
     pub out: PathBuf,
+    /// Network only: added to every CPT cell's count (0: maximum likelihood; a > 0: the
+    /// posterior mean under a symmetric Dirichlet prior of a).
+    #[arg(long, default_value_t = 0.0)]
+    pub pseudo_count: f64,
+    /// Network only: where EM starts when values are missing: given (the file's tables),
+    /// uniform, or random (from --seed).
+    #[arg(long, default_value = "given")]
+    pub start: String,
     /// Iterations (batch) or passes over the sequences (online).
     #[arg(long, default_value_t = 100)]
     pub iterations: usize,
@@ -379,13 +399,24 @@ fn best_seconds(dbn: &Dbn, obs: &[Vec<Option<usize>>], method: &Method) -> CliRe
 }
 
 pub fn run_sample(a: SampleArgs) -> CliResult<()> {
+    if let Some(model) = network_data::network(&a.model)? {
+        return network_data::sample(&a, model);
+    }
+    network_data::check_missing(a.missing)?;
+    let hybrid_net = if a.model == hybrid::PLANT { None } else { hybrid::model(&a.model)? };
+    if (a.model == hybrid::PLANT || hybrid_net.is_some()) && a.missing > 0.0 {
+        return Err(CliError::Usage(format!(
+            "--missing blanks discrete DBN sequences and network cases, not the hybrid model {}",
+            a.model
+        )));
+    }
     if a.model == hybrid::PLANT {
         return hybrid::sample_plant(&a);
     }
     if a.scenario.is_some() {
         return Err(CliError::Usage(format!("--scenario runs the model {}, not {}", hybrid::PLANT, a.model)));
     }
-    if let Some(net) = hybrid::model(&a.model)? {
+    if let Some(net) = hybrid_net {
         return hybrid::sample(&a, &net, |seed| Ok(net.sample(seed, a.steps)?));
     }
     let dbn = load_model(&a.model, a.model_seed)?;
@@ -393,9 +424,22 @@ pub fn run_sample(a: SampleArgs) -> CliResult<()> {
     let many = a.sequences > 1;
     let (out_name, mut out) = sample_output(&a, keep.iter().map(|&v| dbn.variables[v].name.as_str()))?;
     // Drawn and written one slice at a time: memory stays flat whatever --steps says.
+    let mut rows = 0u64;
     for i in 0..a.sequences {
         dbn.sample_each(a.seed + i as u64, a.steps, |x| {
-            let mut row: Vec<&str> = keep.iter().map(|&v| dbn.variables[v].states[x[v]].as_str()).collect();
+            let row_index = rows;
+            rows += 1;
+            let mut row: Vec<&str> = keep
+                .iter()
+                .enumerate()
+                .map(|(c, &v)| {
+                    if network_data::blanked(a.seed, a.missing, row_index, c) {
+                        ""
+                    } else {
+                        dbn.variables[v].states[x[v]].as_str()
+                    }
+                })
+                .collect();
             let id = i.to_string();
             if many {
                 row.insert(0, &id);
@@ -477,6 +521,9 @@ fn track_batch(a: &TrackArgs, dbn: &Dbn, seqs: &[Vec<Vec<Option<usize>>>], path:
 }
 
 pub fn run_learn(a: LearnArgs) -> CliResult<()> {
+    if let Some(model) = network_data::network(&a.model)? {
+        return network_data::learn(&a, model);
+    }
     let structure = load_model(&a.model, a.model_seed)?;
     let data = read_sequences(&structure, &a.data)?;
     let init = random_cpts(&structure, a.seed)?;

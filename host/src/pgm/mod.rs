@@ -12,10 +12,14 @@
 //!   most probable explanation) and by junction tree (one compilation, two passes per evidence
 //!   case), both over one triangulation; on CLG networks the strong junction tree (Lauritzen &
 //!   Jensen 2001) and the anytime enumeration of discrete hypotheses; on augmented ones the
-//!   same two after quadrature; likelihood weighting as the sampling baseline.
+//!   same two after quadrature; likelihood weighting as the sampling baseline, and forward
+//!   sampling on the same passes.
+//! - [`learn`]: parameters of a Bayesian network from data with missing values (counts, or EM
+//!   whose E-step is the junction tree).
 
 pub mod infer;
 pub mod io;
+pub mod learn;
 pub mod model;
 
 pub use infer::augmented::AugmentedPosterior;
@@ -23,12 +27,15 @@ pub use infer::augmented_junction_tree::AugmentedJunctionTree;
 pub use infer::elimination::{Explanation, Posteriors, most_probable_explanation, posteriors};
 pub use infer::enumerate::{Enumerated, Enumerator, Hypothesis, Stop};
 pub use infer::junction_tree::{Calibrated, CliqueSize, JunctionTree};
-pub use infer::likelihood_weighting::{Weighted, likelihood_weighting, likelihood_weighting_augmented};
+pub use infer::likelihood_weighting::{
+    Draw, Weighted, forward_samples, likelihood_weighting, likelihood_weighting_augmented,
+};
 pub use infer::linearize::linearize;
 pub use infer::propagation::Likelihoods;
 pub use infer::query::{Answer, How, Method, Options, Posterior, Query};
 pub use infer::strong_junction_tree::{ClgJunctionTree, ClgPosterior, Component};
 pub use io::read_model;
+pub use learn::{Learned, ParameterOptions, Start, learn_parameters};
 pub use model::Model;
 pub use model::augmented::{AugmentedClg, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode, crop};
 pub use model::clg::{ClgNet, ContinuousNode, LinearGaussian};

@@ -1276,3 +1276,35 @@ fn linear_children_of_nonlinear_nodes() {
     assert_eq!(json::parse_augmented(&text, "child").unwrap(), net);
     assert!(json::parse(&text, "child").is_err(), "the CLG reader refuses a file with nonlinear nodes");
 }
+
+#[test]
+fn forward_samples_follow_the_exact_prior() {
+    use crate::pgm::infer::likelihood_weighting::forward_samples;
+    use crate::pgm::model::augmented::AugmentedClg;
+    let engine = crate::runtime::Engine::cpu();
+    let n = 40_000;
+    for seed in 1..=10 {
+        let (net, _) = random_case(seed);
+        let exact = ClgJunctionTree::build(&net).unwrap().infer(&ClgEvidence::default()).unwrap();
+        let aug = AugmentedClg { clg: net.clone(), softmax: Vec::new(), nonlinear: Vec::new() };
+        let draws = forward_samples(&engine, &aug, n, seed).unwrap();
+        assert_eq!(draws.len(), n);
+        let tol = 5.0 * (0.25 / n as f64).sqrt();
+        for (v, want) in exact.marginals.iter().enumerate() {
+            for (s, w) in want.iter().enumerate() {
+                let got = draws.iter().filter(|d| d.discrete[v] == s).count() as f64 / n as f64;
+                assert!((got - w).abs() < tol, "seed {seed}: P(D{v} = {s}) sampled {got} vs exact {w}");
+            }
+        }
+        for x in 0..net.continuous.len() {
+            let mean = draws.iter().map(|d| d.continuous[x]).sum::<f64>() / n as f64;
+            let sd = exact.variance[x].sqrt();
+            assert!((mean - exact.mean[x]).abs() < 6.0 * sd / (n as f64).sqrt() + 1e-9, "seed {seed}: X{x}");
+            let var = draws.iter().map(|d| (d.continuous[x] - mean).powi(2)).sum::<f64>() / n as f64;
+            assert!((var - exact.variance[x]).abs() < 0.1 * exact.variance[x] + 1e-9, "seed {seed}: var X{x}");
+        }
+    }
+    let mut bad = crate::pgm::crop();
+    bad.softmax[0].table[0].bias.pop();
+    assert!(forward_samples(&engine, &bad, 10, 1).is_err());
+}

@@ -323,7 +323,22 @@ impl JunctionTree {
     /// [`JunctionTree::cliques`] in that order.
     pub fn clique_beliefs(&self, hard: &[(&str, &str)]) -> Result<Vec<Factor>> {
         let case = self.likelihoods(hard, &[])?;
-        self.plan.beliefs(&case, &self.cards, &self.cliques)?.ok_or_else(|| impossible(hard))
+        let (tables, _) = self.clique_tables(&case)?.ok_or_else(|| impossible(hard))?;
+        self.cliques
+            .iter()
+            .zip(tables)
+            .map(|(c, t)| Factor::from_values(c.clone(), c.iter().map(|&v| self.cards[v]).collect(), &t))
+            .collect()
+    }
+
+    /// Each clique's posterior joint given one case's likelihoods, normalised, as a flat table
+    /// over [`JunctionTree::cliques`]' variables (the first slowest), with the case's
+    /// `ln P(evidence)` (0 without evidence for a tree from a network, as in
+    /// [`JunctionTree::calibrate`]): one propagation, on the CPU in f64, what parameter
+    /// learning's expected counts need. `None` when the evidence is impossible.
+    pub fn clique_tables(&self, case: &Likelihoods) -> Result<Option<(Vec<Vec<f64>>, f64)>> {
+        let out = self.plan.beliefs(case)?;
+        Ok(out.map(|(t, l)| (t, if case.is_empty() && self.net.is_some() { 0.0 } else { l })))
     }
 
     fn propagate(&self, engine: &Engine, cases: &[Likelihoods]) -> Result<Vec<Option<Calibrated>>> {

@@ -76,6 +76,192 @@ pub fn likelihood_weighting_augmented(
     weigh(engine, &net.clg, &net.nonlinear, &net.softmax, &split, samples, seed)
 }
 
+/// One forward pass through a network: each variable drawn from its conditional given its
+/// parents (parents first), or clamped to its evidence and weighted by the probability or
+/// density of that value. Likelihood weighting sums the passes' weights; forward sampling is
+/// the same pass without evidence.
+struct Forward<'a> {
+    net: &'a ClgNet,
+    nonlinear: &'a [NonlinearNode],
+    softmax: &'a [SoftmaxNode],
+    split: &'a Split,
+    hard: Vec<Option<usize>>,
+    observed: Vec<Option<f64>>,
+    soft: Vec<Option<&'a [f64]>>,
+    cards: Vec<usize>,
+    discrete_order: Vec<usize>,
+    /// Linear and nonlinear nodes together, parents first (`nc + j` is nonlinear node `j`).
+    continuous_order: Vec<usize>,
+}
+
+/// The random numbers of `n` passes from the first one: uniforms for the discrete draws on
+/// stream 0, normals for the linear nodes on stream 1, uniforms for the softmax nodes on
+/// stream 2 and normals for the nonlinear nodes on stream 3, one counter per pass and variable.
+struct Randoms {
+    uniforms: Vec<f32>,
+    normals: Vec<f32>,
+    softmax_uniforms: Vec<f32>,
+    nonlinear_normals: Vec<f32>,
+}
+
+/// One pass's values: discrete states, continuous values (linear, then nonlinear) and softmax
+/// states.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Draw {
+    pub discrete: Vec<usize>,
+    pub continuous: Vec<f64>,
+    pub softmax: Vec<usize>,
+}
+
+impl<'a> Forward<'a> {
+    fn new(
+        net: &'a ClgNet,
+        nonlinear: &'a [NonlinearNode],
+        softmax: &'a [SoftmaxNode],
+        split: &'a Split,
+    ) -> Result<Self> {
+        let resolved = resolve(net, &split.ordinary)?;
+        let cards = net.discrete.cardinalities();
+        let mut soft: Vec<Option<&[f64]>> = vec![None; cards.len()];
+        for (name, l) in &split.ordinary.soft {
+            // resolve checked the name and the likelihood.
+            if let Some(v) = net.discrete_index(name) {
+                soft[v] = Some(l);
+            }
+        }
+        let continuous_order = match nonlinear {
+            [] => net.continuous_topological_order()?,
+            _ => AugmentedClg { clg: net.clone(), softmax: Vec::new(), nonlinear: nonlinear.to_vec() }
+                .skeleton()
+                .continuous_topological_order()?,
+        };
+        Ok(Forward {
+            net,
+            nonlinear,
+            softmax,
+            split,
+            hard: resolved.hard,
+            observed: resolved.observed,
+            soft,
+            discrete_order: net.discrete.topological_order(),
+            cards,
+            continuous_order,
+        })
+    }
+
+    fn randoms(&self, engine: &Engine, seed: u64, first: usize, n: usize) -> Result<Randoms> {
+        let (nd, nc, nn, ns) = (self.cards.len(), self.net.continuous.len(), self.nonlinear.len(), self.softmax.len());
+        let optional = |count: usize, f: &dyn Fn() -> Result<Vec<f32>>| if count > 0 { f() } else { Ok(Vec::new()) };
+        Ok(Randoms {
+            uniforms: engine.uniforms(seed, 0, (first * nd) as u64, n * nd)?,
+            normals: engine.normals(seed, 1, (first * nc) as u64, n * nc)?,
+            softmax_uniforms: optional(ns, &|| engine.uniforms(seed, 2, (first * ns) as u64, n * ns))?,
+            nonlinear_normals: optional(nn, &|| engine.normals(seed, 3, (first * nn) as u64, n * nn))?,
+        })
+    }
+
+    fn empty_draw(&self) -> Draw {
+        Draw {
+            discrete: vec![0; self.cards.len()],
+            continuous: vec![0.0; self.net.continuous.len() + self.nonlinear.len()],
+            softmax: vec![0; self.softmax.len()],
+        }
+    }
+
+    /// Pass `i` of the chunk `r` into `out`; returns its log-weight.
+    fn pass(&self, r: &Randoms, i: usize, out: &mut Draw, parents: &mut Vec<f64>) -> f64 {
+        let (net, cards) = (self.net, &self.cards);
+        let (nd, nc, nn, ns) = (cards.len(), net.continuous.len(), self.nonlinear.len(), self.softmax.len());
+        let (d, x) = (&mut out.discrete, &mut out.continuous);
+        let mut logw = 0.0;
+        for &v in &self.discrete_order {
+            let cpt = &net.discrete.cpts[v];
+            let row = row_of(&cpt.parents, cards, d);
+            let probs = &cpt.table[row * cards[v]..(row + 1) * cards[v]];
+            d[v] = match self.hard[v] {
+                Some(s) => {
+                    logw += probs[s].ln();
+                    s
+                }
+                None => draw(probs, f64::from(r.uniforms[i * nd + v])),
+            };
+            if let Some(l) = self.soft[v] {
+                logw += l[d[v]].ln();
+            }
+        }
+        for &c in &self.continuous_order {
+            if c >= nc {
+                let j = c - nc;
+                let node = &self.nonlinear[j];
+                let cpd = &node.table[row_of(&node.discrete_parents, cards, d)];
+                parents.clear();
+                parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
+                let mean = cpd.f.eval(parents);
+                x[c] = match self.split.nonlinear[j] {
+                    Some(value) => {
+                        logw += log_density(value, mean, cpd.variance);
+                        value
+                    }
+                    None => mean + cpd.variance.sqrt() * f64::from(r.nonlinear_normals[i * nn + j]),
+                };
+                continue;
+            }
+            let node = &net.continuous[c];
+            let g = &node.table[row_of(&node.discrete_parents, cards, d)];
+            let mean =
+                g.intercept + node.continuous_parents.iter().zip(&g.coefficients).map(|(&p, a)| a * x[p]).sum::<f64>();
+            x[c] = match self.observed[c] {
+                Some(value) => {
+                    logw += log_density(value, mean, g.variance);
+                    value
+                }
+                None => mean + g.variance.sqrt() * f64::from(r.normals[i * nc + c]),
+            };
+        }
+        for (j, node) in self.softmax.iter().enumerate() {
+            let cpd = &node.table[row_of(&node.discrete_parents, cards, d)];
+            parents.clear();
+            parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
+            out.softmax[j] = match self.split.softmax[j] {
+                Some(s) => {
+                    logw += softmax_log_prob(&cpd.weights, &cpd.bias, s, parents);
+                    s
+                }
+                None => {
+                    let probs: Vec<f64> = (0..node.states.len())
+                        .map(|s| softmax_log_prob(&cpd.weights, &cpd.bias, s, parents).exp())
+                        .collect();
+                    draw(&probs, f64::from(r.softmax_uniforms[i * ns + j]))
+                }
+            };
+        }
+        logw
+    }
+}
+
+/// `cases` independent draws from `net`'s joint distribution by forward sampling, on the
+/// random streams of [`likelihood_weighting_augmented`] (a seed gives the same cases on every
+/// backend). Errors on a network that does not validate and on more cases than
+/// [`limits::SAMPLES`] allows.
+pub fn forward_samples(engine: &Engine, net: &AugmentedClg, cases: usize, seed: u64) -> Result<Vec<Draw>> {
+    net.validate()?;
+    limits::SAMPLES.check_usize(cases, "forward sampling")?;
+    let split = split_evidence(net, &ClgEvidence::default())?;
+    let forward = Forward::new(&net.clg, &net.nonlinear, &net.softmax, &split)?;
+    let mut out = Vec::with_capacity(cases);
+    let mut parents = Vec::new();
+    for first in (0..cases).step_by(CHUNK) {
+        let n = CHUNK.min(cases - first);
+        let r = forward.randoms(engine, seed, first, n)?;
+        for i in 0..n {
+            let mut d = forward.empty_draw();
+            forward.pass(&r, i, &mut d, &mut parents);
+            out.push(d);
+        }
+    }
+    Ok(out)
+}
+
 fn weigh(
     engine: &Engine,
     net: &ClgNet,
@@ -85,31 +271,13 @@ fn weigh(
     samples: usize,
     seed: u64,
 ) -> Result<Weighted> {
-    let (evidence, softmax_evidence) = (&split.ordinary, &split.softmax);
     if samples == 0 {
         return Err(invalid("likelihood weighting needs at least one sample"));
     }
     limits::SAMPLES.check_usize(samples, "likelihood weighting")?;
-    let resolved = resolve(net, evidence)?;
-    let cards = net.discrete.cardinalities();
-    let (nd, nc) = (cards.len(), net.continuous.len());
-    let nn = nonlinear.len();
-    let all = nc + nn;
-    let mut soft: Vec<Option<&[f64]>> = vec![None; nd];
-    for (name, l) in &evidence.soft {
-        // resolve checked the name and the likelihood.
-        if let Some(v) = net.discrete_index(name) {
-            soft[v] = Some(l);
-        }
-    }
-    let discrete_order = net.discrete.topological_order();
-    // Linear and nonlinear nodes together, parents first (`nc + j` is nonlinear node `j`).
-    let continuous_order = match nonlinear {
-        [] => net.continuous_topological_order()?,
-        _ => AugmentedClg { clg: net.clone(), softmax: Vec::new(), nonlinear: nonlinear.to_vec() }
-            .skeleton()
-            .continuous_topological_order()?,
-    };
+    let forward = Forward::new(net, nonlinear, softmax, split)?;
+    let cards = &forward.cards;
+    let all = net.continuous.len() + nonlinear.len();
 
     // Log-weights and the samples' values, chunk by chunk; the sums are shifted by the largest
     // log-weight seen so far.
@@ -118,84 +286,14 @@ fn weigh(
     let mut counts: Vec<Vec<f64>> = cards.iter().map(|&k| vec![0.0; k]).collect();
     let mut joint: HashMap<Vec<usize>, f64> = HashMap::new();
     let mut softmax_counts: Vec<Vec<f64>> = softmax.iter().map(|n| vec![0.0; n.states.len()]).collect();
-    let mut softmax_state = vec![0usize; softmax.len()];
-    let ns = softmax.len();
     let mut parents = Vec::new();
     let (mut sum_x, mut sum_x2) = (vec![0.0; all], vec![0.0; all]);
-    let mut d = vec![0usize; nd];
-    let mut x = vec![0.0f64; all];
+    let mut one = forward.empty_draw();
     for first in (0..samples).step_by(CHUNK) {
         let n = CHUNK.min(samples - first);
-        let uniforms = engine.uniforms(seed, 0, (first * nd) as u64, n * nd)?;
-        let normals = engine.normals(seed, 1, (first * nc) as u64, n * nc)?;
-        let nonlinear_normals = if nn > 0 { engine.normals(seed, 3, (first * nn) as u64, n * nn)? } else { Vec::new() };
-        let softmax_uniforms = if ns > 0 { engine.uniforms(seed, 2, (first * ns) as u64, n * ns)? } else { Vec::new() };
+        let r = forward.randoms(engine, seed, first, n)?;
         for i in 0..n {
-            let mut logw = 0.0;
-            for &v in &discrete_order {
-                let cpt = &net.discrete.cpts[v];
-                let row = row_of(&cpt.parents, &cards, &d);
-                let probs = &cpt.table[row * cards[v]..(row + 1) * cards[v]];
-                d[v] = match resolved.hard[v] {
-                    Some(s) => {
-                        logw += probs[s].ln();
-                        s
-                    }
-                    None => draw(probs, f64::from(uniforms[i * nd + v])),
-                };
-                if let Some(l) = soft[v] {
-                    logw += l[d[v]].ln();
-                }
-            }
-            for &c in &continuous_order {
-                if c >= nc {
-                    let j = c - nc;
-                    let node = &nonlinear[j];
-                    let row = row_of(&node.discrete_parents, &cards, &d);
-                    let cpd = &node.table[row];
-                    parents.clear();
-                    parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
-                    let mean = cpd.f.eval(&parents);
-                    x[c] = match split.nonlinear[j] {
-                        Some(value) => {
-                            logw += log_density(value, mean, cpd.variance);
-                            value
-                        }
-                        None => mean + cpd.variance.sqrt() * f64::from(nonlinear_normals[i * nn + j]),
-                    };
-                    continue;
-                }
-                let node = &net.continuous[c];
-                let row = row_of(&node.discrete_parents, &cards, &d);
-                let g = &node.table[row];
-                let mean = g.intercept
-                    + node.continuous_parents.iter().zip(&g.coefficients).map(|(&p, a)| a * x[p]).sum::<f64>();
-                x[c] = match resolved.observed[c] {
-                    Some(value) => {
-                        logw += log_density(value, mean, g.variance);
-                        value
-                    }
-                    None => mean + g.variance.sqrt() * f64::from(normals[i * nc + c]),
-                };
-            }
-            for (j, node) in softmax.iter().enumerate() {
-                let row = row_of(&node.discrete_parents, &cards, &d);
-                let cpd = &node.table[row];
-                parents.clear();
-                parents.extend(node.continuous_parents.iter().map(|&p| x[p]));
-                softmax_state[j] = match softmax_evidence[j] {
-                    Some(s) => {
-                        logw += softmax_log_prob(&cpd.weights, &cpd.bias, s, &parents);
-                        s
-                    }
-                    None => {
-                        let probs: Vec<f64> = (0..node.states.len())
-                            .map(|s| softmax_log_prob(&cpd.weights, &cpd.bias, s, &parents).exp())
-                            .collect();
-                        draw(&probs, f64::from(softmax_uniforms[i * ns + j]))
-                    }
-                };
-            }
+            let logw = forward.pass(&r, i, &mut one, &mut parents);
             if logw == f64::NEG_INFINITY {
                 continue;
             }
@@ -213,16 +311,16 @@ fn weigh(
             let w = (logw - top).exp();
             sum_w += w;
             sum_w2 += w * w;
-            for (v, &s) in d.iter().enumerate() {
+            for (v, &s) in one.discrete.iter().enumerate() {
                 counts[v][s] += w;
             }
-            *joint.entry(d.clone()).or_insert(0.0) += w;
-            for (c, &s) in softmax_counts.iter_mut().zip(&softmax_state) {
+            *joint.entry(one.discrete.clone()).or_insert(0.0) += w;
+            for (c, &s) in softmax_counts.iter_mut().zip(&one.softmax) {
                 c[s] += w;
             }
             for c in 0..all {
-                sum_x[c] += w * x[c];
-                sum_x2[c] += w * x[c] * x[c];
+                sum_x[c] += w * one.continuous[c];
+                sum_x2[c] += w * one.continuous[c] * one.continuous[c];
             }
         }
     }

@@ -301,20 +301,22 @@ impl Plan {
             .collect())
     }
 
-    /// Each clique's calibrated table for one case, normalised: the arena after both passes.
-    pub(super) fn beliefs(
-        &self,
-        case: &Likelihoods,
-        cards: &[usize],
-        vars: &[Vec<usize>],
-    ) -> Result<Option<Vec<Factor>>> {
+    /// Each clique's calibrated table for one case, normalised (the arena after both passes),
+    /// and the case's `ln P(evidence)` (the scales the collect pass took out, as in
+    /// [`Plan::run`]); `None` when the evidence is impossible.
+    pub(super) fn beliefs(&self, case: &Likelihoods) -> Result<Option<(Vec<Vec<f64>>, f64)>> {
         let (steps, mut messages) = self.prepare(std::slice::from_ref(case))?;
         let mut arena = self.potentials.clone();
+        let mut log_prob = self.log_offset;
         for (step, op) in &steps {
             match step {
                 Step::Marginalize => {
-                    if bel_kernels::table_ops::marginalize(op, &self.index, &arena, &mut messages).is_none() {
+                    let Some(log_top) = bel_kernels::table_ops::marginalize(op, &self.index, &arena, &mut messages)
+                    else {
                         return Ok(None);
+                    };
+                    if op.log_slot != NONE {
+                        log_prob += log_top;
                     }
                 }
                 Step::Absorb => bel_kernels::table_ops::absorb(op, &self.index, &mut arena, &messages),
@@ -322,15 +324,14 @@ impl Plan {
         }
         let mut bounds = self.clique_at.clone();
         bounds.push(arena.len());
-        vars.iter()
-            .enumerate()
-            .map(|(i, c)| {
-                let table = &arena[bounds[i]..bounds[i + 1]];
+        let tables = bounds
+            .windows(2)
+            .map(|w| {
+                let table = &arena[w[0]..w[1]];
                 let total: f64 = table.iter().sum();
-                let values: Vec<f64> = table.iter().map(|p| p / total).collect();
-                Factor::from_values(c.clone(), c.iter().map(|&v| cards[v]).collect(), &values)
+                table.iter().map(|p| p / total).collect()
             })
-            .collect::<Result<_>>()
-            .map(Some)
+            .collect();
+        Ok(Some((tables, log_prob)))
     }
 }

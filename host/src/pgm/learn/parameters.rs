@@ -1,0 +1,487 @@
+//! The CPTs of a discrete Bayesian network of known structure from cases in which any value
+//! may be missing.
+//!
+//! From complete cases the maximum-likelihood tables are the normalised family counts, with
+//! `pseudo_count` added to every cell the posterior mean under a symmetric Dirichlet prior
+//! (pgmpy's `BayesianEstimator` with `prior_type="dirichlet"`); a row no case reaches is
+//! uniform. Where values are missing, EM (Dempster, Laird & Rubin 1977; Lauritzen 1995 for
+//! Bayesian networks): the E-step propagates each distinct case once on a junction tree of the
+//! current tables and adds its clique posteriors, projected onto each CPT's family, to the
+//! expected counts; the M-step normalises them as above. Without pseudo-counts the
+//! log-likelihood never decreases from one iteration to the next.
+
+use std::collections::HashMap;
+
+use rayon::prelude::*;
+
+use crate::pgm::infer::junction_tree::JunctionTree;
+use crate::pgm::model::factor::row_of;
+use crate::pgm::model::network::BayesNet;
+use crate::runtime::{Result, invalid};
+
+/// Where EM starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Start {
+    /// The tables of the network given as the structure.
+    Given,
+    /// Every row uniform.
+    Uniform,
+    /// Every row a draw from a flat Dirichlet, from this seed (Philox).
+    Random(u64),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParameterOptions {
+    /// Added to every cell's (expected) count before a row is normalised; 0 is maximum
+    /// likelihood.
+    pub pseudo_count: f64,
+    /// At most this many EM iterations (M-steps); complete data needs none.
+    pub iterations: usize,
+    /// EM stops when the log-likelihood gains less than this per case in one iteration.
+    pub tolerance: f64,
+    pub start: Start,
+}
+
+impl Default for ParameterOptions {
+    fn default() -> Self {
+        ParameterOptions { pseudo_count: 0.0, iterations: 100, tolerance: 1e-6, start: Start::Given }
+    }
+}
+
+/// A learned network and how it was reached.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Learned {
+    pub net: BayesNet,
+    /// `ln P(data)` under the tables of each iteration, the start first and [`Learned::net`]'s
+    /// last (one entry for complete data).
+    pub log_likelihoods: Vec<f64>,
+    /// EM iterations run (0 for complete data).
+    pub iterations: usize,
+    /// Whether EM stopped on the tolerance rather than on the iteration limit (always for
+    /// complete data).
+    pub converged: bool,
+    /// Cases with at least one missing value.
+    pub incomplete_cases: usize,
+}
+
+/// Learns the CPTs of `structure` (its graph and states; its tables only as [`Start::Given`])
+/// from `data`: one row per case with one entry per variable in the network's order, `None`
+/// where the value is missing. Errors on a network that does not validate, no cases, a row of
+/// the wrong length, a state out of range, a pseudo-count that is negative or not finite, and
+/// a case that the starting tables make impossible.
+pub fn learn_parameters(structure: &BayesNet, data: &[Vec<Option<usize>>], opts: &ParameterOptions) -> Result<Learned> {
+    structure.validate()?;
+    if !(opts.pseudo_count.is_finite() && opts.pseudo_count >= 0.0) {
+        return Err(invalid(format!("the pseudo-count must be finite and >= 0, got {}", opts.pseudo_count)));
+    }
+    if !(opts.tolerance.is_finite() && opts.tolerance >= 0.0) {
+        return Err(invalid(format!("the EM tolerance must be finite and >= 0, got {}", opts.tolerance)));
+    }
+    if data.is_empty() {
+        return Err(invalid("parameter learning needs at least one case"));
+    }
+    let cards = structure.cardinalities();
+    for (i, row) in data.iter().enumerate() {
+        if row.len() != cards.len() {
+            return Err(invalid(format!("case {i} has {} values for {} variables", row.len(), cards.len())));
+        }
+        if let Some((v, s)) = row.iter().enumerate().find_map(|(v, s)| s.filter(|&s| s >= cards[v]).map(|s| (v, s))) {
+            return Err(invalid(format!(
+                "case {i}: state {s} of {} is out of range 0..{}",
+                structure.variables[v].name, cards[v]
+            )));
+        }
+    }
+    let cases = Cases::group(data);
+    let mut net = start(structure, opts.start);
+    let mut log_likelihoods = Vec::new();
+    if cases.incomplete.is_empty() {
+        let counts = cases.complete_counts(&net);
+        net = maximize(&net, &counts, opts.pseudo_count);
+        log_likelihoods.push(cases.complete_log_likelihood(&net));
+        return Ok(Learned { net, log_likelihoods, iterations: 0, converged: true, incomplete_cases: 0 });
+    }
+    let incomplete_cases = cases.incomplete.iter().map(|(_, n)| n).sum::<f64>() as usize;
+    let per_case = opts.tolerance * data.len() as f64;
+    for iteration in 0..=opts.iterations {
+        let (counts, ll) = cases.expected_counts(&net)?;
+        let gain = log_likelihoods.last().map(|prev| ll - prev);
+        log_likelihoods.push(ll);
+        let converged = gain.is_some_and(|g| g < per_case);
+        if converged || iteration == opts.iterations {
+            return Ok(Learned { net, log_likelihoods, iterations: iteration, converged, incomplete_cases });
+        }
+        net = maximize(&net, &counts, opts.pseudo_count);
+    }
+    unreachable!("the loop returns at its last iteration")
+}
+
+/// The data with identical cases merged: the distinct complete ones and the distinct
+/// incomplete ones, each with its multiplicity (one propagation per distinct case).
+struct Cases {
+    complete: Vec<(Vec<usize>, f64)>,
+    incomplete: Vec<(Vec<Option<usize>>, f64)>,
+}
+
+impl Cases {
+    fn group(data: &[Vec<Option<usize>>]) -> Cases {
+        let mut seen: HashMap<&[Option<usize>], f64> = HashMap::new();
+        let mut order = Vec::new();
+        for row in data {
+            let n = seen.entry(row.as_slice()).or_insert_with(|| {
+                order.push(row.as_slice());
+                0.0
+            });
+            *n += 1.0;
+        }
+        let (mut complete, mut incomplete) = (Vec::new(), Vec::new());
+        for row in order {
+            let n = seen[row];
+            match row.iter().copied().collect::<Option<Vec<usize>>>() {
+                Some(full) => complete.push((full, n)),
+                None => incomplete.push((row.to_vec(), n)),
+            }
+        }
+        Cases { complete, incomplete }
+    }
+
+    fn complete_counts(&self, net: &BayesNet) -> Vec<Vec<f64>> {
+        let cards = net.cardinalities();
+        let mut counts = zero_counts(net);
+        for (x, n) in &self.complete {
+            for (cpt, c) in net.cpts.iter().zip(&mut counts) {
+                c[family_index(&cpt.parents, cpt.child, &cards, x)] += n;
+            }
+        }
+        counts
+    }
+
+    fn complete_log_likelihood(&self, net: &BayesNet) -> f64 {
+        let cards = net.cardinalities();
+        self.complete
+            .iter()
+            .map(|(x, n)| {
+                n * net.cpts.iter().map(|c| c.table[family_index(&c.parents, c.child, &cards, x)].ln()).sum::<f64>()
+            })
+            .sum()
+    }
+
+    /// The E-step under `net`: expected family counts and `ln P(data)`.
+    fn expected_counts(&self, net: &BayesNet) -> Result<(Vec<Vec<f64>>, f64)> {
+        let jt = JunctionTree::build(net)?;
+        let cards = net.cardinalities();
+        let projections = Projection::all(net, &jt);
+        let zero = || (zero_counts(net), 0.0);
+        let (mut counts, ll) = self
+            .incomplete
+            .par_iter()
+            .enumerate()
+            .try_fold(zero, |(mut counts, ll), (i, (row, n))| {
+                let case = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
+                let (tables, log_prob) = jt.clique_tables(&case)?.ok_or_else(|| {
+                    invalid(format!(
+                        "distinct incomplete case {i} has probability 0 under the current tables: \
+                         start from uniform or random tables"
+                    ))
+                })?;
+                for (p, c) in projections.iter().zip(&mut counts) {
+                    for (&to, &q) in p.family_of.iter().zip(&tables[p.clique]) {
+                        c[to] += n * q;
+                    }
+                }
+                Ok::<_, crate::runtime::BelError>((counts, ll + n * log_prob))
+            })
+            .try_reduce(zero, |(mut a, la), (b, lb)| {
+                a.iter_mut().flatten().zip(b.iter().flatten()).for_each(|(x, y)| *x += y);
+                Ok((a, la + lb))
+            })?;
+        let complete = self.complete_counts(net);
+        counts.iter_mut().flatten().zip(complete.iter().flatten()).for_each(|(x, y)| *x += y);
+        let complete_ll = self.complete_log_likelihood(net);
+        if complete_ll == f64::NEG_INFINITY {
+            return Err(invalid(
+                "a complete case has probability 0 under the current tables: start from uniform or random tables",
+            ));
+        }
+        Ok((counts, ll + complete_ll))
+    }
+}
+
+/// How one CPT's family sits in its home clique: for each entry of the clique's table, the
+/// entry of the CPT it adds to.
+struct Projection {
+    clique: usize,
+    family_of: Vec<usize>,
+}
+
+impl Projection {
+    fn all(net: &BayesNet, jt: &JunctionTree) -> Vec<Projection> {
+        let cards = net.cardinalities();
+        net.cpts
+            .iter()
+            .map(|cpt| {
+                let family: Vec<usize> = cpt.parents.iter().copied().chain([cpt.child]).collect();
+                // The junction tree makes every family a subset of some clique.
+                let clique = jt
+                    .cliques()
+                    .iter()
+                    .position(|c| family.iter().all(|v| c.contains(v)))
+                    .expect("a junction tree has a clique holding each CPT's family");
+                let vars = &jt.cliques()[clique];
+                let size: usize = vars.iter().map(|&v| cards[v]).product();
+                let mut states = vec![0usize; cards.len()];
+                let family_of = (0..size)
+                    .map(|mut e| {
+                        for &v in vars.iter().rev() {
+                            states[v] = e % cards[v];
+                            e /= cards[v];
+                        }
+                        family_index(&cpt.parents, cpt.child, &cards, &states)
+                    })
+                    .collect();
+                Projection { clique, family_of }
+            })
+            .collect()
+    }
+}
+
+fn one_hot(card: usize, s: usize) -> Vec<f64> {
+    let mut l = vec![0.0; card];
+    l[s] = 1.0;
+    l
+}
+
+fn family_index(parents: &[usize], child: usize, cards: &[usize], x: &[usize]) -> usize {
+    row_of(parents, cards, x) * cards[child] + x[child]
+}
+
+fn zero_counts(net: &BayesNet) -> Vec<Vec<f64>> {
+    net.cpts.iter().map(|c| vec![0.0; c.table.len()]).collect()
+}
+
+/// The M-step: each row's counts plus the pseudo-count, normalised; uniform where that is 0.
+fn maximize(net: &BayesNet, counts: &[Vec<f64>], pseudo_count: f64) -> BayesNet {
+    let mut out = net.clone();
+    let cards = net.cardinalities();
+    for (cpt, c) in out.cpts.iter_mut().zip(counts) {
+        let k = cards[cpt.child];
+        for (row, n) in cpt.table.chunks_exact_mut(k).zip(c.chunks_exact(k)) {
+            let total: f64 = n.iter().map(|x| x + pseudo_count).sum();
+            for (p, x) in row.iter_mut().zip(n) {
+                *p = if total > 0.0 { (x + pseudo_count) / total } else { 1.0 / k as f64 };
+            }
+        }
+    }
+    out
+}
+
+fn start(structure: &BayesNet, start: Start) -> BayesNet {
+    let mut net = structure.clone();
+    let cards = net.cardinalities();
+    let mut rng = match start {
+        Start::Random(seed) => Some(bel_kernels::philox::Sequence::new(seed)),
+        Start::Given | Start::Uniform => None,
+    };
+    if start == Start::Given {
+        return net;
+    }
+    for cpt in &mut net.cpts {
+        let k = cards[cpt.child];
+        for row in cpt.table.chunks_exact_mut(k) {
+            match rng.as_mut() {
+                // Exponential draws normalised: a flat Dirichlet.
+                Some(r) => row.iter_mut().for_each(|p| *p = -r.uniform().ln()),
+                None => row.fill(1.0),
+            }
+            let total: f64 = row.iter().sum();
+            row.iter_mut().for_each(|p| *p /= total);
+        }
+    }
+    net
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pgm::model::network::{Cpt, Variable};
+
+    fn var(name: &str, k: usize) -> Variable {
+        Variable { name: name.into(), states: (0..k).map(|s| format!("s{s}")).collect() }
+    }
+
+    /// A -> B <- C, A -> C: a loop, so the junction tree has a clique of three.
+    fn triangle() -> BayesNet {
+        BayesNet {
+            name: "triangle".into(),
+            variables: vec![var("A", 2), var("B", 3), var("C", 2)],
+            cpts: vec![
+                Cpt { child: 0, parents: vec![], table: vec![0.3, 0.7] },
+                Cpt {
+                    child: 1,
+                    parents: vec![0, 2],
+                    table: vec![0.2, 0.5, 0.3, 0.6, 0.3, 0.1, 0.1, 0.1, 0.8, 0.4, 0.4, 0.2],
+                },
+                Cpt { child: 2, parents: vec![0], table: vec![0.9, 0.1, 0.25, 0.75] },
+            ],
+        }
+    }
+
+    fn full(net: &BayesNet, seed: u64, n: usize) -> Vec<Vec<Option<usize>>> {
+        net.sample(seed, n).unwrap().into_iter().map(|x| x.into_iter().map(Some).collect()).collect()
+    }
+
+    #[test]
+    fn complete_data_gives_the_normalised_counts() {
+        let net = triangle();
+        let data = full(&net, 3, 500);
+        for alpha in [0.0, 1.5] {
+            let opts = ParameterOptions { pseudo_count: alpha, ..ParameterOptions::default() };
+            let learned = learn_parameters(&net, &data, &opts).unwrap();
+            assert_eq!(learned.iterations, 0);
+            // P(C = s1 | A = s0) counted by hand.
+            let a0: Vec<_> = data.iter().filter(|x| x[0] == Some(0)).collect();
+            let c1 = a0.iter().filter(|x| x[2] == Some(1)).count() as f64;
+            let want = (c1 + alpha) / (a0.len() as f64 + 2.0 * alpha);
+            assert!((learned.net.cpts[2].table[1] - want).abs() < 1e-12, "{alpha}: {want}");
+            // The log-likelihood is that of the learned tables.
+            let cards = net.cardinalities();
+            let ll: f64 = data
+                .iter()
+                .map(|x| {
+                    let x: Vec<usize> = x.iter().map(|s| s.unwrap()).collect();
+                    learned
+                        .net
+                        .cpts
+                        .iter()
+                        .map(|c| c.table[family_index(&c.parents, c.child, &cards, &x)].ln())
+                        .sum::<f64>()
+                })
+                .sum();
+            assert!((learned.log_likelihoods[0] - ll).abs() < 1e-9 * ll.abs());
+        }
+    }
+
+    #[test]
+    fn a_row_no_case_reaches_is_uniform() {
+        let net = triangle();
+        let data = vec![vec![Some(0), Some(1), Some(0)]; 4];
+        let learned = learn_parameters(&net, &data, &ParameterOptions::default()).unwrap();
+        // B's row for A = s1, C = s1 is never seen.
+        assert_eq!(&learned.net.cpts[1].table[9..12], &[1.0 / 3.0; 3]);
+        assert_eq!(&learned.net.cpts[1].table[0..3], &[0.0, 1.0, 0.0]);
+    }
+
+    /// The E-step's expected counts against brute force: P(family state | case) summed over
+    /// the cases, by enumerating every joint state.
+    #[test]
+    fn expected_counts_equal_enumeration() {
+        let net = triangle();
+        let cards = net.cardinalities();
+        let mut data = full(&net, 5, 40);
+        for (i, row) in data.iter_mut().enumerate() {
+            row[i % 3] = None;
+            if i % 4 == 0 {
+                row[(i + 1) % 3] = None;
+            }
+        }
+        let (counts, ll) = Cases::group(&data).expected_counts(&net).unwrap();
+        let mut want = zero_counts(&net);
+        let mut want_ll = 0.0;
+        for row in &data {
+            let mut joint = Vec::new();
+            for a in 0..2 {
+                for b in 0..3 {
+                    for c in 0..2 {
+                        let x = [a, b, c];
+                        if row.iter().zip(&x).all(|(o, s)| o.is_none_or(|o| o == *s)) {
+                            let p: f64 = net
+                                .cpts
+                                .iter()
+                                .map(|cpt| cpt.table[family_index(&cpt.parents, cpt.child, &cards, &x)])
+                                .product();
+                            joint.push((x, p));
+                        }
+                    }
+                }
+            }
+            let total: f64 = joint.iter().map(|(_, p)| p).sum();
+            want_ll += total.ln();
+            for (x, p) in joint {
+                for (cpt, w) in net.cpts.iter().zip(&mut want) {
+                    w[family_index(&cpt.parents, cpt.child, &cards, &x)] += p / total;
+                }
+            }
+        }
+        for (c, w) in counts.iter().flatten().zip(want.iter().flatten()) {
+            assert!((c - w).abs() < 1e-12, "{c} vs {w}");
+        }
+        assert!((ll - want_ll).abs() < 1e-10, "{ll} vs {want_ll}");
+    }
+
+    #[test]
+    fn em_climbs_and_recovers_the_tables_from_data_with_holes() {
+        let net = triangle();
+        let mut data = full(&net, 11, 20_000);
+        // A third of the cells missing, completely at random.
+        let mut rng = bel_kernels::philox::Sequence::new(2);
+        for cell in data.iter_mut().flatten() {
+            if rng.uniform() < 1.0 / 3.0 {
+                *cell = None;
+            }
+        }
+        let opts = ParameterOptions { start: Start::Random(4), tolerance: 1e-9, ..ParameterOptions::default() };
+        let learned = learn_parameters(&net, &data, &opts).unwrap();
+        assert!(learned.converged && learned.iterations > 2, "{} iterations", learned.iterations);
+        for w in learned.log_likelihoods.windows(2) {
+            assert!(w[1] >= w[0] - 1e-9 * w[0].abs(), "{:?}", learned.log_likelihoods);
+        }
+        let err = learned
+            .net
+            .cpts
+            .iter()
+            .flat_map(|c| &c.table)
+            .zip(net.cpts.iter().flat_map(|c| &c.table))
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 0.03, "largest CPT error {err}");
+    }
+
+    #[test]
+    fn complete_data_is_one_m_step_of_em() {
+        let net = triangle();
+        let data = full(&net, 8, 300);
+        let closed = learn_parameters(&net, &data, &ParameterOptions::default()).unwrap();
+        // One extra case with everything missing changes no count's ratio but forces EM.
+        let mut holes = data.clone();
+        holes.push(vec![None; 3]);
+        let em = learn_parameters(
+            &closed.net,
+            &holes,
+            &ParameterOptions { iterations: 1, tolerance: 0.0, ..ParameterOptions::default() },
+        )
+        .unwrap();
+        // The empty case's expected counts are the tables themselves, so the ML tables are a
+        // fixed point: one iteration returns them.
+        for (a, b) in em.net.cpts.iter().flat_map(|c| &c.table).zip(closed.net.cpts.iter().flat_map(|c| &c.table)) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let net = triangle();
+        let opts = ParameterOptions::default();
+        assert!(learn_parameters(&net, &[], &opts).is_err());
+        assert!(learn_parameters(&net, &[vec![Some(0), Some(0)]], &opts).is_err());
+        let e = learn_parameters(&net, &[vec![Some(0), Some(3), Some(0)]], &opts).unwrap_err();
+        assert!(e.to_string().contains("state 3 of B"), "{e}");
+        let neg = ParameterOptions { pseudo_count: -1.0, ..opts };
+        assert!(learn_parameters(&net, &[vec![Some(0), Some(0), Some(0)]], &neg).is_err());
+        // Starting tables that rule a case out: P(B = s0 | A = s0, C = s0) = 0.
+        let mut zero = net.clone();
+        zero.cpts[1].table[0..3].copy_from_slice(&[0.0, 0.5, 0.5]);
+        let data = [vec![Some(0), Some(0), Some(0)], vec![Some(1), None, None]];
+        let e = learn_parameters(&zero, &data, &opts).unwrap_err();
+        assert!(e.to_string().contains("probability 0"), "{e}");
+    }
+}

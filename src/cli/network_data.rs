@@ -1,0 +1,172 @@
+//! `bel sample` and `bel learn` on a network without time (a file `bel infer` reads): forward
+//! sampling of discrete, CLG and augmented networks, and learning the CPTs of a discrete one.
+//! The commands' DBN forms are in [`super::track`]; this module only parses, dispatches to
+//! `bel::pgm` and writes.
+
+use std::io::Write;
+use std::path::Path;
+
+use bel::pgm::io::cases::{CaseReader, Vocabulary};
+use bel::pgm::io::{bif, json, source};
+use bel::pgm::{AugmentedClg, BayesNet, ClgNet, Model, ParameterOptions, Start, forward_samples, learn_parameters};
+use bel_kernels::philox;
+use serde_json::Value;
+
+use super::track::{LearnArgs, SampleArgs, create, write_error};
+use super::{CliError, CliResult, io_error};
+
+/// The network at `name` when it is a file of a static network: any format `bel infer`
+/// reads, a JSON file counting as one unless it has a DBN's `variables` or `nodes_per_slice`.
+/// `None` for a DBN file or a built-in model's name.
+pub fn network(name: &str) -> CliResult<Option<Model>> {
+    let path = Path::new(name);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    if source::format_extension(path).as_deref() == Some("json") {
+        let text = source::read_text(path)?;
+        let dbn = serde_json::from_str::<Value>(&text)
+            .is_ok_and(|v| v.get("variables").is_some() || v.get("nodes_per_slice").is_some());
+        if dbn {
+            return Ok(None);
+        }
+    }
+    Ok(Some(bel::pgm::read_model(path)?))
+}
+
+/// Philox stream of the blanked cells, apart from the samplers' streams 0 to 3.
+const BLANK_STREAM: u32 = 7;
+
+/// Whether cell `column` of row `row` is blanked at rate `missing` (counter-addressed, so the
+/// same seed blanks the same cells whatever else changes).
+pub fn blanked(seed: u64, missing: f64, row: u64, column: usize) -> bool {
+    missing > 0.0 && {
+        let w = philox::draw(philox::key(seed), BLANK_STREAM, philox::counter_words(row), column as u32)[0];
+        (f64::from(w) + 0.5) / 4_294_967_296.0 < missing
+    }
+}
+
+/// Checks `--missing` before any work.
+pub fn check_missing(missing: f64) -> CliResult<()> {
+    if (0.0..=1.0).contains(&missing) {
+        Ok(())
+    } else {
+        Err(CliError::Usage(format!("--missing is a share of cells in [0, 1], got {missing}")))
+    }
+}
+
+/// `bel sample NETWORK`: `--cases` joint draws by forward sampling, one CSV row each (state
+/// names, and numbers for continuous variables), a share `--missing` of cells left empty.
+pub fn sample(a: &SampleArgs, model: Model) -> CliResult<()> {
+    check_missing(a.missing)?;
+    if a.sequences != 1 || a.all || a.scenario.is_some() {
+        return Err(CliError::Usage(
+            "--sequences, --all and --scenario are for DBNs; a network's cases are set by --cases".into(),
+        ));
+    }
+    let net = match model {
+        Model::Discrete(discrete) => AugmentedClg {
+            clg: ClgNet { name: discrete.name.clone(), discrete, continuous: Vec::new() },
+            softmax: Vec::new(),
+            nonlinear: Vec::new(),
+        },
+        Model::Clg(clg) => AugmentedClg { clg, softmax: Vec::new(), nonlinear: Vec::new() },
+        Model::Augmented(net) => net,
+        Model::Markov(_) => {
+            return Err(CliError::Usage(
+                "a Markov network (UAI MARKOV) has no order to sample it forwards in: give a Bayesian network".into(),
+            ));
+        }
+    };
+    // Draws are identical on every backend (Philox), so the CPU makes them.
+    let draws = forward_samples(&bel::Engine::cpu(), &net, a.cases, a.seed)?;
+    let discrete = &net.clg.discrete.variables;
+    let mut header: Vec<&str> = discrete.iter().map(|v| v.name.as_str()).collect();
+    header.extend(net.softmax.iter().map(|s| s.name.as_str()));
+    header.extend((0..net.continuous_len()).map(|j| net.continuous_name(j)));
+    let out_name = a.out.clone().unwrap_or_else(|| "<stdout>".into());
+    let sink: Box<dyn Write> = match &a.out {
+        Some(path) => Box::new(create(path)?),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
+    };
+    let mut w = csv::Writer::from_writer(sink);
+    let csv_error = |e: csv::Error| CliError::Usage(format!("{}: {e}", out_name.display()));
+    w.write_record(&header).map_err(csv_error)?;
+    for (i, d) in draws.iter().enumerate() {
+        let cells = d
+            .discrete
+            .iter()
+            .zip(discrete)
+            .map(|(&s, v)| v.states[s].clone())
+            .chain(d.softmax.iter().zip(&net.softmax).map(|(&s, n)| n.states[s].clone()))
+            .chain(d.continuous.iter().map(|x| x.to_string()))
+            .enumerate()
+            .map(|(c, cell)| if blanked(a.seed, a.missing, i as u64, c) { String::new() } else { cell });
+        w.write_record(cells).map_err(csv_error)?;
+    }
+    w.flush().map_err(io_error(&out_name))
+}
+
+/// `bel learn NETWORK DATA --out FILE`: the CPTs of a discrete network from a cases CSV (the
+/// evidence CSV of `bel infer`: a header naming any of the variables, an empty cell missing),
+/// in closed form when nothing is missing and by EM otherwise, written as BIF or bel's JSON by
+/// the extension of `--out`.
+pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
+    let structure: BayesNet = match model {
+        Model::Discrete(net) => net,
+        _ => {
+            return Err(CliError::Usage(format!(
+                "{}: bel learn learns discrete Bayesian networks (and DBNs); this network has continuous or Markov parts",
+                a.model
+            )));
+        }
+    };
+    let writer: fn(&BayesNet) -> bel::Result<String> = match source::format_extension(&a.out).as_deref() {
+        Some("bif") => bif::write,
+        Some("json") => json::bayes_net_to_json,
+        _ => {
+            return Err(CliError::Usage(format!("--out {}: write a network as .bif or .json", a.out.display())));
+        }
+    };
+    if a.online {
+        return Err(CliError::Usage("--online is EM on DBN sequences; a network's cases are learned in batch".into()));
+    }
+    let start = match a.start.as_str() {
+        "given" => Start::Given,
+        "uniform" => Start::Uniform,
+        "random" => Start::Random(a.seed),
+        other => return Err(CliError::Usage(format!("--start {other}: use given, uniform or random"))),
+    };
+    let names = Vocabulary::of_discrete(&structure);
+    let mut data = Vec::new();
+    for read in CaseReader::open(&a.data, &names)? {
+        let (_, case) = read?;
+        let mut row = vec![None; structure.variables.len()];
+        for (name, state) in &case.hard {
+            // The reader checked both names against the network.
+            let v = structure.variable_index(name).expect("a checked column");
+            row[v] = structure.variables[v].state_index(state);
+        }
+        data.push(row);
+    }
+    let opts = ParameterOptions { pseudo_count: a.pseudo_count, iterations: a.iterations, start, ..Default::default() };
+    let learned = learn_parameters(&structure, &data, &opts)?;
+    let text = writer(&learned.net)?;
+    let mut f = create(&a.out)?;
+    f.write_all(text.as_bytes()).map_err(write_error(&a.out))?;
+    f.flush().map_err(io_error(&a.out))?;
+    let first = learned.log_likelihoods.first().copied().unwrap_or(f64::NAN);
+    let last = learned.log_likelihoods.last().copied().unwrap_or(f64::NAN);
+    let how = if learned.incomplete_cases == 0 {
+        format!("in closed form, log-likelihood {last:.4}")
+    } else {
+        format!(
+            "by EM ({} cases with missing values): {} iterations{}, log-likelihood {first:.4} -> {last:.4}",
+            learned.incomplete_cases,
+            learned.iterations,
+            if learned.converged { "" } else { " (the limit, not converged)" }
+        )
+    };
+    println!("learned {} CPTs from {} cases {how}; wrote {}", learned.net.cpts.len(), data.len(), a.out.display());
+    Ok(())
+}

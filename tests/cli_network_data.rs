@@ -1,0 +1,129 @@
+//! `bel sample` and `bel learn` on networks without time, end to end: the README's cases file
+//! made and answered by `bel infer`, CLG cases, CPTs learned back from complete and holed
+//! data, and the usage errors.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+
+mod common;
+use common::cli::{bel, ok, p};
+
+fn scratch(name: &str) -> PathBuf {
+    common::cli::scratch("cli-network-data", name)
+}
+
+fn data(rel: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data/bayesian-networks").join(rel).display().to_string()
+}
+
+fn rows(path: &Path) -> Vec<Vec<String>> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let mut out = vec![r.headers().unwrap().iter().map(str::to_string).collect()];
+    out.extend(r.records().map(|rec| rec.unwrap().iter().map(str::to_string).collect()));
+    out
+}
+
+#[test]
+fn sampled_cases_with_holes_are_a_batch_for_infer() {
+    let dir = scratch("cases");
+    let cases = dir.join("cases.csv");
+    ok(&bel(&["sample", &data("alarm.bif"), "--cases", "300", "--missing", "0.7", "--seed", "4", "--out", p(&cases)]));
+    let table = rows(&cases);
+    assert_eq!(table.len(), 301);
+    assert_eq!(table[0].len(), 37);
+    let cells: Vec<&String> = table[1..].iter().flatten().collect();
+    let empty = cells.iter().filter(|c| c.is_empty()).count() as f64 / cells.len() as f64;
+    assert!((empty - 0.7).abs() < 0.02, "{empty} of the cells are empty");
+    // The same seed draws the same cases.
+    let again = dir.join("again.csv");
+    ok(&bel(&["sample", &data("alarm.bif"), "--cases", "300", "--missing", "0.7", "--seed", "4", "--out", p(&again)]));
+    assert_eq!(std::fs::read(&cases).unwrap(), std::fs::read(&again).unwrap());
+    let out = ok(&bel(&["infer", &data("alarm.bif"), "--evidence-file", p(&cases), "--backend", "cpu"]));
+    let answers: Vec<Value> = out.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(answers.len(), 300);
+    assert!(answers.iter().all(|a| a["log_prob_evidence"].as_f64().is_some_and(|l| l < 0.0 && l.is_finite())));
+}
+
+#[test]
+fn clg_and_augmented_networks_are_sampled_with_numbers_for_continuous_variables() {
+    let dir = scratch("clg");
+    for (net, columns) in [("clg/incinerator.json", 9), ("clg/crop.json", 4)] {
+        let out = dir.join("out.csv");
+        ok(&bel(&["sample", &data(net), "--cases", "2000", "--seed", "1", "--out", p(&out)]));
+        let table = rows(&out);
+        assert_eq!(table[0].len(), columns, "{net}");
+        // Price (crop) and Mout (incinerator) are continuous: every cell a finite number.
+        let last = table[0].len() - 1;
+        let xs: Vec<f64> = table[1..].iter().map(|r| r[last].parse::<f64>().unwrap()).collect();
+        assert!(xs.iter().all(|x| x.is_finite()), "{net}");
+    }
+    // Crop's Subsidize is a root with P(yes) = 0.3.
+    let out = dir.join("out.csv");
+    let table = rows(&out);
+    let yes = table[1..].iter().filter(|r| r[0] == "yes").count() as f64 / 2000.0;
+    assert!((yes - 0.3).abs() < 0.04, "P(Subsidize = yes) sampled {yes}");
+}
+
+/// Marginals of every variable of `net` without evidence, by `bel infer`.
+fn prior_marginals(net: &str) -> Value {
+    serde_json::from_str::<Value>(&ok(&bel(&["infer", net, "--backend", "cpu"]))).unwrap()["marginals"].clone()
+}
+
+#[test]
+fn learned_cpts_reproduce_the_generating_network() {
+    let dir = scratch("learn");
+    let want = prior_marginals(&data("asia.bif"));
+    for (missing, start) in [("0", "given"), ("0.3", "uniform")] {
+        let cases = dir.join(format!("cases-{missing}.csv"));
+        ok(&bel(&[
+            "sample",
+            &data("asia.bif"),
+            "--cases",
+            "20000",
+            "--missing",
+            missing,
+            "--seed",
+            "2",
+            "--out",
+            p(&cases),
+        ]));
+        let learned = dir.join(format!("learned-{missing}.bif"));
+        let out = ok(&bel(&["learn", &data("asia.bif"), p(&cases), "--out", p(&learned), "--start", start]));
+        assert!(out.contains(if missing == "0" { "closed form" } else { "by EM" }), "{out}");
+        let got = prior_marginals(p(&learned));
+        for (var, states) in want.as_object().unwrap() {
+            for (state, w) in states.as_object().unwrap() {
+                let g = got[var][state].as_f64().unwrap();
+                assert!((g - w.as_f64().unwrap()).abs() < 0.015, "missing {missing}: P({var} = {state}) {g} vs {w}");
+            }
+        }
+    }
+    // bel's JSON as the output format.
+    let json_out = dir.join("learned.json");
+    let cases = dir.join("cases-0.csv");
+    ok(&bel(&["learn", &data("asia.bif"), p(&cases), "--out", p(&json_out), "--pseudo-count", "1"]));
+    assert!(prior_marginals(p(&json_out))["smoke"]["yes"].as_f64().is_some());
+}
+
+#[test]
+fn usage_errors_name_the_problem() {
+    let dir = scratch("errors");
+    let cases = dir.join("cases.csv");
+    ok(&bel(&["sample", &data("asia.bif"), "--cases", "10", "--out", p(&cases)]));
+    let fails = |args: &[&str], says: &str| {
+        let out = bel(args);
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(!out.status.success() && err.contains(says), "{args:?}: {err}");
+    };
+    fails(&["learn", &data("asia.bif"), p(&cases), "--out", p(&dir.join("x.csv"))], "as .bif or .json");
+    fails(&["learn", &data("asia.bif"), p(&cases), "--out", p(&dir.join("x.bif")), "--start", "flat"], "--start flat");
+    fails(&["learn", &data("clg/incinerator.json"), p(&cases), "--out", p(&dir.join("x.bif"))], "discrete");
+    fails(&["sample", &data("asia.bif"), "--missing", "1.5"], "--missing");
+    fails(&["sample", &data("asia.bif"), "--sequences", "3"], "--cases");
+    let uai = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/uai2014/Grids_12.uai");
+    fails(&["sample", p(&uai)], "Markov");
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "smoke,asia\nyes,maybe\n").unwrap();
+    fails(&["learn", &data("asia.bif"), p(&bad), "--out", p(&dir.join("x.bif"))], "maybe");
+}
