@@ -1,6 +1,7 @@
 //! The `bel` binary end to end: `bel slam` writes its files, `bel info` lists lavapipe, bad
 //! arguments fail with a message.
 
+use std::path::Path;
 use std::process::Command;
 
 fn bel() -> Command {
@@ -76,4 +77,35 @@ fn a_graded_world_of_the_slam_bench_runs_by_name() {
     // The world's truth is carried, so the error against it is reported.
     assert!(m["rms_truth_m"].as_f64().unwrap() < 2.0, "{m}");
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// Usage errors exit 2 (clap's convention), whether clap or a subcommand finds them; a failure
+/// of the work itself (here an unreadable file) exits 1.
+#[test]
+fn usage_errors_exit_2_and_failures_exit_1() {
+    let net = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/bayesian-networks/asia.bif");
+    let net = net.to_str().unwrap();
+    for args in [
+        vec!["infer", net, "--format", "xml"],
+        vec!["infer", net, "--evidence", "smoke"],
+        vec!["slam", "--algo", "bogus"],
+        vec!["slam", "--particles", "0"],
+        vec!["track", "bat", net, "--method", "pf:0"],
+        vec!["sample", net, "--missing", "2"],
+        vec!["bench", "--no-such-flag"],
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_bel")).args(&args).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_bel")).args(["infer", "no-such-file.bif"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn completions_are_printed_for_each_shell() {
+    for (shell, marker) in [("bash", "_bel()"), ("zsh", "#compdef bel"), ("fish", "complete -c bel")] {
+        let o = Command::new(env!("CARGO_BIN_EXE_bel")).args(["completions", shell]).output().unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success() && text.contains(marker) && text.contains("learn"), "{shell}: {text:.200}");
+    }
 }

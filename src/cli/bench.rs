@@ -321,14 +321,14 @@ pub fn python_peer(script: &str, args: &[String], package: &str) -> CliResult<se
         .arg(Path::new("benches/peers").join(script))
         .args(args)
         .output()
-        .map_err(|e| CliError::Usage(format!("{script}: cannot run python3: {e}")))?;
+        .map_err(|e| CliError::Failed(format!("{script}: cannot run python3: {e}")))?;
     if !out.status.success() {
-        return Err(CliError::Usage(format!(
+        return Err(CliError::Failed(format!(
             "{script} failed (pip install {package}?): {}",
             String::from_utf8_lossy(&out.stderr)
         )));
     }
-    serde_json::from_slice(&out.stdout).map_err(|e| CliError::Usage(format!("{script}: unreadable output: {e}")))
+    serde_json::from_slice(&out.stdout).map_err(|e| CliError::Failed(format!("{script}: unreadable output: {e}")))
 }
 
 /// Writes `doc` as JSON at `out` and `rows` as CSV beside it.
@@ -341,7 +341,7 @@ pub fn write_outputs<R: Serialize>(out: &Path, doc: &serde_json::Value, rows: &[
     let mut csv = String::new();
     for (i, r) in rows.iter().enumerate() {
         let v = serde_json::to_value(r).expect("row");
-        let obj = v.as_object().ok_or_else(|| CliError::Usage("bench rows must be objects".into()))?;
+        let obj = v.as_object().ok_or_else(|| CliError::Failed("bench rows must be objects".into()))?;
         if i == 0 {
             csv.push_str(&obj.keys().cloned().collect::<Vec<_>>().join(","));
             csv.push('\n');
@@ -389,7 +389,7 @@ fn time_scans(mut filter: FastSlam, ds: &Dataset, warmup: usize, min_seconds: f6
         }
     }
     if timed == 0 {
-        return Err(CliError::Usage(format!("the simulated run has no scans after {warmup} warm-up scans")));
+        return Err(CliError::Failed(format!("the simulated run has no scans after {warmup} warm-up scans")));
     }
     Ok((timed, start.elapsed().as_secs_f64() / timed as f64))
 }

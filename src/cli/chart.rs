@@ -41,7 +41,7 @@ impl Panel {
 }
 
 fn draw_error(e: impl std::fmt::Display) -> CliError {
-    CliError::Usage(format!("drawing a figure: {e}"))
+    CliError::Failed(format!("drawing a figure: {e}"))
 }
 
 /// Writes `panels` side by side under `title` as SVG and PNG, creating the folders.

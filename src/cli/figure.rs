@@ -135,7 +135,7 @@ fn l1(a: &[Vec<f64>], b: &[Vec<f64>]) -> f64 {
 fn exact_top3(e: &Enumerator, cards: &[usize]) -> CliResult<Vec<Vec<usize>>> {
     let total: usize = cards.iter().product();
     if total > 1 << 16 {
-        return Err(CliError::Usage(format!("{total} discrete hypotheses are too many to rank exactly")));
+        return Err(CliError::Failed(format!("{total} discrete hypotheses are too many to rank exactly")));
     }
     let mut scored = Vec::with_capacity(total);
     for i in 0..total {

@@ -97,7 +97,7 @@ fn nonrigid_params() -> NonRigidParams {
 
 /// bel's CPD: rigid first (pycpd's defaults), then non-rigid on the moved samples.
 fn bel_cpd(moving: &[[f64; 3]], model: &[[f64; 3]], target: &[[f64; 3]]) -> CliResult<CpdFit> {
-    let geo = |e: bel::geometry::GeometryError| CliError::Usage(e.to_string());
+    let geo = |e: bel::geometry::GeometryError| CliError::Failed(e.to_string());
     let rigid = cpd::rigid(moving, target, &RigidParams::default()).map_err(geo)?;
     let warped = cpd::nonrigid(&rigid.points, target, &nonrigid_params()).map_err(geo)?;
     Ok(CpdFit {
@@ -126,7 +126,7 @@ fn pycpd(
     std::fs::write(&path, input.to_string()).map_err(io_error(&path))?;
     let v = python_peer("pycpd_register.py", &[path.display().to_string()], "pycpd")?;
     let points = |key: &str| -> CliResult<Vec<[f64; 3]>> {
-        serde_json::from_value(v[key].clone()).map_err(|e| CliError::Usage(format!("pycpd peer output {key}: {e}")))
+        serde_json::from_value(v[key].clone()).map_err(|e| CliError::Failed(format!("pycpd peer output {key}: {e}")))
     };
     let fit = CpdFit {
         rigid_model: points("rigid_model")?,
@@ -137,7 +137,7 @@ fn pycpd(
 }
 
 pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
-    let geo = |e: bel::geometry::GeometryError| CliError::Usage(e.to_string());
+    let geo = |e: bel::geometry::GeometryError| CliError::Failed(e.to_string());
     let root = Path::new("data/registration/meshes");
     let thresholds: Vec<f64> = (0..=50).map(|i| f64::from(i) * 0.005).collect();
     let methods = if a.peer { &METHODS[..] } else { &METHODS[..2] };

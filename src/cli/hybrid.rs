@@ -43,7 +43,7 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     let seqs = sequences::read(net, path)?;
     super::writable_dir(&a.out)?;
     let engine = if matches!(method, Method::Rbpf { .. }) { a.engine.engine()? } else { bel::Engine::cpu() };
-    let located = |e: bel::BelError| CliError::Usage(format!("{}: {}", path.display(), e.detail()));
+    let located = |e: bel::BelError| CliError::Failed(format!("{}: {}", path.display(), e.detail()));
     let start = std::time::Instant::now();
     let tracks = hybrid_run::track_many(net, &method, &engine, a.seed, &seqs).map_err(located)?;
     let wall = start.elapsed().as_secs_f64();

@@ -240,7 +240,7 @@ fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet, query: &Query) ->
                 c.extend(&case);
                 let l = jt
                     .likelihoods(&c.hard_refs(), &c.soft_refs())
-                    .map_err(|e| CliError::Usage(format!("{}:{line}: {}", file.display(), e.detail())))?;
+                    .map_err(|e| CliError::Failed(format!("{}:{line}: {}", file.display(), e.detail())))?;
                 likelihoods.push(l);
                 full.push((line, c));
             }
@@ -359,7 +359,7 @@ fn number(v: &Value) -> String {
 
 /// One JSON value on a line of `out`.
 fn json_line(out: &mut impl Write, value: &Value) -> CliResult<()> {
-    serde_json::to_writer(&mut *out, value).map_err(|e| CliError::Usage(format!("<stdout>: {e}")))?;
+    serde_json::to_writer(&mut *out, value).map_err(|e| CliError::Failed(format!("<stdout>: {e}")))?;
     out.write_all(b"\n").map_err(io_error(Path::new("<stdout>")))
 }
 

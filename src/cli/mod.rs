@@ -24,11 +24,31 @@ pub enum CliError {
     Bel(#[from] bel::BelError),
     #[error("{path}: {source}")]
     Io { path: String, source: std::io::Error },
+    /// A command line that cannot run: a bad flag value, flags that do not go together, an
+    /// unknown name (exit status 2, as clap's own usage errors).
     #[error("{0}")]
     Usage(String),
+    /// Work that failed on its way: a peer that did not run, a figure that did not render.
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl CliError {
+    /// The exit status: 2 for usage errors (clap's convention), 1 for everything else.
+    pub fn exit_code(&self) -> u8 {
+        if matches!(self, CliError::Usage(_)) { 2 } else { 1 }
+    }
 }
 
 pub type CliResult<T> = Result<T, CliError>;
+
+/// clap's parser of counts that must be at least 1, so that 0 is a usage error (exit 2).
+pub fn positive(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("expected a whole number of at least 1, got {s:?}")),
+    }
+}
 
 pub fn io_error(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> CliError + '_ {
     move |source| CliError::Io { path: path.display().to_string(), source }
@@ -70,6 +90,11 @@ pub enum Command {
     Learn(track::LearnArgs),
     /// Reproduce a figure of the research report (enumeration: Lerner & Parr's Figure 2)
     Figure(figure::FigureArgs),
+    /// Print a shell completion script (e.g. `bel completions bash > ~/.local/share/bash-completion/completions/bel`)
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
 }
 
 pub fn run(cli: Cli) -> CliResult<()> {
@@ -83,5 +108,10 @@ pub fn run(cli: Cli) -> CliResult<()> {
         Command::Learn(a) => track::run_learn(a),
         Command::Register(a) => register::run(a),
         Command::Figure(a) => figure::run(a),
+        Command::Completions { shell } => {
+            let mut cmd = <Cli as clap::CommandFactory>::command();
+            clap_complete::generate(shell, &mut cmd, "bel", &mut std::io::stdout());
+            Ok(())
+        }
     }
 }

@@ -90,7 +90,7 @@ pub fn sample(a: &SampleArgs, model: Model) -> CliResult<()> {
         None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
     };
     let mut w = csv::Writer::from_writer(sink);
-    let csv_error = |e: csv::Error| CliError::Usage(format!("{}: {e}", out_name.display()));
+    let csv_error = |e: csv::Error| CliError::Failed(format!("{}: {e}", out_name.display()));
     w.write_record(&header).map_err(csv_error)?;
     for (i, d) in draws.iter().enumerate() {
         let cells = d

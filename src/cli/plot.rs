@@ -65,7 +65,7 @@ pub fn write_map(svg: &Path, png: &Path, pic: &MapPicture) -> CliResult<()> {
 }
 
 fn draw_error(e: impl std::fmt::Display) -> CliError {
-    CliError::Usage(format!("drawing the map: {e}"))
+    CliError::Failed(format!("drawing the map: {e}"))
 }
 
 /// Points plotters can place: a NaN would otherwise become a stray line to a corner.
@@ -256,14 +256,14 @@ pub fn svg_to_png(svg: &str, width: u32, height: u32) -> CliResult<Vec<u8>> {
 fn rasterize(svg: &str, fonts: usvg::fontdb::Database, width: u32, height: u32) -> CliResult<Vec<u8>> {
     let opt = usvg::Options { fontdb: std::sync::Arc::new(fonts), ..usvg::Options::default() };
     let tree =
-        usvg::Tree::from_str(svg, &opt).map_err(|e| CliError::Usage(format!("rendering a figure to PNG: {e}")))?;
+        usvg::Tree::from_str(svg, &opt).map_err(|e| CliError::Failed(format!("rendering a figure to PNG: {e}")))?;
     let mut pixmap = tiny_skia::Pixmap::new(width, height)
-        .ok_or_else(|| CliError::Usage("rendering a figure to PNG: no pixmap".into()))?;
+        .ok_or_else(|| CliError::Failed("rendering a figure to PNG: no pixmap".into()))?;
     pixmap.fill(tiny_skia::Color::WHITE);
     let size = tree.size();
     let scale = tiny_skia::Transform::from_scale(width as f32 / size.width(), height as f32 / size.height());
     resvg::render(&tree, scale, &mut pixmap.as_mut());
-    pixmap.encode_png().map_err(|e| CliError::Usage(format!("encoding a figure as PNG: {e}")))
+    pixmap.encode_png().map_err(|e| CliError::Failed(format!("encoding a figure as PNG: {e}")))
 }
 
 /// usvg resolves "sans-serif" to Arial and falls back to Times New Roman only; where neither

@@ -31,7 +31,7 @@ pub struct RegisterArgs {
 }
 
 fn mesh(path: &Path) -> CliResult<TriMesh> {
-    read_mesh(path).map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))
+    read_mesh(path).map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))
 }
 
 pub fn run(a: RegisterArgs) -> CliResult<()> {
@@ -62,12 +62,12 @@ pub fn run(a: RegisterArgs) -> CliResult<()> {
         "backend": engine.describe(),
     });
     let mp = a.out.join("metrics.json");
-    let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Usage(format!("metrics: {e}")))?;
+    let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(format!("metrics: {e}")))?;
     std::fs::write(&mp, &text).map_err(io_error(&mp))?;
     let dp = a.out.join("deformed.ply");
-    write_mesh(&dp, &reg.deformed).map_err(|e| CliError::Usage(format!("{}: {e}", dp.display())))?;
+    write_mesh(&dp, &reg.deformed).map_err(|e| CliError::Failed(format!("{}: {e}", dp.display())))?;
     let fp = a.out.join("completed.ply");
-    write_mesh(&fp, &reg.completed).map_err(|e| CliError::Usage(format!("{}: {e}", fp.display())))?;
+    write_mesh(&fp, &reg.completed).map_err(|e| CliError::Failed(format!("{}: {e}", fp.display())))?;
     let pp = a.out.join("correspondence.png");
     let png = picture(&model, &scan, &reg.correspondence)?;
     std::fs::write(&pp, png).map_err(io_error(&pp))?;
@@ -141,7 +141,7 @@ fn colours(points: &[Vec3]) -> Vec<RGBColor> {
 }
 
 fn draw_error(e: impl std::fmt::Display) -> CliError {
-    CliError::Usage(format!("drawing the correspondence picture: {e}"))
+    CliError::Failed(format!("drawing the correspondence picture: {e}"))
 }
 
 /// Model (left) coloured by position and scan (right) coloured through the correspondence,
@@ -170,12 +170,12 @@ fn picture(model: &TriMesh, scan: &TriMesh, corr: &[Option<u32>]) -> CliResult<V
         root.present().map_err(draw_error)?;
     }
     let tree = usvg::Tree::from_str(&svg, &usvg::Options::default())
-        .map_err(|e| CliError::Usage(format!("rendering the correspondence picture: {e}")))?;
+        .map_err(|e| CliError::Failed(format!("rendering the correspondence picture: {e}")))?;
     let mut pixmap = tiny_skia::Pixmap::new(WIDTH, HEIGHT)
-        .ok_or_else(|| CliError::Usage("rendering the correspondence picture: no pixmap".into()))?;
+        .ok_or_else(|| CliError::Failed("rendering the correspondence picture: no pixmap".into()))?;
     pixmap.fill(tiny_skia::Color::WHITE);
     let size = tree.size();
     let scale = tiny_skia::Transform::from_scale(WIDTH as f32 / size.width(), HEIGHT as f32 / size.height());
     resvg::render(&tree, scale, &mut pixmap.as_mut());
-    pixmap.encode_png().map_err(|e| CliError::Usage(format!("encoding the correspondence PNG: {e}")))
+    pixmap.encode_png().map_err(|e| CliError::Failed(format!("encoding the correspondence PNG: {e}")))
 }

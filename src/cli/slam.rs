@@ -25,7 +25,8 @@ pub struct SlamArgs {
     /// fastslam2, fastslam1 or ekf.
     #[arg(long, default_value = "fastslam2")]
     pub algo: String,
-    #[arg(long, default_value_t = 1)]
+    /// FastSLAM particles (at least 1).
+    #[arg(long, default_value_t = 1, value_parser = super::positive)]
     pub particles: usize,
     #[command(flatten)]
     pub engine: EngineArgs,
@@ -81,7 +82,8 @@ fn pair(v: &[f64], flag: &str) -> CliResult<[f64; 2]> {
 }
 
 pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
-    let algorithm: Algorithm = a.algo.parse()?;
+    let algorithm: Algorithm =
+        a.algo.parse().map_err(|e: bel::BelError| CliError::Usage(format!("--algo: {}", e.detail())))?;
     let engine = a.engine.engine()?;
     let mut ds = dataset(&a.dataset, a.laser_a)?;
     if let Some(n) = a.scans {

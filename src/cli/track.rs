@@ -279,7 +279,7 @@ pub fn run_track(a: TrackArgs) -> CliResult<()> {
     };
     posteriors.flush().map_err(io_error(&posteriors_path))?;
     if summary.steps == 0 {
-        return Err(CliError::Usage(format!("{}:2: no rows after the header", path.display())));
+        return Err(CliError::Failed(format!("{}:2: no rows after the header", path.display())));
     }
     let mut metrics = json!({
         "model": dbn.name,
@@ -314,7 +314,7 @@ pub fn run_track(a: TrackArgs) -> CliResult<()> {
         let title = format!("{}: {} vs exact filtering", dbn.name, a.method);
         write_kl_curves(&a.out.join("kl.svg"), &a.out.join("kl.png"), &title, &[(a.method.clone(), kl.series())])?;
     }
-    let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Usage(e.to_string()))?;
+    let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(e.to_string()))?;
     write(&a.out.join("metrics.json"), &(text.clone() + "\n"))?;
     println!("{text}");
     Ok(())
@@ -343,7 +343,7 @@ fn figure(dbn: &Dbn, a: &TrackArgs) -> CliResult<()> {
     let mut rows = Vec::new();
     for (label, clusters) in reps {
         let t = track_with(dbn, &obs, &Method::Bk(clusters.clone()), &engine, a.seed)?;
-        let kl = t.kl.clone().ok_or_else(|| CliError::Usage("the interface is too large for exact KL".into()))?;
+        let kl = t.kl.clone().ok_or_else(|| CliError::Failed("the interface is too large for exact KL".into()))?;
         let (mean, max) = stats(&kl);
         let seconds = best_seconds(dbn, &obs, &Method::Bk(clusters.clone()))?.min(t.seconds);
         let names: Vec<Vec<&str>> = resolve_clusters(dbn, &clusters)?
@@ -379,7 +379,7 @@ fn figure(dbn: &Dbn, a: &TrackArgs) -> CliResult<()> {
     });
     let title = format!("{}: Boyen-Koller vs exact filtering, {} slices", dbn.name, obs.len());
     write_kl_plot(&a.out.join("figure1.svg"), &a.out.join("figure1.png"), &title, &curves)?;
-    let text = serde_json::to_string_pretty(&doc).map_err(|e| CliError::Usage(e.to_string()))?;
+    let text = serde_json::to_string_pretty(&doc).map_err(|e| CliError::Failed(e.to_string()))?;
     write(&a.out.join("figure1.json"), &(text + "\n"))?;
     println!("exact: {exact_seconds:.4} s; wrote {}", a.out.join("figure1.png").display());
     Ok(())
@@ -514,7 +514,7 @@ fn track_batch(a: &TrackArgs, dbn: &Dbn, seqs: &[Vec<Vec<Option<usize>>>], path:
         "log_likelihood": batch.log_likelihood(),
         "note": "a batch reports no KL divergence: run one sequence to compare it with exact filtering",
     });
-    let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Usage(e.to_string()))?;
+    let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(e.to_string()))?;
     write(&a.out.join("metrics.json"), &(text.clone() + "\n"))?;
     println!("{text}");
     Ok(())
@@ -544,7 +544,7 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
         "log_likelihood": r.log_likelihood,
         "out": a.out.display().to_string(),
     }))
-    .map_err(|e| CliError::Usage(e.to_string()))?;
+    .map_err(|e| CliError::Failed(e.to_string()))?;
     println!("{text}");
     Ok(())
 }

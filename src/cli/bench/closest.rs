@@ -70,7 +70,7 @@ fn peer_seconds(cases: &[(String, bel::geometry::TriMesh, Vec<Vec3>)], reps: usi
     let mut out = Vec::new();
     for (i, (_, mesh, qs)) in cases.iter().enumerate() {
         let obj = dir.join(format!("mesh{i}.obj"));
-        bel::geometry::obj::write(&obj, mesh).map_err(|e| CliError::Usage(e.to_string()))?;
+        bel::geometry::obj::write(&obj, mesh).map_err(|e| CliError::Failed(e.to_string()))?;
         let raw = dir.join(format!("queries{i}.f32"));
         let bytes: Vec<u8> = qs.iter().flat_map(|q| q.to_array()).flat_map(f32::to_le_bytes).collect();
         std::fs::write(&raw, bytes).map_err(super::io_error(&raw))?;
@@ -82,16 +82,16 @@ fn peer_seconds(cases: &[(String, bel::geometry::TriMesh, Vec<Vec3>)], reps: usi
             .arg(&raw)
             .arg(reps.to_string())
             .output()
-            .map_err(|e| CliError::Usage(format!("running the parry3d peer: {e}")))?;
+            .map_err(|e| CliError::Failed(format!("running the parry3d peer: {e}")))?;
         if !run.status.success() {
-            return Err(CliError::Usage(format!("parry3d peer failed: {}", String::from_utf8_lossy(&run.stderr))));
+            return Err(CliError::Failed(format!("parry3d peer failed: {}", String::from_utf8_lossy(&run.stderr))));
         }
         let text = String::from_utf8_lossy(&run.stdout);
         let seconds = text
             .lines()
             .find_map(|l| l.strip_prefix("seconds "))
             .and_then(|s| s.trim().parse::<f64>().ok())
-            .ok_or_else(|| CliError::Usage(format!("parry3d peer printed no time: {text}")))?;
+            .ok_or_else(|| CliError::Failed(format!("parry3d peer printed no time: {text}")))?;
         out.push(seconds);
     }
     std::fs::remove_dir_all(&dir).ok();
@@ -103,8 +103,8 @@ pub fn run(a: ClosestBenchArgs) -> CliResult<()> {
     let mut rows = Vec::new();
     let mut peer_cases = Vec::new();
     for name in &a.meshes {
-        let mesh = ply::read(mesh_path(name)).map_err(|e| CliError::Usage(e.to_string()))?;
-        let bvh = MeshBvh::build(&mesh).map_err(|e| CliError::Usage(e.to_string()))?;
+        let mesh = ply::read(mesh_path(name)).map_err(|e| CliError::Failed(e.to_string()))?;
+        let bvh = MeshBvh::build(&mesh).map_err(|e| CliError::Failed(e.to_string()))?;
         for &n in &a.queries {
             let qs = queries(&bvh, n)?;
             for (engine, _) in &engines {

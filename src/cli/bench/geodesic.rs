@@ -53,7 +53,7 @@ fn timed<T>(f: impl FnOnce() -> CliResult<T>) -> CliResult<(T, f64)> {
 pub fn run(a: GeodesicBenchArgs) -> CliResult<()> {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let (engines, gpu_error) = bench_engines(a.backend, &[threads])?;
-    let geo = |e: bel_geometry::GeometryError| CliError::Usage(e.to_string());
+    let geo = |e: bel_geometry::GeometryError| CliError::Failed(e.to_string());
     let mut rows = Vec::new();
     for name in &a.meshes {
         let path = if Path::new(name).exists() {
