@@ -127,3 +127,33 @@ fn usage_errors_name_the_problem() {
     std::fs::write(&bad, "smoke,asia\nyes,maybe\n").unwrap();
     fails(&["learn", &data("asia.bif"), p(&bad), "--out", p(&dir.join("x.bif"))], "maybe");
 }
+
+#[test]
+fn convert_writes_every_format_and_each_answers_like_the_original() {
+    let dir = scratch("convert");
+    let want = prior_marginals(&data("alarm.bif"));
+    for ext in ["bif", "xml", "net", "json"] {
+        let out = dir.join(format!("alarm.{ext}"));
+        let said = ok(&bel(&["convert", &data("alarm.bif"), p(&out)]));
+        assert!(said.contains("wrote"), "{said}");
+        assert_eq!(prior_marginals(p(&out)), want, "alarm through .{ext}");
+    }
+    // UAI keeps no names: compare by position.
+    let uai = dir.join("alarm.uai");
+    ok(&bel(&["convert", &data("alarm.bif"), p(&uai)]));
+    let got = prior_marginals(p(&uai));
+    let net = bel::pgm::io::bif::read(Path::new(&data("alarm.bif"))).unwrap();
+    for (i, v) in net.variables.iter().enumerate() {
+        for (s, state) in v.states.iter().enumerate() {
+            let (g, w) = (got[i.to_string()][s.to_string()].as_f64().unwrap(), want[&v.name][state].as_f64().unwrap());
+            assert!((g - w).abs() < 1e-12, "{} = {state}: {g} vs {w}", v.name);
+        }
+    }
+    // A CLG network goes to Hugin and back; BIF cannot hold it (a usage error, exit 2).
+    let net_file = dir.join("incinerator.net");
+    ok(&bel(&["convert", &data("clg/incinerator.json"), p(&net_file)]));
+    assert_eq!(prior_marginals(p(&net_file)), prior_marginals(&data("clg/incinerator.json")));
+    let o = bel(&["convert", &data("clg/incinerator.json"), p(&dir.join("x.bif"))]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("can be written as .net, .json"));
+}

@@ -2,6 +2,7 @@
 
 mod bench;
 mod chart;
+mod convert;
 mod engine;
 mod figure;
 mod figure_diagnosis;
@@ -90,6 +91,8 @@ pub enum Command {
     Learn(track::LearnArgs),
     /// Reproduce a figure of the research report (enumeration: Lerner & Parr's Figure 2)
     Figure(figure::FigureArgs),
+    /// Convert a network between formats: BIF, XMLBIF, Hugin .net, UAI, bel's JSON (by extension)
+    Convert(convert::ConvertArgs),
     /// Print a shell completion script (e.g. `bel completions bash > ~/.local/share/bash-completion/completions/bel`)
     Completions {
         /// bash, zsh, fish, elvish or powershell.
@@ -108,6 +111,7 @@ pub fn run(cli: Cli) -> CliResult<()> {
         Command::Learn(a) => track::run_learn(a),
         Command::Register(a) => register::run(a),
         Command::Figure(a) => figure::run(a),
+        Command::Convert(a) => convert::run(a),
         Command::Completions { shell } => {
             let mut cmd = <Cli as clap::CommandFactory>::command();
             clap_complete::generate(shell, &mut cmd, "bel", &mut std::io::stdout());

@@ -438,6 +438,96 @@ fn linear(tokens: &[Spanned], parents: &[&str]) -> std::result::Result<(f64, Vec
     Ok((intercept, coefs))
 }
 
+/// The network in the Hugin `.net` language this reader takes: discrete nodes with their
+/// states, continuous nodes, a discrete potential's data nested by parent (the first
+/// outermost), a CG potential's one `normal ( mean, variance )` per state of its discrete
+/// parents, the mean written `a + b * Y - c * Z`. Numbers are Rust's shortest round-trip form.
+/// Errors on a node name that is not an identifier (Hugin names are), a state or network name
+/// with a double quote, and a network that breaks an invariant of [`ClgNet`].
+pub fn write(net: &ClgNet) -> Result<String> {
+    use std::fmt::Write;
+    net.validate()?;
+    fn ident(s: &str) -> Result<&str> {
+        let mut chars = s.chars();
+        let ok = chars.next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+            && chars.all(|c| c.is_ascii_alphanumeric() || c == '_');
+        if ok {
+            Ok(s)
+        } else {
+            Err(invalid(format!("Hugin node names are identifiers ([A-Za-z_][A-Za-z0-9_]*): {s:?} is not")))
+        }
+    }
+    let quoted = |s: &str| -> Result<String> {
+        if s.contains('"') {
+            Err(invalid(format!("Hugin cannot quote {s:?}, which contains a double quote")))
+        } else {
+            Ok(format!("\"{s}\""))
+        }
+    };
+    let d = &net.discrete;
+    let cards = d.cardinalities();
+    let mut out = String::new();
+    // Writing to a String cannot fail.
+    let _ = writeln!(out, "net\n{{\n  name = {};\n}}", quoted(&net.name)?);
+    for v in &d.variables {
+        let states = v.states.iter().map(|s| quoted(s)).collect::<Result<Vec<_>>>()?;
+        let _ = writeln!(out, "node {}\n{{\n  states = ( {} );\n}}", ident(&v.name)?, states.join(" "));
+    }
+    for c in &net.continuous {
+        let _ = writeln!(out, "continuous node {}\n{{\n}}", ident(&c.name)?);
+    }
+    for cpt in &d.cpts {
+        let child = &d.variables[cpt.child].name;
+        let parents: Vec<&str> = cpt.parents.iter().map(|&p| d.variables[p].name.as_str()).collect();
+        let dims: Vec<usize> = cpt.parents.iter().map(|&p| cards[p]).chain([cards[cpt.child]]).collect();
+        let given = if parents.is_empty() { String::new() } else { format!(" | {}", parents.join(" ")) };
+        let _ = writeln!(out, "potential ( {child}{given} )\n{{\n  data = {};\n}}", nested(&cpt.table, &dims));
+    }
+    for c in &net.continuous {
+        let cparents: Vec<&str> = c.continuous_parents.iter().map(|&p| net.continuous[p].name.as_str()).collect();
+        let dparents: Vec<&str> = c.discrete_parents.iter().map(|&p| d.variables[p].name.as_str()).collect();
+        let all: Vec<&str> = dparents.iter().chain(&cparents).copied().collect();
+        let given = if all.is_empty() { String::new() } else { format!(" | {}", all.join(" ")) };
+        let normals: Vec<String> = c
+            .table
+            .iter()
+            .map(|g| {
+                let mut mean = g.intercept.to_string();
+                for (b, y) in g.coefficients.iter().zip(&cparents) {
+                    let sign = if b.is_sign_negative() { '-' } else { '+' };
+                    let _ = write!(mean, " {sign} {} * {y}", b.abs());
+                }
+                format!("normal ( {mean}, {} )", g.variance)
+            })
+            .collect();
+        let dims: Vec<usize> = c.discrete_parents.iter().map(|&p| cards[p]).collect();
+        let _ = writeln!(out, "potential ( {}{given} )\n{{\n  data = {};\n}}", c.name, nested_items(&normals, &dims));
+    }
+    Ok(out)
+}
+
+/// Numbers in parentheses nested by `dims`, the first outermost: `((0.1 0.9) (0.2 0.8))`.
+fn nested(values: &[f64], dims: &[usize]) -> String {
+    let items: Vec<String> = values.iter().map(f64::to_string).collect();
+    match dims.split_last() {
+        Some((&last, outer)) => {
+            let rows: Vec<String> = items.chunks(last.max(1)).map(|r| format!("( {} )", r.join(" "))).collect();
+            nested_items(&rows, outer)
+        }
+        None => format!("( {} )", items.join(" ")),
+    }
+}
+
+/// Items grouped in parentheses level by level of `dims` (the first outermost), the whole in
+/// one pair more.
+fn nested_items(items: &[String], dims: &[usize]) -> String {
+    let mut level: Vec<String> = items.to_vec();
+    for &k in dims.iter().skip(1).rev() {
+        level = level.chunks(k.max(1)).map(|g| format!("( {} )", g.join(" "))).collect();
+    }
+    format!("( {} )", level.join(" "))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

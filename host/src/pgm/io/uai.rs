@@ -235,6 +235,39 @@ impl<'a> Tokens<'a> {
     }
 }
 
+/// A Bayesian network as a UAI `BAYES` file: one factor per CPT over its parents and then the
+/// child (the child fastest, the UAI layout), numbers in Rust's shortest round-trip form. The
+/// format has no names: variables are numbered in the network's order and states by index.
+pub fn write_bayes(net: &crate::pgm::model::network::BayesNet) -> Result<String> {
+    net.validate()?;
+    let scopes: Vec<Vec<usize>> =
+        net.cpts.iter().map(|c| c.parents.iter().copied().chain([c.child]).collect()).collect();
+    let tables: Vec<Vec<f64>> = net.cpts.iter().map(|c| c.table.clone()).collect();
+    Ok(write_uai("BAYES", &net.cardinalities(), &scopes, &tables))
+}
+
+/// A Markov network as a UAI `MARKOV` file, each factor over its variables in its own order.
+pub fn write_markov(net: &MarkovNet) -> Result<String> {
+    let scopes: Vec<Vec<usize>> = net.factors.iter().map(|f| f.vars().to_vec()).collect();
+    let tables: Vec<Vec<f64>> = net.factors.iter().map(Factor::values).collect();
+    Ok(write_uai("MARKOV", &net.cards, &scopes, &tables))
+}
+
+fn write_uai(kind: &str, cards: &[usize], scopes: &[Vec<usize>], tables: &[Vec<f64>]) -> String {
+    use std::fmt::Write;
+    let join = |v: &mut dyn Iterator<Item = String>| v.collect::<Vec<_>>().join(" ");
+    let mut out =
+        format!("{kind}\n{}\n{}\n{}\n", cards.len(), join(&mut cards.iter().map(usize::to_string)), scopes.len());
+    for s in scopes {
+        // Writing to a String cannot fail.
+        let _ = writeln!(out, "{} {}", s.len(), join(&mut s.iter().map(usize::to_string)));
+    }
+    for t in tables {
+        let _ = writeln!(out, "\n{}\n{}", t.len(), join(&mut t.iter().map(f64::to_string)));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use std::path::PathBuf;

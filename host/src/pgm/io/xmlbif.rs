@@ -246,6 +246,37 @@ fn parent_states(mut config: usize, parents: &[usize], variables: &[Variable]) -
     states.join(", ")
 }
 
+/// The network as XMLBIF 0.3, its tables in the layout this reader takes (the child fastest,
+/// then the last `GIVEN`), numbers in Rust's shortest round-trip form and names escaped for
+/// XML. Errors on a network that breaks an invariant of [`BayesNet`].
+pub fn write(net: &BayesNet) -> Result<String> {
+    use std::fmt::Write;
+    net.validate()?;
+    let esc = |s: &str| {
+        s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;").replace('\'', "&apos;")
+    };
+    let mut out = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<BIF VERSION=\"0.3\">\n<NETWORK>\n");
+    // Writing to a String cannot fail.
+    let _ = writeln!(out, "<NAME>{}</NAME>", esc(&net.name));
+    for v in &net.variables {
+        let _ = writeln!(out, "<VARIABLE TYPE=\"nature\">\n  <NAME>{}</NAME>", esc(&v.name));
+        for s in &v.states {
+            let _ = writeln!(out, "  <OUTCOME>{}</OUTCOME>", esc(s));
+        }
+        out.push_str("</VARIABLE>\n");
+    }
+    for cpt in &net.cpts {
+        let _ = writeln!(out, "<DEFINITION>\n  <FOR>{}</FOR>", esc(&net.variables[cpt.child].name));
+        for &p in &cpt.parents {
+            let _ = writeln!(out, "  <GIVEN>{}</GIVEN>", esc(&net.variables[p].name));
+        }
+        let table: Vec<String> = cpt.table.iter().map(f64::to_string).collect();
+        let _ = writeln!(out, "  <TABLE>{}</TABLE>\n</DEFINITION>", table.join(" "));
+    }
+    out.push_str("</NETWORK>\n</BIF>\n");
+    Ok(out)
+}
+
 #[cfg(test)]
 pub(super) mod tests {
     use super::*;
