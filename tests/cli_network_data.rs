@@ -157,3 +157,21 @@ fn convert_writes_every_format_and_each_answers_like_the_original() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("can be written as .net, .json"));
 }
+
+#[test]
+fn structure_learning_writes_the_network_and_its_distance_to_the_truth() {
+    let dir = scratch("structure");
+    let cases = dir.join("cases.csv");
+    ok(&bel(&["sample", &data("cancer.bif"), "--cases", "5000", "--seed", "3", "--out", p(&cases)]));
+    let out = dir.join("learned");
+    let said = ok(&bel(&["learn", &data("cancer.bif"), p(&cases), "--structure", "--out", p(&out)]));
+    assert!(said.contains("SHD"), "{said}");
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["cases"], 5000);
+    // Cancer's five variables: the learned graph is within two arcs of the truth's four and
+    // fits the data no worse than the truth does (up to BIC's penalty on extra arcs).
+    assert!(m["structural_hamming_distance"].as_u64().unwrap() <= 2, "{m}");
+    assert!(m["log_likelihood"].as_f64().unwrap() >= m["true_log_likelihood"].as_f64().unwrap() - 10.0, "{m}");
+    let learned = out.join("learned.bif");
+    assert!(prior_marginals(p(&learned))["Cancer"]["True"].as_f64().is_some());
+}

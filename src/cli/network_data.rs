@@ -8,6 +8,7 @@ use std::path::Path;
 
 use bel::pgm::io::cases::{CaseReader, Vocabulary};
 use bel::pgm::io::{bif, json, source};
+use bel::pgm::learn::{StructureOptions, structural_hamming};
 use bel::pgm::{AugmentedClg, BayesNet, ClgNet, Model, ParameterOptions, Start, forward_samples, learn_parameters};
 use bel_kernels::philox;
 use serde_json::Value;
@@ -121,6 +122,9 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
             )));
         }
     };
+    if a.structure {
+        return learn_structure(a, &structure);
+    }
     let writer: fn(&BayesNet) -> bel::Result<String> = match source::format_extension(&a.out).as_deref() {
         Some("bif") => bif::write,
         Some("json") => json::bayes_net_to_json,
@@ -137,18 +141,7 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
         "random" => Start::Random(a.seed),
         other => return Err(CliError::Usage(format!("--start {other}: use given, uniform or random"))),
     };
-    let names = Vocabulary::of_discrete(&structure);
-    let mut data = Vec::new();
-    for read in CaseReader::open(&a.data, &names)? {
-        let (_, case) = read?;
-        let mut row = vec![None; structure.variables.len()];
-        for (name, state) in &case.hard {
-            // The reader checked both names against the network.
-            let v = structure.variable_index(name).expect("a checked column");
-            row[v] = structure.variables[v].state_index(state);
-        }
-        data.push(row);
-    }
+    let data = read_cases(&a.data, &structure)?;
     let opts = ParameterOptions { pseudo_count: a.pseudo_count, iterations: a.iterations, start, ..Default::default() };
     let learned = learn_parameters(&structure, &data, &opts)?;
     let text = writer(&learned.net)?;
@@ -157,7 +150,9 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
     f.flush().map_err(io_error(&a.out))?;
     let first = learned.log_likelihoods.first().copied().unwrap_or(f64::NAN);
     let last = learned.log_likelihoods.last().copied().unwrap_or(f64::NAN);
-    let how = if learned.incomplete_cases == 0 {
+    let how = if a.iterations == 0 {
+        format!("as given (no iteration asked), log-likelihood {last:.4}")
+    } else if learned.incomplete_cases == 0 {
         format!("in closed form, log-likelihood {last:.4}")
     } else {
         format!(
@@ -168,5 +163,76 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
         )
     };
     println!("learned {} CPTs from {} cases {how}; wrote {}", learned.net.cpts.len(), data.len(), a.out.display());
+    Ok(())
+}
+
+/// A cases CSV as rows of state indices over `net`'s variables, `None` where a cell is empty
+/// or the column absent.
+fn read_cases(path: &Path, net: &BayesNet) -> CliResult<Vec<Vec<Option<usize>>>> {
+    let names = Vocabulary::of_discrete(net);
+    let mut data = Vec::new();
+    for read in CaseReader::open(path, &names)? {
+        let (_, case) = read?;
+        let mut row = vec![None; net.variables.len()];
+        for (name, state) in &case.hard {
+            // The reader checked both names against the network.
+            let v = net.variable_index(name).expect("a checked column");
+            row[v] = net.variables[v].state_index(state);
+        }
+        data.push(row);
+    }
+    Ok(data)
+}
+
+/// `bel learn NETWORK DATA --structure --out DIR`: structural EM over NETWORK's variables;
+/// writes the learned network and metrics.json (its BIC, log-likelihood, seconds, and the
+/// structural Hamming distance to NETWORK's own graph).
+fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
+    super::writable_dir(&a.out)?;
+    let data = read_cases(&a.data, truth)?;
+    let opts = StructureOptions {
+        max_parents: a.max_parents,
+        restarts: a.restarts,
+        iterations: a.iterations.min(50),
+        pseudo_count: a.pseudo_count,
+        seed: a.seed,
+        ..StructureOptions::default()
+    };
+    let start = std::time::Instant::now();
+    let learned = bel::pgm::learn_structure(&truth.variables, &data, &opts)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let graph = |n: &BayesNet| n.cpts.iter().map(|c| c.parents.clone()).collect::<Vec<_>>();
+    let shd = structural_hamming(&graph(&learned.net), &graph(truth));
+    let true_ll = bel::pgm::data_log_likelihood(truth, &data)?;
+    let mut net = learned.net.clone();
+    net.name = format!("{}_learned", truth.name);
+    let bif_path = a.out.join("learned.bif");
+    let mut f = create(&bif_path)?;
+    f.write_all(bif::write(&net)?.as_bytes()).map_err(write_error(&bif_path))?;
+    f.flush().map_err(io_error(&bif_path))?;
+    let arcs = |g: Vec<Vec<usize>>| g.iter().map(Vec::len).sum::<usize>();
+    let metrics = serde_json::json!({
+        "cases": data.len(),
+        "incomplete_cases": data.iter().filter(|r| r.iter().any(Option::is_none)).count(),
+        "arcs": arcs(graph(&learned.net)),
+        "true_arcs": arcs(graph(truth)),
+        "structural_hamming_distance": shd,
+        "bic": learned.score,
+        "log_likelihood": learned.log_likelihood,
+        "true_log_likelihood": true_ll,
+        "iterations": learned.iterations.len(),
+        "seconds": seconds,
+    });
+    let metrics_path = a.out.join("metrics.json");
+    let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(e.to_string()))?;
+    std::fs::write(&metrics_path, text).map_err(io_error(&metrics_path))?;
+    println!(
+        "learned {} arcs ({} in the given network, SHD {shd}) from {} cases in {seconds:.2} s; wrote {}, {}",
+        metrics["arcs"],
+        metrics["true_arcs"],
+        data.len(),
+        bif_path.display(),
+        metrics_path.display()
+    );
     Ok(())
 }

@@ -124,6 +124,17 @@ pub struct LearnArgs {
     /// uniform, or random (from --seed).
     #[arg(long, default_value = "given")]
     pub start: String,
+    /// Network only: learn the graph too (structural EM with BIC hill climbing); the network
+    /// gives the variables and their states, and its own graph is the truth the learned one is
+    /// measured against. --out is then a directory: learned.bif, metrics.json.
+    #[arg(long)]
+    pub structure: bool,
+    /// With --structure: most parents per variable.
+    #[arg(long, default_value_t = 3)]
+    pub max_parents: usize,
+    /// With --structure: random restarts of the tabu search.
+    #[arg(long, default_value_t = 20)]
+    pub restarts: usize,
     /// Iterations (batch) or passes over the sequences (online).
     #[arg(long, default_value_t = 100)]
     pub iterations: usize,

@@ -35,7 +35,10 @@ pub use infer::propagation::Likelihoods;
 pub use infer::query::{Answer, How, Method, Options, Posterior, Query};
 pub use infer::strong_junction_tree::{ClgJunctionTree, ClgPosterior, Component};
 pub use io::read_model;
-pub use learn::{Learned, ParameterOptions, Start, learn_parameters};
+pub use learn::{
+    Learned, LearnedStructure, ParameterOptions, Start, StructureOptions, data_log_likelihood, learn_parameters,
+    learn_structure,
+};
 pub use model::Model;
 pub use model::augmented::{AugmentedClg, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode, crop};
 pub use model::clg::{ClgNet, ContinuousNode, LinearGaussian};

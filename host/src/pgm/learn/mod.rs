@@ -4,7 +4,10 @@
 //! - [`parameters`]: the CPTs of a discrete Bayesian network of known structure, by maximum
 //!   likelihood or with Dirichlet pseudo-counts, in closed form from complete data and by EM
 //!   (expected counts from junction-tree clique posteriors) where values are missing.
+//! - [`structure`]: the graph too, by hill climbing on BIC inside structural EM.
 
 pub mod parameters;
+pub mod structure;
 
-pub use parameters::{Learned, ParameterOptions, Start, learn_parameters};
+pub use parameters::{Learned, ParameterOptions, Start, data_log_likelihood, learn_parameters};
+pub use structure::{LearnedStructure, StructureOptions, learn_structure, structural_hamming};

@@ -35,7 +35,8 @@ pub struct ParameterOptions {
     /// Added to every cell's (expected) count before a row is normalised; 0 is maximum
     /// likelihood.
     pub pseudo_count: f64,
-    /// At most this many EM iterations (M-steps); complete data needs none.
+    /// At most this many EM iterations (M-steps); complete data needs one, the closed form.
+    /// 0 returns the starting tables with their log-likelihood: a network scored on data.
     pub iterations: usize,
     /// EM stops when the log-likelihood gains less than this per case in one iteration.
     pub tolerance: f64,
@@ -96,8 +97,11 @@ pub fn learn_parameters(structure: &BayesNet, data: &[Vec<Option<usize>>], opts:
     let mut net = start(structure, opts.start);
     let mut log_likelihoods = Vec::new();
     if cases.incomplete.is_empty() {
-        let counts = cases.complete_counts(&net);
-        net = maximize(&net, &counts, opts.pseudo_count);
+        // No iteration asked: the starting tables scored, as EM's first E-step would.
+        if opts.iterations > 0 {
+            let counts = cases.complete_counts(&net);
+            net = maximize(&net, &counts, opts.pseudo_count);
+        }
         log_likelihoods.push(cases.complete_log_likelihood(&net));
         return Ok(Learned { net, log_likelihoods, iterations: 0, converged: true, incomplete_cases: 0 });
     }
@@ -114,6 +118,21 @@ pub fn learn_parameters(structure: &BayesNet, data: &[Vec<Option<usize>>], opts:
         net = maximize(&net, &counts, opts.pseudo_count);
     }
     unreachable!("the loop returns at its last iteration")
+}
+
+/// `ln P(data)` under `net`: complete cases by their CPT entries, incomplete ones by one
+/// junction-tree propagation per distinct case. Errors on rows that do not fit the network.
+pub fn data_log_likelihood(net: &BayesNet, data: &[Vec<Option<usize>>]) -> Result<f64> {
+    net.validate()?;
+    let cards = net.cardinalities();
+    if let Some(i) = data
+        .iter()
+        .position(|r| r.len() != cards.len() || r.iter().zip(&cards).any(|(s, &k)| s.is_some_and(|s| s >= k)))
+    {
+        return Err(invalid(format!("case {i} does not fit the network's {} variables and their states", cards.len())));
+    }
+    let cases = Cases::group(data);
+    if cases.incomplete.is_empty() { Ok(cases.complete_log_likelihood(net)) } else { Ok(cases.expected_counts(net)?.1) }
 }
 
 /// The data with identical cases merged: the distinct complete ones and the distinct
@@ -359,6 +378,20 @@ mod tests {
                 .sum();
             assert!((learned.log_likelihoods[0] - ll).abs() < 1e-9 * ll.abs());
         }
+    }
+
+    #[test]
+    fn no_iteration_scores_the_given_tables() {
+        let net = triangle();
+        let data = full(&net, 4, 200);
+        let opts = ParameterOptions { iterations: 0, ..ParameterOptions::default() };
+        let scored = learn_parameters(&net, &data, &opts).unwrap();
+        assert_eq!(scored.net, net);
+        let want = data_log_likelihood(&net, &data).unwrap();
+        assert_eq!(scored.log_likelihoods, vec![want]);
+        // The ML tables fit the data at least as well.
+        let ml = learn_parameters(&net, &data, &ParameterOptions::default()).unwrap();
+        assert!(ml.log_likelihoods[0] > want);
     }
 
     #[test]

@@ -1,0 +1,558 @@
+//! The structure of a discrete Bayesian network from cases in which values may be missing:
+//! tabu search over DAGs (add, delete or reverse one arc, a bound on the parents per variable,
+//! acyclicity kept) scored by BIC, with random restarts, inside structural EM
+//! (Friedman, "Learning belief networks in the presence of missing values and hidden
+//! variables", ICML 1997).
+//!
+//! Structural EM alternates an E-step, the current network's posterior over each incomplete
+//! case's missing values, with a structure search on the expected counts it implies, and
+//! re-fits the parameters of the structure found by parametric EM
+//! ([`super::parameters::learn_parameters`]). Counts of a family that is not a clique of the
+//! current network cannot be read off its junction tree, so the E-step represents the posterior
+//! by completions: each incomplete case propagated once, then `completions` joint draws of its
+//! missing values from the calibrated clique tables (root clique first, each next clique
+//! conditioned on the variables already drawn, which is exact by the running intersection
+//! property), each weighing `1 / completions`. The expected counts are therefore exact in
+//! expectation (the Monte Carlo E-step of stochastic EM) rather than exact; with complete data
+//! there is no E-step and the search runs once. Family scores are cached per search, keyed by
+//! the child and its parent set.
+
+use std::collections::HashMap;
+
+use rayon::prelude::*;
+
+use crate::pgm::infer::junction_tree::JunctionTree;
+use crate::pgm::learn::parameters::{ParameterOptions, Start, data_log_likelihood as log_likelihood, learn_parameters};
+use crate::pgm::model::factor::row_of;
+use crate::pgm::model::network::{BayesNet, Cpt, Variable};
+use crate::runtime::{Result, invalid};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StructureOptions {
+    /// Most parents a variable may have.
+    pub max_parents: usize,
+    /// Restarts of the search from the best structure with `restart_moves` random legal moves
+    /// applied; the best structure of all is kept.
+    pub restarts: usize,
+    pub restart_moves: usize,
+    /// Moves in a row without a new best after which a tabu search stops.
+    pub tabu_patience: usize,
+    /// Structural EM iterations at most (incomplete data).
+    pub iterations: usize,
+    /// Draws of each incomplete case's missing values per E-step.
+    pub completions: usize,
+    /// Added to every CPT cell's count when the learned structure's tables are fitted (the
+    /// search scores raw counts); above 0 no table has a zero for a case never seen.
+    pub pseudo_count: f64,
+    pub seed: u64,
+}
+
+impl Default for StructureOptions {
+    fn default() -> Self {
+        StructureOptions {
+            max_parents: 3,
+            restarts: 20,
+            restart_moves: 4,
+            tabu_patience: 20,
+            iterations: 10,
+            completions: 8,
+            pseudo_count: 0.0,
+            seed: 1,
+        }
+    }
+}
+
+/// A learned network and how it was reached.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnedStructure {
+    pub net: BayesNet,
+    /// The BIC of [`LearnedStructure::net`]'s structure on the last E-step's counts (on the
+    /// data for complete data).
+    pub score: f64,
+    /// Per structural EM iteration: (BIC of the structure it started from, BIC of the structure
+    /// it found), both on that iteration's expected counts.
+    pub iterations: Vec<(f64, f64)>,
+    /// `ln P(data)` under the returned network (by its junction tree).
+    pub log_likelihood: f64,
+}
+
+/// Weighted complete cases: the data, or an E-step's completions of it, identical rows merged.
+#[derive(Clone, Debug, Default)]
+pub struct Counts {
+    rows: Vec<(Vec<usize>, f64)>,
+    total: f64,
+}
+
+impl Counts {
+    /// Weighted complete rows (state indices in the variables' order), identical ones merged.
+    pub fn from_rows(rows: impl IntoIterator<Item = (Vec<usize>, f64)>) -> Counts {
+        let mut merged: HashMap<Vec<usize>, f64> = HashMap::new();
+        for (r, w) in rows {
+            *merged.entry(r).or_insert(0.0) += w;
+        }
+        let mut rows: Vec<(Vec<usize>, f64)> = merged.into_iter().collect();
+        // A fixed order, so that sums do not depend on the hash map's.
+        rows.sort_by(|a, b| a.0.cmp(&b.0));
+        let total = rows.iter().map(|r| r.1).sum();
+        Counts { rows, total }
+    }
+
+    /// BIC of one family: `sum N_jk ln(N_jk / N_j) - (ln N / 2) (r - 1) q`.
+    fn family_bic(&self, cards: &[usize], child: usize, parents: &[usize]) -> f64 {
+        let r = cards[child];
+        let q: usize = parents.iter().map(|&p| cards[p]).product();
+        let mut n = vec![0.0; q * r];
+        for (x, w) in &self.rows {
+            n[row_of(parents, cards, x) * r + x[child]] += w;
+        }
+        let fit: f64 = n
+            .chunks_exact(r)
+            .map(|row| {
+                let nj: f64 = row.iter().sum();
+                row.iter().filter(|&&c| c > 0.0).map(|&c| c * (c / nj).ln()).sum::<f64>()
+            })
+            .sum();
+        fit - 0.5 * self.total.max(1.0).ln() * ((r - 1) * q) as f64
+    }
+}
+
+/// BIC of the structure given by `parents` (one parent list per variable) on `counts`.
+pub fn bic(cards: &[usize], parents: &[Vec<usize>], counts: &Counts) -> f64 {
+    parents.iter().enumerate().map(|(v, p)| counts.family_bic(cards, v, p)).sum()
+}
+
+/// The structural Hamming distance between two DAGs over the same variables: the arcs one has
+/// and the other lacks, a reversed arc counting once.
+pub fn structural_hamming(a: &[Vec<usize>], b: &[Vec<usize>]) -> usize {
+    let arcs = |g: &[Vec<usize>]| -> Vec<(usize, usize)> {
+        g.iter().enumerate().flat_map(|(v, ps)| ps.iter().map(move |&p| (p, v))).collect()
+    };
+    let (ea, eb) = (arcs(a), arcs(b));
+    let linked = |e: &[(usize, usize)], (u, v): (usize, usize)| e.contains(&(u, v)) || e.contains(&(v, u));
+    let mut d = 0;
+    for &(u, v) in &ea {
+        if !linked(&eb, (u, v)) || !eb.contains(&(u, v)) {
+            d += 1;
+        }
+    }
+    d + eb.iter().filter(|&&(u, v)| !linked(&ea, (u, v))).count()
+}
+
+/// Learns a structure and its CPTs over `variables` from `data` (one row per case in the
+/// variables' order, `None` where missing); `max_parents` 0 learns the empty graph. Errors as
+/// [`learn_parameters`] does, and on zero completions.
+pub fn learn_structure(
+    variables: &[Variable],
+    data: &[Vec<Option<usize>>],
+    opts: &StructureOptions,
+) -> Result<LearnedStructure> {
+    if opts.completions == 0 {
+        return Err(invalid("structural EM needs at least one completion per incomplete case"));
+    }
+    let cards: Vec<usize> = variables.iter().map(|v| v.states.len()).collect();
+    let empty = vec![Vec::new(); cards.len()];
+    let mut net = with_structure(variables, &empty);
+    let fit = |structure: &BayesNet, iterations: usize| {
+        learn_parameters(
+            structure,
+            data,
+            &ParameterOptions {
+                iterations,
+                start: Start::Given,
+                pseudo_count: opts.pseudo_count,
+                ..ParameterOptions::default()
+            },
+        )
+    };
+    // The empty graph's parameters: each variable's observed frequencies (learn_parameters
+    // checks the data).
+    net = fit(&net, 1)?.net;
+    let complete = data.iter().all(|r| r.iter().all(Option::is_some));
+    let mut rng = bel_kernels::philox::Sequence::new(opts.seed);
+    let mut history = Vec::new();
+    let mut score = f64::NEG_INFINITY;
+    for iteration in 0..opts.iterations.max(1) {
+        let counts = if complete {
+            Counts::from_rows(data.iter().map(|r| (r.iter().map(|s| s.unwrap()).collect(), 1.0)))
+        } else {
+            complete_cases(&net, data, opts.completions, opts.seed.wrapping_add(iteration as u64))?
+        };
+        let current = parents_of(&net);
+        let before = bic(&cards, &current, &counts);
+        let (found, after) = search(&cards, &current, &counts, opts, &mut rng);
+        history.push((before, after));
+        score = after;
+        let changed = found != current;
+        let fitted = with_counts(variables, &found, &counts, opts.pseudo_count);
+        // Parametric EM from the completed data's estimates.
+        net = if complete { fitted } else { fit(&fitted, 20)?.net };
+        if complete || !changed {
+            break;
+        }
+    }
+    let log_likelihood = log_likelihood(&net, data)?;
+    Ok(LearnedStructure { net, score, iterations: history, log_likelihood })
+}
+
+fn parents_of(net: &BayesNet) -> Vec<Vec<usize>> {
+    net.cpts.iter().map(|c| c.parents.clone()).collect()
+}
+
+/// A network over `variables` with these parent lists and uniform tables.
+fn with_structure(variables: &[Variable], parents: &[Vec<usize>]) -> BayesNet {
+    let cards: Vec<usize> = variables.iter().map(|v| v.states.len()).collect();
+    let cpts = parents
+        .iter()
+        .enumerate()
+        .map(|(v, ps)| {
+            let rows: usize = ps.iter().map(|&p| cards[p]).product();
+            Cpt { child: v, parents: ps.clone(), table: vec![1.0 / cards[v] as f64; rows * cards[v]] }
+        })
+        .collect();
+    BayesNet { name: "learned".into(), variables: variables.to_vec(), cpts }
+}
+
+/// The tables of a structure on weighted complete rows, `pseudo_count` added to every cell
+/// (0: maximum likelihood; a row no case reaches is uniform).
+fn with_counts(variables: &[Variable], parents: &[Vec<usize>], counts: &Counts, pseudo_count: f64) -> BayesNet {
+    let mut net = with_structure(variables, parents);
+    let cards: Vec<usize> = variables.iter().map(|v| v.states.len()).collect();
+    for cpt in &mut net.cpts {
+        let r = cards[cpt.child];
+        let mut n = vec![0.0; cpt.table.len()];
+        for (x, w) in &counts.rows {
+            n[row_of(&cpt.parents, &cards, x) * r + x[cpt.child]] += w;
+        }
+        for (row, c) in cpt.table.chunks_exact_mut(r).zip(n.chunks_exact(r)) {
+            let total: f64 = c.iter().map(|x| x + pseudo_count).sum();
+            if total > 0.0 {
+                row.iter_mut().zip(c).for_each(|(p, x)| *p = (x + pseudo_count) / total);
+            }
+        }
+    }
+    net
+}
+
+/// The E-step: every distinct incomplete case's missing values drawn `k` times from `net`'s
+/// posterior, each completion weighing `multiplicity / k`; complete cases as they are.
+fn complete_cases(net: &BayesNet, data: &[Vec<Option<usize>>], k: usize, seed: u64) -> Result<Counts> {
+    let jt = JunctionTree::build(net)?;
+    let cards = net.cardinalities();
+    let mut distinct: HashMap<&[Option<usize>], f64> = HashMap::new();
+    for r in data {
+        *distinct.entry(r.as_slice()).or_insert(0.0) += 1.0;
+    }
+    let mut cases: Vec<(&[Option<usize>], f64)> = distinct.into_iter().collect();
+    cases.sort_by(|a, b| a.0.cmp(b.0));
+    let rows: Vec<Vec<(Vec<usize>, f64)>> = cases
+        .par_iter()
+        .enumerate()
+        .map(|(i, &(row, n))| {
+            if let Some(full) = row.iter().copied().collect::<Option<Vec<usize>>>() {
+                return Ok(vec![(full, n)]);
+            }
+            let evidence = row
+                .iter()
+                .enumerate()
+                .filter_map(|(v, s)| {
+                    s.map(|s| {
+                        let mut l = vec![0.0; cards[v]];
+                        l[s] = 1.0;
+                        (v, l)
+                    })
+                })
+                .collect();
+            let (tables, _) = jt
+                .clique_tables(&evidence)?
+                .ok_or_else(|| invalid(format!("distinct case {i} has probability 0 under the current network")))?;
+            let mut rng = bel_kernels::philox::Sequence::new(seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            Ok((0..k).map(|_| (draw_completion(&jt, &cards, &tables, &mut rng), n / k as f64)).collect())
+        })
+        .collect::<Result<_>>()?;
+    Ok(Counts::from_rows(rows.into_iter().flatten()))
+}
+
+/// One joint draw of every variable from calibrated clique tables: cliques root first, each
+/// entry chosen among those agreeing with the variables already drawn.
+fn draw_completion(
+    jt: &JunctionTree,
+    cards: &[usize],
+    tables: &[Vec<f64>],
+    rng: &mut bel_kernels::philox::Sequence,
+) -> Vec<usize> {
+    let mut x: Vec<Option<usize>> = vec![None; cards.len()];
+    let mut states = vec![0usize; cards.len()];
+    for &c in jt.schedule() {
+        let vars = &jt.cliques()[c];
+        let agrees = |mut e: usize, states: &mut [usize]| {
+            for &v in vars.iter().rev() {
+                states[v] = e % cards[v];
+                e /= cards[v];
+            }
+            vars.iter().all(|&v| x[v].is_none_or(|s| s == states[v]))
+        };
+        let total: f64 = tables[c].iter().enumerate().filter(|&(e, _)| agrees(e, &mut states)).map(|(_, p)| p).sum();
+        let mut u = rng.uniform() * total;
+        let mut chosen = None;
+        for (e, &p) in tables[c].iter().enumerate() {
+            if p > 0.0 && agrees(e, &mut states) {
+                chosen = Some(e);
+                u -= p;
+                if u <= 0.0 {
+                    break;
+                }
+            }
+        }
+        // The agreeing entries have positive total: the evidence is possible.
+        let e = chosen.expect("a clique entry agrees with the variables drawn so far");
+        agrees(e, &mut states);
+        for &v in vars {
+            x[v] = Some(states[v]);
+        }
+    }
+    x.into_iter().map(|s| s.unwrap_or(0)).collect()
+}
+
+/// Hill climbing from `start` with random restarts; returns the best structure and its BIC.
+fn search(
+    cards: &[usize],
+    start: &[Vec<usize>],
+    counts: &Counts,
+    opts: &StructureOptions,
+    rng: &mut bel_kernels::philox::Sequence,
+) -> (Vec<Vec<usize>>, f64) {
+    let mut cache: HashMap<(usize, Vec<usize>), f64> = HashMap::new();
+    let mut best = climb(cards, start.to_vec(), counts, opts, &mut cache);
+    for _ in 0..opts.restarts {
+        let mut g = best.0.clone();
+        for _ in 0..opts.restart_moves {
+            let moves = legal_moves(&g, opts.max_parents);
+            if moves.is_empty() {
+                break;
+            }
+            g = apply(&g, moves[rng.below(moves.len() as u64) as usize]);
+        }
+        let found = climb(cards, g, counts, opts, &mut cache);
+        if found.1 > best.1 + 1e-9 {
+            best = found;
+        }
+    }
+    best
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Move {
+    Add(usize, usize),
+    Delete(usize, usize),
+    Reverse(usize, usize),
+}
+
+fn apply(g: &[Vec<usize>], m: Move) -> Vec<Vec<usize>> {
+    let mut g = g.to_vec();
+    let add = |g: &mut Vec<Vec<usize>>, u: usize, v: usize| {
+        g[v].push(u);
+        g[v].sort_unstable();
+    };
+    match m {
+        Move::Add(u, v) => add(&mut g, u, v),
+        Move::Delete(u, v) => g[v].retain(|&p| p != u),
+        Move::Reverse(u, v) => {
+            g[v].retain(|&p| p != u);
+            add(&mut g, v, u);
+        }
+    }
+    g
+}
+
+/// Whether `to` is reachable from `from` along arcs of `g` (parent lists).
+fn reaches(g: &[Vec<usize>], from: usize, to: usize) -> bool {
+    let n = g.len();
+    let mut children = vec![Vec::new(); n];
+    for (v, ps) in g.iter().enumerate() {
+        for &p in ps {
+            children[p].push(v);
+        }
+    }
+    let mut seen = vec![false; n];
+    let mut stack = vec![from];
+    while let Some(a) = stack.pop() {
+        if a == to {
+            return true;
+        }
+        if !std::mem::replace(&mut seen[a], true) {
+            stack.extend(&children[a]);
+        }
+    }
+    false
+}
+
+fn legal_moves(g: &[Vec<usize>], max_parents: usize) -> Vec<Move> {
+    let n = g.len();
+    let mut out = Vec::new();
+    for v in 0..n {
+        for u in 0..n {
+            if u == v {
+                continue;
+            }
+            if g[v].contains(&u) {
+                out.push(Move::Delete(u, v));
+                // Reversing u -> v makes a cycle when v reaches u another way.
+                let without = apply(g, Move::Delete(u, v));
+                if g[u].len() < max_parents && !reaches(&without, u, v) {
+                    out.push(Move::Reverse(u, v));
+                }
+            } else if !g[u].contains(&v) && g[v].len() < max_parents && !reaches(g, v, u) {
+                out.push(Move::Add(u, v));
+            }
+        }
+    }
+    out
+}
+
+/// Tabu search (the hill climbing of bnlearn's `tabu`): the best-scoring legal move whose
+/// result is not among the last [`TABU_LENGTH`] structures visited, taken even when it lowers
+/// the BIC, until `tabu_patience` moves in a row have not beaten the best structure seen,
+/// which is returned. Plain greedy ascent stops at the first local optimum; on ALARM it left
+/// the BIC 580 below the true graph's.
+fn climb(
+    cards: &[usize],
+    mut g: Vec<Vec<usize>>,
+    counts: &Counts,
+    opts: &StructureOptions,
+    cache: &mut HashMap<(usize, Vec<usize>), f64>,
+) -> (Vec<Vec<usize>>, f64) {
+    let family = |v: usize, ps: &[usize], cache: &mut HashMap<(usize, Vec<usize>), f64>| {
+        *cache.entry((v, ps.to_vec())).or_insert_with(|| counts.family_bic(cards, v, ps))
+    };
+    let mut score: f64 = (0..g.len()).map(|v| family(v, &g[v], cache)).sum();
+    let mut best = (g.clone(), score);
+    let mut recent: std::collections::VecDeque<Vec<Vec<usize>>> = std::collections::VecDeque::from([g.clone()]);
+    let mut stale = 0;
+    while stale <= opts.tabu_patience {
+        let mut pick: Option<(f64, Vec<Vec<usize>>)> = None;
+        for m in legal_moves(&g, opts.max_parents) {
+            let h = apply(&g, m);
+            let touched: &[usize] = match m {
+                Move::Add(_, v) | Move::Delete(_, v) => &[v],
+                Move::Reverse(u, v) => &[u, v],
+            };
+            let delta: f64 = touched.iter().map(|&v| family(v, &h[v], cache) - family(v, &g[v], cache)).sum();
+            if pick.as_ref().is_none_or(|p| delta > p.0) && !recent.contains(&h) {
+                pick = Some((delta, h));
+            }
+        }
+        let Some((delta, h)) = pick else { break };
+        g = h;
+        score += delta;
+        recent.push_back(g.clone());
+        if recent.len() > TABU_LENGTH {
+            recent.pop_front();
+        }
+        if score > best.1 + 1e-9 {
+            best = (g.clone(), score);
+            stale = 0;
+        } else {
+            stale += 1;
+        }
+    }
+    // The best structure's score summed afresh, free of the running sum's rounding.
+    let exact = (0..best.0.len()).map(|v| family(v, &best.0[v], cache)).sum();
+    (best.0, exact)
+}
+
+/// Structures a tabu search remembers and does not return to.
+const TABU_LENGTH: usize = 100;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn net(name: &str) -> BayesNet {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks").join(name);
+        crate::pgm::io::bif::read(&path).unwrap()
+    }
+
+    fn rows(net: &BayesNet, seed: u64, n: usize) -> Vec<Vec<Option<usize>>> {
+        net.sample(seed, n).unwrap().into_iter().map(|x| x.into_iter().map(Some).collect()).collect()
+    }
+
+    #[test]
+    fn on_complete_data_the_learned_structure_scores_at_least_the_truth() {
+        for (name, n) in [("asia.bif", 20_000), ("cancer.bif", 5_000), ("sachs.bif", 5_000)] {
+            let truth = net(name);
+            let data = rows(&truth, 3, n);
+            let learned = learn_structure(&truth.variables, &data, &StructureOptions::default()).unwrap();
+            let counts = Counts::from_rows(data.iter().map(|r| (r.iter().map(|s| s.unwrap()).collect(), 1.0)));
+            let cards = truth.cardinalities();
+            let true_score = bic(&cards, &parents_of(&truth), &counts);
+            assert!(learned.score >= true_score - 1e-6, "{name}: learned {} < true {true_score}", learned.score);
+            learned.net.validate().unwrap();
+            assert!(learned.net.cpts.iter().all(|c| c.parents.len() <= 3));
+            let shd = structural_hamming(&parents_of(&learned.net), &parents_of(&truth));
+            assert!(shd <= truth.cpts.iter().map(|c| c.parents.len()).sum::<usize>() / 2 + 2, "{name}: SHD {shd}");
+        }
+    }
+
+    #[test]
+    fn structural_em_never_lowers_the_expected_score_and_finds_asia_from_holed_data() {
+        let truth = net("asia.bif");
+        let mut data = rows(&truth, 5, 10_000);
+        let mut rng = bel_kernels::philox::Sequence::new(9);
+        for cell in data.iter_mut().flatten() {
+            if rng.uniform() < 0.2 {
+                *cell = None;
+            }
+        }
+        let learned = learn_structure(&truth.variables, &data, &StructureOptions::default()).unwrap();
+        assert!(!learned.iterations.is_empty());
+        for (i, (before, after)) in learned.iterations.iter().enumerate() {
+            assert!(after >= before, "iteration {i}: {after} < {before}");
+        }
+        // Better than the empty graph and within a little of the true network on the data.
+        let empty =
+            learn_structure(&truth.variables, &data, &StructureOptions { max_parents: 0, ..Default::default() })
+                .unwrap();
+        let true_ll = log_likelihood(&truth, &data).unwrap();
+        assert!(
+            learned.log_likelihood > empty.log_likelihood + 1000.0,
+            "{} vs {}",
+            learned.log_likelihood,
+            empty.log_likelihood
+        );
+        assert!(
+            learned.log_likelihood > true_ll - 0.01 * true_ll.abs(),
+            "{} vs true {true_ll}",
+            learned.log_likelihood
+        );
+    }
+
+    #[test]
+    fn completions_follow_the_posterior() {
+        // Asia with dysp = yes observed: completions' frequency of bronc = yes against the
+        // junction tree's marginal.
+        let truth = net("asia.bif");
+        let dysp = truth.variable_index("dysp").unwrap();
+        let bronc = truth.variable_index("bronc").unwrap();
+        let mut row = vec![None; truth.variables.len()];
+        row[dysp] = Some(truth.variables[dysp].state_index("yes").unwrap());
+        let counts = complete_cases(&truth, &[row], 20_000, 3).unwrap();
+        let yes = truth.variables[bronc].state_index("yes").unwrap();
+        let got: f64 = counts.rows.iter().filter(|(x, _)| x[bronc] == yes).map(|(_, w)| w).sum();
+        let want = JunctionTree::build(&truth).unwrap().calibrate(&[("dysp", "yes")]).unwrap().marginals[bronc][yes];
+        assert!((got - want).abs() < 0.015, "{got} vs {want}");
+        assert!(counts.rows.iter().all(|(x, _)| x[dysp] == row_state(&truth, "dysp", "yes")));
+    }
+
+    fn row_state(net: &BayesNet, v: &str, s: &str) -> usize {
+        net.variables[net.variable_index(v).unwrap()].state_index(s).unwrap()
+    }
+
+    #[test]
+    fn hamming_distance_counts_missing_extra_and_reversed_arcs() {
+        let a = vec![vec![], vec![0], vec![1]];
+        assert_eq!(structural_hamming(&a, &a), 0);
+        assert_eq!(structural_hamming(&a, &[vec![], vec![0], vec![]]), 1);
+        assert_eq!(structural_hamming(&a, &[vec![1], vec![], vec![1]]), 1);
+        assert_eq!(structural_hamming(&a, &[vec![], vec![0], vec![0, 1]]), 1);
+    }
+}
