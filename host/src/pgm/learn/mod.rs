@@ -4,10 +4,13 @@
 //! - [`parameters`]: the CPTs of a discrete Bayesian network of known structure, by maximum
 //!   likelihood or with Dirichlet pseudo-counts, in closed form from complete data and by EM
 //!   (expected counts from junction-tree clique posteriors) where values are missing.
-//! - [`structure`]: the graph too, by hill climbing on BIC inside structural EM.
+//! - [`structure`]: the graph too, by tabu search on BIC inside structural EM.
+//! - [`hidden`]: hidden common causes proposed over the semi-cliques of a learned graph.
 
+pub mod hidden;
 pub mod parameters;
 pub mod structure;
 
+pub use hidden::{Discovered, discover_hidden, semi_cliques};
 pub use parameters::{Learned, ParameterOptions, Start, data_log_likelihood, learn_parameters};
-pub use structure::{LearnedStructure, StructureOptions, learn_structure, structural_hamming};
+pub use structure::{LearnedStructure, StructureOptions, learn_structure, learn_structure_from, structural_hamming};

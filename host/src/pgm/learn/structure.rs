@@ -146,12 +146,35 @@ pub fn learn_structure(
     data: &[Vec<Option<usize>>],
     opts: &StructureOptions,
 ) -> Result<LearnedStructure> {
+    let empty = vec![Vec::new(); variables.len()];
+    let start = with_structure(variables, &empty);
+    // The empty graph's parameters: each variable's observed frequencies (learn_parameters
+    // checks the data).
+    let start = learn_parameters(
+        &start,
+        data,
+        &ParameterOptions { iterations: 1, pseudo_count: opts.pseudo_count, ..ParameterOptions::default() },
+    )?
+    .net;
+    learn_structure_from(start, data, opts)
+}
+
+/// Structural EM from `start` (its graph and tables: the first E-step's model), which names
+/// the variables; [`learn_structure`] starts from the empty graph, hidden-variable discovery
+/// from a graph with the hidden variable in it.
+pub fn learn_structure_from(
+    start: BayesNet,
+    data: &[Vec<Option<usize>>],
+    opts: &StructureOptions,
+) -> Result<LearnedStructure> {
     if opts.completions == 0 {
         return Err(invalid("structural EM needs at least one completion per incomplete case"));
     }
-    let cards: Vec<usize> = variables.iter().map(|v| v.states.len()).collect();
-    let empty = vec![Vec::new(); cards.len()];
-    let mut net = with_structure(variables, &empty);
+    start.validate()?;
+    let variables = start.variables.clone();
+    let variables = variables.as_slice();
+    let cards = start.cardinalities();
+    let mut net = start;
     let fit = |structure: &BayesNet, iterations: usize| {
         learn_parameters(
             structure,
@@ -164,9 +187,6 @@ pub fn learn_structure(
             },
         )
     };
-    // The empty graph's parameters: each variable's observed frequencies (learn_parameters
-    // checks the data).
-    net = fit(&net, 1)?.net;
     let complete = data.iter().all(|r| r.iter().all(Option::is_some));
     let mut rng = bel_kernels::philox::Sequence::new(opts.seed);
     let mut history = Vec::new();
