@@ -109,3 +109,26 @@ fn completions_are_printed_for_each_shell() {
         assert!(o.status.success() && text.contains(marker) && text.contains("learn"), "{shell}: {text:.200}");
     }
 }
+
+/// Bundled data is found from any working folder (the checkout above the executable), and
+/// `--data` / `BEL_DATA` override where it is looked for.
+#[test]
+fn bundled_data_is_found_from_any_folder_and_bel_data_overrides_it() {
+    let dir = std::env::temp_dir().join(format!("bel-cli-paths-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |env: Option<&Path>| {
+        let mut c = bel();
+        c.current_dir(&dir).args(["slam", "--backend", "cpu", "--scans", "30", "--out", "out"]);
+        if let Some(d) = env {
+            c.env("BEL_DATA", d);
+        }
+        c.output().unwrap()
+    };
+    let o = run(None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run(Some(&dir.join("nowhere")));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("nowhere"), "{err}");
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("data");
+    assert!(run(Some(&data)).status.success());
+}

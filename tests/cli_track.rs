@@ -104,7 +104,9 @@ fn learn_writes_a_model_that_tracks() {
     ok(&bel(&["sample", "water", "--steps", "300", "--seed", "5", "--all", "--out", p(&data)]));
     let model = dir.join("learned.json");
     let stdout = ok(&bel(&["learn", "water", p(&data), "--out", p(&model), "--iterations", "5"]));
-    let report: Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(stdout.lines().count(), 1, "{stdout}");
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("learned.metrics.json")).unwrap()).unwrap();
     let ll: Vec<f64> = report["log_likelihood"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     assert!(ll.windows(2).all(|w| w[1] >= w[0] - 1e-9), "{ll:?}");
     let obs = dir.join("obs.csv");

@@ -235,7 +235,9 @@ fn a_streamed_track_equals_the_library_track_across_chunks_and_checks_out_first(
     assert!(o.status.success(), "{}", stderr(&o));
     let out = dir.join("out");
     let o = bel().args(["track", "bat"]).arg(&obs).args(["--method", "bk", "--out"]).arg(&out).output().unwrap();
-    let metrics = json_out(&o);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
 
     let dbn = bel::dbn::builders::bat(2024).unwrap();
     let seqs = bel::dbn::sequences::read_sequences(&dbn, &obs).unwrap();

@@ -318,7 +318,7 @@ pub fn median_timed<T, E>(reps: usize, warm_up: bool, mut f: impl FnMut() -> Res
 /// dependency of bel) with `args` and parses the one JSON document it prints.
 pub fn python_peer(script: &str, args: &[String], package: &str) -> CliResult<serde_json::Value> {
     let out = std::process::Command::new("python3")
-        .arg(Path::new("benches/peers").join(script))
+        .arg(super::paths::peer(script))
         .args(args)
         .output()
         .map_err(|e| CliError::Failed(format!("{script}: cannot run python3: {e}")))?;

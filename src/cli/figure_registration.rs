@@ -138,7 +138,7 @@ fn pycpd(
 
 pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
     let geo = |e: bel::geometry::GeometryError| CliError::Failed(e.to_string());
-    let root = Path::new("data/registration/meshes");
+    let root = super::paths::data("registration/meshes");
     let thresholds: Vec<f64> = (0..=50).map(|i| f64::from(i) * 0.005).collect();
     let methods = if a.peer { &METHODS[..] } else { &METHODS[..2] };
     let mut rows = Vec::new();

@@ -11,6 +11,7 @@ mod hybrid;
 mod infer;
 mod info;
 mod network_data;
+mod paths;
 mod plot;
 mod register;
 mod slam;
@@ -67,6 +68,10 @@ pub fn writable_dir(dir: &std::path::Path) -> CliResult<()> {
 #[derive(Parser, Debug)]
 #[command(name = "bel", version, about = "Probabilistic reasoning over sensor data on CPU and GPU")]
 pub struct Cli {
+    /// The folder of bel's bundled data (networks, meshes, Victoria Park), when it is not
+    /// ./data, the checkout's data/ above the executable, or data/ beside it.
+    #[arg(long, global = true, env = "BEL_DATA")]
+    pub data: Option<std::path::PathBuf>,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -101,6 +106,7 @@ pub enum Command {
 }
 
 pub fn run(cli: Cli) -> CliResult<()> {
+    paths::set_data_dir(cli.data);
     match cli.command {
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),

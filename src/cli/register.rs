@@ -71,7 +71,6 @@ pub fn run(a: RegisterArgs) -> CliResult<()> {
     let pp = a.out.join("correspondence.png");
     let png = picture(&model, &scan, &reg.correspondence)?;
     std::fs::write(&pp, png).map_err(io_error(&pp))?;
-    println!("{text}");
     println!(
         "wrote correspondences.csv, metrics.json, deformed.ply, completed.ply and correspondence.png in {}",
         a.out.display()

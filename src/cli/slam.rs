@@ -64,14 +64,8 @@ pub struct SlamArgs {
     pub out: PathBuf,
 }
 
-/// The bundled data directory: `data/` under the working directory, else under the checkout.
-pub fn data_dir(name: &str) -> PathBuf {
-    let here = Path::new("data").join(name);
-    if here.is_dir() { here } else { Path::new(env!("CARGO_MANIFEST_DIR")).join("data").join(name) }
-}
-
 pub fn dataset(spec: &str, laser_a: Option<f64>) -> CliResult<Dataset> {
-    Ok(bel::slam::source::open(spec, laser_a, &data_dir("victoria-park"))?)
+    Ok(bel::slam::source::open(spec, laser_a, &super::paths::data("victoria-park"))?)
 }
 
 fn pair(v: &[f64], flag: &str) -> CliResult<[f64; 2]> {
@@ -196,13 +190,17 @@ fn picture(r: &RunResult, ds: &Dataset, out: &Path) -> CliResult<()> {
         ds.truth.as_ref().map(|t| t.poses.iter().map(|(_, p)| [p[0], p[1]]).collect());
     let true_landmarks: Vec<[f64; 2]> =
         ds.truth.as_ref().map(|t| t.landmarks.iter().map(|l| [l.x, l.y]).collect()).unwrap_or_default();
-    let title = format!(
-        "{} {} ({} particles): RMS vs GPS {}",
-        ds.name,
-        r.algorithm.name(),
-        r.particles,
-        r.gps_fit.as_ref().map_or("n/a".into(), |f| format!("{:.2} m", f.rms_m))
-    );
+    let particles = match (r.algorithm, r.particles) {
+        (Algorithm::Ekf, _) => String::new(),
+        (_, 1) => " (1 particle)".into(),
+        (_, n) => format!(" ({n} particles)"),
+    };
+    let error = match (r.rms_truth_m, &r.gps_fit) {
+        (Some(t), _) => format!("RMS vs truth {t:.2} m"),
+        (None, Some(f)) => format!("RMS vs GPS {:.2} m", f.rms_m),
+        (None, None) => "no GPS or truth to measure against".into(),
+    };
+    let title = format!("{} {}{particles}: {error}", ds.name, r.algorithm.name());
     let pic = MapPicture {
         title: &title,
         path: &path,

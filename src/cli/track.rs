@@ -326,8 +326,18 @@ pub fn run_track(a: TrackArgs) -> CliResult<()> {
         write_kl_curves(&a.out.join("kl.svg"), &a.out.join("kl.png"), &title, &[(a.method.clone(), kl.series())])?;
     }
     let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(e.to_string()))?;
-    write(&a.out.join("metrics.json"), &(text.clone() + "\n"))?;
-    println!("{text}");
+    write(&a.out.join("metrics.json"), &(text + "\n"))?;
+    let kl_note = metrics["mean_kl"].as_f64().map_or(String::new(), |k| format!(", mean KL from exact {k:.3e}"));
+    println!(
+        "{}: {} over {} steps in {:.3} s, log-likelihood {:.4}{kl_note}; wrote metrics.json, posteriors.csv{} in {}",
+        dbn.name,
+        a.method,
+        summary.steps,
+        summary.seconds,
+        summary.log_likelihood,
+        if metrics.get("mean_kl").is_some() { ", kl.svg, kl.png" } else { "" },
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -526,8 +536,16 @@ fn track_batch(a: &TrackArgs, dbn: &Dbn, seqs: &[Vec<Vec<Option<usize>>>], path:
         "note": "a batch reports no KL divergence: run one sequence to compare it with exact filtering",
     });
     let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(e.to_string()))?;
-    write(&a.out.join("metrics.json"), &(text.clone() + "\n"))?;
-    println!("{text}");
+    write(&a.out.join("metrics.json"), &(text + "\n"))?;
+    println!(
+        "{}: {} sequences x {steps} steps by {} on {} in {seconds:.3} s ({:.0} sequence-steps/s); wrote metrics.json, posteriors.csv in {}",
+        dbn.name,
+        seqs.len(),
+        a.method,
+        engine.describe(),
+        metrics["sequence_steps_per_second"].as_f64().unwrap_or(0.0),
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -549,6 +567,8 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
         r.log_likelihood.last().copied().unwrap_or(f64::NAN)
     );
     write(&a.out, &json::write(&r.dbn, Some(&description))?)?;
+    // The log-likelihood of every iteration beside the model, stdout one line.
+    let metrics_path = a.out.with_extension("metrics.json");
     let text = serde_json::to_string_pretty(&json!({
         "sequences": data.len(),
         "iterations": r.log_likelihood.len() - 1,
@@ -556,6 +576,7 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
         "out": a.out.display().to_string(),
     }))
     .map_err(|e| CliError::Failed(e.to_string()))?;
-    println!("{text}");
+    write(&metrics_path, &(text + "\n"))?;
+    println!("{description}; wrote {} and {}", a.out.display(), metrics_path.display());
     Ok(())
 }

@@ -44,8 +44,8 @@ pub fn run(a: BpBenchArgs) -> CliResult<()> {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let (engines, gpu_error) = bench_engines(a.backend, &[threads])?;
     let geo = |e: bel::geometry::GeometryError| CliError::Failed(e.to_string());
-    let model = read_mesh("data/registration/meshes/finger/finger0.ply").map_err(geo)?;
-    let scan = read_mesh("data/registration/meshes/finger/finger1.ply").map_err(geo)?;
+    let model = read_mesh(crate::cli::paths::data("registration/meshes/finger/finger0.ply")).map_err(geo)?;
+    let scan = read_mesh(crate::cli::paths::data("registration/meshes/finger/finger1.ply")).map_err(geo)?;
     let mut rows = Vec::new();
     for &labels in &a.labels {
         let params = CorrelatedParams { labels, samples: a.samples, sweeps: 1, ..CorrelatedParams::default() };

@@ -50,7 +50,7 @@ struct ClosestRow {
 
 fn mesh_path(name: &str) -> PathBuf {
     let p = Path::new(name);
-    if p.exists() { p.to_path_buf() } else { Path::new("data/registration/meshes").join(name) }
+    if p.exists() { p.to_path_buf() } else { crate::cli::paths::data("registration/meshes").join(name) }
 }
 
 /// `n` seeded queries in the box grown by a fifth on every side.
@@ -66,7 +66,7 @@ fn queries(bvh: &MeshBvh, n: usize) -> bel::Result<Vec<Vec3>> {
 fn peer_seconds(cases: &[(String, bel::geometry::TriMesh, Vec<Vec3>)], reps: usize) -> CliResult<Vec<f64>> {
     let dir = std::env::temp_dir().join(format!("bel-closest-peer-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(super::io_error(&dir))?;
-    let manifest = Path::new("benches/peers/parry_closest/Cargo.toml");
+    let manifest = crate::cli::paths::peer("parry_closest/Cargo.toml");
     let mut out = Vec::new();
     for (i, (_, mesh, qs)) in cases.iter().enumerate() {
         let obj = dir.join(format!("mesh{i}.obj"));
@@ -76,7 +76,7 @@ fn peer_seconds(cases: &[(String, bel::geometry::TriMesh, Vec<Vec3>)], reps: usi
         std::fs::write(&raw, bytes).map_err(super::io_error(&raw))?;
         let run = std::process::Command::new("cargo")
             .args(["run", "--release", "--quiet", "--manifest-path"])
-            .arg(manifest)
+            .arg(&manifest)
             .arg("--")
             .arg(&obj)
             .arg(&raw)

@@ -59,7 +59,7 @@ pub fn run(a: GeodesicBenchArgs) -> CliResult<()> {
         let path = if Path::new(name).exists() {
             PathBuf::from(name)
         } else {
-            Path::new("data/registration/meshes").join(name)
+            crate::cli::paths::data("registration/meshes").join(name)
         };
         let mesh = ply::read(&path).map_err(geo)?;
         let n = mesh.vertices.len();

@@ -1,7 +1,7 @@
 //! `bel bench hybrid`: the hybrid trackers held to the exact filter and to the sampled truth
 //! over many sequences per bundled model, with their seconds.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
@@ -55,7 +55,7 @@ struct HybridRow {
 
 /// The model named `name`: a bundled file's stem or a path.
 fn load(name: &str) -> CliResult<HybridDbn> {
-    let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/bayesian-networks/dbn").join(format!("{name}.json"));
+    let bundled = crate::cli::paths::data(format!("bayesian-networks/dbn/{name}.json"));
     let path = if bundled.exists() { bundled } else { PathBuf::from(name) };
     crate::cli::hybrid::model(&path.display().to_string())?
         .ok_or_else(|| CliError::Usage(format!("{name}: not a bundled hybrid DBN nor a hybrid DBN JSON file")))

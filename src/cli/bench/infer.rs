@@ -76,14 +76,15 @@ fn locate(name: &str) -> CliResult<Source> {
     if path.exists() {
         return Ok(if name.ends_with(".uai") { Source::Uai(path.into()) } else { Source::Bif(path.into()) });
     }
-    for candidate in [format!("data/bayesian-networks/{name}.bif"), format!("data/bayesian-networks/{name}.bif.gz")] {
-        if Path::new(&candidate).exists() {
-            return Ok(Source::Bif(candidate.into()));
+    for candidate in [format!("bayesian-networks/{name}.bif"), format!("bayesian-networks/{name}.bif.gz")] {
+        let candidate = crate::cli::paths::data(candidate);
+        if candidate.exists() {
+            return Ok(Source::Bif(candidate));
         }
     }
-    let uai = format!("data/uai2014/{name}.uai");
-    if Path::new(&uai).exists() {
-        return Ok(Source::Uai(uai.into()));
+    let uai = crate::cli::paths::data(format!("uai2014/{name}.uai"));
+    if uai.exists() {
+        return Ok(Source::Uai(uai));
     }
     Err(CliError::Usage(format!(
         "bench infer: no network {name} (not a path, not in data/bayesian-networks or data/uai2014)"
