@@ -21,16 +21,17 @@ pub fn read_points_3d(path: impl AsRef<Path>) -> Result<Vec<DVec3>> {
 /// Rows of exactly `D` finite numbers. The first non-empty row is taken as a header when none of
 /// its fields is a number; anywhere else a non-number is an error, so a stray header in the middle
 /// of a file is not silently skipped.
+/// Read as RFC 4180 through the `csv` crate (quoted fields, a byte order mark, blank lines).
 pub fn parse_csv<const D: usize>(text: &str, file: &str) -> Result<Vec<[f64; D]>> {
     let mut out = Vec::new();
     let mut first = true;
-    for (i, raw) in text.lines().enumerate() {
-        let line = i + 1;
-        let row = raw.trim();
-        if row.is_empty() {
-            continue;
-        }
-        let fields: Vec<&str> = row.split(',').map(str::trim).collect();
+    let mut reader =
+        csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).from_reader(text.as_bytes());
+    for record in reader.records() {
+        let record = record
+            .map_err(|e| GeometryError::parse(file, e.position().map_or(0, |p| p.line() as usize), e.to_string()))?;
+        let line = record.position().map_or(0, |p| p.line() as usize);
+        let fields: Vec<&str> = record.iter().collect();
         if std::mem::take(&mut first) && fields.iter().all(|f| f.parse::<f64>().is_err()) {
             continue;
         }
@@ -64,6 +65,8 @@ mod tests {
         assert_eq!(e("x,y\n1,2\n3\n"), "a.csv:3: expected 2 columns, found 1");
         assert_eq!(e("1,2\nx,y\n"), "a.csv:2: column 1: \"x\" is not a number");
         assert_eq!(e("1,inf\n"), "a.csv:1: column 2: non-finite \"inf\"");
+        // A byte order mark, quoted fields and CRLF line ends, as spreadsheets write them.
+        assert_eq!(parse_csv::<2>("\u{feff}\"x\",\"y\"\r\n\"1\",2\r\n", "a.csv").unwrap(), vec![[1.0, 2.0]]);
     }
 
     #[test]

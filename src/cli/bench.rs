@@ -338,27 +338,24 @@ pub fn write_outputs<R: Serialize>(out: &Path, doc: &serde_json::Value, rows: &[
     }
     std::fs::write(out, serde_json::to_string_pretty(doc).expect("json")).map_err(io_error(out))?;
     let csv_path = out.with_extension("csv");
-    let mut csv = String::new();
+    // Through the csv crate, which quotes what needs quoting (commas, quotes, line breaks).
+    let mut w =
+        csv::Writer::from_path(&csv_path).map_err(|e| CliError::Failed(format!("{}: {e}", csv_path.display())))?;
+    let csv_error = |e: csv::Error| CliError::Failed(format!("{}: {e}", csv_path.display()));
     for (i, r) in rows.iter().enumerate() {
         let v = serde_json::to_value(r).expect("row");
         let obj = v.as_object().ok_or_else(|| CliError::Failed("bench rows must be objects".into()))?;
         if i == 0 {
-            csv.push_str(&obj.keys().cloned().collect::<Vec<_>>().join(","));
-            csv.push('\n');
+            w.write_record(obj.keys()).map_err(csv_error)?;
         }
-        let cells: Vec<String> = obj
-            .values()
-            .map(|v| match v {
-                serde_json::Value::String(s) if s.contains(',') => format!("\"{s}\""),
-                serde_json::Value::String(s) => s.clone(),
-                serde_json::Value::Null => String::new(),
-                other => other.to_string(),
-            })
-            .collect();
-        csv.push_str(&cells.join(","));
-        csv.push('\n');
+        let cells = obj.values().map(|v| match v {
+            serde_json::Value::String(s) => s.clone(),
+            serde_json::Value::Null => String::new(),
+            other => other.to_string(),
+        });
+        w.write_record(cells).map_err(csv_error)?;
     }
-    std::fs::write(&csv_path, csv).map_err(io_error(&csv_path))?;
+    w.flush().map_err(io_error(&csv_path))?;
     println!("wrote {} and {}", out.display(), csv_path.display());
     Ok(())
 }

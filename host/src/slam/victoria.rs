@@ -27,22 +27,26 @@ pub const MAX_RANGE: f64 = 75.0;
 /// Start: the first GPS fix, heading 36 degrees (the common choice, so maps overlay GPS).
 pub const START_POSE: [f64; 3] = [-67.6493, -41.7142, 36.0 * std::f64::consts::PI / 180.0];
 
-/// Rows of a headed CSV as numbers; errors name the file and line.
+/// Rows of a headed CSV as numbers (RFC 4180 through the `csv` crate: quoted fields, a byte
+/// order mark, blank lines); errors name the file and line.
 fn rows(text: &str, file: &str, header: &str, columns: usize) -> Result<Vec<Vec<f64>>> {
-    let mut lines = text.lines().enumerate();
-    match lines.next() {
-        Some((_, h)) if h.trim() == header => {}
-        other => {
-            return Err(invalid(format!("{file}:1: expected header {header:?}, found {:?}", other.map(|(_, h)| h))));
-        }
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).flexible(true).from_reader(text.as_bytes());
+    let found = reader.headers().map_err(|e| invalid(format!("{file}:1: {e}")))?.iter().collect::<Vec<_>>().join(",");
+    if found != header {
+        return Err(invalid(format!("{file}:1: expected header {header:?}, found {found:?}")));
     }
-    lines
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            let v: std::result::Result<Vec<f64>, _> = l.split(',').map(|c| c.trim().parse::<f64>()).collect();
+    reader
+        .records()
+        .map(|record| {
+            let record = record.map_err(|e| invalid(format!("{file}: {e}")))?;
+            let line = record.position().map_or(0, csv::Position::line);
+            let v: std::result::Result<Vec<f64>, _> = record.iter().map(str::parse::<f64>).collect();
             match v {
                 Ok(v) if v.len() == columns && v.iter().all(|x| x.is_finite()) => Ok(v),
-                _ => Err(invalid(format!("{file}:{}: expected {columns} numbers, got {l:?}", i + 1))),
+                _ => Err(invalid(format!(
+                    "{file}:{line}: expected {columns} numbers, got {:?}",
+                    record.iter().collect::<Vec<_>>().join(",")
+                ))),
             }
         })
         .collect()
@@ -150,6 +154,9 @@ mod tests {
         let bad = Files { gps: "time_ms,x_m,y_m\n0,zero,0\n", ..files };
         let err = parse(&bad, "my-park", VEHICLE).unwrap_err().to_string();
         assert!(err.contains("my-park/gps.csv:2: expected 3 numbers"), "{err}");
+        // A byte order mark, a quoted header and CRLF line ends read as the plain file does.
+        let spreadsheet = Files { gps: "\u{feff}\"time_ms\",\"x_m\",\"y_m\"\r\n0,0,0\r\n", ..files };
+        assert_eq!(parse(&spreadsheet, "my-park", VEHICLE).unwrap().scans(), 1);
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/victoria-park");
         assert_eq!(load(&dir).unwrap().name, "victoria-park");
     }
