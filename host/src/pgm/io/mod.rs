@@ -10,6 +10,7 @@ pub mod json;
 pub mod source;
 mod tokens;
 pub mod uai;
+pub mod xdsl;
 pub mod xmlbif;
 
 use std::path::Path;
@@ -18,7 +19,8 @@ use crate::pgm::model::Model;
 use crate::runtime::{Result, invalid};
 
 /// The network formats [`read_model`] tells apart by extension.
-pub const MODEL_FORMATS: &str = ".bif, .xml, .xmlbif, .bifxml, .net, .uai, .json (each optionally followed by .gz)";
+pub const MODEL_FORMATS: &str =
+    ".bif, .xml, .xmlbif, .bifxml, .xdsl, .net, .uai, .json (each optionally followed by .gz)";
 
 /// Reads a network of any supported format, chosen by its extension, as the narrowest
 /// [`Model`] that holds it (a Hugin or JSON file without continuous nodes is discrete).
@@ -30,6 +32,7 @@ pub fn read_model(path: &Path) -> Result<Model> {
     Ok(match ext.as_str() {
         "bif" => Model::Discrete(bif::read(path)?),
         "xml" | "xmlbif" | "bifxml" => Model::Discrete(xmlbif::read(path)?),
+        "xdsl" => Model::Discrete(xdsl::read(path)?),
         "net" => Model::from_clg(hugin::parse(&source::read_text(path)?, &name)?),
         "json" => Model::from_augmented(json::parse_augmented(&source::read_text(path)?, &name)?),
         "uai" => Model::Markov(uai::read_model(path)?),
