@@ -93,6 +93,16 @@ struct Network {
     path: String,
 }
 
+impl Network {
+    /// The discrete network behind `self`, or a usage error naming `what` needs one.
+    fn discrete(&self, what: &str) -> PyResult<&bel::pgm::BayesNet> {
+        match &*self.model {
+            Model::Discrete(net) => Ok(net),
+            _ => Err(usage(format!("{}: {what} takes a discrete Bayesian network", self.path))),
+        }
+    }
+}
+
 /// Evidence from a dict: a string is a discrete state, a number a continuous value, a list of
 /// numbers a likelihood vector over the variable's states (soft evidence).
 fn evidence(dict: Option<&Bound<'_, PyDict>>) -> PyResult<ClgEvidence> {
@@ -234,6 +244,95 @@ impl Network {
             results.iter().map(|r| r.as_ref().map_or(zeros.as_slice(), |c| c.marginals.as_slice())).collect();
         let logs = results.iter().map(|r| r.as_ref().map_or(f64::NEG_INFINITY, |c| c.log_prob_evidence)).collect();
         Ok((padded(py, &marginals, &cards)?, PyArray1::from_vec(py, logs)))
+    }
+
+    /// `cases` joint draws of a discrete network by forward sampling (`bel sample NETWORK`'s
+    /// cases, equal for equal seeds): `[cases, variables]` state indices, -1 for the share
+    /// `missing` of cells left out completely at random.
+    #[pyo3(signature = (cases, *, seed=1, missing=0.0))]
+    fn sample<'py>(
+        &self,
+        py: Python<'py>,
+        cases: usize,
+        seed: u64,
+        missing: f64,
+    ) -> PyResult<Bound<'py, PyArray2<i64>>> {
+        let net = self.discrete("sample")?;
+        if !(0.0..=1.0).contains(&missing) {
+            return Err(usage(format!("missing is a share of cells in [0, 1], got {missing}")));
+        }
+        let clg = bel::pgm::ClgNet { name: net.name.clone(), discrete: net.clone(), continuous: Vec::new() };
+        let aug = bel::pgm::AugmentedClg { clg, softmax: Vec::new(), nonlinear: Vec::new() };
+        let draws = py.detach(|| bel::pgm::forward_samples(&Engine::cpu(), &aug, cases, seed)).map_err(fail)?;
+        let nv = net.variables.len();
+        let flat: Vec<i64> = draws
+            .iter()
+            .enumerate()
+            .flat_map(|(i, d)| {
+                d.discrete
+                    .iter()
+                    .enumerate()
+                    .map(move |(v, &s)| if bel::pgm::blanked(seed, missing, i as u64, v) { -1 } else { s as i64 })
+            })
+            .collect();
+        PyArray1::from_vec(py, flat).reshape([cases, nv])
+    }
+
+    /// The CPTs of this discrete network learned from `data` (`[cases, variables]` state
+    /// indices, -1 where missing): counts in closed form from complete data, EM otherwise
+    /// (`bel learn NETWORK DATA`). Returns `(network, log_likelihoods)`, one log-likelihood per
+    /// EM iteration. `start`: `given`, `uniform` or `random` (from `seed`).
+    #[pyo3(signature = (data, *, pseudo_count=0.0, iterations=100, start="given", seed=1))]
+    fn learn<'py>(
+        &self,
+        py: Python<'py>,
+        data: PyReadonlyArray2<'py, i64>,
+        pseudo_count: f64,
+        iterations: usize,
+        start: &str,
+        seed: u64,
+    ) -> PyResult<(Network, Bound<'py, PyArray1<f64>>)> {
+        let net = self.discrete("learn")?;
+        let nv = net.variables.len();
+        if data.shape()[1] != nv {
+            return Err(usage(format!("data has {} columns for the {nv} variables of {}", data.shape()[1], self.path)));
+        }
+        let start = match start {
+            "given" => bel::pgm::Start::Given,
+            "uniform" => bel::pgm::Start::Uniform,
+            "random" => bel::pgm::Start::Random(seed),
+            other => return Err(usage(format!("start {other:?}: use given, uniform or random"))),
+        };
+        let rows = data
+            .as_array()
+            .rows()
+            .into_iter()
+            .enumerate()
+            .map(|(i, r)| {
+                r.iter()
+                    .map(|&s| match s {
+                        -1 => Ok(None),
+                        s => usize::try_from(s)
+                            .map(Some)
+                            .map_err(|_| usage(format!("case {i}: state {s} (use -1 for missing)"))),
+                    })
+                    .collect::<PyResult<Vec<Option<usize>>>>()
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        let opts = bel::pgm::ParameterOptions { pseudo_count, iterations, start, ..Default::default() };
+        let (learned, tree) = py
+            .detach(|| {
+                let learned = bel::pgm::learn_parameters(net, &rows, &opts)?;
+                let tree = JunctionTree::build(&learned.net)?;
+                Ok::<_, bel::BelError>((learned, tree))
+            })
+            .map_err(fail)?;
+        let network = Network {
+            model: Arc::new(Model::Discrete(learned.net)),
+            tree: Some(Arc::new(tree)),
+            path: format!("{} (learned)", self.path),
+        };
+        Ok((network, PyArray1::from_vec(py, learned.log_likelihoods)))
     }
 
     fn __repr__(&self) -> String {

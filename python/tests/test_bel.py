@@ -153,7 +153,8 @@ def test_learning_is_the_clis(tmp_path):
     obs = tmp_path / "obs.csv"
     run_cli("sample", "water", "--steps", "60", "--sequences", "3", "--seed", "5", "--out", obs)
     learned = tmp_path / "learned.json"
-    cli = json.loads(run_cli("learn", "water", obs, "--out", learned, "--iterations", "20"))
+    run_cli("learn", "water", obs, "--out", learned, "--iterations", "20")
+    cli = json.loads((tmp_path / "learned.metrics.json").read_text())
     mine = bel.learn("water", str(obs), iterations=20)
     assert mine["sequences"] == cli["sequences"] == 3
     assert np.allclose(mine["log_likelihood"], cli["log_likelihood"], rtol=0, atol=1e-9)
@@ -202,3 +203,29 @@ def test_threads_run_bel_at_once():
     for t in threads:
         t.join()
     assert len(results) == 4 and all(r == results[0] for r in results)
+
+
+def test_network_sample_equals_the_cli_and_learn_recovers_the_tables(tmp_path):
+    net = bel.Network(str(NETS / "asia.bif"))
+    data = net.sample(20000, seed=2, missing=0.3)
+    assert data.shape == (20000, 8) and data.dtype == np.int64
+    assert abs((data == -1).mean() - 0.3) < 0.01
+    # The CLI's cases for the same seed, by state name.
+    path = tmp_path / "cases.csv"
+    run_cli("sample", NETS / "asia.bif", "--cases", 50, "--seed", 2, "--missing", 0.3, "--out", path)
+    names = net.variables
+    rows = [line.split(",") for line in path.read_text().splitlines()]
+    assert rows[0] == [n for n, _ in names]
+    for i, row in enumerate(rows[1:]):
+        want = [-1 if cell == "" else names[v][1].index(cell) for v, cell in enumerate(row)]
+        assert list(data[i]) == want
+    learned, ll = net.learn(data, start="uniform")
+    assert len(ll) > 2 and np.all(np.diff(ll) >= -1e-9 * abs(ll[0]))
+    truth, got = net.infer()["marginals"], learned.infer()["marginals"]
+    for v, states in truth.items():
+        for s, p in states.items():
+            assert abs(got[v][s] - p) < 0.015, (v, s)
+    with pytest.raises(bel.BelError):
+        net.learn(data[:, :3])
+    with pytest.raises(bel.BelError):
+        bel.Network(str(NETS / "clg" / "incinerator.json")).sample(3)

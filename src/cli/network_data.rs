@@ -10,7 +10,6 @@ use bel::pgm::io::cases::{CaseReader, Vocabulary};
 use bel::pgm::io::{bif, json, source};
 use bel::pgm::learn::{StructureOptions, structural_hamming};
 use bel::pgm::{AugmentedClg, BayesNet, ClgNet, Model, ParameterOptions, Start, forward_samples, learn_parameters};
-use bel_kernels::philox;
 use serde_json::Value;
 
 use super::track::{LearnArgs, SampleArgs, create, write_error};
@@ -35,17 +34,7 @@ pub fn network(name: &str) -> CliResult<Option<Model>> {
     Ok(Some(bel::pgm::read_model(path)?))
 }
 
-/// Philox stream of the blanked cells, apart from the samplers' streams 0 to 3.
-const BLANK_STREAM: u32 = 7;
-
-/// Whether cell `column` of row `row` is blanked at rate `missing` (counter-addressed, so the
-/// same seed blanks the same cells whatever else changes).
-pub fn blanked(seed: u64, missing: f64, row: u64, column: usize) -> bool {
-    missing > 0.0 && {
-        let w = philox::draw(philox::key(seed), BLANK_STREAM, philox::counter_words(row), column as u32)[0];
-        (f64::from(w) + 0.5) / 4_294_967_296.0 < missing
-    }
-}
+pub use bel::pgm::blanked;
 
 /// Checks `--missing` before any work.
 pub fn check_missing(missing: f64) -> CliResult<()> {

@@ -28,7 +28,7 @@ pub use infer::elimination::{Explanation, Posteriors, most_probable_explanation,
 pub use infer::enumerate::{Enumerated, Enumerator, Hypothesis, Stop};
 pub use infer::junction_tree::{Calibrated, CliqueSize, JunctionTree};
 pub use infer::likelihood_weighting::{
-    Draw, Weighted, forward_samples, likelihood_weighting, likelihood_weighting_augmented,
+    Draw, Weighted, blanked, forward_samples, likelihood_weighting, likelihood_weighting_augmented,
 };
 pub use infer::linearize::linearize;
 pub use infer::propagation::Likelihoods;

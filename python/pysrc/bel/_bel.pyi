@@ -38,6 +38,20 @@ class Network:
         """Exact marginals ``[cases, variables, states]`` and log P(e) ``[cases]`` of a discrete
         network; ``evidence[i, v]`` is a state index or -1. An impossible case has log P(e)
         ``-inf`` and zero marginals."""
+    def sample(self, cases: int, *, seed: int = 1, missing: float = 0.0) -> npt.NDArray[np.int64]:
+        """``cases`` forward samples of a discrete network, ``[cases, variables]`` state
+        indices, -1 for the share ``missing`` of cells left out at random (``bel sample``'s)."""
+    def learn(
+        self,
+        data: npt.NDArray[np.int64],
+        *,
+        pseudo_count: float = 0.0,
+        iterations: int = 100,
+        start: str = "given",
+        seed: int = 1,
+    ) -> tuple["Network", npt.NDArray[np.float64]]:
+        """This network's CPTs learned from ``data`` (state indices, -1 missing): counts or EM.
+        Returns the learned network and the log-likelihood of each EM iteration."""
 
 def infer(
     path: str,

@@ -359,7 +359,7 @@ impl JunctionTree {
 }
 
 /// Hard evidence on a variable with `card` states as a likelihood.
-fn one_hot(card: usize, state: usize) -> Vec<f64> {
+pub(crate) fn one_hot(card: usize, state: usize) -> Vec<f64> {
     (0..card).map(|t| if t == state { 1.0 } else { 0.0 }).collect()
 }
 

@@ -262,6 +262,20 @@ pub fn forward_samples(engine: &Engine, net: &AugmentedClg, cases: usize, seed: 
     Ok(out)
 }
 
+/// Philox stream of [`blanked`], apart from the samplers' streams 0 to 3.
+const BLANK_STREAM: u32 = 7;
+
+/// Whether cell `column` of case `row` is left out at rate `missing` (missing completely at
+/// random), counter-addressed so that one seed blanks the same cells wherever it is asked:
+/// how `bel sample --missing` and the Python module make data with holes.
+pub fn blanked(seed: u64, missing: f64, row: u64, column: usize) -> bool {
+    use bel_kernels::philox;
+    missing > 0.0 && {
+        let w = philox::draw(philox::key(seed), BLANK_STREAM, philox::counter_words(row), column as u32)[0];
+        (f64::from(w) + 0.5) / 4_294_967_296.0 < missing
+    }
+}
+
 fn weigh(
     engine: &Engine,
     net: &ClgNet,

@@ -14,7 +14,7 @@ use std::collections::HashMap;
 
 use rayon::prelude::*;
 
-use crate::pgm::infer::junction_tree::JunctionTree;
+use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
 use crate::pgm::model::factor::row_of;
 use crate::pgm::model::network::BayesNet;
 use crate::runtime::{Result, invalid};
@@ -264,13 +264,8 @@ impl Projection {
     }
 }
 
-fn one_hot(card: usize, s: usize) -> Vec<f64> {
-    let mut l = vec![0.0; card];
-    l[s] = 1.0;
-    l
-}
-
-fn family_index(parents: &[usize], child: usize, cards: &[usize], x: &[usize]) -> usize {
+/// The entry of a CPT over `parents` and `child` that the joint state `x` selects.
+pub(super) fn family_index(parents: &[usize], child: usize, cards: &[usize], x: &[usize]) -> usize {
     row_of(parents, cards, x) * cards[child] + x[child]
 }
 

@@ -21,9 +21,10 @@ use std::collections::HashMap;
 
 use rayon::prelude::*;
 
-use crate::pgm::infer::junction_tree::JunctionTree;
-use crate::pgm::learn::parameters::{ParameterOptions, Start, data_log_likelihood as log_likelihood, learn_parameters};
-use crate::pgm::model::factor::row_of;
+use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
+use crate::pgm::learn::parameters::{
+    ParameterOptions, Start, data_log_likelihood as log_likelihood, family_index, learn_parameters,
+};
 use crate::pgm::model::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{Result, invalid};
 
@@ -103,7 +104,7 @@ impl Counts {
         let q: usize = parents.iter().map(|&p| cards[p]).product();
         let mut n = vec![0.0; q * r];
         for (x, w) in &self.rows {
-            n[row_of(parents, cards, x) * r + x[child]] += w;
+            n[family_index(parents, child, cards, x)] += w;
         }
         let fit: f64 = n
             .chunks_exact(r)
@@ -241,7 +242,7 @@ fn with_counts(variables: &[Variable], parents: &[Vec<usize>], counts: &Counts, 
         let r = cards[cpt.child];
         let mut n = vec![0.0; cpt.table.len()];
         for (x, w) in &counts.rows {
-            n[row_of(&cpt.parents, &cards, x) * r + x[cpt.child]] += w;
+            n[family_index(&cpt.parents, cpt.child, &cards, x)] += w;
         }
         for (row, c) in cpt.table.chunks_exact_mut(r).zip(n.chunks_exact(r)) {
             let total: f64 = c.iter().map(|x| x + pseudo_count).sum();
@@ -271,17 +272,7 @@ fn complete_cases(net: &BayesNet, data: &[Vec<Option<usize>>], k: usize, seed: u
             if let Some(full) = row.iter().copied().collect::<Option<Vec<usize>>>() {
                 return Ok(vec![(full, n)]);
             }
-            let evidence = row
-                .iter()
-                .enumerate()
-                .filter_map(|(v, s)| {
-                    s.map(|s| {
-                        let mut l = vec![0.0; cards[v]];
-                        l[s] = 1.0;
-                        (v, l)
-                    })
-                })
-                .collect();
+            let evidence = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
             let (tables, _) = jt
                 .clique_tables(&evidence)?
                 .ok_or_else(|| invalid(format!("distinct case {i} has probability 0 under the current network")))?;
