@@ -385,3 +385,33 @@ fn figure_registration_scores_both_methods() {
     assert!(std::fs::metadata(out_dir.join("registration.png")).unwrap().len() > 100);
     std::fs::remove_dir_all(&out_dir).ok();
 }
+
+/// `--format uai-pr` and `uai-map` answer UAI 2014 problems as the reference files do: log10
+/// Z(e) within the printed rounding, and an assignment that scores as the reference MAP.
+#[test]
+fn uai_pr_and_map_answers_match_the_reference_files() {
+    use bel::pgm::io::uai;
+    for name in ["Grids_12", "DBN_11", "CSP_11"] {
+        let model = data(&format!("uai2014/{name}.uai"));
+        let evid = data(&format!("uai2014/{name}.uai.evid"));
+        let run = |format: &str| ok_stdout(&infer(&[path(&model), "--evidence-file", path(&evid), "--format", format]));
+        let pr = uai::parse_pr(&run("uai-pr"), name).unwrap();
+        let want = uai::read_pr(&data(&format!("uai2014/{name}.uai.PR"))).unwrap();
+        assert!(
+            (pr.log10_z - want.log10_z).abs() <= want.rounding + 1e-9,
+            "{name}: {} vs {}",
+            pr.log10_z,
+            want.log10_z
+        );
+        let states = uai::parse_map(&run("uai-map"), name).unwrap();
+        let reference = uai::read_map(&data(&format!("uai2014/{name}.uai.MAP"))).unwrap();
+        let net = uai::read_model(&model).unwrap();
+        let (got, best) = (net.log_score(&states).unwrap(), net.log_score(&reference).unwrap());
+        assert!((got - best).abs() <= 1e-9 * best.abs().max(1.0), "{name}: MAP scores {got} vs {best}");
+    }
+    // A Bayesian network answers PR too: log10 P(evidence).
+    let out =
+        ok_stdout(&infer(&[path(&data("bayesian-networks/asia.bif")), "--evidence", "dysp=yes", "--format", "uai-pr"]));
+    let pr = uai::parse_pr(&out, "asia").unwrap();
+    assert!((pr.log10_z - (-0.8301804690993484f64 / std::f64::consts::LN_10)).abs() < 1e-12, "{}", pr.log10_z);
+}

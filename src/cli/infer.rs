@@ -41,7 +41,8 @@ pub struct InferArgs {
     /// Add the most probable explanation of the hard evidence (discrete networks).
     #[arg(long)]
     pub mpe: bool,
-    /// json, csv or uai-mar.
+    /// json, csv, or the UAI competition's answers: uai-mar (marginals), uai-map (the most
+    /// probable assignment), uai-pr (log10 of the probability of the evidence / Z(e)).
     #[arg(long, default_value = "json")]
     pub format: String,
     #[command(flatten)]
@@ -80,6 +81,8 @@ enum Format {
     Json,
     Csv,
     UaiMar,
+    UaiMap,
+    UaiPr,
 }
 
 pub fn run(a: InferArgs) -> CliResult<()> {
@@ -87,7 +90,13 @@ pub fn run(a: InferArgs) -> CliResult<()> {
         "json" => Format::Json,
         "csv" => Format::Csv,
         "uai-mar" | "mar" => Format::UaiMar,
-        other => return Err(CliError::Usage(format!("unknown --format {other:?}: use json, csv or uai-mar"))),
+        "uai-map" | "map" => Format::UaiMap,
+        "uai-pr" | "pr" => Format::UaiPr,
+        other => {
+            return Err(CliError::Usage(format!(
+                "unknown --format {other:?}: use json, csv, uai-mar, uai-map or uai-pr"
+            )));
+        }
     };
     let model = read_model(&a.network)?;
     if a.mpe && format != Format::Json {
@@ -199,20 +208,6 @@ fn csv_rows(net: &BayesNet, marginals: &[Vec<f64>]) -> String {
     out
 }
 
-/// The UAI competition's MAR answer: `MAR`, then the number of variables and, per variable, its
-/// cardinality and marginal, all on one line.
-fn uai_mar(marginals: &[Vec<f64>]) -> String {
-    let mut out = format!("MAR\n{}", marginals.len());
-    for p in marginals {
-        out.push_str(&format!(" {}", p.len()));
-        for x in p {
-            out.push_str(&format!(" {x}"));
-        }
-    }
-    out.push('\n');
-    out
-}
-
 fn batch_format(format: Format) -> CliResult<()> {
     if format == Format::Json {
         Ok(())
@@ -278,7 +273,14 @@ fn run_discrete(a: &InferArgs, format: Format, net: &BayesNet, query: &Query) ->
             emit(&pretty(&Value::Object(m)))
         }
         Format::Csv => emit(&csv_rows(net, &cal.marginals)),
-        Format::UaiMar => emit(&uai_mar(&cal.marginals)),
+        Format::UaiMar => emit(&uai::write_marginals(&cal.marginals)),
+        Format::UaiMap => {
+            if !base.soft.is_empty() {
+                return Err(CliError::Usage("--format uai-map explains hard evidence only: leave out --soft".into()));
+            }
+            emit(&uai::write_map(&most_probable_explanation(net, &base.hard_refs())?.states))
+        }
+        Format::UaiPr => emit(&uai::write_pr(cal.log_prob_evidence)),
     }
 }
 
@@ -321,8 +323,8 @@ fn answer_cases(
     if a.mpe {
         return Err(CliError::Usage("--mpe needs a discrete network; this one has continuous nodes".into()));
     }
-    if format == Format::UaiMar {
-        return Err(CliError::Usage("--format uai-mar is for exact inference on a discrete network".into()));
+    if matches!(format, Format::UaiMar | Format::UaiMap | Format::UaiPr) {
+        return Err(CliError::Usage("the --format uai-* answers are for exact inference on a discrete network".into()));
     }
     let base = command_line_case(a, names)?;
     if let Some(file) = &a.evidence_file {
@@ -418,6 +420,10 @@ fn run_uai(a: &InferArgs, format: Format, net: &MarkovNet, query: &Query) -> Cli
             emit(&pretty(&Value::Object(doc)))
         }
         Format::Csv => emit(&csv_rows(&names, &cal.marginals)),
-        Format::UaiMar => emit(&uai_mar(&cal.marginals)),
+        Format::UaiMar => emit(&uai::write_marginals(&cal.marginals)),
+        // The competition's MAP task: the states of the largest product of the factors.
+        Format::UaiMap => emit(&uai::write_map(&net.most_probable_explanation(&evidence)?.states)),
+        // `ln Z(e)`: the log of the factors' product summed over what agrees with the evidence.
+        Format::UaiPr => emit(&uai::write_pr(cal.log_prob_evidence)),
     }
 }

@@ -268,6 +268,33 @@ fn write_uai(kind: &str, cards: &[usize], scopes: &[Vec<usize>], tables: &[Vec<f
     out
 }
 
+/// The competition's MAR answer: `MAR`, then the number of variables and, per variable, its
+/// cardinality and marginal, all on one line ([`parse_marginals`] reads it back).
+pub fn write_marginals(marginals: &[Vec<f64>]) -> String {
+    use std::fmt::Write;
+    let mut out = format!("MAR\n{}", marginals.len());
+    for p in marginals {
+        // Writing to a String cannot fail.
+        let _ = write!(out, " {}", p.len());
+        for x in p {
+            let _ = write!(out, " {x}");
+        }
+    }
+    out.push('\n');
+    out
+}
+
+/// The competition's MAP answer: `MAP`, then the number of variables and one state each.
+pub fn write_map(states: &[usize]) -> String {
+    let cells: Vec<String> = states.iter().map(usize::to_string).collect();
+    format!("MAP\n{} {}\n", states.len(), cells.join(" "))
+}
+
+/// The competition's PR answer: `PR` and `log10 Z(e)` (natural log `ln_z` converted).
+pub fn write_pr(ln_z: f64) -> String {
+    format!("PR\n{}\n", ln_z / std::f64::consts::LN_10)
+}
+
 #[cfg(test)]
 mod tests {
     use std::path::PathBuf;
