@@ -18,6 +18,8 @@ const SIZE: u32 = 1000;
 const MARGIN: u32 = 20;
 const X_LABEL_AREA: u32 = 60;
 const Y_LABEL_AREA: u32 = 80;
+/// Width of the legend strip right of the map, so that the legend never covers data.
+const LEGEND_W: u32 = 300;
 /// Empty space around the data, as a fraction of its extent, so markers at the edge stay whole.
 const PAD: f64 = 0.05;
 /// Vertices of a covariance ellipse: smooth enough at 1000 px without bloating the SVG.
@@ -60,7 +62,7 @@ pub fn write_map(svg: &Path, png: &Path, pic: &MapPicture) -> CliResult<()> {
         }
     }
     std::fs::write(svg, &text).map_err(io_error(svg))?;
-    let bytes = svg_to_png(&text, SIZE, SIZE)?;
+    let bytes = svg_to_png(&text, SIZE + LEGEND_W, SIZE)?;
     std::fs::write(png, bytes).map_err(io_error(png))
 }
 
@@ -96,9 +98,10 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
 
     let mut text = String::new();
     {
-        let root = SVGBackend::with_string(&mut text, (SIZE, SIZE)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, (SIZE + LEGEND_W, SIZE)).into_drawing_area();
         root.fill(&WHITE).map_err(draw_error)?;
-        let area = root.titled(pic.title, ("sans-serif", 28)).map_err(draw_error)?;
+        let titled = root.titled(pic.title, ("sans-serif", 28)).map_err(draw_error)?;
+        let (area, legend_area) = titled.split_horizontally(SIZE);
         let (w, h) = area.dim_in_pixel();
         let plot_w = w.saturating_sub(2 * MARGIN + Y_LABEL_AREA).max(1);
         let plot_h = h.saturating_sub(2 * MARGIN + X_LABEL_AREA).max(1);
@@ -133,61 +136,79 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
             }))
             .map_err(draw_error)?;
 
-        let mut labelled = false;
+        // The legend's entries, drawn in the strip right of the map.
+        let mut legend: Vec<(&str, Legend)> = Vec::new();
         if finite(truth).next().is_some() {
-            chart
-                .draw_series(DashedLineSeries::new(finite(truth), 8, 6, BLACK.stroke_width(1)))
-                .map_err(draw_error)?
-                .label("true trajectory")
-                .legend(|(x, y)| DashedPathElement::new(vec![(x, y), (x + 20, y)], 5, 3, BLACK));
-            labelled = true;
+            chart.draw_series(DashedLineSeries::new(finite(truth), 8, 6, BLACK.stroke_width(1))).map_err(draw_error)?;
+            legend.push(("true trajectory", Legend::Dashed));
         }
         if finite(pic.gps).next().is_some() {
             chart
                 .draw_series(finite(pic.gps).map(|p| Circle::new(p, 2, GPS_COLOR.mix(0.6).filled())))
-                .map_err(draw_error)?
-                .label("GPS")
-                .legend(|(x, y)| Circle::new((x + 10, y), 3, GPS_COLOR.filled()));
-            labelled = true;
+                .map_err(draw_error)?;
+            legend.push(("GPS", Legend::Dot));
         }
         if finite(pic.path).next().is_some() {
-            chart
-                .draw_series(LineSeries::new(finite(pic.path), PATH_COLOR.stroke_width(2)))
-                .map_err(draw_error)?
-                .label("estimated trajectory")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PATH_COLOR.stroke_width(2)));
-            labelled = true;
+            chart.draw_series(LineSeries::new(finite(pic.path), PATH_COLOR.stroke_width(2))).map_err(draw_error)?;
+            legend.push(("estimated trajectory", Legend::Line));
         }
         if finite(pic.true_landmarks).next().is_some() {
             chart
                 .draw_series(finite(pic.true_landmarks).map(|p| Circle::new(p, 6, BLACK.stroke_width(1))))
-                .map_err(draw_error)?
-                .label("true landmarks")
-                .legend(|(x, y)| Circle::new((x + 10, y), 6, BLACK.stroke_width(1)));
-            labelled = true;
+                .map_err(draw_error)?;
+            legend.push(("true landmarks", Legend::Ring));
         }
         if finite(&landmark_xy).next().is_some() {
             chart
                 .draw_series(finite(&landmark_xy).map(|p| Cross::new(p, 5, LANDMARK_COLOR.stroke_width(2))))
-                .map_err(draw_error)?
-                .label("estimated landmarks (2-sigma)")
-                .legend(|(x, y)| Cross::new((x + 10, y), 5, LANDMARK_COLOR.stroke_width(2)));
-            labelled = true;
-        }
-        // An empty legend would still draw its frame.
-        if labelled {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .label_font(("sans-serif", 16))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .draw()
                 .map_err(draw_error)?;
+            // Most landmarks' 2-sigma ellipses are under a pixel at a whole map's scale.
+            legend.push(("estimated landmarks", Legend::Cross));
+            legend.push(("their 2-sigma ellipses (shaded,", Legend::Ellipse));
+            legend.push(("  most under a pixel here)", Legend::Blank));
         }
+        draw_legend(&legend_area, &legend)?;
         root.present().map_err(draw_error)?;
     }
     Ok(text)
+}
+
+/// How a legend entry's sample is drawn.
+#[derive(Clone, Copy)]
+enum Legend {
+    Dashed,
+    Dot,
+    Line,
+    Ring,
+    Cross,
+    Ellipse,
+    Blank,
+}
+
+/// The legend as a column of entries in its own strip, top aligned with the map's plot.
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    entries: &[(&str, Legend)],
+) -> CliResult<()>
+where
+    DB::ErrorType: 'static,
+{
+    let font = ("sans-serif", 16).into_font().color(&BLACK);
+    for (i, (label, kind)) in entries.iter().enumerate() {
+        let (x, y) = (10, MARGIN as i32 + 10 + 28 * i as i32);
+        match kind {
+            Legend::Dashed => area.draw(&DashedPathElement::new(vec![(x, y), (x + 24, y)], 5, 3, BLACK)),
+            Legend::Dot => area.draw(&Circle::new((x + 12, y), 3, GPS_COLOR.filled())),
+            Legend::Line => area.draw(&PathElement::new(vec![(x, y), (x + 24, y)], PATH_COLOR.stroke_width(2))),
+            Legend::Ring => area.draw(&Circle::new((x + 12, y), 6, BLACK.stroke_width(1))),
+            Legend::Cross => area.draw(&Cross::new((x + 12, y), 5, LANDMARK_COLOR.stroke_width(2))),
+            Legend::Ellipse => area.draw(&Circle::new((x + 12, y), 7, LANDMARK_COLOR.mix(0.25).filled())),
+            Legend::Blank => Ok(()),
+        }
+        .map_err(draw_error)?;
+        area.draw(&Text::new(*label, (x + 34, y - 8), font.clone())).map_err(draw_error)?;
+    }
+    Ok(())
 }
 
 /// Bounding box as [x_min, x_max, y_min, y_max]; `None` when there is nothing to bound.
@@ -307,7 +328,7 @@ mod tests {
         let bytes = std::fs::read(png).unwrap();
         assert_eq!(bytes[..8], PNG_SIGNATURE);
         let decoded = tiny_skia::Pixmap::decode_png(&bytes).unwrap();
-        assert_eq!((decoded.width(), decoded.height()), (SIZE, SIZE));
+        assert_eq!((decoded.width(), decoded.height()), (SIZE + LEGEND_W, SIZE));
     }
 
     #[test]
