@@ -141,9 +141,18 @@ pub fn run_cli(a: SlamArgs) -> CliResult<()> {
     let mp = a.out.join("metrics.json");
     std::fs::write(&mp, serde_json::to_string_pretty(&metrics).expect("json")).map_err(io_error(&mp))?;
     picture(&r, &ds, &a.out)?;
-    println!("{}", serde_json::to_string_pretty(&metrics).expect("json"));
+    let error = match (r.rms_truth_m, &r.gps_fit) {
+        (Some(t), _) => format!("RMS vs truth {t:.2} m"),
+        (None, Some(f)) => format!("RMS vs GPS {:.2} m", f.rms_m),
+        (None, None) => "no GPS or truth".into(),
+    };
     println!(
-        "wrote trajectory.csv, landmarks.csv, metrics.json, map.svg and map.png{} in {}",
+        "{} {}: {} scans in {:.2} s, {error}, {} landmarks; wrote trajectory.csv, landmarks.csv, metrics.json, map.svg and map.png{} in {}",
+        ds.name,
+        r.algorithm.name(),
+        r.scans,
+        r.seconds,
+        r.landmarks.len(),
         if r.consistency.is_empty() { "" } else { ", consistency.csv" },
         a.out.display()
     );
