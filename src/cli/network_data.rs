@@ -34,8 +34,6 @@ pub fn network(name: &str) -> CliResult<Option<Model>> {
     Ok(Some(bel::pgm::read_model(path)?))
 }
 
-pub use bel::pgm::blanked;
-
 /// Checks `--missing` before any work.
 pub fn check_missing(missing: f64) -> CliResult<()> {
     if (0.0..=1.0).contains(&missing) {
@@ -91,7 +89,7 @@ pub fn sample(a: &SampleArgs, model: Model) -> CliResult<()> {
             .chain(d.softmax.iter().zip(&net.softmax).map(|(&s, n)| n.states[s].clone()))
             .chain(d.continuous.iter().map(|x| x.to_string()))
             .enumerate()
-            .map(|(c, cell)| if blanked(a.seed, a.missing, i as u64, c) { String::new() } else { cell });
+            .map(|(c, cell)| if bel::pgm::blanked(a.seed, a.missing, i as u64, c) { String::new() } else { cell });
         w.write_record(cells).map_err(csv_error)?;
     }
     w.flush().map_err(io_error(&out_name))

@@ -454,7 +454,7 @@ pub fn run_sample(a: SampleArgs) -> CliResult<()> {
                 .iter()
                 .enumerate()
                 .map(|(c, &v)| {
-                    if network_data::blanked(a.seed, a.missing, row_index, c) {
+                    if bel::pgm::blanked(a.seed, a.missing, row_index, c) {
                         ""
                     } else {
                         dbn.variables[v].states[x[v]].as_str()

@@ -278,12 +278,9 @@ mod tests {
     use std::path::Path;
 
     use super::*;
-    use crate::pgm::io::bif;
     use crate::pgm::model::factor::row_of;
 
-    fn network(name: &str) -> BayesNet {
-        bif::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../data/bayesian-networks/{name}.bif"))).unwrap()
-    }
+    use crate::pgm::io::bif::bundled::network;
 
     /// Largest absolute error over every marginal and P(evidence) of every case in
     /// `bif_reference_marginals.json` for one network.

@@ -373,23 +373,7 @@ mod tests {
     use crate::pgm::model::network::{Cpt, Variable};
     use crate::pgm::posteriors;
 
-    const BUNDLED: [&str; 11] = [
-        "asia",
-        "cancer",
-        "earthquake",
-        "survey",
-        "sachs",
-        "child",
-        "insurance",
-        "alarm",
-        "water",
-        "hailfinder",
-        "win95pts",
-    ];
-
-    fn network(name: &str) -> BayesNet {
-        bif::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../data/bayesian-networks/{name}.bif"))).unwrap()
-    }
+    use crate::pgm::io::bif::bundled::{NETWORKS as BUNDLED, network};
 
     fn reference() -> serde_json::Value {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks/bif_reference_marginals.json");

@@ -455,6 +455,32 @@ fn table(
     Ok(table)
 }
 
+/// The BIF networks bundled in `data/bayesian-networks` (the eleven of
+/// `bif_reference_marginals.json`), for the tests of every layer.
+#[cfg(test)]
+pub(crate) mod bundled {
+    use super::*;
+
+    pub const NETWORKS: [&str; 11] = [
+        "asia",
+        "cancer",
+        "earthquake",
+        "survey",
+        "sachs",
+        "child",
+        "insurance",
+        "alarm",
+        "water",
+        "hailfinder",
+        "win95pts",
+    ];
+
+    /// The bundled network `name` (`asia`, ...).
+    pub fn network(name: &str) -> BayesNet {
+        read(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../data/bayesian-networks/{name}.bif"))).unwrap()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -89,19 +89,7 @@ mod tests {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../data").join(rel)
     }
 
-    const NETWORKS: [&str; 11] = [
-        "asia",
-        "cancer",
-        "earthquake",
-        "survey",
-        "sachs",
-        "child",
-        "insurance",
-        "alarm",
-        "water",
-        "hailfinder",
-        "win95pts",
-    ];
+    use crate::pgm::io::bif::bundled::NETWORKS;
 
     /// Every bundled BIF network written in each format and read back is the same network,
     /// to the bit (numbers are written in their shortest round-trip form).

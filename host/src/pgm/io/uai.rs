@@ -255,15 +255,16 @@ pub fn write_markov(net: &MarkovNet) -> Result<String> {
 
 fn write_uai(kind: &str, cards: &[usize], scopes: &[Vec<usize>], tables: &[Vec<f64>]) -> String {
     use std::fmt::Write;
-    let join = |v: &mut dyn Iterator<Item = String>| v.collect::<Vec<_>>().join(" ");
-    let mut out =
-        format!("{kind}\n{}\n{}\n{}\n", cards.len(), join(&mut cards.iter().map(usize::to_string)), scopes.len());
+    fn join<T: ToString>(items: &[T]) -> String {
+        items.iter().map(T::to_string).collect::<Vec<_>>().join(" ")
+    }
+    let mut out = format!("{kind}\n{}\n{}\n{}\n", cards.len(), join(cards), scopes.len());
     for s in scopes {
         // Writing to a String cannot fail.
-        let _ = writeln!(out, "{} {}", s.len(), join(&mut s.iter().map(usize::to_string)));
+        let _ = writeln!(out, "{} {}", s.len(), join(s));
     }
     for t in tables {
-        let _ = writeln!(out, "\n{}\n{}", t.len(), join(&mut t.iter().map(f64::to_string)));
+        let _ = writeln!(out, "\n{}\n{}", t.len(), join(t));
     }
     out
 }

@@ -21,7 +21,7 @@
 
 use std::path::Path;
 
-use crate::pgm::io::xmlbif::{RawCpt, RawFile, RawVariable, probability};
+use crate::pgm::io::xmlbif::{RawCpt, RawFile, RawVariable, children, document, line_of, probability};
 use crate::pgm::model::network::BayesNet;
 use crate::runtime::{Result, invalid};
 
@@ -33,18 +33,11 @@ pub fn read(path: &Path) -> Result<BayesNet> {
 
 /// Parses XDSL text; `source` names it in errors (`source:line: what is wrong`).
 pub fn parse(text: &str, source: &str) -> Result<BayesNet> {
-    let doc = roxmltree::Document::parse(text)
-        .map_err(|e| invalid(format!("{source}:{}: malformed XML: {e}", e.pos().row)))?;
-    let line = |node: roxmltree::Node| doc.text_pos_at(node.range().start).row as usize;
+    let doc = document(text, source, "smile")?;
+    let line = |node: roxmltree::Node| line_of(&doc, node);
     let error = |node: roxmltree::Node, what: String| invalid(format!("{source}:{}: {what}", line(node)));
     let root = doc.root_element();
-    if root.tag_name().name() != "smile" {
-        return Err(error(root, format!("expected a <smile> document, found <{}>", root.tag_name().name())));
-    }
-    let nodes = root
-        .children()
-        .find(|n| n.is_element() && n.tag_name().name() == "nodes")
-        .ok_or_else(|| error(root, "<smile> has no <nodes>".into()))?;
+    let nodes = children(root, "nodes").next().ok_or_else(|| error(root, "<smile> has no <nodes>".into()))?;
     let name = root.attribute("id").unwrap_or("").to_string();
     let mut file = RawFile { name, block: "cpt", variables: Vec::new(), cpts: Vec::new() };
     let words = |n: Option<roxmltree::Node>| -> Vec<String> {
@@ -59,23 +52,22 @@ pub fn parse(text: &str, source: &str) -> Result<BayesNet> {
                 format!("node {id}: <{kind}> nodes are not supported (only cpt and deterministic)"),
             ));
         }
-        let states: Vec<(String, usize)> = node
-            .children()
-            .filter(|c| c.is_element() && c.tag_name().name() == "state")
-            .map(|s| (s.attribute("id").unwrap_or("").to_string(), line(s)))
-            .collect();
-        let parents_node = element(node, "parents");
+        let states: Vec<(String, usize)> =
+            children(node, "state").map(|s| (s.attribute("id").unwrap_or("").to_string(), line(s))).collect();
+        let parents_node = children(node, "parents").next();
         let parents: Vec<(String, usize)> =
             words(parents_node).into_iter().map(|p| (p, parents_node.map_or(line(node), line))).collect();
         let values = if kind == "cpt" {
-            let table = element(node, "probabilities")
+            let table = children(node, "probabilities")
+                .next()
                 .ok_or_else(|| error(node, format!("cpt {id} has no <probabilities>")))?;
             words(Some(table))
                 .iter()
                 .map(|t| probability(t).ok_or_else(|| error(table, format!("'{t}' is not a probability"))))
                 .collect::<Result<Vec<_>>>()?
         } else {
-            let result = element(node, "resultingstates")
+            let result = children(node, "resultingstates")
+                .next()
                 .ok_or_else(|| error(node, format!("deterministic {id} has no <resultingstates>")))?;
             let mut rows = Vec::new();
             for s in words(Some(result)) {
@@ -91,11 +83,6 @@ pub fn parse(text: &str, source: &str) -> Result<BayesNet> {
         file.cpts.push(RawCpt { line: line(node), child: (id, line(node)), parents, values, values_line });
     }
     file.resolve(source)
-}
-
-/// The first child element of `node` named `tag`.
-fn element<'a, 'i>(node: roxmltree::Node<'a, 'i>, tag: &str) -> Option<roxmltree::Node<'a, 'i>> {
-    node.children().find(|c| c.is_element() && c.tag_name().name() == tag)
 }
 
 #[cfg(test)]

@@ -37,15 +37,10 @@ pub fn read(path: &Path) -> Result<BayesNet> {
 
 /// Parses XMLBIF text; `source` names it in errors (`source:line: what is wrong`).
 pub fn parse(text: &str, source: &str) -> Result<BayesNet> {
-    let options = roxmltree::ParsingOptions { allow_dtd: true, ..roxmltree::ParsingOptions::default() };
-    let doc = roxmltree::Document::parse_with_options(text, options)
-        .map_err(|e| invalid(format!("{source}:{}: malformed XML: {e}", e.pos().row)))?;
-    let line = |node: roxmltree::Node| doc.text_pos_at(node.range().start).row as usize;
+    let doc = document(text, source, "BIF")?;
+    let line = |node: roxmltree::Node| line_of(&doc, node);
     let error = |node: roxmltree::Node, what: String| invalid(format!("{source}:{}: {what}", line(node)));
     let root = doc.root_element();
-    if root.tag_name().name() != "BIF" {
-        return Err(error(root, format!("expected a <BIF> document, found <{}>", root.tag_name().name())));
-    }
     let network = children(root, "NETWORK").next().ok_or_else(|| error(root, "<BIF> has no <NETWORK>".into()))?;
     let name = children(network, "NAME").next().map_or_else(String::new, text_of);
     let mut file = RawFile { name, block: "DEFINITION", variables: Vec::new(), cpts: Vec::new() };
@@ -91,7 +86,32 @@ pub fn parse(text: &str, source: &str) -> Result<BayesNet> {
     file.resolve(source)
 }
 
-fn children<'a, 'i>(node: roxmltree::Node<'a, 'i>, tag: &'static str) -> impl Iterator<Item = roxmltree::Node<'a, 'i>> {
+/// The XML document in `text` (a `<!DOCTYPE>` allowed, as JavaBayes writes one), its root
+/// element `root_tag`: the start that this reader and [`crate::pgm::io::xdsl`] share.
+pub(super) fn document<'i>(text: &'i str, source: &str, root_tag: &str) -> Result<roxmltree::Document<'i>> {
+    let options = roxmltree::ParsingOptions { allow_dtd: true, ..roxmltree::ParsingOptions::default() };
+    let doc = roxmltree::Document::parse_with_options(text, options)
+        .map_err(|e| invalid(format!("{source}:{}: malformed XML: {e}", e.pos().row)))?;
+    let root = doc.root_element();
+    if root.tag_name().name() != root_tag {
+        return Err(invalid(format!(
+            "{source}:{}: expected a <{root_tag}> document, found <{}>",
+            line_of(&doc, root),
+            root.tag_name().name()
+        )));
+    }
+    Ok(doc)
+}
+
+/// The line `node` starts on.
+pub(super) fn line_of(doc: &roxmltree::Document, node: roxmltree::Node) -> usize {
+    doc.text_pos_at(node.range().start).row as usize
+}
+
+pub(super) fn children<'a, 'i>(
+    node: roxmltree::Node<'a, 'i>,
+    tag: &'static str,
+) -> impl Iterator<Item = roxmltree::Node<'a, 'i>> {
     node.children().filter(move |n| n.is_element() && n.tag_name().name() == tag)
 }
 

@@ -76,7 +76,6 @@ pub fn discover_hidden(
     opts: &StructureOptions,
 ) -> Result<Option<Discovered>> {
     let bic_without = observed_bic(base, data)?;
-    let n = base.variables.len();
     let extended: Vec<Vec<Option<usize>>> = data.iter().map(|r| r.iter().copied().chain([None]).collect()).collect();
     let mut best: Option<Discovered> = None;
     for members in semi_cliques(base) {
@@ -111,7 +110,6 @@ pub fn discover_hidden(
             }
         }
     }
-    debug_assert!(best.as_ref().is_none_or(|b| b.net.variables.len() == n + 1));
     Ok(best)
 }
 

@@ -173,7 +173,6 @@ pub fn learn_structure_from(
     }
     start.validate()?;
     let variables = start.variables.clone();
-    let variables = variables.as_slice();
     let cards = start.cardinalities();
     let mut net = start;
     let fit = |structure: &BayesNet, iterations: usize| {
@@ -204,7 +203,7 @@ pub fn learn_structure_from(
         history.push((before, after));
         score = after;
         let changed = found != current;
-        let fitted = with_counts(variables, &found, &counts, opts.pseudo_count);
+        let fitted = with_counts(&variables, &found, &counts, opts.pseudo_count);
         // Parametric EM from the completed data's estimates.
         net = if complete { fitted } else { fit(&fitted, 20)?.net };
         if complete || !changed {
