@@ -34,6 +34,19 @@ fn slam_writes_trajectory_landmarks_metrics_and_pictures() {
 }
 
 #[test]
+fn the_thin_junction_tree_filter_runs_on_victoria_park() {
+    let out = std::env::temp_dir().join(format!("bel-cli-tjtf-{}", std::process::id()));
+    let args = ["slam", "--algo", "tjtf:width=6", "--scans", "400", "--out"];
+    assert!(bel().args(args).arg(&out).status().unwrap().success());
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["algo"], "tjtf");
+    assert!(m["rms_gps_m"].as_f64().unwrap() < 5.0, "{m}");
+    assert_eq!(std::fs::read_to_string(out.join("trajectory.csv")).unwrap().lines().count(), 401);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
 fn info_lists_the_lavapipe_adapter() {
     let out = bel().args(["info", "--json"]).output().expect("run bel info");
     assert!(out.status.success());
@@ -58,6 +71,11 @@ fn bad_arguments_fail_with_a_message() {
     let out = bel().env("BEL_BACKEND", "quantum").args(["slam", "--scans", "1"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("quantum"), "{}", String::from_utf8_lossy(&out.stderr));
+    for bad in ["tjtf:width=2", "tjtf:width=eight"] {
+        let out = bel().args(["slam", "--algo", bad, "--scans", "1"]).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{bad}: a usage error");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("width"), "{bad}");
+    }
     for bad in ["world:1.5:1", "world:0.5", "world:x:1", "world:0.5:-1"] {
         let out = bel().args(["slam", "--dataset", bad, "--scans", "1"]).output().unwrap();
         assert!(!out.status.success(), "{bad}");

@@ -22,7 +22,8 @@ pub struct SlamArgs {
     /// directory holding the Victoria Park CSV layout.
     #[arg(long, default_value = "victoria-park")]
     pub dataset: String,
-    /// fastslam2, fastslam1 or ekf.
+    /// fastslam2, fastslam1, ekf, or tjtf (the thin junction tree filter; tjtf:width=W sets its
+    /// clusters' size in variables, default 8).
     #[arg(long, default_value = "fastslam2")]
     pub algo: String,
     /// FastSLAM particles (at least 1).
@@ -201,6 +202,7 @@ fn picture(r: &RunResult, ds: &Dataset, out: &Path) -> CliResult<()> {
         ds.truth.as_ref().map(|t| t.landmarks.iter().map(|l| [l.x, l.y]).collect()).unwrap_or_default();
     let particles = match (r.algorithm, r.particles) {
         (Algorithm::Ekf, _) => String::new(),
+        (Algorithm::Tjtf { width }, _) => format!(" (width {width})"),
         (_, 1) => " (1 particle)".into(),
         (_, n) => format!(" ({n} particles)"),
     };

@@ -4,83 +4,48 @@
 //! One Gaussian over the pose and every landmark, in f64 and on the CPU: it is the textbook
 //! reference, so it uses the same model functions as the particle filters (`slam_model`) and
 //! nothing cleverer than sparse Jacobians. Odometry is O(n) and each observation update O(n^2) in
-//! the state dimension n, which is what makes FastSLAM worth having on large maps.
+//! the state dimension n, which is what makes FastSLAM and the thin junction tree filter worth
+//! having on large maps. The decisions live in [`super::gaussian`]; this module is the dense
+//! covariance they run on.
 
-use bel_kernels::slam_model::{
-    Sym2, innovation, inverse_range_bearing, inverse2, motion_step, range_bearing, sandwich2, wrap,
-};
+use bel_kernels::slam_model::{Sym2, inverse_range_bearing, sandwich2, wrap};
 use rayon::prelude::*;
 
-use super::data::Observation;
-use super::filter::{Existence, LandmarkEstimate, Setup, SlamFilter};
+use super::filter::{LandmarkEstimate, Setup};
+pub use super::gaussian::EkfConfig;
+use super::gaussian::{GaussianMap, GaussianSlam};
 use crate::runtime::{Result, invalid};
 
 /// Above this state dimension the O(n^2) covariance update is split over rows with rayon; below
 /// it rows are too short for the fork-join to pay.
 const PARALLEL_DIM: usize = 256;
 
-/// Data association and map management of [`Ekf`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct EkfConfig {
-    /// Chi-square gate (2 dof) for accepting the maximum-likelihood association (default 9.21, 99%).
-    pub gate_chi2: f64,
-    /// An observation whose best Mahalanobis distance exceeds this starts a new landmark (default
-    /// 25); between the gate and this it is ambiguous and discarded, so that a poorly matched
-    /// re-observation neither corrupts the map nor duplicates a landmark.
-    pub new_landmark_chi2: f64,
-    /// Euclidean pre-gate radius (m) around the observation's projected point for candidate
-    /// landmarks. It only bounds the work: the Mahalanobis tests decide, so it should be wide
-    /// enough to cover the pose drift accumulated before a loop closes.
-    pub candidate_radius: f64,
-    pub existence: Existence,
-}
-
-impl Default for EkfConfig {
-    fn default() -> Self {
-        EkfConfig { gate_chi2: 9.21, new_landmark_chi2: 25.0, candidate_radius: 10.0, existence: Existence::default() }
-    }
-}
-
-/// One observation tested against one landmark.
-#[derive(Clone, Copy, Debug)]
-struct Candidate {
-    landmark: usize,
-    /// Innovation, bearing wrapped.
-    nu: [f64; 2],
-    /// The two rows of H restricted to the only state entries it touches: the pose, then the
-    /// landmark's two (see [`Ekf::columns`]).
-    h: [[f64; 5]; 2],
-    s_inv: Sym2<f64>,
-    d2: f64,
-    /// Log-likelihood up to a constant, which ranks candidates.
-    score: f64,
-}
-
-/// EKF-SLAM over the pose (x, y, theta) followed by two entries per landmark, with a dense
-/// row-major covariance.
-#[derive(Clone, Debug)]
-pub struct Ekf {
-    setup: Setup,
-    cfg: EkfConfig,
-    x: Vec<f64>,
-    /// n x n, row-major, kept exactly symmetric (see [`Ekf::update`]).
-    p: Vec<f64>,
-    /// Existence count per landmark.
-    counts: Vec<i32>,
-    trajectory: Vec<(f64, [f64; 3])>,
-}
+/// EKF-SLAM: Gaussian SLAM on one dense covariance.
+pub type Ekf = GaussianSlam<Dense>;
 
 impl Ekf {
     /// Starts at `setup.start_pose`, which defines the map frame, hence with zero covariance.
     pub fn new(setup: Setup, cfg: EkfConfig) -> Ekf {
-        Ekf { setup, cfg, x: setup.start_pose.to_vec(), p: vec![0.0; 9], counts: Vec::new(), trajectory: Vec::new() }
+        GaussianSlam::with_map(setup, cfg, Dense::new(setup.start_pose))
+    }
+}
+
+/// The pose (x, y, theta) followed by two entries per landmark, with a dense row-major
+/// covariance.
+#[derive(Clone, Debug)]
+pub struct Dense {
+    pub(super) x: Vec<f64>,
+    /// n x n, row-major, kept exactly symmetric (see [`Dense::update`]).
+    pub(super) p: Vec<f64>,
+}
+
+impl Dense {
+    /// The pose `pose`, known exactly, and no landmarks.
+    pub fn new(pose: [f64; 3]) -> Dense {
+        Dense { x: pose.to_vec(), p: vec![0.0; 9] }
     }
 
-    pub fn landmark_count(&self) -> usize {
-        self.counts.len()
-    }
-
-    fn dim(&self) -> usize {
+    pub(super) fn dim(&self) -> usize {
         self.x.len()
     }
 
@@ -104,146 +69,35 @@ impl Ekf {
             v.is_finite() && v >= 0.0
         })
     }
-
-    /// The association test of `z` with landmark `j`; `None` when the landmark sits on the sensor
-    /// or S is not positive definite, so such a landmark is never chosen.
-    fn candidate(&self, pose: [f64; 3], j: usize, z: [f64; 2]) -> Option<Candidate> {
-        let (zh, hx, hm) = range_bearing(pose, self.landmark(j))?;
-        let nu = innovation(z, zh);
-        let h =
-            [[hx[0][0], hx[0][1], hx[0][2], hm[0][0], hm[0][1]], [hx[1][0], hx[1][1], hx[1][2], hm[1][0], hm[1][1]]];
-        // S = H P H^T + R needs only the 5 x 5 block of P on these columns.
-        let n = self.dim();
-        let cols = Self::columns(j);
-        let mut hp = [[0.0; 5]; 2];
-        for (hpk, hk) in hp.iter_mut().zip(&h) {
-            for (b, &cb) in cols.iter().enumerate() {
-                hpk[b] = cols.iter().zip(hk).map(|(&ca, &w)| w * self.p[ca * n + cb]).sum();
-            }
-        }
-        let dot = |a: &[f64; 5], b: &[f64; 5]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-        let [sr, sb] = self.setup.measurement_noise;
-        let s = [dot(&hp[0], &h[0]) + sr * sr, dot(&hp[0], &h[1]), dot(&hp[1], &h[1]) + sb * sb];
-        let (s_inv, log_det) = inverse2(s)?;
-        let d2 = nu[0] * (s_inv[0] * nu[0] + s_inv[1] * nu[1]) + nu[1] * (s_inv[1] * nu[0] + s_inv[2] * nu[1]);
-        if !(d2.is_finite() && log_det.is_finite()) {
-            return None;
-        }
-        Some(Candidate { landmark: j, nu, h, s_inv, d2, score: -0.5 * (d2 + log_det) })
-    }
-
-    /// The Kalman update for an accepted association. P -= K S K^T is written as
-    /// P_ij -= a_i^T S^-1 a_j with a_i the i-th row of P H^T, a form that is bitwise symmetric in
-    /// i and j, so P stays exactly symmetric without a separate symmetrisation pass.
-    fn update(&mut self, c: &Candidate) -> Result<()> {
-        let n = self.dim();
-        // P H^T as two n-vectors; P is symmetric, so its columns are read as contiguous rows.
-        let mut a = [vec![0.0; n], vec![0.0; n]];
-        for (ak, hk) in a.iter_mut().zip(&c.h) {
-            for (&col, &w) in Self::columns(c.landmark).iter().zip(hk) {
-                for (v, &pv) in ak.iter_mut().zip(&self.p[col * n..(col + 1) * n]) {
-                    *v += w * pv;
-                }
-            }
-        }
-        let [a0, a1] = &a;
-        let [sxx, sxy, syy] = c.s_inv;
-        let reduction =
-            |i: usize, j: usize| sxx * (a0[i] * a0[j]) + sxy * (a0[i] * a1[j] + a1[i] * a0[j]) + syy * (a1[i] * a1[j]);
-        // Checked before anything changes, so a failed update leaves the filter as it was.
-        for i in 0..3 {
-            let old = self.p[i * n + i];
-            let new = old - reduction(i, i);
-            if !(new.is_finite() && new >= -1e-9 * old) {
-                return Err(invalid(format!(
-                    "EKF update with landmark {} would make pose variance {i} {new:e} (was {old:e}): the \
-                     covariance has lost positive definiteness",
-                    c.landmark
-                )));
-            }
-        }
-        let [nr, nb] = c.nu;
-        for (i, xi) in self.x.iter_mut().enumerate() {
-            *xi += (sxx * a0[i] + sxy * a1[i]) * nr + (sxy * a0[i] + syy * a1[i]) * nb;
-        }
-        self.x[2] = wrap(self.x[2]);
-        let apply = |(i, row): (usize, &mut [f64])| {
-            for (j, pij) in row.iter_mut().enumerate() {
-                *pij -= reduction(i, j);
-            }
-        };
-        if n > PARALLEL_DIM {
-            self.p.par_chunks_mut(n).enumerate().for_each(apply);
-        } else {
-            self.p.chunks_mut(n).enumerate().for_each(apply);
-        }
-        Ok(())
-    }
-
-    /// Adds the landmark seen at `z` with the standard augmented covariance: it is correlated
-    /// with everything the pose is correlated with, through Gx.
-    fn augment(&mut self, z: [f64; 2]) {
-        let (m, gz) = inverse_range_bearing(self.pose3(), z);
-        // theta and the bearing enter m only through theta + bearing, so d m / d theta is the
-        // bearing column of d m / d z.
-        let gx = [[1.0, 0.0, gz[0][1]], [0.0, 1.0, gz[1][1]]];
-        let n = self.dim();
-        let mut cross = [vec![0.0; n], vec![0.0; n]];
-        for (cr, gr) in cross.iter_mut().zip(&gx) {
-            for (c, &w) in gr.iter().enumerate() {
-                for (v, &pv) in cr.iter_mut().zip(&self.p[c * n..(c + 1) * n]) {
-                    *v += w * pv;
-                }
-            }
-        }
-        let [sr, sb] = self.setup.measurement_noise;
-        let rz = sandwich2(gz, [sr * sr, 0.0, sb * sb], [0.0; 3]);
-        let gpg = |r: usize, s: usize| (0..3).map(|c| cross[r][c] * gx[s][c]).sum::<f64>();
-        let ll = [gpg(0, 0) + rz[0], gpg(0, 1) + rz[1], gpg(1, 1) + rz[2]];
-        let n2 = n + 2;
-        let mut p = vec![0.0; n2 * n2];
-        for i in 0..n {
-            p[i * n2..i * n2 + n].copy_from_slice(&self.p[i * n..(i + 1) * n]);
-            p[i * n2 + n] = cross[0][i];
-            p[i * n2 + n + 1] = cross[1][i];
-        }
-        p[n * n2..n * n2 + n].copy_from_slice(&cross[0]);
-        p[(n + 1) * n2..(n + 1) * n2 + n].copy_from_slice(&cross[1]);
-        p[n * n2 + n] = ll[0];
-        p[n * n2 + n + 1] = ll[1];
-        p[(n + 1) * n2 + n] = ll[1];
-        p[(n + 1) * n2 + n + 1] = ll[2];
-        self.p = p;
-        self.x.extend_from_slice(&m);
-        self.counts.push(self.cfg.existence.initial);
-    }
-
-    /// Drops the landmarks whose existence count fell below zero: marginalising a Gaussian is
-    /// deleting its rows and columns.
-    fn remove_lost(&mut self) {
-        let n = self.dim();
-        let keep: Vec<usize> = (0..3)
-            .chain(self.counts.iter().enumerate().filter(|(_, c)| **c >= 0).flat_map(|(j, _)| [3 + 2 * j, 4 + 2 * j]))
-            .collect();
-        self.x = keep.iter().map(|&i| self.x[i]).collect();
-        self.p = keep.iter().flat_map(|&i| keep.iter().map(move |&j| i * n + j)).map(|k| self.p[k]).collect();
-        self.counts.retain(|c| *c >= 0);
-    }
 }
 
-impl SlamFilter for Ekf {
-    /// Only the pose moves, so only the pose block and the pose-landmark cross block change:
-    /// P_pp = F P_pp F^T + G Q G^T, P_pm = F P_pm.
-    fn odometry(&mut self, u: [f64; 2], dt: f64) -> Result<()> {
-        if !(u.iter().all(|v| v.is_finite()) && dt.is_finite() && dt >= 0.0) {
-            return Err(invalid(format!("EKF odometry: control {u:?} over dt {dt} is not finite")));
-        }
-        let (pose, f, g) = motion_step(&self.setup.motion, self.pose3(), u, dt);
-        if !pose.iter().all(|v| v.is_finite()) {
-            return Err(invalid(format!("EKF odometry: control {u:?} over dt {dt} gives pose {pose:?}")));
-        }
+impl GaussianMap for Dense {
+    fn pose(&mut self) -> [f64; 3] {
+        self.pose3()
+    }
+
+    fn landmark_count(&self) -> usize {
+        (self.dim() - 3) / 2
+    }
+
+    fn landmark_hint(&self, j: usize) -> [f64; 2] {
+        self.landmark(j)
+    }
+
+    fn block(&mut self, j: usize) -> ([f64; 2], [[f64; 5]; 5]) {
         let n = self.dim();
-        let q = self.setup.control_noise.map(|s| s * s);
+        let cols = Self::columns(j);
+        let mut b = [[0.0; 5]; 5];
+        for (row, &ca) in b.iter_mut().zip(&cols) {
+            for (v, &cb) in row.iter_mut().zip(&cols) {
+                *v = self.p[ca * n + cb];
+            }
+        }
+        (self.landmark(j), b)
+    }
+
+    fn predict(&mut self, pose: [f64; 3], f: &[[f64; 3]; 3], g: &[[f64; 2]; 3], q: [f64; 2]) -> bool {
+        let n = self.dim();
         let mut fp = [[0.0; 3]; 3];
         for (i, row) in fp.iter_mut().enumerate() {
             for (j, v) in row.iter_mut().enumerate() {
@@ -271,83 +125,114 @@ impl SlamFilter for Ekf {
             }
         }
         self.x[..3].copy_from_slice(&pose);
-        if !self.pose_variances_ok() {
-            return Err(invalid(format!("EKF odometry: control {u:?} over dt {dt} made the pose covariance invalid")));
+        self.pose_variances_ok()
+    }
+
+    /// The Kalman update for an accepted association. P -= K S K^T is written as
+    /// P_ij -= a_i^T S^-1 a_j with a_i the i-th row of P H^T, a form that is bitwise symmetric in
+    /// i and j, so P stays exactly symmetric without a separate symmetrisation pass.
+    fn update(&mut self, landmark: usize, h: &[[f64; 5]; 2], nu: [f64; 2], s_inv: Sym2<f64>) -> Result<()> {
+        let n = self.dim();
+        // P H^T as two n-vectors; P is symmetric, so its columns are read as contiguous rows.
+        let mut a = [vec![0.0; n], vec![0.0; n]];
+        for (ak, hk) in a.iter_mut().zip(h) {
+            for (&col, &w) in Self::columns(landmark).iter().zip(hk) {
+                for (v, &pv) in ak.iter_mut().zip(&self.p[col * n..(col + 1) * n]) {
+                    *v += w * pv;
+                }
+            }
+        }
+        let [a0, a1] = &a;
+        let [sxx, sxy, syy] = s_inv;
+        let reduction =
+            |i: usize, j: usize| sxx * (a0[i] * a0[j]) + sxy * (a0[i] * a1[j] + a1[i] * a0[j]) + syy * (a1[i] * a1[j]);
+        // Checked before anything changes, so a failed update leaves the filter as it was.
+        for i in 0..3 {
+            let old = self.p[i * n + i];
+            let new = old - reduction(i, i);
+            if !(new.is_finite() && new >= -1e-9 * old) {
+                return Err(invalid(format!(
+                    "EKF update with landmark {landmark} would make pose variance {i} {new:e} (was {old:e}): \
+                     the covariance has lost positive definiteness"
+                )));
+            }
+        }
+        let [nr, nb] = nu;
+        for (i, xi) in self.x.iter_mut().enumerate() {
+            *xi += (sxx * a0[i] + sxy * a1[i]) * nr + (sxy * a0[i] + syy * a1[i]) * nb;
+        }
+        self.x[2] = wrap(self.x[2]);
+        let apply = |(i, row): (usize, &mut [f64])| {
+            for (j, pij) in row.iter_mut().enumerate() {
+                *pij -= reduction(i, j);
+            }
+        };
+        if n > PARALLEL_DIM {
+            self.p.par_chunks_mut(n).enumerate().for_each(apply);
+        } else {
+            self.p.chunks_mut(n).enumerate().for_each(apply);
         }
         Ok(())
     }
 
-    /// Sequential updates, one observation at a time against the map as updated so far, then
-    /// existence counting against the pose after all of them.
-    fn scan(&mut self, t: f64, obs: &[Observation]) -> Result<()> {
-        if let Some(o) = obs.iter().find(|o| !(o.range.is_finite() && o.bearing.is_finite() && o.range >= 0.0)) {
-            return Err(invalid(format!(
-                "EKF scan at t = {t}: a detection at range {} and bearing {} is not a reading",
-                o.range, o.bearing
-            )));
-        }
-        let mut seen = vec![false; self.landmark_count()];
-        for o in obs {
-            let z = [o.range, o.bearing];
-            let pose = self.pose3();
-            let (at, _) = inverse_range_bearing(pose, z);
-            let r2 = self.cfg.candidate_radius * self.cfg.candidate_radius;
-            let mut best: Option<Candidate> = None;
-            // The smallest d^2 of any candidate, not the chosen one's: an observation is new only
-            // if no landmark explains it.
-            let mut min_d2 = f64::INFINITY;
-            for j in 0..self.landmark_count() {
-                let m = self.landmark(j);
-                if (m[0] - at[0]).powi(2) + (m[1] - at[1]).powi(2) > r2 {
-                    continue;
-                }
-                if let Some(c) = self.candidate(pose, j, z) {
-                    min_d2 = min_d2.min(c.d2);
-                    if best.is_none_or(|b| c.score > b.score) {
-                        best = Some(c);
-                    }
+    /// Adds the landmark seen at `z` with the standard augmented covariance: it is correlated
+    /// with everything the pose is correlated with, through Gx.
+    fn augment(&mut self, z: [f64; 2], r: [f64; 2]) {
+        let (m, gz) = inverse_range_bearing(self.pose3(), z);
+        // theta and the bearing enter m only through theta + bearing, so d m / d theta is the
+        // bearing column of d m / d z.
+        let gx = [[1.0, 0.0, gz[0][1]], [0.0, 1.0, gz[1][1]]];
+        let n = self.dim();
+        let mut cross = [vec![0.0; n], vec![0.0; n]];
+        for (cr, gr) in cross.iter_mut().zip(&gx) {
+            for (c, &w) in gr.iter().enumerate() {
+                for (v, &pv) in cr.iter_mut().zip(&self.p[c * n..(c + 1) * n]) {
+                    *v += w * pv;
                 }
             }
-            match best {
-                Some(c) if c.d2 < self.cfg.gate_chi2 => {
-                    self.update(&c)?;
-                    seen[c.landmark] = true;
-                    self.counts[c.landmark] = self.cfg.existence.hit(self.counts[c.landmark]);
-                }
-                _ if min_d2 > self.cfg.new_landmark_chi2 => {
-                    self.augment(z);
-                    seen.push(true);
-                }
-                _ => {}
-            }
         }
-        let pose = self.pose3();
-        for (j, seen) in seen.iter().enumerate() {
-            if *seen {
-                continue;
-            }
-            if let Some((z, _, _)) = range_bearing(pose, self.landmark(j)) {
-                self.counts[j] = self.cfg.existence.unseen(&self.setup, z[0], z[1], self.counts[j]);
-            }
+        let [sr, sb] = r;
+        let rz = sandwich2(gz, [sr * sr, 0.0, sb * sb], [0.0; 3]);
+        let gpg = |r: usize, s: usize| (0..3).map(|c| cross[r][c] * gx[s][c]).sum::<f64>();
+        let ll = [gpg(0, 0) + rz[0], gpg(0, 1) + rz[1], gpg(1, 1) + rz[2]];
+        let n2 = n + 2;
+        let mut p = vec![0.0; n2 * n2];
+        for i in 0..n {
+            p[i * n2..i * n2 + n].copy_from_slice(&self.p[i * n..(i + 1) * n]);
+            p[i * n2 + n] = cross[0][i];
+            p[i * n2 + n + 1] = cross[1][i];
         }
-        if self.counts.iter().any(|c| *c < 0) {
-            self.remove_lost();
-        }
-        self.trajectory.push((t, pose));
+        p[n * n2..n * n2 + n].copy_from_slice(&cross[0]);
+        p[(n + 1) * n2..(n + 1) * n2 + n].copy_from_slice(&cross[1]);
+        p[n * n2 + n] = ll[0];
+        p[n * n2 + n + 1] = ll[1];
+        p[(n + 1) * n2 + n] = ll[1];
+        p[(n + 1) * n2 + n + 1] = ll[2];
+        self.p = p;
+        self.x.extend_from_slice(&m);
+    }
+
+    /// Marginalising a Gaussian is deleting its rows and columns.
+    fn retain(&mut self, keep: &[bool]) {
+        let n = self.dim();
+        let rows: Vec<usize> = (0..3)
+            .chain(keep.iter().enumerate().filter(|(_, k)| **k).flat_map(|(j, _)| [3 + 2 * j, 4 + 2 * j]))
+            .collect();
+        self.x = rows.iter().map(|&i| self.x[i]).collect();
+        self.p = rows.iter().flat_map(|&i| rows.iter().map(move |&j| i * n + j)).map(|k| self.p[k]).collect();
+    }
+
+    fn end_scan(&mut self) -> Result<()> {
         Ok(())
     }
 
-    fn pose(&self) -> ([f64; 3], [[f64; 3]; 3]) {
+    fn pose_marginal(&self) -> ([f64; 3], [[f64; 3]; 3]) {
         let n = self.dim();
         let mut cov = [[0.0; 3]; 3];
         for (i, row) in cov.iter_mut().enumerate() {
             row.copy_from_slice(&self.p[i * n..i * n + 3]);
         }
         (self.pose3(), cov)
-    }
-
-    fn trajectory(&self) -> Vec<(f64, [f64; 3])> {
-        self.trajectory.clone()
     }
 
     fn landmarks(&self) -> Vec<LandmarkEstimate> {
@@ -368,8 +253,10 @@ impl SlamFilter for Ekf {
 mod tests {
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
-    use bel_kernels::slam_model::Motion;
+    use bel_kernels::slam_model::{Motion, motion_step, range_bearing};
 
+    use super::super::data::Observation;
+    use super::super::filter::SlamFilter;
     use super::super::victoria;
     use super::*;
 
@@ -466,11 +353,11 @@ mod tests {
     #[test]
     fn covariance_stays_symmetric_and_the_pose_block_positive_definite() {
         drive(None, |scan, ekf, _| {
-            let n = ekf.dim();
+            let (n, p) = (ekf.map.dim(), &ekf.map.p);
             for i in 0..n {
-                assert!(ekf.p[i * n + i] >= 0.0, "scan {scan}: P[{i}][{i}] = {}", ekf.p[i * n + i]);
+                assert!(p[i * n + i] >= 0.0, "scan {scan}: P[{i}][{i}] = {}", p[i * n + i]);
                 for j in 0..i {
-                    let (a, b) = (ekf.p[i * n + j], ekf.p[j * n + i]);
+                    let (a, b) = (p[i * n + j], p[j * n + i]);
                     assert!(a.is_finite() && (a - b).abs() <= 1e-9, "scan {scan}: P[{i}][{j}] {a} vs {b}");
                 }
             }
@@ -545,15 +432,15 @@ mod tests {
         assert_eq!(ekf.counts, vec![3, 2]);
 
         // Between the gate and the new-landmark threshold: neither an update nor a landmark.
-        let pose = ekf.pose3();
+        let pose = ekf.map.pose3();
         let mut ambiguous = a;
         while ekf.candidate(pose, 0, [ambiguous.range, ambiguous.bearing]).unwrap().d2 < 15.0 {
             ambiguous.range += 0.002;
         }
         assert!(ekf.candidate(pose, 0, [ambiguous.range, ambiguous.bearing]).unwrap().d2 < 20.0);
-        let x = ekf.x.clone();
+        let x = ekf.map.x.clone();
         ekf.scan(0.3, &[ambiguous]).unwrap();
-        assert_eq!((ekf.landmark_count(), &ekf.x), (2, &x));
+        assert_eq!((ekf.landmark_count(), &ekf.map.x), (2, &x));
         assert_eq!(ekf.counts, vec![2, 1], "both were in view and unmatched");
     }
 
@@ -564,7 +451,7 @@ mod tests {
         assert!(ekf.odometry([f64::NAN, 0.0], 0.1).is_err());
         assert!(ekf.odometry([1.0, 0.0], f64::INFINITY).is_err());
         assert!(ekf.scan(0.1, &[Observation { range: f64::NAN, bearing: 0.0 }]).is_err());
-        assert!(ekf.x.iter().chain(&ekf.p).all(|v| v.is_finite()));
+        assert!(ekf.map.x.iter().chain(&ekf.map.p).all(|v| v.is_finite()));
         assert_eq!(ekf.landmark_count(), 1);
     }
 
@@ -617,17 +504,17 @@ mod tests {
         ekf.scan(0.0, &grid).unwrap();
         ekf.scan(0.0, &grid).unwrap();
         assert_eq!(ekf.landmark_count(), 132);
-        let n = ekf.dim();
+        let n = ekf.map.dim();
         assert!(n > PARALLEL_DIM);
         for _ in 0..40 {
             ekf.odometry([3.0, 0.05], 0.025).unwrap();
         }
         // Re-observe some landmarks as predicted, correlating the whole state.
-        let pose = ekf.pose3();
+        let pose = ekf.map.pose3();
         let again: Vec<Observation> = [3, 40, 77, 101]
             .iter()
             .map(|&j| {
-                let z = range_bearing(pose, ekf.landmark(j)).unwrap().0;
+                let z = range_bearing(pose, ekf.map.landmark(j)).unwrap().0;
                 Observation { range: z[0] + 0.1, bearing: z[1] - 0.01 }
             })
             .collect();
@@ -636,9 +523,9 @@ mod tests {
         assert_eq!(ekf.counts.iter().filter(|c| **c == 3).count(), 4, "each re-observation is an association");
 
         // Prediction: P = F P F^T + G Q G^T with F = diag(F_pose, I), G = [G_pose; 0].
-        let (x0, p0) = (ekf.x.clone(), ekf.p.clone());
+        let (x0, p0) = (ekf.map.x.clone(), ekf.map.p.clone());
         let u = [2.5, -0.1];
-        let (pose, f, g) = motion_step(&setup.motion, ekf.pose3(), u, 0.025);
+        let (pose, f, g) = motion_step(&setup.motion, ekf.map.pose3(), u, 0.025);
         ekf.odometry(u, 0.025).unwrap();
         let mut ff = vec![0.0; n * n];
         for i in 0..n {
@@ -654,19 +541,19 @@ mod tests {
                 want[i * n + j] += gi[0] * q[0] * gj[0] + gi[1] * q[1] * gj[1];
             }
         }
-        assert_close(&ekf.p, &want, "predicted P");
-        assert_eq!(&ekf.x[..3], &pose);
-        assert_eq!(&ekf.x[3..], &x0[3..]);
+        assert_close(&ekf.map.p, &want, "predicted P");
+        assert_eq!(&ekf.map.x[..3], &pose);
+        assert_eq!(&ekf.map.x[3..], &x0[3..]);
 
         // Update: K = P H^T S^-1, x += K nu, P -= K S K^T with the full 2 x n H.
-        let (x0, p0) = (ekf.x.clone(), ekf.p.clone());
+        let (x0, p0) = (ekf.map.x.clone(), ekf.map.p.clone());
         let j = 57;
-        let pose = ekf.pose3();
-        let (zh, _, _) = range_bearing(pose, ekf.landmark(j)).unwrap();
+        let pose = ekf.map.pose3();
+        let (zh, _, _) = range_bearing(pose, ekf.map.landmark(j)).unwrap();
         let c = ekf.candidate(pose, j, [zh[0] + 0.3, zh[1] + 0.02]).unwrap();
-        ekf.update(&c).unwrap();
+        ekf.map.update(c.landmark, &c.h, c.nu, c.s_inv).unwrap();
         let mut h = vec![[0.0; 2]; n];
-        for (b, &col) in Ekf::columns(j).iter().enumerate() {
+        for (b, &col) in Dense::columns(j).iter().enumerate() {
             h[col] = [c.h[0][b], c.h[1][b]];
         }
         let pht: Vec<[f64; 2]> =
@@ -681,7 +568,7 @@ mod tests {
         let k: Vec<[f64; 2]> = pht.iter().map(|a| [0, 1].map(|m| a[0] * s_inv[0][m] + a[1] * s_inv[1][m])).collect();
         let mut want_x: Vec<f64> = (0..n).map(|i| x0[i] + k[i][0] * c.nu[0] + k[i][1] * c.nu[1]).collect();
         want_x[2] = wrap(want_x[2]);
-        assert_close(&ekf.x, &want_x, "updated x");
+        assert_close(&ekf.map.x, &want_x, "updated x");
         let want_p: Vec<f64> = (0..n * n)
             .map(|ij| {
                 let (i, j) = (ij / n, ij % n);
@@ -689,7 +576,7 @@ mod tests {
                 p0[ij] - ks[0] * k[j][0] - ks[1] * k[j][1]
             })
             .collect();
-        assert_close(&ekf.p, &want_p, "updated P");
+        assert_close(&ekf.map.p, &want_p, "updated P");
     }
 
     /// Removal keeps the other landmarks' joint Gaussian exactly (marginalisation).
@@ -700,12 +587,10 @@ mod tests {
         for _ in 0..5 {
             ekf.odometry([1.0, 0.1], 0.1).unwrap();
         }
-        let (x, p) = (ekf.x.clone(), ekf.p.clone());
-        ekf.counts[1] = -1;
-        ekf.remove_lost();
+        let (x, p) = (ekf.map.x.clone(), ekf.map.p.clone());
+        ekf.map.retain(&[true, false, true]);
         let keep = [0, 1, 2, 3, 4, 7, 8];
-        assert_eq!(ekf.x, keep.map(|i| x[i]).to_vec());
-        assert_eq!(ekf.p, keep.iter().flat_map(|&i| keep.map(|j| p[i * 9 + j])).collect::<Vec<_>>());
-        assert_eq!(ekf.counts, vec![1, 1]);
+        assert_eq!(ekf.map.x, keep.map(|i| x[i]).to_vec());
+        assert_eq!(ekf.map.p, keep.iter().flat_map(|&i| keep.map(|j| p[i * 9 + j])).collect::<Vec<_>>());
     }
 }

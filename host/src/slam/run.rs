@@ -10,6 +10,7 @@ use super::ekf::{Ekf, EkfConfig};
 use super::fastslam::{FastSlam, FastSlamConfig, Version};
 use super::filter::{LandmarkEstimate, SlamFilter};
 use super::metrics::{GpsFit, fit_gps, pose_nees, rms_truth};
+use super::tjtf::Tjtf;
 use crate::runtime::{BelError, Engine, Result, invalid};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -17,7 +18,14 @@ pub enum Algorithm {
     Ekf,
     FastSlam1,
     FastSlam2,
+    /// The thin junction tree filter with clusters of at most `width` variables.
+    Tjtf {
+        width: usize,
+    },
 }
+
+/// The thin junction tree filter's width when `--algo tjtf` names none.
+pub const DEFAULT_TJTF_WIDTH: usize = 8;
 
 impl Algorithm {
     pub fn name(self) -> &'static str {
@@ -25,6 +33,7 @@ impl Algorithm {
             Algorithm::Ekf => "ekf",
             Algorithm::FastSlam1 => "fastslam1",
             Algorithm::FastSlam2 => "fastslam2",
+            Algorithm::Tjtf { .. } => "tjtf",
         }
     }
 
@@ -41,9 +50,16 @@ impl FromStr for Algorithm {
             "ekf" => Ok(Algorithm::Ekf),
             "fastslam1" => Ok(Algorithm::FastSlam1),
             "fastslam2" => Ok(Algorithm::FastSlam2),
-            _ => Err(BelError::InvalidInput(format!(
-                "unknown SLAM algorithm {s:?}: expected ekf, fastslam1 or fastslam2"
-            ))),
+            "tjtf" => Ok(Algorithm::Tjtf { width: DEFAULT_TJTF_WIDTH }),
+            _ => match s.strip_prefix("tjtf:width=").map(str::parse::<usize>) {
+                Some(Ok(width)) if width >= 3 => Ok(Algorithm::Tjtf { width }),
+                Some(_) => Err(BelError::InvalidInput(format!(
+                    "{s:?}: the thin junction tree filter's width is a whole number of variables, at least 3"
+                ))),
+                None => Err(BelError::InvalidInput(format!(
+                    "unknown SLAM algorithm {s:?}: expected ekf, fastslam1, fastslam2, tjtf or tjtf:width=W"
+                ))),
+            },
         }
     }
 }
@@ -101,6 +117,7 @@ pub fn run(
     let setup = ds.setup;
     let mut filter: Box<dyn SlamFilter> = match cfg.algorithm {
         Algorithm::Ekf => Box::new(Ekf::new(setup, cfg.ekf)),
+        Algorithm::Tjtf { width } => Box::new(Tjtf::new(setup, cfg.ekf, width)?),
         Algorithm::FastSlam1 | Algorithm::FastSlam2 => {
             let version = cfg.algorithm.version();
             Box::new(FastSlam::new(engine.clone(), setup, FastSlamConfig { version, ..cfg.fastslam })?)
@@ -141,7 +158,11 @@ pub fn run(
     let trajectory = filter.trajectory();
     Ok(RunResult {
         algorithm: cfg.algorithm,
-        particles: if cfg.algorithm == Algorithm::Ekf { 1 } else { cfg.fastslam.particles },
+        particles: if matches!(cfg.algorithm, Algorithm::Ekf | Algorithm::Tjtf { .. }) {
+            1
+        } else {
+            cfg.fastslam.particles
+        },
         gps_fit: fit_gps(&trajectory, &gps).ok(),
         rms_truth_m: truth.and_then(|tr| rms_truth(&trajectory, &tr.poses)),
         mean_nees: mean(consistency.iter().filter_map(|c| c.2)),

@@ -1,0 +1,145 @@
+//! The small dense operations of cluster marginals: row-major `Vec<f64>` blocks of a few dozen
+//! rows, where faer's symmetric eigendecomposition does the one thing that needs care
+//! (pseudo-inverses and log-determinants of covariances that may be singular: the pose starts
+//! known exactly, and one odometry step's noise has rank 2).
+
+use faer::{Mat, Side};
+
+/// Eigenvalues below this fraction of the largest are taken as zero.
+const RELATIVE_TOLERANCE: f64 = 1e-8;
+
+/// Rows `rows` and columns `cols` of the n-column row-major `a`.
+pub fn pick(a: &[f64], n: usize, rows: &[usize], cols: &[usize]) -> Vec<f64> {
+    rows.iter().flat_map(|&i| cols.iter().map(move |&j| a[i * n + j])).collect()
+}
+
+/// Replaces the n x n `a` by (a + a^T) / 2.
+pub fn symmetrize(a: &mut [f64], n: usize) {
+    for i in 0..n {
+        for j in 0..i {
+            let v = 0.5 * (a[i * n + j] + a[j * n + i]);
+            a[i * n + j] = v;
+            a[j * n + i] = v;
+        }
+    }
+}
+
+/// (r x k) times (k x c).
+pub fn mul(a: &[f64], b: &[f64], r: usize, k: usize, c: usize) -> Vec<f64> {
+    let mut out = vec![0.0; r * c];
+    for i in 0..r {
+        for l in 0..k {
+            let ail = a[i * k + l];
+            if ail != 0.0 {
+                for j in 0..c {
+                    out[i * c + j] += ail * b[l * c + j];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The r x c transpose of the c x r `a`.
+pub fn transpose(a: &[f64], r: usize, c: usize) -> Vec<f64> {
+    (0..r * c).map(|k| a[(k % c) * r + k / c]).collect()
+}
+
+fn eigen(a: &[f64], n: usize) -> (Vec<f64>, Mat<f64>) {
+    let m = Mat::from_fn(n, n, |i, j| 0.5 * (a[i * n + j] + a[j * n + i]));
+    match m.self_adjoint_eigen(Side::Lower) {
+        Ok(e) => ((0..n).map(|i| e.S().column_vector()[i]).collect(), e.U().to_owned()),
+        // Only a matrix with NaNs fails; its pseudo-inverse is taken as zero.
+        Err(_) => (vec![0.0; n], Mat::zeros(n, n)),
+    }
+}
+
+fn threshold(values: &[f64]) -> f64 {
+    RELATIVE_TOLERANCE * values.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+}
+
+/// Moore-Penrose pseudo-inverse of the symmetric positive semi-definite n x n `a`.
+pub fn pinv(a: &[f64], n: usize) -> Vec<f64> {
+    let (s, u) = eigen(a, n);
+    let tol = threshold(&s);
+    let mut out = vec![0.0; n * n];
+    for (k, &sk) in s.iter().enumerate() {
+        if sk > tol {
+            for i in 0..n {
+                let w = u[(i, k)] / sk;
+                for j in 0..n {
+                    out[i * n + j] += w * u[(j, k)];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// ln det of the symmetric positive semi-definite `a` over its range (the sum of the logs of
+/// its non-zero eigenvalues), and its rank.
+pub fn log_det(a: &[f64], n: usize) -> (f64, usize) {
+    let (s, _) = eigen(a, n);
+    let tol = threshold(&s);
+    s.iter().filter(|v| **v > tol).fold((0.0, 0), |(l, r), v| (l + v.ln(), r + 1))
+}
+
+/// The smallest eigenvalue of the symmetric `a`.
+pub fn min_eigenvalue(a: &[f64], n: usize) -> f64 {
+    eigen(a, n).0.into_iter().fold(f64::INFINITY, f64::min)
+}
+
+/// Covariance of rows `v` given rows `given` of the covariance `a` (n columns):
+/// A_vv - A_vg A_gg^+ A_gv.
+pub fn conditional(a: &[f64], n: usize, v: &[usize], given: &[usize]) -> Vec<f64> {
+    let avv = pick(a, n, v, v);
+    if given.is_empty() {
+        return avv;
+    }
+    let (d, g) = (v.len(), given.len());
+    let avg = pick(a, n, v, given);
+    let b = mul(&avg, &pinv(&pick(a, n, given, given), g), d, g, g);
+    let red = mul(&b, &transpose(&avg, g, d), d, g, d);
+    avv.iter().zip(&red).map(|(x, y)| x - y).collect()
+}
+
+/// I(v; r | g) of a Gaussian with covariance `a`: half the log ratio of v's conditional
+/// variances given g and given g and r, the KL divergence that dropping the direct dependence of
+/// v on r costs (Paskin's thinning cost).
+pub fn mutual_information(a: &[f64], n: usize, v: &[usize], r: &[usize], g: &[usize]) -> f64 {
+    if r.is_empty() {
+        return 0.0;
+    }
+    let both: Vec<usize> = g.iter().chain(r).copied().collect();
+    let (l0, _) = log_det(&conditional(a, n, v, g), v.len());
+    let (l1, _) = log_det(&conditional(a, n, v, &both), v.len());
+    (0.5 * (l0 - l1)).max(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pseudo_inverse_of_a_singular_covariance() {
+        // Rank 1: [1 2; 2 4] = v v^T with v = (1, 2); pinv = v v^T / |v|^4.
+        let p = pinv(&[1.0, 2.0, 2.0, 4.0], 2);
+        for (g, w) in p.iter().zip([1.0, 2.0, 2.0, 4.0].map(|x| x / 25.0)) {
+            assert!((g - w).abs() < 1e-12, "{p:?}");
+        }
+        let p = pinv(&[4.0, 1.0, 1.0, 3.0], 2);
+        let id = mul(&p, &[4.0, 1.0, 1.0, 3.0], 2, 2, 2);
+        assert!((id[0] - 1.0).abs() < 1e-12 && id[1].abs() < 1e-12 && (id[3] - 1.0).abs() < 1e-12);
+        assert_eq!(log_det(&[1.0, 2.0, 2.0, 4.0], 2).1, 1);
+    }
+
+    #[test]
+    fn mutual_information_of_a_correlated_pair() {
+        // Unit variances, correlation rho: I = -ln(1 - rho^2) / 2.
+        let rho: f64 = 0.6;
+        let a = [1.0, rho, rho, 1.0];
+        let i = mutual_information(&a, 2, &[0], &[1], &[]);
+        assert!((i + 0.5 * (1.0 - rho * rho).ln()).abs() < 1e-12, "{i}");
+        assert_eq!(mutual_information(&[1.0, 0.0, 0.0, 1.0], 2, &[0], &[1], &[]), 0.0);
+    }
+}
