@@ -47,6 +47,28 @@ fn the_thin_junction_tree_filter_runs_on_victoria_park() {
 }
 
 #[test]
+fn measurements_are_written_for_peers_with_the_simulators_sources() {
+    let out = std::env::temp_dir().join(format!("bel-cli-measurements-{}", std::process::id()));
+    // --method is --algo's other name, as --algo is --method's in `bel infer` and `bel track`.
+    let args = ["slam", "--dataset", "sim:1", "--method", "ekf", "--scans", "50", "--measurements", "--out"];
+    assert!(bel().args(args).arg(&out).status().unwrap().success());
+    let read = |f: &str| std::fs::read_to_string(out.join(f)).unwrap();
+    let truth = read("truth.csv");
+    assert!(truth.starts_with("scan,t,x,y,theta\n"));
+    assert_eq!(truth.lines().count(), 51, "one true pose per scan");
+    let det = read("detections.csv");
+    assert!(det.starts_with("scan,t,range,bearing,source\n"));
+    let sources: Vec<&str> = det.lines().skip(1).map(|l| l.rsplit(',').next().unwrap()).collect();
+    assert!(sources.iter().filter(|s| !s.is_empty()).count() > 100, "detections of true landmarks");
+    assert!(sources.iter().all(|s| s.is_empty() || s.parse::<u32>().is_ok()));
+    let odometry = read("odometry.csv");
+    assert!(odometry.starts_with("t,u1,u2,dt\n") && odometry.lines().count() > 50 * 8);
+    let setup: serde_json::Value = serde_json::from_str(&read("setup.json")).unwrap();
+    assert_eq!(setup["motion"], "velocity");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
 fn info_lists_the_lavapipe_adapter() {
     let out = bel().args(["info", "--json"]).output().expect("run bel info");
     assert!(out.status.success());

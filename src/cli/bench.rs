@@ -23,6 +23,7 @@ mod diagnosis;
 mod geodesic;
 mod hybrid;
 mod infer;
+mod slam_growth;
 mod slam_worlds;
 
 #[derive(Args, Debug)]
@@ -36,7 +37,8 @@ enum BenchWhat {
     /// Items per second of each foundation kernel, per backend and size.
     Kernels(KernelArgs),
     /// FastSLAM step throughput: a particle sweep and a map-size sweep on simulated worlds;
-    /// with `--worlds N`, accuracy instead: EKF and FastSLAM 1.0 and 2.0 on N graded worlds.
+    /// with `--worlds N`, accuracy instead: EKF and FastSLAM 1.0 and 2.0 on N graded worlds;
+    /// with `--growth N,...`, EKF-SLAM against the thin junction tree filter as the map grows.
     Slam(SlamBenchArgs),
     /// Junction-tree compile and propagation per network, batches of evidence cases per
     /// backend, and pyAgrum beside it (`--peer`).
@@ -67,7 +69,7 @@ struct SlamBenchArgs {
     #[arg(long, value_enum, default_value = "all")]
     backend: Which,
     /// fastslam1 or fastslam2.
-    #[arg(long, default_value = "fastslam2")]
+    #[arg(long, visible_alias = "method", default_value = "fastslam2")]
     algo: String,
     /// Particle counts of the particle sweep (on the default simulated world).
     #[arg(long, value_delimiter = ',', default_values_t = [1usize, 10, 100, 1_000, 10_000, 100_000])]
@@ -76,6 +78,7 @@ struct SlamBenchArgs {
     /// its starting map), at `--map-particles` particles.
     #[arg(long, value_delimiter = ',', default_values_t = [100usize, 1_000, 10_000, 50_000])]
     landmarks: Vec<usize>,
+    /// Particles of the map sweep.
     #[arg(long, default_value_t = 100)]
     map_particles: usize,
     /// Scans run before timing starts.
@@ -89,6 +92,18 @@ struct SlamBenchArgs {
     /// loop size), written to results/bench_slam_worlds.{json,csv,png} unless `--out` is given.
     #[arg(long)]
     worlds: Option<usize>,
+    /// Cost against map size instead: EKF-SLAM and the thin junction tree filter on simulated
+    /// worlds of these many landmarks, written to results/bench_slam_growth.{json,csv,png}
+    /// unless `--out` is given.
+    #[arg(long, value_delimiter = ',')]
+    growth: Option<Vec<usize>>,
+    /// Worlds of the growth bench above this many landmarks run the thin filter only (the EKF's
+    /// dense covariance grows as the square of the map).
+    #[arg(long, default_value_t = 2_000)]
+    ekf_max: usize,
+    /// Widths of the thin junction tree filter in the growth bench.
+    #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8, 16])]
+    tjtf_widths: Vec<usize>,
     /// Seed of the first world (world k is seeded with this + k).
     #[arg(long, default_value_t = 1)]
     world_seed: u64,
@@ -409,6 +424,15 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
             particles: &a.world_particles,
             repeats: a.repeats,
             engine,
+            out: &out,
+        });
+    }
+    if let Some(sizes) = &a.growth {
+        let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results/bench_slam_growth.json"));
+        return slam_growth::run_growth(slam_growth::GrowthBench {
+            sizes,
+            ekf_max: a.ekf_max,
+            widths: &a.tjtf_widths,
             out: &out,
         });
     }

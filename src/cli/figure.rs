@@ -64,6 +64,7 @@ struct SoftmaxArgs {
     /// The quadrature and the random numbers run on this backend.
     #[command(flatten)]
     engine: super::engine::EngineArgs,
+    /// Folder for the figure's files.
     #[arg(long, default_value = "out/figure3")]
     out: PathBuf,
 }
@@ -82,6 +83,7 @@ struct EnumerationArgs {
     /// Random networks (seeds `seed`, `seed + 1`, ...).
     #[arg(long, default_value_t = 50)]
     networks: usize,
+    /// Seed of the first random network.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Discrete variables per network (binary).
@@ -96,6 +98,7 @@ struct EnumerationArgs {
     /// Hypothesis counts at which both methods are measured.
     #[arg(long, value_delimiter = ',', default_values_t = [1usize, 2, 3, 5, 10, 20, 50, 100, 200, 500, 1000, 2000])]
     hypotheses: Vec<usize>,
+    /// Folder for the figure's files.
     #[arg(long, default_value = "out/figure2")]
     out: PathBuf,
 }

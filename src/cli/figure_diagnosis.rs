@@ -30,6 +30,7 @@ pub struct DiagnosisFigureArgs {
     /// Seed of the plant's noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Folder for the figure's files.
     #[arg(long, default_value = "out/figure5")]
     out: PathBuf,
 }

@@ -36,6 +36,7 @@ pub struct RegistrationFigureArgs {
     /// Also run pycpd (`benches/peers/pycpd_register.py`, `pip install pycpd`) on the same inputs.
     #[arg(long)]
     peer: bool,
+    /// Folder for the figure's files.
     #[arg(long, default_value = "out/registration")]
     out: PathBuf,
 }

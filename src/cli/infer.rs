@@ -50,7 +50,7 @@ pub struct InferArgs {
     /// exact, enumerate:K (the K most probable discrete hypotheses a priori, with the bound on
     /// the posterior mass left out) or lw:N (likelihood weighting, N samples); Bayesian and CLG
     /// networks.
-    #[arg(long, default_value = "exact")]
+    #[arg(long, visible_alias = "algo", default_value = "exact")]
     pub method: String,
     /// Seed of likelihood weighting's samples.
     #[arg(long, default_value_t = 1)]

@@ -26,6 +26,7 @@ pub struct RegisterArgs {
     pub samples: usize,
     #[command(flatten)]
     pub engine: EngineArgs,
+    /// Folder for the correspondences, the registered mesh and metrics.json.
     #[arg(long, default_value = "out/register")]
     pub out: PathBuf,
 }

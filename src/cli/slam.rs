@@ -7,8 +7,9 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use bel::Engine;
-use bel::slam::data::Dataset;
+use bel::slam::data::{Dataset, Event};
 use bel::slam::run::{Algorithm, RunConfig, RunResult, run};
+use bel_kernels::slam_model::Motion;
 
 use super::engine::EngineArgs;
 
@@ -24,13 +25,14 @@ pub struct SlamArgs {
     pub dataset: String,
     /// fastslam2, fastslam1, ekf, or tjtf (the thin junction tree filter; tjtf:width=W sets its
     /// clusters' size in variables, default 8).
-    #[arg(long, default_value = "fastslam2")]
+    #[arg(long, visible_alias = "method", default_value = "fastslam2")]
     pub algo: String,
     /// FastSLAM particles (at least 1).
     #[arg(long, default_value_t = 1, value_parser = super::positive)]
     pub particles: usize,
     #[command(flatten)]
     pub engine: EngineArgs,
+    /// Seed of the filter's random draws (FastSLAM's sampling and resampling).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Stop after this many scans.
@@ -61,8 +63,59 @@ pub struct SlamArgs {
     /// particles (default 0.3 for fastslam1, 0.5 for fastslam2).
     #[arg(long)]
     pub resample_below: Option<f64>,
+    /// Also write the measurements the filter saw: odometry.csv, detections.csv (with each
+    /// detection's true source on simulated data), truth.csv and setup.json, for peers such as
+    /// benches/peers/gtsam_slam.py.
+    #[arg(long)]
+    pub measurements: bool,
+    /// Folder for trajectory.csv, landmarks.csv, metrics.json and the map picture
+    /// (consistency.csv on simulated data).
     #[arg(long, default_value = "out/slam")]
     pub out: PathBuf,
+}
+
+/// The data set's events and truth as CSV files in `dir` (see [`SlamArgs::measurements`]).
+fn write_measurements(ds: &Dataset, dir: &Path) -> CliResult<()> {
+    let (mut odo, mut det) = (String::from("t,u1,u2,dt\n"), String::from("scan,t,range,bearing,source\n"));
+    let mut scan = 0;
+    for e in &ds.events {
+        match e {
+            Event::Odometry { t, u, dt } => odo.push_str(&format!("{t},{},{},{dt}\n", u[0], u[1])),
+            Event::Scan { t, obs } => {
+                let sources = ds.truth.as_ref().and_then(|tr| tr.sources.get(scan));
+                for (k, o) in obs.iter().enumerate() {
+                    let src =
+                        sources.and_then(|s| s.get(k).copied().flatten()).map_or(String::new(), |j| j.to_string());
+                    det.push_str(&format!("{scan},{t},{},{},{src}\n", o.range, o.bearing));
+                }
+                scan += 1;
+            }
+            Event::Gps { .. } => {}
+        }
+    }
+    let mut files = vec![("odometry.csv", odo), ("detections.csv", det)];
+    if let Some(tr) = &ds.truth {
+        let mut truth = String::from("scan,t,x,y,theta\n");
+        for (k, (t, p)) in tr.poses.iter().enumerate() {
+            truth.push_str(&format!("{k},{t},{},{},{}\n", p[0], p[1], p[2]));
+        }
+        files.push(("truth.csv", truth));
+    }
+    let setup = serde_json::json!({
+        "dataset": ds.name,
+        "motion": match ds.setup.motion { Motion::Velocity => "velocity", Motion::Ackermann(_) => "ackermann" },
+        "control_noise": ds.setup.control_noise,
+        "measurement_noise": ds.setup.measurement_noise,
+        "start_pose": ds.setup.start_pose,
+        "max_range": ds.setup.max_range,
+        "field_of_view": ds.setup.field_of_view,
+    });
+    files.push(("setup.json", serde_json::to_string_pretty(&setup).expect("json")));
+    for (name, text) in files {
+        let p = dir.join(name);
+        std::fs::write(&p, text).map_err(io_error(&p))?;
+    }
+    Ok(())
 }
 
 pub fn dataset(spec: &str, laser_a: Option<f64>) -> CliResult<Dataset> {
@@ -142,6 +195,9 @@ pub fn run_cli(a: SlamArgs) -> CliResult<()> {
     let mp = a.out.join("metrics.json");
     std::fs::write(&mp, serde_json::to_string_pretty(&metrics).expect("json")).map_err(io_error(&mp))?;
     picture(&r, &ds, &a.out)?;
+    if a.measurements {
+        write_measurements(&ds, &a.out)?;
+    }
     let error = match (r.rms_truth_m, &r.gps_fit) {
         (Some(t), _) => format!("RMS vs truth {t:.2} m"),
         (None, Some(f)) => format!("RMS vs GPS {:.2} m", f.rms_m),

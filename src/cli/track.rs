@@ -38,7 +38,7 @@ pub struct TrackArgs {
     /// On a hybrid DBN: exact, hybrid:K[:lag=L][:succ=M][:decompose=A+B/C+D] (collapsing to K
     /// hypotheses, reductions ranked by weights smoothed over L steps, M successors per
     /// hypothesis, K per subsystem), prune:K[...], gpb2, imm or rbpf:N.
-    #[arg(long, default_value = "bk:ff")]
+    #[arg(long, visible_alias = "algo", default_value = "bk:ff")]
     pub method: String,
     /// A particle filter's weights and resampling, and Boyen-Koller over a file of several
     /// sequences (as one batch), run on this backend.
@@ -60,6 +60,7 @@ pub struct TrackArgs {
     /// Slices sampled for --figure.
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
+    /// Folder for the filter's marginals and metrics.
     #[arg(long, default_value = "out/track")]
     pub out: PathBuf,
 }
@@ -79,8 +80,10 @@ pub struct SampleArgs {
     /// Share of the written cells left empty (missing completely at random), in [0, 1].
     #[arg(long, default_value_t = 0.0)]
     pub missing: f64,
+    /// Seed of the first sampled sequence.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Seed of the built-in networks' tables.
     #[arg(long, default_value_t = MODEL_SEED)]
     pub model_seed: u64,
     /// Every variable, not only the observed ones.
@@ -144,6 +147,7 @@ pub struct LearnArgs {
     /// Seed of the random starting CPTs.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Seed of the built-in networks' tables.
     #[arg(long, default_value_t = MODEL_SEED)]
     pub model_seed: u64,
 }

@@ -28,6 +28,11 @@ impl Ekf {
     pub fn new(setup: Setup, cfg: EkfConfig) -> Ekf {
         GaussianSlam::with_map(setup, cfg, Dense::new(setup.start_pose))
     }
+
+    /// The mean and the row-major covariance of (pose, landmarks in order).
+    pub fn joint(&self) -> (Vec<f64>, Vec<f64>) {
+        (self.map.x.clone(), self.map.p.clone())
+    }
 }
 
 /// The pose (x, y, theta) followed by two entries per landmark, with a dense row-major

@@ -21,11 +21,13 @@ pub struct BpBenchArgs {
     /// Model sample points (nodes).
     #[arg(long, default_value_t = 150)]
     samples: usize,
+    /// Backends to measure.
     #[arg(long, value_enum, default_value = "all")]
     backend: Which,
     /// Timed sweeps per case (the median is kept), after one warm-up.
     #[arg(long, default_value_t = 10)]
     reps: usize,
+    /// JSON output (a CSV beside it).
     #[arg(long, default_value = "results/bench_bp.json")]
     out: PathBuf,
 }

@@ -22,6 +22,7 @@ pub struct ClosestBenchArgs {
     /// Query counts (uniform in the mesh's box grown by a fifth).
     #[arg(long, value_delimiter = ',', default_values_t = [1_000usize, 100_000, 1_000_000])]
     queries: Vec<usize>,
+    /// Backends to measure.
     #[arg(long, value_enum, default_value = "all")]
     backend: Which,
     /// CPU thread counts to measure.
@@ -33,6 +34,7 @@ pub struct ClosestBenchArgs {
     /// Also run parry3d on the same meshes and queries (needs cargo; builds the peer once).
     #[arg(long)]
     peer: bool,
+    /// JSON output (a CSV beside it).
     #[arg(long, default_value = "results/bench_closest.json")]
     out: PathBuf,
 }

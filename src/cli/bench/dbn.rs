@@ -29,8 +29,10 @@ pub struct DbnBenchArgs {
     /// Sequences the one-at-a-time filter runs (its rate does not depend on the batch).
     #[arg(long, default_value_t = 32)]
     single_sequences: usize,
+    /// Backends to measure.
     #[arg(long, value_enum, default_value = "all")]
     backend: Which,
+    /// JSON output (a CSV beside it).
     #[arg(long, default_value = "results/bench_dbn.json")]
     out: PathBuf,
 }

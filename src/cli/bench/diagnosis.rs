@@ -38,6 +38,7 @@ pub struct DiagnosisBenchArgs {
     /// of each of these zone counts.
     #[arg(long, value_delimiter = ',')]
     sizes: Vec<usize>,
+    /// JSON output (a CSV beside it).
     #[arg(long, default_value = "results/bench_diagnosis.json")]
     out: PathBuf,
 }

@@ -23,11 +23,13 @@ pub struct GeodesicBenchArgs {
     /// Source counts (evenly spaced vertex indices).
     #[arg(long, value_delimiter = ',', default_values_t = [1usize, 10, 100, 1000])]
     sources: Vec<usize>,
+    /// Backends to measure.
     #[arg(long, value_enum, default_value = "all")]
     backend: Which,
     /// Also run potpourri3d's heat method on the same mesh and sources, in this run.
     #[arg(long)]
     peer: bool,
+    /// JSON output (a CSV beside it).
     #[arg(long, default_value = "results/bench_geodesic.json")]
     out: PathBuf,
 }

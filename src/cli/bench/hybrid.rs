@@ -32,6 +32,7 @@ pub struct HybridBenchArgs {
     /// sequence's).
     #[arg(long, default_value_t = 100)]
     sequences: usize,
+    /// JSON output (a CSV beside it).
     #[arg(long, default_value = "results/bench_hybrid.json")]
     out: PathBuf,
 }

@@ -30,6 +30,7 @@ pub struct InferBenchArgs {
     /// `--batch-seconds`).
     #[arg(long, default_value_t = 1000)]
     batch: usize,
+    /// The longest a batch may take (s): larger networks get smaller batches.
     #[arg(long, default_value_t = 5.0)]
     batch_seconds: f64,
     /// Timed repetitions of compile and of single propagation (the median is reported).
@@ -39,6 +40,7 @@ pub struct InferBenchArgs {
     /// pyagrum`) on the BIF networks, in this run.
     #[arg(long)]
     peer: bool,
+    /// JSON output (a CSV beside it).
     #[arg(long, default_value = "results/bench_infer.json")]
     out: PathBuf,
 }

@@ -116,6 +116,24 @@ pub fn mutual_information(a: &[f64], n: usize, v: &[usize], r: &[usize], g: &[us
     (0.5 * (l0 - l1)).max(0.0)
 }
 
+/// KL(p || q) between two Gaussians over the same variables, the entry `angle` of the mean
+/// difference wrapped (the heading).
+pub fn kl_divergence(p: (&[f64], &[f64]), q: (&[f64], &[f64]), angle: usize) -> f64 {
+    let n = p.0.len();
+    let qi = pinv(q.1, n);
+    let d: Vec<f64> =
+        p.0.iter()
+            .zip(q.0)
+            .enumerate()
+            .map(|(i, (a, b))| if i == angle { bel_kernels::slam_model::wrap(a - b) } else { a - b })
+            .collect();
+    let trace: f64 = (0..n).map(|i| (0..n).map(|k| qi[i * n + k] * p.1[k * n + i]).sum::<f64>()).sum();
+    let maha: f64 = (0..n).map(|i| d[i] * (0..n).map(|k| qi[i * n + k] * d[k]).sum::<f64>()).sum();
+    let (lq, _) = log_det(q.1, n);
+    let (lp, _) = log_det(p.1, n);
+    0.5 * (trace + maha - n as f64 + lq - lp)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -43,6 +43,17 @@ impl Tjtf {
     pub fn new(setup: Setup, cfg: EkfConfig, width: usize) -> Result<Tjtf> {
         Ok(GaussianSlam::with_map(setup, cfg, ThinTree::new(setup.start_pose, width)?))
     }
+
+    /// The joint Gaussian the tree stands for (pose, then the landmarks in order), as the EKF's
+    /// [`super::ekf::Ekf::joint`]: the two compare by [`linalg::kl_divergence`].
+    pub fn joint(&self) -> (Vec<f64>, Vec<f64>) {
+        self.map.dense_joint()
+    }
+
+    /// The total KL divergence of the thinnings so far, each measured on its cluster.
+    pub fn thinning_kl(&self) -> f64 {
+        self.map.thinning_kl()
+    }
 }
 
 type Var = usize;
@@ -181,24 +192,25 @@ impl ThinTree {
     }
 
     /// Clusters from `from` to the nearest cluster `goal` accepts, inclusive (breadth first).
+    /// The search visits only the clusters nearer than the goal, which the robot's locality
+    /// keeps few, so its cost does not grow with the map.
     fn path_to(&self, from: usize, goal: impl Fn(usize) -> bool) -> Vec<usize> {
-        let mut parent = vec![usize::MAX; self.clusters.len()];
-        parent[from] = from;
+        let mut parent = std::collections::HashMap::from([(from, from)]);
         let mut queue = std::collections::VecDeque::from([from]);
         while let Some(i) = queue.pop_front() {
             if goal(i) {
                 let mut path = vec![i];
                 while *path.last().expect("non-empty") != from {
-                    path.push(parent[*path.last().expect("non-empty")]);
+                    path.push(parent[path.last().expect("non-empty")]);
                 }
                 path.reverse();
                 return path;
             }
             for &n in &self.c(i).nbrs {
-                if parent[n] == usize::MAX {
-                    parent[n] = i;
+                parent.entry(n).or_insert_with(|| {
                     queue.push_back(n);
-                }
+                    i
+                });
             }
         }
         panic!("the junction tree is connected and every variable has a holder")
@@ -1036,32 +1048,20 @@ mod tests {
         }
     }
 
-    /// KL(p || q) between Gaussians of equal dimension.
-    fn kl(p: &(Vec<f64>, Vec<f64>), q: &(Vec<f64>, Vec<f64>)) -> f64 {
-        let n = p.0.len();
-        let qi = linalg::pinv(&q.1, n);
-        let d: Vec<f64> =
-            p.0.iter().zip(&q.0).enumerate().map(|(i, (a, b))| if i == 2 { wrap(a - b) } else { a - b }).collect();
-        let trace: f64 = (0..n).map(|i| (0..n).map(|k| qi[i * n + k] * p.1[k * n + i]).sum::<f64>()).sum();
-        let maha: f64 = (0..n).map(|i| d[i] * (0..n).map(|k| qi[i * n + k] * d[k]).sum::<f64>()).sum();
-        let (lq, _) = linalg::log_det(&q.1, n);
-        let (lp, _) = linalg::log_det(&p.1, n);
-        0.5 * (trace + maha - n as f64 + lq - lp)
-    }
-
     #[test]
     fn the_divergence_from_the_exact_filter_grows_as_the_width_shrinks() {
         let ds = world(200);
         let mut ekf = super::super::ekf::Ekf::new(ds.setup, EkfConfig::default());
         drive(&ds, &mut ekf, |_, _| {});
-        let exact = (ekf.map.x.clone(), ekf.map.p.clone());
+        let exact = ekf.joint();
         let divergence: Vec<f64> = [usize::MAX, 16, 8, 5, 3]
             .into_iter()
             .map(|width| {
                 let mut f = Tjtf::new(ds.setup, EkfConfig::default(), width).unwrap();
                 drive(&ds, &mut f, |_, _| {});
                 assert_eq!(f.landmark_count(), ekf.landmark_count(), "width {width}: same map");
-                kl(&exact, &f.map.dense_joint())
+                let thin = f.joint();
+                linalg::kl_divergence((&exact.0, &exact.1), (&thin.0, &thin.1), 2)
             })
             .collect();
         assert!(divergence[0].abs() < 1e-6, "{divergence:?}");
