@@ -87,7 +87,8 @@ struct SlamBenchArgs {
     /// Minimum timed seconds per case (at least 3 scans, at most 200).
     #[arg(long, default_value_t = 1.0)]
     min_seconds: f64,
-    /// Accuracy instead of throughput: EKF and FastSLAM 1.0 and 2.0 at `--world-particles` on
+    /// Accuracy instead of throughput: EKF, the thin junction tree filter at `--tjtf-widths`
+    /// and FastSLAM 1.0 and 2.0 at `--world-particles` on
     /// this many seeded worlds of graded difficulty (tree density, odometry drift, clutter,
     /// loop size), written to results/bench_slam_worlds.{json,csv,png} unless `--out` is given.
     #[arg(long)]
@@ -101,7 +102,7 @@ struct SlamBenchArgs {
     /// dense covariance grows as the square of the map).
     #[arg(long, default_value_t = 2_000)]
     ekf_max: usize,
-    /// Widths of the thin junction tree filter in the growth bench.
+    /// Widths of the thin junction tree filter in the growth and accuracy benches.
     #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8, 16])]
     tjtf_widths: Vec<usize>,
     /// Seed of the first world (world k is seeded with this + k).
@@ -422,6 +423,7 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
             worlds,
             world_seed: a.world_seed,
             particles: &a.world_particles,
+            widths: &a.tjtf_widths,
             repeats: a.repeats,
             engine,
             out: &out,

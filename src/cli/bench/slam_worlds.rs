@@ -1,5 +1,5 @@
-//! `bel bench slam --worlds N`: accuracy, not throughput. EKF-SLAM and FastSLAM 1.0 and 2.0 at
-//! each particle count on N seeded simulated worlds of graded difficulty
+//! `bel bench slam --worlds N`: accuracy, not throughput. EKF-SLAM, the thin junction tree
+//! filter at each width and FastSLAM 1.0 and 2.0 at each particle count on N seeded simulated worlds of graded difficulty
 //! ([`bel::slam::worlds`]): RMS position error against the truth (and its ratio to EKF's),
 //! mean pose NEES, the landmark-count error against the landmarks the simulator's sensor saw in
 //! at least two scans (what existence counting confirms), and seconds, as JSON, CSV and a picture.
@@ -26,6 +26,8 @@ pub struct WorldsBench<'a> {
     pub worlds: usize,
     pub world_seed: u64,
     pub particles: &'a [usize],
+    /// Widths of the thin junction tree filter run beside the EKF.
+    pub widths: &'a [usize],
     pub repeats: usize,
     pub engine: Engine,
     pub out: &'a Path,
@@ -39,6 +41,8 @@ struct Row {
     landmarks_in_world: usize,
     scans: usize,
     algo: &'static str,
+    /// The thin junction tree filter's width.
+    width: Option<usize>,
     particles: usize,
     filter_seed: u64,
     backend: String,
@@ -55,7 +59,7 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
         return Err(CliError::Usage("--worlds, --repeats and every --particles count must be at least 1".into()));
     }
     let worlds = graded(b.worlds, b.world_seed);
-    let per_world = 1 + 2 * b.particles.len() * b.repeats;
+    let per_world = 1 + b.widths.len() + 2 * b.particles.len() * b.repeats;
     let bar = ProgressBar::new((worlds.len() * per_world) as u64)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {elapsed} {msg}").expect("template"));
     let mut rows = Vec::new();
@@ -64,6 +68,7 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
         let truth = ds.truth.as_ref().expect("simulated data carry their truth");
         let true_landmarks = truth.landmarks_detected(SEEN_IN_SCANS);
         let mut cases = vec![(Algorithm::Ekf, 1, 0)];
+        cases.extend(b.widths.iter().map(|&width| (Algorithm::Tjtf { width }, 1, 0)));
         for algorithm in [Algorithm::FastSlam1, Algorithm::FastSlam2] {
             for &m in b.particles {
                 cases.extend((1..=b.repeats as u64).map(|s| (algorithm, m, s)));
@@ -83,6 +88,10 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
                 landmarks_in_world: truth.landmarks.len(),
                 scans: r.scans,
                 algo: algorithm.name(),
+                width: match algorithm {
+                    Algorithm::Tjtf { width } => Some(width),
+                    _ => None,
+                },
                 particles: r.particles,
                 filter_seed: seed,
                 backend: b.engine.describe(),
@@ -99,14 +108,14 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
     bar.finish_and_clear();
     println!(
         "{:<12} {:<10} {:>6} {:>9} {:>8} {:>10} {:>12} {:>8}",
-        "world", "algo", "M", "RMS m", "x EKF", "NEES", "landmarks", "s"
+        "world", "algo", "M or W", "RMS m", "x EKF", "NEES", "landmarks", "s"
     );
     for r in &rows {
         println!(
             "{:<12} {:<10} {:>6} {:>9.3} {:>8.2} {:>10.1} {:>5}/{:<6} {:>8.2}",
             r.world,
             r.algo,
-            r.particles,
+            r.width.unwrap_or(r.particles),
             r.rms_truth_m.unwrap_or(f64::NAN),
             r.rms_ratio_to_ekf.unwrap_or(f64::NAN),
             r.mean_nees.unwrap_or(f64::NAN),
