@@ -175,3 +175,64 @@ fn structure_learning_writes_the_network_and_its_distance_to_the_truth() {
     let learned = out.join("learned.bif");
     assert!(prior_marginals(p(&learned))["Cancer"]["True"].as_f64().is_some());
 }
+
+/// H (two states) -> A, B, C, D, and D -> E; `with_h` false gives the observed variables alone
+/// (any tables: `bel learn --structure` takes only their names and states from it).
+fn planted_bif(with_h: bool) -> String {
+    let var = |n: &str| format!("variable {n} {{\n  type discrete [ 2 ] {{ s0, s1 }};\n}}\n");
+    let mut text = String::from("network planted {\n}\n");
+    let names: &[&str] = if with_h { &["H", "A", "B", "C", "D", "E"] } else { &["A", "B", "C", "D", "E"] };
+    for n in names {
+        text.push_str(&var(n));
+    }
+    if with_h {
+        text.push_str("probability ( H ) {\n  table 0.4, 0.6;\n}\n");
+        for c in ["A", "B", "C", "D"] {
+            text.push_str(&format!("probability ( {c} | H ) {{\n  (s0) 0.9, 0.1;\n  (s1) 0.15, 0.85;\n}}\n"));
+        }
+    } else {
+        for c in ["A", "B", "C", "D"] {
+            text.push_str(&format!("probability ( {c} ) {{\n  table 0.5, 0.5;\n}}\n"));
+        }
+    }
+    text.push_str("probability ( E | D ) {\n  (s0) 0.7, 0.3;\n  (s1) 0.2, 0.8;\n}\n");
+    text
+}
+
+#[test]
+fn structure_learning_finds_a_planted_hidden_common_cause() {
+    let dir = scratch("hidden");
+    let (truth, observed) = (dir.join("planted.bif"), dir.join("observed.bif"));
+    std::fs::write(&truth, planted_bif(true)).unwrap();
+    std::fs::write(&observed, planted_bif(false)).unwrap();
+    let full = dir.join("full.csv");
+    ok(&bel(&["sample", p(&truth), "--cases", "4000", "--seed", "4", "--out", p(&full)]));
+    // H is never observed: its column goes.
+    let table = rows(&full);
+    let h = table[0].iter().position(|c| c == "H").unwrap();
+    let csv: String = table
+        .iter()
+        .map(|r| {
+            r.iter().enumerate().filter(|(k, _)| *k != h).map(|(_, c)| c.as_str()).collect::<Vec<_>>().join(",") + "\n"
+        })
+        .collect();
+    let cases = dir.join("cases.csv");
+    std::fs::write(&cases, csv).unwrap();
+    let out = dir.join("learned");
+    let said = ok(&bel(&["learn", p(&observed), p(&cases), "--structure", "--hidden", "--out", p(&out)]));
+    assert!(said.contains("a hidden parent of"), "{said}");
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let found = &m["hidden"];
+    assert!(found["observed_bic_with"].as_f64().unwrap() > found["observed_bic_without"].as_f64().unwrap(), "{m}");
+    let children: Vec<&str> = found["children"].as_array().unwrap().iter().map(|c| c.as_str().unwrap()).collect();
+    assert!(children.len() >= 3 && children.iter().all(|c| ["A", "B", "C", "D"].contains(c)), "{children:?}");
+    let learned = std::fs::read_to_string(out.join("learned.bif")).unwrap();
+    assert!(learned.contains(found["name"].as_str().unwrap()), "the hidden variable is in learned.bif");
+    // Without --hidden nothing is searched; --hidden needs --structure.
+    let plain = dir.join("plain");
+    ok(&bel(&["learn", p(&observed), p(&cases), "--structure", "--out", p(&plain)]));
+    let m: Value = serde_json::from_str(&std::fs::read_to_string(plain.join("metrics.json")).unwrap()).unwrap();
+    assert!(m["hidden"].is_null() && m["hidden_searched"] == false, "{m}");
+    let bad = bel(&["learn", p(&observed), p(&cases), "--hidden", "--out", p(&dir.join("x.bif"))]);
+    assert_eq!(bad.status.code(), Some(2));
+}

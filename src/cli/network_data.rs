@@ -191,7 +191,8 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     let graph = |n: &BayesNet| n.cpts.iter().map(|c| c.parents.clone()).collect::<Vec<_>>();
     let shd = structural_hamming(&graph(&learned.net), &graph(truth));
     let true_ll = bel::pgm::data_log_likelihood(truth, &data)?;
-    let mut net = learned.net.clone();
+    let hidden = if a.hidden { bel::pgm::learn::hidden::discover_hidden(&learned.net, &data, &opts)? } else { None };
+    let mut net = hidden.as_ref().map_or_else(|| learned.net.clone(), |h| h.net.clone());
     net.name = format!("{}_learned", truth.name);
     let bif_path = a.out.join("learned.bif");
     let mut f = create(&bif_path)?;
@@ -209,12 +210,34 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
         "true_log_likelihood": true_ll,
         "iterations": learned.iterations.len(),
         "seconds": seconds,
+        "hidden": hidden.as_ref().map(|h| {
+            let v = h.net.variables.last().expect("the hidden variable is last");
+            serde_json::json!({
+                "name": v.name,
+                "states": v.states.len(),
+                "children": h.members.iter().map(|&m| h.net.variables[m].name.clone()).collect::<Vec<_>>(),
+                "observed_bic_without": h.bic_without,
+                "observed_bic_with": h.bic_with,
+            })
+        }),
+        "hidden_searched": a.hidden,
     });
     let metrics_path = a.out.join("metrics.json");
     let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(e.to_string()))?;
     std::fs::write(&metrics_path, text).map_err(io_error(&metrics_path))?;
+    let found = match (&hidden, a.hidden) {
+        (Some(h), _) => format!(
+            "; a hidden parent of {} ({} states) raises the BIC from {:.1} to {:.1}",
+            metrics["hidden"]["children"].as_array().map_or(0, Vec::len),
+            h.net.variables.last().map_or(0, |v| v.states.len()),
+            h.bic_without,
+            h.bic_with
+        ),
+        (None, true) => "; no hidden variable raises the BIC".into(),
+        (None, false) => String::new(),
+    };
     println!(
-        "learned {} arcs ({} in the given network, SHD {shd}) from {} cases in {seconds:.2} s; wrote {}, {}",
+        "learned {} arcs ({} in the given network, SHD {shd}) from {} cases in {seconds:.2} s{found}; wrote {}, {}",
         metrics["arcs"],
         metrics["true_arcs"],
         data.len(),

@@ -132,6 +132,11 @@ pub struct LearnArgs {
     /// measured against. --out is then a directory: learned.bif, metrics.json.
     #[arg(long)]
     pub structure: bool,
+    /// With --structure: then look for a hidden common cause (Elidan et al.'s semi-cliques):
+    /// the best candidate is added to learned.bif when it raises the observed data's BIC, and
+    /// metrics.json says what was found.
+    #[arg(long, requires = "structure")]
+    pub hidden: bool,
     /// With --structure: most parents per variable.
     #[arg(long, default_value_t = 3)]
     pub max_parents: usize,

@@ -87,7 +87,8 @@ pub fn discover_hidden(
             .collect();
         outside.sort_unstable();
         outside.dedup();
-        if outside.len() > opts.max_parents {
+        // An outside parent that descends from a member would close a cycle through H.
+        if outside.len() > opts.max_parents || with_hidden(base, &members, &outside, 2).find_cycle().is_some() {
             continue;
         }
         for k in 2..=4 {
@@ -208,6 +209,42 @@ mod tests {
             accuracy > 0.9,
             "the learned hidden variable matches the true one in {accuracy} of the cases ({agree:?})"
         );
+    }
+
+    /// A..E densely linked, and X a child of A that is also a parent of E: moving E's outside
+    /// parent X onto H would make H -> A -> X -> H. Such a candidate is skipped, not an error
+    /// (it was one: "the graph has a cycle through Hidden0, ...").
+    #[test]
+    fn a_candidate_that_would_close_a_cycle_is_skipped() {
+        let v = |name: &str| Variable { name: name.into(), states: vec!["0".into(), "1".into()] };
+        let cpt = |child: usize, parents: Vec<usize>| {
+            let table = (0..1usize << parents.len())
+                .flat_map(|r| {
+                    let p = 0.15 + 0.07 * ((r * 7 % 11) as f64);
+                    [p, 1.0 - p]
+                })
+                .collect();
+            Cpt { child, parents, table }
+        };
+        let base = BayesNet {
+            name: "loop".into(),
+            variables: ["A", "B", "C", "D", "E", "X"].iter().map(|n| v(n)).collect(),
+            cpts: vec![
+                cpt(0, vec![]),
+                cpt(1, vec![0]),
+                cpt(2, vec![0, 1]),
+                cpt(3, vec![0, 1, 2]),
+                cpt(4, vec![0, 1, 2, 3, 5]),
+                cpt(5, vec![0]),
+            ],
+        };
+        base.validate().unwrap();
+        assert!(semi_cliques(&base).contains(&vec![0, 1, 2, 3, 4]), "{:?}", semi_cliques(&base));
+        assert!(with_hidden(&base, &[0, 1, 2, 3, 4], &[5], 2).find_cycle().is_some());
+        let data: Vec<Vec<Option<usize>>> =
+            base.sample(2, 500).unwrap().into_iter().map(|x| x.into_iter().map(Some).collect()).collect();
+        let found = discover_hidden(&base, &data, &StructureOptions::default()).unwrap();
+        assert!(found.is_none_or(|f| f.net.find_cycle().is_none()));
     }
 
     #[test]
