@@ -177,7 +177,9 @@ fn read_cases(path: &Path, net: &BayesNet) -> CliResult<Vec<Vec<Option<usize>>>>
 fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     super::writable_dir(&a.out)?;
     let data = read_cases(&a.data, truth)?;
+    let score = bel::pgm::learn::structure::Score::parse(&a.score).map_err(|e| CliError::Usage(e.detail()))?;
     let opts = StructureOptions {
+        score,
         max_parents: a.max_parents,
         restarts: a.restarts,
         iterations: a.iterations.min(50),
@@ -191,6 +193,14 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     let graph = |n: &BayesNet| n.cpts.iter().map(|c| c.parents.clone()).collect::<Vec<_>>();
     let shd = structural_hamming(&graph(&learned.net), &graph(truth));
     let true_ll = bel::pgm::data_log_likelihood(truth, &data)?;
+    // NETWORK's own graph scored as the search scores: on the data when it is complete, else
+    // on the last E-step's completions (not kept), so only for complete data.
+    let true_score = data.iter().all(|r| r.iter().all(Option::is_some)).then(|| {
+        let counts = bel::pgm::learn::structure::Counts::from_rows(
+            data.iter().map(|r| (r.iter().map(|s| s.expect("complete")).collect(), 1.0)),
+        );
+        bel::pgm::learn::structure::structure_score(&truth.cardinalities(), &graph(truth), &counts, score)
+    });
     let hidden = if a.hidden { bel::pgm::learn::hidden::discover_hidden(&learned.net, &data, &opts)? } else { None };
     let mut net = hidden.as_ref().map_or_else(|| learned.net.clone(), |h| h.net.clone());
     net.name = format!("{}_learned", truth.name);
@@ -205,7 +215,9 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
         "arcs": arcs(graph(&learned.net)),
         "true_arcs": arcs(graph(truth)),
         "structural_hamming_distance": shd,
-        "bic": learned.score,
+        "score": a.score,
+        "score_value": learned.score,
+        "true_score_value": true_score,
         "log_likelihood": learned.log_likelihood,
         "true_log_likelihood": true_ll,
         "iterations": learned.iterations.len(),

@@ -137,6 +137,10 @@ pub struct LearnArgs {
     /// metrics.json says what was found.
     #[arg(long, requires = "structure")]
     pub hidden: bool,
+    /// With --structure: the score the search maximises: bic, bdeu (equivalent sample size 1)
+    /// or bdeu:ESS.
+    #[arg(long, default_value = "bic", requires = "structure")]
+    pub score: String,
     /// With --structure: most parents per variable.
     #[arg(long, default_value_t = 3)]
     pub max_parents: usize,

@@ -1,6 +1,6 @@
 //! The structure of a discrete Bayesian network from cases in which values may be missing:
 //! tabu search over DAGs (add, delete or reverse one arc, a bound on the parents per variable,
-//! acyclicity kept) scored by BIC, with random restarts, inside structural EM
+//! acyclicity kept) scored by BIC or BDeu, with random restarts, inside structural EM
 //! (Friedman, "Learning belief networks in the presence of missing values and hidden
 //! variables", ICML 1997).
 //!
@@ -46,6 +46,35 @@ pub struct StructureOptions {
     /// search scores raw counts); above 0 no table has a zero for a case never seen.
     pub pseudo_count: f64,
     pub seed: u64,
+    /// What the search maximises.
+    pub score: Score,
+}
+
+/// A decomposable structure score.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Score {
+    /// The Bayesian information criterion: log-likelihood less `ln N / 2` per free parameter.
+    Bic,
+    /// The BDeu score (Heckerman, Geiger & Chickering 1995): the log marginal likelihood of the
+    /// data under uniform Dirichlet priors of equivalent sample size `ess`, spread evenly over
+    /// each family's cells, so that Markov-equivalent graphs score the same.
+    Bdeu { ess: f64 },
+}
+
+impl Score {
+    /// `bic`, `bdeu` (equivalent sample size 1) or `bdeu:ESS`.
+    pub fn parse(text: &str) -> Result<Score> {
+        match text {
+            "bic" => Ok(Score::Bic),
+            "bdeu" => Ok(Score::Bdeu { ess: 1.0 }),
+            _ => match text.strip_prefix("bdeu:").map(str::parse::<f64>) {
+                Some(Ok(ess)) if ess.is_finite() && ess > 0.0 => Ok(Score::Bdeu { ess }),
+                _ => Err(invalid(format!(
+                    "structure score {text:?}: use bic, bdeu or bdeu:ESS with a positive equivalent sample size"
+                ))),
+            },
+        }
+    }
 }
 
 impl Default for StructureOptions {
@@ -59,6 +88,7 @@ impl Default for StructureOptions {
             completions: 8,
             pseudo_count: 0.0,
             seed: 1,
+            score: Score::Bic,
         }
     }
 }
@@ -67,11 +97,11 @@ impl Default for StructureOptions {
 #[derive(Clone, Debug, PartialEq)]
 pub struct LearnedStructure {
     pub net: BayesNet,
-    /// The BIC of [`LearnedStructure::net`]'s structure on the last E-step's counts (on the
-    /// data for complete data).
+    /// The score ([`StructureOptions::score`]) of [`LearnedStructure::net`]'s structure on the
+    /// last E-step's counts (on the data for complete data).
     pub score: f64,
-    /// Per structural EM iteration: (BIC of the structure it started from, BIC of the structure
-    /// it found), both on that iteration's expected counts.
+    /// Per structural EM iteration: (score of the structure it started from, score of the
+    /// structure it found), both on that iteration's expected counts.
     pub iterations: Vec<(f64, f64)>,
     /// `ln P(data)` under the returned network (by its junction tree).
     pub log_likelihood: f64,
@@ -98,28 +128,49 @@ impl Counts {
         Counts { rows, total }
     }
 
-    /// BIC of one family: `sum N_jk ln(N_jk / N_j) - (ln N / 2) (r - 1) q`.
-    fn family_bic(&self, cards: &[usize], child: usize, parents: &[usize]) -> f64 {
+    /// One family's score. BIC: `sum N_jk ln(N_jk / N_j) - (ln N / 2) (r - 1) q`; BDeu:
+    /// `sum_j [lnG(a_j) - lnG(a_j + N_j)] + sum_jk [lnG(a_jk + N_jk) - lnG(a_jk)]` with
+    /// `a_j = ess / q` and `a_jk = ess / (q r)` (lnG: libm's lgamma).
+    fn family_score(&self, cards: &[usize], child: usize, parents: &[usize], score: Score) -> f64 {
         let r = cards[child];
         let q: usize = parents.iter().map(|&p| cards[p]).product();
         let mut n = vec![0.0; q * r];
         for (x, w) in &self.rows {
             n[family_index(parents, child, cards, x)] += w;
         }
-        let fit: f64 = n
-            .chunks_exact(r)
-            .map(|row| {
-                let nj: f64 = row.iter().sum();
-                row.iter().filter(|&&c| c > 0.0).map(|&c| c * (c / nj).ln()).sum::<f64>()
-            })
-            .sum();
-        fit - 0.5 * self.total.max(1.0).ln() * ((r - 1) * q) as f64
+        match score {
+            Score::Bic => {
+                let fit: f64 = n
+                    .chunks_exact(r)
+                    .map(|row| {
+                        let nj: f64 = row.iter().sum();
+                        row.iter().filter(|&&c| c > 0.0).map(|&c| c * (c / nj).ln()).sum::<f64>()
+                    })
+                    .sum();
+                fit - 0.5 * self.total.max(1.0).ln() * ((r - 1) * q) as f64
+            }
+            Score::Bdeu { ess } => {
+                let (aj, ajk) = (ess / q as f64, ess / (q * r) as f64);
+                n.chunks_exact(r)
+                    .map(|row| {
+                        let nj: f64 = row.iter().sum();
+                        libm::lgamma(aj) - libm::lgamma(aj + nj)
+                            + row.iter().map(|&c| libm::lgamma(ajk + c) - libm::lgamma(ajk)).sum::<f64>()
+                    })
+                    .sum()
+            }
+        }
     }
 }
 
 /// BIC of the structure given by `parents` (one parent list per variable) on `counts`.
 pub fn bic(cards: &[usize], parents: &[Vec<usize>], counts: &Counts) -> f64 {
-    parents.iter().enumerate().map(|(v, p)| counts.family_bic(cards, v, p)).sum()
+    structure_score(cards, parents, counts, Score::Bic)
+}
+
+/// `score` of the structure given by `parents` (one parent list per variable) on `counts`.
+pub fn structure_score(cards: &[usize], parents: &[Vec<usize>], counts: &Counts, score: Score) -> f64 {
+    parents.iter().enumerate().map(|(v, p)| counts.family_score(cards, v, p, score)).sum()
 }
 
 /// The structural Hamming distance between two DAGs over the same variables: the arcs one has
@@ -198,7 +249,7 @@ pub fn learn_structure_from(
             complete_cases(&net, data, opts.completions, opts.seed.wrapping_add(iteration as u64))?
         };
         let current = parents_of(&net);
-        let before = bic(&cards, &current, &counts);
+        let before = structure_score(&cards, &current, &counts, opts.score);
         let (found, after) = search(&cards, &current, &counts, opts, &mut rng);
         history.push((before, after));
         score = after;
@@ -432,7 +483,7 @@ fn climb(
     cache: &mut HashMap<(usize, Vec<usize>), f64>,
 ) -> (Vec<Vec<usize>>, f64) {
     let family = |v: usize, ps: &[usize], cache: &mut HashMap<(usize, Vec<usize>), f64>| {
-        *cache.entry((v, ps.to_vec())).or_insert_with(|| counts.family_bic(cards, v, ps))
+        *cache.entry((v, ps.to_vec())).or_insert_with(|| counts.family_score(cards, v, ps, opts.score))
     };
     let mut score: f64 = (0..g.len()).map(|v| family(v, &g[v], cache)).sum();
     let mut best = (g.clone(), score);
@@ -501,6 +552,37 @@ mod tests {
             let shd = structural_hamming(&parents_of(&learned.net), &parents_of(&truth));
             assert!(shd <= truth.cpts.iter().map(|c| c.parents.len()).sum::<usize>() / 2 + 2, "{name}: SHD {shd}");
         }
+    }
+
+    /// With equivalent sample size 2 a binary variable's BDeu is the Beta(1, 1) marginal
+    /// likelihood, N0! N1! / (N + 1)!; Markov-equivalent graphs score the same (BDeu's point),
+    /// and on sampled data the search with BDeu scores at least the true graph.
+    #[test]
+    fn bdeu_is_the_dirichlet_marginal_likelihood_and_score_equivalent() {
+        let one = Counts::from_rows([(vec![0], 2.0), (vec![1], 1.0)]);
+        let got = structure_score(&[2], &[vec![]], &one, Score::Bdeu { ess: 2.0 });
+        assert!((got - (2.0f64 / 24.0).ln()).abs() < 1e-12, "{got}");
+        let truth = net("cancer.bif");
+        let data = rows(&truth, 3, 3000);
+        let counts = Counts::from_rows(data.iter().map(|r| (r.iter().map(|s| s.unwrap()).collect(), 1.0)));
+        let cards = truth.cardinalities();
+        let score = Score::Bdeu { ess: 10.0 };
+        // Smoker -> Cancer -> Xray and its reversal Xray -> Cancer -> Smoker: one equivalence
+        // class (the same skeleton, no v-structure).
+        let (sm, c, x) = ["Smoker", "Cancer", "Xray"].map(|v| truth.variable_index(v).unwrap()).into();
+        let mut chain = vec![Vec::new(); cards.len()];
+        let mut reversed = chain.clone();
+        (chain[c], chain[x]) = (vec![sm], vec![c]);
+        (reversed[c], reversed[sm]) = (vec![x], vec![c]);
+        let (a, b) =
+            (structure_score(&cards, &chain, &counts, score), structure_score(&cards, &reversed, &counts, score));
+        assert!((a - b).abs() < 1e-9 * a.abs(), "{a} vs {b}");
+        let a = structure_score(&cards, &parents_of(&truth), &counts, score);
+        let opts = StructureOptions { score, ..StructureOptions::default() };
+        let learned = learn_structure(&truth.variables, &data, &opts).unwrap();
+        assert!(learned.score >= a - 1e-6, "learned {} < true {a}", learned.score);
+        assert!(Score::parse("bdeu:0").is_err() && Score::parse("bde").is_err());
+        assert_eq!(Score::parse("bdeu:4").unwrap(), Score::Bdeu { ess: 4.0 });
     }
 
     #[test]
