@@ -174,6 +174,11 @@ fn structure_learning_writes_the_network_and_its_distance_to_the_truth() {
     assert!(m["log_likelihood"].as_f64().unwrap() >= m["true_log_likelihood"].as_f64().unwrap() - 10.0, "{m}");
     let learned = out.join("learned.bif");
     assert!(prior_marginals(p(&learned))["Cancer"]["True"].as_f64().is_some());
+    // The graph against the truth's: one line per arc, the SHD's arcs marked.
+    let dot = std::fs::read_to_string(out.join("learned.dot")).unwrap();
+    assert!(dot.starts_with("digraph") && dot.trim_end().ends_with('}'), "{dot}");
+    let marked = dot.lines().filter(|l| l.contains("color=")).count() as u64;
+    assert_eq!(marked, m["structural_hamming_distance"].as_u64().unwrap(), "{dot}");
 }
 
 /// H (two states) -> A, B, C, D, and D -> E; `with_h` false gives the observed variables alone

@@ -172,8 +172,9 @@ fn read_cases(path: &Path, net: &BayesNet) -> CliResult<Vec<Vec<Option<usize>>>>
 }
 
 /// `bel learn NETWORK DATA --structure --out DIR`: structural EM over NETWORK's variables;
-/// writes the learned network and metrics.json (its BIC, log-likelihood, seconds, and the
-/// structural Hamming distance to NETWORK's own graph).
+/// writes the learned network, learned.dot (its graph against NETWORK's) and metrics.json
+/// (its score, log-likelihood, seconds, and the structural Hamming distance to NETWORK's own
+/// graph).
 fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     super::writable_dir(&a.out)?;
     let data = read_cases(&a.data, truth)?;
@@ -208,6 +209,8 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     let mut f = create(&bif_path)?;
     f.write_all(bif::write(&net)?.as_bytes()).map_err(write_error(&bif_path))?;
     f.flush().map_err(io_error(&bif_path))?;
+    let dot_path = a.out.join("learned.dot");
+    std::fs::write(&dot_path, compared_dot(&net, truth)).map_err(io_error(&dot_path))?;
     let arcs = |g: Vec<Vec<usize>>| g.iter().map(Vec::len).sum::<usize>();
     let metrics = serde_json::json!({
         "cases": data.len(),
@@ -257,4 +260,37 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
         metrics_path.display()
     );
     Ok(())
+}
+
+/// The learned graph in Graphviz DOT against NETWORK's own (`dot -Tpng learned.dot`): arcs of
+/// both solid, learned only red, reversed orange, missed dashed grey; a hidden variable found
+/// (not in NETWORK) is a dashed node.
+fn compared_dot(learned: &BayesNet, truth: &BayesNet) -> String {
+    let name = |n: &BayesNet, v: usize| n.variables[v].name.clone();
+    let arcs = |n: &BayesNet| -> Vec<(String, String)> {
+        n.cpts.iter().flat_map(|c| c.parents.iter().map(|&p| (name(n, p), name(n, c.child)))).collect()
+    };
+    let (got, want) = (arcs(learned), arcs(truth));
+    let mut dot = format!("digraph \"{}\" {{\n  node [shape=ellipse];\n", learned.name);
+    for v in &learned.variables {
+        let hidden = truth.variable_index(&v.name).is_none();
+        dot.push_str(&format!("  \"{}\"{};\n", v.name, if hidden { " [style=dashed]" } else { "" }));
+    }
+    for (p, c) in &got {
+        let style = if want.contains(&(p.clone(), c.clone())) {
+            ""
+        } else if want.contains(&(c.clone(), p.clone())) {
+            " [color=orange]"
+        } else {
+            " [color=red]"
+        };
+        dot.push_str(&format!("  \"{p}\" -> \"{c}\"{style};\n"));
+    }
+    for (p, c) in &want {
+        if !got.contains(&(p.clone(), c.clone())) && !got.contains(&(c.clone(), p.clone())) {
+            dot.push_str(&format!("  \"{p}\" -> \"{c}\" [style=dashed, color=grey];\n"));
+        }
+    }
+    dot.push_str("}\n");
+    dot
 }
