@@ -185,6 +185,16 @@ def test_slam_returns_arrays_and_the_clis_error():
         bel.slam("sim:x")
 
 
+def test_the_thin_junction_tree_filter_with_a_wide_width_is_the_ekf():
+    ekf = bel.slam("sim:1", algo="ekf", scans=150, backend="cpu")
+    wide = bel.slam("sim:1", algo="tjtf:width=100000", scans=150, backend="cpu")
+    assert np.abs(ekf["trajectory"] - wide["trajectory"]).max() < 1e-9
+    thin = bel.slam("sim:1", algo="tjtf:width=4", scans=150, backend="cpu")
+    assert thin["landmarks"].shape == ekf["landmarks"].shape and thin["rms_truth_m"] < 2.0
+    with pytest.raises(bel.BelError, match="width"):
+        bel.slam("sim:1", algo="tjtf:width=2")
+
+
 def test_quadrature_integrates_the_standard_normal():
     points, weights = bel.quadrature("gh:5", 2)
     assert points.shape == (25, 2) and abs(weights.sum() - 1.0) < 1e-12

@@ -112,7 +112,8 @@ def slam(
     backend: Optional[str] = None,
     scans: Optional[int] = None,
 ) -> dict[str, Any]:
-    """A SLAM run: ``trajectory`` ``[poses, 4]`` (t, x, y, heading), ``landmarks``
+    """A SLAM run (``algo``: fastslam2, fastslam1, ekf or tjtf[:width=W], as ``bel slam``):
+    ``trajectory`` ``[poses, 4]`` (t, x, y, heading), ``landmarks``
     ``[landmarks, 2]``, ``rms_gps_m``, ``rms_truth_m``, ``mean_nees``, ``scans``, ``seconds``."""
 
 def quadrature(rule: str, dim: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
