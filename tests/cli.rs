@@ -41,6 +41,10 @@ fn the_thin_junction_tree_filter_runs_on_victoria_park() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(m["algo"], "tjtf");
+    assert_eq!(m["tjtf_width"], 6.0);
+    let largest = m["tjtf_largest_cluster"].as_f64().unwrap();
+    assert!((1.0..=6.0).contains(&largest) && m["tjtf_clusters"].as_f64().unwrap() >= 1.0, "{m}");
+    assert!(m["tjtf_thinning_kl"].as_f64().unwrap() > 0.0, "400 scans thin a width-6 tree: {m}");
     assert!(m["rms_gps_m"].as_f64().unwrap() < 5.0, "{m}");
     assert_eq!(std::fs::read_to_string(out.join("trajectory.csv")).unwrap().lines().count(), 401);
     std::fs::remove_dir_all(&out).ok();

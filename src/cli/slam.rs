@@ -217,7 +217,7 @@ pub fn run_cli(a: SlamArgs) -> CliResult<()> {
 }
 
 pub fn metrics_json(r: &RunResult, engine: &Engine, ds: &Dataset, laser_a: Option<f64>) -> serde_json::Value {
-    serde_json::json!({
+    let mut m = serde_json::json!({
         "dataset": ds.name,
         "algo": r.algorithm.name(),
         "particles": r.particles,
@@ -235,7 +235,11 @@ pub fn metrics_json(r: &RunResult, engine: &Engine, ds: &Dataset, laser_a: Optio
         "seconds": r.seconds,
         "steps_per_second": r.scans as f64 / r.seconds.max(1e-9),
         "laser_a_m": laser_a,
-    })
+    });
+    for (key, value) in &r.diagnostics {
+        m[*key] = serde_json::json!(value);
+    }
+    m
 }
 
 fn picture(r: &RunResult, ds: &Dataset, out: &Path) -> CliResult<()> {

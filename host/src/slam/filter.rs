@@ -71,6 +71,11 @@ pub trait SlamFilter {
     /// the history of the best particle, which resampling has kept consistent with its map.
     fn trajectory(&self) -> Vec<(f64, [f64; 3])>;
     fn landmarks(&self) -> Vec<LandmarkEstimate>;
+    /// Figures particular to the filter, for metrics.json (the thin junction tree filter's
+    /// width, clusters and thinning cost); none by default.
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
 }
 
 #[cfg(test)]

@@ -40,6 +40,10 @@ pub trait GaussianMap {
     /// The pose's mean and covariance, exact after [`GaussianMap::end_scan`].
     fn pose_marginal(&self) -> ([f64; 3], [[f64; 3]; 3]);
     fn landmarks(&self) -> Vec<LandmarkEstimate>;
+    /// See [`SlamFilter::diagnostics`].
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
 }
 
 /// Landmarks whose hinted mean lies this much (m) beyond a test's radius are skipped without
@@ -231,5 +235,9 @@ impl<M: GaussianMap> SlamFilter for GaussianSlam<M> {
 
     fn landmarks(&self) -> Vec<LandmarkEstimate> {
         self.map.landmarks()
+    }
+
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        self.map.diagnostics()
     }
 }

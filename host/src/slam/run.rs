@@ -99,6 +99,8 @@ pub struct RunResult {
     pub consistency: Vec<(f64, f64, Option<f64>)>,
     pub scans: usize,
     pub seconds: f64,
+    /// [`SlamFilter::diagnostics`] at the end of the run.
+    pub diagnostics: Vec<(&'static str, f64)>,
 }
 
 fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
@@ -168,6 +170,7 @@ pub fn run(
         mean_nees: mean(consistency.iter().filter_map(|c| c.2)),
         consistency,
         landmarks: filter.landmarks(),
+        diagnostics: filter.diagnostics(),
         trajectory,
         gps,
         scans,

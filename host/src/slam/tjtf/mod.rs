@@ -49,11 +49,6 @@ impl Tjtf {
     pub fn joint(&self) -> (Vec<f64>, Vec<f64>) {
         self.map.dense_joint()
     }
-
-    /// The total KL divergence of the thinnings so far, each measured on its cluster.
-    pub fn thinning_kl(&self) -> f64 {
-        self.map.thinning_kl()
-    }
 }
 
 type Var = usize;
@@ -982,6 +977,16 @@ impl GaussianMap for ThinTree {
             row.copy_from_slice(&c.cov[i * n..i * n + 3]);
         }
         ([c.mean[0], c.mean[1], c.mean[2]], cov)
+    }
+
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        let sizes = self.cluster_sizes();
+        vec![
+            ("tjtf_width", self.width as f64),
+            ("tjtf_clusters", sizes.len() as f64),
+            ("tjtf_largest_cluster", sizes.iter().copied().max().unwrap_or(0) as f64),
+            ("tjtf_thinning_kl", self.thinning_kl()),
+        ]
     }
 
     fn landmarks(&self) -> Vec<LandmarkEstimate> {
