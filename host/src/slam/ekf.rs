@@ -8,17 +8,13 @@
 //! having on large maps. The decisions live in [`super::gaussian`]; this module is the dense
 //! covariance they run on.
 
-use bel_kernels::slam_model::{Sym2, inverse_range_bearing, sandwich2, wrap};
-use rayon::prelude::*;
+use bel_kernels::slam_model::Sym2;
 
 use super::filter::{LandmarkEstimate, Setup};
 pub use super::gaussian::EkfConfig;
 use super::gaussian::{GaussianMap, GaussianSlam};
-use crate::runtime::{Result, invalid};
-
-/// Above this state dimension the O(n^2) covariance update is split over rows with rayon; below
-/// it rows are too short for the fork-join to pay.
-const PARALLEL_DIM: usize = 256;
+use super::joint;
+use crate::runtime::Result;
 
 /// EKF-SLAM: Gaussian SLAM on one dense covariance.
 pub type Ekf = GaussianSlam<Dense>;
@@ -66,14 +62,6 @@ impl Dense {
     fn columns(j: usize) -> [usize; 5] {
         [0, 1, 2, 3 + 2 * j, 4 + 2 * j]
     }
-
-    fn pose_variances_ok(&self) -> bool {
-        let n = self.dim();
-        (0..3).all(|i| {
-            let v = self.p[i * n + i];
-            v.is_finite() && v >= 0.0
-        })
-    }
 }
 
 impl GaussianMap for Dense {
@@ -101,120 +89,22 @@ impl GaussianMap for Dense {
         (self.landmark(j), b)
     }
 
+    fn landmark(&mut self, j: usize) -> [f64; 2] {
+        Dense::landmark(self, j)
+    }
+
     fn predict(&mut self, pose: [f64; 3], f: &[[f64; 3]; 3], g: &[[f64; 2]; 3], q: [f64; 2]) -> bool {
-        let n = self.dim();
-        let mut fp = [[0.0; 3]; 3];
-        for (i, row) in fp.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (0..3).map(|k| f[i][k] * self.p[k * n + j]).sum();
-            }
-        }
-        let mut pp = [[0.0; 3]; 3];
-        for (i, row) in pp.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (0..3).map(|k| fp[i][k] * f[j][k]).sum::<f64>()
-                    + (0..2).map(|k| g[i][k] * q[k] * g[j][k]).sum::<f64>();
-            }
-        }
-        for (i, row) in pp.iter().enumerate() {
-            for (j, v) in row.iter().enumerate() {
-                self.p[i * n + j] = 0.5 * (v + pp[j][i]);
-            }
-        }
-        for k in 3..n {
-            let col = [self.p[k], self.p[n + k], self.p[2 * n + k]];
-            for (r, fr) in f.iter().enumerate() {
-                let v = fr[0] * col[0] + fr[1] * col[1] + fr[2] * col[2];
-                self.p[r * n + k] = v;
-                self.p[k * n + r] = v;
-            }
-        }
-        self.x[..3].copy_from_slice(&pose);
-        self.pose_variances_ok()
+        joint::predict(&mut self.x, &mut self.p, pose, f, g, q)
     }
 
-    /// The Kalman update for an accepted association. P -= K S K^T is written as
-    /// P_ij -= a_i^T S^-1 a_j with a_i the i-th row of P H^T, a form that is bitwise symmetric in
-    /// i and j, so P stays exactly symmetric without a separate symmetrisation pass.
     fn update(&mut self, landmark: usize, h: &[[f64; 5]; 2], nu: [f64; 2], s_inv: Sym2<f64>) -> Result<()> {
-        let n = self.dim();
-        // P H^T as two n-vectors; P is symmetric, so its columns are read as contiguous rows.
-        let mut a = [vec![0.0; n], vec![0.0; n]];
-        for (ak, hk) in a.iter_mut().zip(h) {
-            for (&col, &w) in Self::columns(landmark).iter().zip(hk) {
-                for (v, &pv) in ak.iter_mut().zip(&self.p[col * n..(col + 1) * n]) {
-                    *v += w * pv;
-                }
-            }
-        }
-        let [a0, a1] = &a;
-        let [sxx, sxy, syy] = s_inv;
-        let reduction =
-            |i: usize, j: usize| sxx * (a0[i] * a0[j]) + sxy * (a0[i] * a1[j] + a1[i] * a0[j]) + syy * (a1[i] * a1[j]);
-        // Checked before anything changes, so a failed update leaves the filter as it was.
-        for i in 0..3 {
-            let old = self.p[i * n + i];
-            let new = old - reduction(i, i);
-            if !(new.is_finite() && new >= -1e-9 * old) {
-                return Err(invalid(format!(
-                    "EKF update with landmark {landmark} would make pose variance {i} {new:e} (was {old:e}): \
-                     the covariance has lost positive definiteness"
-                )));
-            }
-        }
-        let [nr, nb] = nu;
-        for (i, xi) in self.x.iter_mut().enumerate() {
-            *xi += (sxx * a0[i] + sxy * a1[i]) * nr + (sxy * a0[i] + syy * a1[i]) * nb;
-        }
-        self.x[2] = wrap(self.x[2]);
-        let apply = |(i, row): (usize, &mut [f64])| {
-            for (j, pij) in row.iter_mut().enumerate() {
-                *pij -= reduction(i, j);
-            }
-        };
-        if n > PARALLEL_DIM {
-            self.p.par_chunks_mut(n).enumerate().for_each(apply);
-        } else {
-            self.p.chunks_mut(n).enumerate().for_each(apply);
-        }
-        Ok(())
+        joint::update(&mut self.x, &mut self.p, &Self::columns(landmark), h, nu, s_inv, || {
+            format!("EKF update with landmark {landmark}")
+        })
     }
 
-    /// Adds the landmark seen at `z` with the standard augmented covariance: it is correlated
-    /// with everything the pose is correlated with, through Gx.
     fn augment(&mut self, z: [f64; 2], r: [f64; 2]) {
-        let (m, gz) = inverse_range_bearing(self.pose3(), z);
-        // theta and the bearing enter m only through theta + bearing, so d m / d theta is the
-        // bearing column of d m / d z.
-        let gx = [[1.0, 0.0, gz[0][1]], [0.0, 1.0, gz[1][1]]];
-        let n = self.dim();
-        let mut cross = [vec![0.0; n], vec![0.0; n]];
-        for (cr, gr) in cross.iter_mut().zip(&gx) {
-            for (c, &w) in gr.iter().enumerate() {
-                for (v, &pv) in cr.iter_mut().zip(&self.p[c * n..(c + 1) * n]) {
-                    *v += w * pv;
-                }
-            }
-        }
-        let [sr, sb] = r;
-        let rz = sandwich2(gz, [sr * sr, 0.0, sb * sb], [0.0; 3]);
-        let gpg = |r: usize, s: usize| (0..3).map(|c| cross[r][c] * gx[s][c]).sum::<f64>();
-        let ll = [gpg(0, 0) + rz[0], gpg(0, 1) + rz[1], gpg(1, 1) + rz[2]];
-        let n2 = n + 2;
-        let mut p = vec![0.0; n2 * n2];
-        for i in 0..n {
-            p[i * n2..i * n2 + n].copy_from_slice(&self.p[i * n..(i + 1) * n]);
-            p[i * n2 + n] = cross[0][i];
-            p[i * n2 + n + 1] = cross[1][i];
-        }
-        p[n * n2..n * n2 + n].copy_from_slice(&cross[0]);
-        p[(n + 1) * n2..(n + 1) * n2 + n].copy_from_slice(&cross[1]);
-        p[n * n2 + n] = ll[0];
-        p[n * n2 + n + 1] = ll[1];
-        p[(n + 1) * n2 + n] = ll[1];
-        p[(n + 1) * n2 + n + 1] = ll[2];
-        self.p = p;
-        self.x.extend_from_slice(&m);
+        joint::augment(&mut self.x, &mut self.p, z, r);
     }
 
     /// Marginalising a Gaussian is deleting its rows and columns.
@@ -258,10 +148,11 @@ impl GaussianMap for Dense {
 mod tests {
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
-    use bel_kernels::slam_model::{Motion, motion_step, range_bearing};
+    use bel_kernels::slam_model::{Motion, inverse_range_bearing, motion_step, range_bearing, wrap};
 
     use super::super::data::Observation;
     use super::super::filter::SlamFilter;
+    use super::super::joint::PARALLEL_DIM;
     use super::super::victoria;
     use super::*;
 

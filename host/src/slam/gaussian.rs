@@ -25,6 +25,9 @@ pub trait GaussianMap {
     fn landmark_hint(&self, j: usize) -> [f64; 2];
     /// The current mean of landmark `j` and the 5x5 covariance of (pose, landmark j).
     fn block(&mut self, j: usize) -> ([f64; 2], [[f64; 5]; 5]);
+    /// The current mean of landmark `j`, as [`GaussianMap::block`] gives it, without the
+    /// covariance.
+    fn landmark(&mut self, j: usize) -> [f64; 2];
     /// Moves the pose to `pose` with motion Jacobians `f` (pose) and `g` (controls) and control
     /// variances `q`. Returns false when the pose covariance is no longer valid.
     fn predict(&mut self, pose: [f64; 3], f: &[[f64; 3]; 3], g: &[[f64; 2]; 3], q: [f64; 2]) -> bool;
@@ -210,7 +213,7 @@ impl<M: GaussianMap> SlamFilter for GaussianSlam<M> {
             }
             let hint = self.map.landmark_hint(j);
             // Far beyond the view, a landmark's exact place cannot bring it into view.
-            let m = if dist2(hint, [pose[0], pose[1]]) > view * view { hint } else { self.map.block(j).0 };
+            let m = if dist2(hint, [pose[0], pose[1]]) > view * view { hint } else { self.map.landmark(j) };
             if let Some((z, _, _)) = range_bearing(pose, m) {
                 self.counts[j] = self.cfg.existence.unseen(&self.setup, z[0], z[1], self.counts[j]);
             }

@@ -6,6 +6,7 @@ pub mod ekf;
 pub mod fastslam;
 pub mod filter;
 pub mod gaussian;
+pub mod joint;
 pub mod map;
 pub mod metrics;
 pub mod run;

@@ -27,10 +27,11 @@
 
 pub mod linalg;
 
-use bel_kernels::slam_model::{Sym2, inverse_range_bearing, sandwich2, wrap};
+use bel_kernels::slam_model::{Sym2, wrap};
 
 use super::filter::{LandmarkEstimate, Setup};
 use super::gaussian::{EkfConfig, GaussianMap, GaussianSlam};
+use super::joint;
 use crate::runtime::{Result, invalid};
 use linalg::{mul, mutual_information, pick, pinv, transpose};
 
@@ -115,6 +116,13 @@ impl Cluster {
             nbrs: Vec::new(),
             stale: false,
         }
+    }
+
+    /// The regression coefficients of scalar rows `rows` on scalar rows `given` under this
+    /// marginal: Cov(rows, given) Cov(given)^+ (`rows.len()` x `given.len()`).
+    fn regression(&self, rows: &[usize], given: &[usize]) -> Vec<f64> {
+        let (n, d) = (self.n(), given.len());
+        mul(&pick(&self.cov, n, rows, given), &pinv(&pick(&self.cov, n, given, given), d), rows.len(), d, d)
     }
 
     fn without(&self, v: Var) -> Cluster {
@@ -252,7 +260,7 @@ impl ThinTree {
             let s = c.rows(&sep);
             let r: Vec<usize> = (0..n).filter(|i| !s.contains(i)).collect();
             let (ds, dr) = (s.len(), r.len());
-            let b = mul(&pick(&c.cov, n, &r, &s), &pinv(&pick(&c.cov, n, &s, &s), ds), dr, ds, ds);
+            let b = c.regression(&r, &s);
             let bt = transpose(&b, ds, dr);
             let cond: Vec<f64> = {
                 let red = mul(&b, &pick(&c.cov, n, &s, &r), dr, ds, dr);
@@ -358,15 +366,7 @@ impl ThinTree {
                 vec![0.0; rows_next.len() * 3]
             } else {
                 let rs = a.rows(&sep);
-                let ds = rs.len();
-                let gain = mul(
-                    &pick(&a.cov, a.n(), &rows_next, &rs),
-                    &pinv(&pick(&a.cov, a.n(), &rs, &rs), ds),
-                    rows_next.len(),
-                    ds,
-                    ds,
-                );
-                mul(&gain, &cross, rows_next.len(), ds, 3)
+                mul(&a.regression(&rows_next, &rs), &cross, rows_next.len(), rs.len(), 3)
             };
             sep = next;
         }
@@ -383,17 +383,8 @@ impl ThinTree {
         if sep.is_empty() {
             return vec![0.0; dim(v) * 3];
         }
-        let rs = last.rows(&sep);
-        let ds = rs.len();
-        let rv = last.rows(&[v]);
-        let gain = mul(
-            &pick(&last.cov, last.n(), &rv, &rs),
-            &pinv(&pick(&last.cov, last.n(), &rs, &rs), ds),
-            rv.len(),
-            ds,
-            ds,
-        );
-        mul(&gain, &cross, rv.len(), ds, 3)
+        let (rs, rv) = (last.rows(&sep), last.rows(&[v]));
+        mul(&last.regression(&rv, &rs), &cross, rv.len(), rs.len(), 3)
     }
 
     /// Adds the pose to every cluster of `path` after the first (the regression of the pose on
@@ -790,6 +781,18 @@ impl GaussianMap for ThinTree {
         (m, b)
     }
 
+    /// The same messages as [`GaussianMap::block`], so the same mean, without the path's
+    /// regressions.
+    fn landmark(&mut self, j: usize) -> [f64; 2] {
+        let v = self.landmarks[j];
+        let path = self.pose_path(v);
+        let last = self.c(*path.last().expect("non-empty"));
+        let rv = last.rows(&[v]);
+        let m = [last.mean[rv[0]], last.mean[rv[1]]];
+        self.hints[v] = m;
+        m
+    }
+
     fn predict(&mut self, pose: [f64; 3], f: &[[f64; 3]; 3], g: &[[f64; 2]; 3], q: [f64; 2]) -> bool {
         if self.holders[POSE].len() > 1 {
             let home = self.home;
@@ -798,38 +801,9 @@ impl GaussianMap for ThinTree {
         let home = self.holders[POSE][0];
         self.home = home;
         self.sync(home);
+        // The pose is the cluster's first variable, so the EKF's step applies as it is.
         let c = self.cm(home);
-        let n = c.n();
-        let p = &mut c.cov;
-        // The EKF's arithmetic on the cluster's rows (the pose is its first three).
-        let mut fp = [[0.0; 3]; 3];
-        for (i, row) in fp.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (0..3).map(|k| f[i][k] * p[k * n + j]).sum();
-            }
-        }
-        let mut pp = [[0.0; 3]; 3];
-        for (i, row) in pp.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (0..3).map(|k| fp[i][k] * f[j][k]).sum::<f64>()
-                    + (0..2).map(|k| g[i][k] * q[k] * g[j][k]).sum::<f64>();
-            }
-        }
-        for (i, row) in pp.iter().enumerate() {
-            for (j, v) in row.iter().enumerate() {
-                p[i * n + j] = 0.5 * (v + pp[j][i]);
-            }
-        }
-        for k in 3..n {
-            let col = [p[k], p[n + k], p[2 * n + k]];
-            for (r, fr) in f.iter().enumerate() {
-                let v = fr[0] * col[0] + fr[1] * col[1] + fr[2] * col[2];
-                p[r * n + k] = v;
-                p[k * n + r] = v;
-            }
-        }
-        c.mean[..3].copy_from_slice(&pose);
-        (0..3).all(|i| c.cov[i * n + i].is_finite() && c.cov[i * n + i] >= 0.0)
+        joint::predict(&mut c.mean, &mut c.cov, pose, f, g, q)
     }
 
     fn update(&mut self, j: usize, h: &[[f64; 5]; 2], nu: [f64; 2], s_inv: Sym2<f64>) -> Result<()> {
@@ -837,44 +811,11 @@ impl GaussianMap for ThinTree {
         let path = self.pose_path(v);
         let at = self.extend_pose(&path);
         self.sync(at);
-        let c = self.c(at);
-        let n = c.n();
-        let cols: Vec<usize> = c.rows(&[POSE]).into_iter().chain(c.rows(&[v])).collect();
-        let mut a = [vec![0.0; n], vec![0.0; n]];
-        for (ak, hk) in a.iter_mut().zip(h) {
-            for (&col, &w) in cols.iter().zip(hk) {
-                for (x, &pv) in ak.iter_mut().zip(&c.cov[col * n..(col + 1) * n]) {
-                    *x += w * pv;
-                }
-            }
-        }
-        let [a0, a1] = &a;
-        let [sxx, sxy, syy] = s_inv;
-        let reduction =
-            |i: usize, j: usize| sxx * (a0[i] * a0[j]) + sxy * (a0[i] * a1[j] + a1[i] * a0[j]) + syy * (a1[i] * a1[j]);
-        for i in 0..3 {
-            let old = c.cov[i * n + i];
-            let new = old - reduction(i, i);
-            if !(new.is_finite() && new >= -1e-9 * old) {
-                return Err(invalid(format!(
-                    "thin junction tree update with landmark {j} would make pose variance {i} {new:e} (was \
-                     {old:e}): the covariance has lost positive definiteness"
-                )));
-            }
-        }
-        let mut mean = c.mean.clone();
-        let mut cov = c.cov.clone();
-        for (i, xi) in mean.iter_mut().enumerate() {
-            *xi += (sxx * a0[i] + sxy * a1[i]) * nu[0] + (sxy * a0[i] + syy * a1[i]) * nu[1];
-        }
-        mean[2] = wrap(mean[2]);
-        for (i, row) in cov.chunks_mut(n).enumerate() {
-            for (k, pik) in row.iter_mut().enumerate() {
-                *pik -= reduction(i, k);
-            }
-        }
         let c = self.cm(at);
-        (c.mean, c.cov) = (mean, cov);
+        let cols: Vec<usize> = c.rows(&[POSE]).into_iter().chain(c.rows(&[v])).collect();
+        joint::update(&mut c.mean, &mut c.cov, &cols, h, nu, s_inv, || {
+            format!("thin junction tree update with landmark {j}")
+        })?;
         self.mark_neighbours_stale(at, usize::MAX);
         self.refresh_hints(at);
         self.home = at;
@@ -885,39 +826,10 @@ impl GaussianMap for ThinTree {
         let home = if self.holds(self.home, POSE) { self.home } else { self.holders[POSE][0] };
         self.sync(home);
         let v = self.holders.len();
-        let c = self.c(home);
-        let n = c.n();
-        let (m, gz) = inverse_range_bearing([c.mean[0], c.mean[1], c.mean[2]], z);
-        let gx = [[1.0, 0.0, gz[0][1]], [0.0, 1.0, gz[1][1]]];
-        let mut cross = [vec![0.0; n], vec![0.0; n]];
-        for (cr, gr) in cross.iter_mut().zip(&gx) {
-            for (col, &w) in gr.iter().enumerate() {
-                for (x, &pv) in cr.iter_mut().zip(&c.cov[col * n..(col + 1) * n]) {
-                    *x += w * pv;
-                }
-            }
-        }
-        let rz = sandwich2(gz, [r[0] * r[0], 0.0, r[1] * r[1]], [0.0; 3]);
-        let gpg = |a: usize, b: usize| (0..3).map(|k| cross[a][k] * gx[b][k]).sum::<f64>();
-        let ll = [gpg(0, 0) + rz[0], gpg(0, 1) + rz[1], gpg(1, 1) + rz[2]];
-        // The new variable has the largest number, so it goes last.
-        let n2 = n + 2;
-        let mut cov = vec![0.0; n2 * n2];
-        for i in 0..n {
-            cov[i * n2..i * n2 + n].copy_from_slice(&c.cov[i * n..(i + 1) * n]);
-            cov[i * n2 + n] = cross[0][i];
-            cov[i * n2 + n + 1] = cross[1][i];
-            cov[n * n2 + i] = cross[0][i];
-            cov[(n + 1) * n2 + i] = cross[1][i];
-        }
-        cov[n * n2 + n] = ll[0];
-        cov[n * n2 + n + 1] = ll[1];
-        cov[(n + 1) * n2 + n] = ll[1];
-        cov[(n + 1) * n2 + n + 1] = ll[2];
         let c = self.cm(home);
+        // The new variable has the largest number, so it goes last, where the EKF puts it.
+        let m = joint::augment(&mut c.mean, &mut c.cov, z, r);
         c.vars.push(v);
-        c.mean.extend_from_slice(&m);
-        c.cov = cov;
         self.holders.push(vec![home]);
         self.hints.push(m);
         self.landmarks.push(v);
