@@ -26,16 +26,36 @@ pub fn write(path: impl AsRef<Path>, mesh: &TriMesh, encoding: Encoding) -> Resu
     std::fs::write(path, to_bytes(mesh, encoding)).map_err(|e| GeometryError::io(path, e))
 }
 
+/// [`write`] with an RGB colour per vertex (`uchar red green blue`, which MeshLab, Blender and
+/// Open3D show). Errors when there is not one colour per vertex.
+pub fn write_coloured(path: impl AsRef<Path>, mesh: &TriMesh, colours: &[[u8; 3]], encoding: Encoding) -> Result<()> {
+    let path = path.as_ref();
+    if colours.len() != mesh.vertices.len() {
+        return Err(GeometryError::Degenerate(format!(
+            "{} colours for {} vertices",
+            colours.len(),
+            mesh.vertices.len()
+        )));
+    }
+    std::fs::write(path, encode(mesh, Some(colours), encoding)).map_err(|e| GeometryError::io(path, e))
+}
+
 /// Vertices as `float x y z`, faces as `list uchar int vertex_indices`: the layout most tools
 /// read.
 pub fn to_bytes(mesh: &TriMesh, encoding: Encoding) -> Vec<u8> {
+    encode(mesh, None, encoding)
+}
+
+fn encode(mesh: &TriMesh, colours: Option<&[[u8; 3]]>, encoding: Encoding) -> Vec<u8> {
     let format = match encoding {
         Encoding::Ascii => "ascii",
         Encoding::BinaryLittleEndian => "binary_little_endian",
     };
+    let colour_props =
+        if colours.is_some() { "property uchar red\nproperty uchar green\nproperty uchar blue\n" } else { "" };
     let mut out = format!(
         "ply\nformat {format} 1.0\ncomment written by bel-geometry\nelement vertex {}\nproperty float x\n\
-         property float y\nproperty float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+         property float y\nproperty float z\n{colour_props}element face {}\nproperty list uchar int vertex_indices\nend_header\n",
         mesh.vertices.len(),
         mesh.faces.len()
     )
@@ -44,9 +64,13 @@ pub fn to_bytes(mesh: &TriMesh, encoding: Encoding) -> Vec<u8> {
         Encoding::Ascii => {
             use std::fmt::Write;
             let mut s = String::new();
-            for v in &mesh.vertices {
+            for (i, v) in mesh.vertices.iter().enumerate() {
                 // `{}` on f32 prints the shortest string that reads back to the same bits.
-                let _ = writeln!(s, "{} {} {}", v.x, v.y, v.z);
+                let _ = write!(s, "{} {} {}", v.x, v.y, v.z);
+                if let Some(c) = colours {
+                    let _ = write!(s, " {} {} {}", c[i][0], c[i][1], c[i][2]);
+                }
+                s.push('\n');
             }
             for [a, b, c] in &mesh.faces {
                 let _ = writeln!(s, "3 {a} {b} {c}");
@@ -54,9 +78,12 @@ pub fn to_bytes(mesh: &TriMesh, encoding: Encoding) -> Vec<u8> {
             out.extend_from_slice(s.as_bytes());
         }
         Encoding::BinaryLittleEndian => {
-            for v in &mesh.vertices {
+            for (i, v) in mesh.vertices.iter().enumerate() {
                 for c in v.to_array() {
                     out.extend_from_slice(&c.to_le_bytes());
+                }
+                if let Some(c) = colours {
+                    out.extend_from_slice(&c[i]);
                 }
             }
             for f in &mesh.faces {
@@ -441,6 +468,23 @@ mod tests {
             let back = parse(&to_bytes(&m, enc), "mem.ply").unwrap();
             assert_eq!(back, m, "{enc:?}");
         }
+    }
+
+    /// A coloured file reads back to the same mesh (the colours are read past), in both
+    /// encodings, and names its colours in the header.
+    #[test]
+    fn coloured_files_round_trip() {
+        let m = sample();
+        let colours: Vec<[u8; 3]> = (0..m.vertices.len()).map(|i| [i as u8, 255 - i as u8, 7]).collect();
+        for enc in [Encoding::Ascii, Encoding::BinaryLittleEndian] {
+            let bytes = encode(&m, Some(&colours), enc);
+            assert!(String::from_utf8_lossy(&bytes).contains("property uchar red\nproperty uchar green"));
+            assert_eq!(parse(&bytes, "mem.ply").unwrap(), m, "{enc:?}");
+        }
+        let dir = std::env::temp_dir().join(format!("bel-ply-colour-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        assert!(write_coloured(dir.join("x.ply"), &m, &colours[1..], Encoding::Ascii).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

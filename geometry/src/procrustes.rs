@@ -32,26 +32,43 @@ pub fn rotation<const D: usize>(a: &[[f64; D]; D]) -> Result<[[f64; D]; D]> {
 }
 
 /// The rotation `R` and translation `t` minimising `sum |R p + t - q|^2` over the pairs
-/// `(p, q)` (Kabsch): `R` from the centred cross-covariance `sum (q - q̄)(p - p̄)^T`, then
-/// `t = q̄ - R p̄`. Fewer than `D` independent pairs leave the rotation underdetermined; it is
-/// still a rotation.
+/// `(p, q)` (Kabsch): [`fit_rigid_weighted`] with unit weights.
 pub fn fit_rigid<const D: usize>(pairs: &[([f64; D], [f64; D])]) -> Result<([[f64; D]; D], [f64; D])> {
-    if pairs.is_empty() {
-        return Err(GeometryError::Degenerate("a rigid fit needs at least one pair".into()));
-    }
-    let n = pairs.len() as f64;
+    fit_rigid_weighted(pairs.iter().map(|&(p, q)| (p, q, 1.0)))
+}
+
+/// The rotation `R` and translation `t` minimising `sum w |R p + t - q|^2` over the weighted
+/// pairs `(p, q, w)` (Kabsch/Horn with weights): `R` from the weighted centred
+/// cross-covariance `sum w (q - q̄)(p - p̄)^T`, then `t = q̄ - R p̄` with weighted means. Fewer
+/// than `D` independent pairs leave the rotation underdetermined; it is still a rotation.
+/// Errors when no pair has a positive weight or a weight is negative or not finite.
+pub fn fit_rigid_weighted<const D: usize>(
+    pairs: impl Iterator<Item = ([f64; D], [f64; D], f64)> + Clone,
+) -> Result<([[f64; D]; D], [f64; D])> {
+    let mut total = 0.0;
     let (mut cp, mut cq) = ([0.0; D], [0.0; D]);
-    for (p, q) in pairs {
+    for (p, q, w) in pairs.clone() {
+        if !(w >= 0.0 && w.is_finite()) {
+            return Err(GeometryError::Degenerate(format!("a rigid fit's weight is {w}")));
+        }
+        total += w;
         for i in 0..D {
-            cp[i] += p[i] / n;
-            cq[i] += q[i] / n;
+            cp[i] += w * p[i];
+            cq[i] += w * q[i];
         }
     }
+    if total <= 0.0 {
+        return Err(GeometryError::Degenerate("a rigid fit needs at least one pair of positive weight".into()));
+    }
+    for i in 0..D {
+        cp[i] /= total;
+        cq[i] /= total;
+    }
     let mut a = [[0.0; D]; D];
-    for (p, q) in pairs {
+    for (p, q, w) in pairs {
         for i in 0..D {
             for j in 0..D {
-                a[i][j] += (q[i] - cq[i]) * (p[j] - cp[j]);
+                a[i][j] += w * (q[i] - cq[i]) * (p[j] - cp[j]);
             }
         }
     }
@@ -93,5 +110,23 @@ mod tests {
         let det = glam::DMat3::from_cols_array_2d(&r).determinant();
         assert!((det - 1.0).abs() < 1e-12, "det {det}");
         assert!(fit_rigid::<3>(&[]).is_err());
+    }
+
+    /// Weights act as repeated pairs: weight 3 on a pair is the pair three times.
+    #[test]
+    fn a_weight_is_a_repeated_pair() {
+        let pts = [([0.0, 0.0], [0.1, 0.0]), ([1.0, 0.0], [1.0, 0.3]), ([0.0, 1.0], [-0.2, 0.9])];
+        let repeated: Vec<_> = [pts[0], pts[1], pts[1], pts[1], pts[2]].to_vec();
+        let (r1, t1) = fit_rigid(&repeated).unwrap();
+        let w = [1.0, 3.0, 1.0];
+        let (r2, t2) = fit_rigid_weighted(pts.iter().zip(w).map(|(&(p, q), w)| (p, q, w))).unwrap();
+        for i in 0..2 {
+            assert!((t1[i] - t2[i]).abs() < 1e-12);
+            for j in 0..2 {
+                assert!((r1[i][j] - r2[i][j]).abs() < 1e-12);
+            }
+        }
+        assert!(fit_rigid_weighted(pts.iter().map(|&(p, q)| (p, q, 0.0))).is_err());
+        assert!(fit_rigid_weighted(pts.iter().map(|&(p, q)| (p, q, -1.0))).is_err());
     }
 }

@@ -1,6 +1,7 @@
 //! bel's host side: the runtime that runs each kernel on the CPU twin or the GPU behind one
 //! call ([`runtime`]), the kernel operations algorithms use ([`ops`]), and the algorithms.
 
+pub mod articulate;
 pub mod dbn;
 pub mod diagnosis;
 pub mod ops;

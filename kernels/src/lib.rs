@@ -12,6 +12,7 @@ pub mod geodesic;
 pub mod logsumexp;
 pub mod loopy_bp;
 pub mod moments;
+pub mod part_cost;
 pub mod philox;
 pub mod resample;
 pub mod rng;
@@ -240,9 +241,34 @@ pub const GEODESIC: Kernel = Kernel {
     ],
 };
 
+pub const PART_COST: Kernel = Kernel {
+    name: "part_cost",
+    libraries: &[],
+    file: wgsl_file!("part_cost"),
+    entry_points: &["part_cost"],
+    slots: &[
+        slot(0, "params", Access::Uniform),
+        slot(1, "rest", Access::Read),
+        slot(2, "poses", Access::Read),
+        slot(3, "transforms", Access::Read),
+        slot(4, "costs", Access::ReadWrite),
+    ],
+};
+
 /// Every kernel, for the runtime's pipeline cache and the validation tests.
-pub const KERNELS: &[Kernel] =
-    &[RNG, GAUSS_LOGPDF, LOGSUMEXP, RESAMPLE, FASTSLAM, TABLE_OPS, MOMENTS, LOOPY_BP, CLOSEST_POINT, GEODESIC];
+pub const KERNELS: &[Kernel] = &[
+    RNG,
+    GAUSS_LOGPDF,
+    LOGSUMEXP,
+    RESAMPLE,
+    FASTSLAM,
+    TABLE_OPS,
+    MOMENTS,
+    LOOPY_BP,
+    CLOSEST_POINT,
+    GEODESIC,
+    PART_COST,
+];
 
 /// Every library file (validated on its own as well).
 pub const LIBRARIES: &[WgslFile] = &[PHILOX_WGSL, SLAM_MODEL_WGSL];

@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use std::mem::{offset_of, size_of};
 
 use bel_kernels::{
-    KERNELS, LIBRARIES, closest_point, fastslam, gauss_logpdf, geodesic, logsumexp, loopy_bp, moments, philox,
-    resample, rng, table_ops,
+    KERNELS, LIBRARIES, closest_point, fastslam, gauss_logpdf, geodesic, logsumexp, loopy_bp, moments, part_cost,
+    philox, resample, rng, table_ops,
 };
 
 /// (size, [(field, offset)]) of a Rust struct.
@@ -57,6 +57,8 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
     layout!(m, closest_point::BvhTriangle, "BvhTriangle" { v0, face, v1, pad0, v2, pad1 });
     layout!(m, closest_point::ClosestQuery, "ClosestQuery" { p, pad });
     layout!(m, closest_point::ClosestHit, "ClosestHit" { point, face, dist_sq, pad0, pad1, pad2 });
+    layout!(m, part_cost::PartCostParams, "PartCostParams" { vertices, parts, instances, pad });
+    layout!(m, part_cost::Rigid, "Rigid" { r0, r1, r2 });
     m
 }
 
@@ -203,6 +205,7 @@ fn constants_agree_across_the_two_sides() {
     assert_eq!(wgsl_integers(cp, "NO_FACE"), vec![i64::from(closest_point::NO_FACE)]);
     assert!(cp.contains(&format!("@workgroup_size({})", closest_point::WG)));
     assert!(cp.contains(&format!("var stack: array<u32, {}>;", closest_point::STACK)));
+    assert!(bel_kernels::PART_COST.file.source.contains(&format!("@workgroup_size({})", part_cost::WG)));
     let geo = bel_kernels::GEODESIC.file.source;
     assert!(geo.contains(&format!("@workgroup_size({})", geodesic::WG)));
 }

@@ -16,6 +16,7 @@ use bel::{Backend, Engine};
 
 use super::{CliError, CliResult, io_error};
 
+mod articulate;
 mod bp;
 mod closest;
 mod dbn;
@@ -61,6 +62,10 @@ enum BenchWhat {
     Geodesic(geodesic::GeodesicBenchArgs),
     /// One loopy-BP sweep against the number of labels, per backend.
     Bp(bp::BpBenchArgs),
+    /// Articulated models: reconstruction RMS against the number of parts on the cactus, the
+    /// finger and generated objects, the generator's label accuracy and joint errors, and
+    /// Dem Bones beside them (`--peer`).
+    Articulate(articulate::ArticulateBenchArgs),
 }
 
 #[derive(Args, Debug)]
@@ -229,6 +234,7 @@ pub fn run(args: BenchArgs) -> CliResult<()> {
         BenchWhat::Closest(a) => closest::run(a),
         BenchWhat::Geodesic(a) => geodesic::run(a),
         BenchWhat::Bp(a) => bp::run(a),
+        BenchWhat::Articulate(a) => articulate::run(a),
     }
 }
 

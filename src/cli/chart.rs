@@ -11,14 +11,22 @@ use super::{CliError, CliResult, io_error};
 
 const PANEL_WIDTH: u32 = 1200;
 const HEIGHT: u32 = 700;
-const COLORS: [RGBColor; 6] = [
+/// Tableau's ten colours, the figures' curves and the articulated parts alike; the first six
+/// in the order the curves have always used.
+pub const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(255, 127, 14),
     RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
 ];
+/// The curves cycle through the first six.
+const CURVE_COLOURS: usize = 6;
 
 /// One panel: axis names, whether x is drawn on a log scale (positive x only), and curves as
 /// a label with `(x, y)` points. Non-finite points are left out rather than drawn to the frame.
@@ -142,7 +150,7 @@ fn draw_panel(panel: &Panel, area: &DrawingArea<SVGBackend, plotters::coord::Shi
     }
     mesh.draw().map_err(draw_error)?;
     for (i, (label, curve)) in panel.curves.iter().enumerate() {
-        let color = COLORS[i % COLORS.len()];
+        let color = PALETTE[i % CURVE_COLOURS];
         chart
             .draw_series(LineSeries::new(points(curve), color.stroke_width(2)))
             .map_err(draw_error)?

@@ -1,5 +1,6 @@
 //! Subcommands and their shared options.
 
+mod articulate;
 mod bench;
 mod chart;
 mod convert;
@@ -88,6 +89,8 @@ pub enum Command {
     Infer(infer::InferArgs),
     /// Register a model mesh to a scan mesh (correlated correspondence, loopy BP)
     Register(register::RegisterArgs),
+    /// Rigid parts, their motions and the skeleton from meshes of one object in several poses
+    Articulate(articulate::ArticulateArgs),
     /// Filter a DBN observation sequence (exact, Boyen-Koller, particles); --figure: Boyen & Koller's Figure 1
     Track(track::TrackArgs),
     /// Sample DBN sequences, or cases of a Bayesian or CLG network, as CSV
@@ -116,6 +119,7 @@ pub fn run(cli: Cli) -> CliResult<()> {
         Command::Sample(a) => track::run_sample(a),
         Command::Learn(a) => track::run_learn(a),
         Command::Register(a) => register::run(a),
+        Command::Articulate(a) => articulate::run(a),
         Command::Figure(a) => figure::run(a),
         Command::Convert(a) => convert::run(a),
         Command::Completions { shell } => {

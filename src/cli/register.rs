@@ -86,7 +86,7 @@ const UNMATCHED: RGBColor = RGBColor(200, 200, 200);
 /// The two leading principal axes of a point cloud (power iteration on the covariance), each
 /// signed so the cloud's third moment along it is positive: a view that does not depend on the
 /// pose the points came in.
-fn principal_view(points: &[Vec3]) -> (Vec3, [Vec3; 2]) {
+pub(super) fn principal_view(points: &[Vec3]) -> (Vec3, [Vec3; 2]) {
     let n = points.len().max(1) as f32;
     let c = points.iter().copied().sum::<Vec3>() / n;
     let mut cov = glam::Mat3::ZERO;

@@ -8,6 +8,7 @@ mod geodesic;
 mod loopy_bp;
 mod moments;
 mod moments_batch;
+mod part_cost;
 mod resample;
 mod rng;
 mod table_ops;
