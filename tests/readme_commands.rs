@@ -5,7 +5,7 @@
 //!
 //! Synopses run without their `[optional]` parts; lines that still hold `a|b` alternatives,
 //! `...` or `<placeholders>` are skipped. Long jobs are shrunk, never skipped: SLAM runs stop after 50
-//! scans, EM after 2 iterations, sampled data sets are smaller, and benchmarks and figures are
+//! scans, maps of logs after 100 scans, EM after 2 iterations, sampled data sets are smaller, and benchmarks and figures are
 //! only parsed (`--help` after their arguments, which still rejects an unknown flag or a bad
 //! value): they take minutes each and have tests of their own.
 
@@ -96,6 +96,7 @@ fn shrink(mut args: Vec<String>) -> Vec<String> {
         "bench" | "figure" | "register" => args.push("--help".into()),
         "slam" => set(&mut args, "--scans", "50"),
         "learn" => set(&mut args, "--iterations", "2"),
+        "map" if !args.iter().any(|a| a.starts_with("sim:")) => set(&mut args, "--scans", "100"),
         "sample" if args.iter().any(|a| a == "--cases") => set(&mut args, "--cases", "200"),
         "sample" if args.iter().any(|a| a == "--sequences") => set(&mut args, "--sequences", "3"),
         "track" if args.iter().any(|a| a == "--figure") => set(&mut args, "--steps", "100"),

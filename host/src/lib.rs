@@ -4,6 +4,7 @@
 pub mod articulate;
 pub mod dbn;
 pub mod diagnosis;
+pub mod objectmap;
 pub mod ops;
 pub mod pgm;
 pub mod quadrature;

@@ -16,6 +16,7 @@ pub mod part_cost;
 pub mod philox;
 pub mod resample;
 pub mod rng;
+pub mod segment_assign;
 pub mod slam_model;
 pub mod table_ops;
 
@@ -255,6 +256,19 @@ pub const PART_COST: Kernel = Kernel {
     ],
 };
 
+pub const SEGMENT_ASSIGN: Kernel = Kernel {
+    name: "segment_assign",
+    libraries: &[],
+    file: wgsl_file!("segment_assign"),
+    entry_points: &["segment_assign"],
+    slots: &[
+        slot(0, "params", Access::Uniform),
+        slot(1, "points", Access::Read),
+        slot(2, "segments", Access::Read),
+        slot(3, "assignments", Access::ReadWrite),
+    ],
+};
+
 /// Every kernel, for the runtime's pipeline cache and the validation tests.
 pub const KERNELS: &[Kernel] = &[
     RNG,
@@ -268,6 +282,7 @@ pub const KERNELS: &[Kernel] = &[
     CLOSEST_POINT,
     GEODESIC,
     PART_COST,
+    SEGMENT_ASSIGN,
 ];
 
 /// Every library file (validated on its own as well).

@@ -7,7 +7,7 @@ use std::mem::{offset_of, size_of};
 
 use bel_kernels::{
     KERNELS, LIBRARIES, closest_point, fastslam, gauss_logpdf, geodesic, logsumexp, loopy_bp, moments, part_cost,
-    philox, resample, rng, table_ops,
+    philox, resample, rng, segment_assign, table_ops,
 };
 
 /// (size, [(field, offset)]) of a Rust struct.
@@ -59,6 +59,8 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
     layout!(m, closest_point::ClosestHit, "ClosestHit" { point, face, dist_sq, pad0, pad1, pad2 });
     layout!(m, part_cost::PartCostParams, "PartCostParams" { vertices, parts, instances, pad });
     layout!(m, part_cost::Rigid, "Rigid" { r0, r1, r2 });
+    layout!(m, segment_assign::AssignParams, "AssignParams" { points, segments, inv_two_var, log_clutter });
+    layout!(m, segment_assign::Assignment, "Assignment" { segment, resp, dist_sq, pad });
     m
 }
 
@@ -206,6 +208,9 @@ fn constants_agree_across_the_two_sides() {
     assert!(cp.contains(&format!("@workgroup_size({})", closest_point::WG)));
     assert!(cp.contains(&format!("var stack: array<u32, {}>;", closest_point::STACK)));
     assert!(bel_kernels::PART_COST.file.source.contains(&format!("@workgroup_size({})", part_cost::WG)));
+    let sa = bel_kernels::SEGMENT_ASSIGN.file.source;
+    assert!(sa.contains(&format!("@workgroup_size({})", segment_assign::WG)));
+    assert_eq!(wgsl_integers(sa, "NONE"), vec![i64::from(segment_assign::NONE)]);
     let geo = bel_kernels::GEODESIC.file.source;
     assert!(geo.contains(&format!("@workgroup_size({})", geodesic::WG)));
 }

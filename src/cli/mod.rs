@@ -11,6 +11,7 @@ mod figure_registration;
 mod hybrid;
 mod infer;
 mod info;
+mod map;
 mod network_data;
 mod paths;
 mod plot;
@@ -91,6 +92,8 @@ pub enum Command {
     Register(register::RegisterArgs),
     /// Rigid parts, their motions and the skeleton from meshes of one object in several poses
     Articulate(articulate::ArticulateArgs),
+    /// An object map of walls and doors from 2-D laser scans (CARMEN logs or the office simulator)
+    Map(map::MapArgs),
     /// Filter a DBN observation sequence (exact, Boyen-Koller, particles); --figure: Boyen & Koller's Figure 1
     Track(track::TrackArgs),
     /// Sample DBN sequences, or cases of a Bayesian or CLG network, as CSV
@@ -120,6 +123,7 @@ pub fn run(cli: Cli) -> CliResult<()> {
         Command::Learn(a) => track::run_learn(a),
         Command::Register(a) => register::run(a),
         Command::Articulate(a) => articulate::run(a),
+        Command::Map(a) => map::run(a),
         Command::Figure(a) => figure::run(a),
         Command::Convert(a) => convert::run(a),
         Command::Completions { shell } => {

@@ -11,6 +11,7 @@ mod moments_batch;
 mod part_cost;
 mod resample;
 mod rng;
+mod segment_assign;
 mod table_ops;
 mod weights;
 
