@@ -1,5 +1,5 @@
-//! Object maps of walls and doors (`bel_host::objectmap`): the E-step kernel is the same on
-//! the GPU as on the CPU twin and equals the mixture it stands for; on the seeded office the map
+//! Object maps of walls and doors (`bel_host::objectmap`): the E-step and beam-pass kernels
+//! are the same on the GPU as on their CPU twins and equal what they stand for; on the seeded office the map
 //! finds walls and the doors that moved, and the appearance feature finds doors that never
 //! moved; the bundled CARMEN log maps; bad input is refused; `bel map` writes its files.
 
@@ -73,6 +73,81 @@ fn the_e_step_is_the_mixture_and_the_same_on_the_gpu() {
     assert!(Engine::cpu().segment_assign(&bad, &segments, sigma, log_clutter).is_err());
 }
 
+/// Seeded beams and segments in a 20 m square: the twin's counts equal a direct f64 count of
+/// the beams seeing through each bin (up to crossings within rounding of an edge), and the GPU's
+/// equal the twin's, in windows too.
+#[test]
+fn the_beam_pass_counts_beams_through_segments_and_is_the_same_on_the_gpu() {
+    use bel_kernels::beam_pass::{Beam, PassSegment};
+    let u = common::uniforms(9, 4 * 20_000 + 4 * 200);
+    let visits = 3;
+    let beams: Vec<Beam> = u[..80_000]
+        .chunks(4)
+        .enumerate()
+        .map(|(i, c)| {
+            let a = std::f32::consts::TAU * c[2];
+            Beam {
+                origin: [20.0 * c[0] - 10.0, 20.0 * c[1] - 10.0],
+                dir: [a.cos(), a.sin()],
+                range: 12.0 * c[3],
+                visit: (i % visits) as u32,
+                pad0: 0,
+                pad1: 0,
+            }
+        })
+        .collect();
+    let mut offset = 0;
+    let segments: Vec<PassSegment> = u[80_000..]
+        .chunks(4)
+        .map(|c| {
+            let (x, y, a, l) = (20.0 * c[0] - 10.0, 20.0 * c[1] - 10.0, std::f32::consts::TAU * c[2], 0.3 + 3.0 * c[3]);
+            let bins = (l / 0.05).ceil() as u32;
+            let s = PassSegment { a: [x, y], b: [x + l * a.cos(), y + l * a.sin()], offset, bins, pad0: 0, pad1: 0 };
+            offset += visits as u32 * bins;
+            s
+        })
+        .collect();
+    let margin = 0.1;
+    let cpu = Engine::cpu().beam_passes(&beams, &segments, visits, offset as usize, margin).unwrap();
+    // f64 reference: a beam sees through a segment when it crosses it and ends past it.
+    let (mut expected, mut close) = (0u64, 0u64);
+    for b in &beams {
+        for s in &segments {
+            let (o, d) = (
+                glam::DVec2::new(b.origin[0].into(), b.origin[1].into()),
+                glam::DVec2::new(b.dir[0].into(), b.dir[1].into()),
+            );
+            let (a, e) =
+                (glam::DVec2::new(s.a[0].into(), s.a[1].into()), glam::DVec2::new(s.b[0].into(), s.b[1].into()));
+            if let Some((t, u)) = bel_host::objectmap::ray_segment(o, d, a, e) {
+                let sees = t > 0.0 && t + f64::from(margin) < f64::from(b.range) && (0.0..1.0).contains(&u);
+                expected += u64::from(sees);
+                close += u64::from(
+                    (t + f64::from(margin) - f64::from(b.range)).abs() < 1e-4
+                        || u.abs() < 1e-5
+                        || (u - 1.0).abs() < 1e-5,
+                );
+            }
+        }
+    }
+    let total: u64 = cpu.iter().map(|&c| u64::from(c)).sum();
+    assert!(expected > 1000, "only {expected} crossings: the test does not test");
+    assert!(total.abs_diff(expected) <= close, "twin {total} vs f64 {expected} ({close} near an edge)");
+    // 128 KiB bindings: the 640 KB of beams run in windows, the 88 KB of counts fit; the
+    // constrained engine's 64 KiB cannot hold the counts and says so.
+    let windows = common::gpu_with(bel::GpuOptions { max_binding_bytes: Some(1 << 17), ..bel::GpuOptions::default() });
+    let too_small =
+        common::gpu_constrained().beam_passes(&beams, &segments, visits, offset as usize, margin).unwrap_err();
+    assert!(too_small.to_string().contains("beam-pass counts"), "{too_small}");
+    for (engine, what) in [(common::gpu(), "default"), (&windows, "windows")] {
+        let gpu = engine.beam_passes(&beams, &segments, visits, offset as usize, margin).unwrap();
+        let differ = cpu.iter().zip(&gpu).filter(|(c, g)| c != g).count();
+        assert!(differ * 1000 <= cpu.len(), "{what}: {differ} of {} counts differ", cpu.len());
+    }
+    assert!(Engine::cpu().beam_passes(&beams, &segments, visits, offset as usize - 1, margin).is_err());
+    assert!(Engine::cpu().beam_passes(&beams, &segments, 2, offset as usize, margin).is_err());
+}
+
 /// On seeded offices: walls found and right, the doors that moved found by their motion, and
 /// the doors that never moved found through their colour and width, not without the colour.
 #[test]
@@ -111,6 +186,23 @@ fn the_office_map_finds_walls_and_doors() {
         "never-moved doors: {never_with} with colour, {never_without} without"
     );
     assert!(doors_p / n >= 0.75, "door precision {}", doors_p / n);
+}
+
+/// A whole map on the GPU (both kernels there) is the CPU's: the same segments and doors.
+#[test]
+fn a_map_on_the_gpu_is_the_cpu_map() {
+    let office = simulate(1, &OfficeParams::default()).unwrap();
+    let cpu = build(&Engine::cpu(), &office.observations, &MapParams::default()).unwrap();
+    let gpu = build(common::gpu(), &office.observations, &MapParams::default()).unwrap();
+    assert_eq!(cpu.segments.len(), gpu.segments.len());
+    assert_eq!(cpu.doors.len(), gpu.doors.len());
+    for (c, g) in cpu.segments.iter().zip(&gpu.segments) {
+        assert_eq!(c.class, g.class);
+        assert!((c.a - g.a).length() < 1e-3 && (c.b - g.b).length() < 1e-3, "{c:?} vs {g:?}");
+    }
+    for (c, g) in cpu.doors.iter().zip(&gpu.doors) {
+        assert!((c.hinge - g.hinge).length() < 1e-3 && (c.width - g.width).abs() < 1e-3 && c.moved == g.moved);
+    }
 }
 
 #[test]

@@ -5,6 +5,7 @@
 //! [`KERNELS`] is the table the runtime compiles from and the tests validate: a kernel's source
 //! is its library files (functions only) followed by its own file.
 
+pub mod beam_pass;
 pub mod closest_point;
 pub mod fastslam;
 pub mod gauss_logpdf;
@@ -269,6 +270,19 @@ pub const SEGMENT_ASSIGN: Kernel = Kernel {
     ],
 };
 
+pub const BEAM_PASS: Kernel = Kernel {
+    name: "beam_pass",
+    libraries: &[],
+    file: wgsl_file!("beam_pass"),
+    entry_points: &["beam_pass"],
+    slots: &[
+        slot(0, "params", Access::Uniform),
+        slot(1, "beams", Access::Read),
+        slot(2, "segments", Access::Read),
+        slot(3, "passes", Access::ReadWrite),
+    ],
+};
+
 /// Every kernel, for the runtime's pipeline cache and the validation tests.
 pub const KERNELS: &[Kernel] = &[
     RNG,
@@ -283,6 +297,7 @@ pub const KERNELS: &[Kernel] = &[
     GEODESIC,
     PART_COST,
     SEGMENT_ASSIGN,
+    BEAM_PASS,
 ];
 
 /// Every library file (validated on its own as well).

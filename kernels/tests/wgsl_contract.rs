@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use std::mem::{offset_of, size_of};
 
 use bel_kernels::{
-    KERNELS, LIBRARIES, closest_point, fastslam, gauss_logpdf, geodesic, logsumexp, loopy_bp, moments, part_cost,
-    philox, resample, rng, segment_assign, table_ops,
+    KERNELS, LIBRARIES, beam_pass, closest_point, fastslam, gauss_logpdf, geodesic, logsumexp, loopy_bp, moments,
+    part_cost, philox, resample, rng, segment_assign, table_ops,
 };
 
 /// (size, [(field, offset)]) of a Rust struct.
@@ -61,6 +61,9 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
     layout!(m, part_cost::Rigid, "Rigid" { r0, r1, r2 });
     layout!(m, segment_assign::AssignParams, "AssignParams" { points, segments, inv_two_var, log_clutter });
     layout!(m, segment_assign::Assignment, "Assignment" { segment, resp, dist_sq, pad });
+    layout!(m, beam_pass::PassParams, "PassParams" { beams, segments, margin, pad });
+    layout!(m, beam_pass::Beam, "Beam" { origin, dir, range, visit, pad0, pad1 });
+    layout!(m, beam_pass::PassSegment, "PassSegment" { a, b, offset, bins, pad0, pad1 });
     m
 }
 
@@ -208,6 +211,7 @@ fn constants_agree_across_the_two_sides() {
     assert!(cp.contains(&format!("@workgroup_size({})", closest_point::WG)));
     assert!(cp.contains(&format!("var stack: array<u32, {}>;", closest_point::STACK)));
     assert!(bel_kernels::PART_COST.file.source.contains(&format!("@workgroup_size({})", part_cost::WG)));
+    assert!(bel_kernels::BEAM_PASS.file.source.contains(&format!("@workgroup_size({})", beam_pass::WG)));
     let sa = bel_kernels::SEGMENT_ASSIGN.file.source;
     assert!(sa.contains(&format!("@workgroup_size({})", segment_assign::WG)));
     assert_eq!(wgsl_integers(sa, "NONE"), vec![i64::from(segment_assign::NONE)]);

@@ -2,8 +2,8 @@
 //! where the visits or the colours disagree, doors from pieces that come and go around a
 //! hinge, and EM over the class of the static pieces.
 
+use bel_kernels::beam_pass::{Beam, PassSegment};
 use glam::DVec2;
-use rayon::prelude::*;
 
 use super::{Class, Door, MapParams, MapSegment, ObjectMap, Observations, Point};
 use crate::runtime::{Engine, Result, invalid};
@@ -243,8 +243,17 @@ struct Profile {
 }
 
 /// Profiles of every line over the visits: the assigned returns binned along it, and every
-/// beam of a visit that crossed it and ended beyond it (the line was not there then).
-fn profiles(obs: &Observations, points: &[Point], lines: &[Line], assign: &[(u32, f32)], sigma: f64) -> Vec<Profile> {
+/// beam of a visit that crossed it and ended beyond it (the line was not there then), counted
+/// by the `beam_pass` kernel.
+fn profiles(
+    engine: &Engine,
+    obs: &Observations,
+    points: &[Point],
+    centre: DVec2,
+    lines: &[Line],
+    assign: &[(u32, f32)],
+    sigma: f64,
+) -> Result<Vec<Profile>> {
     let visits = obs.visits();
     let bins: Vec<usize> = lines.iter().map(|l| ((l.len() / BIN).ceil() as usize).max(1)).collect();
     let mut prof: Vec<Profile> = bins
@@ -269,32 +278,46 @@ fn profiles(obs: &Observations, points: &[Point], lines: &[Line], assign: &[(u32
             pr.colour_n[b] += 1;
         }
     }
-    // Beams through each line: per line, in parallel, over every beam of every scan.
-    let margin = 3.0 * sigma + 0.05;
-    let passes: Vec<Vec<Vec<u32>>> = lines
-        .par_iter()
+    // Beams through each line: the beam_pass kernel, every beam against every line, in
+    // coordinates centred on the points (f32 on the GPU).
+    let f = |p: DVec2| [(p.x - centre.x) as f32, (p.y - centre.y) as f32];
+    let mut offset = 0u32;
+    let segs: Vec<PassSegment> = lines
+        .iter()
         .zip(&bins)
         .map(|(l, &n)| {
-            let mut out = vec![vec![0u32; n]; visits];
-            for s in &obs.scans {
-                let o = DVec2::new(s.pose[0], s.pose[1]);
-                for (b, &r) in s.ranges.iter().enumerate() {
-                    let a = obs.beam_angle(s, b);
-                    let Some((t, u)) = super::ray_segment(o, DVec2::new(a.cos(), a.sin()), l.a, l.b) else {
-                        continue;
-                    };
-                    if t > 0.0 && t + margin < r.min(obs.max_range) && (0.0..1.0).contains(&u) {
-                        out[s.visit][((u * n as f64) as usize).min(n - 1)] += 1;
-                    }
-                }
-            }
-            out
+            let s = PassSegment { a: f(l.a), b: f(l.b), offset, bins: n as u32, pad0: 0, pad1: 0 };
+            offset += (visits * n) as u32;
+            s
         })
         .collect();
-    for (pr, ps) in prof.iter_mut().zip(passes) {
-        pr.passes = ps;
+    let beams: Vec<Beam> = obs
+        .scans
+        .iter()
+        .flat_map(|s| {
+            let o = f(DVec2::new(s.pose[0], s.pose[1]));
+            s.ranges.iter().enumerate().map(move |(b, &r)| {
+                let a = obs.beam_angle(s, b);
+                Beam {
+                    origin: o,
+                    dir: [a.cos() as f32, a.sin() as f32],
+                    range: r.min(obs.max_range) as f32,
+                    visit: s.visit as u32,
+                    pad0: 0,
+                    pad1: 0,
+                }
+            })
+        })
+        .collect();
+    let margin = (3.0 * sigma + 0.05) as f32;
+    let passes = engine.beam_passes(&beams, &segs, visits, offset as usize, margin)?;
+    for (pr, (seg, &n)) in prof.iter_mut().zip(segs.iter().zip(&bins)) {
+        for v in 0..visits {
+            let start = seg.offset as usize + v * n;
+            pr.passes[v].copy_from_slice(&passes[start..start + n]);
+        }
     }
-    prof
+    Ok(prof)
 }
 
 /// A piece of a line with what each visit saw there (`Some(true)`: present).
@@ -666,7 +689,7 @@ pub fn build(engine: &Engine, obs: &Observations, params: &MapParams) -> Result<
         }
     }
     let appearance = params.appearance && obs.has_colour();
-    let prof = profiles(obs, &points, &lines, &assign, sigma);
+    let prof = profiles(engine, obs, &points, centre, &lines, &assign, sigma)?;
     let all: Vec<Piece> = lines.iter().zip(&prof).flat_map(|(l, pr)| pieces(l, pr, appearance)).collect();
     let visits = obs.visits();
     let (mut found, used) = doors(&all, visits);

@@ -1,6 +1,7 @@
 //! Kernel operations on an [`Engine`](crate::Engine): slices in, vectors out, the same result
 //! (within each kernel's documented tolerance) on either backend.
 
+mod beam_pass;
 mod closest;
 mod fastslam;
 mod gauss;
