@@ -4,6 +4,7 @@
 
 pub use bel_geometry as geometry;
 pub use bel_host::{
-    Backend, BelError, Engine, GpuOptions, Result, dbn, diagnosis, ops, pgm, quadrature, registration, runtime, slam,
+    Backend, BelError, Engine, GpuOptions, Result, articulate, dbn, diagnosis, objectmap, ops, pgm, quadrature,
+    registration, runtime, slam,
 };
 pub use bel_kernels as kernels;

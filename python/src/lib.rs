@@ -578,6 +578,122 @@ fn register<'py>(
     Ok(d)
 }
 
+/// An articulated model from meshes of one object in several poses (PLY, OBJ or OFF; the first
+/// the rest pose, vertex i the same point in each), as `bel articulate` fits it; `parts` given,
+/// or chosen by the penalised score. Returns `labels` `[vertices]` (the part of each),
+/// `rotations` `[parts, meshes, 3, 3]` and `translations` `[parts, meshes, 3]` (each part's
+/// motion from the rest pose to each mesh), `joints` (a list of dicts: `parts`, `point`,
+/// `contacts`, `movement`), `rms` `[meshes]` and `parts`.
+#[pyfunction]
+#[pyo3(signature = (meshes, *, parts=None, backend=None))]
+fn articulate<'py>(
+    py: Python<'py>,
+    meshes: Vec<String>,
+    parts: Option<usize>,
+    backend: Option<&str>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use bel::articulate::{ArticulateParams, articulate};
+    let engine = engine(backend)?;
+    let m = py
+        .detach(|| {
+            let read =
+                |p: &String| bel::geometry::read_mesh(p).map_err(|e| bel::BelError::InvalidInput(format!("{p}: {e}")));
+            let meshes = meshes.iter().map(read).collect::<bel::Result<Vec<_>>>()?;
+            articulate(&engine, &meshes, &ArticulateParams { parts, ..ArticulateParams::default() })
+        })
+        .map_err(fail)?;
+    let (k, n) = (m.parts(), m.rms.len());
+    let d = PyDict::new(py);
+    d.set_item("labels", PyArray1::from_vec(py, m.labels.iter().map(|&l| i64::from(l)).collect()))?;
+    let rot: Vec<f64> = m.motions.iter().flatten().flat_map(|x| x.rotation.into_iter().flatten()).collect();
+    d.set_item("rotations", PyArray1::from_vec(py, rot).reshape([k, n, 3, 3])?)?;
+    let tr: Vec<f64> = m.motions.iter().flatten().flat_map(|x| x.translation).collect();
+    d.set_item("translations", PyArray1::from_vec(py, tr).reshape([k, n, 3])?)?;
+    let joints = pyo3::types::PyList::empty(py);
+    for j in &m.joints {
+        let jd = PyDict::new(py);
+        jd.set_item("parts", (j.parts[0], j.parts[1]))?;
+        jd.set_item("point", PyArray1::from_vec(py, j.point.to_vec()))?;
+        jd.set_item("contacts", j.contacts)?;
+        jd.set_item("movement", j.movement)?;
+        joints.append(jd)?;
+    }
+    d.set_item("joints", joints)?;
+    d.set_item("rms", PyArray1::from_vec(py, m.rms.clone()))?;
+    d.set_item("parts", k)?;
+    Ok(d)
+}
+
+/// An object map of walls and doors, as `bel map` builds it: `inputs` is `["sim:SEED"]` (the
+/// office simulator) or CARMEN logs (`.log`/`.log.gz`, one visit each). Returns `segments`
+/// `[segments, 4]` (x1, y1, x2, y2), `classes` (`"wall"` or `"door"` per segment),
+/// `probabilities` `[segments]`, `doors` (a list of dicts: `hinge`, `width`, `moved`,
+/// `angles` per visit, None where unseen), `rms` and, for the simulator, `score` (the dict of
+/// precision and recall `bel map` writes).
+#[pyfunction]
+#[pyo3(signature = (inputs, *, appearance=true, backend=None))]
+fn object_map<'py>(
+    py: Python<'py>,
+    inputs: Vec<String>,
+    appearance: bool,
+    backend: Option<&str>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use bel::objectmap::{Class, MapParams, Observations, build, carmen, score, sim};
+    let engine = engine(backend)?;
+    let (map, scored) = py
+        .detach(|| {
+            let params = MapParams { appearance, ..MapParams::default() };
+            match inputs.as_slice() {
+                [one] if one.starts_with("sim:") => {
+                    let seed: u64 = one[4..]
+                        .parse()
+                        .map_err(|_| bel::BelError::InvalidInput(format!("{one}: the seed is not a whole number")))?;
+                    let office = sim::simulate(seed, &sim::OfficeParams::default())?;
+                    let map = build(&engine, &office.observations, &params)?;
+                    let s = score::score(&map, &office);
+                    Ok::<_, bel::BelError>((map, Some(s)))
+                }
+                _ => {
+                    let logs = inputs
+                        .iter()
+                        .enumerate()
+                        .map(|(v, p)| carmen::read(Path::new(p), v))
+                        .collect::<bel::Result<Vec<_>>>()?;
+                    Ok((build(&engine, &Observations::concat(logs)?, &params)?, None))
+                }
+            }
+        })
+        .map_err(fail)?;
+    let d = PyDict::new(py);
+    let rows: Vec<Vec<f64>> = map.segments.iter().map(|s| vec![s.a.x, s.a.y, s.b.x, s.b.y]).collect();
+    d.set_item("segments", rows_array(py, &rows)?)?;
+    let classes: Vec<&str> =
+        map.segments.iter().map(|s| if s.class == Class::Wall { "wall" } else { "door" }).collect();
+    d.set_item("classes", classes)?;
+    d.set_item("probabilities", PyArray1::from_vec(py, map.segments.iter().map(|s| s.probability).collect()))?;
+    let doors = pyo3::types::PyList::empty(py);
+    for door in &map.doors {
+        let dd = PyDict::new(py);
+        dd.set_item("hinge", (door.hinge.x, door.hinge.y))?;
+        dd.set_item("width", door.width)?;
+        dd.set_item("moved", door.moved)?;
+        dd.set_item("angles", door.angles.clone())?;
+        doors.append(dd)?;
+    }
+    d.set_item("doors", doors)?;
+    d.set_item("rms", map.rms)?;
+    if let Some(s) = scored {
+        let sd = PyDict::new(py);
+        sd.set_item("wall_precision", s.wall_precision)?;
+        sd.set_item("wall_recall", s.wall_recall)?;
+        sd.set_item("door_precision", s.door_precision)?;
+        sd.set_item("door_recall_moved", s.door_recall_moved)?;
+        sd.set_item("door_recall_never_moved", s.door_recall_never_moved)?;
+        d.set_item("score", sd)?;
+    }
+    Ok(d)
+}
+
 /// A SLAM run: `dataset` is `victoria-park` (the bundled data), `sim:SEED`,
 /// `world:DIFFICULTY:SEED` or a folder in the Victoria Park CSV layout; `algo` `fastslam2`,
 /// `fastslam1` or `ekf`. Returns `trajectory` `[poses, 4]` (t, x, y, heading), `landmarks`
@@ -641,6 +757,8 @@ fn _bel(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(learn, m)?)?;
     m.add_function(wrap_pyfunction!(register, m)?)?;
     m.add_function(wrap_pyfunction!(slam, m)?)?;
+    m.add_function(wrap_pyfunction!(articulate, m)?)?;
+    m.add_function(wrap_pyfunction!(object_map, m)?)?;
     m.add_function(wrap_pyfunction!(quadrature, m)?)?;
     Ok(())
 }

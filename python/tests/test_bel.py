@@ -239,3 +239,30 @@ def test_network_sample_equals_the_cli_and_learn_recovers_the_tables(tmp_path):
         net.learn(data[:, :3])
     with pytest.raises(bel.BelError):
         bel.Network(str(NETS / "clg" / "incinerator.json")).sample(3)
+
+
+def test_articulate_finds_the_fingers_parts_and_refuses_one_mesh():
+    d = str(ROOT / "data" / "registration" / "meshes" / "finger") + "/"
+    r = bel.articulate([d + "finger0.ply", d + "finger1.ply", d + "finger_var.ply"], parts=4, backend="cpu")
+    assert r["parts"] == 4 and r["labels"].shape == (2046,) and set(r["labels"]) == {0, 1, 2, 3}
+    assert r["rotations"].shape == (4, 3, 3, 3) and r["translations"].shape == (4, 3, 3)
+    # Each motion is a rotation, the rest pose's the identity.
+    for p in range(4):
+        for i in range(3):
+            rot = r["rotations"][p, i]
+            assert np.allclose(rot @ rot.T, np.eye(3), atol=1e-9) and np.linalg.det(rot) > 0
+        assert np.allclose(r["rotations"][p, 0], np.eye(3))
+    assert r["rms"][0] == 0.0 and r["rms"][1] < 0.01 and len(r["joints"]) >= 3
+    with pytest.raises(bel.BelError, match="at least 2 meshes"):
+        bel.articulate([d + "finger0.ply"])
+
+
+def test_object_map_of_the_office_finds_doors_that_moved():
+    r = bel.object_map(["sim:2"], backend="cpu")
+    assert r["segments"].shape[1] == 4 and len(r["classes"]) == r["segments"].shape[0]
+    assert r["score"]["door_recall_moved"] >= 0.8 and r["score"]["wall_precision"] >= 0.8
+    assert any(d["moved"] for d in r["doors"])
+    plain = bel.object_map(["sim:2"], appearance=False, backend="cpu")
+    assert plain["score"]["door_recall_never_moved"] < r["score"]["door_recall_never_moved"]
+    with pytest.raises(bel.BelError, match="seed"):
+        bel.object_map(["sim:x"])

@@ -103,6 +103,19 @@ def register(
     ``[model vertices, 3]``, ``completed`` and ``completed_faces``, ``energy``,
     ``bp_iterations``."""
 
+def articulate(
+    meshes: list[str], *, parts: Optional[int] = None, backend: Optional[str] = None
+) -> dict[str, Any]:
+    """An articulated model from meshes of one object in several poses (the first the rest pose,
+    vertex i the same point in each): ``labels`` ``[vertices]``, ``rotations``
+    ``[parts, meshes, 3, 3]``, ``translations`` ``[parts, meshes, 3]``, ``joints`` (dicts:
+    ``parts``, ``point``, ``contacts``, ``movement``), ``rms`` ``[meshes]``, ``parts``."""
+
+def object_map(inputs: list[str], *, appearance: bool = True, backend: Optional[str] = None) -> dict[str, Any]:
+    """An object map of walls and doors from ``["sim:SEED"]`` or CARMEN logs: ``segments``
+    ``[segments, 4]``, ``classes``, ``probabilities``, ``doors`` (dicts: ``hinge``, ``width``,
+    ``moved``, ``angles``), ``rms`` and, for the simulator, ``score``."""
+
 def slam(
     dataset: str = "victoria-park",
     *,
