@@ -167,6 +167,13 @@ fn the_office_map_finds_walls_and_doors() {
         moved += with.door_recall_moved;
         never_with += with.door_recall_never_moved;
         never_without += without.door_recall_never_moved;
+        // The class's orientation: a door found by its looks swings to the side the doors seen
+        // open taught (away from where the robot saw them, into the room).
+        assert!(
+            with.swing_accuracy_never_moved >= 0.5,
+            "seed {seed}: swing side right for {}",
+            with.swing_accuracy_never_moved
+        );
         walls_p += with.wall_precision;
         walls_r += with.wall_recall;
         doors_p += with.door_precision;

@@ -86,15 +86,22 @@ pub fn run(a: MapArgs) -> CliResult<()> {
     }
     write("segments.csv", csv)?;
     let visits = obs.visits();
-    let mut csv = String::from("hinge_x,hinge_y,width,closed_x,closed_y,moved,probability");
+    let mut csv = String::from("hinge_x,hinge_y,width,closed_x,closed_y,moved,probability,swing");
     for v in 0..visits {
         csv.push_str(&format!(",angle_visit{v}"));
     }
     csv.push('\n');
     for d in &map.doors {
         csv.push_str(&format!(
-            "{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.4}",
-            d.hinge.x, d.hinge.y, d.width, d.closed_dir.x, d.closed_dir.y, d.moved, d.probability
+            "{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.4},{}",
+            d.hinge.x,
+            d.hinge.y,
+            d.width,
+            d.closed_dir.x,
+            d.closed_dir.y,
+            d.moved,
+            d.probability,
+            d.swing.map_or(String::new(), |s| format!("{s}"))
         ));
         for angle in &d.angles {
             csv.push_str(&angle.map_or(",".into(), |x| format!(",{x:.4}")));

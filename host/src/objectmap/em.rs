@@ -240,6 +240,8 @@ struct Profile {
     passes: Vec<Vec<u32>>,
     colour_sum: Vec<f64>,
     colour_n: Vec<u32>,
+    /// Sum and count of the sensor origins of the returns on the line: the side it was seen from.
+    viewer: (DVec2, u32),
 }
 
 /// Profiles of every line over the visits: the assigned returns binned along it, and every
@@ -263,6 +265,7 @@ fn profiles(
             passes: vec![vec![0; n]; visits],
             colour_sum: vec![0.0; n],
             colour_n: vec![0; n],
+            viewer: (DVec2::ZERO, 0),
         })
         .collect();
     let bin_of = |l: &Line, n: usize, p: DVec2| (((p - l.a).dot(l.dir()) / BIN).floor().max(0.0) as usize).min(n - 1);
@@ -273,6 +276,8 @@ fn profiles(
         let (l, pr) = (&lines[s as usize], &mut prof[s as usize]);
         let b = bin_of(l, bins[s as usize], p.p);
         pr.hits[p.visit][b] += 1;
+        pr.viewer.0 += p.origin;
+        pr.viewer.1 += 1;
         if p.colour.is_finite() {
             pr.colour_sum[b] += p.colour;
             pr.colour_n[b] += 1;
@@ -326,6 +331,8 @@ struct Piece {
     line: Line,
     seen: Vec<Option<bool>>,
     colour: f64,
+    /// Where the returns on its line were seen from, on average (NaN without returns).
+    viewer: DVec2,
 }
 
 impl Piece {
@@ -438,6 +445,7 @@ fn pieces(line: &Line, pr: &Profile, appearance: bool) -> Vec<Piece> {
                 line: Line { a: line.a + u * (s as f64 * BIN).min(len), b: line.a + u * (e as f64 * BIN).min(len) },
                 seen,
                 colour: if cn > 0 { cs / f64::from(cn) } else { f64::NAN },
+                viewer: if pr.viewer.1 > 0 { pr.viewer.0 / f64::from(pr.viewer.1) } else { DVec2::NAN },
             }
         })
         .collect()
@@ -482,22 +490,20 @@ fn doors(pieces: &[Piece], visits: usize) -> (Vec<Door>, Vec<bool>) {
         if (widths[widths.len() - 1] - widths[0]) > 0.4 {
             continue;
         }
-        // The closed state: the member lying along the static wall through the hinge, else the
-        // member present in the most visits.
+        // The closed direction: along the static wall piece whose end is the hinge, pointing
+        // from that piece into the doorway; without one, the first member.
         let wall_dir = pieces
             .iter()
             .filter(|p| p.is_static())
             .filter_map(|p| {
-                let d = (p.line.a - hinge).length().min((p.line.b - hinge).length());
-                (d < 0.3).then_some((d, p.line.dir()))
+                let (da, db) = ((p.line.a - hinge).length(), (p.line.b - hinge).length());
+                let far_end = if da < db { p.line.b } else { p.line.a };
+                (da.min(db) < 0.3).then_some((da.min(db), (hinge - far_end).normalize_or(p.line.dir())))
             })
             .min_by(|x, y| x.0.total_cmp(&y.0))
             .map(|x| x.1);
         let dirs: Vec<DVec2> = far.iter().map(|f| (*f - hinge).normalize_or(DVec2::X)).collect();
-        let closed_dir = match wall_dir {
-            Some(w) => *dirs.iter().max_by(|x, y| x.dot(w).abs().total_cmp(&y.dot(w).abs())).unwrap_or(&dirs[0]),
-            None => dirs[0],
-        };
+        let closed_dir = wall_dir.unwrap_or(dirs[0]);
         let angles: Vec<Option<f64>> = (0..visits)
             .map(|v| {
                 pieces_here
@@ -516,7 +522,7 @@ fn doors(pieces: &[Piece], visits: usize) -> (Vec<Door>, Vec<bool>) {
             taken[j] = true;
             used[ends[j].0] = true;
         }
-        out.push(Door { hinge, width, closed_dir, angles, moved: true, probability: 1.0 });
+        out.push(Door { hinge, width, closed_dir, angles, moved: true, probability: 1.0, swing: None });
     }
     // A dynamic piece of door width filling a gap in a wall line is a door closed in the visits
     // that saw it and open in the others, even where its open states were not extracted.
@@ -536,7 +542,15 @@ fn doors(pieces: &[Piece], visits: usize) -> (Vec<Door>, Vec<bool>) {
         }
         used[i] = true;
         let angles = p.seen.iter().map(|s| if *s == Some(true) { Some(0.0) } else { None }).collect();
-        out.push(Door { hinge: p.line.a, width: len, closed_dir: u, angles, moved: true, probability: 1.0 });
+        out.push(Door {
+            hinge: p.line.a,
+            width: len,
+            closed_dir: u,
+            angles,
+            moved: true,
+            probability: 1.0,
+            swing: None,
+        });
     }
     // Any other piece hanging from a door's hinge with the door's width is a state of it that
     // only the visits with the door in that state saw (so it looks static).
@@ -650,6 +664,7 @@ fn open_or_closed(p: &Piece, statics: &[&Piece], probability: f64) -> Door {
                 angles: p.seen.iter().map(|s| s.map(|_| angle)).collect(),
                 moved: false,
                 probability,
+                swing: None,
             };
         }
     }
@@ -660,6 +675,7 @@ fn open_or_closed(p: &Piece, statics: &[&Piece], probability: f64) -> Door {
         angles: p.seen.iter().map(|s| s.map(|_| 0.0)).collect(),
         moved: false,
         probability,
+        swing: None,
     }
 }
 
@@ -709,7 +725,38 @@ pub fn build(engine: &Engine, obs: &Observations, params: &MapParams) -> Result<
             (d.width, if c.is_empty() { f64::NAN } else { c.iter().sum::<f64>() / c.len() as f64 })
         })
         .collect();
-    let (post, classes) = classify(&statics, &moved, appearance);
+    let (post, mut classes) = classify(&statics, &moved, appearance);
+    // The class's orientation against the wall: which side of it doors swing to, against the
+    // side they were seen from, learned from the doors seen open.
+    let viewer_side = |d: &Door, viewer: DVec2| {
+        let side = d.closed_dir.perp_dot(viewer - d.hinge);
+        (side.is_finite() && side != 0.0).then_some(side.signum())
+    };
+    let door_viewer = |d: &Door| {
+        let v: Vec<DVec2> = all
+            .iter()
+            .zip(&used)
+            .filter(|(p, u)| **u && dist_to(p, d.hinge) < HINGE_RADIUS && p.viewer.is_finite())
+            .map(|(p, _)| p.viewer)
+            .collect();
+        if v.is_empty() { DVec2::NAN } else { v.iter().sum::<DVec2>() / v.len() as f64 }
+    };
+    let (mut away, mut with_swing) = (0usize, 0usize);
+    for d in found.iter_mut() {
+        let open: Vec<f64> = d.angles.iter().flatten().copied().filter(|a| a.abs() > 0.2).collect();
+        if open.is_empty() {
+            continue;
+        }
+        let swing = open.iter().sum::<f64>().signum();
+        d.swing = Some(swing);
+        if let Some(side) = viewer_side(d, door_viewer(d)) {
+            with_swing += 1;
+            away += usize::from(swing != side);
+        }
+    }
+    let p_away = (away as f64 + 1.0) / (with_swing as f64 + 2.0);
+    classes["door_swings_away_from_viewer"] = p_away.into();
+    classes["doors_seen_open"] = with_swing.into();
     let mut segments: Vec<MapSegment> = found
         .iter()
         .zip(&moved)
@@ -731,6 +778,7 @@ pub fn build(engine: &Engine, obs: &Observations, params: &MapParams) -> Result<
                 line: Line { a: d.hinge, b: d.hinge + d.closed_dir * d.width },
                 seen: Vec::new(),
                 colour: f64::NAN,
+                viewer: DVec2::NAN,
             };
             dist_to(&closed, p.line.a) < HINGE_RADIUS || dist_to(&closed, p.line.b) < HINGE_RADIUS
         };
@@ -745,7 +793,10 @@ pub fn build(engine: &Engine, obs: &Observations, params: &MapParams) -> Result<
             colour: p.colour,
         });
         if door {
-            found.push(open_or_closed(p, &statics, q));
+            let mut d = open_or_closed(p, &statics, q);
+            // Its swing side: the one the class prefers against the side it was seen from.
+            d.swing = viewer_side(&d, p.viewer).map(|side| if p_away >= 0.5 { -side } else { side });
+            found.push(d);
         }
     }
     Ok(ObjectMap {

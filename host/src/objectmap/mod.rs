@@ -164,6 +164,9 @@ pub struct Door {
     pub angles: Vec<Option<f64>>,
     pub moved: bool,
     pub probability: f64,
+    /// The side of the wall it swings to: +1 counter-clockwise from `closed_dir`, -1 clockwise;
+    /// seen for a door seen open, predicted from the class for a door found by its looks.
+    pub swing: Option<f64>,
 }
 
 /// The learned map.

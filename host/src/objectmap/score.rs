@@ -27,6 +27,8 @@ pub struct MapScore {
     pub hinge_error: f64,
     /// Mean width error of the matched doors (m).
     pub width_error: f64,
+    /// Share of the matched doors that never moved whose predicted swing side is right.
+    pub swing_accuracy_never_moved: f64,
 }
 
 const ANGLE: f64 = 0.0873;
@@ -81,6 +83,9 @@ pub fn score(map: &ObjectMap, office: &Office) -> MapScore {
         .count();
     let (mut moved_seen, mut moved_hit, mut never_seen, mut never_hit) = (0, 0, 0, 0);
     let (mut hinge_err, mut width_err, mut n_hinge, mut n_width) = (0.0, 0.0, 0, 0);
+    let (mut swing_right, mut swing_n) = (0, 0);
+    // The side of the wall a door swings to, as a vector: independent of which end is its hinge.
+    let side = |dir: DVec2, swing: f64| dir.perp() * swing;
     for t in office.doors.iter().filter(|t| door_seen(t)) {
         let hit = map.doors.iter().find(|d| door_match(d, t));
         if t.moved {
@@ -97,6 +102,10 @@ pub fn score(map: &ObjectMap, office: &Office) -> MapScore {
                 }
             } else {
                 never_hit += 1;
+                if let Some(sw) = d.swing {
+                    swing_n += 1;
+                    swing_right += usize::from(side(d.closed_dir, sw).dot(side(t.closed_dir, t.swing)) > 0.0);
+                }
             }
             width_err += (d.width - t.width).abs();
             n_width += 1;
@@ -112,5 +121,6 @@ pub fn score(map: &ObjectMap, office: &Office) -> MapScore {
         never_moved_doors_seen: never_seen,
         hinge_error: if n_hinge > 0 { hinge_err / n_hinge as f64 } else { f64::NAN },
         width_error: if n_width > 0 { width_err / n_width as f64 } else { f64::NAN },
+        swing_accuracy_never_moved: ratio(swing_right, swing_n),
     }
 }
