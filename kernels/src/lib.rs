@@ -267,6 +267,8 @@ pub const SEGMENT_ASSIGN: Kernel = Kernel {
         slot(1, "points", Access::Read),
         slot(2, "segments", Access::Read),
         slot(3, "assignments", Access::ReadWrite),
+        slot(4, "cell_start", Access::Read),
+        slot(5, "cell_segments", Access::Read),
     ],
 };
 

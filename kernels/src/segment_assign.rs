@@ -1,5 +1,7 @@
-//! The E-step of object-map EM (`wgsl/segment_assign.wgsl`): every scan point against every
-//! candidate segment and the clutter class. Under a segment a point's log-likelihood is
+//! The E-step of object-map EM (`wgsl/segment_assign.wgsl`): every scan point against the
+//! candidate segments of its grid cell and the clutter class. The host lists, for each cell,
+//! every segment that comes within a cutoff of it, far enough out that a segment left off could
+//! not change a sum in f32; one cell holding every segment is the plain all-pairs E-step. Under a segment a point's log-likelihood is
 //! `-d^2 / (2 sigma^2)`, `d` its distance to the segment (ends included), relative to the
 //! segment's peak density; under clutter it is the constant `log_clutter`. Each point keeps its
 //! best segment ([`NONE`] when clutter wins), that segment's responsibility (its share of the
@@ -50,14 +52,23 @@ pub fn segment_dist_sq(p: [f32; 2], s: [f32; 4]) -> f32 {
     dx * dx + dy * dy
 }
 
-/// One point's assignment.
-pub fn assign(p: [f32; 4], segments: &[[f32; 4]], params: &AssignParams) -> Assignment {
+/// The candidates of cells in compressed rows: cell `c`'s segments are
+/// `segments[start[c] as usize..start[c + 1] as usize]`, ascending.
+#[derive(Clone, Copy, Debug)]
+pub struct Cells<'a> {
+    pub start: &'a [u32],
+    pub segments: &'a [u32],
+}
+
+/// One point's assignment; its cell is the bits of `p[2]`.
+pub fn assign(p: [f32; 4], segments: &[[f32; 4]], cells: Cells<'_>, params: &AssignParams) -> Assignment {
     let q = [p[0], p[1]];
+    let cell = p[2].to_bits() as usize;
     let mut m = params.log_clutter;
     let mut sum = 1.0f32;
     let (mut best, mut best_ll, mut best_d) = (NONE, params.log_clutter, 0.0f32);
-    for (s, seg) in segments.iter().enumerate() {
-        let d = segment_dist_sq(q, *seg);
+    for &s in &cells.segments[cells.start[cell] as usize..cells.start[cell + 1] as usize] {
+        let d = segment_dist_sq(q, segments[s as usize]);
         let ll = -d * params.inv_two_var;
         if ll > m {
             sum = sum * (m - ll).exp() + 1.0;
@@ -66,7 +77,7 @@ pub fn assign(p: [f32; 4], segments: &[[f32; 4]], params: &AssignParams) -> Assi
             sum += (ll - m).exp();
         }
         if ll > best_ll {
-            best = s as u32;
+            best = s;
             best_ll = ll;
             best_d = d;
         }
@@ -76,6 +87,12 @@ pub fn assign(p: [f32; 4], segments: &[[f32; 4]], params: &AssignParams) -> Assi
 }
 
 /// [`assign`] for every point, in parallel.
-pub fn segment_assign_cpu(points: &[[f32; 4]], segments: &[[f32; 4]], params: &AssignParams, out: &mut [Assignment]) {
-    out.par_iter_mut().zip(points).for_each(|(o, p)| *o = assign(*p, segments, params));
+pub fn segment_assign_cpu(
+    points: &[[f32; 4]],
+    segments: &[[f32; 4]],
+    cells: Cells<'_>,
+    params: &AssignParams,
+    out: &mut [Assignment],
+) {
+    out.par_iter_mut().zip(points).for_each(|(o, p)| *o = assign(*p, segments, cells, params));
 }

@@ -1,5 +1,5 @@
-// The E-step of object-map EM: every scan point against every candidate segment and the
-// clutter class. A point's likelihood under a segment is a Gaussian in its distance to the
+// The E-step of object-map EM: every scan point against the candidate segments of its grid
+// cell (every segment that comes near the cell) and the clutter class. A point's likelihood under a segment is a Gaussian in its distance to the
 // segment (the nearest point of it, ends included); under clutter a constant density. Each
 // invocation keeps, for one point, the best segment, its responsibility (its share of the
 // mixture, segments and clutter together, by a running log-sum-exp) and the squared distance.
@@ -22,11 +22,14 @@ struct Assignment {
 }
 
 @group(0) @binding(0) var<uniform> params: AssignParams;
-// (x, y, unused, unused).
+// (x, y, cell as u32 bits, unused).
 @group(0) @binding(1) var<storage, read> points: array<vec4<f32>>;
 // (ax, ay, bx, by).
 @group(0) @binding(2) var<storage, read> segments: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> assignments: array<Assignment>;
+// Cell c's candidates are cell_segments[cell_start[c] .. cell_start[c + 1]], ascending.
+@group(0) @binding(4) var<storage, read> cell_start: array<u32>;
+@group(0) @binding(5) var<storage, read> cell_segments: array<u32>;
 
 const NONE: u32 = 0xFFFFFFFFu;
 
@@ -51,13 +54,15 @@ fn segment_assign(@builtin(global_invocation_id) gid: vec3<u32>,
         return;
     }
     let p = points[i].xy;
+    let cell = bitcast<u32>(points[i].z);
     // Running log-sum-exp over the clutter and every segment.
     var m = params.log_clutter;
     var sum = 1.0;
     var best = NONE;
     var best_ll = params.log_clutter;
     var best_d = 0.0;
-    for (var s = 0u; s < params.segments; s++) {
+    for (var k = cell_start[cell]; k < cell_start[cell + 1u]; k++) {
+        let s = cell_segments[k];
         let d = segment_dist_sq(p, segments[s]);
         let ll = -d * params.inv_two_var;
         if ll > m {

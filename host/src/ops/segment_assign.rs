@@ -1,12 +1,14 @@
 use bel_kernels::SEGMENT_ASSIGN;
-use bel_kernels::segment_assign::{AssignParams, Assignment, WG, segment_assign_cpu};
+use bel_kernels::segment_assign::{AssignParams, Assignment, Cells, WG, segment_assign_cpu};
 
 use crate::runtime::{Binding, Engine, Result, dispatch, invalid};
 
 impl Engine {
     /// Object-map EM's E-step (see `bel_kernels::segment_assign`): for every point `(x, y, _, _)`
     /// its best segment among `segments` (`(ax, ay, bx, by)`) or none (clutter), that
-    /// segment's responsibility and the squared distance. Errors on values that are not finite
+    /// segment's responsibility and the squared distance. Each point is held only against the
+    /// segments near its cell of a uniform grid (see [`grid`]), which leaves every result as the
+    /// all-pairs E-step would have it. Errors on values that are not finite
     /// and a non-positive `sigma`; points past the binding limit run in windows.
     pub fn segment_assign(
         &self,
@@ -36,9 +38,11 @@ impl Engine {
             inv_two_var: 1.0 / (2.0 * sigma * sigma),
             log_clutter,
         };
+        let (packed, start, listed) = grid(points, segments, sigma, log_clutter)?;
+        let cells = Cells { start: &start, segments: &listed };
         let cpu = |()| {
             let mut out = vec![Assignment::default(); n];
-            segment_assign_cpu(points, segments, &params(n), &mut out);
+            segment_assign_cpu(&packed, segments, cells, &params(n), &mut out);
             Ok(out)
         };
         self.run((), cpu, |gpu, ()| {
@@ -48,7 +52,9 @@ impl Engine {
             let limit = gpu.max_binding_bytes();
             let seg_bytes = 16 * segments.len().max(1) as u64;
             let segs = if segments.is_empty() { gpu.upload(&[[0.0f32; 4]]) } else { gpu.upload(segments) };
-            let pts = gpu.upload(points);
+            let pts = gpu.upload(&packed);
+            let starts = gpu.upload(&start);
+            let lists = if listed.is_empty() { gpu.upload(&[0u32]) } else { gpu.upload(&listed) };
             let out = gpu.storage(16 * n as u64);
             let mut enc = gpu.encoder();
             let per = dispatch::items_per_window(limit, 16, dispatch::GRANULE);
@@ -58,6 +64,8 @@ impl Engine {
                     Binding { index: 1, buffer: &pts, offset: 16 * s64, size: 16 * m },
                     Binding::whole(2, &segs, seg_bytes),
                     Binding { index: 3, buffer: &out, offset: 16 * s64, size: 16 * m },
+                    Binding::whole(4, &starts, 4 * start.len() as u64),
+                    Binding::whole(5, &lists, 4 * listed.len().max(1) as u64),
                 ];
                 gpu.record(
                     &mut enc,
@@ -69,8 +77,87 @@ impl Engine {
                 )?;
             }
             let mut read = gpu.submit_and_read::<Assignment>(enc, &[(&out, 0, 16 * n as u64)])?;
-            gpu.recycle([segs, pts, out]);
+            gpu.recycle([segs, pts, starts, lists, out]);
             Ok(read.remove(0))
         })
     }
+}
+
+/// Most cells along one side of the candidate grid.
+const MAX_SIDE: usize = 2048;
+
+/// The candidate grid: the points with their cell in `z` (as bits), and for each cell the
+/// segments whose box, grown by the cutoff, overlaps it (ascending). The cutoff is where a
+/// segment's log-likelihood falls 40 below the clutter's: its term is then below f32 rounding
+/// of the sum (which holds the clutter's), and it cannot be the best, so leaving it off changes
+/// no result. Cells are the cutoff wide, or wider where the data's extent would need more than
+/// [`MAX_SIDE`] of them; this pruning is hand-written (a uniform grid needs no crate).
+#[allow(clippy::type_complexity)]
+fn grid(
+    points: &[[f32; 4]],
+    segments: &[[f32; 4]],
+    sigma: f32,
+    log_clutter: f32,
+) -> Result<(Vec<[f32; 4]>, Vec<u32>, Vec<u32>)> {
+    let cutoff = f64::from(sigma) * (2.0 * (40.0 + f64::from(log_clutter.abs()))).sqrt();
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    let mut grow = |x: f32, y: f32| {
+        lo = [lo[0].min(f64::from(x)), lo[1].min(f64::from(y))];
+        hi = [hi[0].max(f64::from(x)), hi[1].max(f64::from(y))];
+    };
+    points.iter().for_each(|p| grow(p[0], p[1]));
+    segments.iter().for_each(|s| {
+        grow(s[0], s[1]);
+        grow(s[2], s[3]);
+    });
+    if points.is_empty() {
+        return Ok((Vec::new(), vec![0, 0], Vec::new()));
+    }
+    let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    let cell = cutoff.max(extent / MAX_SIDE as f64).max(1e-6);
+    let side = |k: usize| (((hi[k] - lo[k]) / cell).floor() as usize + 1).min(MAX_SIDE + 1);
+    let (nx, ny) = (side(0), side(1));
+    let at = |v: f64, k: usize, n: usize| (((v - lo[k]) / cell).floor().max(0.0) as usize).min(n - 1);
+    let packed: Vec<[f32; 4]> = points
+        .iter()
+        .map(|p| {
+            let c = at(f64::from(p[1]), 1, ny) * nx + at(f64::from(p[0]), 0, nx);
+            [p[0], p[1], f32::from_bits(c as u32), 0.0]
+        })
+        .collect();
+    let span = |s: &[f32; 4]| {
+        let (x0, x1) = (f64::from(s[0].min(s[2])) - cutoff, f64::from(s[0].max(s[2])) + cutoff);
+        let (y0, y1) = (f64::from(s[1].min(s[3])) - cutoff, f64::from(s[1].max(s[3])) + cutoff);
+        (at(x0, 0, nx), at(x1, 0, nx), at(y0, 1, ny), at(y1, 1, ny))
+    };
+    let mut count = vec![0u32; nx * ny + 1];
+    let mut total = 0u64;
+    for s in segments {
+        let (x0, x1, y0, y1) = span(s);
+        total += ((x1 - x0 + 1) * (y1 - y0 + 1)) as u64;
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                count[y * nx + x + 1] += 1;
+            }
+        }
+    }
+    if total > u64::from(u32::MAX) {
+        return Err(invalid(format!("{total} segment-cell pairs in the candidate grid: too many for 32-bit indices")));
+    }
+    for c in 0..nx * ny {
+        count[c + 1] += count[c];
+    }
+    let mut fill = count.clone();
+    let mut listed = vec![0u32; total as usize];
+    for (i, s) in segments.iter().enumerate() {
+        let (x0, x1, y0, y1) = span(s);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let c = y * nx + x;
+                listed[fill[c] as usize] = i as u32;
+                fill[c] += 1;
+            }
+        }
+    }
+    Ok((packed, count, listed))
 }
