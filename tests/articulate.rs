@@ -29,6 +29,8 @@ fn seeded_objects_are_decomposed_and_their_joints_found() {
         let model = articulate(&engine, &obj.meshes, &params).unwrap();
         let s = score(&model, &obj.labels, obj.bones, &obj.joints, obj.size);
         eprintln!("seed {seed}: {} bones, accuracy {:.4}, worst joint {:.4}", obj.bones, s.accuracy, s.worst_joint());
+        // One connected surface: the skeleton's tree spans every part.
+        assert_eq!(model.joints.iter().filter(|j| j.in_tree).count(), obj.bones - 1, "seed {seed}");
         worst = (worst.0.min(s.accuracy), worst.1.max(s.worst_joint()));
     }
     assert!(worst.0 >= 0.95 && worst.1 < 0.05, "worst accuracy {:.4}, worst joint error {:.4}", worst.0, worst.1);

@@ -583,7 +583,7 @@ fn register<'py>(
 /// or chosen by the penalised score. Returns `labels` `[vertices]` (the part of each),
 /// `rotations` `[parts, meshes, 3, 3]` and `translations` `[parts, meshes, 3]` (each part's
 /// motion from the rest pose to each mesh), `joints` (a list of dicts: `parts`, `point`,
-/// `contacts`, `movement`), `rms` `[meshes]` and `parts`.
+/// `contacts`, `movement`, `in_tree`), `rms` `[meshes]` and `parts`.
 #[pyfunction]
 #[pyo3(signature = (meshes, *, parts=None, backend=None))]
 fn articulate<'py>(
@@ -616,6 +616,7 @@ fn articulate<'py>(
         jd.set_item("point", PyArray1::from_vec(py, j.point.to_vec()))?;
         jd.set_item("contacts", j.contacts)?;
         jd.set_item("movement", j.movement)?;
+        jd.set_item("in_tree", j.in_tree)?;
         joints.append(jd)?;
     }
     d.set_item("joints", joints)?;

@@ -183,7 +183,8 @@ fn draw_error(e: impl std::fmt::Display) -> CliError {
 /// One panel per mesh, all at one scale: its vertices coloured by part, back to front along
 /// the view, seen along the rest pose's principal axes carried by the largest part's motion into
 /// that mesh (so every panel shows the largest part from the same side); the skeleton
-/// on top, black segments from each part's centroid to its joints.
+/// on top, black segments from each part's centroid to its joints (faint where a contact is
+/// not in the skeleton's tree).
 fn picture(meshes: &[TriMesh], model: &ArticulatedModel) -> CliResult<(String, u32, u32)> {
     let rest = &meshes[0].vertices;
     let (centre, [a, b]) = super::register::principal_view(rest);
@@ -261,11 +262,11 @@ fn picture(meshes: &[TriMesh], model: &ArticulatedModel) -> CliResult<(String, u
                 .map_err(draw_error)?;
             for j in &model.joints {
                 let p = model.motions[j.parts[0] as usize][i].apply(DVec3::from_array(j.point));
+                // The tree's joints solid; a contact the tree leaves out faint.
+                let style = if j.in_tree { BLACK.stroke_width(3) } else { BLACK.mix(0.3).stroke_width(2) };
                 for &part in &j.parts {
                     let q = model.motions[part as usize][i].apply(centroids[part as usize]);
-                    chart
-                        .draw_series(LineSeries::new([project(i, q), project(i, p)], BLACK.stroke_width(3)))
-                        .map_err(draw_error)?;
+                    chart.draw_series(LineSeries::new([project(i, q), project(i, p)], style)).map_err(draw_error)?;
                 }
                 chart.draw_series([Circle::new(project(i, p), 6, BLACK.filled())]).map_err(draw_error)?;
             }

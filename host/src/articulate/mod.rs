@@ -91,6 +91,9 @@ pub struct Joint {
     /// RMS over instances of the distance between the two parts' images of `point`: how far
     /// apart the joint comes (0 for an ideal ball joint).
     pub movement: f64,
+    /// Whether the joint is an edge of the skeleton's tree: the maximum spanning tree of the
+    /// contacts by shared edges (where three parts meet, the weakest contact is left out).
+    pub in_tree: bool,
 }
 
 /// One candidate part count the score looked at.

@@ -35,7 +35,7 @@ pub fn joints(
             e.1 += (rest[u as usize] + rest[v as usize]) / 2.0;
         }
     }
-    contact
+    let mut joints: Vec<Joint> = contact
         .into_iter()
         .filter(|(_, (count, _))| *count >= min_contact.max(1))
         .map(|((a, b), (count, sum))| {
@@ -46,9 +46,33 @@ pub fn joints(
                 point: point.to_array(),
                 contacts: count,
                 movement: movement(&motions[a as usize], &motions[b as usize], point),
+                in_tree: false,
             }
         })
-        .collect()
+        .collect();
+    spanning_tree(&mut joints, motions.len());
+    joints
+}
+
+/// Marks the maximum spanning forest of the joints by contact count (Kruskal, ties by parts).
+fn spanning_tree(joints: &mut [Joint], parts: usize) {
+    let mut root: Vec<usize> = (0..parts).collect();
+    fn find(root: &mut [usize], mut x: usize) -> usize {
+        while root[x] != x {
+            root[x] = root[root[x]];
+            x = root[x];
+        }
+        x
+    }
+    let mut order: Vec<usize> = (0..joints.len()).collect();
+    order.sort_by(|&i, &j| joints[j].contacts.cmp(&joints[i].contacts).then(joints[i].parts.cmp(&joints[j].parts)));
+    for i in order {
+        let (a, b) = (find(&mut root, joints[i].parts[0] as usize), find(&mut root, joints[i].parts[1] as usize));
+        if a != b {
+            root[a] = b;
+            joints[i].in_tree = true;
+        }
+    }
 }
 
 /// The least-squares joint of two parts' motion sequences, pulled towards `c` by [`MU`].
@@ -79,6 +103,21 @@ pub fn movement(ma: &[Motion], mb: &[Motion], x: DVec3) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Three parts touching pairwise: the tree keeps the two strongest contacts.
+    #[test]
+    fn the_tree_drops_the_weakest_contact_of_a_cycle() {
+        let joint = |a: u32, b: u32, contacts: usize| Joint {
+            parts: [a, b],
+            point: [0.0; 3],
+            contacts,
+            movement: 0.0,
+            in_tree: false,
+        };
+        let mut js = vec![joint(0, 1, 40), joint(0, 2, 5), joint(1, 2, 30), joint(2, 3, 3)];
+        spanning_tree(&mut js, 4);
+        assert_eq!(js.iter().map(|j| j.in_tree).collect::<Vec<_>>(), [true, false, true, true]);
+    }
 
     fn about(axis: DVec3, angle: f64, pivot: DVec3) -> Motion {
         let r = DMat3::from_axis_angle(axis.normalize(), angle);

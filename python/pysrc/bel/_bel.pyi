@@ -109,7 +109,7 @@ def articulate(
     """An articulated model from meshes of one object in several poses (the first the rest pose,
     vertex i the same point in each): ``labels`` ``[vertices]``, ``rotations``
     ``[parts, meshes, 3, 3]``, ``translations`` ``[parts, meshes, 3]``, ``joints`` (dicts:
-    ``parts``, ``point``, ``contacts``, ``movement``), ``rms`` ``[meshes]``, ``parts``."""
+    ``parts``, ``point``, ``contacts``, ``movement``, ``in_tree``), ``rms`` ``[meshes]``, ``parts``."""
 
 def object_map(inputs: list[str], *, appearance: bool = True, backend: Optional[str] = None) -> dict[str, Any]:
     """An object map of walls and doors from ``["sim:SEED"]`` or CARMEN logs: ``segments``
