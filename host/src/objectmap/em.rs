@@ -3,6 +3,7 @@
 //! hinge, and EM over the class of the static pieces.
 
 use bel_kernels::beam_pass::{Beam, PassSegment};
+use bel_kernels::segment_assign::Assignment;
 use glam::DVec2;
 
 use super::{Class, Door, MapParams, MapSegment, ObjectMap, Observations, Point};
@@ -176,9 +177,14 @@ fn merge_all(mut lines: Vec<Line>) -> Vec<Line> {
     }
 }
 
-/// What EM over assignments ends with: the lines, each point's (segment, responsibility), the
-/// estimated sigma and the iterations run.
-type Refined = (Vec<Line>, Vec<(u32, f32)>, f64, usize);
+/// What EM over assignments ends with: the lines, each point's last assignment to them (the
+/// kernel's: segment, responsibility, squared distance), the estimated sigma and the iterations.
+struct Refined {
+    lines: Vec<Line>,
+    assignments: Vec<Assignment>,
+    sigma: f64,
+    iterations: usize,
+}
 
 /// EM over assignments: the kernel's E-step, weighted TLS refits, sigma re-estimated, lines
 /// without support dropped.
@@ -197,7 +203,7 @@ fn refine(
         })
         .collect();
     let mut sigma = params.sigma;
-    let mut assign = Vec::new();
+    let mut assignments = Vec::new();
     let mut iterations = 0;
     for it in 0..params.em_iterations.max(1) {
         iterations = it + 1;
@@ -209,7 +215,6 @@ fn refine(
             })
             .collect();
         let out = engine.segment_assign(&packed, &segs, sigma as f32, LOG_CLUTTER)?;
-        assign = out.iter().map(|a| (a.segment, a.resp)).collect();
         let mut members: Vec<Vec<(DVec2, f64)>> = vec![Vec::new(); lines.len()];
         let (mut sw, mut sd) = (0.0, 0.0);
         for (p, a) in points.iter().zip(&out) {
@@ -220,6 +225,7 @@ fn refine(
             }
         }
         sigma = if sw > 0.0 { (sd / sw).sqrt().clamp(params.sigma, 3.0 * params.sigma) } else { params.sigma };
+        assignments = out;
         if it + 1 == params.em_iterations.max(1) {
             break;
         }
@@ -231,7 +237,7 @@ fn refine(
             .collect();
         lines = merge_all(refit);
     }
-    Ok((lines, assign, sigma, iterations))
+    Ok(Refined { lines, assignments, sigma, iterations })
 }
 
 /// What one visit saw along a segment, per bin: returns on it and beams through it.
@@ -253,7 +259,7 @@ fn profiles(
     points: &[Point],
     centre: DVec2,
     lines: &[Line],
-    assign: &[(u32, f32)],
+    assign: &[Assignment],
     sigma: f64,
 ) -> Result<Vec<Profile>> {
     let visits = obs.visits();
@@ -269,8 +275,9 @@ fn profiles(
         })
         .collect();
     let bin_of = |l: &Line, n: usize, p: DVec2| (((p - l.a).dot(l.dir()) / BIN).floor().max(0.0) as usize).min(n - 1);
-    for (p, &(s, r)) in points.iter().zip(assign) {
-        if s == bel_kernels::segment_assign::NONE || r <= 0.5 {
+    for (p, a) in points.iter().zip(assign) {
+        let s = a.segment;
+        if s == bel_kernels::segment_assign::NONE || a.resp <= 0.5 {
             continue;
         }
         let (l, pr) = (&lines[s as usize], &mut prof[s as usize]);
@@ -690,22 +697,13 @@ pub fn build(engine: &Engine, obs: &Observations, params: &MapParams) -> Result<
     }
     let centre = points.iter().map(|p| p.p).sum::<DVec2>() / points.len() as f64;
     let lines = merge_all(extract(obs, &points));
-    let (lines, assign, sigma, em_iterations) = refine(engine, &points, centre, lines, params)?;
-    let (mut sd, mut n_in) = (0.0, 0usize);
-    for (p, &(s, r)) in points.iter().zip(&assign) {
-        if s != bel_kernels::segment_assign::NONE && r > 0.5 {
-            let l = &lines[s as usize];
-            let q = [(p.p - centre).x as f32, (p.p - centre).y as f32];
-            let (a, b) = (l.a - centre, l.b - centre);
-            sd += f64::from(bel_kernels::segment_assign::segment_dist_sq(
-                q,
-                [a.x as f32, a.y as f32, b.x as f32, b.y as f32],
-            ));
-            n_in += 1;
-        }
-    }
+    let Refined { lines, assignments, sigma, iterations: em_iterations } =
+        refine(engine, &points, centre, lines, params)?;
+    // The last E-step's distances: the points' spread about the lines they are assigned to.
+    let inliers = assignments.iter().filter(|a| a.segment != bel_kernels::segment_assign::NONE && a.resp > 0.5);
+    let (sd, n_in) = inliers.fold((0.0, 0usize), |(sd, n), a| (sd + f64::from(a.dist_sq), n + 1));
     let appearance = params.appearance && obs.has_colour();
-    let prof = profiles(engine, obs, &points, centre, &lines, &assign, sigma)?;
+    let prof = profiles(engine, obs, &points, centre, &lines, &assignments, sigma)?;
     let all: Vec<Piece> = lines.iter().zip(&prof).flat_map(|(l, pr)| pieces(l, pr, appearance)).collect();
     let visits = obs.visits();
     let (mut found, used) = doors(&all, visits);

@@ -38,7 +38,7 @@ impl Engine {
             inv_two_var: 1.0 / (2.0 * sigma * sigma),
             log_clutter,
         };
-        let (packed, start, listed) = grid(points, segments, sigma, log_clutter)?;
+        let CandidateGrid { packed, start, listed } = grid(points, segments, sigma, log_clutter)?;
         let cells = Cells { start: &start, segments: &listed };
         let cpu = |()| {
             let mut out = vec![Assignment::default(); n];
@@ -83,6 +83,14 @@ impl Engine {
     }
 }
 
+/// The points with their cell in `z` (as bits), and each cell's candidate segments in
+/// compressed rows (`listed[start[c]..start[c + 1]]`, ascending).
+struct CandidateGrid {
+    packed: Vec<[f32; 4]>,
+    start: Vec<u32>,
+    listed: Vec<u32>,
+}
+
 /// Most cells along one side of the candidate grid.
 const MAX_SIDE: usize = 2048;
 
@@ -92,13 +100,7 @@ const MAX_SIDE: usize = 2048;
 /// of the sum (which holds the clutter's), and it cannot be the best, so leaving it off changes
 /// no result. Cells are the cutoff wide, or wider where the data's extent would need more than
 /// [`MAX_SIDE`] of them; this pruning is hand-written (a uniform grid needs no crate).
-#[allow(clippy::type_complexity)]
-fn grid(
-    points: &[[f32; 4]],
-    segments: &[[f32; 4]],
-    sigma: f32,
-    log_clutter: f32,
-) -> Result<(Vec<[f32; 4]>, Vec<u32>, Vec<u32>)> {
+fn grid(points: &[[f32; 4]], segments: &[[f32; 4]], sigma: f32, log_clutter: f32) -> Result<CandidateGrid> {
     let cutoff = f64::from(sigma) * (2.0 * (40.0 + f64::from(log_clutter.abs()))).sqrt();
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     let mut grow = |x: f32, y: f32| {
@@ -111,7 +113,7 @@ fn grid(
         grow(s[2], s[3]);
     });
     if points.is_empty() {
-        return Ok((Vec::new(), vec![0, 0], Vec::new()));
+        return Ok(CandidateGrid { packed: Vec::new(), start: vec![0, 0], listed: Vec::new() });
     }
     let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]);
     let cell = cutoff.max(extent / MAX_SIDE as f64).max(1e-6);
@@ -159,5 +161,5 @@ fn grid(
             }
         }
     }
-    Ok((packed, count, listed))
+    Ok(CandidateGrid { packed, start: count, listed })
 }
