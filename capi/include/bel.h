@@ -30,6 +30,9 @@ typedef enum BelStatus {
 // Where the kernels run.
 typedef struct BelEngine BelEngine;
 
+// A hybrid dynamic Bayesian network with its variable and state names.
+typedef struct BelHybrid BelHybrid;
+
 // A discrete Bayesian network, compiled to a junction tree once.
 typedef struct BelNetwork BelNetwork;
 
@@ -109,6 +112,91 @@ enum BelStatus bel_infer(const struct BelNetwork *net,
                          double *marginals,
                          size_t marginals_len,
                          double *log_prob_evidence);
+
+// Reads the hybrid DBN `model` names: a DBN JSON file with a `continuous` section
+// (optionally .gz), or `"rwgs"` for the diagnosis plant of 8 discrete and 176 continuous
+// variables per slice. `*out` receives the handle.
+//
+// # Safety
+// `model` is a NUL-terminated string and `out` a valid pointer.
+enum BelStatus bel_hybrid_open(const char *model, struct BelHybrid **out);
+
+// Frees a hybrid DBN (null is ignored).
+//
+// # Safety
+// `h` is null or a handle from [`bel_hybrid_open`] not yet freed.
+void bel_hybrid_free(struct BelHybrid *h);
+
+// The number of discrete variables per slice (0 for a null handle).
+//
+// # Safety
+// `h` is null or a live handle.
+size_t bel_hybrid_discrete(const struct BelHybrid *h);
+
+// The number of continuous variables per slice (0 for a null handle).
+//
+// # Safety
+// `h` is null or a live handle.
+size_t bel_hybrid_continuous(const struct BelHybrid *h);
+
+// The number of states of discrete variable `v` (0 when out of range or null).
+//
+// # Safety
+// `h` is null or a live handle.
+size_t bel_hybrid_states(const struct BelHybrid *h, size_t v);
+
+// The name of discrete variable `v`, or of its state `s` when `s` is not `SIZE_MAX`; null
+// when out of range. Valid while the handle lives.
+//
+// # Safety
+// `h` is null or a live handle.
+const char *bel_hybrid_discrete_name(const struct BelHybrid *h, size_t v, size_t s);
+
+// The name of continuous variable `c`; null when out of range. Valid while the handle lives.
+//
+// # Safety
+// `h` is null or a live handle.
+const char *bel_hybrid_continuous_name(const struct BelHybrid *h, size_t c);
+
+// Draws `steps` slices from the model with `seed` (the draws of `bel sample`). `discrete`
+// receives `steps x` the discrete variables' states, `continuous` `steps x` the continuous
+// variables' values. With `observed_only` the variables the model does not observe are
+// hidden (-1 and NaN): the evidence a tracker sees of the same run.
+//
+// # Safety
+// `h` is a live handle; `discrete` and `continuous` hold `steps` rows each.
+enum BelStatus bel_hybrid_sample(const struct BelHybrid *h,
+                                 uint64_t seed,
+                                 size_t steps,
+                                 bool observed_only,
+                                 int64_t *discrete,
+                                 double *continuous);
+
+// Filters `sequences` sequences of `steps` slices each with `method` (`exact`, `hybrid:K`,
+// `prune:K`, `..:lag=L`, `..:decompose=..`, `gpb2`, `imm`, `rbpf:N`: `bel track`'s
+// spellings), in parallel. `discrete` holds `sequences x steps x` the discrete variables'
+// states (-1 unobserved), `continuous` `sequences x steps x` the continuous variables' values
+// (NaN unobserved). Per sequence and step, `marginals` receives every discrete variable's
+// state probabilities in order (`marginals_len` says how many entries it holds; it needs
+// `sequences x steps x` the sum of the state counts), `means` and `variances` every
+// continuous variable's moments, and `log_likelihood` one value per sequence. The particle
+// filter's seed is `seed + i` for sequence `i`; `engine` may be null (the CPU).
+//
+// # Safety
+// The handles are live or null; the arrays hold the documented number of entries.
+enum BelStatus bel_hybrid_track(const struct BelHybrid *h,
+                                const struct BelEngine *engine,
+                                const char *method,
+                                uint64_t seed,
+                                size_t sequences,
+                                size_t steps,
+                                const int64_t *discrete,
+                                const double *continuous,
+                                double *marginals,
+                                size_t marginals_len,
+                                double *means,
+                                double *variances,
+                                double *log_likelihood);
 
 #ifdef __cplusplus
 }  // extern "C"

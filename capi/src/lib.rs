@@ -1,6 +1,7 @@
 //! bel's C ABI (`libbelc`, declared by `include/bel.h`): read a network of any format bel
 //! reads, build an engine, and ask for exact marginals and log P(evidence) of one case or of
-//! a batch, with evidence as state indices. Every call returns a [`BelStatus`]; after a
+//! a batch, with evidence as state indices; read a hybrid DBN and track batches of sequences
+//! with it ([`hybrid`]). Every call returns a [`BelStatus`]; after a
 //! failure [`bel_last_error`] gives the message the CLI would print, per thread. Handles are
 //! opaque and freed by their `_free` function; a null handle or pointer is an error, never a
 //! crash, and no panic crosses the boundary.
@@ -15,6 +16,8 @@ use bel::pgm::infer::query::{Method, Options, Query};
 use bel::pgm::io::read_model;
 use bel::pgm::model::Model;
 use bel::{Backend, BelError, Engine};
+
+pub mod hybrid;
 
 /// What a call did.
 #[repr(C)]

@@ -46,14 +46,15 @@ fn the_header_is_cbindgens_output() {
     }
 }
 
-#[test]
-fn the_c_example_answers_as_the_rust_api() {
+/// Compiles `examples/<name>.c` against the header, links `libbelc`, runs it on `input` and
+/// returns what it printed (after checking it exited with 0).
+fn run_example(name: &str, input: &Path) -> String {
     let dir = lib_dir();
     assert!(dir.join("libbelc.so").exists() || dir.join("libbelc.dylib").exists(), "no libbelc in {dir:?}");
-    let exe = std::env::temp_dir().join(format!("bel-alarm-{}", std::process::id()));
+    let exe = std::env::temp_dir().join(format!("bel-{name}-{}", std::process::id()));
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
     let out = Command::new(&cc)
-        .arg(crate_dir().join("examples/alarm.c"))
+        .arg(crate_dir().join(format!("examples/{name}.c")))
         .arg("-I")
         .arg(crate_dir().join("include"))
         .arg("-L")
@@ -63,11 +64,23 @@ fn the_c_example_answers_as_the_rust_api() {
         .output()
         .expect("a C compiler (cc; set CC)");
     assert!(out.status.success(), "{cc}: {}", String::from_utf8_lossy(&out.stderr));
-    let alarm = crate_dir().join("../data/bayesian-networks/alarm.bif");
-    let run = Command::new(&exe).arg(&alarm).env("LD_LIBRARY_PATH", &dir).output().unwrap();
+    let run = Command::new(&exe).arg(input).env("LD_LIBRARY_PATH", &dir).output().unwrap();
+    let _ = std::fs::remove_file(&exe);
     let stdout = String::from_utf8_lossy(&run.stdout).to_string();
     assert!(run.status.success(), "{stdout}{}", String::from_utf8_lossy(&run.stderr));
+    stdout
+}
 
+/// The number ending the line of `stdout` that starts with `prefix` (before any bracket).
+fn value(stdout: &str, prefix: &str) -> f64 {
+    let line = stdout.lines().find(|l| l.starts_with(prefix)).unwrap_or_else(|| panic!("{prefix} in {stdout}"));
+    line.split(" (").next().unwrap().rsplit(' ').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn the_c_example_answers_as_the_rust_api() {
+    let alarm = crate_dir().join("../data/bayesian-networks/alarm.bif");
+    let stdout = run_example("alarm", &alarm);
     let model = read_model(&alarm).unwrap();
     let e = ClgEvidence {
         discrete: vec![("HR".into(), "HIGH".into()), ("SAO2".into(), "LOW".into())],
@@ -76,14 +89,57 @@ fn the_c_example_answers_as_the_rust_api() {
     let answer = infer(&model, Method::Exact, &e, &bel::Engine::cpu(), Options::default()).unwrap();
     let bel::pgm::model::Model::Discrete(net) = &model else { panic!("alarm is discrete") };
     let lvf = net.variables.iter().position(|v| v.name == "LVFAILURE").unwrap();
-    let value = |prefix: &str| -> f64 {
-        let line = stdout.lines().find(|l| l.starts_with(prefix)).unwrap_or_else(|| panic!("{prefix} in {stdout}"));
-        line.rsplit(' ').next().unwrap().parse().unwrap()
-    };
+    let value = |prefix: &str| value(&stdout, prefix);
     assert!((value("log P(e) =") - answer.log_prob_evidence).abs() < 1e-11);
     for (s, state) in net.variables[lvf].states.iter().enumerate() {
         assert!((value(&format!("P(LVFAILURE = {state} | e) =")) - answer.marginals[lvf][s]).abs() < 1e-11);
     }
     assert!(stdout.contains("batch: 1000 cases"), "{stdout}");
     assert!(stdout.contains("bad state: status 1: case 0: state 7 of HR is out of range"), "{stdout}");
+}
+
+/// `examples/tanks.c` samples a run of the two tanks, tracks its sensors with `hybrid:20` and
+/// a batch of 64 runs with `prune:5`: its numbers are the Rust API's to 1e-11, and bad input
+/// comes back as a status and message.
+#[test]
+fn the_tanks_example_tracks_as_the_rust_api() {
+    use bel::dbn::hybrid::run::{Method, track, track_many};
+    use bel::dbn::hybrid::sequences::HybridSequence;
+    use bel::dbn::hybrid::{HybridDbn, HybridSlice};
+
+    let path = crate_dir().join("../data/bayesian-networks/dbn/two_tanks.json");
+    let stdout = run_example("tanks", &path);
+    let value = |prefix: &str| value(&stdout, prefix);
+    let net = bel::dbn::json::read_hybrid(&path).unwrap();
+    let observe = |net: &HybridDbn, seed: u64| -> Vec<HybridSlice> {
+        net.sample(seed, 40)
+            .unwrap()
+            .into_iter()
+            .map(|(d, x)| HybridSlice {
+                discrete: net.discrete.variables.iter().zip(&d).map(|(v, &s)| v.observed.then_some(s)).collect(),
+                continuous: net.continuous.iter().zip(&x).map(|(c, &v)| c.observed.then_some(v)).collect(),
+            })
+            .collect()
+    };
+    let cpu = bel::Engine::cpu();
+    let hybrid: Method = "hybrid:20".parse().unwrap();
+    let t = track(&net, &hybrid, &cpu, 1, &observe(&net, 11)).unwrap();
+    assert!((value("log-likelihood =") - t.log_likelihood).abs() < 1e-11, "{stdout}");
+    let last = t.marginals.len() - 1;
+    for (v, var) in net.discrete.variables.iter().enumerate() {
+        let got = value(&format!("P({} = {} | sensors) =", var.name, var.states[1]));
+        assert!((got - t.marginals[last][v][1]).abs() < 1e-11, "{}: {got} vs {}", var.name, t.marginals[last][v][1]);
+    }
+    for (c, var) in net.continuous.iter().enumerate() {
+        let line = stdout.lines().find(|l| l.starts_with(&format!("E[{}] =", var.name))).unwrap();
+        let mean: f64 = line.split(' ').nth(2).unwrap().parse().unwrap();
+        assert!((mean - t.means[last][c]).abs() < 1e-9 * t.means[last][c].abs().max(1.0), "{line}");
+    }
+    let runs: Vec<HybridSequence> = (0..64)
+        .map(|r| HybridSequence { evidence: observe(&net, 100 + r), truth: vec![HybridSlice::default(); 40] })
+        .collect();
+    let batch = track_many(&net, &"prune:5".parse().unwrap(), &cpu, 1, &runs).unwrap();
+    assert!((value("batch: 64 runs, log-likelihood of run 1 =") - batch[1].log_likelihood).abs() < 1e-11);
+    assert!(stdout.contains("bad method: status 1: "), "{stdout}");
+    assert!(stdout.contains("bad state: status 1: step 0: state 5 of Pump is out of range"), "{stdout}");
 }

@@ -14,7 +14,7 @@ use bel::pgm::model::Model;
 use bel::pgm::model::evidence::ClgEvidence;
 use bel::slam::run::{Algorithm, RunConfig};
 use bel::{Backend, Engine};
-use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray2, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -469,29 +469,130 @@ fn track<'py>(
     Ok(out)
 }
 
+/// Filters a batch of runs of a hybrid DBN (as [`track`] names it) given as arrays:
+/// `discrete` `[runs, steps, discrete variables]` state indices (-1 unobserved), `continuous`
+/// `[runs, steps, continuous variables]` values (NaN unobserved), what `sample(...,
+/// observed_only=True)` gives stacked. The runs are filtered in parallel, the particle filter's
+/// seed `seed + i` for run `i`. Returns `marginals` `[runs, steps, variables, states]` (padded
+/// with zeros), `means` and `variances` `[runs, steps, continuous variables]`, `log_likelihood`
+/// `[runs]` and `seconds`.
+#[pyfunction]
+#[pyo3(signature = (model, discrete, continuous, *, method="exact", backend=None, seed=1))]
+fn track_runs<'py>(
+    py: Python<'py>,
+    model: &str,
+    discrete: PyReadonlyArray3<'py, i64>,
+    continuous: PyReadonlyArray3<'py, f64>,
+    method: &str,
+    backend: Option<&str>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let Temporal::Hybrid(net) = temporal(py, model, 0)? else {
+        return Err(usage(format!("{model}: track_runs filters a hybrid DBN; bel.track takes a DBN")));
+    };
+    let m: HybridMethod = method.parse().map_err(fail)?;
+    let engine = engine(backend)?;
+    let ([runs, steps, nd], [c_runs, c_steps, nc]) = (dims3(&discrete), dims3(&continuous));
+    if (runs, steps, nd, nc) != (c_runs, c_steps, net.discrete.variables.len(), net.continuous.len()) {
+        return Err(usage(format!(
+            "{}: discrete is {runs} x {steps} x {nd} and continuous {c_runs} x {c_steps} x {nc}; the model has {} discrete and {} continuous variables",
+            net.discrete.name,
+            net.discrete.variables.len(),
+            net.continuous.len()
+        )));
+    }
+    // Copied in logical order, so arrays of any strides are read right.
+    let d: Vec<i64> = discrete.as_array().iter().copied().collect();
+    let c: Vec<f64> = continuous.as_array().iter().copied().collect();
+    let start = std::time::Instant::now();
+    let tracks = py
+        .detach(|| {
+            let seqs = (0..runs)
+                .map(|i| {
+                    let evidence = bel::dbn::hybrid::sequences::from_arrays(
+                        &net,
+                        steps,
+                        &d[i * steps * nd..(i + 1) * steps * nd],
+                        &c[i * steps * nc..(i + 1) * steps * nc],
+                    )
+                    .map_err(|e| bel::runtime::invalid(format!("run {i}: {}", e.detail())))?;
+                    Ok(bel::dbn::hybrid::sequences::HybridSequence { evidence, truth: Vec::new() })
+                })
+                .collect::<bel::Result<Vec<_>>>()?;
+            hybrid_run::track_many(&net, &m, &engine, seed, &seqs)
+        })
+        .map_err(fail)?;
+    let cards = net.discrete.cardinalities();
+    let width = cards.iter().copied().max().unwrap_or(0);
+    let mut flat = vec![0.0; runs * steps * nd * width];
+    for (i, t) in tracks.iter().enumerate() {
+        for (k, step) in t.marginals.iter().enumerate() {
+            for (v, p) in step.iter().enumerate() {
+                let at = ((i * steps + k) * nd + v) * width;
+                flat[at..at + p.len()].copy_from_slice(p);
+            }
+        }
+    }
+    let moments = |pick: fn(&hybrid_run::Track) -> &Vec<Vec<f64>>| -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let flat: Vec<f64> = tracks.iter().flat_map(|t| pick(t).concat()).collect();
+        PyArray1::from_vec(py, flat).reshape([runs, steps, nc])
+    };
+    let out = PyDict::new(py);
+    out.set_item("marginals", PyArray1::from_vec(py, flat).reshape([runs, steps, nd, width])?)?;
+    out.set_item("means", moments(|t| &t.means)?)?;
+    out.set_item("variances", moments(|t| &t.variances)?)?;
+    out.set_item("log_likelihood", PyArray1::from_vec(py, tracks.iter().map(|t| t.log_likelihood).collect()))?;
+    out.set_item("seconds", start.elapsed().as_secs_f64())?;
+    Ok(out)
+}
+
+fn dims3<T: numpy::Element>(a: &PyReadonlyArray3<'_, T>) -> [usize; 3] {
+    let s = a.shape();
+    [s[0], s[1], s[2]]
+}
+
 /// A sequence of `steps` slices drawn from a DBN or hybrid DBN (as [`track`] names them),
 /// every variable included: `discrete` `[steps, variables]` state indices with
 /// `discrete_names`, and for a hybrid DBN `continuous` `[steps, variables]` with
 /// `continuous_names`. The draws are `bel sample --all`'s for the same seed.
+/// With `observed_only` the variables the model does not observe are hidden (-1 and NaN):
+/// the evidence a tracker sees of the same run.
 #[pyfunction]
-#[pyo3(signature = (model, steps, *, seed=1, model_seed=2024))]
-fn sample<'py>(py: Python<'py>, model: &str, steps: usize, seed: u64, model_seed: u64) -> PyResult<Bound<'py, PyDict>> {
+#[pyo3(signature = (model, steps, *, seed=1, model_seed=2024, observed_only=false))]
+fn sample<'py>(
+    py: Python<'py>,
+    model: &str,
+    steps: usize,
+    seed: u64,
+    model_seed: u64,
+    observed_only: bool,
+) -> PyResult<Bound<'py, PyDict>> {
     let net = temporal(py, model, model_seed)?;
     let d = PyDict::new(py);
-    let states = |rows: Vec<Vec<usize>>, width: usize| -> PyResult<Bound<'py, PyArray2<i64>>> {
-        let flat: Vec<i64> = rows.concat().into_iter().map(|s| s as i64).collect();
-        PyArray1::from_vec(py, flat).reshape([rows.len(), width])
+    let states = |rows: Vec<Vec<usize>>, vars: &[bel::dbn::SliceVar]| -> PyResult<Bound<'py, PyArray2<i64>>> {
+        let flat: Vec<i64> = rows
+            .iter()
+            .flat_map(|r| r.iter().zip(vars).map(|(&s, v)| if observed_only && !v.observed { -1 } else { s as i64 }))
+            .collect();
+        PyArray1::from_vec(py, flat).reshape([rows.len(), vars.len()])
     };
     match net {
         Temporal::Discrete(dbn) => {
             let rows = py.detach(|| dbn.sample(seed, steps)).map_err(fail)?;
-            d.set_item("discrete", states(rows, dbn.variables.len())?)?;
+            d.set_item("discrete", states(rows, &dbn.variables)?)?;
             d.set_item("discrete_names", dbn.variables.iter().map(|v| v.name.clone()).collect::<Vec<_>>())?;
         }
         Temporal::Hybrid(net) => {
             let run = py.detach(|| net.sample(seed, steps)).map_err(fail)?;
-            let (discrete, continuous): (Vec<Vec<usize>>, Vec<Vec<f64>>) = run.into_iter().unzip();
-            d.set_item("discrete", states(discrete, net.discrete.variables.len())?)?;
+            let (discrete, mut continuous): (Vec<Vec<usize>>, Vec<Vec<f64>>) = run.into_iter().unzip();
+            for row in &mut continuous {
+                for (x, c) in row.iter_mut().zip(&net.continuous) {
+                    if observed_only && !c.observed {
+                        *x = f64::NAN;
+                    }
+                }
+            }
+            d.set_item("discrete", states(discrete, &net.discrete.variables)?)?;
             d.set_item("discrete_names", net.discrete.variables.iter().map(|v| v.name.clone()).collect::<Vec<_>>())?;
             d.set_item("continuous", rows_array(py, &continuous)?)?;
             d.set_item("continuous_names", net.continuous.iter().map(|c| c.name.clone()).collect::<Vec<_>>())?;
@@ -754,6 +855,7 @@ fn _bel(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Network>()?;
     m.add_function(wrap_pyfunction!(infer, m)?)?;
     m.add_function(wrap_pyfunction!(track, m)?)?;
+    m.add_function(wrap_pyfunction!(track_runs, m)?)?;
     m.add_function(wrap_pyfunction!(sample, m)?)?;
     m.add_function(wrap_pyfunction!(learn, m)?)?;
     m.add_function(wrap_pyfunction!(register, m)?)?;

@@ -266,3 +266,34 @@ def test_object_map_of_the_office_finds_doors_that_moved():
     assert plain["score"]["door_recall_never_moved"] < r["score"]["door_recall_never_moved"]
     with pytest.raises(bel.BelError, match="seed"):
         bel.object_map(["sim:x"])
+
+
+def tank_runs(runs, steps):
+    """``runs`` seeded runs of the two tanks as a tracker sees them, stacked."""
+    model = str(NETS / "dbn" / "two_tanks.json")
+    samples = [bel.sample(model, steps, seed=50 + r, observed_only=True) for r in range(runs)]
+    return model, np.stack([s["discrete"] for s in samples]), np.stack([s["continuous"] for s in samples]), samples[0]
+
+
+def test_runs_as_arrays_track_as_their_csv(tmp_path):
+    model, discrete, continuous, first = tank_runs(3, 12)
+    assert (discrete == -1).all() and np.isnan(continuous[:, :, :2]).all() and np.isfinite(continuous[:, :, 2:]).all()
+    header = ["sequence"] + first["continuous_names"][2:]
+    lines = [",".join(header)]
+    for r in range(3):
+        for t in range(12):
+            lines.append(",".join([str(r)] + [repr(float(x)) for x in continuous[r, t, 2:]]))
+    csv = tmp_path / "runs.csv"
+    csv.write_text("\n".join(lines) + "\n")
+    for method in ["hybrid:5", "rbpf:40"]:
+        batch = bel.track_runs(model, discrete, continuous, method=method, backend="cpu", seed=3)
+        assert batch["marginals"].shape == (3, 12, 5, 2) and batch["means"].shape == (3, 12, 4)
+        tracks = bel.track(model, str(csv), method=method, backend="cpu", seed=3)
+        for r, t in enumerate(tracks):
+            assert np.array_equal(batch["marginals"][r], t["marginals"]), method
+            assert np.array_equal(batch["means"][r], t["means"]) and batch["log_likelihood"][r] == t["log_likelihood"]
+    discrete[1, 4, 0] = 2
+    with pytest.raises(bel.BelError, match="run 1: step 4: state 2 of Pump is out of range"):
+        bel.track_runs(model, discrete, continuous)
+    with pytest.raises(bel.BelError, match="the model has 5 discrete and 4 continuous"):
+        bel.track_runs(model, discrete[:, :, :3], continuous)

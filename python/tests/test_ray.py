@@ -38,3 +38,16 @@ def test_sharded_marginals_equal_the_single_process_ones(cluster):
 def test_a_worker_error_reaches_the_caller_as_bels(cluster):
     with pytest.raises(Exception, match="columns"):
         bel.ray.infer_batch(ALARM, np.zeros((4, 3), dtype=np.int64), workers=1)
+
+
+def test_sharded_tracking_equals_the_single_process_one(cluster):
+    model = str(Path(__file__).resolve().parents[2] / "data/bayesian-networks/dbn/two_tanks.json")
+    samples = [bel.sample(model, 15, seed=200 + r, observed_only=True) for r in range(11)]
+    discrete = np.stack([s["discrete"] for s in samples])
+    continuous = np.stack([s["continuous"] for s in samples])
+    # The particle filter's seeds follow the run, not the shard it lands in.
+    single = bel.track_runs(model, discrete, continuous, method="rbpf:30", backend="cpu", seed=9)
+    sharded = bel.ray.track_runs(model, discrete, continuous, method="rbpf:30", seed=9, workers=2, shards=4)
+    assert sharded["stats"]["workers"] == 2 and sharded["stats"]["sequence_steps_per_second"] > 0
+    for key in ("marginals", "means", "variances", "log_likelihood"):
+        assert np.array_equal(sharded[key], single[key]), key

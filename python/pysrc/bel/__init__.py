@@ -13,7 +13,7 @@ in parallel. Errors are ``bel.BelError`` with the message the ``bel`` CLI prints
     0.4888
 """
 
-from ._bel import BelError, Network, articulate, infer, learn, object_map, quadrature, register, sample, slam, track
+from ._bel import BelError, Network, articulate, infer, learn, object_map, quadrature, register, sample, slam, track, track_runs
 
 __all__ = [
     "BelError",
@@ -27,4 +27,5 @@ __all__ = [
     "sample",
     "slam",
     "track",
+    "track_runs",
 ]

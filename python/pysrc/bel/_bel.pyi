@@ -76,11 +76,30 @@ def track(
     ``marginals`` ``[steps, variables, states]``, ``log_likelihood``, ``seconds``, and for a
     hybrid DBN ``means`` and ``variances`` ``[steps, continuous variables]``."""
 
-def sample(model: str, steps: int, *, seed: int = 1, model_seed: int = 2024) -> dict[str, Any]:
+def track_runs(
+    model: str,
+    discrete: npt.NDArray[np.int64],
+    continuous: npt.NDArray[np.float64],
+    *,
+    method: str = "exact",
+    backend: Optional[str] = None,
+    seed: int = 1,
+) -> dict[str, Any]:
+    """A batch of runs of a hybrid DBN (a JSON file or ``rwgs``) filtered in parallel:
+    ``discrete`` ``[runs, steps, variables]`` state indices (-1 unobserved) and ``continuous``
+    ``[runs, steps, variables]`` values (NaN unobserved). Returns ``marginals`` ``[runs, steps,
+    variables, states]``, ``means`` and ``variances`` ``[runs, steps, continuous variables]``,
+    ``log_likelihood`` ``[runs]`` and ``seconds``; run ``i``'s particle filter is seeded
+    ``seed + i``."""
+
+def sample(
+    model: str, steps: int, *, seed: int = 1, model_seed: int = 2024, observed_only: bool = False
+) -> dict[str, Any]:
     """A sequence from a DBN or hybrid DBN (a JSON file, ``bat``, ``water`` or ``rwgs``), every
     variable: ``discrete`` ``[steps, variables]`` state indices and ``discrete_names``, and for
     a hybrid DBN ``continuous`` ``[steps, variables]`` and ``continuous_names``; the draws of
-    ``bel sample --all`` with the same seed."""
+    ``bel sample --all`` with the same seed. With ``observed_only`` the unobserved variables
+    are hidden (-1, NaN): the evidence a tracker sees."""
 
 def learn(
     model: str,

@@ -120,6 +120,53 @@ pub fn parse(net: &HybridDbn, reader: impl Read, source: &str) -> Result<Vec<Hyb
     Ok(sequences)
 }
 
+/// Slices from dense arrays, the shape the C ABI and Python hand in: `discrete` holds `steps x`
+/// the discrete variables' state indices row by row (-1 unobserved), `continuous` `steps x` the
+/// continuous variables' values (NaN unobserved). Errors name the step and the variable: a
+/// state out of range, an infinite value, arrays of the wrong length.
+pub fn from_arrays(net: &HybridDbn, steps: usize, discrete: &[i64], continuous: &[f64]) -> Result<Vec<HybridSlice>> {
+    let (nd, nc) = (net.discrete.variables.len(), net.continuous.len());
+    limits::STEPS.check_usize(steps, "a hybrid sequence")?;
+    let need = |per: usize| steps.checked_mul(per).ok_or_else(|| invalid(format!("{steps} steps overflow")));
+    if discrete.len() != need(nd)? || continuous.len() != need(nc)? {
+        return Err(invalid(format!(
+            "{steps} steps of {} need {} discrete and {} continuous entries; got {} and {}",
+            net.discrete.name,
+            need(nd)?,
+            need(nc)?,
+            discrete.len(),
+            continuous.len()
+        )));
+    }
+    let cards = net.discrete.cardinalities();
+    (0..steps)
+        .map(|t| {
+            let states = discrete[t * nd..(t + 1) * nd]
+                .iter()
+                .enumerate()
+                .map(|(v, &s)| match s {
+                    -1 => Ok(None),
+                    s if s >= 0 && (s as u64) < cards[v] as u64 => Ok(Some(s as usize)),
+                    s => Err(invalid(format!(
+                        "step {t}: state {s} of {} is out of range (it has {} states; -1 is unobserved)",
+                        net.discrete.variables[v].name, cards[v]
+                    ))),
+                })
+                .collect::<Result<_>>()?;
+            let values = continuous[t * nc..(t + 1) * nc]
+                .iter()
+                .enumerate()
+                .map(|(c, &x)| match x {
+                    x if x.is_nan() => Ok(None),
+                    x if x.is_finite() => Ok(Some(x)),
+                    x => Err(invalid(format!("step {t}: {x} is not a finite value for {}", net.continuous[c].name))),
+                })
+                .collect::<Result<_>>()?;
+            Ok(HybridSlice { discrete: states, continuous: values })
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -150,6 +197,26 @@ mod tests {
             ("true:Mode\nfly\n", "s.csv:2: \"fly\" is not a state of Mode"),
         ] {
             let err = parse(&net, bad.as_bytes(), "s.csv").unwrap_err().to_string();
+            assert!(err.contains(want), "expected {want:?} in {err:?}");
+        }
+    }
+
+    /// Dense arrays give the slices the CSV gives; bad entries name the step and variable.
+    #[test]
+    fn arrays_read_as_the_csv_does() {
+        let net = manoeuvring_target();
+        let text = "Mode,Measured\ncruise,0.5\n,1.25\nbrake,\n";
+        let csv = parse(&net, text.as_bytes(), "s.csv").unwrap().remove(0).evidence;
+        let nan = f64::NAN;
+        let arrays = from_arrays(&net, 3, &[0, -1, 2], &[nan, nan, 0.5, nan, nan, 1.25, nan, nan, nan]).unwrap();
+        assert_eq!(arrays, csv);
+        for (d, c, want) in [
+            (vec![3i64], vec![nan; 3], "step 0: state 3 of Mode is out of range"),
+            (vec![-2], vec![nan; 3], "step 0: state -2 of Mode"),
+            (vec![0], vec![nan, f64::INFINITY, nan], "step 0: inf is not a finite value for Position"),
+            (vec![0, 1], vec![nan; 3], "need 1 discrete and 3 continuous entries; got 2 and 3"),
+        ] {
+            let err = from_arrays(&net, 1, &d, &c).unwrap_err().to_string();
             assert!(err.contains(want), "expected {want:?} in {err:?}");
         }
     }
