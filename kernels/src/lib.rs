@@ -10,6 +10,7 @@ pub mod closest_point;
 pub mod fastslam;
 pub mod gauss_logpdf;
 pub mod geodesic;
+pub mod kalman;
 pub mod logsumexp;
 pub mod loopy_bp;
 pub mod moments;
@@ -286,6 +287,24 @@ pub const BEAM_PASS: Kernel = Kernel {
 };
 
 /// Every kernel, for the runtime's pipeline cache and the validation tests.
+pub const KALMAN: Kernel = Kernel {
+    name: "kalman",
+    libraries: &[],
+    file: wgsl_file!("kalman"),
+    entry_points: &["kalman_step"],
+    slots: &[
+        slot(0, "params", Access::Uniform),
+        slot(1, "systems", Access::Read),
+        slot(2, "system_of", Access::Read),
+        slot(3, "state_in", Access::Read),
+        slot(4, "obs_index", Access::Read),
+        slot(5, "obs_value", Access::Read),
+        slot(6, "state_out", Access::ReadWrite),
+        slot(7, "work", Access::ReadWrite),
+        slot(8, "innovations", Access::ReadWrite),
+    ],
+};
+
 pub const KERNELS: &[Kernel] = &[
     RNG,
     GAUSS_LOGPDF,
@@ -298,6 +317,7 @@ pub const KERNELS: &[Kernel] = &[
     CLOSEST_POINT,
     GEODESIC,
     PART_COST,
+    KALMAN,
     SEGMENT_ASSIGN,
     BEAM_PASS,
 ];

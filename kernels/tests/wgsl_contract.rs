@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use std::mem::{offset_of, size_of};
 
 use bel_kernels::{
-    KERNELS, LIBRARIES, beam_pass, closest_point, fastslam, gauss_logpdf, geodesic, logsumexp, loopy_bp, moments,
-    part_cost, philox, resample, rng, segment_assign, table_ops,
+    KERNELS, LIBRARIES, beam_pass, closest_point, fastslam, gauss_logpdf, geodesic, kalman, logsumexp, loopy_bp,
+    moments, part_cost, philox, resample, rng, segment_assign, table_ops,
 };
 
 /// (size, [(field, offset)]) of a Rust struct.
@@ -59,6 +59,7 @@ fn rust_layouts() -> BTreeMap<&'static str, RustLayout> {
     layout!(m, closest_point::ClosestHit, "ClosestHit" { point, face, dist_sq, pad0, pad1, pad2 });
     layout!(m, part_cost::PartCostParams, "PartCostParams" { vertices, parts, instances, pad });
     layout!(m, part_cost::Rigid, "Rigid" { r0, r1, r2 });
+    layout!(m, kalman::KalmanParams, "KalmanParams" { items, dim, observed, first });
     layout!(m, segment_assign::AssignParams, "AssignParams" { points, segments, inv_two_var, log_clutter });
     layout!(m, segment_assign::Assignment, "Assignment" { segment, resp, dist_sq, pad });
     layout!(m, beam_pass::PassParams, "PassParams" { beams, segments, margin, pad });
@@ -217,6 +218,11 @@ fn constants_agree_across_the_two_sides() {
     assert_eq!(wgsl_integers(sa, "NONE"), vec![i64::from(segment_assign::NONE)]);
     let geo = bel_kernels::GEODESIC.file.source;
     assert!(geo.contains(&format!("@workgroup_size({})", geodesic::WG)));
+    let kf = bel_kernels::KALMAN.file.source;
+    assert_eq!(wgsl_integers(kf, "WG"), vec![i64::from(kalman::WG)]);
+    assert_eq!(wgsl_integers(kf, "MAX_DIM"), vec![kalman::MAX_DIM as i64]);
+    assert_eq!(wgsl_integers(kf, "EMPTY"), vec![i64::from(kalman::EMPTY)]);
+    assert!(kf.contains("@workgroup_size(64)"));
 }
 
 fn gauss_logpdf_src() -> &'static str {

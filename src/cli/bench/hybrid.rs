@@ -11,7 +11,7 @@ use bel::dbn::hybrid::run::{self as hybrid_run, Method};
 use bel::dbn::hybrid::sequences::HybridSequence;
 use bel::dbn::hybrid::{HybridDbn, HybridSlice};
 
-use super::{CliResult, machine, write_outputs};
+use super::{CliResult, Which, bench_engines, machine, write_outputs};
 use crate::cli::CliError;
 
 #[derive(Args, Debug)]
@@ -32,6 +32,10 @@ pub struct HybridBenchArgs {
     /// sequence's).
     #[arg(long, default_value_t = 100)]
     sequences: usize,
+    /// Engines the particle filter runs on (its Kalman updates are one batch per step over
+    /// every sequence's particles); the other trackers run on the host once, on the CPU row.
+    #[arg(long, value_enum, default_value = "cpu")]
+    backend: Which,
     /// JSON output (a CSV beside it).
     #[arg(long, default_value = "results/bench_hybrid.json")]
     out: PathBuf,
@@ -41,6 +45,7 @@ pub struct HybridBenchArgs {
 struct HybridRow {
     model: String,
     method: String,
+    backend: String,
     sequences: usize,
     steps: usize,
     mean_l1: f64,
@@ -90,6 +95,7 @@ fn sample(net: &HybridDbn, count: usize, steps: usize) -> CliResult<Vec<HybridSe
 
 pub fn run(a: HybridBenchArgs) -> CliResult<()> {
     let engine = bel::Engine::cpu();
+    let (engines, gpu_error) = bench_engines(a.backend, &[engine.cpu_threads()])?;
     let methods: Vec<Method> = a
         .methods
         .iter()
@@ -106,39 +112,55 @@ pub fn run(a: HybridBenchArgs) -> CliResult<()> {
         let start = Instant::now();
         let exact = hybrid_run::track_many(&net, &Method::Exact, &engine, 1, &seqs)?;
         let exact_seconds = start.elapsed().as_secs_f64();
-        for (text, method) in
-            std::iter::once(&"exact".to_string()).chain(&a.methods).zip(std::iter::once(&Method::Exact).chain(&methods))
-        {
-            let (tracks, seconds) = if *method == Method::Exact {
-                (exact.clone(), exact_seconds)
+        let exact_name = "exact".to_string();
+        let runs = std::iter::once(&exact_name).chain(&a.methods).zip(std::iter::once(&Method::Exact).chain(&methods));
+        for (text, method) in runs {
+            let on: Vec<&bel::Engine> = if matches!(method, Method::Rbpf { .. }) {
+                engines.iter().map(|(e, _)| e).collect()
             } else {
-                let start = Instant::now();
-                let t = hybrid_run::track_many(&net, method, &engine, 1, &seqs)?;
-                (t, start.elapsed().as_secs_f64())
+                vec![&engine]
             };
-            let agree = hybrid_run::mean_agreement(&net, &exact, &tracks);
-            let acc = hybrid_run::mean_accuracy(&tracks, &seqs);
-            let hyps: Vec<usize> = tracks.iter().flat_map(|t| t.hypotheses.iter().copied()).collect();
-            let r = HybridRow {
-                model: net.discrete.name.clone(),
-                method: text.clone(),
-                sequences: seqs.len(),
-                steps,
-                mean_l1: agree.mean_l1,
-                max_l1: agree.max_l1,
-                mean_kl: agree.mean_kl,
-                rms_mean_to_exact: agree.rms_mean,
-                p_true: acc.p_true,
-                rms_to_truth: acc.rms_truth,
-                mean_hypotheses: hyps.iter().sum::<usize>() as f64 / hyps.len().max(1) as f64,
-                seconds,
-                sequence_steps_per_second: (seqs.len() * steps) as f64 / seconds.max(1e-12),
-            };
-            println!(
-                "{:<20} {:<17} L1 {:.4} (max {:.3})  KL {:.2e}  RMS {:.4}  P(true) {:.3}  {:>9.3} s",
-                r.model, r.method, r.mean_l1, r.max_l1, r.mean_kl, r.rms_mean_to_exact, r.p_true, r.seconds
-            );
-            rows.push(r);
+            for engine in on {
+                let (tracks, seconds) = if *method == Method::Exact {
+                    (exact.clone(), exact_seconds)
+                } else {
+                    let start = Instant::now();
+                    let t = hybrid_run::track_many(&net, method, engine, 1, &seqs)?;
+                    (t, start.elapsed().as_secs_f64())
+                };
+                let agree = hybrid_run::mean_agreement(&net, &exact, &tracks);
+                let acc = hybrid_run::mean_accuracy(&tracks, &seqs);
+                let hyps: Vec<usize> = tracks.iter().flat_map(|t| t.hypotheses.iter().copied()).collect();
+                let r = HybridRow {
+                    model: net.discrete.name.clone(),
+                    method: text.clone(),
+                    backend: engine.describe(),
+                    sequences: seqs.len(),
+                    steps,
+                    mean_l1: agree.mean_l1,
+                    max_l1: agree.max_l1,
+                    mean_kl: agree.mean_kl,
+                    rms_mean_to_exact: agree.rms_mean,
+                    p_true: acc.p_true,
+                    rms_to_truth: acc.rms_truth,
+                    mean_hypotheses: hyps.iter().sum::<usize>() as f64 / hyps.len().max(1) as f64,
+                    seconds,
+                    sequence_steps_per_second: (seqs.len() * steps) as f64 / seconds.max(1e-12),
+                };
+                println!(
+                    "{:<20} {:<17} {:<28} L1 {:.4} (max {:.3})  KL {:.2e}  RMS {:.4}  P(true) {:.3}  {:>9.3} s",
+                    r.model,
+                    r.method,
+                    r.backend,
+                    r.mean_l1,
+                    r.max_l1,
+                    r.mean_kl,
+                    r.rms_mean_to_exact,
+                    r.p_true,
+                    r.seconds
+                );
+                rows.push(r);
+            }
         }
     }
     let doc = serde_json::json!({
@@ -147,8 +169,11 @@ pub fn run(a: HybridBenchArgs) -> CliResult<()> {
                  hidden variable the truth), held to the exact filter over discrete histories: mean and max L1 of \
                  the discrete marginals per variable and step, mean KL(exact || tracker) with the tracker floored \
                  at 1e-12, RMS of the hidden continuous means; p_true = mean probability of the true discrete \
-                 states; seconds = wall time of all sequences (in parallel on the machine's cores, CPU engine)",
+                 states; seconds = wall time of all sequences (in parallel on the machine's cores; the particle \
+                 filter's Kalman updates one batch per step over every sequence's particles on the row's backend, \
+                 the other trackers on the host)",
         "machine": machine(),
+        "gpu_error": gpu_error,
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });

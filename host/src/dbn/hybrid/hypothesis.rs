@@ -28,7 +28,7 @@ pub(crate) struct Hypothesis {
 
 impl Hypothesis {
     /// The one hypothesis before slice 0: no assignment, no continuous variables.
-    fn empty() -> Hypothesis {
+    pub(crate) fn empty() -> Hypothesis {
         Hypothesis { states: Vec::new(), log_weight: 0.0, rank: 0.0, root: 0, mean: Vec::new(), cov: Vec::new() }
     }
 }

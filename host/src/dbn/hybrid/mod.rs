@@ -29,6 +29,7 @@ pub mod rbpf;
 pub mod run;
 pub mod sequences;
 pub mod smooth;
+mod systems;
 
 pub use exact::HistoryFilter;
 pub use factored::FactoredFilter;

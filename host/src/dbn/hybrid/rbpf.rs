@@ -9,9 +9,16 @@
 //! Randomness is the discrete particle filter's ([`crate::dbn::particle`]): Philox keyed by
 //! the seed, a block per particle, step and four variables, and systematic resampling's offset
 //! from its own stream; the weights handed to the resampler are the host's f64 ones rounded
-//! once, so a seed gives the same particles on every engine. The per-particle Kalman update
-//! runs on the host (rayon): its WGSL kernel is not built yet.
+//! once, so a seed gives the same particles on every engine.
+//!
+//! On a linear model every particle's Kalman prediction and update is one item of the engine's
+//! Kalman batch ([`Engine::kalman_step`], f32 on either backend, the same arithmetic), against
+//! the linear-Gaussian system of its drawn discrete slice ([`super::systems`]);
+//! [`step_batch`] puts the particles of many filters, one per sequence, into one batch. A
+//! model with nonlinear terms is predicted on the host in f64, each particle linearised at its
+//! own moments.
 
+use bel_kernels::kalman::{EMPTY, state_len};
 use bel_kernels::philox;
 use bel_kernels::resample::Scheme;
 use rayon::prelude::*;
@@ -19,9 +26,11 @@ use rayon::prelude::*;
 use super::HybridTracker;
 use super::hypothesis::{self, Hypothesis, check_gaussians, check_slice, continuous_step};
 use super::model::{HybridDbn, HybridSlice};
+use super::systems::Systems;
 use crate::dbn::Dbn;
 use crate::dbn::particle::{Family, RESAMPLE_BELOW, RESAMPLE_STREAM, draw_slice};
-use crate::runtime::{Engine, Result, invalid, limits};
+use crate::ops::KalmanBatch;
+use crate::runtime::{BelError, Engine, Result, invalid, limits};
 
 pub struct Rbpf<'n> {
     net: &'n HybridDbn,
@@ -34,7 +43,16 @@ pub struct Rbpf<'n> {
     particles: Vec<Hypothesis>,
     steps: usize,
     resamples: usize,
+    /// The linear-Gaussian systems met so far; `None` for a model with nonlinear terms.
+    systems: Option<Systems>,
 }
+
+/// One particle's draw of its discrete slice: the states and the log-probability of the
+/// clamped (observed) entries.
+type Draw = (Vec<usize>, f64);
+
+/// One particle's Gaussian after the step and its evidence's log-density.
+type Conditioned = (Vec<f64>, Vec<f64>, f64);
 
 impl<'n> Rbpf<'n> {
     /// `particles` particles drawn from `seed`. Errors on 0 particles, more than the particle
@@ -66,6 +84,7 @@ impl<'n> Rbpf<'n> {
             particles: Vec::new(),
             steps: 0,
             resamples: 0,
+            systems: Systems::of(net),
         })
     }
 
@@ -75,35 +94,101 @@ impl<'n> Rbpf<'n> {
     }
 }
 
-impl HybridTracker for Rbpf<'_> {
-    fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
-        check_slice(self.net, evidence)?;
-        let net = self.net;
-        let cards = net.discrete.cardinalities();
+impl Rbpf<'_> {
+    /// Every particle's discrete slice, drawn from the transition (observed entries clamped).
+    fn draw(&self, evidence: &HybridSlice) -> Vec<Draw> {
+        let cards = self.net.discrete.cardinalities();
         let which = usize::from(self.steps > 0);
-        let (families, order, corder) = (&self.families[which], &self.orders[which], &self.continuous_orders[which]);
+        let (families, order) = (&self.families[which], &self.orders[which]);
         let key = philox::key(self.seed);
         let counter = philox::counter_words(self.steps as u64);
-        let empty = Hypothesis { states: Vec::new(), log_weight: 0.0, rank: 0.0, root: 0, mean: vec![], cov: vec![] };
-        let previous = &self.particles;
-        let next: Vec<Hypothesis> = (0..self.n)
+        (0..self.n)
             .into_par_iter()
             .map(|i| {
-                let h = if which == 0 { &empty } else { &previous[i] };
-                let prev: Vec<u8> = h.states.iter().map(|&s| s as u8).collect();
+                let prev: Vec<u8> =
+                    if which == 0 { Vec::new() } else { self.particles[i].states.iter().map(|&s| s as u8).collect() };
                 let mut x = vec![0u8; cards.len()];
                 let rng = (key, counter, i as u32);
                 let log_p = draw_slice((families, order, &cards), &prev, &mut x, &evidence.discrete, |_| true, rng);
-                let states: Vec<usize> = x.iter().map(|&s| usize::from(s)).collect();
-                if log_p == f64::NEG_INFINITY {
-                    return Ok(Hypothesis { states, log_weight: log_p, rank: log_p, root: 0, ..h.clone() });
-                }
-                let (mean, cov, log_density) = continuous_step(net, h, &states, corder, evidence, which == 1)?;
-                let log_weight = h.log_weight + log_p + log_density;
-                Ok(Hypothesis { states, log_weight, rank: log_weight, root: 0, mean, cov })
+                (x.iter().map(|&s| usize::from(s)).collect(), log_p)
             })
-            .collect::<Result<_>>()?;
-        let mut next = next;
+            .collect()
+    }
+
+    /// The host path: each particle's prediction and update in f64 (`continuous_step`).
+    fn condition_on_host(&self, draws: &[Draw], evidence: &HybridSlice) -> Result<Vec<Option<Conditioned>>> {
+        let transition = self.steps > 0;
+        let corder = &self.continuous_orders[usize::from(transition)];
+        let start = Hypothesis::empty();
+        draws
+            .par_iter()
+            .enumerate()
+            .map(|(i, (states, log_p))| {
+                if *log_p == f64::NEG_INFINITY {
+                    return Ok(None);
+                }
+                let h = if transition { &self.particles[i] } else { &start };
+                continuous_step(self.net, h, states, corder, evidence, transition).map(Some)
+            })
+            .collect()
+    }
+
+    /// Appends this filter's particles to a Kalman batch of `slots` observation slots per item.
+    fn gather(&mut self, draws: &[Draw], evidence: &HybridSlice, batch: &mut Gathered) {
+        let systems = self.systems.as_mut().expect("the kernel path has systems");
+        let (nc, transition) = (self.net.continuous.len(), self.steps > 0);
+        let offset = (batch.systems.len() / bel_kernels::kalman::system_len(nc)) as u32;
+        let mut observed: Vec<(u32, f32)> =
+            evidence.continuous.iter().enumerate().filter_map(|(c, v)| v.map(|v| (c as u32, v as f32))).collect();
+        observed.resize(batch.slots, (EMPTY, 0.0));
+        batch.system_of.extend(draws.iter().map(|(d, _)| offset + systems.index_of_states(self.net, d, transition)));
+        if transition {
+            batch.states.extend(self.particles.iter().flat_map(|h| h.mean.iter().chain(&h.cov)).map(|&x| x as f32));
+        } else {
+            batch.states.extend(std::iter::repeat_n(0.0, draws.len() * state_len(nc)));
+        }
+        for _ in draws {
+            batch.obs_index.extend(observed.iter().map(|o| o.0));
+            batch.obs_value.extend(observed.iter().map(|o| o.1));
+        }
+        // The systems met in this step were built above: append the filter's whole table.
+        batch.systems.extend_from_slice(systems.packed());
+    }
+
+    /// Weights the particles by what the step gave them and normalises. Returns the evidence's
+    /// log-likelihood, and the weights to resample by when the effective sample size fell below
+    /// the threshold.
+    fn weigh(&mut self, draws: Vec<Draw>, conditioned: Vec<Option<Conditioned>>) -> Result<(f64, Option<Vec<f32>>)> {
+        let which = self.steps > 0;
+        let mut next: Vec<Hypothesis> = draws
+            .into_par_iter()
+            .zip(conditioned)
+            .enumerate()
+            .map(|(i, ((states, log_p), c))| {
+                let prior = if which { self.particles[i].log_weight } else { 0.0 };
+                match c {
+                    Some((mean, cov, log_density)) if log_p > f64::NEG_INFINITY => {
+                        let log_weight = prior + log_p + log_density;
+                        Hypothesis { states, log_weight, rank: log_weight, root: 0, mean, cov }
+                    }
+                    _ => {
+                        let (mean, cov) = if which {
+                            (self.particles[i].mean.clone(), self.particles[i].cov.clone())
+                        } else {
+                            (vec![], vec![])
+                        };
+                        Hypothesis {
+                            states,
+                            log_weight: f64::NEG_INFINITY,
+                            rank: f64::NEG_INFINITY,
+                            root: 0,
+                            mean,
+                            cov,
+                        }
+                    }
+                }
+            })
+            .collect();
         if next.iter().all(|h| h.log_weight == f64::NEG_INFINITY) {
             return Err(invalid(format!(
                 "slice {}: every one of the {} particles has weight 0 under the evidence",
@@ -116,17 +201,146 @@ impl HybridTracker for Rbpf<'_> {
         let ess = 1.0 / weights.iter().map(|w| w * w).sum::<f64>();
         self.particles = next;
         self.steps += 1;
-        if ess < RESAMPLE_BELOW * self.n as f64 {
-            let w32: Vec<f32> = weights.iter().map(|&w| w as f32).collect();
-            let anc = self.engine.resample(&w32, Scheme::Systematic, self.seed, RESAMPLE_STREAM, self.steps as u64)?;
-            let uniform = -(self.n as f64).ln();
-            self.particles = anc
-                .iter()
-                .map(|&a| Hypothesis { log_weight: uniform, rank: uniform, ..self.particles[a as usize].clone() })
-                .collect();
-            self.resamples += 1;
+        let resample = ess < RESAMPLE_BELOW * self.n as f64;
+        Ok((log_total, resample.then(|| weights.iter().map(|&w| w as f32).collect())))
+    }
+
+    /// Systematic resampling on the engine by `weights` (the host's f64 weights rounded once).
+    fn resample(&mut self, weights: &[f32]) -> Result<()> {
+        let anc = self.engine.resample(weights, Scheme::Systematic, self.seed, RESAMPLE_STREAM, self.steps as u64)?;
+        let uniform = -(self.n as f64).ln();
+        let old = &self.particles;
+        self.particles = anc
+            .par_iter()
+            .map(|&a| Hypothesis { log_weight: uniform, rank: uniform, ..old[a as usize].clone() })
+            .collect();
+        self.resamples += 1;
+        Ok(())
+    }
+}
+
+/// The inputs of one Kalman batch, gathered from one or more filters.
+#[derive(Default)]
+struct Gathered {
+    slots: usize,
+    systems: Vec<f32>,
+    system_of: Vec<u32>,
+    states: Vec<f32>,
+    obs_index: Vec<u32>,
+    obs_value: Vec<f32>,
+}
+
+/// Advances every filter by one slice, `evidence[i]` for `filters[i]` (all of one model, on
+/// one engine): on a linear model the particles of every filter go through the engine in one
+/// Kalman batch. Returns each filter's `ln P(slice | earlier evidence)`; an error comes with
+/// the position of the filter whose input caused it (0 for the engine's own).
+pub fn step_batch(
+    filters: &mut [&mut Rbpf<'_>],
+    evidence: &[&HybridSlice],
+) -> std::result::Result<Vec<f64>, (usize, BelError)> {
+    assert_eq!(filters.len(), evidence.len(), "one slice per filter");
+    let at = |k: usize| move |e: BelError| (k, e);
+    for (k, (f, e)) in filters.iter().zip(evidence).enumerate() {
+        check_slice(f.net, e).map_err(at(k))?;
+    }
+    let draws: Vec<Vec<Draw>> = filters.par_iter().zip(evidence).map(|(f, e)| f.draw(e)).collect();
+    let kernel = filters.iter().all(|f| f.systems.is_some() && !f.net.continuous.is_empty());
+    let conditioned: Vec<Vec<Option<Conditioned>>> = if kernel && !filters.is_empty() {
+        let slots = evidence.iter().map(|e| e.continuous.iter().flatten().count()).max().unwrap_or(0);
+        let (items, st) = (draws.iter().map(Vec::len).sum::<usize>(), state_len(filters[0].net.continuous.len()));
+        let mut batch = Gathered {
+            slots,
+            states: Vec::with_capacity(items * st),
+            system_of: Vec::with_capacity(items),
+            obs_index: Vec::with_capacity(items * slots),
+            obs_value: Vec::with_capacity(items * slots),
+            ..Gathered::default()
+        };
+        for ((f, d), e) in filters.iter_mut().zip(&draws).zip(evidence) {
+            f.gather(d, e, &mut batch);
         }
-        Ok(log_total)
+        let net = filters[0].net;
+        let out = filters[0]
+            .engine
+            .kalman_step(&KalmanBatch {
+                dim: net.continuous.len(),
+                systems: &batch.systems,
+                system_of: &batch.system_of,
+                states: &batch.states,
+                observed: slots,
+                obs_index: &batch.obs_index,
+                obs_value: &batch.obs_value,
+            })
+            .map_err(at(0))?;
+        let firsts: Vec<usize> = draws.iter().scan(0, |at, d| Some(std::mem::replace(at, *at + d.len()))).collect();
+        let parts = draws.par_iter().zip(evidence).zip(firsts).enumerate();
+        parts
+            .map(|(k, ((d, e), first))| unpack(net, d, e, (&out, first, slots)).map_err(at(k)))
+            .collect::<std::result::Result<_, _>>()?
+    } else {
+        let host = filters.par_iter().zip(&draws).zip(evidence).enumerate();
+        host.map(|(k, ((f, d), e))| f.condition_on_host(d, e).map_err(at(k))).collect::<std::result::Result<_, _>>()?
+    };
+    let weighed: Vec<(f64, Option<Vec<f32>>)> = filters
+        .par_iter_mut()
+        .zip(draws)
+        .zip(conditioned)
+        .enumerate()
+        .map(|(k, ((f, d), c))| f.weigh(d, c).map_err(at(k)))
+        .collect::<std::result::Result<_, _>>()?;
+    // Resampling runs on the engine, one filter at a time.
+    let mut logs = Vec::with_capacity(filters.len());
+    for (k, (f, (log, weights))) in filters.iter_mut().zip(weighed).enumerate() {
+        if let Some(w) = weights {
+            f.resample(&w).map_err(at(k))?;
+        }
+        logs.push(log);
+    }
+    Ok(logs)
+}
+
+/// One filter's particles out of a Kalman batch, items `first..` with `slots` slots each: the
+/// Gaussians in f64 and the evidence's log-density, formed in f64 from the innovations.
+fn unpack(
+    net: &HybridDbn,
+    draws: &[Draw],
+    evidence: &HybridSlice,
+    (out, first, slots): (&crate::ops::KalmanOut, usize, usize),
+) -> Result<Vec<Option<Conditioned>>> {
+    let nc = net.continuous.len();
+    let st = state_len(nc);
+    let observed: Vec<usize> = evidence.continuous.iter().enumerate().filter_map(|(c, v)| v.map(|_| c)).collect();
+    let ln_2pi = (2.0 * std::f64::consts::PI).ln();
+    draws
+        .par_iter()
+        .enumerate()
+        .map(|(i, (_, log_p))| {
+            if *log_p == f64::NEG_INFINITY {
+                return Ok(None);
+            }
+            let item = first + i;
+            let state = &out.states[item * st..(item + 1) * st];
+            let mut log_density = 0.0;
+            for (k, &c) in observed.iter().enumerate() {
+                let [r, s] = out.innovations[item * slots + k].map(f64::from);
+                if !(s > 0.0 && s.is_finite()) {
+                    return Err(invalid(format!(
+                        "{} is observed but has variance {s} under a history: its density is not defined",
+                        net.continuous[c].name
+                    )));
+                }
+                log_density += -0.5 * (r * r / s + s.ln() + ln_2pi);
+            }
+            let mean = state[..nc].iter().map(|&x| f64::from(x)).collect();
+            let cov = state[nc..].iter().map(|&x| f64::from(x)).collect();
+            Ok(Some((mean, cov, log_density)))
+        })
+        .collect()
+}
+
+impl HybridTracker for Rbpf<'_> {
+    fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
+        step_batch(&mut [self], &[evidence]).map(|logs| logs[0]).map_err(|(_, e)| e)
     }
 
     fn hypotheses(&self) -> usize {

@@ -290,6 +290,9 @@ pub fn track_many(
     seed: u64,
     sequences: &[HybridSequence],
 ) -> Result<Vec<Track>> {
+    if let Method::Rbpf { particles } = *method {
+        return rbpf_many(net, particles, engine, seed, sequences);
+    }
     sequences
         .par_iter()
         .enumerate()
@@ -302,6 +305,50 @@ pub fn track_many(
             })
         })
         .collect()
+}
+
+/// Rao-Blackwellised particle filtering of every sequence in lockstep: at each step the
+/// particles of every sequence still running go through the engine in one Kalman batch
+/// ([`super::rbpf::step_batch`]). The answers are each sequence's own filter's (seeded
+/// `seed + i`), as [`track`] gives them; each track's seconds are its share of the wall time.
+fn rbpf_many(
+    net: &HybridDbn,
+    particles: usize,
+    engine: &Engine,
+    seed: u64,
+    sequences: &[HybridSequence],
+) -> Result<Vec<Track>> {
+    let start = Instant::now();
+    let mut filters: Vec<Rbpf> = (0..sequences.len())
+        .map(|i| Rbpf::new(net, engine.clone(), particles, seed + i as u64))
+        .collect::<Result<_>>()?;
+    let mut tracks = vec![Track::default(); sequences.len()];
+    let longest = sequences.iter().map(|s| s.evidence.len()).max().unwrap_or(0);
+    for t in 0..longest {
+        let active: Vec<usize> = (0..sequences.len()).filter(|&i| sequences[i].evidence.len() > t).collect();
+        let evidence: Vec<&HybridSlice> = active.iter().map(|&i| &sequences[i].evidence[t]).collect();
+        let mut running: Vec<&mut Rbpf> =
+            filters.iter_mut().enumerate().filter(|(i, _)| sequences[*i].evidence.len() > t).map(|(_, f)| f).collect();
+        let logs = super::rbpf::step_batch(&mut running, &evidence).map_err(|(k, e)| {
+            let e = at_step(t)(e);
+            match e {
+                BelError::InvalidInput(m) if sequences.len() > 1 => invalid(format!("sequence {}: {m}", active[k])),
+                other => other,
+            }
+        })?;
+        for ((f, &i), log) in running.iter().zip(&active).zip(logs) {
+            let out = &mut tracks[i];
+            out.log_likelihood += log;
+            out.marginals.push(f.discrete_marginals());
+            let (mean, variance) = f.continuous_moments();
+            out.means.push(mean);
+            out.variances.push(variance);
+            out.hypotheses.push(f.hypotheses());
+        }
+    }
+    let share = start.elapsed().as_secs_f64() / sequences.len().max(1) as f64;
+    tracks.iter_mut().for_each(|t| t.seconds = share);
+    Ok(tracks)
 }
 
 /// The mean over sequences of each measure of [`agreement`] (the largest L1 is

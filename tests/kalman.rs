@@ -1,0 +1,194 @@
+//! The Kalman batch (`Engine::kalman_step`, `kernels/wgsl/kalman.wgsl`) on lavapipe against
+//! its CPU twin, and the Rao-Blackwellised particle filter that runs on it: the same
+//! particles on either engine, and one batch over many sequences equal to one filter each.
+
+mod common;
+
+use bel::Engine;
+use bel::dbn::builders::{manoeuvring_target, two_tanks};
+use bel::dbn::hybrid::run::{Method, track, track_many};
+use bel::dbn::hybrid::sequences::HybridSequence;
+use bel::dbn::hybrid::{HybridDbn, HybridSlice};
+use bel::kernels::kalman::{EMPTY, state_len, system_len};
+use bel::ops::{KalmanBatch, KalmanOut};
+
+/// A batch's arrays: systems, system per item, states, observed components and values.
+type Batch = (Vec<f32>, Vec<u32>, Vec<f32>, Vec<u32>, Vec<f32>);
+
+/// A seeded batch: `systems` random stable systems of dimension `dim`, `items` items with
+/// positive-definite covariances, and up to `slots` observed components each (some empty).
+fn batch(seed: u64, dim: usize, systems: usize, items: usize, slots: usize) -> Batch {
+    let u = common::uniforms(seed, systems * system_len(dim) + items * (state_len(dim) + 2 * slots + 1));
+    let mut at = 0;
+    let mut next = || {
+        at += 1;
+        u[at - 1]
+    };
+    let mut sys = Vec::new();
+    for _ in 0..systems {
+        let a: Vec<f32> = (0..dim * dim).map(|k| if k % (dim + 1) == 0 { 0.9 } else { 0.3 * (next() - 0.5) }).collect();
+        let b: Vec<f32> = (0..dim).map(|_| next() - 0.5).collect();
+        // Q = L L^T + 0.1 I with L lower-triangular.
+        let l: Vec<f32> = (0..dim * dim).map(|k| if k % dim <= k / dim { next() - 0.5 } else { 0.0 }).collect();
+        let q: Vec<f32> = (0..dim * dim)
+            .map(|e| {
+                let (i, j) = (e / dim, e % dim);
+                (0..dim).map(|k| l[i * dim + k] * l[j * dim + k]).sum::<f32>() + if i == j { 0.1 } else { 0.0 }
+            })
+            .collect();
+        sys.extend(a.into_iter().chain(b).chain(q));
+    }
+    let system_of: Vec<u32> = (0..items).map(|_| (next() * systems as f32) as u32 % systems as u32).collect();
+    let mut states = Vec::new();
+    for _ in 0..items {
+        states.extend((0..dim).map(|_| 4.0 * (next() - 0.5)));
+        states.extend((0..dim * dim).map(|e| if e / dim == e % dim { 0.5 + next() } else { 0.0 }));
+    }
+    let obs_index: Vec<u32> =
+        (0..items * slots).map(|k| if next() < 0.2 { EMPTY } else { ((k % slots) * 7 % dim) as u32 }).collect();
+    // Each slot observes a distinct component per item or is empty.
+    let obs_index: Vec<u32> = obs_index
+        .chunks(slots.max(1))
+        .flat_map(|c| {
+            let mut seen = Vec::new();
+            c.iter()
+                .map(|&x| {
+                    if x == EMPTY || seen.contains(&x) {
+                        EMPTY
+                    } else {
+                        seen.push(x);
+                        x
+                    }
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let obs_value: Vec<f32> = (0..items * slots).map(|_| 6.0 * (next() - 0.5)).collect();
+    (sys, system_of, states, obs_index, obs_value)
+}
+
+fn run(engine: &Engine, dim: usize, slots: usize, b: &Batch) -> KalmanOut {
+    engine
+        .kalman_step(&KalmanBatch {
+            dim,
+            systems: &b.0,
+            system_of: &b.1,
+            states: &b.2,
+            observed: slots,
+            obs_index: &b.3,
+            obs_value: &b.4,
+        })
+        .unwrap()
+}
+
+/// lavapipe gives the twin's states and innovations to f32 rounding (1e-4 of the scale) at
+/// dimensions 1 to 70 (past one workgroup's 64 threads), on the default engine and on one
+/// whose small binding limit splits the items into windows and folds the grid.
+#[test]
+fn the_gpu_batch_is_the_twin() {
+    for (seed, dim, items, slots) in [(1, 1, 300, 1), (2, 4, 1000, 3), (3, 9, 257, 4), (4, 70, 20, 5), (5, 3, 600, 0)] {
+        let b = batch(seed, dim, 3, items, slots);
+        let cpu = run(&Engine::cpu(), dim, slots, &b);
+        // 32 items of dimension 70 (the smallest aligned window) pass the small binding limit.
+        let engines = if dim < 70 { vec![common::gpu(), common::gpu_constrained()] } else { vec![common::gpu()] };
+        for gpu in engines {
+            let got = run(gpu, dim, slots, &b);
+            let scale = cpu.states.iter().fold(1.0f32, |m, x| m.max(x.abs()));
+            for (k, (c, g)) in cpu.states.iter().zip(&got.states).enumerate() {
+                assert!((c - g).abs() < 1e-4 * scale, "dim {dim} entry {k}: {c} vs {g}");
+            }
+            assert_eq!(cpu.innovations.len(), got.innovations.len());
+            for (c, g) in cpu.innovations.iter().zip(&got.innovations) {
+                assert!((c[0] - g[0]).abs() < 1e-4 * scale && (c[1] - g[1]).abs() < 1e-4 * scale, "{c:?} vs {g:?}");
+            }
+        }
+        // Exact conditioning: an observed component ends at its value with no variance.
+        for (i, obs) in b.3.chunks(slots.max(1)).enumerate().take(50) {
+            for (k, &c) in obs.iter().enumerate().filter(|(_, c)| **c != EMPTY) {
+                let st = &cpu.states[i * state_len(dim)..];
+                assert_eq!(st[c as usize], b.4[i * slots + k]);
+                assert_eq!(st[dim + c as usize * (dim + 1)], 0.0);
+            }
+        }
+    }
+}
+
+/// Bad batches are errors before anything runs, on both engines.
+#[test]
+fn bad_batches_are_errors() {
+    let (dim, slots) = (3, 2);
+    let b = batch(9, dim, 2, 4, slots);
+    for engine in [&Engine::cpu(), common::gpu()] {
+        let base = KalmanBatch {
+            dim,
+            systems: &b.0,
+            system_of: &b.1,
+            states: &b.2,
+            observed: slots,
+            obs_index: &b.3,
+            obs_value: &b.4,
+        };
+        let go = |k: KalmanBatch| engine.kalman_step(&k).unwrap_err().to_string();
+        assert!(go(KalmanBatch { dim: 0, ..base }).contains("dimension 0"));
+        assert!(go(KalmanBatch { dim: 257, ..base }).contains("dimension 257"));
+        assert!(go(KalmanBatch { systems: &b.0[1..], ..base }).contains("not whole systems"));
+        assert!(go(KalmanBatch { states: &b.2[1..], ..base }).contains("state floats"));
+        assert!(go(KalmanBatch { system_of: &[0, 1, 2, 0], ..base }).contains("item 2 names system 2 of 2"));
+        let far = [0u32, 3, EMPTY, EMPTY, EMPTY, EMPTY, EMPTY, EMPTY];
+        assert!(go(KalmanBatch { obs_index: &far, ..base }).contains("item 0 observes component 3 of 3"));
+        let mut nan = b.2.clone();
+        nan[5] = f32::NAN;
+        assert!(go(KalmanBatch { states: &nan, ..base }).contains("NaN or infinite"));
+    }
+}
+
+/// Seeded runs as the sensors see them.
+fn observed_runs(net: &HybridDbn, runs: u64, steps: usize) -> Vec<HybridSequence> {
+    (0..runs)
+        .map(|r| {
+            let evidence = net
+                .sample(40 + r, steps)
+                .unwrap()
+                .into_iter()
+                .map(|(d, x)| HybridSlice {
+                    discrete: net.discrete.variables.iter().zip(&d).map(|(v, &s)| v.observed.then_some(s)).collect(),
+                    continuous: net.continuous.iter().zip(&x).map(|(c, &v)| c.observed.then_some(v)).collect(),
+                })
+                .collect();
+            HybridSequence { evidence, truth: Vec::new() }
+        })
+        .collect()
+}
+
+/// The particle filter on lavapipe follows the CPU engine's particles: the same seeds, the
+/// same resampling, and the Kalman batch equal to f32 rounding, so every step's marginals
+/// agree to 1e-4 on the target and the tanks. Batched over sequences (one Kalman batch per
+/// step for all of them, sequences of unequal length) it equals one filter per sequence
+/// exactly on the CPU.
+#[test]
+fn the_particle_filter_runs_on_the_kalman_batch() {
+    let rbpf = Method::Rbpf { particles: 300 };
+    for net in [manoeuvring_target(), two_tanks()] {
+        let mut runs = observed_runs(&net, 4, 12);
+        runs[2].evidence.truncate(7);
+        let cpu = track_many(&net, &rbpf, &Engine::cpu(), 5, &runs).unwrap();
+        for (i, s) in runs.iter().enumerate() {
+            let one = track(&net, &rbpf, &Engine::cpu(), 5 + i as u64, &s.evidence).unwrap();
+            assert_eq!(one.marginals, cpu[i].marginals, "{} sequence {i}", net.discrete.name);
+            assert_eq!(one.means, cpu[i].means);
+            assert_eq!(one.log_likelihood, cpu[i].log_likelihood);
+        }
+        assert_eq!(cpu[2].marginals.len(), 7);
+        let gpu = track_many(&net, &rbpf, common::gpu(), 5, &runs).unwrap();
+        for (c, g) in cpu.iter().zip(&gpu) {
+            for (cs, gs) in c.marginals.iter().zip(&g.marginals) {
+                for (cv, gv) in cs.iter().zip(gs) {
+                    for (a, b) in cv.iter().zip(gv) {
+                        assert!((a - b).abs() < 1e-4, "{}: {a} vs {b}", net.discrete.name);
+                    }
+                }
+            }
+            assert!((c.log_likelihood - g.log_likelihood).abs() < 1e-3 * c.log_likelihood.abs().max(1.0));
+        }
+    }
+}
