@@ -157,7 +157,7 @@ pub fn run(a: ArticulateArgs) -> CliResult<()> {
     write("parts.svg", svg)?;
     let png_path = a.out.join("parts.png");
     std::fs::write(&png_path, png).map_err(io_error(&png_path))?;
-    println!(
+    say!(
         "{} parts, {} joints, RMS {:.4} (worst mesh) in {seconds:.2} s; wrote parts.csv, transforms.json, skeleton.json, parts.ply, metrics.json and parts.png in {}",
         model.parts(),
         model.joints.len(),

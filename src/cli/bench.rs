@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::{Args, Subcommand, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressStyle;
 use serde::Serialize;
 
 use bel::ops::Scheme;
@@ -267,7 +267,7 @@ fn bench_engines(which: Which, threads: &[usize]) -> CliResult<(Engines, Option<
 fn kernels(a: KernelArgs) -> CliResult<()> {
     let (engines, gpu_error) = bench_engines(a.backend, &a.threads)?;
     let cases = (engines.len() * a.sizes.len() * KERNELS.len()) as u64;
-    let bar = ProgressBar::new(cases)
+    let bar = crate::cli::progress(cases)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}").expect("template"));
     let mut rows = Vec::new();
     for &n in &a.sizes {
@@ -291,7 +291,7 @@ fn kernels(a: KernelArgs) -> CliResult<()> {
     }
     bar.finish_and_clear();
     for r in &rows {
-        println!("{:<24} {:<40} n={:<10} {:>14.0} items/s", r.kernel, r.backend, r.size, r.items_per_second);
+        say!("{:<24} {:<40} n={:<10} {:>14.0} items/s", r.kernel, r.backend, r.size, r.items_per_second);
     }
     let doc = serde_json::json!({
         "bench": "kernels",
@@ -378,7 +378,7 @@ pub fn write_outputs<R: Serialize>(out: &Path, doc: &serde_json::Value, rows: &[
         w.write_record(cells).map_err(csv_error)?;
     }
     w.flush().map_err(io_error(&csv_path))?;
-    println!("wrote {} and {}", out.display(), csv_path.display());
+    say!("wrote {} and {}", out.display(), csv_path.display());
     Ok(())
 }
 
@@ -456,7 +456,7 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
     let base = simulate(&SimConfig { seed: 1, scans, ..SimConfig::default() })?;
     let mut cases: Vec<(&'static str, usize, usize)> = a.particles.iter().map(|&m| ("particles", m, 0)).collect();
     cases.extend(a.landmarks.iter().map(|&n| ("map", a.map_particles, n)));
-    let bar = ProgressBar::new((cases.len() * engines.len()) as u64)
+    let bar = crate::cli::progress((cases.len() * engines.len()) as u64)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {msg}").expect("template"));
     let mut rows = Vec::new();
     for &(sweep, m, n) in &cases {
@@ -488,9 +488,14 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
     }
     bar.finish_and_clear();
     for r in &rows {
-        println!(
+        say!(
             "{:<9} {:<40} M={:<7} N={:<6} {:>10.5} s/scan {:>12.0} particle-scans/s",
-            r.sweep, r.backend, r.particles, r.landmarks, r.seconds_per_scan, r.particle_scans_per_second
+            r.sweep,
+            r.backend,
+            r.particles,
+            r.landmarks,
+            r.seconds_per_scan,
+            r.particle_scans_per_second
         );
     }
     let doc = serde_json::json!({

@@ -24,6 +24,6 @@ pub fn run(a: ConvertArgs) -> CliResult<()> {
     let mut f = create(&a.output)?;
     f.write_all(text.as_bytes()).map_err(io_error(&a.output))?;
     f.flush().map_err(io_error(&a.output))?;
-    println!("wrote {}", a.output.display());
+    say!("wrote {}", a.output.display());
     Ok(())
 }

@@ -263,7 +263,7 @@ fn enumeration(a: EnumerationArgs) -> CliResult<()> {
         "results": rows,
     });
     write_outputs(&a.out.join("figure2.json"), &doc, &rows)?;
-    println!("{}", serde_json::to_string_pretty(&doc["summary"]).unwrap_or_default());
+    say!("{}", serde_json::to_string_pretty(&doc["summary"]).unwrap_or_default());
     Ok(())
 }
 
@@ -341,9 +341,12 @@ fn softmax(a: SoftmaxArgs) -> CliResult<()> {
     });
     write_outputs(&a.out.join("figure3.json"), &doc, &rows)?;
     for r in &rows {
-        println!(
+        say!(
             "{:<28} {:>10.2e} s  price error {:>9.2e}  subsidy error {:>9.2e}",
-            r.method, r.seconds, r.price_error, r.subsidy_error
+            r.method,
+            r.seconds,
+            r.price_error,
+            r.subsidy_error
         );
     }
     Ok(())

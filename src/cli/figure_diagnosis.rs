@@ -124,7 +124,7 @@ pub fn run(a: DiagnosisFigureArgs) -> CliResult<()> {
     write_chart(&a.out.join("figure5.svg"), &a.out.join("figure5.png"), &title, &panels)?;
     for c in full_curves.iter().chain(&reduced_curves) {
         let first = c.p_shutdown.iter().position(|&p| p > 0.5);
-        println!(
+        say!(
             "{:<18} {:<22} first step with P > 0.5: {:>4}  {:.2} s",
             c.plant,
             c.method,

@@ -200,7 +200,7 @@ pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
                         false_present: sc.false_present,
                         fill_error: sc.fill_error,
                     };
-                    println!(
+                    say!(
                         "{pair} {variant} seed {seed} {:<26} {:.3} within 0.05, {:.3} within 0.1, mean {:.4}, \
                          missing {}/{} wrong, fill-in error {}, {seconds:.2} s",
                         row.method,

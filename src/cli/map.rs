@@ -147,7 +147,7 @@ pub fn run(a: MapArgs) -> CliResult<()> {
     write("map.svg", svg)?;
     let pp = a.out.join("map.png");
     std::fs::write(&pp, png).map_err(io_error(&pp))?;
-    println!(
+    say!(
         "{} walls and {} doors ({} moved) from {} scans in {seconds:.2} s; wrote segments.csv, doors.csv, metrics.json and map.png in {}",
         metrics["walls"],
         metrics["doors"],

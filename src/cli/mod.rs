@@ -1,5 +1,35 @@
 //! Subcommands and their shared options.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Set by `--quiet`: no summary lines, no progress bars.
+static QUIET: AtomicBool = AtomicBool::new(false);
+
+/// Whether `--quiet` was given.
+pub fn quiet() -> bool {
+    QUIET.load(Ordering::Relaxed)
+}
+
+/// `println!` for the summary lines a command prints about its work ("wrote ...", timings,
+/// scores): nothing under `--quiet`. A command's output proper (`bel infer`'s answers, `bel
+/// sample` without `--out`, `bel info`) is printed with `println!` and stays.
+macro_rules! say {
+    ($($arg:tt)*) => {
+        if !$crate::cli::quiet() {
+            println!($($arg)*);
+        }
+    };
+}
+
+/// A progress bar of `len` steps on stderr, hidden under `--quiet`.
+pub fn progress(len: u64) -> indicatif::ProgressBar {
+    if quiet() {
+        indicatif::ProgressBar::with_draw_target(Some(len), indicatif::ProgressDrawTarget::hidden())
+    } else {
+        indicatif::ProgressBar::new(len)
+    }
+}
+
 mod articulate;
 mod bench;
 mod chart;
@@ -74,6 +104,11 @@ pub struct Cli {
     /// ./data, the checkout's data/ above the executable, or data/ beside it.
     #[arg(long, global = true, env = "BEL_DATA")]
     pub data: Option<std::path::PathBuf>,
+    /// Print no summary lines and no progress bars: results go to their files only (a
+    /// command whose output is a stream, such as `bel infer` or `bel sample` without --out,
+    /// still writes it).
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -113,6 +148,7 @@ pub enum Command {
 
 pub fn run(cli: Cli) -> CliResult<()> {
     paths::set_data_dir(cli.data);
+    QUIET.store(cli.quiet, Ordering::Relaxed);
     match cli.command {
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),

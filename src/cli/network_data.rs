@@ -149,7 +149,7 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
             if learned.converged { "" } else { " (the limit, not converged)" }
         )
     };
-    println!("learned {} CPTs from {} cases {how}; wrote {}", learned.net.cpts.len(), data.len(), a.out.display());
+    say!("learned {} CPTs from {} cases {how}; wrote {}", learned.net.cpts.len(), data.len(), a.out.display());
     Ok(())
 }
 
@@ -251,7 +251,7 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
         (None, true) => "; no hidden variable raises the BIC".into(),
         (None, false) => String::new(),
     };
-    println!(
+    say!(
         "learned {} arcs ({} in the given network, SHD {shd}) from {} cases in {seconds:.2} s{found}; wrote {}, {}",
         metrics["arcs"],
         metrics["true_arcs"],

@@ -72,7 +72,7 @@ pub fn run(a: RegisterArgs) -> CliResult<()> {
     let pp = a.out.join("correspondence.png");
     let png = picture(&model, &scan, &reg.correspondence)?;
     std::fs::write(&pp, png).map_err(io_error(&pp))?;
-    println!(
+    say!(
         "wrote correspondences.csv, metrics.json, deformed.ply, completed.ply and correspondence.png in {}",
         a.out.display()
     );

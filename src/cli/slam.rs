@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressStyle;
 
 use bel::Engine;
 use bel::slam::data::{Dataset, Event};
@@ -160,7 +160,7 @@ pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
     if let Some(v) = a.resample_below {
         fastslam.resample_below = v;
     }
-    let bar = ProgressBar::new(ds.scans() as u64)
+    let bar = crate::cli::progress(ds.scans() as u64)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} scans {elapsed} {msg}").expect("template"));
     bar.set_message(format!("{} on {}", algorithm.name(), engine.describe()));
     let result = run(&engine, &ds, &cfg, |done, _| bar.set_position(done as u64))?;
@@ -203,7 +203,7 @@ pub fn run_cli(a: SlamArgs) -> CliResult<()> {
         (None, Some(f)) => format!("RMS vs GPS {:.2} m", f.rms_m),
         (None, None) => "no GPS or truth".into(),
     };
-    println!(
+    say!(
         "{} {}: {} scans in {:.2} s, {error}, {} landmarks; wrote trajectory.csv, landmarks.csv, metrics.json, map.svg and map.png{} in {}",
         ds.name,
         r.algorithm.name(),

@@ -341,7 +341,7 @@ pub fn run_track(a: TrackArgs) -> CliResult<()> {
     let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(e.to_string()))?;
     write(&a.out.join("metrics.json"), &(text + "\n"))?;
     let kl_note = metrics["mean_kl"].as_f64().map_or(String::new(), |k| format!(", mean KL from exact {k:.3e}"));
-    println!(
+    say!(
         "{}: {} over {} steps in {:.3} s, log-likelihood {:.4}{kl_note}; wrote metrics.json, posteriors.csv{} in {}",
         dbn.name,
         a.method,
@@ -384,7 +384,7 @@ fn figure(dbn: &Dbn, a: &TrackArgs) -> CliResult<()> {
             .iter()
             .map(|c| c.iter().map(|&v| dbn.variables[v].name.as_str()).collect())
             .collect();
-        println!(
+        say!(
             "{label}: mean KL {mean:.5}, max KL {max:.5}, {:.4} s ({:.1}x faster than exact), largest clique {}",
             seconds,
             exact_seconds / seconds.max(1e-12),
@@ -415,7 +415,7 @@ fn figure(dbn: &Dbn, a: &TrackArgs) -> CliResult<()> {
     write_kl_plot(&a.out.join("figure1.svg"), &a.out.join("figure1.png"), &title, &curves)?;
     let text = serde_json::to_string_pretty(&doc).map_err(|e| CliError::Failed(e.to_string()))?;
     write(&a.out.join("figure1.json"), &(text + "\n"))?;
-    println!("exact: {exact_seconds:.4} s; wrote {}", a.out.join("figure1.png").display());
+    say!("exact: {exact_seconds:.4} s; wrote {}", a.out.join("figure1.png").display());
     Ok(())
 }
 
@@ -550,7 +550,7 @@ fn track_batch(a: &TrackArgs, dbn: &Dbn, seqs: &[Vec<Vec<Option<usize>>>], path:
     });
     let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(e.to_string()))?;
     write(&a.out.join("metrics.json"), &(text + "\n"))?;
-    println!(
+    say!(
         "{}: {} sequences x {steps} steps by {} on {} in {seconds:.3} s ({:.0} sequence-steps/s); wrote metrics.json, posteriors.csv in {}",
         dbn.name,
         seqs.len(),
@@ -590,6 +590,6 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
     }))
     .map_err(|e| CliError::Failed(e.to_string()))?;
     write(&metrics_path, &(text + "\n"))?;
-    println!("{description}; wrote {} and {}", a.out.display(), metrics_path.display());
+    say!("{description}; wrote {} and {}", a.out.display(), metrics_path.display());
     Ok(())
 }

@@ -11,7 +11,7 @@ use std::io::Read;
 use std::path::Path;
 
 use super::model::Dbn;
-use crate::runtime::{Result, invalid, limits};
+use crate::runtime::{Result, invalid};
 
 /// One slice's observations: a state or `None` per variable of the slice.
 pub type Slice = Vec<Option<usize>>;
@@ -26,13 +26,11 @@ pub struct SequenceReader<'a, R: Read> {
 }
 
 impl<'a> SequenceReader<'a, Box<dyn Read>> {
-    /// Opens `path`, reading at most [`limits::INPUT_BYTES`] bytes of it (an endless device is
+    /// Opens `path` (`-`: standard input), reading at most [`crate::runtime::limits::INPUT_BYTES`] bytes of it (an endless device is
     /// cut off there), and reads its header.
     pub fn open(dbn: &'a Dbn, path: &Path) -> Result<Self> {
-        let file = std::fs::File::open(path).map_err(|e| invalid(format!("{}: {e}", path.display())))?;
-        let limit = limits::INPUT_BYTES.value()?;
-        let reader: Box<dyn Read> = Box::new(std::io::BufReader::new(file).take(limit));
-        SequenceReader::new(dbn, reader, &path.display().to_string())
+        let reader: Box<dyn Read> = crate::pgm::io::source::open(path)?;
+        SequenceReader::new(dbn, reader, &crate::pgm::io::source::display_name(path))
     }
 }
 

@@ -115,7 +115,7 @@ pub fn run(a: ArticulateBenchArgs) -> CliResult<()> {
             let params = ArticulateParams { parts: Some(k), ..ArticulateParams::default() };
             let (model, seconds) = median_timed(a.reps, false, || articulate(&engine, meshes, &params))?;
             let rms = pooled(&model.rms);
-            println!("{name:<20} bel {k} parts: RMS {rms:.5} in {seconds:.3} s");
+            say!("{name:<20} bel {k} parts: RMS {rms:.5} in {seconds:.3} s");
             rows.push(CurveRow {
                 dataset: name.clone(),
                 method: "bel (rigid parts, graph cuts)".into(),
@@ -181,9 +181,13 @@ pub fn run(a: ArticulateBenchArgs) -> CliResult<()> {
             chosen_accuracy: cs.accuracy,
             seconds,
         };
-        println!(
+        say!(
             "sim:{seed:<3} {} bones: accuracy {:.4}, worst joint {:.4} of the size; score chose {} parts ({:.4})",
-            row.bones, row.accuracy, row.worst_joint_error, row.chosen_parts, row.chosen_accuracy
+            row.bones,
+            row.accuracy,
+            row.worst_joint_error,
+            row.chosen_parts,
+            row.chosen_accuracy
         );
         truth.push(row);
     }

@@ -64,9 +64,12 @@ pub fn run(a: BpBenchArgs) -> CliResult<()> {
                 seconds_per_sweep: s,
                 message_entries_per_second: f64::from(p.edges) * f64::from(p.labels) / s,
             };
-            println!(
+            say!(
                 "{:>3} labels {:>6} edges  {:<44} {:>10.6} s/sweep",
-                row.labels, row.directed_edges, row.backend, row.seconds_per_sweep
+                row.labels,
+                row.directed_edges,
+                row.backend,
+                row.seconds_per_sweep
             );
             rows.push(row);
         }

@@ -120,9 +120,12 @@ pub fn run(a: ClosestBenchArgs) -> CliResult<()> {
                     seconds,
                     queries_per_second: n as f64 / seconds,
                 };
-                println!(
+                say!(
                     "{:<22} {:<40} {:>8} queries {:>14.0} queries/s",
-                    row.mesh, row.backend, n, row.queries_per_second
+                    row.mesh,
+                    row.backend,
+                    n,
+                    row.queries_per_second
                 );
                 rows.push(row);
             }
@@ -143,9 +146,12 @@ pub fn run(a: ClosestBenchArgs) -> CliResult<()> {
                 seconds,
                 queries_per_second: qs.len() as f64 / seconds,
             };
-            println!(
+            say!(
                 "{:<22} {:<40} {:>8} queries {:>14.0} queries/s",
-                row.mesh, row.backend, row.queries, row.queries_per_second
+                row.mesh,
+                row.backend,
+                row.queries,
+                row.queries_per_second
             );
             rows.push(row);
         }

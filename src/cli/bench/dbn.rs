@@ -81,9 +81,14 @@ pub fn run(a: DbnBenchArgs) -> CliResult<()> {
                     seconds,
                     sequence_steps_per_second: (sequences * a.steps) as f64 / seconds,
                 };
-                println!(
+                say!(
                     "{:<6} {:<11} {:<7} {:<34} {:>5} sequences {:>12.0} sequence-steps/s",
-                    r.network, r.method, r.mode, r.backend, r.sequences, r.sequence_steps_per_second
+                    r.network,
+                    r.method,
+                    r.mode,
+                    r.backend,
+                    r.sequences,
+                    r.sequence_steps_per_second
                 );
                 rows.push(r);
             };

@@ -111,7 +111,7 @@ fn rows_for(plant: &Plant, scenarios: &[Scenario], method: &(String, Method)) ->
 }
 
 fn print(r: &DiagnosisRow) {
-    println!(
+    say!(
         "{:>4} zones {:<11} {:<18} delay {:>5}  detected {:.3}  false alarms {:>5}  isolation {:.3}  RMS Eta {:.4} \
          Ps {:.2} Pd {:.2} T {:.2}  {:.4} s/step",
         r.zones,

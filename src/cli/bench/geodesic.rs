@@ -70,7 +70,7 @@ pub fn run(a: GeodesicBenchArgs) -> CliResult<()> {
         for &count in &a.sources {
             let sources: Vec<u32> = (0..count).map(|i| (i * n / count.max(1)) as u32).collect();
             let mut row = |method: String, setup_seconds: f64, seconds: f64| {
-                println!("{name:<20} {method:<46} {count:>5} sources {:>10.1} sources/s", count as f64 / seconds);
+                say!("{name:<20} {method:<46} {count:>5} sources {:>10.1} sources/s", count as f64 / seconds);
                 rows.push(GeodesicRow {
                     mesh: name.clone(),
                     vertices: n,

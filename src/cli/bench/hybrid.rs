@@ -147,7 +147,7 @@ pub fn run(a: HybridBenchArgs) -> CliResult<()> {
                     seconds,
                     sequence_steps_per_second: (seqs.len() * steps) as f64 / seconds.max(1e-12),
                 };
-                println!(
+                say!(
                     "{:<20} {:<17} {:<28} L1 {:.4} (max {:.3})  KL {:.2e}  RMS {:.4}  P(true) {:.3}  {:>9.3} s",
                     r.model,
                     r.method,

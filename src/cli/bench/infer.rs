@@ -210,7 +210,7 @@ pub fn run(a: InferBenchArgs) -> CliResult<()> {
                 batch_cases_per_second: rate,
                 error,
             };
-            println!(
+            say!(
                 "{:<16} compile {:>9.2} ms  propagate {:>9.2} ms  all {:>9.2} ms  pyAgrum {:>9}  {:<28} batch {:>5} cases {:>10} cases/s",
                 row.network,
                 row.compile_ms,

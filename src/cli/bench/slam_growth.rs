@@ -8,7 +8,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressStyle;
 use serde::Serialize;
 
 use bel::slam::data::{Dataset, Event};
@@ -89,7 +89,7 @@ pub fn run_growth(b: GrowthBench) -> CliResult<()> {
     if b.sizes.is_empty() || b.sizes.contains(&0) || b.widths.iter().any(|&w| w < 3) {
         return Err(CliError::Usage("--growth sizes must be at least 1 and --tjtf-widths at least 3".into()));
     }
-    let bar = ProgressBar::new((b.sizes.len() * (1 + b.widths.len())) as u64)
+    let bar = crate::cli::progress((b.sizes.len() * (1 + b.widths.len())) as u64)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {elapsed} {msg}").expect("template"));
     let mut rows = Vec::new();
     for &n in b.sizes {
@@ -129,12 +129,19 @@ pub fn run_growth(b: GrowthBench) -> CliResult<()> {
         }
     }
     bar.finish_and_clear();
-    println!(
+    say!(
         "{:>8} {:<14} {:>9} {:>12} {:>9} {:>8} {:>10} {:>10}",
-        "world", "algo", "mapped", "s/scan", "total s", "RMS m", "NEES", "KL"
+        "world",
+        "algo",
+        "mapped",
+        "s/scan",
+        "total s",
+        "RMS m",
+        "NEES",
+        "KL"
     );
     for r in &rows {
-        println!(
+        say!(
             "{:>8} {:<14} {:>9} {:>12.6} {:>9.2} {:>8.3} {:>10.2} {:>10.3}",
             r.world_landmarks,
             r.algo,

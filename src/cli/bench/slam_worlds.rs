@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressStyle;
 use serde::Serialize;
 
 use bel::Engine;
@@ -60,7 +60,7 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
     }
     let worlds = graded(b.worlds, b.world_seed);
     let per_world = 1 + b.widths.len() + 2 * b.particles.len() * b.repeats;
-    let bar = ProgressBar::new((worlds.len() * per_world) as u64)
+    let bar = crate::cli::progress((worlds.len() * per_world) as u64)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {elapsed} {msg}").expect("template"));
     let mut rows = Vec::new();
     for w in &worlds {
@@ -106,12 +106,19 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
         }
     }
     bar.finish_and_clear();
-    println!(
+    say!(
         "{:<12} {:<10} {:>6} {:>9} {:>8} {:>10} {:>12} {:>8}",
-        "world", "algo", "M or W", "RMS m", "x EKF", "NEES", "landmarks", "s"
+        "world",
+        "algo",
+        "M or W",
+        "RMS m",
+        "x EKF",
+        "NEES",
+        "landmarks",
+        "s"
     );
     for r in &rows {
-        println!(
+        say!(
             "{:<12} {:<10} {:>6} {:>9.3} {:>8.2} {:>10.1} {:>5}/{:<6} {:>8.2}",
             r.world,
             r.algo,

@@ -40,9 +40,7 @@ enum Column {
 
 /// Reads every sequence of `path`.
 pub fn read(net: &HybridDbn, path: &Path) -> Result<Vec<HybridSequence>> {
-    let file = std::fs::File::open(path).map_err(|e| invalid(format!("{}: {e}", path.display())))?;
-    let limit = limits::INPUT_BYTES.value()?;
-    parse(net, std::io::BufReader::new(file).take(limit), &path.display().to_string())
+    parse(net, crate::pgm::io::source::open(path)?, &crate::pgm::io::source::display_name(path))
 }
 
 /// Reads every sequence from `reader`; `source` names it in errors. Errors on a file without

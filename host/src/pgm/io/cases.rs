@@ -8,7 +8,7 @@ use std::path::Path;
 
 use crate::pgm::AugmentedClg;
 use crate::pgm::{BayesNet, ClgNet};
-use crate::runtime::{Result, invalid, limits};
+use crate::runtime::{Result, invalid};
 
 /// One evidence case by name.
 #[derive(Clone, Debug, Default)]
@@ -112,12 +112,11 @@ pub struct CaseReader<'a, R: Read> {
 }
 
 impl<'a> CaseReader<'a, Box<dyn Read>> {
-    /// The cases of the file at `path`, read through the input cap ([`limits::INPUT_BYTES`]).
+    /// The cases of the file at `path`, read through the input cap ([`crate::runtime::limits::INPUT_BYTES`]).
     pub fn open(path: &Path, names: &'a Vocabulary) -> Result<Self> {
-        let file = path.display().to_string();
-        let f = std::fs::File::open(path).map_err(|e| invalid(format!("{file}: {e}")))?;
-        let limit = limits::INPUT_BYTES.value()?;
-        CaseReader::new(Box::new(std::io::BufReader::new(f).take(limit)), &file, names)
+        let file = super::source::display_name(path);
+        let reader: Box<dyn Read> = super::source::open(path)?;
+        CaseReader::new(reader, &file, names)
     }
 }
 

@@ -25,6 +25,9 @@ pub const MODEL_FORMATS: &str =
 /// Reads a network of any supported format, chosen by its extension, as the narrowest
 /// [`Model`] that holds it (a Hugin or JSON file without continuous nodes is discrete).
 pub fn read_model(path: &Path) -> Result<Model> {
+    if source::is_stdin(path) {
+        return parse_model(&source::read_text(path)?, "standard input");
+    }
     let name = path.display().to_string();
     let ext = source::format_extension(path).ok_or_else(|| {
         invalid(format!("{name}: no extension to tell the network format by; supported: {MODEL_FORMATS}"))
@@ -37,6 +40,32 @@ pub fn read_model(path: &Path) -> Result<Model> {
         "json" => Model::from_augmented(json::parse_augmented(&source::read_text(path)?, &name)?),
         "uai" => Model::Markov(uai::read_model(path)?),
         other => return Err(invalid(format!("{name}: unknown network format .{other}; supported: {MODEL_FORMATS}"))),
+    })
+}
+
+/// A model from its text, the format told by how the text starts (standard input has no
+/// extension): `{` bel's JSON, `<` with `<smile` XDSL else XMLBIF, `network` BIF, `net` Hugin,
+/// `BAYES` or `MARKOV` UAI, after any blank and comment lines (`//`, `%`, `#`).
+pub fn parse_model(text: &str, name: &str) -> Result<Model> {
+    let start = text
+        .lines()
+        .map(str::trim_start)
+        .find(|l| !(l.is_empty() || l.starts_with("//") || l.starts_with('%') || l.starts_with('#')))
+        .unwrap_or("");
+    let word = start.split(|c: char| c.is_whitespace() || c == '{').next().unwrap_or("");
+    Ok(match word {
+        _ if start.starts_with('{') => Model::from_augmented(json::parse_augmented(text, name)?),
+        _ if start.starts_with('<') && text.contains("<smile") => Model::Discrete(xdsl::parse(text, name)?),
+        _ if start.starts_with('<') => Model::Discrete(xmlbif::parse(text, name)?),
+        "network" => Model::Discrete(bif::parse(text, name)?),
+        "net" => Model::from_clg(hugin::parse(text, name)?),
+        "BAYES" | "MARKOV" => Model::Markov(uai::parse_model(text, name)?),
+        _ => {
+            return Err(invalid(format!(
+                "{name}: cannot tell the network format from its start {:?}; supported: {MODEL_FORMATS}",
+                start.chars().take(20).collect::<String>()
+            )));
+        }
     })
 }
 

@@ -1,39 +1,73 @@
-//! Reading model files: the text of a file, gunzipped on the fly when its name ends in `.gz`, so
-//! the large bnlearn networks can be kept compressed as the repository ships them.
+//! Reading model and data files: the text of a file, gunzipped on the fly when its name ends in
+//! `.gz` (so the large bnlearn networks can be kept compressed as the repository ships them),
+//! `-` for standard input, every stream capped at [`limits::INPUT_BYTES`].
 
 use std::io::Read;
 use std::path::Path;
 
 use crate::runtime::{Result, invalid, limits};
 
-/// The whole text of `path`; errors name the file and say whether it was missing, not gzip,
-/// not UTF-8 or larger than [`limits::INPUT_BYTES`] (after decompression: the cap is applied
-/// to the stream, so a gzip bomb or an endless device stops at the limit instead of filling
-/// the memory). A leading byte-order mark is dropped.
+/// The name inputs give for standard input.
+pub const STDIN: &str = "-";
+
+/// Whether `path` names standard input (`-`).
+pub fn is_stdin(path: &Path) -> bool {
+    path.as_os_str() == STDIN
+}
+
+/// How errors name `path`: the file, or "standard input" for `-`.
+pub fn display_name(path: &Path) -> String {
+    if is_stdin(path) { "standard input".into() } else { path.display().to_string() }
+}
+
+/// The whole text of `path` (`-`: standard input); errors name the file and say whether it
+/// was missing, not gzip, not UTF-8 or larger than [`limits::INPUT_BYTES`] (after
+/// decompression: the cap is applied to the stream, so a gzip bomb or an endless device stops
+/// at the limit instead of filling the memory). A leading byte-order mark is dropped.
 pub fn read_text(path: &Path) -> Result<String> {
     read_text_within(path, limits::INPUT_BYTES.value()?)
 }
 
-/// [`read_text`] with a cap of `limit` bytes.
-fn read_text_within(path: &Path, limit: u64) -> Result<String> {
+/// A reader of `path` (`-`: standard input), gunzipped when the name ends in `.gz`, that
+/// stops after [`limits::INPUT_BYTES`] bytes: what the CSV readers read cases and sequences
+/// through.
+pub fn open(path: &Path) -> Result<Box<dyn Read + Send>> {
+    let limit = limits::INPUT_BYTES.value()?;
+    Ok(Box::new(open_within(path, limit)?.take(limit)))
+}
+
+fn too_large(path: &Path, limit: u64) -> crate::runtime::BelError {
+    invalid(format!(
+        "{}: larger than the limit of {limit} bytes of input; set {} to raise it",
+        display_name(path),
+        limits::INPUT_BYTES.var
+    ))
+}
+
+/// A reader of `path` (`-`: standard input) that yields at most `limit + 1` bytes, so that a
+/// caller can tell a stream past the limit; errors name the file.
+fn open_within(path: &Path, limit: u64) -> Result<Box<dyn Read + Send>> {
+    if is_stdin(path) {
+        return Ok(Box::new(std::io::stdin().take(limit + 1)));
+    }
     let name = path.display();
     let file = std::fs::File::open(path).map_err(|e| invalid(format!("{name}: {e}")))?;
-    let too_large = || {
-        invalid(format!(
-            "{name}: larger than the limit of {limit} bytes of input; set {} to raise it",
-            limits::INPUT_BYTES.var
-        ))
-    };
     if file.metadata().is_ok_and(|m| m.is_file() && m.len() > limit) && !is_gzip(path) {
-        return Err(too_large());
+        return Err(too_large(path, limit));
     }
-    let mut bytes = Vec::new();
-    let read = if is_gzip(path) {
-        flate2::read::GzDecoder::new(std::io::BufReader::new(file)).take(limit + 1).read_to_end(&mut bytes)
+    let buffered = std::io::BufReader::new(file);
+    Ok(if is_gzip(path) {
+        Box::new(flate2::read::GzDecoder::new(buffered).take(limit + 1))
     } else {
-        file.take(limit + 1).read_to_end(&mut bytes)
-    };
-    read.map_err(|e| {
+        Box::new(buffered.take(limit + 1))
+    })
+}
+
+/// [`read_text`] with a cap of `limit` bytes.
+fn read_text_within(path: &Path, limit: u64) -> Result<String> {
+    let name = display_name(path);
+    let mut bytes = Vec::new();
+    open_within(path, limit)?.read_to_end(&mut bytes).map_err(|e| {
         if is_gzip(path) {
             invalid(format!("{name}: not a readable gzip file: {e}"))
         } else {
@@ -41,7 +75,7 @@ fn read_text_within(path: &Path, limit: u64) -> Result<String> {
         }
     })?;
     if bytes.len() as u64 > limit {
-        return Err(too_large());
+        return Err(too_large(path, limit));
     }
     let text = String::from_utf8(bytes).map_err(|e| invalid(format!("{name}: not UTF-8 text: {e}")))?;
     Ok(match text.strip_prefix('\u{feff}') {
