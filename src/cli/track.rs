@@ -35,9 +35,10 @@ pub struct TrackArgs {
     pub observations: Option<PathBuf>,
     /// exact, bk[:ff|auto|auto:ENTRIES|A+B,C+D] (bk alone: one cluster per connected group
     /// of at most 16 entries, `auto`), or pf:N[:lw] (N particles; lw: likelihood weighting).
-    /// On a hybrid DBN: exact, hybrid:K[:lag=L][:succ=M][:decompose=A+B/C+D] (collapsing to K
-    /// hypotheses, reductions ranked by weights smoothed over L steps, M successors per
-    /// hypothesis, K per subsystem), prune:K[...], gpb2, imm or rbpf:N.
+    /// On a hybrid DBN: exact, hybrid:K[:lag=L][:succ=M][:decompose=A+B/C+D|auto] (collapsing
+    /// to K hypotheses, reductions ranked by weights smoothed over L steps, M successors per
+    /// hypothesis, K per subsystem, auto: subsystems from the structure), prune:K[...], gpb2,
+    /// imm or rbpf:N.
     #[arg(long, visible_alias = "algo", default_value = "bk:ff")]
     pub method: String,
     /// A particle filter's weights and resampling, and Boyen-Koller over a file of several

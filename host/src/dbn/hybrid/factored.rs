@@ -9,7 +9,7 @@
 //! (which sums out the other subsystems, exactly in weight and moments), and the rest reduced
 //! to `K` as the unfactored filter reduces. `K` per subsystem represents up to `K^S` joint
 //! hypotheses; the product a step expands is capped at [`PRODUCT_CAP`]. The subsystems are
-//! given by the user.
+//! given by the user, or found from the 2TBN's structure ([`subsystems_from_structure`]).
 
 use super::HybridTracker;
 use std::collections::HashMap;
@@ -20,6 +20,73 @@ use crate::runtime::{BelError, Result, invalid};
 
 /// The most joint hypotheses a step multiplies out of the subsystems' mixtures.
 pub const PRODUCT_CAP: usize = 1 << 16;
+
+/// Subsystems read off the 2TBN's graph, one per observable unit: each hidden continuous
+/// variable with a sensor of its own (an observed continuous child in the same slice) seeds a
+/// subsystem; every other hidden continuous variable joins the seed nearest to it in the
+/// continuous graph (parents in the same and the previous slice, either direction; ties to
+/// the lower index), since a state no sensor sees is known only through the states it drives
+/// or follows; each sensor joins its first hidden parent; each discrete variable joins the
+/// first continuous variable that has it as a parent (a fault goes with what it acts on),
+/// else the first subsystem. Without any sensor everything is one subsystem. On the two tanks
+/// this is one subsystem per tank, the valve with the first (the split the README measures);
+/// on the manoeuvring target and the delayed fault, whose one sensor sees a chain of hidden
+/// states, it is the unfactored filter. Returns variable names, as `decompose=` takes them.
+pub fn subsystems_from_structure(net: &HybridDbn) -> Vec<Vec<String>> {
+    let nc = net.continuous.len();
+    let cpds = |c: usize| [&net.continuous[c].prior, &net.continuous[c].transition];
+    let hidden = |c: usize| !net.continuous[c].observed;
+    // Undirected continuous graph.
+    let mut adjacent = vec![Vec::new(); nc];
+    for c in 0..nc {
+        for cpd in cpds(c) {
+            for &p in cpd.previous.iter().chain(&cpd.current) {
+                if p != c {
+                    adjacent[c].push(p);
+                    adjacent[p].push(c);
+                }
+            }
+        }
+    }
+    let seeds: Vec<usize> = (0..nc)
+        .filter(|&c| hidden(c) && (0..nc).any(|o| !hidden(o) && cpds(o).iter().any(|cpd| cpd.current.contains(&c))))
+        .collect();
+    // Each continuous variable's unit: breadth-first from every seed at once, lower seeds
+    // first, over hidden variables; sensors after, by their first hidden parent.
+    let mut unit = vec![usize::MAX; nc];
+    let mut queue: std::collections::VecDeque<usize> = seeds.iter().copied().collect();
+    for (u, &c) in seeds.iter().enumerate() {
+        unit[c] = u;
+    }
+    while let Some(c) = queue.pop_front() {
+        let mut next: Vec<usize> =
+            adjacent[c].iter().copied().filter(|&p| hidden(p) && unit[p] == usize::MAX).collect();
+        next.sort_unstable();
+        next.dedup();
+        for p in next {
+            unit[p] = unit[c];
+            queue.push_back(p);
+        }
+    }
+    for c in 0..nc {
+        if unit[c] == usize::MAX {
+            let parent =
+                cpds(c).iter().flat_map(|cpd| cpd.current.iter()).find(|&&p| unit[p] != usize::MAX && hidden(p));
+            unit[c] = parent.map_or(0, |&p| unit[p]);
+        }
+    }
+    let units = seeds.len().max(1);
+    let mut out: Vec<Vec<String>> = vec![Vec::new(); units];
+    for (v, var) in net.discrete.variables.iter().enumerate() {
+        let child = (0..nc).find(|&c| cpds(c).iter().any(|cpd| cpd.discrete.contains(&v)));
+        out[child.map_or(0, |c| unit[c].min(units - 1))].push(var.name.clone());
+    }
+    for (c, var) in net.continuous.iter().enumerate() {
+        out[unit[c].min(units - 1)].push(var.name.clone());
+    }
+    out.retain(|u| !u.is_empty());
+    out
+}
 
 pub struct FactoredFilter<'n> {
     net: &'n HybridDbn,
@@ -240,6 +307,35 @@ mod tests {
     }
 
     /// One subsystem holding every variable is the unfactored filter.
+    /// The structure gives the tanks one subsystem per tank (the valve with the first) and the
+    /// single-sensor models one subsystem; `decompose=auto` runs the same filter as naming
+    /// those subsystems.
+    #[test]
+    fn subsystems_are_found_from_the_structure() {
+        let tanks = two_tanks();
+        let found = subsystems_from_structure(&tanks);
+        assert_eq!(
+            found,
+            vec![
+                names(&["Pump", "Valve", "Bias1", "Level1", "Sensor1"]),
+                names(&["Leak", "Stuck2", "Level2", "Sensor2"])
+            ]
+        );
+        for net in [crate::dbn::builders::manoeuvring_target(), crate::dbn::builders::delayed_fault(3)] {
+            assert_eq!(subsystems_from_structure(&net).len(), 1, "{}", net.discrete.name);
+        }
+        let auto: crate::dbn::hybrid::run::Method = "hybrid:3:decompose=auto".parse().unwrap();
+        let given: crate::dbn::hybrid::run::Method =
+            format!("hybrid:3:decompose={}", found.iter().map(|u| u.join("+")).collect::<Vec<_>>().join("/"))
+                .parse()
+                .unwrap();
+        let engine = crate::runtime::Engine::cpu();
+        let a = crate::dbn::hybrid::run::track(&tanks, &auto, &engine, 1, &leaking()).unwrap();
+        let b = crate::dbn::hybrid::run::track(&tanks, &given, &engine, 1, &leaking()).unwrap();
+        assert_eq!(a.marginals, b.marginals);
+        assert_eq!(auto.to_string(), "hybrid:3:decompose=auto");
+    }
+
     #[test]
     fn one_subsystem_is_the_unfactored_filter() {
         let net = two_tanks();

@@ -9,12 +9,16 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+use super::factored::subsystems_from_structure;
 use super::hypothesis::assignments;
 use super::sequences::HybridSequence;
 use super::{
     FactoredFilter, HistoryFilter, HybridDbn, HybridSlice, HybridTracker, Imm, Rbpf, Reduction, SmoothedFilter,
 };
 use crate::runtime::{BelError, Engine, Result, invalid};
+
+/// `decompose=auto`: the subsystems found from the 2TBN's structure.
+pub const AUTO: &str = "auto";
 
 /// Histories the exact filter may hold before it stops with an error.
 pub const EXACT_HISTORIES: usize = 1 << 20;
@@ -26,7 +30,8 @@ pub enum Method {
     /// At most `K` hypotheses ([`Reduction::Prune`] or [`Reduction::Collapse`]), the
     /// reductions ranked by weights smoothed over `lag` steps (0: filtered weights), each
     /// hypothesis expanded into its `successors` most probable successors (`None`: all); with
-    /// `subsystems` (variable names), the factored belief state, `K` per subsystem.
+    /// `subsystems` (variable names; the one name [`AUTO`]: found from the structure by
+    /// [`subsystems_from_structure`]), the factored belief state, `K` per subsystem.
     Bounded {
         reduction: Reduction,
         lag: usize,
@@ -47,12 +52,13 @@ impl FromStr for Method {
 
     /// `exact`, `prune:K`, `collapse:K` or `hybrid:K` (the same: Lerner's tracker), each
     /// with optional `:lag=L`, `:succ=M` and `:decompose=A+B/C+D` (subsystems of variable
-    /// names; not with a lag); `gpb2`, `imm`, `rbpf:N`.
+    /// names, or `auto` to find them from the structure; not with a lag); `gpb2`, `imm`,
+    /// `rbpf:N`.
     fn from_str(text: &str) -> Result<Method> {
         let bad = || {
             invalid(format!(
                 "unknown hybrid method {text:?}: exact, prune:K, collapse:K or hybrid:K (each with optional \
-                 :lag=L, :succ=M and :decompose=A+B/C+D), gpb2, imm or rbpf:N"
+                 :lag=L, :succ=M and :decompose=A+B/C+D or auto), gpb2, imm or rbpf:N"
             ))
         };
         let count = |k: &str| k.parse::<usize>().ok().filter(|&k| k > 0).ok_or_else(bad);
@@ -128,6 +134,13 @@ pub fn tracker<'n>(
     Ok(match *method {
         Method::Exact => Box::new(HistoryFilter::new(net, EXACT_HISTORIES)?),
         Method::Bounded { reduction, successors, subsystems: Some(ref parts), .. } => {
+            let found;
+            let parts = if *parts == [vec![AUTO.to_string()]] {
+                found = subsystems_from_structure(net);
+                &found
+            } else {
+                parts
+            };
             let f = FactoredFilter::new(net, reduction, parts)?;
             Box::new(match successors {
                 Some(m) => f.with_successors(m)?,
