@@ -116,8 +116,11 @@ fn draw_panel(panel: &Panel, area: &DrawingArea<SVGBackend, plotters::coord::Shi
         let (lo, hi) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p.1), b.max(p.1)));
         if lo < hi { (lo.floor(), hi.ceil()) } else { (-16.0, 0.0) }
     } else {
+        // Headroom above the data for an upper legend (a row is about 5% of the plot's
+        // height), so that the legend does not cover the curves at their top.
+        let room = if panel.legend_low { 1.05 } else { (1.08 + 0.05 * panel.curves.len() as f64).min(1.6) };
         let top = all.iter().map(|p| p.1).fold(0.0, f64::max);
-        (0.0, if top > 0.0 { top * 1.05 } else { 1e-3 })
+        (0.0, if top > 0.0 { top * room } else { 1e-3 })
     };
     let mut chart = ChartBuilder::on(area)
         .margin(20)

@@ -91,7 +91,14 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     let text = format!("{}\n", serde_json::to_string_pretty(&metrics).unwrap_or_default());
     write(&a.out.join("metrics.json"), &text)?;
     figure(net, &a.out, &method, &tracks[0], exact.as_ref().ok().map(|e| &e[0]), &seqs[0])?;
-    print!("{text}");
+    let l1 = metrics["exact"]["mean_l1"].as_f64().map_or_else(String::new, |l1| format!(", mean L1 to exact {l1:.4}"));
+    let smoothed = if a.smooth_lag.is_some() { ", smoothed.csv" } else { "" };
+    say!(
+        "{method} on {}: {} sequence(s), {steps} steps in {wall:.3} s{l1}; wrote {}/posteriors.csv, metrics.json, tracking.png, tracking.svg{smoothed}",
+        net.discrete.name,
+        seqs.len(),
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -142,7 +149,8 @@ fn write_smoothed(net: &HybridDbn, path: &Path, smoothed: &[Vec<Vec<Vec<f64>>>])
 
 /// `tracking.png` (and `.svg`) of the first sequence: a panel of the method's probabilities
 /// of every state but each discrete variable's first (a fault's "fault", a mode's manoeuvres),
-/// then the exact filter's where feasible, then the truth as 0/1 where the CSV has it.
+/// then the exact filter's where feasible (unless the method is exact), then the truth as 0/1
+/// where the CSV has it.
 fn figure(
     net: &HybridDbn,
     dir: &Path,
@@ -177,7 +185,8 @@ fn figure(
     };
     let mut panels =
         vec![panel(format!("P(state | evidence so far), {method}"), &|t, v, s| Some(track.marginals[t][v][s]))];
-    if let Some(exact) = exact {
+    // The exact filter's panel beside an approximation; under `exact` it would repeat the first.
+    if let Some(exact) = exact.filter(|_| *method != Method::Exact) {
         panels.push(panel("P(state | evidence so far), exact".into(), &|t, v, s| Some(exact.marginals[t][v][s])));
     }
     if seq.has_truth() {
