@@ -67,18 +67,13 @@ fn batch(seed: u64, dim: usize, systems: usize, items: usize, slots: usize) -> B
     (sys, system_of, states, obs_index, obs_value)
 }
 
+/// The engine's view of a batch's arrays.
+fn view(dim: usize, slots: usize, b: &Batch) -> KalmanBatch<'_> {
+    KalmanBatch { dim, systems: &b.0, system_of: &b.1, states: &b.2, observed: slots, obs_index: &b.3, obs_value: &b.4 }
+}
+
 fn run(engine: &Engine, dim: usize, slots: usize, b: &Batch) -> KalmanOut {
-    engine
-        .kalman_step(&KalmanBatch {
-            dim,
-            systems: &b.0,
-            system_of: &b.1,
-            states: &b.2,
-            observed: slots,
-            obs_index: &b.3,
-            obs_value: &b.4,
-        })
-        .unwrap()
+    engine.kalman_step(&view(dim, slots, b)).unwrap()
 }
 
 /// lavapipe gives the twin's states and innovations to f32 rounding (1e-4 of the scale) at
@@ -119,15 +114,7 @@ fn bad_batches_are_errors() {
     let (dim, slots) = (3, 2);
     let b = batch(9, dim, 2, 4, slots);
     for engine in [&Engine::cpu(), common::gpu()] {
-        let base = KalmanBatch {
-            dim,
-            systems: &b.0,
-            system_of: &b.1,
-            states: &b.2,
-            observed: slots,
-            obs_index: &b.3,
-            obs_value: &b.4,
-        };
+        let base = view(dim, slots, &b);
         let go = |k: KalmanBatch| engine.kalman_step(&k).unwrap_err().to_string();
         assert!(go(KalmanBatch { dim: 0, ..base }).contains("dimension 0"));
         assert!(go(KalmanBatch { dim: 257, ..base }).contains("dimension 257"));
