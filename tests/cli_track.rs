@@ -246,3 +246,23 @@ fn track_runs_the_hybrid_filters_on_a_sampled_sequence() {
     let out = bel(&["track", model, p(&obs), "--method", "bk:ff", "--out", p(&dir)]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown hybrid method \"bk:ff\""));
 }
+
+/// A softmax sensor is a column of `bel sample` like any sensor, read back by `bel track`,
+/// whose exact filter then tells the sampled leak.
+#[test]
+fn a_softmax_sensor_is_sampled_and_tracked() {
+    let dir = scratch("float_switch");
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bayesian-networks/dbn/float_switch.json");
+    let obs = dir.join("obs.csv");
+    ok(&bel(&["sample", model, "--steps", "40", "--seed", "5", "--out", p(&obs)]));
+    let text = std::fs::read_to_string(&obs).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "HighSwitch,Outflow,true:Leak,true:Level");
+    assert!(lines[1..].iter().all(|l| ["off", "on"].contains(&l.split(',').next().unwrap())), "{text}");
+    for method in ["exact", "hybrid:5:lag=2", "rbpf:200"] {
+        let out = dir.join(method.replace(':', "_"));
+        ok(&bel(&["track", model, p(&obs), "--method", method, "--out", p(&out)]));
+        let m = metrics(&out);
+        assert!(m["truth"]["p_true"].as_f64().is_some_and(|p| p > 0.8), "{method}: {m}");
+    }
+}

@@ -69,6 +69,13 @@ pub unsafe extern "C" fn bel_hybrid_open(model: *const c_char, out: *mut *mut Be
         } else {
             bel::dbn::json::read_hybrid(Path::new(model)).map_err(bel_error)?
         };
+        // Their readings would make a slice's discrete evidence longer than its marginals.
+        if let Some(s) = net.softmax.first() {
+            return Err((
+                BelStatus::InvalidInput,
+                format!("{model}: softmax sensor {}: the C ABI does not take softmax sensors yet", s.name),
+            ));
+        }
         let discrete = net
             .discrete
             .variables

@@ -396,8 +396,17 @@ fn temporal(py: Python<'_>, model: &str, model_seed: u64) -> PyResult<Temporal> 
             "rwgs" => Temporal::Hybrid(bel::diagnosis::plant(&bel::diagnosis::PlantConfig::default())?.net),
             path => {
                 let text = bel::pgm::io::source::read_text(Path::new(path))?;
-                if serde_json::from_str::<serde_json::Value>(&text).is_ok_and(|v| v.get("continuous").is_some()) {
-                    Temporal::Hybrid(bel::dbn::json::parse_hybrid(&text, path)?)
+                let hybrid = |v: serde_json::Value| v.get("continuous").is_some() || v.get("softmax").is_some();
+                if serde_json::from_str::<serde_json::Value>(&text).is_ok_and(hybrid) {
+                    let net = bel::dbn::json::parse_hybrid(&text, path)?;
+                    // Their readings would make a slice's discrete evidence longer than its marginals.
+                    if let Some(s) = net.softmax.first() {
+                        return Err(bel::runtime::invalid(format!(
+                            "{path}: softmax sensor {}: the Python module does not take softmax sensors yet",
+                            s.name
+                        )));
+                    }
+                    Temporal::Hybrid(net)
                 } else {
                     Temporal::Discrete(bel::dbn::json::parse(&text, path)?)
                 }

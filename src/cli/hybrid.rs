@@ -198,9 +198,6 @@ fn figure(
     write_chart(&dir.join("tracking.svg"), &dir.join("tracking.png"), &title, &panels)
 }
 
-/// `bel sample` on a hybrid DBN: the sensors, discrete by state name and continuous as
-/// numbers, with every hidden variable's truth in a `true:NAME` column beside them; with
-/// `--all` every variable as evidence.
 /// `bel sample rwgs`: the plant of `--zones` zones, drawn from its fault priors or, with
 /// `--scenario`, run with the faults the scenario injects.
 pub fn sample_plant(a: &SampleArgs) -> CliResult<()> {
@@ -230,22 +227,25 @@ pub fn sample_plant(a: &SampleArgs) -> CliResult<()> {
     })
 }
 
-/// The runs `draw(seed)` gives (each slice's discrete states and continuous values) as CSV.
+/// `bel sample` on a hybrid DBN: the runs `draw(seed)` gives (each slice's discrete states,
+/// softmax sensors' after the 2TBN's, and continuous values) as CSV: the sensors, discrete by
+/// state name and continuous as numbers, with every hidden variable's truth in a `true:NAME`
+/// column beside them; with `--all` every variable as evidence.
 pub fn sample(
     a: &SampleArgs,
     net: &HybridDbn,
     draw: impl Fn(u64) -> CliResult<Vec<(Vec<usize>, Vec<f64>)>>,
 ) -> CliResult<()> {
-    let d: Vec<usize> =
-        (0..net.discrete.variables.len()).filter(|&v| a.all || net.discrete.variables[v].observed).collect();
+    let entries = net.evidence_cardinalities().len();
+    let d: Vec<usize> = (0..entries).filter(|&v| a.all || net.evidence_entry(v).2).collect();
     let c: Vec<usize> = (0..net.continuous.len()).filter(|&v| a.all || net.continuous[v].observed).collect();
-    let hd: Vec<usize> = (0..net.discrete.variables.len()).filter(|v| !d.contains(v)).collect();
+    let hd: Vec<usize> = (0..entries).filter(|v| !d.contains(v)).collect();
     let hc: Vec<usize> = (0..net.continuous.len()).filter(|v| !c.contains(v)).collect();
     let names: Vec<String> = d
         .iter()
-        .map(|&v| net.discrete.variables[v].name.clone())
+        .map(|&v| net.evidence_entry(v).0.to_string())
         .chain(c.iter().map(|&v| net.continuous[v].name.clone()))
-        .chain(hd.iter().map(|&v| format!("true:{}", net.discrete.variables[v].name)))
+        .chain(hd.iter().map(|&v| format!("true:{}", net.evidence_entry(v).0)))
         .chain(hc.iter().map(|&v| format!("true:{}", net.continuous[v].name)))
         .collect();
     let many = a.sequences > 1;
@@ -253,7 +253,7 @@ pub fn sample(
     for i in 0..a.sequences {
         for (states, values) in draw(a.seed + i as u64)? {
             let mut row: Vec<String> = if many { vec![i.to_string()] } else { Vec::new() };
-            let state = |v: usize| net.discrete.variables[v].states[states[v]].clone();
+            let state = |v: usize| net.evidence_entry(v).1[states[v]].clone();
             row.extend(d.iter().map(|&v| state(v)));
             row.extend(c.iter().map(|&v| values[v].to_string()));
             row.extend(hd.iter().map(|&v| state(v)));

@@ -6,8 +6,9 @@
 use bel_kernels::philox;
 use serde_json::Value;
 
-use super::hybrid::{ContinuousVar, GaussianCpd, HybridDbn};
+use super::hybrid::{ContinuousVar, GaussianCpd, HybridDbn, SoftmaxSensor};
 use super::model::{Dbn, SliceVar, TemporalCpt};
+use crate::pgm::model::augmented::Softmax;
 use crate::pgm::model::clg::LinearGaussian;
 use crate::runtime::{Result, invalid};
 
@@ -196,7 +197,7 @@ pub fn manoeuvring_target() -> HybridDbn {
             transition: cpd(vec![], vec![], vec![position], vec![lg(0.0, vec![1.0], 0.25)]),
         },
     ];
-    HybridDbn { discrete, continuous }
+    HybridDbn { discrete, continuous, softmax: Vec::new() }
 }
 
 /// Two coupled tanks with 3 persistent component faults and 2 persistent sensor faults, the
@@ -291,7 +292,7 @@ pub fn two_tanks() -> HybridDbn {
             transition: sensor(vec![stuck2], h2, y2),
         },
     ];
-    HybridDbn { discrete, continuous }
+    HybridDbn { discrete, continuous, softmax: Vec::new() }
 }
 
 /// The delayed-evidence case of the hybrid trackers' tests: a persistent `Fault` (onset
@@ -324,7 +325,43 @@ pub fn delayed_fault(delay: usize) -> HybridDbn {
     }
     let read = || cpd(vec![], vec![], vec![delay], vec![lg(0.0, vec![1.0], 0.01)]);
     continuous.push(ContinuousVar { name: "Sensor".into(), observed: true, prior: read(), transition: read() });
-    HybridDbn { discrete, continuous }
+    HybridDbn { discrete, continuous, softmax: Vec::new() }
+}
+
+/// A tank seen through a float switch, the bundled case of a softmax sensor: a persistent
+/// `Leak` (onset 0.02 per step) drains the hidden `Level` (`Level' = 0.8 Level + 2` intact,
+/// `+ 0.4` leaking, noise variance 0.01; the steady levels are 10 and 2), an `Outflow` meter
+/// reads `0.1 Level` with noise variance 0.09, and a `HighSwitch` float switch is `on` with
+/// probability `sigmoid(5 (Level - 9))`. The meter alone tells a leak slowly; the switch
+/// drops within a step or two of one.
+pub fn float_switch() -> HybridDbn {
+    let discrete = Dbn {
+        name: "float_switch".into(),
+        variables: vec![SliceVar { name: "Leak".into(), states: vec!["no".into(), "yes".into()], observed: false }],
+        prior: vec![TemporalCpt { previous: vec![], current: vec![], table: vec![1.0, 0.0] }],
+        transition: vec![TemporalCpt { previous: vec![0], current: vec![], table: vec![0.98, 0.02, 0.0, 1.0] }],
+    };
+    let lg =
+        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
+    let cpd = |discrete: Vec<usize>, previous: Vec<usize>, current: Vec<usize>, table: Vec<LinearGaussian>| {
+        GaussianCpd { discrete, previous, current, table, nonlinear: vec![] }
+    };
+    let level = ContinuousVar {
+        name: "Level".into(),
+        observed: false,
+        prior: cpd(vec![], vec![], vec![], vec![lg(10.0, vec![], 0.04)]),
+        transition: cpd(vec![0], vec![0], vec![], vec![lg(2.0, vec![0.8], 0.01), lg(0.4, vec![0.8], 0.01)]),
+    };
+    let read = || cpd(vec![], vec![], vec![0], vec![lg(0.0, vec![0.1], 0.09)]);
+    let outflow = ContinuousVar { name: "Outflow".into(), observed: true, prior: read(), transition: read() };
+    let switch = SoftmaxSensor {
+        name: "HighSwitch".into(),
+        states: vec!["off".into(), "on".into()],
+        discrete: vec![],
+        continuous: vec![0],
+        table: vec![Softmax { weights: vec![0.0, 5.0], bias: vec![0.0, -45.0] }],
+    };
+    HybridDbn { discrete, continuous: vec![level, outflow], softmax: vec![switch] }
 }
 
 /// A seeded random hybrid 2TBN for tests: `discrete` binary variables, each persistent (it
@@ -420,7 +457,7 @@ pub fn random_hybrid(seed: u64, discrete: usize, continuous: usize) -> HybridDbn
         };
         vars.push(ContinuousVar { name: format!("Y{c}"), observed: true, prior: cpd.clone(), transition: cpd });
     }
-    HybridDbn { discrete: discrete_part, continuous: vars }
+    HybridDbn { discrete: discrete_part, continuous: vars, softmax: Vec::new() }
 }
 
 #[cfg(test)]

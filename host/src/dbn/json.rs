@@ -64,15 +64,31 @@
 //!   `prev_NAME`: `{ "intercept": 0, "variance": 0.01, "f": "0.5 * exp(-2 / prev_Temp)" }`
 //!   (`coefficients` may then be left out, all 0). The filters take it through quadrature
 //!   (statistical linearisation); the unrolled CLG network cannot hold it.
-//! - A plain DBN file is a hybrid file without continuous variables; [`parse`] refuses a file
-//!   that has some, so that a hybrid model is never silently read as its discrete part.
+//! - An optional `softmax` section lists discrete sensors of continuous variables
+//!   ([`super::hybrid::SoftmaxSensor`]): `P(S = k | x) = exp(w_k · x + b_k) / Σ_j exp(w_j · x +
+//!   b_j)` over `continuous` parents of the same slice, with one `table` row per joint state
+//!   of its `discrete` parents (the first slowest; the key may be left out when there are
+//!   none), each row's `weights` one list per state over the continuous parents and `bias`
+//!   one number per state. A sensor is a leaf with the same CPD in every slice; its readings
+//!   are columns of the observation CSV like any discrete variable's.
+//!
+//!   ```json
+//!   "softmax": [
+//!    { "name": "HighSwitch", "states": ["off", "on"], "continuous": ["Level"],
+//!      "table": [ { "weights": [[0], [5]], "bias": [0, -45] } ] }
+//!   ]
+//!   ```
+//! - A plain DBN file is a hybrid file without continuous variables or softmax sensors;
+//!   [`parse`] refuses a file that has some, so that a hybrid model is never silently read as
+//!   its discrete part.
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::hybrid::{ContinuousVar, GaussianCpd, HybridDbn};
+use super::hybrid::{ContinuousVar, GaussianCpd, HybridDbn, SoftmaxSensor};
 use super::model::{Dbn, SliceVar, TemporalCpt};
+use crate::pgm::model::augmented::Softmax;
 use crate::pgm::model::clg::LinearGaussian;
 use crate::pgm::model::expression::Expr;
 use crate::runtime::{Result, invalid};
@@ -86,6 +102,27 @@ struct FileDbn {
     variables: Vec<FileVar>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     continuous: Vec<FileContinuous>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    softmax: Vec<FileSoftmax>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileSoftmax {
+    name: String,
+    states: Vec<String>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    discrete: Vec<String>,
+    continuous: Vec<String>,
+    table: Vec<FileSoftmaxRow>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileSoftmaxRow {
+    /// Per state, one weight per continuous parent.
+    weights: Vec<Vec<f64>>,
+    bias: Vec<f64>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -162,6 +199,9 @@ pub fn parse(text: &str, source: &str) -> Result<Dbn> {
             c.name
         )));
     }
+    if let Some(s) = file.softmax.first() {
+        return Err(invalid(format!("{source}: softmax sensor {} makes this a hybrid DBN: read it as one", s.name)));
+    }
     discrete_part(&file, source)
 }
 
@@ -207,17 +247,9 @@ pub fn parse_hybrid(text: &str, source: &str) -> Result<HybridDbn> {
     for c in &file.continuous {
         let cpd = |key: &str, g: &FileGaussian| -> Result<GaussianCpd> {
             let named = |list: &str, names: &[String], find: &dyn Fn(&str) -> Option<usize>, kind: &str| {
-                names
-                    .iter()
-                    .map(|n| {
-                        find(n).ok_or_else(|| {
-                            invalid(format!(
-                                "{source}: {key}.{list} of {} names {n}, which is not a {kind} variable",
-                                c.name
-                            ))
-                        })
-                    })
-                    .collect::<Result<Vec<usize>>>()
+                resolve(names, find, |n| {
+                    format!("{source}: {key}.{list} of {} names {n}, which is not a {kind} variable", c.name)
+                })
             };
             let in_continuous = |n: &str| continuous_names.iter().position(|m| *m == n);
             let in_discrete = |n: &str| discrete.variable_index(n);
@@ -269,9 +301,62 @@ pub fn parse_hybrid(text: &str, source: &str) -> Result<HybridDbn> {
             transition: cpd("transition", &c.transition)?,
         });
     }
-    let net = HybridDbn { discrete, continuous };
+    let mut softmax = Vec::with_capacity(file.softmax.len());
+    for f in &file.softmax {
+        let named = |list: &str, names: &[String], find: &dyn Fn(&str) -> Option<usize>, kind: &str| {
+            resolve(names, find, |n| {
+                format!("{source}: softmax sensor {}: {list} names {n}, which is not a {kind} variable", f.name)
+            })
+        };
+        let table = f
+            .table
+            .iter()
+            .enumerate()
+            .map(|(r, row)| {
+                if row.weights.len() != f.states.len() {
+                    return Err(invalid(format!(
+                        "{source}: softmax sensor {}: table[{r}].weights has {} lists for {} states",
+                        f.name,
+                        row.weights.len(),
+                        f.states.len()
+                    )));
+                }
+                if let Some(k) = row.weights.iter().position(|w| w.len() != f.continuous.len()) {
+                    return Err(invalid(format!(
+                        "{source}: softmax sensor {}: table[{r}].weights[{k}] has {} weights for {} continuous parents",
+                        f.name,
+                        row.weights[k].len(),
+                        f.continuous.len()
+                    )));
+                }
+                Ok(Softmax { weights: row.weights.concat(), bias: row.bias.clone() })
+            })
+            .collect::<Result<_>>()?;
+        softmax.push(SoftmaxSensor {
+            name: f.name.clone(),
+            states: f.states.clone(),
+            discrete: named("discrete", &f.discrete, &|n| discrete.variable_index(n), "discrete")?,
+            continuous: named(
+                "continuous",
+                &f.continuous,
+                &|n| continuous_names.iter().position(|m| *m == n),
+                "continuous",
+            )?,
+            table,
+        });
+    }
+    let net = HybridDbn { discrete, continuous, softmax };
     net.validate().map_err(|e| invalid(format!("{source}: {}", e.detail())))?;
     Ok(net)
+}
+
+/// The positions `find` gives `names`; a name it does not find is the error `unknown(name)`.
+fn resolve(
+    names: &[String],
+    find: &dyn Fn(&str) -> Option<usize>,
+    unknown: impl Fn(&str) -> String,
+) -> Result<Vec<usize>> {
+    names.iter().map(|n| find(n).ok_or_else(|| invalid(unknown(n)))).collect()
 }
 
 /// A hybrid 2TBN as JSON in the format above. Errors on a network that fails
@@ -307,6 +392,26 @@ pub fn write_hybrid(net: &HybridDbn, description: Option<&str>) -> Result<String
             transition: gaussian(&c.transition),
         })
         .collect();
+    file.softmax = net
+        .softmax
+        .iter()
+        .map(|s| FileSoftmax {
+            name: s.name.clone(),
+            states: s.states.clone(),
+            discrete: s.discrete.iter().map(dname).collect(),
+            continuous: s.continuous.iter().map(cname).collect(),
+            table: s
+                .table
+                .iter()
+                .map(|row| FileSoftmaxRow {
+                    weights: (0..s.states.len())
+                        .map(|k| row.weights[k * s.continuous.len()..(k + 1) * s.continuous.len()].to_vec())
+                        .collect(),
+                    bias: row.bias.clone(),
+                })
+                .collect(),
+        })
+        .collect();
     serde_json::to_string_pretty(&file).map_err(|e| invalid(format!("writing DBN {}: {e}", net.discrete.name)))
 }
 
@@ -340,7 +445,13 @@ fn file_of(dbn: &Dbn, description: Option<&str>) -> FileDbn {
             },
         })
         .collect();
-    FileDbn { name: dbn.name.clone(), description: description.map(str::to_string), variables, continuous: Vec::new() }
+    FileDbn {
+        name: dbn.name.clone(),
+        description: description.map(str::to_string),
+        variables,
+        continuous: Vec::new(),
+        softmax: Vec::new(),
+    }
 }
 
 #[cfg(test)]
@@ -419,6 +530,9 @@ mod tests {
     fn the_bundled_hybrid_models_are_the_builders_and_round_trip() {
         assert_eq!(read_hybrid(&bundled("two_tanks.json")).unwrap(), crate::dbn::builders::two_tanks());
         assert_eq!(read_hybrid(&bundled("delayed_fault.json")).unwrap(), crate::dbn::builders::delayed_fault(3));
+        let switch = read_hybrid(&bundled("float_switch.json")).unwrap();
+        assert_eq!(switch, crate::dbn::builders::float_switch());
+        assert_eq!(parse_hybrid(&write_hybrid(&switch, None).unwrap(), "rt.json").unwrap(), switch);
         let net = read_hybrid(&bundled("manoeuvring_target.json")).unwrap();
         assert_eq!(net, crate::dbn::builders::manoeuvring_target());
         let text = write_hybrid(&net, Some("round trip")).unwrap();
@@ -479,5 +593,41 @@ mod tests {
             let err = parse_hybrid(&broken.to_string(), "bad.json").unwrap_err().to_string();
             assert!(err.contains("bad.json: ") && err.contains(want), "expected {want:?} in {err:?}");
         }
+    }
+
+    /// A softmax sensor's section: each broken key is an error naming the sensor and the key,
+    /// and a plain DBN reader refuses a file with one.
+    #[test]
+    fn softmax_sensor_errors_name_the_sensor_and_the_key() {
+        let text = std::fs::read_to_string(bundled("float_switch.json")).unwrap();
+        let good: serde_json::Value = serde_json::from_str(&text).unwrap();
+        type Edit = fn(&mut serde_json::Value);
+        let cases: [(Edit, &str); 7] = [
+            (
+                |v| v["softmax"][0]["continuous"][0] = "Depth".into(),
+                "softmax sensor HighSwitch: continuous names Depth",
+            ),
+            (|v| v["softmax"][0]["discrete"] = serde_json::json!(["Pump"]), "HighSwitch: discrete names Pump"),
+            (|v| v["softmax"][0]["table"][0]["weights"] = serde_json::json!([[0]]), "weights has 1 lists for 2 states"),
+            (
+                |v| v["softmax"][0]["table"][0]["weights"][1] = serde_json::json!([3, 1]),
+                "weights[1] has 2 weights for 1",
+            ),
+            (|v| v["softmax"][0]["table"][0]["bias"] = serde_json::json!([0]), "row 0 has 2 weights and 1 biases"),
+            (|v| v["softmax"][0]["name"] = "Level".into(), "softmax sensor Level: the name is taken"),
+            (|v| v["softmax"][0]["discrete"] = serde_json::json!(["Leak"]), "1 rows for 2 discrete parent states"),
+        ];
+        for (edit, want) in cases {
+            let mut broken = good.clone();
+            edit(&mut broken);
+            let err = parse_hybrid(&broken.to_string(), "bad.json").unwrap_err().to_string();
+            assert!(err.contains("bad.json: ") && err.contains(want), "expected {want:?} in {err:?}");
+        }
+        let mut sensors_only = good.clone();
+        sensors_only.as_object_mut().unwrap().remove("continuous");
+        sensors_only["softmax"][0]["continuous"] = serde_json::json!([]);
+        sensors_only["softmax"][0]["table"][0]["weights"] = serde_json::json!([[], []]);
+        let err = parse(&sensors_only.to_string(), "s.json").unwrap_err().to_string();
+        assert!(err.contains("s.json: softmax sensor HighSwitch makes this a hybrid DBN"), "{err}");
     }
 }

@@ -486,7 +486,7 @@ pub fn plant(config: &PlantConfig) -> Result<Plant> {
         .collect();
     dynamics.push(TemporalCpt { previous: vec![n], current: vec![], table: vec![0.95, 0.05, 0.05, 0.95] });
     let discrete = Dbn { name: format!("rwgs_{}_zones", config.zones), variables, prior, transition: dynamics };
-    let net = HybridDbn { discrete, continuous };
+    let net = HybridDbn { discrete, continuous, softmax: Vec::new() };
     net.validate()?;
     Ok(Plant { config: config.clone(), net, fast, mid_zone: mid })
 }

@@ -18,8 +18,9 @@ use crate::cli::CliError;
 pub struct HybridBenchArgs {
     /// Models as NAME:STEPS: a bundled hybrid DBN of data/bayesian-networks/dbn (or a hybrid
     /// JSON path) and the steps of its sequences; the steps keep the exact filter's histories
-    /// in reach (3^10 for the target, 9^5 for the tanks, 31 for the delayed fault).
-    #[arg(long, value_delimiter = ',', default_values_t = ["manoeuvring_target:10", "two_tanks:8", "delayed_fault:30"].map(String::from))]
+    /// in reach (3^10 for the target, 9^5 for the tanks, 31 for the delayed fault, 41 for the
+    /// float switch).
+    #[arg(long, value_delimiter = ',', default_values_t = ["manoeuvring_target:10", "two_tanks:8", "delayed_fault:30", "float_switch:40"].map(String::from))]
     models: Vec<String>,
     /// Trackers, as `bel track --method` takes them.
     #[arg(long, value_delimiter = ',', default_values_t = [
@@ -78,7 +79,7 @@ fn sample(net: &HybridDbn, count: usize, steps: usize) -> CliResult<Vec<HybridSe
                         discrete: d
                             .iter()
                             .enumerate()
-                            .map(|(v, &s)| (net.discrete.variables[v].observed == keep_observed).then_some(s))
+                            .map(|(v, &s)| (net.evidence_entry(v).2 == keep_observed).then_some(s))
                             .collect(),
                         continuous: x
                             .iter()

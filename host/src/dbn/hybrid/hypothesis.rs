@@ -3,11 +3,11 @@
 //! and the evidence; one step's exact expansion of a set of them under a slice's evidence
 //! ([`expand`]); and the reductions that bound the set ([`Reduction`], [`reduce`]).
 
-use super::model::{GaussianCpd, HybridDbn, HybridSlice};
+use super::model::{GaussianCpd, HybridDbn, HybridSlice, SoftmaxSensor};
 use crate::dbn::model::TemporalCpt;
 use crate::pgm::model::clg::LinearGaussian;
 use crate::pgm::model::expression::Expr;
-use crate::quadrature::{Gaussian, Rule, nonlinear_joint};
+use crate::quadrature::{Gaussian, Rule, nonlinear_joint, tilt_log};
 use crate::runtime::{BelError, Result, invalid, limits};
 
 /// A history's end: its slice's discrete assignment, log-weight, and the Gaussian of the
@@ -66,7 +66,7 @@ impl Reduction {
 
 /// Errors unless `evidence` has an entry per variable and its discrete states are in range.
 pub(crate) fn check_slice(net: &HybridDbn, evidence: &HybridSlice) -> Result<()> {
-    let cards = net.discrete.cardinalities();
+    let cards = net.evidence_cardinalities();
     let nc = net.continuous.len();
     if evidence.discrete.len() != cards.len() || evidence.continuous.len() != nc {
         return Err(invalid(format!(
@@ -79,7 +79,7 @@ pub(crate) fn check_slice(net: &HybridDbn, evidence: &HybridSlice) -> Result<()>
     if let Some((v, s)) =
         evidence.discrete.iter().enumerate().find_map(|(v, s)| s.filter(|&s| s >= cards[v]).map(|s| (v, s)))
     {
-        return Err(invalid(format!("state {s} of {} is out of range", net.discrete.variables[v].name)));
+        return Err(invalid(format!("state {s} of {} is out of range", net.evidence_entry(v).0)));
     }
     Ok(())
 }
@@ -137,7 +137,7 @@ pub(crate) fn expand(
     let previous: &[Hypothesis] = if transition { previous } else { &root };
     let cpts = if transition { &net.discrete.transition } else { &net.discrete.prior };
     let order = net.continuous_order(transition);
-    let assignments = assignments(&cards, &evidence.discrete);
+    let assignments = assignments(&cards, &evidence.discrete[..cards.len()]);
     // Sized before allocating: every successor holds a Gaussian of `nc (nc + 1)` entries.
     let per_parent = how.successors.map_or(assignments.len(), |m| m.min(assignments.len()));
     let most = how.cap.map_or(usize::MAX, |c| c.saturating_add(1)).min(previous.len().saturating_mul(per_parent));
@@ -324,6 +324,13 @@ pub(crate) fn continuous_step(
         }
         update(&mut block_mean, &mut block, &gain_row, s, value - predicted);
     }
+    let nd = cards.len();
+    for (s, sensor) in net.softmax.iter().enumerate() {
+        let Some(class) = evidence.discrete[nd + s] else { continue };
+        let row = sensor.row(&cards, d);
+        log_density += tilt_by_sensor(sensor, (row, class), &at, evidence, (&mut block_mean, &mut block))
+            .map_err(|e| invalid(format!("softmax sensor {}: {}", sensor.name, e.detail())))?;
+    }
     let mut slice_mean = vec![0.0; nc];
     let mut slice_cov = vec![0.0; nc * nc];
     for c in 0..nc {
@@ -335,6 +342,69 @@ pub(crate) fn continuous_step(
         }
     }
     Ok((slice_mean, slice_cov, log_density))
+}
+
+/// Tilts the slice's Gaussian (`block_mean`, `block`: the variables `kept`, position `at[c]`
+/// of variable `c`, `usize::MAX` for a reading known from `evidence`) by softmax sensor
+/// `sensor`'s probability of its observed `class` under row `row`, and returns its log
+/// likelihood `ln E[P(class | x)]`. The tilt is by quadrature over the sensor's parents in the
+/// block (Gauss-Hermite, 7 points per parent up to 3 parents, degree 13; a level-3 Smolyak
+/// grid above), replaced by the Gaussian of the same moments, and carried to the rest of the
+/// block through its linear-Gaussian dependence on those parents (`K = Cov(block, p) P^-1`:
+/// mean `+= K (m' - m)`, covariance `+= K (P' - P) K^T`), so the joint's first two moments are
+/// those of the tilted density, as the augmented CLG enumeration tilts
+/// ([`crate::pgm::infer::augmented`]). Parents known exactly (readings) enter as their values.
+fn tilt_by_sensor(
+    sensor: &SoftmaxSensor,
+    (row, class): (usize, usize),
+    at: &[usize],
+    evidence: &HybridSlice,
+    (block_mean, block): (&mut [f64], &mut [f64]),
+) -> Result<f64> {
+    let k = block_mean.len();
+    let x: Vec<f64> = sensor.continuous.iter().map(|&c| evidence.continuous[c].unwrap_or(0.0)).collect();
+    // The parents in the block: (position among the sensor's parents, position in the block).
+    let inside: Vec<(usize, usize)> =
+        sensor.continuous.iter().enumerate().filter(|&(_, &c)| at[c] != usize::MAX).map(|(j, &c)| (j, at[c])).collect();
+    if inside.is_empty() {
+        return Ok(sensor.log_prob(row, class, &x));
+    }
+    let q = inside.len();
+    let mu: Vec<f64> = inside.iter().map(|&(_, i)| block_mean[i]).collect();
+    let whole: &[f64] = block;
+    let mut p: Vec<f64> =
+        inside.iter().flat_map(|&(_, i)| inside.iter().map(move |&(_, j)| whole[i * k + j])).collect();
+    // A parent known exactly (variance 0) keeps the factorisation with a relative 1e-12.
+    let scale = (0..q).map(|i| p[i * q + i]).fold(1.0, f64::max);
+    for i in 0..q {
+        p[i * q + i] += 1e-12 * scale;
+    }
+    let gauss = Gaussian::new(mu.clone(), &p)?;
+    let rule = if q <= 3 { Rule::GaussHermite { n: 7 } } else { Rule::Smolyak { level: 3 } };
+    let tilted = tilt_log(&gauss, &rule, |y| {
+        let mut x = x.clone();
+        for (&(j, _), v) in inside.iter().zip(y) {
+            x[j] = *v;
+        }
+        sensor.log_prob(row, class, &x)
+    })?;
+    let dims: Vec<usize> = (0..q).collect();
+    let (l, _) =
+        cholesky(&p, q, &dims).ok_or_else(|| invalid("a softmax sensor's parents have no positive covariance"))?;
+    // K's rows: g_i = P^-1 Cov(p, block_i).
+    let gains: Vec<Vec<f64>> =
+        (0..k).map(|i| solve(&l, q, &inside.iter().map(|&(_, j)| block[j * k + i]).collect::<Vec<f64>>())).collect();
+    let shift: Vec<f64> = tilted.mean.iter().zip(&mu).map(|(a, b)| a - b).collect();
+    let change: Vec<f64> = (0..q * q).map(|ab| tilted.cov[ab] - p[ab]).collect();
+    for i in 0..k {
+        block_mean[i] += gains[i].iter().zip(&shift).map(|(g, s)| g * s).sum::<f64>();
+        // (P' - P) g_i, then g_j . that for every j.
+        let dg: Vec<f64> = (0..q).map(|a| (0..q).map(|b| change[a * q + b] * gains[i][b]).sum()).collect();
+        for j in 0..k {
+            block[i * k + j] += gains[j].iter().zip(&dg).map(|(g, v)| g * v).sum::<f64>();
+        }
+    }
+    Ok(tilted.log_z)
 }
 
 /// The regression that stands for `lg` plus the nonlinear term `f` under the parents' Gaussian
@@ -756,6 +826,7 @@ mod tests {
                     cpd(vec![], vec![0], lg(0.0, vec![1.0], 0.04), None),
                 ),
             ],
+            softmax: Vec::new(),
         }
     }
 

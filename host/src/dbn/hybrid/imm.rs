@@ -41,7 +41,7 @@ impl HybridTracker for Imm<'_> {
         let order = net.continuous_order(true);
         let nc = net.continuous.len();
         let mut next = Vec::new();
-        for j in assignments(&cards, &evidence.discrete) {
+        for j in assignments(&cards, &evidence.discrete[..cards.len()]) {
             // The mixing weights in log space, taken relative to the largest before exp.
             let logs: Vec<f64> = self
                 .modes

@@ -35,7 +35,7 @@ pub use exact::HistoryFilter;
 pub use factored::FactoredFilter;
 pub use hypothesis::Reduction;
 pub use imm::Imm;
-pub use model::{ContinuousVar, GaussianCpd, HybridDbn, HybridSlice};
+pub use model::{ContinuousVar, GaussianCpd, HybridDbn, HybridSlice, SoftmaxSensor};
 pub use rbpf::Rbpf;
 pub use smooth::SmoothedFilter;
 

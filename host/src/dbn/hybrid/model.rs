@@ -4,16 +4,21 @@
 //! and the current slice. Read and written as the DBN JSON with a `continuous` section
 //! ([`crate::dbn::json::parse_hybrid`]). A regression may add a nonlinear term `f(parents)`
 //! (an expression, [`crate::pgm::model::expression`]), which the filters take through the
-//! quadrature of the hybrid approximations. Discrete variables have no continuous parents (a
-//! softmax CPD would give them some; those are not in the format yet).
+//! quadrature of the hybrid approximations. The 2TBN's discrete variables have no continuous
+//! parents; a discrete sensor of continuous variables is a [`SoftmaxSensor`], a leaf of its
+//! slice whose reading the filters take by quadrature. A slice's discrete evidence holds the
+//! 2TBN's variables, then the softmax sensors ([`HybridDbn::evidence_cardinalities`]).
 
 use crate::dbn::model::{Dbn, TemporalCpt, first_on_cycle};
+use crate::pgm::model::augmented::{AugmentedClg, Softmax, SoftmaxNode};
 use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian};
 use crate::pgm::model::expression::Expr;
+use crate::pgm::model::factor::row_of;
+use crate::quadrature::softmax_log_prob;
 use crate::runtime::{Result, invalid};
 
-/// One slice's evidence: a state or `None` per discrete variable, a value or `None` per
-/// continuous one.
+/// One slice's evidence: a state or `None` per discrete variable (the 2TBN's, then the
+/// softmax sensors'), a value or `None` per continuous one.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct HybridSlice {
     pub discrete: Vec<Option<usize>>,
@@ -48,7 +53,7 @@ impl GaussianCpd {
     /// The row of `table` for the slice's discrete states `d` (indexed by variable; `cards`
     /// their cardinalities), the first discrete parent slowest.
     pub fn row(&self, cards: &[usize], d: &[usize]) -> usize {
-        self.discrete.iter().fold(0, |i, &p| i * cards[p] + d[p])
+        row_of(&self.discrete, cards, d)
     }
 
     /// Its parents' values, `previous` (from the previous slice's values `prev`) then
@@ -84,15 +89,73 @@ pub struct ContinuousVar {
     pub transition: GaussianCpd,
 }
 
+/// A discrete sensor of continuous variables, the augmented CLG network's softmax node in a
+/// slice: `P(S = k | x) = softmax_k(W x + b)` over continuous parents of its slice, `W` and
+/// `b` chosen by the slice's discrete parents (a float switch on a level, an over-temperature
+/// alarm). It is a leaf, a parent of nothing, and the same CPD in every slice, so it is only
+/// ever evidence: a slice that observes it tilts each hypothesis' Gaussian by quadrature (the
+/// filters' one approximation beyond collapsing), and one that does not is unchanged by it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SoftmaxSensor {
+    pub name: String,
+    pub states: Vec<String>,
+    /// Discrete parents in the same slice, indices into the discrete part's variables.
+    pub discrete: Vec<usize>,
+    /// Continuous parents in the same slice, indices into [`HybridDbn::continuous`].
+    pub continuous: Vec<usize>,
+    /// One per joint state of `discrete`, the first slowest: weights `states x continuous`.
+    pub table: Vec<Softmax>,
+}
+
+impl SoftmaxSensor {
+    /// The row of `table` for the slice's discrete states `d`.
+    pub fn row(&self, cards: &[usize], d: &[usize]) -> usize {
+        row_of(&self.discrete, cards, d)
+    }
+
+    /// `ln P(S = class | parents = x)` under row `row`.
+    pub fn log_prob(&self, row: usize, class: usize, x: &[f64]) -> f64 {
+        let t = &self.table[row];
+        softmax_log_prob(&t.weights, &t.bias, class, x)
+    }
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct HybridDbn {
     pub discrete: Dbn,
     pub continuous: Vec<ContinuousVar>,
+    /// Discrete sensors of continuous variables; their evidence follows the 2TBN's.
+    pub softmax: Vec<SoftmaxSensor>,
 }
 
 impl HybridDbn {
     pub fn continuous_index(&self, name: &str) -> Option<usize> {
         self.continuous.iter().position(|c| c.name == name)
+    }
+
+    /// The cardinalities of a slice's discrete evidence entries: the 2TBN's variables, then
+    /// the softmax sensors.
+    pub fn evidence_cardinalities(&self) -> Vec<usize> {
+        let mut cards = self.discrete.cardinalities();
+        cards.extend(self.softmax.iter().map(|s| s.states.len()));
+        cards
+    }
+
+    /// Discrete evidence entry `v`'s name, states and whether it is a sensor.
+    pub fn evidence_entry(&self, v: usize) -> (&str, &[String], bool) {
+        match self.discrete.variables.get(v) {
+            Some(var) => (&var.name, &var.states, var.observed),
+            None => {
+                let s = &self.softmax[v - self.discrete.variables.len()];
+                (&s.name, &s.states, true)
+            }
+        }
+    }
+
+    /// The discrete evidence entry called `name`.
+    pub fn evidence_index(&self, name: &str) -> Option<usize> {
+        let nd = self.discrete.variables.len();
+        self.discrete.variable_index(name).or_else(|| self.softmax.iter().position(|s| s.name == name).map(|s| nd + s))
     }
 
     /// The discrete part's checks, then each continuous variable's: a name no other variable
@@ -151,6 +214,9 @@ impl HybridDbn {
                 }
             }
         }
+        for (i, sensor) in self.softmax.iter().enumerate() {
+            self.validate_sensor(i, sensor)?;
+        }
         for transition in [false, true] {
             if let Some(v) = first_on_cycle(&self.graph(transition)) {
                 let which = if transition { "transition" } else { "prior" };
@@ -163,11 +229,89 @@ impl HybridDbn {
         Ok(())
     }
 
+    /// Softmax sensor `i`'s checks: a name no other variable has; at least one state, all
+    /// distinct; parents in range and not repeated; one row per discrete parent state, each
+    /// with a finite weight per state and continuous parent and a finite bias per state.
+    fn validate_sensor(&self, i: usize, sensor: &SoftmaxSensor) -> Result<()> {
+        let bad = |what: String| invalid(format!("softmax sensor {}: {what}", sensor.name));
+        let taken = self.discrete.variable_index(&sensor.name).is_some()
+            || self.continuous_index(&sensor.name).is_some()
+            || self.softmax[..i].iter().any(|o| o.name == sensor.name);
+        if taken {
+            return Err(bad("the name is taken".into()));
+        }
+        let states = &sensor.states;
+        if states.is_empty() || states.iter().enumerate().any(|(j, s)| states[..j].contains(s)) {
+            return Err(bad(format!("states {states:?} are empty or repeated")));
+        }
+        let cards = self.discrete.cardinalities();
+        let repeated = |v: &[usize]| v.iter().enumerate().any(|(j, p)| v[..j].contains(p));
+        if sensor.discrete.iter().any(|&d| d >= cards.len()) || repeated(&sensor.discrete) {
+            return Err(bad(format!("discrete parents {:?} out of range or repeated", sensor.discrete)));
+        }
+        if sensor.continuous.iter().any(|&c| c >= self.continuous.len()) || repeated(&sensor.continuous) {
+            return Err(bad(format!("continuous parents {:?} out of range or repeated", sensor.continuous)));
+        }
+        let rows: usize = sensor.discrete.iter().map(|&d| cards[d]).product();
+        if sensor.table.len() != rows {
+            return Err(bad(format!("{} rows for {rows} discrete parent states", sensor.table.len())));
+        }
+        let (k, q) = (states.len(), sensor.continuous.len());
+        for (r, row) in sensor.table.iter().enumerate() {
+            if row.weights.len() != k * q || row.bias.len() != k {
+                return Err(bad(format!(
+                    "row {r} has {} weights and {} biases for {k} states and {q} continuous parents",
+                    row.weights.len(),
+                    row.bias.len()
+                )));
+            }
+            if !row.weights.iter().chain(&row.bias).all(|v| v.is_finite()) {
+                return Err(bad(format!("row {r}: a weight or bias is not finite")));
+            }
+        }
+        Ok(())
+    }
+
     /// The CLG network of the first `slices` slices (variables `name_t`, as [`Dbn::unroll`]
     /// names them): exact inference on it ([`crate::pgm::ClgJunctionTree`]) is the reference
     /// the hybrid filters are held to. Errors on a network that fails [`HybridDbn::validate`].
     pub fn unroll(&self, slices: usize) -> Result<ClgNet> {
         self.validate()?;
+        if let Some(s) = self.softmax.first() {
+            return Err(invalid(format!(
+                "{} is a softmax sensor, which a CLG network cannot hold (unroll_augmented can)",
+                s.name
+            )));
+        }
+        self.unroll_clg(slices)
+    }
+
+    /// The augmented CLG network of the first `slices` slices: [`Self::unroll`]'s, with each
+    /// softmax sensor a softmax node `name_t` of every slice. Enumerating its hypotheses
+    /// ([`crate::pgm::infer::augmented::infer`]) tilts one Gaussian per discrete history, as
+    /// the hybrid filters do: the two agree where one slice observes a sensor.
+    pub fn unroll_augmented(&self, slices: usize) -> Result<AugmentedClg> {
+        self.validate()?;
+        let clg = self.unroll_clg(slices)?;
+        let (nd, nc) = (self.discrete.variables.len(), self.continuous.len());
+        let softmax = (0..slices)
+            .flat_map(|t| {
+                self.softmax.iter().map(move |s| SoftmaxNode {
+                    name: format!("{}_{t}", s.name),
+                    states: s.states.clone(),
+                    discrete_parents: s.discrete.iter().map(|&d| t * nd + d).collect(),
+                    continuous_parents: s.continuous.iter().map(|&c| t * nc + c).collect(),
+                    table: s.table.clone(),
+                })
+            })
+            .collect();
+        let net = AugmentedClg { clg, softmax, nonlinear: Vec::new() };
+        net.validate()?;
+        Ok(net)
+    }
+
+    /// [`Self::unroll`] without its check for softmax sensors.
+    fn unroll_clg(&self, slices: usize) -> Result<ClgNet> {
         if let Some(c) = self
             .continuous
             .iter()
@@ -204,13 +348,16 @@ impl HybridDbn {
 
     /// `steps` slices drawn by forward sampling: the discrete part as [`Dbn::sample`] draws it
     /// from `seed`, then each slice's continuous variables in order from a Philox sequence keyed
-    /// by `seed` (a stream of its own), so a seed gives the same run on every machine. Every
-    /// value is returned; the caller hides what is not observed.
+    /// by `seed` (a stream of its own), then each softmax sensor's reading (a third stream), so
+    /// a seed gives the same run on every machine. Every value is returned, the discrete states
+    /// as a slice's evidence holds them (the sensors' after the 2TBN's); the caller hides what
+    /// is not observed.
     pub fn sample(&self, seed: u64, steps: usize) -> Result<Vec<(Vec<usize>, Vec<f64>)>> {
         self.validate()?;
         let states = self.discrete.sample(seed, steps)?;
         let cards = self.discrete.cardinalities();
         let mut rng = bel_kernels::philox::Sequence::new(seed ^ 0x6879_6272_6964_0000);
+        let mut readings = bel_kernels::philox::Sequence::new(seed ^ 0x736f_6674_6d61_7800);
         let orders = [self.continuous_order(false), self.continuous_order(true)];
         let mut out: Vec<(Vec<usize>, Vec<f64>)> = Vec::with_capacity(steps);
         for (t, d) in states.into_iter().enumerate() {
@@ -221,6 +368,21 @@ impl HybridDbn {
                 let prev = out.last().map(|(_, x)| x.as_slice()).unwrap_or(&[]);
                 let mean = cpd.mean(row, &cpd.parent_values(prev, &x));
                 x[c] = mean + cpd.table[row].variance.sqrt() * rng.normal();
+            }
+            let mut d = d;
+            for sensor in &self.softmax {
+                let row = sensor.row(&cards, &d);
+                let parents: Vec<f64> = sensor.continuous.iter().map(|&c| x[c]).collect();
+                // The first state whose cumulative probability passes a uniform draw.
+                let (u, mut total) = (readings.uniform(), 0.0);
+                let last = sensor.states.len() - 1;
+                let class = (0..last)
+                    .find(|&k| {
+                        total += sensor.log_prob(row, k, &parents).exp();
+                        u < total
+                    })
+                    .unwrap_or(last);
+                d.push(class);
             }
             out.push((d, x));
         }

@@ -16,7 +16,7 @@
 //! the linear-Gaussian system of its drawn discrete slice ([`super::systems`]);
 //! [`step_batch`] puts the particles of many filters, one per sequence, into one batch. A
 //! model with nonlinear terms is predicted on the host in f64, each particle linearised at its
-//! own moments.
+//! own moments, and so is a model with softmax sensors, each particle tilted by their readings.
 
 use bel_kernels::kalman::{EMPTY, state_len};
 use bel_kernels::philox;
@@ -43,7 +43,8 @@ pub struct Rbpf<'n> {
     particles: Vec<Hypothesis>,
     steps: usize,
     resamples: usize,
-    /// The linear-Gaussian systems met so far; `None` for a model with nonlinear terms.
+    /// The linear-Gaussian systems met so far; `None` for a model with nonlinear terms or
+    /// softmax sensors.
     systems: Option<Systems>,
 }
 
@@ -109,7 +110,14 @@ impl Rbpf<'_> {
                     if which == 0 { Vec::new() } else { self.particles[i].states.iter().map(|&s| s as u8).collect() };
                 let mut x = vec![0u8; cards.len()];
                 let rng = (key, counter, i as u32);
-                let log_p = draw_slice((families, order, &cards), &prev, &mut x, &evidence.discrete, |_| true, rng);
+                let log_p = draw_slice(
+                    (families, order, &cards),
+                    &prev,
+                    &mut x,
+                    &evidence.discrete[..cards.len()],
+                    |_| true,
+                    rng,
+                );
                 (x.iter().map(|&s| usize::from(s)).collect(), log_p)
             })
             .collect()

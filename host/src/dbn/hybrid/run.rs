@@ -277,9 +277,10 @@ pub struct Accuracy {
 pub fn accuracy(track: &Track, truth: &[HybridSlice]) -> Accuracy {
     let (mut p, mut n, mut sq, mut m) = (0.0, 0usize, 0.0, 0usize);
     for (t, slice) in truth.iter().enumerate().take(track.marginals.len()) {
-        for (v, s) in slice.discrete.iter().enumerate() {
+        // A softmax sensor's truth (after the 2TBN's variables) has no marginal to score.
+        for (s, marginal) in slice.discrete.iter().zip(&track.marginals[t]) {
             if let Some(s) = *s {
-                p += track.marginals[t][v][s];
+                p += marginal[s];
                 n += 1;
             }
         }

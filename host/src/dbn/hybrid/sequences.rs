@@ -58,7 +58,7 @@ pub fn parse(net: &HybridDbn, reader: impl Read, source: &str) -> Result<Vec<Hyb
             Some(var) => (var, true),
             None => (name, false),
         };
-        let column = match (net.discrete.variable_index(var), net.continuous_index(var)) {
+        let column = match (net.evidence_index(var), net.continuous_index(var)) {
             _ if name == "sequence" => Column::Sequence,
             (Some(v), _) => Column::Discrete(v, truth),
             (None, Some(c)) => Column::Continuous(c, truth),
@@ -69,7 +69,7 @@ pub fn parse(net: &HybridDbn, reader: impl Read, source: &str) -> Result<Vec<Hyb
         }
         columns.push(column);
     }
-    let (nd, nc) = (net.discrete.variables.len(), net.continuous.len());
+    let (nd, nc) = (net.evidence_cardinalities().len(), net.continuous.len());
     let empty = HybridSlice { discrete: vec![None; nd], continuous: vec![None; nc] };
     let mut sequences: Vec<HybridSequence> = Vec::new();
     let mut index: HashMap<String, usize> = HashMap::new();
@@ -88,12 +88,11 @@ pub fn parse(net: &HybridDbn, reader: impl Read, source: &str) -> Result<Vec<Hyb
             match *column {
                 Column::Sequence => key = cell.to_string(),
                 Column::Discrete(v, is_truth) => {
-                    let var = &net.discrete.variables[v];
-                    let s = var
-                        .states
+                    let (name, states, _) = net.evidence_entry(v);
+                    let s = states
                         .iter()
                         .position(|s| s == cell)
-                        .ok_or_else(|| bad(line, format!("{cell:?} is not a state of {}", var.name)))?;
+                        .ok_or_else(|| bad(line, format!("{cell:?} is not a state of {name}")))?;
                     if is_truth { &mut truth } else { &mut slice }.discrete[v] = Some(s);
                 }
                 Column::Continuous(c, is_truth) => {
@@ -119,11 +118,13 @@ pub fn parse(net: &HybridDbn, reader: impl Read, source: &str) -> Result<Vec<Hyb
 }
 
 /// Slices from dense arrays, the shape the C ABI and Python hand in: `discrete` holds `steps x`
-/// the discrete variables' state indices row by row (-1 unobserved), `continuous` `steps x` the
+/// the discrete evidence entries' state indices row by row (the 2TBN's variables, then the
+/// softmax sensors; -1 unobserved), `continuous` `steps x` the
 /// continuous variables' values (NaN unobserved). Errors name the step and the variable: a
 /// state out of range, an infinite value, arrays of the wrong length.
 pub fn from_arrays(net: &HybridDbn, steps: usize, discrete: &[i64], continuous: &[f64]) -> Result<Vec<HybridSlice>> {
-    let (nd, nc) = (net.discrete.variables.len(), net.continuous.len());
+    let cards = net.evidence_cardinalities();
+    let (nd, nc) = (cards.len(), net.continuous.len());
     limits::STEPS.check_usize(steps, "a hybrid sequence")?;
     let need = |per: usize| steps.checked_mul(per).ok_or_else(|| invalid(format!("{steps} steps overflow")));
     if discrete.len() != need(nd)? || continuous.len() != need(nc)? {
@@ -136,7 +137,6 @@ pub fn from_arrays(net: &HybridDbn, steps: usize, discrete: &[i64], continuous: 
             continuous.len()
         )));
     }
-    let cards = net.discrete.cardinalities();
     (0..steps)
         .map(|t| {
             let states = discrete[t * nd..(t + 1) * nd]
@@ -147,7 +147,8 @@ pub fn from_arrays(net: &HybridDbn, steps: usize, discrete: &[i64], continuous: 
                     s if s >= 0 && (s as u64) < cards[v] as u64 => Ok(Some(s as usize)),
                     s => Err(invalid(format!(
                         "step {t}: state {s} of {} is out of range (it has {} states; -1 is unobserved)",
-                        net.discrete.variables[v].name, cards[v]
+                        net.evidence_entry(v).0,
+                        cards[v]
                     ))),
                 })
                 .collect::<Result<_>>()?;

@@ -32,10 +32,11 @@ pub(crate) struct Systems {
 }
 
 impl Systems {
-    /// `None` when a CPD of `net` has a nonlinear term.
+    /// `None` when a CPD of `net` has a nonlinear term or `net` has softmax sensors (whose
+    /// tilts the kernel does not take).
     pub fn of(net: &HybridDbn) -> Option<Systems> {
         let linear = |c: &GaussianCpd| c.nonlinear.iter().all(Option::is_none);
-        if !net.continuous.iter().all(|v| linear(&v.prior) && linear(&v.transition)) {
+        if !net.softmax.is_empty() || !net.continuous.iter().all(|v| linear(&v.prior) && linear(&v.transition)) {
             return None;
         }
         Some(Systems {
