@@ -1,6 +1,7 @@
 //! The Kalman batch (`Engine::kalman_step`, `kernels/wgsl/kalman.wgsl`) on lavapipe against
-//! its CPU twin, and the Rao-Blackwellised particle filter that runs on it: the same
-//! particles on either engine, and one batch over many sequences equal to one filter each.
+//! its CPU twin, and the filters that run on it: the Rao-Blackwellised particle filter (the
+//! same particles on either engine, one batch over many sequences equal to one filter each)
+//! and the hypothesis trackers (the f64 host filter's answers to f32 precision).
 
 mod common;
 
@@ -178,4 +179,80 @@ fn the_particle_filter_runs_on_the_kalman_batch() {
             assert!((c.log_likelihood - g.log_likelihood).abs() < 1e-3 * c.log_likelihood.abs().max(1.0));
         }
     }
+}
+
+/// The largest difference between two tracks' discrete marginals, and between their
+/// log-likelihoods relative to the larger of 1 and the first's.
+fn gap(a: &bel::dbn::hybrid::run::Track, b: &bel::dbn::hybrid::run::Track) -> (f64, f64) {
+    let mut most: f64 = 0.0;
+    for (sa, sb) in a.marginals.iter().zip(&b.marginals) {
+        for (va, vb) in sa.iter().zip(sb) {
+            for (x, y) in va.iter().zip(vb) {
+                most = most.max((x - y).abs());
+            }
+        }
+    }
+    (most, (a.log_likelihood - b.log_likelihood).abs() / a.log_likelihood.abs().max(1.0))
+}
+
+/// The hypothesis trackers' successors of every sequence as one Kalman batch: on lavapipe
+/// (`track_many` on a GPU engine) and through the twin (`exact::step_batch` on the CPU) they
+/// follow the f64 host filter to 1e-4 in the marginals and 1e-4 relative in `ln P(evidence)`;
+/// a batch of several filters answers each as a batch of one does, bit for bit; a model
+/// without a fixed system is an error.
+#[test]
+fn the_hypothesis_trackers_run_on_the_kalman_batch() {
+    use bel::dbn::hybrid::exact::step_batch;
+    use bel::dbn::hybrid::{HistoryFilter, HybridTracker, Reduction};
+    for (net, steps, methods) in [
+        (manoeuvring_target(), 6, ["exact", "prune:5", "hybrid:5"]),
+        (two_tanks(), 8, ["prune:20", "hybrid:5", "gpb2"]),
+    ] {
+        let mut runs = observed_runs(&net, 3, steps);
+        runs[1].evidence.truncate(steps - 2);
+        for method in methods {
+            let m: Method = method.parse().unwrap();
+            let host = track_many(&net, &m, &Engine::cpu(), 1, &runs).unwrap();
+            let gpu = track_many(&net, &m, common::gpu(), 1, &runs).unwrap();
+            let mut rounded = false;
+            for (h, g) in host.iter().zip(&gpu) {
+                assert_eq!(h.marginals.len(), g.marginals.len());
+                let (dp, dl) = gap(h, g);
+                assert!(dp < 1e-4 && dl < 1e-4, "{} {method} on lavapipe: {dp} {dl}", net.discrete.name);
+                rounded |= dl > 0.0;
+            }
+            // f32 arithmetic leaves its mark: the GPU answer is not the host's f64 one.
+            assert!(rounded, "{} {method}: the GPU run did not go through the kernel", net.discrete.name);
+            assert_eq!(gpu[1].marginals.len(), steps - 2);
+        }
+        // The twin, batched and one by one.
+        let cpu = Engine::cpu();
+        let make = || HistoryFilter::with_reduction(&net, Reduction::Collapse(5)).unwrap();
+        let mut together: Vec<HistoryFilter> = (0..2).map(|_| make()).collect();
+        let (mut alone, mut host) = ((make(), make()), (make(), make()));
+        for t in 0..steps - 2 {
+            let (e0, e1) = (&runs[0].evidence[t], &runs[2].evidence[t]);
+            let mut refs: Vec<&mut HistoryFilter> = together.iter_mut().collect();
+            let both = step_batch(&cpu, &mut refs, &[e0, e1]).unwrap();
+            let one = [
+                step_batch(&cpu, &mut [&mut alone.0], &[e0]).unwrap()[0],
+                step_batch(&cpu, &mut [&mut alone.1], &[e1]).unwrap()[0],
+            ];
+            assert_eq!(both, one);
+            assert_eq!(together[0].discrete_marginals(), alone.0.discrete_marginals());
+            assert_eq!(together[1].continuous_moments(), alone.1.continuous_moments());
+            let f64s = [host.0.step(e0).unwrap(), host.1.step(e1).unwrap()];
+            for (a, b) in both.iter().zip(f64s) {
+                assert!((a - b).abs() < 1e-4 * b.abs().max(1.0), "{}: step {t}: {a} vs {b}", net.discrete.name);
+            }
+            for (x, y) in together[1].discrete_marginals().concat().iter().zip(host.1.discrete_marginals().concat()) {
+                assert!((x - y).abs() < 1e-4, "{}: step {t}", net.discrete.name);
+            }
+        }
+    }
+    let switch = bel::dbn::builders::float_switch();
+    let mut f = HistoryFilter::new(&switch, 10).unwrap();
+    let slice = HybridSlice { discrete: vec![None, Some(1)], continuous: vec![None, Some(1.0)] };
+    let (_, err) = step_batch(&Engine::cpu(), &mut [&mut f], &[&slice]).unwrap_err();
+    assert!(err.to_string().contains("needs a linear model without softmax sensors"), "{err}");
 }

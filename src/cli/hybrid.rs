@@ -42,16 +42,18 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     let path = a.observations.as_ref().ok_or_else(|| CliError::Usage("bel track needs an observations CSV".into()))?;
     let seqs = sequences::read(net, path)?;
     super::writable_dir(&a.out)?;
-    let engine = if matches!(method, Method::Rbpf { .. }) { a.engine.engine()? } else { bel::Engine::cpu() };
+    // The particle filter and, on a GPU, the history filters batch their Kalman steps on the engine.
+    let batched = matches!(method, Method::Rbpf { .. }) || hybrid_run::is_history(&method);
+    let engine = if batched { a.engine.engine()? } else { bel::Engine::cpu() };
     let located = |e: bel::BelError| CliError::Failed(format!("{}: {}", path.display(), e.detail()));
     let start = std::time::Instant::now();
     let tracks = hybrid_run::track_many(net, &method, &engine, a.seed, &seqs).map_err(located)?;
     let wall = start.elapsed().as_secs_f64();
-    // The exact filter as the reference, where its histories fit.
-    let exact = if method == Method::Exact {
+    // The exact filter as the reference, where its histories fit, in f64 on the host.
+    let exact = if method == Method::Exact && engine.backend() == bel::Backend::Cpu {
         Ok(tracks.clone())
     } else {
-        hybrid_run::track_many(net, &Method::Exact, &engine, a.seed, &seqs).map_err(|e| e.detail())
+        hybrid_run::track_many(net, &Method::Exact, &bel::Engine::cpu(), a.seed, &seqs).map_err(|e| e.detail())
     };
     write_posteriors(net, &a.out.join("posteriors.csv"), &tracks)?;
     if let Some(lag) = a.smooth_lag {

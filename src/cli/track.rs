@@ -42,7 +42,9 @@ pub struct TrackArgs {
     #[arg(long, visible_alias = "algo", default_value = "bk:ff")]
     pub method: String,
     /// A particle filter's weights and resampling, and Boyen-Koller over a file of several
-    /// sequences (as one batch), run on this backend.
+    /// sequences (as one batch), run on this backend; on a hybrid DBN, the particle filter's
+    /// Kalman updates and, on a GPU, the history filters' (exact, prune:K, hybrid:K, gpb2;
+    /// f32), one batch per step over every sequence.
     #[command(flatten)]
     pub engine: EngineArgs,
     /// Particle filter seed; with --figure, the seed of the sampled sequence.

@@ -34,7 +34,9 @@ pub struct HybridBenchArgs {
     #[arg(long, default_value_t = 100)]
     sequences: usize,
     /// Engines the particle filter runs on (its Kalman updates are one batch per step over
-    /// every sequence's particles); the other trackers run on the host once, on the CPU row.
+    /// every sequence's particles), and the history filters (prune:K, hybrid:K, gpb2:
+    /// one batch of every sequence's successors on a GPU, f64 on the host on the CPU); the
+    /// other trackers run on the host once, on the CPU row.
     #[arg(long, value_enum, default_value = "cpu")]
     backend: Which,
     /// JSON output (a CSV beside it).
@@ -116,11 +118,10 @@ pub fn run(a: HybridBenchArgs) -> CliResult<()> {
         let exact_name = "exact".to_string();
         let runs = std::iter::once(&exact_name).chain(&a.methods).zip(std::iter::once(&Method::Exact).chain(&methods));
         for (text, method) in runs {
-            let on: Vec<&bel::Engine> = if matches!(method, Method::Rbpf { .. }) {
-                engines.iter().map(|(e, _)| e).collect()
-            } else {
-                vec![&engine]
-            };
+            // The exact reference runs once, on the host.
+            let batched =
+                matches!(method, Method::Rbpf { .. }) || (hybrid_run::is_history(method) && *method != Method::Exact);
+            let on: Vec<&bel::Engine> = if batched { engines.iter().map(|(e, _)| e).collect() } else { vec![&engine] };
             for engine in on {
                 let (tracks, seconds) = if *method == Method::Exact {
                     (exact.clone(), exact_seconds)
@@ -171,8 +172,9 @@ pub fn run(a: HybridBenchArgs) -> CliResult<()> {
                  the discrete marginals per variable and step, mean KL(exact || tracker) with the tracker floored \
                  at 1e-12, RMS of the hidden continuous means; p_true = mean probability of the true discrete \
                  states; seconds = wall time of all sequences (in parallel on the machine's cores; the particle \
-                 filter's Kalman updates one batch per step over every sequence's particles on the row's backend, \
-                 the other trackers on the host)",
+                 filter's Kalman updates one batch per step over every sequence's particles on the row's backend; \
+                 on a GPU row the history filters' (prune:K, hybrid:K, gpb2) too, in f32; the other trackers \
+                 and every CPU row's history filters on the host in f64)",
         "machine": machine(),
         "gpu_error": gpu_error,
         "command": std::env::args().collect::<Vec<_>>().join(" "),

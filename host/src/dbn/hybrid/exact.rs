@@ -23,11 +23,13 @@
 //! a bounded one.
 
 use super::HybridTracker;
-use super::hypothesis::{Expansion, Hypothesis, Reduction, expand, reduce};
+use super::hypothesis::{Expansion, Hypothesis, Reduction, Successor, assemble, expand, reduce, successors};
+use super::kalman_batch::{Gathered, unpack};
+use super::systems::Systems;
 use std::collections::VecDeque;
 
 use super::model::{HybridDbn, HybridSlice};
-use crate::runtime::{Result, invalid};
+use crate::runtime::{BelError, Engine, Result, invalid};
 
 pub struct HistoryFilter<'n> {
     net: &'n HybridDbn,
@@ -127,7 +129,30 @@ impl HybridTracker for HistoryFilter<'_> {
         for (i, h) in self.hypotheses.iter_mut().enumerate() {
             h.root = i;
         }
-        let (mut next, log_total) = expand(self.net, &self.hypotheses, self.steps, evidence, self.how)?;
+        let (next, log_total) = expand(self.net, &self.hypotheses, self.steps, evidence, self.how)?;
+        Ok(self.commit(next, log_total))
+    }
+
+    fn hypotheses(&self) -> usize {
+        self.hypotheses.len()
+    }
+
+    mixture_answers!(hypotheses);
+}
+
+impl HistoryFilter<'_> {
+    /// The successors this step would condition ([`HybridTracker::step`]'s first half, for a
+    /// batch of filters that conditions them on an engine: [`step_batch`]).
+    fn plan(&mut self, evidence: &HybridSlice) -> Result<Vec<Successor>> {
+        for (i, h) in self.hypotheses.iter_mut().enumerate() {
+            h.root = i;
+        }
+        successors(self.net, &self.hypotheses, self.steps, evidence, self.how)
+    }
+
+    /// Reduces the expanded hypotheses `next` and makes them the belief state; returns
+    /// `log_total`, the step's `ln P(slice | earlier evidence)`.
+    fn commit(&mut self, mut next: Vec<Hypothesis>, log_total: f64) -> f64 {
         reduce(&mut next, self.reduction, self.net.continuous.len());
         if self.lag > 0 {
             self.past.push_back(next.iter().map(|h| (h.states.clone(), h.root)).collect());
@@ -138,14 +163,58 @@ impl HybridTracker for HistoryFilter<'_> {
         self.hypotheses = next;
         self.log_likelihood += log_total;
         self.steps += 1;
-        Ok(log_total)
+        log_total
     }
+}
 
-    fn hypotheses(&self) -> usize {
-        self.hypotheses.len()
+/// Advances every filter by one slice, `evidence[i]` for `filters[i]` (all of one linear
+/// model), with the Kalman steps of every filter's successors as one batch on `engine`
+/// ([`Engine::kalman_step`]: f32, the kernel on a GPU, its twin on the CPU), where
+/// [`HybridTracker::step`] takes them one by one on the host in f64. Returns each filter's
+/// `ln P(slice | earlier evidence)`; an error comes with the position of the filter whose input
+/// caused it (0 for the engine's own). Errors on a model without a fixed linear system
+/// ([`Systems::of`]: nonlinear terms, softmax sensors).
+pub fn step_batch(
+    engine: &Engine,
+    filters: &mut [&mut HistoryFilter<'_>],
+    evidence: &[&HybridSlice],
+) -> std::result::Result<Vec<f64>, (usize, BelError)> {
+    assert_eq!(filters.len(), evidence.len(), "one slice per filter");
+    let at = |k: usize| move |e: BelError| (k, e);
+    let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
+    let Some(mut systems) = Systems::of(net) else {
+        return Err((0, invalid("the hypotheses' Kalman batch needs a linear model without softmax sensors")));
+    };
+    let plans: Vec<Vec<Successor>> = filters
+        .iter_mut()
+        .zip(evidence)
+        .enumerate()
+        .map(|(k, (f, e))| f.plan(e).map_err(at(k)))
+        .collect::<std::result::Result<_, _>>()?;
+    let slots = Gathered::slots_for(evidence);
+    let nc = net.continuous.len();
+    let mut batch = Gathered::new(slots, plans.iter().map(Vec::len).sum(), nc);
+    let mut firsts = Vec::with_capacity(filters.len());
+    let mut first = 0;
+    for ((f, plan), e) in filters.iter().zip(&plans).zip(evidence) {
+        let transition = f.steps > 0;
+        let starts = plan.iter().map(|s| {
+            let h = &f.hypotheses;
+            (s.states.as_slice(), transition.then(|| (h[s.parent].mean.as_slice(), h[s.parent].cov.as_slice())))
+        });
+        batch.push(net, &mut systems, e, transition, starts);
+        firsts.push(first);
+        first += plan.len();
     }
-
-    mixture_answers!(hypotheses);
+    let out = batch.run(engine, nc).map_err(at(0))?;
+    let mut logs = Vec::with_capacity(filters.len());
+    for (k, (((f, plan), e), first)) in filters.iter_mut().zip(plans).zip(evidence).zip(firsts).enumerate() {
+        let conditioned = unpack(net, &vec![true; plan.len()], e, (&out, first, slots)).map_err(at(k))?;
+        let conditioned = conditioned.into_iter().map(|c| c.expect("every item is live")).collect();
+        let (next, log_total) = assemble(&f.hypotheses, f.steps, plan, conditioned).map_err(at(k))?;
+        logs.push(f.commit(next, log_total));
+    }
+    Ok(logs)
 }
 
 #[cfg(test)]

@@ -130,48 +130,95 @@ pub(crate) fn expand(
     evidence: &HybridSlice,
     how: Expansion,
 ) -> Result<(Vec<Hypothesis>, f64)> {
+    let successors = successors(net, previous, slice, evidence, how)?;
+    let transition = slice > 0;
+    let order = net.continuous_order(transition);
+    let root = Hypothesis::empty();
+    let conditioned = successors
+        .iter()
+        .map(|s| {
+            let h = if transition { &previous[s.parent] } else { &root };
+            continuous_step(net, h, &s.states, &order, evidence, transition)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    assemble(previous, slice, successors, conditioned)
+}
+
+/// A successor [`successors`] keeps: the hypothesis it extends (its index; 0 at slice 0), the
+/// slice's discrete assignment and its log prior given that hypothesis' past.
+pub(crate) struct Successor {
+    pub parent: usize,
+    pub states: Vec<usize>,
+    pub log_p: f64,
+}
+
+/// The first half of [`expand`]: the successors `how` allows, before any Kalman step. Errors
+/// on a bad slice and past the cap.
+pub(crate) fn successors(
+    net: &HybridDbn,
+    previous: &[Hypothesis],
+    slice: usize,
+    evidence: &HybridSlice,
+    how: Expansion,
+) -> Result<Vec<Successor>> {
     check_slice(net, evidence)?;
     let cards = net.discrete.cardinalities();
     let transition = slice > 0;
     let root = [Hypothesis::empty()];
     let previous: &[Hypothesis] = if transition { previous } else { &root };
     let cpts = if transition { &net.discrete.transition } else { &net.discrete.prior };
-    let order = net.continuous_order(transition);
     let assignments = assignments(&cards, &evidence.discrete[..cards.len()]);
     // Sized before allocating: every successor holds a Gaussian of `nc (nc + 1)` entries.
     let per_parent = how.successors.map_or(assignments.len(), |m| m.min(assignments.len()));
     let most = how.cap.map_or(usize::MAX, |c| c.saturating_add(1)).min(previous.len().saturating_mul(per_parent));
-    let nc = net.continuous.len();
-    check_gaussians(most, nc, "a hybrid filter step's successors")?;
-    let mut next = Vec::new();
-    for h in previous {
-        let mut successors: Vec<(&Vec<usize>, f64)> = assignments
+    check_gaussians(most, net.continuous.len(), "a hybrid filter step's successors")?;
+    let mut out = Vec::new();
+    for (parent, h) in previous.iter().enumerate() {
+        let mut kept: Vec<(&Vec<usize>, f64)> = assignments
             .iter()
             .map(|d| (d, assignment_log_p(cpts, &cards, &h.states, d)))
             .filter(|(_, log_p)| *log_p > f64::NEG_INFINITY)
             .collect();
         if let Some(m) = how.successors
-            && successors.len() > m
+            && kept.len() > m
         {
             // The most probable under the prior given the past, ties in enumeration order.
-            successors.sort_by(|a, b| b.1.total_cmp(&a.1));
-            successors.truncate(m);
+            kept.sort_by(|a, b| b.1.total_cmp(&a.1));
+            kept.truncate(m);
         }
-        for (d, log_p) in successors {
-            let (mean, cov, log_density) = continuous_step(net, h, d, &order, evidence, transition)?;
-            let log_weight = h.log_weight + log_p + log_density;
-            next.push(Hypothesis { states: d.clone(), log_weight, rank: log_weight, root: h.root, mean, cov });
-            if let Some(cap) = how.cap
-                && next.len() > cap
-            {
-                return Err(BelError::TooLarge {
-                    what: "discrete histories of the exact hybrid filter".into(),
-                    needed: (previous.len() * assignments.len()) as u64,
-                    limit: cap as u64,
-                });
-            }
+        out.extend(kept.into_iter().map(|(d, log_p)| Successor { parent, states: d.clone(), log_p }));
+        if let Some(cap) = how.cap
+            && out.len() > cap
+        {
+            return Err(BelError::TooLarge {
+                what: "discrete histories of the exact hybrid filter".into(),
+                needed: (previous.len() * assignments.len()) as u64,
+                limit: cap as u64,
+            });
         }
     }
+    Ok(out)
+}
+
+/// The second half of [`expand`]: the successors of `previous` with their Gaussians and
+/// evidence densities `conditioned`, weighted and normalised. Errors on evidence impossible
+/// under every successor.
+pub(crate) fn assemble(
+    previous: &[Hypothesis],
+    slice: usize,
+    successors: Vec<Successor>,
+    conditioned: Vec<(Vec<f64>, Vec<f64>, f64)>,
+) -> Result<(Vec<Hypothesis>, f64)> {
+    let root = Hypothesis::empty();
+    let mut next: Vec<Hypothesis> = successors
+        .into_iter()
+        .zip(conditioned)
+        .map(|(s, (mean, cov, log_density))| {
+            let h = if slice > 0 { &previous[s.parent] } else { &root };
+            let log_weight = h.log_weight + s.log_p + log_density;
+            Hypothesis { states: s.states, log_weight, rank: log_weight, root: h.root, mean, cov }
+        })
+        .collect();
     next.retain(|h| h.log_weight > f64::NEG_INFINITY);
     if next.is_empty() {
         return Err(invalid(format!("slice {slice}: the evidence is impossible under every history")));

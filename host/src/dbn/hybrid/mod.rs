@@ -24,6 +24,7 @@ pub mod exact;
 pub mod factored;
 mod hypothesis;
 pub mod imm;
+mod kalman_batch;
 pub mod model;
 pub mod rbpf;
 pub mod run;

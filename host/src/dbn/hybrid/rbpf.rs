@@ -18,18 +18,17 @@
 //! model with nonlinear terms is predicted on the host in f64, each particle linearised at its
 //! own moments, and so is a model with softmax sensors, each particle tilted by their readings.
 
-use bel_kernels::kalman::{EMPTY, state_len};
 use bel_kernels::philox;
 use bel_kernels::resample::Scheme;
 use rayon::prelude::*;
 
 use super::HybridTracker;
 use super::hypothesis::{self, Hypothesis, check_gaussians, check_slice, continuous_step};
+use super::kalman_batch::{Conditioned, Gathered, unpack};
 use super::model::{HybridDbn, HybridSlice};
 use super::systems::Systems;
 use crate::dbn::Dbn;
 use crate::dbn::particle::{Family, RESAMPLE_BELOW, RESAMPLE_STREAM, draw_slice};
-use crate::ops::KalmanBatch;
 use crate::runtime::{BelError, Engine, Result, invalid, limits};
 
 pub struct Rbpf<'n> {
@@ -51,9 +50,6 @@ pub struct Rbpf<'n> {
 /// One particle's draw of its discrete slice: the states and the log-probability of the
 /// clamped (observed) entries.
 type Draw = (Vec<usize>, f64);
-
-/// One particle's Gaussian after the step and its evidence's log-density.
-type Conditioned = (Vec<f64>, Vec<f64>, f64);
 
 impl<'n> Rbpf<'n> {
     /// `particles` particles drawn from `seed`. Errors on 0 particles, more than the particle
@@ -141,26 +137,15 @@ impl Rbpf<'_> {
             .collect()
     }
 
-    /// Appends this filter's particles to a Kalman batch of `slots` observation slots per item.
+    /// Appends this filter's particles to a Kalman batch.
     fn gather(&mut self, draws: &[Draw], evidence: &HybridSlice, batch: &mut Gathered) {
         let systems = self.systems.as_mut().expect("the kernel path has systems");
-        let (nc, transition) = (self.net.continuous.len(), self.steps > 0);
-        let offset = (batch.systems.len() / bel_kernels::kalman::system_len(nc)) as u32;
-        let mut observed: Vec<(u32, f32)> =
-            evidence.continuous.iter().enumerate().filter_map(|(c, v)| v.map(|v| (c as u32, v as f32))).collect();
-        observed.resize(batch.slots, (EMPTY, 0.0));
-        batch.system_of.extend(draws.iter().map(|(d, _)| offset + systems.index_of_states(self.net, d, transition)));
-        if transition {
-            batch.states.extend(self.particles.iter().flat_map(|h| h.mean.iter().chain(&h.cov)).map(|&x| x as f32));
-        } else {
-            batch.states.extend(std::iter::repeat_n(0.0, draws.len() * state_len(nc)));
-        }
-        for _ in draws {
-            batch.obs_index.extend(observed.iter().map(|o| o.0));
-            batch.obs_value.extend(observed.iter().map(|o| o.1));
-        }
-        // The systems met in this step were built above: append the filter's whole table.
-        batch.systems.extend_from_slice(systems.packed());
+        let transition = self.steps > 0;
+        let particles = &self.particles;
+        let starts = draws.iter().enumerate().map(|(i, (d, _))| {
+            (d.as_slice(), transition.then(|| (particles[i].mean.as_slice(), particles[i].cov.as_slice())))
+        });
+        batch.push(self.net, systems, evidence, transition, starts);
     }
 
     /// Weights the particles by what the step gave them and normalises. Returns the evidence's
@@ -227,17 +212,6 @@ impl Rbpf<'_> {
     }
 }
 
-/// The inputs of one Kalman batch, gathered from one or more filters.
-#[derive(Default)]
-struct Gathered {
-    slots: usize,
-    systems: Vec<f32>,
-    system_of: Vec<u32>,
-    states: Vec<f32>,
-    obs_index: Vec<u32>,
-    obs_value: Vec<f32>,
-}
-
 /// Advances every filter by one slice, `evidence[i]` for `filters[i]` (all of one model, on
 /// one engine): on a linear model the particles of every filter go through the engine in one
 /// Kalman batch. Returns each filter's `ln P(slice | earlier evidence)`; an error comes with
@@ -254,36 +228,20 @@ pub fn step_batch(
     let draws: Vec<Vec<Draw>> = filters.par_iter().zip(evidence).map(|(f, e)| f.draw(e)).collect();
     let kernel = filters.iter().all(|f| f.systems.is_some() && !f.net.continuous.is_empty());
     let conditioned: Vec<Vec<Option<Conditioned>>> = if kernel && !filters.is_empty() {
-        let slots = evidence.iter().map(|e| e.continuous.iter().flatten().count()).max().unwrap_or(0);
-        let (items, st) = (draws.iter().map(Vec::len).sum::<usize>(), state_len(filters[0].net.continuous.len()));
-        let mut batch = Gathered {
-            slots,
-            states: Vec::with_capacity(items * st),
-            system_of: Vec::with_capacity(items),
-            obs_index: Vec::with_capacity(items * slots),
-            obs_value: Vec::with_capacity(items * slots),
-            ..Gathered::default()
-        };
+        let slots = Gathered::slots_for(evidence);
+        let (net, items) = (filters[0].net, draws.iter().map(Vec::len).sum::<usize>());
+        let mut batch = Gathered::new(slots, items, net.continuous.len());
         for ((f, d), e) in filters.iter_mut().zip(&draws).zip(evidence) {
             f.gather(d, e, &mut batch);
         }
-        let net = filters[0].net;
-        let out = filters[0]
-            .engine
-            .kalman_step(&KalmanBatch {
-                dim: net.continuous.len(),
-                systems: &batch.systems,
-                system_of: &batch.system_of,
-                states: &batch.states,
-                observed: slots,
-                obs_index: &batch.obs_index,
-                obs_value: &batch.obs_value,
-            })
-            .map_err(at(0))?;
+        let out = batch.run(&filters[0].engine, net.continuous.len()).map_err(at(0))?;
         let firsts: Vec<usize> = draws.iter().scan(0, |at, d| Some(std::mem::replace(at, *at + d.len()))).collect();
         let parts = draws.par_iter().zip(evidence).zip(firsts).enumerate();
         parts
-            .map(|(k, ((d, e), first))| unpack(net, d, e, (&out, first, slots)).map_err(at(k)))
+            .map(|(k, ((d, e), first))| {
+                let live: Vec<bool> = d.iter().map(|(_, log_p)| *log_p > f64::NEG_INFINITY).collect();
+                unpack(net, &live, e, (&out, first, slots)).map_err(at(k))
+            })
             .collect::<std::result::Result<_, _>>()?
     } else {
         let host = filters.par_iter().zip(&draws).zip(evidence).enumerate();
@@ -305,45 +263,6 @@ pub fn step_batch(
         logs.push(log);
     }
     Ok(logs)
-}
-
-/// One filter's particles out of a Kalman batch, items `first..` with `slots` slots each: the
-/// Gaussians in f64 and the evidence's log-density, formed in f64 from the innovations.
-fn unpack(
-    net: &HybridDbn,
-    draws: &[Draw],
-    evidence: &HybridSlice,
-    (out, first, slots): (&crate::ops::KalmanOut, usize, usize),
-) -> Result<Vec<Option<Conditioned>>> {
-    let nc = net.continuous.len();
-    let st = state_len(nc);
-    let observed: Vec<usize> = evidence.continuous.iter().enumerate().filter_map(|(c, v)| v.map(|_| c)).collect();
-    let ln_2pi = (2.0 * std::f64::consts::PI).ln();
-    draws
-        .par_iter()
-        .enumerate()
-        .map(|(i, (_, log_p))| {
-            if *log_p == f64::NEG_INFINITY {
-                return Ok(None);
-            }
-            let item = first + i;
-            let state = &out.states[item * st..(item + 1) * st];
-            let mut log_density = 0.0;
-            for (k, &c) in observed.iter().enumerate() {
-                let [r, s] = out.innovations[item * slots + k].map(f64::from);
-                if !(s > 0.0 && s.is_finite()) {
-                    return Err(invalid(format!(
-                        "{} is observed but has variance {s} under a history: its density is not defined",
-                        net.continuous[c].name
-                    )));
-                }
-                log_density += -0.5 * (r * r / s + s.ln() + ln_2pi);
-            }
-            let mean = state[..nc].iter().map(|&x| f64::from(x)).collect();
-            let cov = state[nc..].iter().map(|&x| f64::from(x)).collect();
-            Ok(Some((mean, cov, log_density)))
-        })
-        .collect()
 }
 
 impl HybridTracker for Rbpf<'_> {

@@ -12,10 +12,11 @@ use rayon::prelude::*;
 use super::factored::subsystems_from_structure;
 use super::hypothesis::assignments;
 use super::sequences::HybridSequence;
+use super::systems::Systems;
 use super::{
     FactoredFilter, HistoryFilter, HybridDbn, HybridSlice, HybridTracker, Imm, Rbpf, Reduction, SmoothedFilter,
 };
-use crate::runtime::{BelError, Engine, Result, invalid};
+use crate::runtime::{Backend, BelError, Engine, Result, invalid};
 
 /// `decompose=auto`: the subsystems found from the 2TBN's structure.
 pub const AUTO: &str = "auto";
@@ -132,7 +133,9 @@ pub fn tracker<'n>(
     seed: u64,
 ) -> Result<Box<dyn HybridTracker + 'n>> {
     Ok(match *method {
-        Method::Exact => Box::new(HistoryFilter::new(net, EXACT_HISTORIES)?),
+        Method::Exact | Method::Gpb2 | Method::Bounded { lag: 0, subsystems: None, .. } => {
+            Box::new(history_filter(net, method)?)
+        }
         Method::Bounded { reduction, successors, subsystems: Some(ref parts), .. } => {
             let found;
             let parts = if *parts == [vec![AUTO.to_string()]] {
@@ -147,13 +150,6 @@ pub fn tracker<'n>(
                 None => f,
             })
         }
-        Method::Bounded { reduction, lag: 0, successors, .. } => {
-            let f = HistoryFilter::with_reduction(net, reduction)?;
-            Box::new(match successors {
-                Some(m) => f.with_successors(m)?,
-                None => f,
-            })
-        }
         Method::Bounded { reduction, lag, successors, .. } => {
             let f = SmoothedFilter::new(net, reduction, lag)?;
             Box::new(match successors {
@@ -161,12 +157,33 @@ pub fn tracker<'n>(
                 None => f,
             })
         }
-        Method::Gpb2 => {
-            let all = assignments(&net.discrete.cardinalities(), &vec![None; net.discrete.variables.len()]);
-            Box::new(HistoryFilter::with_reduction(net, Reduction::Collapse(all.len()))?)
-        }
         Method::Imm => Box::new(Imm::new(net)?),
         Method::Rbpf { particles } => Box::new(Rbpf::new(net, engine.clone(), particles, seed)?),
+    })
+}
+
+/// Whether `method` is a [`HistoryFilter`]: exact, GPB2, or bounded without a lag or
+/// subsystems (the trackers [`track_many`] batches on a GPU engine).
+pub fn is_history(method: &Method) -> bool {
+    matches!(method, Method::Exact | Method::Gpb2 | Method::Bounded { lag: 0, subsystems: None, .. })
+}
+
+/// The [`HistoryFilter`] `method` names; errors on a method of another tracker.
+fn history_filter<'n>(net: &'n HybridDbn, method: &Method) -> Result<HistoryFilter<'n>> {
+    Ok(match *method {
+        Method::Exact => HistoryFilter::new(net, EXACT_HISTORIES)?,
+        Method::Gpb2 => {
+            let all = assignments(&net.discrete.cardinalities(), &vec![None; net.discrete.variables.len()]);
+            HistoryFilter::with_reduction(net, Reduction::Collapse(all.len()))?
+        }
+        Method::Bounded { reduction, lag: 0, successors, subsystems: None } => {
+            let f = HistoryFilter::with_reduction(net, reduction)?;
+            match successors {
+                Some(m) => f.with_successors(m)?,
+                None => f,
+            }
+        }
+        _ => return Err(invalid(format!("{method} is not a history filter"))),
     })
 }
 
@@ -296,7 +313,10 @@ pub fn accuracy(track: &Track, truth: &[HybridSlice]) -> Accuracy {
 }
 
 /// Runs `method` on every sequence, in parallel (the particle filter's seed is `seed + i` for
-/// sequence `i`); errors name the sequence when there are several.
+/// sequence `i`); errors name the sequence when there are several. The particle filter runs
+/// the sequences in lockstep, one Kalman batch per step on `engine`; so do the history filters
+/// (exact, `prune:K`, `hybrid:K`, GPB2, without a lag or subsystems) on a GPU engine and a
+/// linear model, where on the CPU they stay in f64 on the host, the reference's precision.
 pub fn track_many(
     net: &HybridDbn,
     method: &Method,
@@ -305,7 +325,15 @@ pub fn track_many(
     sequences: &[HybridSequence],
 ) -> Result<Vec<Track>> {
     if let Method::Rbpf { particles } = *method {
-        return rbpf_many(net, particles, engine, seed, sequences);
+        let filters = (0..sequences.len())
+            .map(|i| Rbpf::new(net, engine.clone(), particles, seed + i as u64))
+            .collect::<Result<Vec<_>>>()?;
+        return lockstep(filters, sequences, super::rbpf::step_batch);
+    }
+    let batched = engine.backend() == Backend::Gpu && !net.continuous.is_empty() && Systems::of(net).is_some();
+    if batched && is_history(method) {
+        let filters = (0..sequences.len()).map(|_| history_filter(net, method)).collect::<Result<Vec<_>>>()?;
+        return lockstep(filters, sequences, |fs, e| super::exact::step_batch(engine, fs, e));
     }
     sequences
         .par_iter()
@@ -321,29 +349,26 @@ pub fn track_many(
         .collect()
 }
 
-/// Rao-Blackwellised particle filtering of every sequence in lockstep: at each step the
-/// particles of every sequence still running go through the engine in one Kalman batch
-/// ([`super::rbpf::step_batch`]). The answers are each sequence's own filter's (seeded
-/// `seed + i`), as [`track`] gives them; each track's seconds are its share of the wall time.
-fn rbpf_many(
-    net: &HybridDbn,
-    particles: usize,
-    engine: &Engine,
-    seed: u64,
+/// Every sequence through its own filter (`filters[i]` for sequence `i`) in lockstep: at each
+/// step the filters of every sequence still running advance together through `step` (one
+/// Kalman batch on the engine: [`super::rbpf::step_batch`] for the particle filter, on any
+/// engine; [`super::exact::step_batch`] for the hypothesis trackers on a GPU). The answers are
+/// each filter's own, as [`track`] gives them; each track's seconds are its share of the wall
+/// time.
+fn lockstep<F: HybridTracker>(
+    mut filters: Vec<F>,
     sequences: &[HybridSequence],
+    mut step: impl FnMut(&mut [&mut F], &[&HybridSlice]) -> std::result::Result<Vec<f64>, (usize, BelError)>,
 ) -> Result<Vec<Track>> {
     let start = Instant::now();
-    let mut filters: Vec<Rbpf> = (0..sequences.len())
-        .map(|i| Rbpf::new(net, engine.clone(), particles, seed + i as u64))
-        .collect::<Result<_>>()?;
     let mut tracks = vec![Track::default(); sequences.len()];
     let longest = sequences.iter().map(|s| s.evidence.len()).max().unwrap_or(0);
     for t in 0..longest {
         let active: Vec<usize> = (0..sequences.len()).filter(|&i| sequences[i].evidence.len() > t).collect();
         let evidence: Vec<&HybridSlice> = active.iter().map(|&i| &sequences[i].evidence[t]).collect();
-        let mut running: Vec<&mut Rbpf> =
+        let mut running: Vec<&mut F> =
             filters.iter_mut().enumerate().filter(|(i, _)| sequences[*i].evidence.len() > t).map(|(_, f)| f).collect();
-        let logs = super::rbpf::step_batch(&mut running, &evidence).map_err(|(k, e)| {
+        let logs = step(&mut running, &evidence).map_err(|(k, e)| {
             let e = at_step(t)(e);
             match e {
                 BelError::InvalidInput(m) if sequences.len() > 1 => invalid(format!("sequence {}: {m}", active[k])),

@@ -1,0 +1,129 @@
+//! One Kalman batch over many filters: the particle filter's particles and the hypothesis
+//! trackers' successors, of every sequence of a step, gathered into one
+//! [`Engine::kalman_step`] (the `kalman` kernel on a GPU, its f32 twin on the CPU) and read
+//! back as f64 Gaussians with the evidence's log-density formed in f64 from the innovations.
+//! Each group (one filter's items) brings its own table of systems ([`Systems`]), appended
+//! whole with its offset, and all of a group's items observe its slice's continuous values.
+
+use bel_kernels::kalman::{EMPTY, state_len, system_len};
+use rayon::prelude::*;
+
+use super::model::{HybridDbn, HybridSlice};
+use super::systems::Systems;
+use crate::ops::{KalmanBatch, KalmanOut};
+use crate::runtime::{Engine, Result, invalid};
+
+/// One item's Gaussian after the step (mean, covariance row-major) and its evidence's
+/// log-density.
+pub(crate) type Conditioned = (Vec<f64>, Vec<f64>, f64);
+
+/// The inputs of one Kalman batch.
+pub(crate) struct Gathered {
+    slots: usize,
+    systems: Vec<f32>,
+    system_of: Vec<u32>,
+    states: Vec<f32>,
+    obs_index: Vec<u32>,
+    obs_value: Vec<f32>,
+}
+
+impl Gathered {
+    /// An empty batch of `slots` observation slots per item, room for `items` items of `nc`
+    /// continuous variables.
+    pub fn new(slots: usize, items: usize, nc: usize) -> Gathered {
+        Gathered {
+            slots,
+            systems: Vec::new(),
+            system_of: Vec::with_capacity(items),
+            states: Vec::with_capacity(items * state_len(nc)),
+            obs_index: Vec::with_capacity(items * slots),
+            obs_value: Vec::with_capacity(items * slots),
+        }
+    }
+
+    /// The slots a batch over `evidence` needs: the most continuous values one slice holds.
+    pub fn slots_for(evidence: &[&HybridSlice]) -> usize {
+        evidence.iter().map(|e| e.continuous.iter().flatten().count()).max().unwrap_or(0)
+    }
+
+    /// Appends one group's items: item `i` runs the system of the discrete states `items[i].0`
+    /// (the prior's CPDs unless `transition`) from the Gaussian `items[i].1` (mean and
+    /// covariance of the previous slice; zeros at slice 0), observing `evidence`.
+    pub fn push<'a>(
+        &mut self,
+        net: &HybridDbn,
+        systems: &mut Systems,
+        evidence: &HybridSlice,
+        transition: bool,
+        items: impl Iterator<Item = (&'a [usize], Option<(&'a [f64], &'a [f64])>)>,
+    ) {
+        let nc = net.continuous.len();
+        let offset = (self.systems.len() / system_len(nc)) as u32;
+        let mut observed: Vec<(u32, f32)> =
+            evidence.continuous.iter().enumerate().filter_map(|(c, v)| v.map(|v| (c as u32, v as f32))).collect();
+        observed.resize(self.slots, (EMPTY, 0.0));
+        for (d, start) in items {
+            self.system_of.push(offset + systems.index_of_states(net, d, transition));
+            match start {
+                Some((mean, cov)) => self.states.extend(mean.iter().chain(cov).map(|&x| x as f32)),
+                None => self.states.extend(std::iter::repeat_n(0.0, state_len(nc))),
+            }
+            self.obs_index.extend(observed.iter().map(|o| o.0));
+            self.obs_value.extend(observed.iter().map(|o| o.1));
+        }
+        // The systems met in this step were built above: append the group's whole table.
+        self.systems.extend_from_slice(systems.packed());
+    }
+
+    /// Runs the batch on `engine`.
+    pub fn run(&self, engine: &Engine, nc: usize) -> Result<KalmanOut> {
+        engine.kalman_step(&KalmanBatch {
+            dim: nc,
+            systems: &self.systems,
+            system_of: &self.system_of,
+            states: &self.states,
+            observed: self.slots,
+            obs_index: &self.obs_index,
+            obs_value: &self.obs_value,
+        })
+    }
+}
+
+/// One group's items out of a batch's output, items `first..first + live.len()` with
+/// `slots` slots each; `None` for an item not `live` (whose result is not wanted). Errors on an
+/// observed variable whose predicted variance is not positive.
+pub(crate) fn unpack(
+    net: &HybridDbn,
+    live: &[bool],
+    evidence: &HybridSlice,
+    (out, first, slots): (&KalmanOut, usize, usize),
+) -> Result<Vec<Option<Conditioned>>> {
+    let nc = net.continuous.len();
+    let st = state_len(nc);
+    let observed: Vec<usize> = evidence.continuous.iter().enumerate().filter_map(|(c, v)| v.map(|_| c)).collect();
+    let ln_2pi = (2.0 * std::f64::consts::PI).ln();
+    live.par_iter()
+        .enumerate()
+        .map(|(i, &live)| {
+            if !live {
+                return Ok(None);
+            }
+            let item = first + i;
+            let state = &out.states[item * st..(item + 1) * st];
+            let mut log_density = 0.0;
+            for (k, &c) in observed.iter().enumerate() {
+                let [r, s] = out.innovations[item * slots + k].map(f64::from);
+                if !(s > 0.0 && s.is_finite()) {
+                    return Err(invalid(format!(
+                        "{} is observed but has variance {s} under a history: its density is not defined",
+                        net.continuous[c].name
+                    )));
+                }
+                log_density += -0.5 * (r * r / s + s.ln() + ln_2pi);
+            }
+            let mean = state[..nc].iter().map(|&x| f64::from(x)).collect();
+            let cov = state[nc..].iter().map(|&x| f64::from(x)).collect();
+            Ok(Some((mean, cov, log_density)))
+        })
+        .collect()
+}
