@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use clap::Args;
 use glam::Vec3;
+use indicatif::ProgressStyle;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -144,6 +145,9 @@ pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
     let methods = if a.peer { &METHODS[..] } else { &METHODS[..2] };
     let mut rows = Vec::new();
     let mut panels = Vec::new();
+    // One tick per registration task (a pair, whole or partial, one seed).
+    let bar = crate::cli::progress((PAIRS.len() * 2 * a.seeds.len()) as u64)
+        .with_style(ProgressStyle::with_template("{bar:30} {pos}/{len} tasks {elapsed} {msg}").expect("template"));
     for (pair, model_path, scan_path) in PAIRS {
         let model = read_mesh(root.join(model_path)).map_err(geo)?;
         let full = read_mesh(root.join(scan_path)).map_err(geo)?;
@@ -157,6 +161,7 @@ pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
             let mut curves: Vec<(String, Vec<f64>)> =
                 methods.iter().map(|m| (m.to_string(), vec![0.0; thresholds.len()])).collect();
             for &seed in &a.seeds {
+                bar.set_message(format!("{pair} {variant} seed {seed}"));
                 let task: Task = make_task(&full, keep, seed)?;
                 let target = cpd::mesh_points(&task.scan);
                 let mut results: Vec<(Vec<Option<u32>>, Vec<Vec3>, f64)> = Vec::new();
@@ -200,19 +205,22 @@ pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
                         false_present: sc.false_present,
                         fill_error: sc.fill_error,
                     };
-                    say!(
-                        "{pair} {variant} seed {seed} {:<26} {:.3} within 0.05, {:.3} within 0.1, mean {:.4}, \
+                    bar.suspend(|| {
+                        say!(
+                            "{pair} {variant} seed {seed} {:<26} {:.3} within 0.05, {:.3} within 0.1, mean {:.4}, \
                          missing {}/{} wrong, fill-in error {}, {seconds:.2} s",
-                        row.method,
-                        row.within_005,
-                        row.within_010,
-                        row.mean_error,
-                        row.false_missing,
-                        row.false_present,
-                        row.fill_error.map_or("-".into(), |e| format!("{e:.4}")),
-                    );
+                            row.method,
+                            row.within_005,
+                            row.within_010,
+                            row.mean_error,
+                            row.false_missing,
+                            row.false_present,
+                            row.fill_error.map_or("-".into(), |e| format!("{e:.4}")),
+                        )
+                    });
                     rows.push(row);
                 }
+                bar.inc(1);
             }
             panels.push(Panel {
                 x_desc: format!("{pair}, {variant} scan: geodesic error / sqrt(area)"),
@@ -224,6 +232,7 @@ pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
             });
         }
     }
+    bar.finish_and_clear();
     let title =
         "Unsupervised registration, scans shuffled, moved and (partial) cut: finger0 -> finger1, cactus0 -> cactus6";
     write_chart(&a.out.join("registration.svg"), &a.out.join("registration.png"), title, &panels)?;

@@ -11,10 +11,11 @@ use std::path::{Path, PathBuf};
 
 use bel::Engine;
 use bel_host::dbn::boyen_koller::resolve_clusters;
-use bel_host::dbn::em::{EmOptions, batch_em, online_em, random_cpts};
+use bel_host::dbn::em::{EmOptions, batch_em_with, online_em_with, random_cpts};
 use bel_host::dbn::sequences::{self, SequenceReader, Slice};
 use bel_host::dbn::{BkBatch, Clusters, Dbn, Method, builders, json, track_stream, track_with};
 use clap::Args;
+use indicatif::ProgressStyle;
 use serde_json::{Value, json};
 
 use super::chart::{write_kl_curves, write_kl_plot};
@@ -573,7 +574,16 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
     let data = read_sequences(&structure, &a.data)?;
     let init = random_cpts(&structure, a.seed)?;
     let opts = EmOptions { iterations: a.iterations, ..EmOptions::default() };
-    let r = if a.online { online_em(&init, &data, &opts)? } else { batch_em(&init, &data, &opts)? };
+    // One tick per iteration (batch EM may stop early, when the bar is cleared).
+    let bar = crate::cli::progress(a.iterations as u64)
+        .with_style(ProgressStyle::with_template("{bar:30} {pos}/{len} iterations, {msg}").expect("a fixed template"));
+    let each = |ll: f64| {
+        bar.inc(1);
+        bar.set_message(format!("log-likelihood {ll:.4}"));
+    };
+    let r =
+        if a.online { online_em_with(&init, &data, &opts, each)? } else { batch_em_with(&init, &data, &opts, each)? };
+    bar.finish_and_clear();
     let description = format!(
         "learned by {} EM from {} ({} sequences), {} iterations, log-likelihood {:.4}",
         if a.online { "online" } else { "batch" },

@@ -152,6 +152,17 @@ pub fn log_likelihood(dbn: &Dbn, data: &[Vec<Vec<Option<usize>>>]) -> Result<f64
 /// until an iteration gains less than `tolerance` per observed value or `iterations` run out.
 /// Errors on bad data (naming the sequence) and on a network too large for exact inference.
 pub fn batch_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions) -> Result<EmResult> {
+    batch_em_with(init, data, opts, |_| {})
+}
+
+/// [`batch_em`], calling `each` with the log-likelihood after every iteration (for a
+/// progress bar).
+pub fn batch_em_with(
+    init: &Dbn,
+    data: &[Vec<Vec<Option<usize>>>],
+    opts: &EmOptions,
+    mut each: impl FnMut(f64),
+) -> Result<EmResult> {
     let observed = check(init, data, opts)? as f64;
     let cards = init.cardinalities();
     let mut dbn = init.clone();
@@ -163,6 +174,7 @@ pub fn batch_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions) 
         let converged = objective.last().is_some_and(|&last: &f64| obj - last < opts.tolerance * observed);
         lls.push(ll);
         objective.push(obj);
+        each(ll);
         if converged {
             return Ok(EmResult { dbn, log_likelihood: lls, objective });
         }
@@ -179,6 +191,16 @@ pub fn batch_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions) 
 /// per sequence with step `(k + 2)^-decay` for the `k`-th update overall. The log-likelihood
 /// is recorded at the start and after each pass.
 pub fn online_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions) -> Result<EmResult> {
+    online_em_with(init, data, opts, |_| {})
+}
+
+/// [`online_em`], calling `each` with the log-likelihood after every pass.
+pub fn online_em_with(
+    init: &Dbn,
+    data: &[Vec<Vec<Option<usize>>>],
+    opts: &EmOptions,
+    mut each: impl FnMut(f64),
+) -> Result<EmResult> {
     check(init, data, opts)?;
     let cards = init.cardinalities();
     let mut dbn = init.clone();
@@ -208,6 +230,7 @@ pub fn online_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions)
         let ll = log_likelihood(&dbn, data)?;
         lls.push(ll);
         objective.push(ll + log_prior(&dbn, opts.pseudo_count));
+        each(ll);
     }
     Ok(EmResult { dbn, log_likelihood: lls, objective })
 }
