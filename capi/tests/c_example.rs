@@ -143,3 +143,19 @@ fn the_tanks_example_tracks_as_the_rust_api() {
     assert!(stdout.contains("bad method: status 1: "), "{stdout}");
     assert!(stdout.contains("bad state: status 1: step 0: state 5 of Pump is out of range"), "{stdout}");
 }
+
+/// A hybrid model with softmax sensors is refused by name: their readings would make a slice's
+/// discrete evidence longer than the marginals the ABI returns.
+#[test]
+fn softmax_sensors_are_refused_by_name() {
+    let path = crate_dir().join("../data/bayesian-networks/dbn/float_switch.json");
+    let path = std::ffi::CString::new(path.to_str().unwrap()).unwrap();
+    let mut h: *mut belc::hybrid::BelHybrid = std::ptr::null_mut();
+    // SAFETY: a NUL-terminated path and a pointer to write the handle to.
+    let status = unsafe { belc::hybrid::bel_hybrid_open(path.as_ptr(), &mut h) };
+    assert_eq!(status, belc::BelStatus::InvalidInput);
+    assert!(h.is_null());
+    // SAFETY: the last error is a NUL-terminated string owned by the library.
+    let message = unsafe { std::ffi::CStr::from_ptr(belc::bel_last_error()) }.to_string_lossy().to_string();
+    assert!(message.contains("softmax sensor HighSwitch: the C ABI does not take softmax sensors yet"), "{message}");
+}

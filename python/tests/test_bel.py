@@ -102,6 +102,12 @@ def test_bad_input_raises_the_clis_message():
         bel.Network(str(NETS / "alarm.bif")).infer_batch(np.zeros((2, 3), dtype=np.int64))
 
 
+def test_softmax_sensors_are_refused_by_name(tmp_path):
+    # The module does not take softmax sensors yet: it says so rather than misreading them.
+    with pytest.raises(bel.BelError, match="softmax sensor HighSwitch"):
+        bel.track(str(NETS / "dbn" / "float_switch.json"), str(tmp_path / "obs.csv"), method="exact")
+
+
 def test_hybrid_tracking_is_the_clis(tmp_path):
     model = NETS / "dbn" / "two_tanks.json"
     obs = tmp_path / "obs.csv"
