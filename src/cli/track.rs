@@ -35,7 +35,9 @@ pub struct TrackArgs {
     /// Observations CSV; optional with --figure, which samples its own sequence.
     pub observations: Option<PathBuf>,
     /// exact, bk[:ff|auto|auto:ENTRIES|A+B,C+D] (bk alone: one cluster per connected group
-    /// of at most 16 entries, `auto`), or pf:N[:lw] (N particles; lw: likelihood weighting).
+    /// of at most 16 entries, `auto`), or pf:N[:lw] (N particles; lw: likelihood weighting,
+    /// which also clamps observed hidden variables, so with only sensors observed, as `bel
+    /// sample` writes, it draws the same particles as the bootstrap filter).
     /// On a hybrid DBN: exact, hybrid:K[:lag=L][:succ=M][:decompose=A+B/C+D|auto] (collapsing
     /// to K hypotheses, reductions ranked by weights smoothed over L steps, M successors per
     /// hypothesis, K per subsystem, auto: subsystems from the structure), prune:K[...], gpb2,
