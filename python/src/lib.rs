@@ -398,15 +398,7 @@ fn temporal(py: Python<'_>, model: &str, model_seed: u64) -> PyResult<Temporal> 
                 let text = bel::pgm::io::source::read_text(Path::new(path))?;
                 let hybrid = |v: serde_json::Value| v.get("continuous").is_some() || v.get("softmax").is_some();
                 if serde_json::from_str::<serde_json::Value>(&text).is_ok_and(hybrid) {
-                    let net = bel::dbn::json::parse_hybrid(&text, path)?;
-                    // Their readings would make a slice's discrete evidence longer than its marginals.
-                    if let Some(s) = net.softmax.first() {
-                        return Err(bel::runtime::invalid(format!(
-                            "{path}: softmax sensor {}: the Python module does not take softmax sensors yet",
-                            s.name
-                        )));
-                    }
-                    Temporal::Hybrid(net)
+                    Temporal::Hybrid(bel::dbn::json::parse_hybrid(&text, path)?)
                 } else {
                     Temporal::Discrete(bel::dbn::json::parse(&text, path)?)
                 }
@@ -479,12 +471,13 @@ fn track<'py>(
 }
 
 /// Filters a batch of runs of a hybrid DBN (as [`track`] names it) given as arrays:
-/// `discrete` `[runs, steps, discrete variables]` state indices (-1 unobserved), `continuous`
-/// `[runs, steps, continuous variables]` values (NaN unobserved), what `sample(...,
-/// observed_only=True)` gives stacked. The runs are filtered in parallel, the particle filter's
-/// seed `seed + i` for run `i`. Returns `marginals` `[runs, steps, variables, states]` (padded
-/// with zeros), `means` and `variances` `[runs, steps, continuous variables]`, `log_likelihood`
-/// `[runs]` and `seconds`.
+/// `discrete` `[runs, steps, discrete entries]` state indices (-1 unobserved; the 2TBN's
+/// variables, then any softmax sensors), `continuous` `[runs, steps, continuous variables]`
+/// values (NaN unobserved), what `sample(..., observed_only=True)` gives stacked. The runs are
+/// filtered in parallel, the particle filter's seed `seed + i` for run `i`. Returns `marginals`
+/// `[runs, steps, variables, states]` of the 2TBN's discrete variables (padded with zeros),
+/// `means` and `variances` `[runs, steps, continuous variables]`, `log_likelihood` `[runs]` and
+/// `seconds`.
 #[pyfunction]
 #[pyo3(signature = (model, discrete, continuous, *, method="exact", backend=None, seed=1))]
 fn track_runs<'py>(
@@ -501,15 +494,16 @@ fn track_runs<'py>(
     };
     let m: HybridMethod = method.parse().map_err(fail)?;
     let engine = engine(backend)?;
-    let ([runs, steps, nd], [c_runs, c_steps, nc]) = (dims3(&discrete), dims3(&continuous));
-    if (runs, steps, nd, nc) != (c_runs, c_steps, net.discrete.variables.len(), net.continuous.len()) {
+    let ([runs, steps, ne], [c_runs, c_steps, nc]) = (dims3(&discrete), dims3(&continuous));
+    let entries = net.evidence_cardinalities().len();
+    if (runs, steps, ne, nc) != (c_runs, c_steps, entries, net.continuous.len()) {
         return Err(usage(format!(
-            "{}: discrete is {runs} x {steps} x {nd} and continuous {c_runs} x {c_steps} x {nc}; the model has {} discrete and {} continuous variables",
+            "{}: discrete is {runs} x {steps} x {ne} and continuous {c_runs} x {c_steps} x {nc}; the model has {entries} discrete and {} continuous variables (softmax sensors count as discrete)",
             net.discrete.name,
-            net.discrete.variables.len(),
             net.continuous.len()
         )));
     }
+    let nd = net.discrete.variables.len();
     // Copied in logical order, so arrays of any strides are read right.
     let d: Vec<i64> = discrete.as_array().iter().copied().collect();
     let c: Vec<f64> = continuous.as_array().iter().copied().collect();
@@ -521,7 +515,7 @@ fn track_runs<'py>(
                     let evidence = bel::dbn::hybrid::sequences::from_arrays(
                         &net,
                         steps,
-                        &d[i * steps * nd..(i + 1) * steps * nd],
+                        &d[i * steps * ne..(i + 1) * steps * ne],
                         &c[i * steps * nc..(i + 1) * steps * nc],
                     )
                     .map_err(|e| bel::runtime::invalid(format!("run {i}: {}", e.detail())))?;
@@ -562,7 +556,7 @@ fn dims3<T: numpy::Element>(a: &PyReadonlyArray3<'_, T>) -> [usize; 3] {
 
 /// A sequence of `steps` slices drawn from a DBN or hybrid DBN (as [`track`] names them),
 /// every variable included: `discrete` `[steps, variables]` state indices with
-/// `discrete_names`, and for a hybrid DBN `continuous` `[steps, variables]` with
+/// `discrete_names` (a hybrid DBN's softmax sensors after its 2TBN's variables), and for a hybrid DBN `continuous` `[steps, variables]` with
 /// `continuous_names`. The draws are `bel sample --all`'s for the same seed.
 /// With `observed_only` the variables the model does not observe are hidden (-1 and NaN):
 /// the evidence a tracker sees of the same run.
@@ -578,17 +572,18 @@ fn sample<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let net = temporal(py, model, model_seed)?;
     let d = PyDict::new(py);
-    let states = |rows: Vec<Vec<usize>>, vars: &[bel::dbn::SliceVar]| -> PyResult<Bound<'py, PyArray2<i64>>> {
+    // `seen[v]`: whether entry `v` is a sensor (kept under `observed_only`).
+    let states = |rows: Vec<Vec<usize>>, seen: &[bool]| -> PyResult<Bound<'py, PyArray2<i64>>> {
         let flat: Vec<i64> = rows
             .iter()
-            .flat_map(|r| r.iter().zip(vars).map(|(&s, v)| if observed_only && !v.observed { -1 } else { s as i64 }))
+            .flat_map(|r| r.iter().zip(seen).map(|(&s, &seen)| if observed_only && !seen { -1 } else { s as i64 }))
             .collect();
-        PyArray1::from_vec(py, flat).reshape([rows.len(), vars.len()])
+        PyArray1::from_vec(py, flat).reshape([rows.len(), seen.len()])
     };
     match net {
         Temporal::Discrete(dbn) => {
             let rows = py.detach(|| dbn.sample(seed, steps)).map_err(fail)?;
-            d.set_item("discrete", states(rows, &dbn.variables)?)?;
+            d.set_item("discrete", states(rows, &dbn.variables.iter().map(|v| v.observed).collect::<Vec<_>>())?)?;
             d.set_item("discrete_names", dbn.variables.iter().map(|v| v.name.clone()).collect::<Vec<_>>())?;
         }
         Temporal::Hybrid(net) => {
@@ -601,8 +596,11 @@ fn sample<'py>(
                     }
                 }
             }
-            d.set_item("discrete", states(discrete, &net.discrete.variables)?)?;
-            d.set_item("discrete_names", net.discrete.variables.iter().map(|v| v.name.clone()).collect::<Vec<_>>())?;
+            // The 2TBN's variables, then any softmax sensors, as a slice's evidence holds them.
+            let entries: Vec<(&str, &[String], bool)> =
+                (0..net.evidence_cardinalities().len()).map(|v| net.evidence_entry(v)).collect();
+            d.set_item("discrete", states(discrete, &entries.iter().map(|e| e.2).collect::<Vec<_>>())?)?;
+            d.set_item("discrete_names", entries.iter().map(|e| e.0.to_string()).collect::<Vec<_>>())?;
             d.set_item("continuous", rows_array(py, &continuous)?)?;
             d.set_item("continuous_names", net.continuous.iter().map(|c| c.name.clone()).collect::<Vec<_>>())?;
         }

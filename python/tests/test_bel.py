@@ -102,10 +102,20 @@ def test_bad_input_raises_the_clis_message():
         bel.Network(str(NETS / "alarm.bif")).infer_batch(np.zeros((2, 3), dtype=np.int64))
 
 
-def test_softmax_sensors_are_refused_by_name(tmp_path):
-    # The module does not take softmax sensors yet: it says so rather than misreading them.
-    with pytest.raises(bel.BelError, match="softmax sensor HighSwitch"):
-        bel.track(str(NETS / "dbn" / "float_switch.json"), str(tmp_path / "obs.csv"), method="exact")
+def test_a_softmax_sensor_is_sampled_and_tracked_as_the_cli_does(tmp_path):
+    # The float switch's reading is a discrete column after the 2TBN's: sampled, tracked from
+    # arrays and from the CLI's CSV of the same seed, with the same marginals.
+    model = NETS / "dbn" / "float_switch.json"
+    run = bel.sample(str(model), 30, seed=4, observed_only=True)
+    assert run["discrete_names"] == ["Leak", "HighSwitch"]
+    assert (run["discrete"][:, 0] == -1).all() and np.isin(run["discrete"][:, 1], [0, 1]).all()
+    batch = bel.track_runs(str(model), run["discrete"][None], run["continuous"][None], method="exact")
+    assert batch["marginals"].shape == (1, 30, 1, 2)
+    obs = tmp_path / "obs.csv"
+    run_cli("sample", model, "--steps", "30", "--seed", "4", "--out", obs)
+    tracks = bel.track(str(model), str(obs), method="exact")
+    assert np.abs(batch["marginals"][0] - tracks[0]["marginals"]).max() < 1e-12
+    assert abs(batch["log_likelihood"][0] - tracks[0]["log_likelihood"]) < 1e-9
 
 
 def test_hybrid_tracking_is_the_clis(tmp_path):
