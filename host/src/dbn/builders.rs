@@ -148,6 +148,17 @@ pub fn from_structure(text: &str, source: &str, seed: u64) -> Result<Dbn> {
     Ok(dbn)
 }
 
+/// A regression `intercept + coefficients . parents + N(0, variance)`.
+fn lg(intercept: f64, coefficients: Vec<f64>, variance: f64) -> LinearGaussian {
+    LinearGaussian { intercept, coefficients, variance }
+}
+
+/// A linear-Gaussian CPD (no nonlinear terms) over the given parents, one regression per
+/// discrete parent state.
+fn cpd(discrete: Vec<usize>, previous: Vec<usize>, current: Vec<usize>, table: Vec<LinearGaussian>) -> GaussianCpd {
+    GaussianCpd { discrete, previous, current, table, nonlinear: vec![] }
+}
+
 /// A switching linear dynamical system: a target on a line whose manoeuvre `Mode` (cruise,
 /// accelerate, brake; it keeps its mode with probability 0.9 per step) sets the acceleration
 /// of `Velocity` (0, +0.5, -0.5 per step, noise variance 0.01), `Position` integrates the
@@ -165,11 +176,6 @@ pub fn manoeuvring_target() -> HybridDbn {
         variables: vec![mode],
         prior: vec![TemporalCpt { previous: vec![], current: vec![], table: vec![0.8, 0.1, 0.1] }],
         transition: vec![TemporalCpt { previous: vec![0], current: vec![], table: stay }],
-    };
-    let lg =
-        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
-    let cpd = |discrete: Vec<usize>, previous: Vec<usize>, current: Vec<usize>, table: Vec<LinearGaussian>| {
-        GaussianCpd { discrete, previous, current, table, nonlinear: vec![] }
     };
     let (velocity, position) = (0, 1);
     let continuous = vec![
@@ -219,8 +225,6 @@ pub fn two_tanks() -> HybridDbn {
             .collect(),
     };
     let (pump, valve, leak, bias1, stuck2) = (0, 1, 2, 3, 4);
-    let lg =
-        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
     let (h1, h2) = (0, 1);
     let level0 = |mean: f64| GaussianCpd {
         discrete: vec![],
@@ -307,11 +311,6 @@ pub fn delayed_fault(delay: usize) -> HybridDbn {
         prior: vec![TemporalCpt { previous: vec![], current: vec![], table: vec![1.0, 0.0] }],
         transition: vec![TemporalCpt { previous: vec![0], current: vec![], table: vec![0.95, 0.05, 0.0, 1.0] }],
     };
-    let lg =
-        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
-    let cpd = |discrete: Vec<usize>, previous: Vec<usize>, current: Vec<usize>, table: Vec<LinearGaussian>| {
-        GaussianCpd { discrete, previous, current, table, nonlinear: vec![] }
-    };
     let by_fault = || cpd(vec![0], vec![], vec![], vec![lg(0.0, vec![], 1e-4), lg(1.0, vec![], 1e-4)]);
     let mut continuous =
         vec![ContinuousVar { name: "Stage0".into(), observed: false, prior: by_fault(), transition: by_fault() }];
@@ -340,11 +339,6 @@ pub fn float_switch() -> HybridDbn {
         variables: vec![SliceVar { name: "Leak".into(), states: vec!["no".into(), "yes".into()], observed: false }],
         prior: vec![TemporalCpt { previous: vec![], current: vec![], table: vec![1.0, 0.0] }],
         transition: vec![TemporalCpt { previous: vec![0], current: vec![], table: vec![0.98, 0.02, 0.0, 1.0] }],
-    };
-    let lg =
-        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
-    let cpd = |discrete: Vec<usize>, previous: Vec<usize>, current: Vec<usize>, table: Vec<LinearGaussian>| {
-        GaussianCpd { discrete, previous, current, table, nonlinear: vec![] }
     };
     let level = ContinuousVar {
         name: "Level".into(),
@@ -403,8 +397,6 @@ pub fn random_hybrid(seed: u64, discrete: usize, continuous: usize) -> HybridDbn
         transition.push(TemporalCpt { previous: vec![v], current, table });
     }
     let discrete_part = Dbn { name: format!("random_hybrid_{seed}"), variables, prior, transition };
-    let lg =
-        |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian { intercept, coefficients, variance };
     let mut vars = Vec::new();
     for c in 0..continuous {
         let parent = (discrete > 0).then(|| rng.below(discrete as u64) as usize);
