@@ -4,15 +4,16 @@ use std::path::Path;
 
 use crate::error::{GeometryError, Result};
 use crate::mesh::TriMesh;
-use crate::{obj, off, ply};
+use crate::{obj, off, ply, stl};
 
-/// Reads `.ply`, `.obj` or `.off` (case-insensitive extension).
+/// Reads `.ply`, `.obj`, `.off` or `.stl` (case-insensitive extension).
 pub fn read_mesh(path: impl AsRef<Path>) -> Result<TriMesh> {
     let path = path.as_ref();
     match extension(path).as_str() {
         "ply" => ply::read(path),
         "obj" => obj::read(path),
         "off" => off::read(path),
+        "stl" => stl::read(path),
         other => Err(unsupported(path, other)),
     }
 }
@@ -24,6 +25,7 @@ pub fn write_mesh(path: impl AsRef<Path>, mesh: &TriMesh) -> Result<()> {
         "ply" => ply::to_bytes(mesh, ply::Encoding::BinaryLittleEndian),
         "obj" => obj::to_string(mesh).into_bytes(),
         "off" => off::to_string(mesh).into_bytes(),
+        "stl" => stl::to_bytes(mesh),
         other => return Err(unsupported(path, other)),
     };
     std::fs::write(path, bytes).map_err(|e| GeometryError::io(path, e))
@@ -36,7 +38,7 @@ fn extension(path: &Path) -> String {
 fn unsupported(path: &Path, ext: &str) -> GeometryError {
     GeometryError::Unsupported {
         file: path.display().to_string(),
-        what: format!("mesh extension {ext:?} (expected ply, obj or off)"),
+        what: format!("mesh extension {ext:?} (expected ply, obj, off or stl)"),
     }
 }
 

@@ -20,6 +20,7 @@ pub mod points;
 pub mod procrustes;
 pub mod rigid2;
 pub mod sampling;
+pub mod stl;
 pub mod vector_state;
 
 pub use bvh::{BvhNode, BvhTriangle, MeshBvh};

@@ -1,4 +1,4 @@
-//! Stanford PLY, ASCII and binary little-endian. Only `x y z` of the `vertex` element and the
+//! Stanford PLY in its three encodings: ASCII, binary little-endian and binary big-endian. Only `x y z` of the `vertex` element and the
 //! `vertex_indices` (or `vertex_index`) list of the `face` element are kept; other properties and
 //! elements are read past, so files with normals, colours or custom data still load.
 
@@ -14,6 +14,7 @@ use crate::mesh::TriMesh;
 pub enum Encoding {
     Ascii,
     BinaryLittleEndian,
+    BinaryBigEndian,
 }
 
 pub fn read(path: impl AsRef<Path>) -> Result<TriMesh> {
@@ -50,6 +51,7 @@ fn encode(mesh: &TriMesh, colours: Option<&[[u8; 3]]>, encoding: Encoding) -> Ve
     let format = match encoding {
         Encoding::Ascii => "ascii",
         Encoding::BinaryLittleEndian => "binary_little_endian",
+        Encoding::BinaryBigEndian => "binary_big_endian",
     };
     let colour_props =
         if colours.is_some() { "property uchar red\nproperty uchar green\nproperty uchar blue\n" } else { "" };
@@ -77,10 +79,13 @@ fn encode(mesh: &TriMesh, colours: Option<&[[u8; 3]]>, encoding: Encoding) -> Ve
             }
             out.extend_from_slice(s.as_bytes());
         }
-        Encoding::BinaryLittleEndian => {
+        Encoding::BinaryLittleEndian | Encoding::BinaryBigEndian => {
+            let big = encoding == Encoding::BinaryBigEndian;
+            let f32_bytes = |v: f32| if big { v.to_be_bytes() } else { v.to_le_bytes() };
+            let i32_bytes = |v: i32| if big { v.to_be_bytes() } else { v.to_le_bytes() };
             for (i, v) in mesh.vertices.iter().enumerate() {
                 for c in v.to_array() {
-                    out.extend_from_slice(&c.to_le_bytes());
+                    out.extend_from_slice(&f32_bytes(c));
                 }
                 if let Some(c) = colours {
                     out.extend_from_slice(&c[i]);
@@ -89,7 +94,7 @@ fn encode(mesh: &TriMesh, colours: Option<&[[u8; 3]]>, encoding: Encoding) -> Ve
             for f in &mesh.faces {
                 out.push(3);
                 for &i in f {
-                    out.extend_from_slice(&(i as i32).to_le_bytes());
+                    out.extend_from_slice(&i32_bytes(i as i32));
                 }
             }
         }
@@ -138,16 +143,23 @@ impl Scalar {
     }
 
     /// Every PLY scalar fits an f64 exactly, so one decoder serves coordinates and indices.
-    fn decode(self, b: &[u8]) -> f64 {
+    /// `b` holds the scalar's bytes in the file's order; big-endian ones are reversed first.
+    fn decode(self, b: &[u8], big_endian: bool) -> f64 {
+        let mut w = [0u8; 8];
+        w[..b.len()].copy_from_slice(b);
+        if big_endian {
+            w[..b.len()].reverse();
+        }
+        let [b0, b1, b2, b3, ..] = w;
         match self {
-            Scalar::I8 => f64::from(b[0] as i8),
-            Scalar::U8 => f64::from(b[0]),
-            Scalar::I16 => f64::from(i16::from_le_bytes([b[0], b[1]])),
-            Scalar::U16 => f64::from(u16::from_le_bytes([b[0], b[1]])),
-            Scalar::I32 => f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-            Scalar::U32 => f64::from(u32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-            Scalar::F32 => f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-            Scalar::F64 => f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]),
+            Scalar::I8 => f64::from(b0 as i8),
+            Scalar::U8 => f64::from(b0),
+            Scalar::I16 => f64::from(i16::from_le_bytes([b0, b1])),
+            Scalar::U16 => f64::from(u16::from_le_bytes([b0, b1])),
+            Scalar::I32 => f64::from(i32::from_le_bytes([b0, b1, b2, b3])),
+            Scalar::U32 => f64::from(u32::from_le_bytes([b0, b1, b2, b3])),
+            Scalar::F32 => f64::from(f32::from_le_bytes([b0, b1, b2, b3])),
+            Scalar::F64 => f64::from_le_bytes(w),
         }
     }
 }
@@ -211,12 +223,7 @@ fn parse_header(bytes: &[u8], file: &str) -> Result<Header> {
                 encoding = Some(match *fmt {
                     "ascii" => Encoding::Ascii,
                     "binary_little_endian" => Encoding::BinaryLittleEndian,
-                    "binary_big_endian" => {
-                        return Err(GeometryError::Unsupported {
-                            file: file.to_owned(),
-                            what: format!("PLY format binary_big_endian (line {line_no})"),
-                        });
-                    }
+                    "binary_big_endian" => Encoding::BinaryBigEndian,
                     other => return Err(bad(format!("unknown PLY format {other:?}"))),
                 })
             }
@@ -288,7 +295,7 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<TriMesh> {
     let mut mesh = TriMesh { vertices: Vec::with_capacity(nv.min(bytes.len() / 6)), faces: Vec::new() };
     match header.encoding {
         Encoding::Ascii => parse_ascii(bytes, &header, nv, file, &mut mesh)?,
-        Encoding::BinaryLittleEndian => parse_binary(bytes, &header, nv, file, &mut mesh)?,
+        Encoding::BinaryLittleEndian | Encoding::BinaryBigEndian => parse_binary(bytes, &header, nv, file, &mut mesh)?,
     }
     Ok(mesh)
 }
@@ -383,6 +390,7 @@ fn push_polygon(poly: &[u32], file: &str, line: usize, mesh: &mut TriMesh) -> Re
 
 fn parse_binary(bytes: &[u8], header: &Header, nv: usize, file: &str, mesh: &mut TriMesh) -> Result<()> {
     let mut pos = header.body;
+    let big_endian = header.encoding == Encoding::BinaryBigEndian;
     let binary = |offset: usize, what: String| GeometryError::Binary { file: file.to_owned(), offset, what };
     let mut poly = Vec::new();
     for el in &header.elements {
@@ -393,7 +401,7 @@ fn parse_binary(bytes: &[u8], header: &Header, nv: usize, file: &str, mesh: &mut
                 if end > bytes.len() {
                     return Err(binary(*pos, format!("file ends inside {} {k} of {} ({name})", el.name, el.count)));
                 }
-                let v = ty.decode(&bytes[*pos..end]);
+                let v = ty.decode(&bytes[*pos..end], big_endian);
                 *pos = end;
                 Ok(v)
             };
@@ -464,7 +472,7 @@ mod tests {
     #[test]
     fn round_trips_ascii_and_binary() {
         let m = sample();
-        for enc in [Encoding::Ascii, Encoding::BinaryLittleEndian] {
+        for enc in [Encoding::Ascii, Encoding::BinaryLittleEndian, Encoding::BinaryBigEndian] {
             let back = parse(&to_bytes(&m, enc), "mem.ply").unwrap();
             assert_eq!(back, m, "{enc:?}");
         }
@@ -476,7 +484,7 @@ mod tests {
     fn coloured_files_round_trip() {
         let m = sample();
         let colours: Vec<[u8; 3]> = (0..m.vertices.len()).map(|i| [i as u8, 255 - i as u8, 7]).collect();
-        for enc in [Encoding::Ascii, Encoding::BinaryLittleEndian] {
+        for enc in [Encoding::Ascii, Encoding::BinaryLittleEndian, Encoding::BinaryBigEndian] {
             let bytes = encode(&m, Some(&colours), enc);
             assert!(String::from_utf8_lossy(&bytes).contains("property uchar red\nproperty uchar green"));
             assert_eq!(parse(&bytes, "mem.ply").unwrap(), m, "{enc:?}");
@@ -485,6 +493,33 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         assert!(write_coloured(dir.join("x.ply"), &m, &colours[1..], Encoding::Ascii).is_err());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn big_endian_files_of_mixed_scalar_types_read_as_their_little_endian_twins() {
+        let head = |fmt: &str| {
+            format!(
+                "ply\nformat {fmt} 1.0\nelement vertex 3\nproperty double x\nproperty float y\n\
+                 property short z\nelement face 1\nproperty list uchar uint vertex_indices\nend_header\n"
+            )
+            .into_bytes()
+        };
+        let (mut be, mut le) = (head("binary_big_endian"), head("binary_little_endian"));
+        for (x, y, z) in [(0.5f64, -1.25f32, 3i16), (2.0, 0.0, -7), (1e3, 4.5, 0)] {
+            be.extend(x.to_be_bytes().iter().chain(&y.to_be_bytes()).chain(&z.to_be_bytes()));
+            le.extend(x.to_le_bytes().iter().chain(&y.to_le_bytes()).chain(&z.to_le_bytes()));
+        }
+        be.push(3);
+        le.push(3);
+        for i in [2u32, 0, 1] {
+            be.extend(i.to_be_bytes());
+            le.extend(i.to_le_bytes());
+        }
+        let m = parse(&be, "be.ply").unwrap();
+        assert_eq!(m, parse(&le, "le.ply").unwrap());
+        assert_eq!(m.vertices[0], Vec3::new(0.5, -1.25, 3.0));
+        assert_eq!(m.vertices[1].z, -7.0);
+        assert_eq!(m.faces, vec![[2, 0, 1]]);
     }
 
     #[test]
@@ -523,7 +558,7 @@ mod tests {
         assert!(err(&format!("{HEAD}0 0 0\n1 0 0 5\n")).starts_with("bad.ply:11: vertex 1: more values"));
         assert!(err(&format!("{HEAD}0 x 0\n")).starts_with("bad.ply:10: y: \"x\" is not a number"));
         assert!(err("ply\nformat ascii 1.0\nelement vertex 1\n").contains("no end_header"));
-        assert!(err("ply\nformat binary_big_endian 1.0\nend_header\n").contains("unsupported"));
+        assert!(err("ply\nformat binary_middle_endian 1.0\nend_header\n").contains("unknown PLY format"));
         let huge = "ply\nformat ascii 1.0\nelement vertex 99999999999999\nproperty float x\nproperty float y\n\
                     property float z\nend_header\n0 0 0\n";
         assert_eq!(err(huge), "bad.ply:9: file ends early: expected vertex 1 of 99999999999999");

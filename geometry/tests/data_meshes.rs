@@ -39,7 +39,16 @@ fn every_format_round_trips_a_data_mesh() {
     let ascii = dir.join("ascii.ply");
     ply::write(&ascii, &mesh, ply::Encoding::Ascii).unwrap();
     assert_eq!(ply::read(&ascii).unwrap(), mesh);
-    let e = read_mesh(dir.join("m.stl")).unwrap_err().to_string();
+    // STL keeps corners per triangle: read back, the shared ones are welded again, so the faces
+    // are the same triangles although the vertices come in first-use order.
+    let stl = dir.join("m.stl");
+    write_mesh(&stl, &mesh).unwrap();
+    let back = read_mesh(&stl).unwrap();
+    assert_eq!(back.faces.len(), mesh.faces.len());
+    assert!((0..mesh.faces.len()).all(|f| back.corners(f) == mesh.corners(f)));
+    let used = mesh.faces.iter().flatten().collect::<std::collections::HashSet<_>>().len();
+    assert_eq!(back.vertices.len(), used);
+    let e = read_mesh(dir.join("m.xyz")).unwrap_err().to_string();
     assert!(e.contains("unsupported mesh extension"), "{e}");
     let e = read_mesh(dir.join("missing.ply")).unwrap_err().to_string();
     assert!(e.contains("missing.ply"), "{e}");
