@@ -148,3 +148,40 @@ fn fastslam2_with_one_particle_matches_ekf_on_victoria_park() {
     assert!(ekf < 4.0, "EKF-SLAM RMS against GPS {ekf} m");
     assert!(fs2 <= 1.15 * ekf, "FastSLAM 2.0 x1 {fs2} m vs EKF {ekf} m");
 }
+
+/// #15's done-when on the real data: more particles are no worse than one. Untempered
+/// (likelihood power 1) FastSLAM 2.0 with 100 particles averaged 3.23 m RMS against GPS over
+/// filter seeds 1-4, against 1.81 m with one particle: the detections' errors persist from scan
+/// to scan, the weights counted them as independent and resampling kept the wrong particles.
+/// With Victoria Park's likelihood power of 0.1 the 100-particle mean is 1.75 m.
+#[test]
+fn fastslam2_with_100_particles_is_no_worse_than_with_one_on_victoria_park() {
+    use bel::slam::run::{Algorithm, RunConfig, run as run_filter};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("data/victoria-park");
+    let ds = victoria::load(&dir).unwrap();
+    assert_eq!(ds.setup.likelihood_power, victoria::LIKELIHOOD_POWER);
+    let mean_rms = |particles| {
+        let seeds = 1..=4u64;
+        let total: f64 = seeds
+            .clone()
+            .map(|seed| {
+                let cfg = RunConfig::new(Algorithm::FastSlam2, particles, seed);
+                run_filter(&Engine::cpu(), &ds, &cfg, |_, _| {}).unwrap().gps_fit.unwrap().rms_m
+            })
+            .sum();
+        total / seeds.count() as f64
+    };
+    let (one, hundred) = (mean_rms(1), mean_rms(100));
+    assert!(hundred <= one, "mean RMS against GPS over seeds 1-4: {hundred} m with 100 particles, {one} m with 1");
+}
+
+#[test]
+fn a_likelihood_power_outside_zero_to_one_is_refused_by_the_filter_and_the_data_set() {
+    let mut ds = simulate(&SimConfig { scans: 5, ..SimConfig::default() }).unwrap();
+    for bad in [0.0, -0.5, 1.5, f64::NAN] {
+        ds.setup.likelihood_power = bad;
+        let e = FastSlam::new(Engine::cpu(), ds.setup, FastSlamConfig::default()).err().expect("refused").to_string();
+        assert!(e.contains("likelihood power"), "{e}");
+        assert!(ds.validate().unwrap_err().to_string().contains("likelihood power"));
+    }
+}

@@ -56,6 +56,11 @@ pub struct SlamArgs {
     /// FastSLAM: factor on the measurement noise std (default 1.2 for fastslam1, 1 for fastslam2).
     #[arg(long)]
     pub measurement_inflation: Option<f64>,
+    /// FastSLAM: the power in (0, 1] on each scan's likelihood in the particle weights
+    /// (default: for fastslam2 the data set's, 0.1 on Victoria Park, whose detection errors
+    /// persist from scan to scan, and 1 on simulated worlds; 1 for fastslam1).
+    #[arg(long)]
+    pub likelihood_power: Option<f64>,
     /// FastSLAM: candidate gate radius (m).
     #[arg(long)]
     pub gate_radius: Option<f64>,
@@ -68,8 +73,9 @@ pub struct SlamArgs {
     /// benches/peers/gtsam_slam.py.
     #[arg(long)]
     pub measurements: bool,
-    /// Folder for trajectory.csv, landmarks.csv, metrics.json and the map picture
-    /// (consistency.csv on simulated data).
+    /// Folder for trajectory.csv (and as trajectory.tum and trajectory.g2o, with the map's
+    /// landmarks), landmarks.csv, metrics.json and the map picture (consistency.csv on
+    /// simulated data).
     #[arg(long, default_value = "out/slam")]
     pub out: PathBuf,
 }
@@ -109,6 +115,7 @@ fn write_measurements(ds: &Dataset, dir: &Path) -> CliResult<()> {
         "start_pose": ds.setup.start_pose,
         "max_range": ds.setup.max_range,
         "field_of_view": ds.setup.field_of_view,
+        "likelihood_power": ds.setup.likelihood_power,
     });
     files.push(("setup.json", serde_json::to_string_pretty(&setup).expect("json")));
     for (name, text) in files {
@@ -160,6 +167,12 @@ pub fn run_args(a: &SlamArgs) -> CliResult<(RunResult, Engine, Dataset)> {
     if let Some(v) = a.resample_below {
         fastslam.resample_below = v;
     }
+    if let Some(p) = a.likelihood_power {
+        if !(p > 0.0 && p <= 1.0) {
+            return Err(CliError::Usage(format!("--likelihood-power takes a number in (0, 1], got {p}")));
+        }
+        fastslam.likelihood_power = Some(p);
+    }
     let bar = crate::cli::progress(ds.scans() as u64)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} scans {elapsed} {msg}").expect("template"));
     bar.set_message(format!("{} on {}", algorithm.name(), engine.describe()));
@@ -177,6 +190,13 @@ pub fn run_cli(a: SlamArgs) -> CliResult<()> {
     }
     let tp = a.out.join("trajectory.csv");
     std::fs::write(&tp, traj).map_err(io_error(&tp))?;
+    for (name, text) in [
+        ("trajectory.tum", bel::slam::export::tum(&r.trajectory)),
+        ("trajectory.g2o", bel::slam::export::g2o(&r.trajectory, &r.landmarks)),
+    ] {
+        let p = a.out.join(name);
+        std::fs::write(&p, text).map_err(io_error(&p))?;
+    }
     let mut lms = String::from("x,y,cov_xx,cov_xy,cov_yy\n");
     for l in &r.landmarks {
         lms.push_str(&format!("{:.4},{:.4},{:.6},{:.6},{:.6}\n", l.xy[0], l.xy[1], l.cov[0], l.cov[1], l.cov[2]));
@@ -204,7 +224,7 @@ pub fn run_cli(a: SlamArgs) -> CliResult<()> {
         (None, None) => "no GPS or truth".into(),
     };
     say!(
-        "{} {}: {} scans in {:.2} s, {error}, {} landmarks; wrote trajectory.csv, landmarks.csv, metrics.json, map.svg and map.png{} in {}",
+        "{} {}: {} scans in {:.2} s, {error}, {} landmarks; wrote trajectory.csv (.tum, .g2o), landmarks.csv, metrics.json, map.svg and map.png{} in {}",
         ds.name,
         r.algorithm.name(),
         r.scans,

@@ -69,6 +69,14 @@ pub struct Setup {
     pub max_range: f64,
     pub field_of_view: f64,
     pub start_pose: [f64; 3],
+    /// The power, in (0, 1], to which FastSLAM raises each scan's measurement likelihood in
+    /// its particle weights (a tempered likelihood). 1 where the readings' errors are
+    /// independent from scan to scan, as the model says: the simulators. Real detections are
+    /// not: a tree's detected centre keeps its error over the many scans that see it from
+    /// nearly the same place, so the model counts one piece of evidence many times, the
+    /// weights turn overconfident and resampling keeps the wrong particles. A power p counts
+    /// 1/p scans as one independent look.
+    pub likelihood_power: f64,
 }
 
 /// A data set ready for a filter.
@@ -109,6 +117,12 @@ impl Dataset {
             if !v.is_finite() || (v < 0.0 && !what.starts_with("the laser offset")) {
                 return Err(invalid(format!("{name}: {what} is {v}; it must be a finite number, not negative")));
             }
+        }
+        if !(s.likelihood_power > 0.0 && s.likelihood_power <= 1.0) {
+            return Err(invalid(format!(
+                "{name}: the likelihood power is {}; it must lie in (0, 1]",
+                s.likelihood_power
+            )));
         }
         if s.start_pose.iter().any(|v| !v.is_finite()) {
             return Err(invalid(format!("{name}: the start pose {:?} is not finite", s.start_pose)));

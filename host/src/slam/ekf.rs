@@ -175,6 +175,7 @@ mod tests {
             max_range: 12.0,
             field_of_view: PI,
             start_pose: [CIRCLE, 0.0, FRAC_PI_2],
+            likelihood_power: 1.0,
         }
     }
 
@@ -310,6 +311,7 @@ mod tests {
             max_range: 30.0,
             field_of_view: PI,
             start_pose: [0.0; 3],
+            likelihood_power: 1.0,
         }
     }
 
@@ -388,6 +390,7 @@ mod tests {
             max_range: victoria::MAX_RANGE,
             field_of_view: PI,
             start_pose: [1.0, -2.0, 0.4],
+            likelihood_power: 1.0,
         };
         let mut ekf = Ekf::new(setup, EkfConfig::default());
         // Spaced so that every point is well outside the others' new-landmark threshold.

@@ -51,6 +51,9 @@ pub struct FastSlamConfig {
     /// observation would have reduced; inflating R is the usual remedy ([`Self::for_version`]
     /// uses 1.2 for 1.0, measured on Victoria Park, and 1.0 for 2.0).
     pub measurement_inflation: f64,
+    /// The power on each scan's likelihood in the weights; `None` takes the data set's
+    /// ([`Setup::likelihood_power`]).
+    pub likelihood_power: Option<f64>,
     pub existence: Existence,
 }
 
@@ -66,6 +69,7 @@ impl Default for FastSlamConfig {
             new_landmark_weight: -9.0,
             resample_below: 0.5,
             measurement_inflation: 1.0,
+            likelihood_power: None,
             existence: Existence::default(),
         }
     }
@@ -74,12 +78,21 @@ impl Default for FastSlamConfig {
 impl FastSlamConfig {
     /// The defaults for `version`. FastSLAM 1.0 inflates the measurement noise by 1.2 and
     /// resamples below an ESS of 30%: on Victoria Park with 100 particles that gives 1.6-1.9 m
-    /// RMS against GPS over seeds 1-3, against 3.4-5.5 m with 2.0's settings.
+    /// RMS against GPS over seeds 1-3, against 3.4-5.5 m with 2.0's settings. FastSLAM 1.0
+    /// keeps its weights untempered (a likelihood power of 1 on any data): its proposal is the
+    /// motion model, so its weights do all the work of holding the particles to the map. On
+    /// Victoria Park with 10 particles and the data set's power of 0.1 it lost the track (13.7 m
+    /// mean RMS over seeds 1-8, 2.37 m untempered); with 100 it gained little (2.11 against
+    /// 2.26 m).
     pub fn for_version(version: Version) -> FastSlamConfig {
         match version {
-            Version::One => {
-                FastSlamConfig { version, measurement_inflation: 1.2, resample_below: 0.3, ..FastSlamConfig::default() }
-            }
+            Version::One => FastSlamConfig {
+                version,
+                measurement_inflation: 1.2,
+                resample_below: 0.3,
+                likelihood_power: Some(1.0),
+                ..FastSlamConfig::default()
+            },
             Version::Two => FastSlamConfig { version, ..FastSlamConfig::default() },
         }
     }
@@ -125,6 +138,10 @@ impl FastSlam {
         limits::PARTICLES.check_usize(cfg.particles, "FastSLAM")?;
         if cfg.particles > u32::MAX as usize / 2 {
             return Err(invalid(format!("FastSLAM indexes particles in 31 bits: {} are too many", cfg.particles)));
+        }
+        let power = cfg.likelihood_power.unwrap_or(setup.likelihood_power);
+        if !(power > 0.0 && power <= 1.0) {
+            return Err(invalid(format!("FastSLAM's likelihood power is a number in (0, 1], got {power}")));
         }
         if !cfg.measurement_inflation.is_finite() || cfg.measurement_inflation <= 0.0 {
             return Err(invalid("FastSLAM's measurement_inflation must be positive"));
@@ -316,8 +333,11 @@ impl FastSlam {
 
     /// Normalises the weights and resamples when the effective sample size is low.
     fn reweight(&mut self, dlogw: &[f32]) -> Result<()> {
+        // The likelihood power tempers each scan's evidence (see `Setup::likelihood_power`);
+        // 1 on data whose errors are independent as modelled.
+        let power = self.cfg.likelihood_power.unwrap_or(self.setup.likelihood_power) as f32;
         for (l, d) in self.logw.iter_mut().zip(dlogw) {
-            *l += d;
+            *l += power * d;
         }
         let n = self.engine.normalize_log_weights(&self.logw)?;
         if f64::from(n.ess) < self.cfg.resample_below * self.particles.len() as f64 {
@@ -426,6 +446,13 @@ impl SlamFilter for FastSlam {
         }
         out.reverse();
         out
+    }
+
+    fn diagnostics(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("fastslam_likelihood_power", self.cfg.likelihood_power.unwrap_or(self.setup.likelihood_power)),
+            ("fastslam_resamples", self.resamples as f64),
+        ]
     }
 
     fn landmarks(&self) -> Vec<LandmarkEstimate> {

@@ -72,7 +72,8 @@ pub trait SlamFilter {
     fn trajectory(&self) -> Vec<(f64, [f64; 3])>;
     fn landmarks(&self) -> Vec<LandmarkEstimate>;
     /// Figures particular to the filter, for metrics.json (the thin junction tree filter's
-    /// width, clusters and thinning cost); none by default.
+    /// width, clusters and thinning cost; FastSLAM's likelihood power and resamplings); none by
+    /// default.
     fn diagnostics(&self) -> Vec<(&'static str, f64)> {
         Vec::new()
     }
@@ -92,6 +93,7 @@ mod tests {
             max_range: 30.0,
             field_of_view: std::f64::consts::PI,
             start_pose: [0.0; 3],
+            likelihood_power: 1.0,
         };
         let ex = Existence::default();
         assert_eq!(ex.unseen(&setup, 10.0, 0.2, 5), 4, "in view: one miss");

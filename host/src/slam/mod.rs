@@ -3,6 +3,7 @@
 
 pub mod data;
 pub mod ekf;
+pub mod export;
 pub mod fastslam;
 pub mod filter;
 pub mod gaussian;

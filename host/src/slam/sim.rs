@@ -171,6 +171,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<Dataset> {
             max_range: cfg.max_range,
             field_of_view: cfg.field_of_view,
             start_pose: start,
+            likelihood_power: 1.0,
         },
         events,
         truth: Some(Truth { poses, landmarks, sources }),

@@ -21,6 +21,11 @@ pub const VEHICLE: Ackermann<f64> = Ackermann { l: 2.83, h: 0.76, a: 3.78, b: 0.
 /// ranges are to tree centres.
 pub const CONTROL_NOISE: [f64; 2] = [0.8, 0.05];
 pub const MEASUREMENT_NOISE: [f64; 2] = [0.5, 0.02];
+/// FastSLAM's likelihood power on this data ([`Setup::likelihood_power`]): one scan in ten
+/// counts as an independent look. Over filter seeds 1-8 (`bel slam --backend cpu`, RMS
+/// against GPS) FastSLAM 2.0 with 100 particles averaged 2.64 m untempered, worse than with
+/// one particle (1.92 m), and 1.73 m with this power; 0.05 gave 1.71 m, 0.3 2.6 m (seeds 1-4).
+pub const LIKELIHOOD_POWER: f64 = 0.1;
 /// The detector caps ranges at 75 m; the SICK sweep covers 180 degrees.
 pub const MAX_RANGE: f64 = 75.0;
 
@@ -130,6 +135,7 @@ pub fn parse(files: &Files, name: &str, vehicle: Ackermann<f64>) -> Result<Datas
             max_range: MAX_RANGE,
             field_of_view: std::f64::consts::PI,
             start_pose: START_POSE,
+            likelihood_power: LIKELIHOOD_POWER,
         },
         events,
         truth: None,
