@@ -686,7 +686,7 @@ fn register<'py>(
     Ok(d)
 }
 
-/// An articulated model from meshes of one object in several poses (PLY, OBJ or OFF; the first
+/// An articulated model from meshes of one object in several poses (PLY, OBJ, OFF or STL; the first
 /// the rest pose, vertex i the same point in each), as `bel articulate` fits it; `parts` given,
 /// or chosen by the penalised score. Returns `labels` `[vertices]` (the part of each),
 /// `rotations` `[parts, meshes, 3, 3]` and `translations` `[parts, meshes, 3]` (each part's

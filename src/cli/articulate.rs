@@ -18,7 +18,7 @@ use super::{CliError, CliResult, io_error};
 
 #[derive(Args, Debug)]
 pub struct ArticulateArgs {
-    /// Meshes of one object in different poses (PLY, OBJ or OFF), the first the rest pose,
+    /// Meshes of one object in different poses (PLY, OBJ, OFF or STL), the first the rest pose,
     /// vertex i the same point in every one; or `sim:SEED` for a generated chain or tree of
     /// tubes with ground truth.
     #[arg(required = true, num_args = 1..)]

@@ -17,9 +17,9 @@ use super::{CliError, CliResult, io_error};
 
 #[derive(Args, Debug)]
 pub struct RegisterArgs {
-    /// Model mesh (PLY, OBJ or OFF).
+    /// Model mesh (PLY, OBJ, OFF or STL).
     pub model: PathBuf,
-    /// Scan mesh (PLY, OBJ or OFF), in any pose and vertex order.
+    /// Scan mesh (PLY, OBJ, OFF or STL), in any pose and vertex order.
     pub scan: PathBuf,
     /// Model points sampled as MRF nodes.
     #[arg(long, default_value_t = 300)]
