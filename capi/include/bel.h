@@ -127,11 +127,20 @@ enum BelStatus bel_hybrid_open(const char *model, struct BelHybrid **out);
 // `h` is null or a handle from [`bel_hybrid_open`] not yet freed.
 void bel_hybrid_free(struct BelHybrid *h);
 
-// The number of discrete variables per slice (0 for a null handle).
+// The number of discrete variables per slice, those `bel_hybrid_track` gives marginals of
+// (0 for a null handle).
 //
 // # Safety
 // `h` is null or a live handle.
 size_t bel_hybrid_discrete(const struct BelHybrid *h);
+
+// The number of softmax sensors per slice (0 for a null handle): discrete entries
+// `bel_hybrid_discrete(h)` onwards of a slice's evidence, named and counted by
+// `bel_hybrid_discrete_name` and `bel_hybrid_states` like the variables before them.
+//
+// # Safety
+// `h` is null or a live handle.
+size_t bel_hybrid_sensors(const struct BelHybrid *h);
 
 // The number of continuous variables per slice (0 for a null handle).
 //
@@ -139,14 +148,16 @@ size_t bel_hybrid_discrete(const struct BelHybrid *h);
 // `h` is null or a live handle.
 size_t bel_hybrid_continuous(const struct BelHybrid *h);
 
-// The number of states of discrete variable `v` (0 when out of range or null).
+// The number of states of discrete entry `v` (a variable, or a sensor from
+// `bel_hybrid_discrete(h)` on; 0 when out of range or null).
 //
 // # Safety
 // `h` is null or a live handle.
 size_t bel_hybrid_states(const struct BelHybrid *h, size_t v);
 
-// The name of discrete variable `v`, or of its state `s` when `s` is not `SIZE_MAX`; null
-// when out of range. Valid while the handle lives.
+// The name of discrete entry `v` (a variable, or a sensor from `bel_hybrid_discrete(h)`
+// on), or of its state `s` when `s` is not `SIZE_MAX`; null when out of range. Valid while
+// the handle lives.
 //
 // # Safety
 // `h` is null or a live handle.
@@ -159,9 +170,10 @@ const char *bel_hybrid_discrete_name(const struct BelHybrid *h, size_t v, size_t
 const char *bel_hybrid_continuous_name(const struct BelHybrid *h, size_t c);
 
 // Draws `steps` slices from the model with `seed` (the draws of `bel sample`). `discrete`
-// receives `steps x` the discrete variables' states, `continuous` `steps x` the continuous
-// variables' values. With `observed_only` the variables the model does not observe are
-// hidden (-1 and NaN): the evidence a tracker sees of the same run.
+// receives `steps x` the discrete entries' states (the variables', then the sensors'
+// readings), `continuous` `steps x` the continuous variables' values. With `observed_only`
+// the variables the model does not observe are hidden (-1 and NaN): the evidence a tracker
+// sees of the same run (sensors are always read).
 //
 // # Safety
 // `h` is a live handle; `discrete` and `continuous` hold `steps` rows each.
@@ -174,11 +186,12 @@ enum BelStatus bel_hybrid_sample(const struct BelHybrid *h,
 
 // Filters `sequences` sequences of `steps` slices each with `method` (`exact`, `hybrid:K`,
 // `prune:K`, `..:lag=L`, `..:decompose=..`, `gpb2`, `imm`, `rbpf:N`: `bel track`'s
-// spellings), in parallel. `discrete` holds `sequences x steps x` the discrete variables'
-// states (-1 unobserved), `continuous` `sequences x steps x` the continuous variables' values
-// (NaN unobserved). Per sequence and step, `marginals` receives every discrete variable's
-// state probabilities in order (`marginals_len` says how many entries it holds; it needs
-// `sequences x steps x` the sum of the state counts), `means` and `variances` every
+// spellings), in parallel. `discrete` holds `sequences x steps x` the discrete entries'
+// states (the variables', then the sensors'; -1 unobserved), `continuous` `sequences x
+// steps x` the continuous variables' values (NaN unobserved). Per sequence and step,
+// `marginals` receives every discrete variable's state probabilities in order, the sensors
+// having none (`marginals_len` says how many entries it holds; it needs `sequences x steps
+// x` the sum of the variables' state counts), `means` and `variances` every
 // continuous variable's moments, and `log_likelihood` one value per sequence. The particle
 // filter's seed is `seed + i` for sequence `i`; `engine` may be null (the CPU).
 //

@@ -2,6 +2,9 @@
 //! section, or `"rwgs"`, the diagnosis plant), draw seeded runs from it, and filter batches of
 //! sequences with any of `bel track`'s hybrid methods. Evidence is dense: state indices with
 //! -1 for an unobserved discrete variable, values with NaN for an unobserved continuous one.
+//! A slice's discrete evidence holds the 2TBN's discrete variables, then the model's softmax
+//! sensors (`bel_hybrid_sensors`: discrete readings of continuous variables, which have no
+//! marginals of their own), as `bel sample`'s columns and `bel track`'s CSV do.
 
 use std::ffi::{CString, c_char};
 use std::path::Path;
@@ -16,7 +19,10 @@ use super::{BelEngine, BelStatus, bel_error, guard, null, text};
 /// A hybrid dynamic Bayesian network with its variable and state names.
 pub struct BelHybrid {
     net: HybridDbn,
+    /// The discrete evidence entries: the 2TBN's variables, then the softmax sensors.
     discrete: Vec<(CString, Vec<CString>)>,
+    /// How many of them are the 2TBN's variables (those with marginals).
+    variables: usize,
     continuous: Vec<CString>,
 }
 
@@ -69,22 +75,16 @@ pub unsafe extern "C" fn bel_hybrid_open(model: *const c_char, out: *mut *mut Be
         } else {
             bel::dbn::json::read_hybrid(Path::new(model)).map_err(bel_error)?
         };
-        // Their readings would make a slice's discrete evidence longer than its marginals.
-        if let Some(s) = net.softmax.first() {
-            return Err((
-                BelStatus::InvalidInput,
-                format!("{model}: softmax sensor {}: the C ABI does not take softmax sensors yet", s.name),
-            ));
-        }
-        let discrete = net
-            .discrete
-            .variables
-            .iter()
-            .map(|v| Ok((c_name(&v.name)?, v.states.iter().map(|s| c_name(s)).collect::<Result<_, _>>()?)))
+        let discrete = (0..net.evidence_cardinalities().len())
+            .map(|v| {
+                let (name, states, _) = net.evidence_entry(v);
+                Ok((c_name(name)?, states.iter().map(|s| c_name(s)).collect::<Result<_, _>>()?))
+            })
             .collect::<Result<_, _>>()?;
+        let variables = net.discrete.variables.len();
         let continuous = net.continuous.iter().map(|c| c_name(&c.name)).collect::<Result<_, _>>()?;
         // SAFETY: `out` was checked non-null.
-        unsafe { *out = Box::into_raw(Box::new(BelHybrid { net, discrete, continuous })) };
+        unsafe { *out = Box::into_raw(Box::new(BelHybrid { net, discrete, variables, continuous })) };
         Ok(())
     })
 }
@@ -108,14 +108,27 @@ unsafe fn hybrid<'a>(h: *const BelHybrid) -> Result<&'a BelHybrid, (BelStatus, S
     unsafe { h.as_ref() }.ok_or_else(|| null("hybrid DBN"))
 }
 
-/// The number of discrete variables per slice (0 for a null handle).
+/// The number of discrete variables per slice, those `bel_hybrid_track` gives marginals of
+/// (0 for a null handle).
 ///
 /// # Safety
 /// `h` is null or a live handle.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn bel_hybrid_discrete(h: *const BelHybrid) -> usize {
     // SAFETY: as documented.
-    unsafe { h.as_ref() }.map_or(0, |h| h.discrete.len())
+    unsafe { h.as_ref() }.map_or(0, |h| h.variables)
+}
+
+/// The number of softmax sensors per slice (0 for a null handle): discrete entries
+/// `bel_hybrid_discrete(h)` onwards of a slice's evidence, named and counted by
+/// `bel_hybrid_discrete_name` and `bel_hybrid_states` like the variables before them.
+///
+/// # Safety
+/// `h` is null or a live handle.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn bel_hybrid_sensors(h: *const BelHybrid) -> usize {
+    // SAFETY: as documented.
+    unsafe { h.as_ref() }.map_or(0, |h| h.discrete.len() - h.variables)
 }
 
 /// The number of continuous variables per slice (0 for a null handle).
@@ -128,7 +141,8 @@ pub unsafe extern "C" fn bel_hybrid_continuous(h: *const BelHybrid) -> usize {
     unsafe { h.as_ref() }.map_or(0, |h| h.continuous.len())
 }
 
-/// The number of states of discrete variable `v` (0 when out of range or null).
+/// The number of states of discrete entry `v` (a variable, or a sensor from
+/// `bel_hybrid_discrete(h)` on; 0 when out of range or null).
 ///
 /// # Safety
 /// `h` is null or a live handle.
@@ -138,8 +152,9 @@ pub unsafe extern "C" fn bel_hybrid_states(h: *const BelHybrid, v: usize) -> usi
     unsafe { h.as_ref() }.and_then(|h| h.discrete.get(v)).map_or(0, |(_, s)| s.len())
 }
 
-/// The name of discrete variable `v`, or of its state `s` when `s` is not `SIZE_MAX`; null
-/// when out of range. Valid while the handle lives.
+/// The name of discrete entry `v` (a variable, or a sensor from `bel_hybrid_discrete(h)`
+/// on), or of its state `s` when `s` is not `SIZE_MAX`; null when out of range. Valid while
+/// the handle lives.
 ///
 /// # Safety
 /// `h` is null or a live handle.
@@ -163,9 +178,10 @@ pub unsafe extern "C" fn bel_hybrid_continuous_name(h: *const BelHybrid, c: usiz
 }
 
 /// Draws `steps` slices from the model with `seed` (the draws of `bel sample`). `discrete`
-/// receives `steps x` the discrete variables' states, `continuous` `steps x` the continuous
-/// variables' values. With `observed_only` the variables the model does not observe are
-/// hidden (-1 and NaN): the evidence a tracker sees of the same run.
+/// receives `steps x` the discrete entries' states (the variables', then the sensors'
+/// readings), `continuous` `steps x` the continuous variables' values. With `observed_only`
+/// the variables the model does not observe are hidden (-1 and NaN): the evidence a tracker
+/// sees of the same run (sensors are always read).
 ///
 /// # Safety
 /// `h` is a live handle; `discrete` and `continuous` hold `steps` rows each.
@@ -187,7 +203,7 @@ pub unsafe extern "C" fn bel_hybrid_sample(
         let (d_out, c_out) = unsafe { (output(discrete, steps * nd)?, output(continuous, steps * nc)?) };
         for (t, (d, x)) in run.iter().enumerate() {
             for (v, &s) in d.iter().enumerate() {
-                let seen = !observed_only || h.net.discrete.variables[v].observed;
+                let seen = !observed_only || h.net.evidence_entry(v).2;
                 d_out[t * nd + v] = if seen { s as i64 } else { -1 };
             }
             for (c, &value) in x.iter().enumerate() {
@@ -201,11 +217,12 @@ pub unsafe extern "C" fn bel_hybrid_sample(
 
 /// Filters `sequences` sequences of `steps` slices each with `method` (`exact`, `hybrid:K`,
 /// `prune:K`, `..:lag=L`, `..:decompose=..`, `gpb2`, `imm`, `rbpf:N`: `bel track`'s
-/// spellings), in parallel. `discrete` holds `sequences x steps x` the discrete variables'
-/// states (-1 unobserved), `continuous` `sequences x steps x` the continuous variables' values
-/// (NaN unobserved). Per sequence and step, `marginals` receives every discrete variable's
-/// state probabilities in order (`marginals_len` says how many entries it holds; it needs
-/// `sequences x steps x` the sum of the state counts), `means` and `variances` every
+/// spellings), in parallel. `discrete` holds `sequences x steps x` the discrete entries'
+/// states (the variables', then the sensors'; -1 unobserved), `continuous` `sequences x
+/// steps x` the continuous variables' values (NaN unobserved). Per sequence and step,
+/// `marginals` receives every discrete variable's state probabilities in order, the sensors
+/// having none (`marginals_len` says how many entries it holds; it needs `sequences x steps
+/// x` the sum of the variables' state counts), `means` and `variances` every
 /// continuous variable's moments, and `log_likelihood` one value per sequence. The particle
 /// filter's seed is `seed + i` for sequence `i`; `engine` may be null (the CPU).
 ///
@@ -233,7 +250,7 @@ pub unsafe extern "C" fn bel_hybrid_track(
         let (h, method) = unsafe { (hybrid(h)?, text(method, "method")?) };
         let method: Method = method.parse().map_err(bel_error)?;
         let (nd, nc) = (h.discrete.len(), h.continuous.len());
-        let per_step: usize = h.discrete.iter().map(|(_, s)| s.len()).sum();
+        let per_step: usize = h.discrete[..h.variables].iter().map(|(_, s)| s.len()).sum();
         let overflow = || (BelStatus::TooLarge, "sequences x steps overflows".to_string());
         let slices = sequences.checked_mul(steps).ok_or_else(overflow)?;
         let need = slices.checked_mul(per_step).ok_or_else(overflow)?;

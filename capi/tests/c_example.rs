@@ -144,18 +144,56 @@ fn the_tanks_example_tracks_as_the_rust_api() {
     assert!(stdout.contains("bad state: status 1: step 0: state 5 of Pump is out of range"), "{stdout}");
 }
 
-/// A hybrid model with softmax sensors is refused by name: their readings would make a slice's
-/// discrete evidence longer than the marginals the ABI returns.
+/// A hybrid model with softmax sensors: its sensors are counted and named after the 2TBN's
+/// variables, sampled as discrete entries after them, and tracked through the ABI as the Rust
+/// API tracks the same arrays (marginals of the 2TBN's variables only).
 #[test]
-fn softmax_sensors_are_refused_by_name() {
+fn softmax_sensors_are_sampled_and_tracked_as_the_rust_api() {
+    use belc::hybrid::*;
     let path = crate_dir().join("../data/bayesian-networks/dbn/float_switch.json");
-    let path = std::ffi::CString::new(path.to_str().unwrap()).unwrap();
-    let mut h: *mut belc::hybrid::BelHybrid = std::ptr::null_mut();
-    // SAFETY: a NUL-terminated path and a pointer to write the handle to.
-    let status = unsafe { belc::hybrid::bel_hybrid_open(path.as_ptr(), &mut h) };
-    assert_eq!(status, belc::BelStatus::InvalidInput);
-    assert!(h.is_null());
-    // SAFETY: the last error is a NUL-terminated string owned by the library.
-    let message = unsafe { std::ffi::CStr::from_ptr(belc::bel_last_error()) }.to_string_lossy().to_string();
-    assert!(message.contains("softmax sensor HighSwitch: the C ABI does not take softmax sensors yet"), "{message}");
+    let c_path = std::ffi::CString::new(path.to_str().unwrap()).unwrap();
+    let mut h: *mut BelHybrid = std::ptr::null_mut();
+    // SAFETY: a NUL-terminated path and a pointer to write the handle to; the handle is used
+    // while live and freed once; the arrays hold the sizes the ABI documents.
+    unsafe {
+        assert_eq!(bel_hybrid_open(c_path.as_ptr(), &mut h), belc::BelStatus::Ok);
+        let (nd, ns, nc) = (bel_hybrid_discrete(h), bel_hybrid_sensors(h), bel_hybrid_continuous(h));
+        assert_eq!((nd, ns, nc), (1, 1, 2));
+        let name = std::ffi::CStr::from_ptr(bel_hybrid_discrete_name(h, nd, usize::MAX)).to_str().unwrap();
+        assert_eq!((name, bel_hybrid_states(h, nd)), ("HighSwitch", 2));
+        assert!(bel_hybrid_discrete_name(h, nd + ns, usize::MAX).is_null());
+        let steps = 30;
+        let (mut d, mut c) = (vec![0i64; steps * (nd + ns)], vec![0f64; steps * nc]);
+        assert_eq!(bel_hybrid_sample(h, 5, steps, true, d.as_mut_ptr(), c.as_mut_ptr()), belc::BelStatus::Ok);
+        assert!(d.chunks(2).all(|r| r[0] == -1 && (0..2).contains(&r[1])), "leak hidden, switch read: {d:?}");
+        let method = std::ffi::CString::new("exact").unwrap();
+        let (mut m, mut mean, mut var, mut ll) =
+            (vec![0.0; steps * 2], vec![0.0; steps * nc], vec![0.0; steps * nc], [0.0]);
+        let status = bel_hybrid_track(
+            h,
+            std::ptr::null(),
+            method.as_ptr(),
+            1,
+            1,
+            steps,
+            d.as_ptr(),
+            c.as_ptr(),
+            m.as_mut_ptr(),
+            m.len(),
+            mean.as_mut_ptr(),
+            var.as_mut_ptr(),
+            ll.as_mut_ptr(),
+        );
+        assert_eq!(status, belc::BelStatus::Ok);
+        let net = bel::dbn::json::read_hybrid(&path).unwrap();
+        let slices = bel::dbn::hybrid::sequences::from_arrays(&net, steps, &d, &c).unwrap();
+        let rust =
+            bel::dbn::hybrid::run::track(&net, &"exact".parse().unwrap(), &bel::Engine::cpu(), 1, &slices).unwrap();
+        assert!((ll[0] - rust.log_likelihood).abs() < 1e-12);
+        for t in 0..steps {
+            assert!((m[2 * t + 1] - rust.marginals[t][0][1]).abs() < 1e-12, "step {t}");
+            assert!((mean[t * nc] - rust.means[t][0]).abs() < 1e-12, "step {t}");
+        }
+        bel_hybrid_free(h);
+    }
 }
