@@ -19,8 +19,8 @@ fn json(path: &Path) -> Value {
 #[test]
 fn a_sampled_heater_shutdown_is_tracked_to_its_truth() {
     let dir = scratch("track");
-    let obs = dir.join("run.csv");
-    ok(&bel(&["sample", "rwgs", "--scenario", "heater_shutdown", "--steps", "25", "--out", p(&obs)]));
+    ok(&bel(&["sample", "rwgs", "--scenario", "heater_shutdown", "--steps", "25", "--out", p(&dir)]));
+    let obs = dir.join("samples.csv");
     let header = std::fs::read_to_string(&obs).unwrap().lines().next().unwrap().to_string();
     assert!(header.starts_with("Mode,yPs,") && header.contains("true:Heater") && header.contains("yT77"), "{header}");
     let bundled = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bayesian-networks/dbn/rwgs.json");
@@ -68,7 +68,7 @@ fn figure_5_draws_the_tracker_the_particle_filters_and_the_exact_filter() {
 #[test]
 fn the_bench_reports_every_method_and_the_cut_loop() {
     let dir = scratch("bench");
-    let out = dir.join("bench.json");
+    let out = dir.join("scenarios");
     ok(&bel(&[
         "bench",
         "diagnosis",
@@ -84,12 +84,12 @@ fn the_bench_reports_every_method_and_the_cut_loop() {
         "--out",
         p(&out),
     ]));
-    let rows = json(&out)["results"].as_array().unwrap().clone();
+    let rows = json(&out.join("bench_diagnosis.json"))["results"].as_array().unwrap().clone();
     assert_eq!(rows.len(), 3);
     assert_eq!(rows[2]["time_scales"], "lagged");
     assert!(rows.iter().all(|r| r["scenarios"] == 4 && r["seconds_per_step"].as_f64().unwrap() > 0.0));
-    assert!(std::fs::read_to_string(out.with_extension("csv")).unwrap().lines().count() == 4);
-    let sizes = dir.join("sizes.json");
+    assert!(std::fs::read_to_string(out.join("bench_diagnosis.csv")).unwrap().lines().count() == 4);
+    let sizes = dir.join("sizes");
     ok(&bel(&[
         "bench",
         "diagnosis",
@@ -102,6 +102,6 @@ fn the_bench_reports_every_method_and_the_cut_loop() {
         "--out",
         p(&sizes),
     ]));
-    let rows = json(&sizes)["results"].as_array().unwrap().clone();
+    let rows = json(&sizes.join("bench_diagnosis.json"))["results"].as_array().unwrap().clone();
     assert_eq!(rows.iter().map(|r| r["continuous"].as_u64().unwrap()).collect::<Vec<_>>(), [26, 34]);
 }

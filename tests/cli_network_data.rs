@@ -24,11 +24,20 @@ fn rows(path: &Path) -> Vec<Vec<String>> {
     out
 }
 
+/// `bel sample ARGS --out dir/name`, and the samples.csv it wrote there.
+fn sample(dir: &Path, name: &str, args: &[&str]) -> std::path::PathBuf {
+    let out = dir.join(name);
+    let said = ok(&bel(&[&["sample"], args, &["--out", p(&out)]].concat()));
+    let csv = out.join("samples.csv");
+    assert!(said.contains(p(&csv)), "{said}");
+    csv
+}
+
 #[test]
 fn sampled_cases_with_holes_are_a_batch_for_infer() {
     let dir = scratch("cases");
-    let cases = dir.join("cases.csv");
-    ok(&bel(&["sample", &data("alarm.bif"), "--cases", "300", "--missing", "0.7", "--seed", "4", "--out", p(&cases)]));
+    let alarm = data("alarm.bif");
+    let cases = sample(&dir, "cases", &[&alarm, "--cases", "300", "--missing", "0.7", "--seed", "4"]);
     let table = rows(&cases);
     assert_eq!(table.len(), 301);
     assert_eq!(table[0].len(), 37);
@@ -36,8 +45,7 @@ fn sampled_cases_with_holes_are_a_batch_for_infer() {
     let empty = cells.iter().filter(|c| c.is_empty()).count() as f64 / cells.len() as f64;
     assert!((empty - 0.7).abs() < 0.02, "{empty} of the cells are empty");
     // The same seed draws the same cases.
-    let again = dir.join("again.csv");
-    ok(&bel(&["sample", &data("alarm.bif"), "--cases", "300", "--missing", "0.7", "--seed", "4", "--out", p(&again)]));
+    let again = sample(&dir, "again", &[&alarm, "--cases", "300", "--missing", "0.7", "--seed", "4"]);
     assert_eq!(std::fs::read(&cases).unwrap(), std::fs::read(&again).unwrap());
     let out = ok(&bel(&["infer", &data("alarm.bif"), "--evidence-file", p(&cases), "--backend", "cpu"]));
     let answers: Vec<Value> = out.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
@@ -49,8 +57,7 @@ fn sampled_cases_with_holes_are_a_batch_for_infer() {
 fn clg_and_augmented_networks_are_sampled_with_numbers_for_continuous_variables() {
     let dir = scratch("clg");
     for (net, columns) in [("clg/incinerator.json", 9), ("clg/crop.json", 4)] {
-        let out = dir.join("out.csv");
-        ok(&bel(&["sample", &data(net), "--cases", "2000", "--seed", "1", "--out", p(&out)]));
+        let out = sample(&dir, "out", &[&data(net), "--cases", "2000", "--seed", "1"]);
         let table = rows(&out);
         assert_eq!(table[0].len(), columns, "{net}");
         // Price (crop) and Mout (incinerator) are continuous: every cell a finite number.
@@ -59,8 +66,7 @@ fn clg_and_augmented_networks_are_sampled_with_numbers_for_continuous_variables(
         assert!(xs.iter().all(|x| x.is_finite()), "{net}");
     }
     // Crop's Subsidize is a root with P(yes) = 0.3.
-    let out = dir.join("out.csv");
-    let table = rows(&out);
+    let table = rows(&dir.join("out/samples.csv"));
     let yes = table[1..].iter().filter(|r| r[0] == "yes").count() as f64 / 2000.0;
     assert!((yes - 0.3).abs() < 0.04, "P(Subsidize = yes) sampled {yes}");
 }
@@ -75,23 +81,23 @@ fn learned_cpts_reproduce_the_generating_network() {
     let dir = scratch("learn");
     let want = prior_marginals(&data("asia.bif"));
     for (missing, start) in [("0", "given"), ("0.3", "uniform")] {
-        let cases = dir.join(format!("cases-{missing}.csv"));
-        ok(&bel(&[
-            "sample",
-            &data("asia.bif"),
-            "--cases",
-            "20000",
-            "--missing",
-            missing,
-            "--seed",
-            "2",
-            "--out",
-            p(&cases),
-        ]));
-        let learned = dir.join(format!("learned-{missing}.bif"));
-        let out = ok(&bel(&["learn", &data("asia.bif"), p(&cases), "--out", p(&learned), "--start", start]));
+        let asia = data("asia.bif");
+        let cases = sample(
+            &dir,
+            &format!("cases-{missing}"),
+            &[&asia, "--cases", "20000", "--missing", missing, "--seed", "2"],
+        );
+        let learned = dir.join(format!("learned-{missing}"));
+        let out = ok(&bel(&["learn", &asia, p(&cases), "--out", p(&learned), "--start", start]));
         assert!(out.contains(if missing == "0" { "closed form" } else { "by EM" }), "{out}");
-        let got = prior_marginals(p(&learned));
+        let metrics: Value =
+            serde_json::from_str(&std::fs::read_to_string(learned.join("metrics.json")).unwrap()).unwrap();
+        let lls = metrics["log_likelihood"].as_array().unwrap();
+        assert!(
+            lls.windows(2).all(|w| w[1].as_f64() >= w[0].as_f64().map(|l| l - 1e-6)),
+            "EM's log-likelihood falls: {metrics}"
+        );
+        let got = prior_marginals(p(&learned.join("learned.bif")));
         for (var, states) in want.as_object().unwrap() {
             for (state, w) in states.as_object().unwrap() {
                 let g = got[var][state].as_f64().unwrap();
@@ -100,32 +106,54 @@ fn learned_cpts_reproduce_the_generating_network() {
         }
     }
     // bel's JSON as the output format.
-    let json_out = dir.join("learned.json");
-    let cases = dir.join("cases-0.csv");
-    ok(&bel(&["learn", &data("asia.bif"), p(&cases), "--out", p(&json_out), "--pseudo-count", "1"]));
-    assert!(prior_marginals(p(&json_out))["smoke"]["yes"].as_f64().is_some());
+    let json_out = dir.join("json");
+    let cases = dir.join("cases-0/samples.csv");
+    ok(&bel(&[
+        "learn",
+        &data("asia.bif"),
+        p(&cases),
+        "--out",
+        p(&json_out),
+        "--pseudo-count",
+        "1",
+        "--format",
+        "json",
+    ]));
+    assert!(prior_marginals(p(&json_out.join("learned.json")))["smoke"]["yes"].as_f64().is_some());
 }
 
 #[test]
 fn usage_errors_name_the_problem() {
     let dir = scratch("errors");
-    let cases = dir.join("cases.csv");
-    ok(&bel(&["sample", &data("asia.bif"), "--cases", "10", "--out", p(&cases)]));
+    let cases = sample(&dir, "cases", &[&data("asia.bif"), "--cases", "10"]);
     let fails = |args: &[&str], says: &str| {
         let out = bel(args);
         let err = String::from_utf8_lossy(&out.stderr).to_string();
         assert!(!out.status.success() && err.contains(says), "{args:?}: {err}");
     };
-    fails(&["learn", &data("asia.bif"), p(&cases), "--out", p(&dir.join("x.csv"))], "as .bif or .json");
-    fails(&["learn", &data("asia.bif"), p(&cases), "--out", p(&dir.join("x.bif")), "--start", "flat"], "--start flat");
-    fails(&["learn", &data("clg/incinerator.json"), p(&cases), "--out", p(&dir.join("x.bif"))], "discrete");
+    fails(&["learn", &data("asia.bif"), p(&cases), "--out", p(&dir.join("x")), "--format", "csv"], "--format");
+    fails(&["learn", "water", p(&cases), "--out", p(&dir.join("x")), "--format", "json"], "learned.json");
+    fails(&["learn", &data("asia.bif"), p(&cases), "--out", p(&dir.join("x")), "--start", "flat"], "--start flat");
+    fails(&["learn", &data("clg/incinerator.json"), p(&cases), "--out", p(&dir.join("x"))], "discrete");
     fails(&["sample", &data("asia.bif"), "--missing", "1.5"], "--missing");
+    // --out is a folder: the file names these commands took before are refused, not made into
+    // folders, and exit as usage errors.
+    for args in [
+        vec!["sample", "bat", "--out", p(&dir.join("obs.csv"))],
+        vec!["learn", &data("asia.bif"), p(&cases), "--out", p(&dir.join("learned.bif"))],
+        vec!["bench", "dbn", "--out", p(&dir.join("bench.json"))],
+    ] {
+        let out = bel(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("names a folder"), "{args:?}");
+        assert!(!dir.join("obs.csv").exists() && !dir.join("bench.json").exists());
+    }
     fails(&["sample", &data("asia.bif"), "--sequences", "3"], "--cases");
     let uai = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/uai2014/Grids_12.uai");
     fails(&["sample", p(&uai)], "Markov");
     let bad = dir.join("bad.csv");
     std::fs::write(&bad, "smoke,asia\nyes,maybe\n").unwrap();
-    fails(&["learn", &data("asia.bif"), p(&bad), "--out", p(&dir.join("x.bif"))], "maybe");
+    fails(&["learn", &data("asia.bif"), p(&bad), "--out", p(&dir.join("x"))], "maybe");
 }
 
 #[test]
@@ -161,8 +189,7 @@ fn convert_writes_every_format_and_each_answers_like_the_original() {
 #[test]
 fn structure_learning_writes_the_network_and_its_distance_to_the_truth() {
     let dir = scratch("structure");
-    let cases = dir.join("cases.csv");
-    ok(&bel(&["sample", &data("cancer.bif"), "--cases", "5000", "--seed", "3", "--out", p(&cases)]));
+    let cases = sample(&dir, "cases", &[&data("cancer.bif"), "--cases", "5000", "--seed", "3"]);
     let out = dir.join("learned");
     let said = ok(&bel(&["learn", &data("cancer.bif"), p(&cases), "--structure", "--out", p(&out)]));
     assert!(said.contains("SHD"), "{said}");
@@ -210,8 +237,7 @@ fn structure_learning_finds_a_planted_hidden_common_cause() {
     let (truth, observed) = (dir.join("planted.bif"), dir.join("observed.bif"));
     std::fs::write(&truth, planted_bif(true)).unwrap();
     std::fs::write(&observed, planted_bif(false)).unwrap();
-    let full = dir.join("full.csv");
-    ok(&bel(&["sample", p(&truth), "--cases", "4000", "--seed", "4", "--out", p(&full)]));
+    let full = sample(&dir, "full", &[p(&truth), "--cases", "4000", "--seed", "4"]);
     // H is never observed: its column goes.
     let table = rows(&full);
     let h = table[0].iter().position(|c| c == "H").unwrap();
@@ -238,6 +264,6 @@ fn structure_learning_finds_a_planted_hidden_common_cause() {
     ok(&bel(&["learn", p(&observed), p(&cases), "--structure", "--out", p(&plain)]));
     let m: Value = serde_json::from_str(&std::fs::read_to_string(plain.join("metrics.json")).unwrap()).unwrap();
     assert!(m["hidden"].is_null() && m["hidden_searched"] == false, "{m}");
-    let bad = bel(&["learn", p(&observed), p(&cases), "--hidden", "--out", p(&dir.join("x.bif"))]);
+    let bad = bel(&["learn", p(&observed), p(&cases), "--hidden", "--out", p(&dir.join("x"))]);
     assert_eq!(bad.status.code(), Some(2));
 }

@@ -61,10 +61,11 @@ fn cases_and_sequences_are_read_from_standard_input() {
     let cases = ok(&bel(&["sample", &asia, "--cases", "500", "--seed", "3"]));
     let from_file = dir.join("cases.csv");
     std::fs::write(&from_file, &cases).unwrap();
-    let (a, b) = (dir.join("a.bif"), dir.join("b.bif"));
+    let (a, b) = (dir.join("a"), dir.join("b"));
     ok(&bel(&["learn", &asia, p(&from_file), "--out", p(&a)]));
     ok(&bel_with_stdin(&["learn", &asia, "-", "--out", p(&b)], cases.as_bytes()));
-    assert_eq!(std::fs::read_to_string(&a).unwrap(), std::fs::read_to_string(&b).unwrap());
+    let learned = |d: &Path| std::fs::read_to_string(d.join("learned.bif")).unwrap();
+    assert_eq!(learned(&a), learned(&b));
 
     let tanks = data("bayesian-networks/dbn/two_tanks.json");
     let obs = ok(&bel(&["sample", &tanks, "--steps", "6", "--seed", "2"]));
@@ -88,11 +89,17 @@ fn quiet_runs_print_nothing_but_write_their_files() {
     std::fs::remove_file(&out).unwrap();
     assert_eq!(ok(&bel(&["--quiet", "convert", &asia, p(&out)])), "");
     assert!(out.exists());
-    let learned = dir.join("learned.bif");
+    let learned = dir.join("learned");
     let cases = dir.join("cases.csv");
     std::fs::write(&cases, ok(&bel(&["sample", &asia, "--cases", "200"]))).unwrap();
     assert!(!ok(&bel(&["learn", &asia, p(&cases), "--out", p(&learned)])).is_empty());
+    std::fs::remove_dir_all(&learned).unwrap();
     assert_eq!(ok(&bel(&["learn", &asia, p(&cases), "--out", p(&learned), "-q"])), "");
+    assert!(learned.join("learned.bif").exists() && learned.join("metrics.json").exists());
+    // A sample written to --out says where; with -q it does not.
+    let samples = dir.join("samples");
+    assert!(ok(&bel(&["sample", &asia, "--cases", "5", "--out", p(&samples)])).contains("samples.csv"));
+    assert_eq!(ok(&bel(&["sample", &asia, "--cases", "5", "--out", p(&samples), "-q"])), "");
     // The answer of `bel infer` is its output, not a summary: --quiet keeps it.
     assert!(ok(&bel(&["-q", "infer", &asia])).contains("marginals"));
 }

@@ -17,11 +17,16 @@ fn metrics(dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
 }
 
+/// `bel sample ARGS --out dir/name`: the samples.csv it wrote there.
+fn sample_into(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
+    let out = dir.join(name);
+    ok(&bel(&[&["sample"], args, &["--out", p(&out)]].concat()));
+    out.join("samples.csv")
+}
+
 /// A 60-slice BAT sequence of the sensors.
 fn sampled(dir: &Path) -> PathBuf {
-    let obs = dir.join("obs.csv");
-    ok(&bel(&["sample", "bat", "--steps", "60", "--seed", "3", "--out", p(&obs)]));
-    obs
+    sample_into(dir, "obs", &["bat", "--steps", "60", "--seed", "3"])
 }
 
 #[test]
@@ -100,21 +105,19 @@ fn figure_one_writes_the_three_curves() {
 #[test]
 fn learn_writes_a_model_that_tracks() {
     let dir = scratch("learn");
-    let data = dir.join("water.csv");
-    ok(&bel(&["sample", "water", "--steps", "300", "--seed", "5", "--all", "--out", p(&data)]));
-    let model = dir.join("learned.json");
-    let stdout = ok(&bel(&["learn", "water", p(&data), "--out", p(&model), "--iterations", "5"]));
+    let data = sample_into(&dir, "water", &["water", "--steps", "300", "--seed", "5", "--all"]);
+    let learned = dir.join("learned");
+    let stdout = ok(&bel(&["learn", "water", p(&data), "--out", p(&learned), "--iterations", "5"]));
     assert_eq!(stdout.lines().count(), 1, "{stdout}");
-    let report: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("learned.metrics.json")).unwrap()).unwrap();
+    let model = learned.join("learned.json");
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(learned.join("metrics.json")).unwrap()).unwrap();
     let ll: Vec<f64> = report["log_likelihood"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     assert!(ll.windows(2).all(|w| w[1] >= w[0] - 1e-9), "{ll:?}");
-    let obs = dir.join("obs.csv");
-    ok(&bel(&["sample", "water", "--steps", "20", "--out", p(&obs)]));
+    let obs = sample_into(&dir, "obs", &["water", "--steps", "20"]);
     ok(&bel(&["track", p(&model), p(&obs), "--method", "exact", "--out", p(&dir.join("t"))]));
-    let online = dir.join("online.json");
+    let online = dir.join("online");
     ok(&bel(&["learn", "water", p(&data), "--out", p(&online), "--iterations", "2", "--online"]));
-    assert!(online.exists());
+    assert!(online.join("learned.json").exists());
 }
 
 #[test]
@@ -149,8 +152,7 @@ fn bad_input_is_an_error() {
 #[test]
 fn a_file_of_sequences_is_tracked_as_one_batch() {
     let dir = scratch("batch");
-    let many = dir.join("many.csv");
-    ok(&bel(&["sample", "bat", "--steps", "15", "--seed", "7", "--sequences", "4", "--out", p(&many)]));
+    let many = sample_into(&dir, "many", &["bat", "--steps", "15", "--seed", "7", "--sequences", "4"]);
     let out = dir.join("batch");
     ok(&bel(&["track", "bat", p(&many), "--method", "bk:ff", "--backend", "cpu", "--out", p(&out)]));
     let m = metrics(&out);
@@ -158,8 +160,7 @@ fn a_file_of_sequences_is_tracked_as_one_batch() {
     assert_eq!(m["steps"].as_u64(), Some(15));
     assert_eq!(m["log_likelihood"].as_array().map(Vec::len), Some(4));
     // Sequence 2 of the batch is the sequence of seed 9 tracked alone.
-    let one = dir.join("one.csv");
-    ok(&bel(&["sample", "bat", "--steps", "15", "--seed", "9", "--out", p(&one)]));
+    let one = sample_into(&dir, "one", &["bat", "--steps", "15", "--seed", "9"]);
     let single = dir.join("single");
     ok(&bel(&["track", "bat", p(&one), "--method", "bk:ff", "--out", p(&single)]));
     let batch_rows: Vec<String> = std::fs::read_to_string(out.join("posteriors.csv"))
@@ -204,8 +205,7 @@ fn sample_writes_a_hybrid_dbn_s_sensors_or_with_all_its_truth() {
 fn track_runs_the_hybrid_filters_on_a_sampled_sequence() {
     let dir = scratch("hybrid");
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bayesian-networks/dbn/manoeuvring_target.json");
-    let obs = dir.join("obs.csv");
-    ok(&bel(&["sample", model, "--steps", "6", "--seed", "4", "--out", p(&obs)]));
+    let obs = sample_into(&dir, "obs", &[model, "--steps", "6", "--seed", "4"]);
     for (method, most) in
         [("exact", 729), ("collapse:3", 3), ("prune:2", 2), ("hybrid:3:lag=2", 3), ("imm", 3), ("rbpf:50", 50)]
     {
@@ -253,8 +253,7 @@ fn track_runs_the_hybrid_filters_on_a_sampled_sequence() {
 fn a_softmax_sensor_is_sampled_and_tracked() {
     let dir = scratch("float_switch");
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/data/bayesian-networks/dbn/float_switch.json");
-    let obs = dir.join("obs.csv");
-    ok(&bel(&["sample", model, "--steps", "40", "--seed", "5", "--out", p(&obs)]));
+    let obs = sample_into(&dir, "obs", &[model, "--steps", "40", "--seed", "5"]);
     let text = std::fs::read_to_string(&obs).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines[0], "HighSwitch,Outflow,true:Leak,true:Level");

@@ -185,9 +185,9 @@ fn slam_refuses_non_finite_parameters_and_readings_instead_of_answering_nan() {
 #[test]
 fn counts_beyond_the_limits_are_refused_at_once() {
     let dir = scratch("counts");
-    let obs = dir.join("obs.csv");
-    let o = bel().args(["sample", "bat", "--steps", "50", "--out"]).arg(&obs).output().unwrap();
+    let o = bel().args(["sample", "bat", "--steps", "50", "--out"]).arg(&dir).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
+    let obs = dir.join("samples.csv");
     let cases: [(Vec<&str>, &str); 3] = [
         (vec!["slam", "--particles", "100000000", "--backend", "cpu"], "BEL_MAX_PARTICLES"),
         (
@@ -224,15 +224,15 @@ fn inputs_are_read_with_a_cap_on_their_decompressed_size() {
 #[test]
 fn a_streamed_track_equals_the_library_track_across_chunks_and_checks_out_first() {
     let dir = scratch("track");
-    let obs = dir.join("obs.csv");
     // More slices than one chunk, so the stream crosses chunk boundaries.
     let steps = bel::dbn::run::CHUNK + 700;
     let o = bel()
         .args(["sample", "bat", "--seed", "3", "--steps", &steps.to_string(), "--out"])
-        .arg(&obs)
+        .arg(&dir)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
+    let obs = dir.join("samples.csv");
     let out = dir.join("out");
     let o = bel().args(["track", "bat"]).arg(&obs).args(["--method", "bk", "--out"]).arg(&out).output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));

@@ -150,7 +150,7 @@ fn fastslam2_with_one_particle_matches_ekf_on_victoria_park() {
 }
 
 /// #15's done-when on the real data: more particles are no worse than one. Untempered
-/// (likelihood power 1) FastSLAM 2.0 with 100 particles averaged 3.23 m RMS against GPS over
+/// (likelihood power 1) FastSLAM 2.0 with 100 particles averaged 3.01 m RMS against GPS over
 /// filter seeds 1-4, against 1.81 m with one particle: the detections' errors persist from scan
 /// to scan, the weights counted them as independent and resampling kept the wrong particles.
 /// With Victoria Park's likelihood power of 0.1 the 100-particle mean is 1.75 m.

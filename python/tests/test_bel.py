@@ -112,7 +112,7 @@ def test_a_softmax_sensor_is_sampled_and_tracked_as_the_cli_does(tmp_path):
     batch = bel.track_runs(str(model), run["discrete"][None], run["continuous"][None], method="exact")
     assert batch["marginals"].shape == (1, 30, 1, 2)
     obs = tmp_path / "obs.csv"
-    run_cli("sample", model, "--steps", "30", "--seed", "4", "--out", obs)
+    obs.write_text(run_cli("sample", model, "--steps", "30", "--seed", "4"))
     tracks = bel.track(str(model), str(obs), method="exact")
     assert np.abs(batch["marginals"][0] - tracks[0]["marginals"]).max() < 1e-12
     assert abs(batch["log_likelihood"][0] - tracks[0]["log_likelihood"]) < 1e-9
@@ -121,7 +121,7 @@ def test_a_softmax_sensor_is_sampled_and_tracked_as_the_cli_does(tmp_path):
 def test_hybrid_tracking_is_the_clis(tmp_path):
     model = NETS / "dbn" / "two_tanks.json"
     obs = tmp_path / "obs.csv"
-    run_cli("sample", model, "--steps", "8", "--sequences", "2", "--seed", "4", "--out", obs)
+    obs.write_text(run_cli("sample", model, "--steps", "8", "--sequences", "2", "--seed", "4"))
     tracks = bel.track(str(model), str(obs), method="hybrid:5")
     out = tmp_path / "out"
     run_cli("track", model, obs, "--method", "hybrid:5", "--out", out)
@@ -137,7 +137,7 @@ def test_hybrid_tracking_is_the_clis(tmp_path):
 
 def test_a_dbn_tracks_like_the_cli(tmp_path):
     obs = tmp_path / "obs.csv"
-    run_cli("sample", "bat", "--steps", "30", "--seed", "2", "--out", obs)
+    obs.write_text(run_cli("sample", "bat", "--steps", "30", "--seed", "2"))
     out = tmp_path / "out"
     run_cli("track", "bat", obs, "--method", "bk:ff", "--out", out)
     mine = bel.track("bat", str(obs), method="bk:ff")[0]
@@ -150,7 +150,7 @@ def test_a_dbn_tracks_like_the_cli(tmp_path):
 def test_samples_are_the_clis_draws(tmp_path):
     model = NETS / "dbn" / "two_tanks.json"
     out = tmp_path / "all.csv"
-    run_cli("sample", model, "--all", "--steps", "6", "--seed", "3", "--out", out)
+    out.write_text(run_cli("sample", model, "--all", "--steps", "6", "--seed", "3"))
     lines = out.read_text().splitlines()
     header, rows = lines[0].split(","), [line.split(",") for line in lines[1:]]
     mine = bel.sample(str(model), 6, seed=3)
@@ -167,14 +167,14 @@ def test_samples_are_the_clis_draws(tmp_path):
 
 def test_learning_is_the_clis(tmp_path):
     obs = tmp_path / "obs.csv"
-    run_cli("sample", "water", "--steps", "60", "--sequences", "3", "--seed", "5", "--out", obs)
-    learned = tmp_path / "learned.json"
+    obs.write_text(run_cli("sample", "water", "--steps", "60", "--sequences", "3", "--seed", "5"))
+    learned = tmp_path / "learned"
     run_cli("learn", "water", obs, "--out", learned, "--iterations", "20")
-    cli = json.loads((tmp_path / "learned.metrics.json").read_text())
+    cli = json.loads((learned / "metrics.json").read_text())
     mine = bel.learn("water", str(obs), iterations=20)
     assert mine["sequences"] == cli["sequences"] == 3
     assert np.allclose(mine["log_likelihood"], cli["log_likelihood"], rtol=0, atol=1e-9)
-    assert json.loads(mine["model"])["variables"] == json.loads(learned.read_text())["variables"]
+    assert json.loads(mine["model"])["variables"] == json.loads((learned / "learned.json").read_text())["variables"]
     with pytest.raises(bel.BelError, match="hybrid"):
         bel.learn(str(NETS / "dbn" / "two_tanks.json"), str(obs))
 
@@ -238,7 +238,7 @@ def test_network_sample_equals_the_cli_and_learn_recovers_the_tables(tmp_path):
     assert abs((data == -1).mean() - 0.3) < 0.01
     # The CLI's cases for the same seed, by state name.
     path = tmp_path / "cases.csv"
-    run_cli("sample", NETS / "asia.bif", "--cases", 50, "--seed", 2, "--missing", 0.3, "--out", path)
+    path.write_text(run_cli("sample", NETS / "asia.bif", "--cases", 50, "--seed", 2, "--missing", 0.3))
     names = net.variables
     rows = [line.split(",") for line in path.read_text().splitlines()]
     assert rows[0] == [n for n, _ in names]

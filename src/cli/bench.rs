@@ -95,12 +95,11 @@ struct SlamBenchArgs {
     /// Accuracy instead of throughput: EKF, the thin junction tree filter at `--tjtf-widths`
     /// and FastSLAM 1.0 and 2.0 at `--world-particles` on
     /// this many seeded worlds of graded difficulty (tree density, odometry drift, clutter,
-    /// loop size), written to results/bench_slam_worlds.{json,csv,png} unless `--out` is given.
+    /// loop size), written as bench_slam_worlds.{json,csv,png} in `--out`.
     #[arg(long)]
     worlds: Option<usize>,
     /// Cost against map size instead: EKF-SLAM and the thin junction tree filter on simulated
-    /// worlds of these many landmarks, written to results/bench_slam_growth.{json,csv,png}
-    /// unless `--out` is given.
+    /// worlds of these many landmarks, written as bench_slam_growth.{json,csv,png} in `--out`.
     #[arg(long, value_delimiter = ',')]
     growth: Option<Vec<usize>>,
     /// Worlds of the growth bench above this many landmarks run the thin filter only (the EKF's
@@ -119,10 +118,10 @@ struct SlamBenchArgs {
     /// FastSLAM runs per (world, particle count), with filter seeds 1, 2, ...
     #[arg(long, default_value_t = 1)]
     repeats: usize,
-    /// JSON output (a CSV beside it); default results/bench_slam.json, or
-    /// results/bench_slam_worlds.json with `--worlds`.
-    #[arg(long)]
-    out: Option<PathBuf>,
+    /// Folder for bench_slam.json and bench_slam.csv (bench_slam_worlds.* with `--worlds`,
+    /// bench_slam_growth.* with `--growth`).
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
 }
 
 #[derive(Serialize)]
@@ -159,8 +158,8 @@ struct KernelArgs {
     /// Minimum measured seconds per case (after one warm-up call).
     #[arg(long, default_value_t = 0.5)]
     min_seconds: f64,
-    /// JSON output; a CSV with the same stem is written beside it.
-    #[arg(long, default_value = "results/bench_kernels.json")]
+    /// Folder for bench_kernels.json and bench_kernels.csv.
+    #[arg(long, default_value = "results")]
     out: PathBuf,
 }
 
@@ -223,7 +222,27 @@ fn measure(engine: &Engine, kernel: &str, n: usize, inp: &Inputs, min_seconds: f
     Ok((times.len(), times[times.len() / 2]))
 }
 
+impl BenchWhat {
+    /// The folder the bench writes in.
+    fn out(&self) -> &Path {
+        match self {
+            BenchWhat::Kernels(a) => &a.out,
+            BenchWhat::Slam(a) => &a.out,
+            BenchWhat::Infer(a) => &a.out,
+            BenchWhat::Dbn(a) => &a.out,
+            BenchWhat::Hybrid(a) => &a.out,
+            BenchWhat::Diagnosis(a) => &a.out,
+            BenchWhat::Closest(a) => &a.out,
+            BenchWhat::Geodesic(a) => &a.out,
+            BenchWhat::Bp(a) => &a.out,
+            BenchWhat::Articulate(a) => &a.out,
+        }
+    }
+}
+
 pub fn run(args: BenchArgs) -> CliResult<()> {
+    // A bad --out fails before minutes of measuring, not after.
+    super::writable_dir(args.what.out())?;
     match args.what {
         BenchWhat::Kernels(a) => kernels(a),
         BenchWhat::Slam(a) => slam(a),
@@ -301,7 +320,7 @@ fn kernels(a: KernelArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&a.out, "bench_kernels", &doc, &rows)
 }
 
 /// CPU model, core count and OS, for the record.
@@ -353,12 +372,11 @@ pub fn python_peer(script: &str, args: &[String], package: &str) -> CliResult<se
     serde_json::from_slice(&out.stdout).map_err(|e| CliError::Failed(format!("{script}: unreadable output: {e}")))
 }
 
-/// Writes `doc` as JSON at `out` and `rows` as CSV beside it.
-pub fn write_outputs<R: Serialize>(out: &Path, doc: &serde_json::Value, rows: &[R]) -> CliResult<()> {
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io_error(dir))?;
-    }
-    std::fs::write(out, serde_json::to_string_pretty(doc).expect("json")).map_err(io_error(out))?;
+/// Writes `doc` as `dir/stem.json` and `rows` as `dir/stem.csv`.
+pub fn write_outputs<R: Serialize>(dir: &Path, stem: &str, doc: &serde_json::Value, rows: &[R]) -> CliResult<()> {
+    super::writable_dir(dir)?;
+    let out = dir.join(format!("{stem}.json"));
+    std::fs::write(&out, serde_json::to_string_pretty(doc).expect("json")).map_err(io_error(&out))?;
     let csv_path = out.with_extension("csv");
     // Through the csv crate, which quotes what needs quoting (commas, quotes, line breaks).
     let mut w =
@@ -424,7 +442,6 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
             .next()
             .map(|(e, _)| e)
             .ok_or_else(|| CliError::Usage("no engine to run the accuracy bench on (see --backend)".into()))?;
-        let out = a.out.unwrap_or_else(|| PathBuf::from("results/bench_slam_worlds.json"));
         return slam_worlds::run_worlds(slam_worlds::WorldsBench {
             worlds,
             world_seed: a.world_seed,
@@ -432,19 +449,17 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
             widths: &a.tjtf_widths,
             repeats: a.repeats,
             engine,
-            out: &out,
+            out: &a.out,
         });
     }
     if let Some(sizes) = &a.growth {
-        let out = a.out.clone().unwrap_or_else(|| PathBuf::from("results/bench_slam_growth.json"));
         return slam_growth::run_growth(slam_growth::GrowthBench {
             sizes,
             ekf_max: a.ekf_max,
             widths: &a.tjtf_widths,
-            out: &out,
+            out: &a.out,
         });
     }
-    let out = a.out.unwrap_or_else(|| PathBuf::from("results/bench_slam.json"));
     let version = match a.algo.as_str() {
         "fastslam1" => Version::One,
         "fastslam2" => Version::Two,
@@ -506,5 +521,5 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&out, &doc, &rows)
+    write_outputs(&a.out, "bench_slam", &doc, &rows)
 }

@@ -262,7 +262,7 @@ fn enumeration(a: EnumerationArgs) -> CliResult<()> {
         "summary": summary,
         "results": rows,
     });
-    write_outputs(&a.out.join("figure2.json"), &doc, &rows)?;
+    write_outputs(&a.out, "figure2", &doc, &rows)?;
     say!("{}", serde_json::to_string_pretty(&doc["summary"]).unwrap_or_default());
     Ok(())
 }
@@ -339,7 +339,7 @@ fn softmax(a: SoftmaxArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out.join("figure3.json"), &doc, &rows)?;
+    write_outputs(&a.out, "figure3", &doc, &rows)?;
     for r in &rows {
         say!(
             "{:<28} {:>10.2e} s  price error {:>9.2e}  subsidy error {:>9.2e}",

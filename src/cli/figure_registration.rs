@@ -242,5 +242,5 @@ pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out.join("registration.json"), &doc, &rows)
+    write_outputs(&a.out, "registration", &doc, &rows)
 }

@@ -4,7 +4,7 @@
 //! `bel::pgm` and writes.
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use bel::pgm::io::cases::{CaseReader, Vocabulary};
 use bel::pgm::io::{bif, json, source};
@@ -12,7 +12,7 @@ use bel::pgm::learn::{StructureOptions, structural_hamming};
 use bel::pgm::{AugmentedClg, BayesNet, ClgNet, Model, ParameterOptions, Start, forward_samples, learn_parameters};
 use serde_json::Value;
 
-use super::track::{LearnArgs, SampleArgs, create, write_error};
+use super::track::{LearnArgs, NetworkFormat, SampleArgs, create, write_error};
 use super::{CliError, CliResult, io_error};
 
 /// The network at `name` when it is a file of a static network: any format `bel infer`
@@ -72,11 +72,7 @@ pub fn sample(a: &SampleArgs, model: Model) -> CliResult<()> {
     let mut header: Vec<&str> = discrete.iter().map(|v| v.name.as_str()).collect();
     header.extend(net.softmax.iter().map(|s| s.name.as_str()));
     header.extend((0..net.continuous_len()).map(|j| net.continuous_name(j)));
-    let out_name = a.out.clone().unwrap_or_else(|| "<stdout>".into());
-    let sink: Box<dyn Write> = match &a.out {
-        Some(path) => Box::new(create(path)?),
-        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
-    };
+    let (out_name, sink) = a.sink()?;
     let mut w = csv::Writer::from_writer(sink);
     let csv_error = |e: csv::Error| CliError::Failed(format!("{}: {e}", out_name.display()));
     w.write_record(&header).map_err(csv_error)?;
@@ -95,10 +91,10 @@ pub fn sample(a: &SampleArgs, model: Model) -> CliResult<()> {
     w.flush().map_err(io_error(&out_name))
 }
 
-/// `bel learn NETWORK DATA --out FILE`: the CPTs of a discrete network from a cases CSV (the
+/// `bel learn NETWORK DATA --out DIR`: the CPTs of a discrete network from a cases CSV (the
 /// evidence CSV of `bel infer`: a header naming any of the variables, an empty cell missing),
-/// in closed form when nothing is missing and by EM otherwise, written as BIF or bel's JSON by
-/// the extension of `--out`.
+/// in closed form when nothing is missing and by EM otherwise, written as learned.bif or
+/// learned.json (`--format`) beside metrics.json.
 pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
     let structure: BayesNet = match model {
         Model::Discrete(net) => net,
@@ -112,13 +108,6 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
     if a.structure {
         return learn_structure(a, &structure);
     }
-    let writer: fn(&BayesNet) -> bel::Result<String> = match source::format_extension(&a.out).as_deref() {
-        Some("bif") => bif::write,
-        Some("json") => json::bayes_net_to_json,
-        _ => {
-            return Err(CliError::Usage(format!("--out {}: write a network as .bif or .json", a.out.display())));
-        }
-    };
     if a.online {
         return Err(CliError::Usage("--online is EM on DBN sequences; a network's cases are learned in batch".into()));
     }
@@ -128,13 +117,21 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
         "random" => Start::Random(a.seed),
         other => return Err(CliError::Usage(format!("--start {other}: use given, uniform or random"))),
     };
+    super::writable_dir(&a.out)?;
     let data = read_cases(&a.data, &structure)?;
     let opts = ParameterOptions { pseudo_count: a.pseudo_count, iterations: a.iterations, start, ..Default::default() };
     let learned = learn_parameters(&structure, &data, &opts)?;
-    let text = writer(&learned.net)?;
-    let mut f = create(&a.out)?;
-    f.write_all(text.as_bytes()).map_err(write_error(&a.out))?;
-    f.flush().map_err(io_error(&a.out))?;
+    let net_path = write_network(&learned.net, &a.out, a.format)?;
+    let metrics = serde_json::json!({
+        "cases": data.len(),
+        "incomplete_cases": learned.incomplete_cases,
+        "iterations": learned.iterations,
+        "converged": learned.converged,
+        "log_likelihood": learned.log_likelihoods,
+        "pseudo_count": a.pseudo_count,
+        "start": a.start,
+    });
+    let metrics_path = write_metrics(&a.out, &metrics)?;
     let first = learned.log_likelihoods.first().copied().unwrap_or(f64::NAN);
     let last = learned.log_likelihoods.last().copied().unwrap_or(f64::NAN);
     let how = if a.iterations == 0 {
@@ -149,8 +146,34 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
             if learned.converged { "" } else { " (the limit, not converged)" }
         )
     };
-    say!("learned {} CPTs from {} cases {how}; wrote {}", learned.net.cpts.len(), data.len(), a.out.display());
+    say!(
+        "learned {} CPTs from {} cases {how}; wrote {}, {}",
+        learned.net.cpts.len(),
+        data.len(),
+        net_path.display(),
+        metrics_path.display()
+    );
     Ok(())
+}
+
+/// `metrics` as `dir/metrics.json`; the path written.
+fn write_metrics(dir: &Path, metrics: &Value) -> CliResult<PathBuf> {
+    let path = dir.join("metrics.json");
+    let text = serde_json::to_string_pretty(metrics).map_err(|e| CliError::Failed(e.to_string()))?;
+    std::fs::write(&path, text).map_err(io_error(&path))?;
+    Ok(path)
+}
+
+/// `net` as `dir/learned.bif` or `dir/learned.json`; the path written.
+fn write_network(net: &BayesNet, dir: &Path, format: NetworkFormat) -> CliResult<PathBuf> {
+    let (path, text) = match format {
+        NetworkFormat::Bif => (dir.join("learned.bif"), bif::write(net)?),
+        NetworkFormat::Json => (dir.join("learned.json"), json::bayes_net_to_json(net)?),
+    };
+    let mut f = create(&path)?;
+    f.write_all(text.as_bytes()).map_err(write_error(&path))?;
+    f.flush().map_err(io_error(&path))?;
+    Ok(path)
 }
 
 /// A cases CSV as rows of state indices over `net`'s variables, `None` where a cell is empty
@@ -205,10 +228,7 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     let hidden = if a.hidden { bel::pgm::learn::hidden::discover_hidden(&learned.net, &data, &opts)? } else { None };
     let mut net = hidden.as_ref().map_or_else(|| learned.net.clone(), |h| h.net.clone());
     net.name = format!("{}_learned", truth.name);
-    let bif_path = a.out.join("learned.bif");
-    let mut f = create(&bif_path)?;
-    f.write_all(bif::write(&net)?.as_bytes()).map_err(write_error(&bif_path))?;
-    f.flush().map_err(io_error(&bif_path))?;
+    let bif_path = write_network(&net, &a.out, a.format)?;
     let dot_path = a.out.join("learned.dot");
     std::fs::write(&dot_path, compared_dot(&net, truth)).map_err(io_error(&dot_path))?;
     let arcs = |g: Vec<Vec<usize>>| g.iter().map(Vec::len).sum::<usize>();
@@ -237,9 +257,7 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
         }),
         "hidden_searched": a.hidden,
     });
-    let metrics_path = a.out.join("metrics.json");
-    let text = serde_json::to_string_pretty(&metrics).map_err(|e| CliError::Failed(e.to_string()))?;
-    std::fs::write(&metrics_path, text).map_err(io_error(&metrics_path))?;
+    let metrics_path = write_metrics(&a.out, &metrics)?;
     let found = match (&hidden, a.hidden) {
         (Some(h), _) => format!(
             "; a hidden parent of {} ({} states) raises the BIC from {:.1} to {:.1}",

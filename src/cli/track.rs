@@ -99,7 +99,7 @@ pub struct SampleArgs {
     /// numbers them.
     #[arg(long, default_value_t = 1)]
     pub sequences: usize,
-    /// Output CSV (default: standard output).
+    /// Folder for samples.csv (default: the CSV goes to standard output).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// With the model `rwgs` (the RWGS-like plant, `bel::diagnosis`): a run with injected
@@ -114,6 +114,15 @@ pub struct SampleArgs {
     pub zones: usize,
 }
 
+/// The formats `bel learn` writes a network in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum NetworkFormat {
+    /// BIF (bnlearn's dialect).
+    Bif,
+    /// bel's JSON.
+    Json,
+}
+
 #[derive(Args, Debug)]
 pub struct LearnArgs {
     /// The structure to learn: a DBN JSON file, `bat` / `water`, or a discrete Bayesian
@@ -122,9 +131,14 @@ pub struct LearnArgs {
     /// Training data as CSV: DBN sequences (a `sequence` column separates several), or a
     /// network's cases (a header naming any of its variables); an empty cell is missing.
     pub data: PathBuf,
-    /// Where the learned network is written: DBN JSON, or for a network .bif or .json.
+    /// Folder for the learned model and metrics.json (the log-likelihood of every iteration): a
+    /// DBN as learned.json, a network as learned.bif or learned.json (`--format`), with
+    /// `--structure` also learned.dot.
     #[arg(long)]
     pub out: PathBuf,
+    /// Network only: the learned network's file format.
+    #[arg(long, value_enum, default_value = "bif")]
+    pub format: NetworkFormat,
     /// Network only: added to every CPT cell's count (0: maximum likelihood; a > 0: the
     /// posterior mean under a symmetric Dirichlet prior of a).
     #[arg(long, default_value_t = 0.0)]
@@ -135,11 +149,11 @@ pub struct LearnArgs {
     pub start: String,
     /// Network only: learn the graph too (structural EM with BIC hill climbing); the network
     /// gives the variables and their states, and its own graph is the truth the learned one is
-    /// measured against. --out is then a directory: learned.bif, metrics.json.
+    /// measured against (metrics.json says how far the learned one is).
     #[arg(long)]
     pub structure: bool,
     /// With --structure: then look for a hidden common cause (Elidan et al.'s semi-cliques):
-    /// the best candidate is added to learned.bif when it raises the observed data's BIC, and
+    /// the best candidate is added to the learned network when it raises the observed data's BIC, and
     /// metrics.json says what was found.
     #[arg(long, requires = "structure")]
     pub hidden: bool,
@@ -438,9 +452,36 @@ fn best_seconds(dbn: &Dbn, obs: &[Vec<Option<usize>>], method: &Method) -> CliRe
     Ok(best)
 }
 
+/// The file `bel sample --out DIR` writes in DIR.
+pub const SAMPLES: &str = "samples.csv";
+
+impl SampleArgs {
+    /// Where the samples go: `--out`'s samples.csv (the folder made and checked for writing
+    /// first), or standard output; with the name errors give it.
+    pub fn sink(&self) -> CliResult<(PathBuf, Box<dyn Write>)> {
+        match &self.out {
+            Some(dir) => {
+                super::writable_dir(dir)?;
+                let path = dir.join(SAMPLES);
+                let file = create(&path)?;
+                Ok((path, Box::new(file)))
+            }
+            None => Ok((PathBuf::from("<stdout>"), Box::new(std::io::BufWriter::new(std::io::stdout().lock())))),
+        }
+    }
+}
+
 pub fn run_sample(a: SampleArgs) -> CliResult<()> {
+    sample_any(&a)?;
+    if let Some(dir) = &a.out {
+        say!("wrote {}", dir.join(SAMPLES).display());
+    }
+    Ok(())
+}
+
+fn sample_any(a: &SampleArgs) -> CliResult<()> {
     if let Some(model) = network_data::network(&a.model)? {
-        return network_data::sample(&a, model);
+        return network_data::sample(a, model);
     }
     network_data::check_missing(a.missing)?;
     let hybrid_net = if a.model == hybrid::PLANT { None } else { hybrid::model(&a.model)? };
@@ -451,18 +492,18 @@ pub fn run_sample(a: SampleArgs) -> CliResult<()> {
         )));
     }
     if a.model == hybrid::PLANT {
-        return hybrid::sample_plant(&a);
+        return hybrid::sample_plant(a);
     }
     if a.scenario.is_some() {
         return Err(CliError::Usage(format!("--scenario runs the model {}, not {}", hybrid::PLANT, a.model)));
     }
     if let Some(net) = hybrid_net {
-        return hybrid::sample(&a, &net, |seed| Ok(net.sample(seed, a.steps)?));
+        return hybrid::sample(a, &net, |seed| Ok(net.sample(seed, a.steps)?));
     }
     let dbn = load_model(&a.model, a.model_seed)?;
     let keep: Vec<usize> = (0..dbn.variables.len()).filter(|&v| a.all || dbn.variables[v].observed).collect();
     let many = a.sequences > 1;
-    let (out_name, mut out) = sample_output(&a, keep.iter().map(|&v| dbn.variables[v].name.as_str()))?;
+    let (out_name, mut out) = sample_output(a, keep.iter().map(|&v| dbn.variables[v].name.as_str()))?;
     // Drawn and written one slice at a time: memory stays flat whatever --steps says.
     let mut rows = 0u64;
     for i in 0..a.sequences {
@@ -496,11 +537,7 @@ pub(super) fn sample_output<'c>(
     a: &SampleArgs,
     columns: impl Iterator<Item = &'c str>,
 ) -> CliResult<(PathBuf, Box<dyn Write>)> {
-    let out_name = a.out.as_ref().map_or_else(|| PathBuf::from("<stdout>"), PathBuf::clone);
-    let mut out: Box<dyn Write> = match &a.out {
-        Some(path) => Box::new(create(path)?),
-        None => Box::new(std::io::BufWriter::new(std::io::stdout().lock())),
-    };
+    let (out_name, mut out) = a.sink()?;
     let mut header: Vec<&str> = if a.sequences > 1 { vec!["sequence"] } else { Vec::new() };
     header.extend(columns);
     writeln!(out, "{}", header.join(",")).map_err(io_error(&out_name))?;
@@ -572,6 +609,10 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
     if let Some(model) = network_data::network(&a.model)? {
         return network_data::learn(&a, model);
     }
+    if a.format != NetworkFormat::Bif {
+        return Err(CliError::Usage("--format chooses a network's file; a DBN is written as learned.json".into()));
+    }
+    super::writable_dir(&a.out)?;
     let structure = load_model(&a.model, a.model_seed)?;
     let data = read_sequences(&structure, &a.data)?;
     let init = random_cpts(&structure, a.seed)?;
@@ -594,17 +635,18 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
         r.log_likelihood.len() - 1,
         r.log_likelihood.last().copied().unwrap_or(f64::NAN)
     );
-    write(&a.out, &json::write(&r.dbn, Some(&description))?)?;
+    let model_path = a.out.join("learned.json");
+    write(&model_path, &json::write(&r.dbn, Some(&description))?)?;
     // The log-likelihood of every iteration beside the model, stdout one line.
-    let metrics_path = a.out.with_extension("metrics.json");
+    let metrics_path = a.out.join("metrics.json");
     let text = serde_json::to_string_pretty(&json!({
         "sequences": data.len(),
         "iterations": r.log_likelihood.len() - 1,
         "log_likelihood": r.log_likelihood,
-        "out": a.out.display().to_string(),
+        "model": model_path.display().to_string(),
     }))
     .map_err(|e| CliError::Failed(e.to_string()))?;
     write(&metrics_path, &(text + "\n"))?;
-    say!("{description}; wrote {} and {}", a.out.display(), metrics_path.display());
+    say!("{description}; wrote {} and {}", model_path.display(), metrics_path.display());
     Ok(())
 }

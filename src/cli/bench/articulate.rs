@@ -39,9 +39,9 @@ pub struct ArticulateBenchArgs {
     peer: bool,
     #[command(flatten)]
     engine: EngineArgs,
-    /// JSON output (a CSV of the curves beside it, and a chart as .svg/.png).
-    #[arg(long, default_value = "results/bench_articulate.json")]
-    out: PathBuf,
+    /// Folder for bench_articulate.json, bench_articulate.csv of the curves and the chart bench_articulate.svg/.png.
+    #[arg(long, default_value = "results")]
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]
@@ -234,8 +234,8 @@ pub fn run(a: ArticulateBenchArgs) -> CliResult<()> {
         })
         .collect();
     chart::write_chart(
-        &a.out.with_extension("svg"),
-        &a.out.with_extension("png"),
+        &a.out.join("bench_articulate.svg"),
+        &a.out.join("bench_articulate.png"),
         "Articulated models: reconstruction RMS of the posed meshes against the number of parts",
         &panels,
     )?;
@@ -255,5 +255,5 @@ pub fn run(a: ArticulateBenchArgs) -> CliResult<()> {
         "truth": truth,
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&a.out, "bench_articulate", &doc, &rows)
 }

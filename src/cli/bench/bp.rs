@@ -27,9 +27,9 @@ pub struct BpBenchArgs {
     /// Timed sweeps per case (the median is kept), after one warm-up.
     #[arg(long, default_value_t = 10)]
     reps: usize,
-    /// JSON output (a CSV beside it).
-    #[arg(long, default_value = "results/bench_bp.json")]
-    out: PathBuf,
+    /// Folder for bench_bp.json and bench_bp.csv.
+    #[arg(long, default_value = "results")]
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]
@@ -84,5 +84,5 @@ pub fn run(a: BpBenchArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&a.out, "bench_bp", &doc, &rows)
 }

@@ -34,9 +34,9 @@ pub struct ClosestBenchArgs {
     /// Also run parry3d on the same meshes and queries (needs cargo; builds the peer once).
     #[arg(long)]
     peer: bool,
-    /// JSON output (a CSV beside it).
-    #[arg(long, default_value = "results/bench_closest.json")]
-    out: PathBuf,
+    /// Folder for bench_closest.json and bench_closest.csv.
+    #[arg(long, default_value = "results")]
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]
@@ -166,5 +166,5 @@ pub fn run(a: ClosestBenchArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&a.out, "bench_closest", &doc, &rows)
 }

@@ -32,9 +32,9 @@ pub struct DbnBenchArgs {
     /// Backends to measure.
     #[arg(long, value_enum, default_value = "all")]
     backend: Which,
-    /// JSON output (a CSV beside it).
-    #[arg(long, default_value = "results/bench_dbn.json")]
-    out: PathBuf,
+    /// Folder for bench_dbn.json and bench_dbn.csv.
+    #[arg(long, default_value = "results")]
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]
@@ -120,7 +120,7 @@ pub fn run(a: DbnBenchArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&a.out, "bench_dbn", &doc, &rows)
 }
 
 fn time_batch(

@@ -38,9 +38,9 @@ pub struct DiagnosisBenchArgs {
     /// of each of these zone counts.
     #[arg(long, value_delimiter = ',')]
     sizes: Vec<usize>,
-    /// JSON output (a CSV beside it).
-    #[arg(long, default_value = "results/bench_diagnosis.json")]
-    out: PathBuf,
+    /// Folder for bench_diagnosis.json and bench_diagnosis.csv.
+    #[arg(long, default_value = "results")]
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]
@@ -175,5 +175,5 @@ pub fn run(a: DiagnosisBenchArgs) -> CliResult<()> {
         "seconds": start.elapsed().as_secs_f64(),
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&a.out, "bench_diagnosis", &doc, &rows)
 }

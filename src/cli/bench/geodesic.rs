@@ -29,9 +29,9 @@ pub struct GeodesicBenchArgs {
     /// Also run potpourri3d's heat method on the same mesh and sources, in this run.
     #[arg(long)]
     peer: bool,
-    /// JSON output (a CSV beside it).
-    #[arg(long, default_value = "results/bench_geodesic.json")]
-    out: PathBuf,
+    /// Folder for bench_geodesic.json and bench_geodesic.csv.
+    #[arg(long, default_value = "results")]
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]
@@ -114,5 +114,5 @@ pub fn run(a: GeodesicBenchArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&a.out, "bench_geodesic", &doc, &rows)
 }

@@ -39,9 +39,9 @@ pub struct HybridBenchArgs {
     /// other trackers run on the host once, on the CPU row.
     #[arg(long, value_enum, default_value = "cpu")]
     backend: Which,
-    /// JSON output (a CSV beside it).
-    #[arg(long, default_value = "results/bench_hybrid.json")]
-    out: PathBuf,
+    /// Folder for bench_hybrid.json and bench_hybrid.csv.
+    #[arg(long, default_value = "results")]
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]
@@ -180,5 +180,5 @@ pub fn run(a: HybridBenchArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&a.out, "bench_hybrid", &doc, &rows)
 }

@@ -40,9 +40,9 @@ pub struct InferBenchArgs {
     /// pyagrum`) on the BIF networks, in this run.
     #[arg(long)]
     peer: bool,
-    /// JSON output (a CSV beside it).
-    #[arg(long, default_value = "results/bench_infer.json")]
-    out: PathBuf,
+    /// Folder for bench_infer.json and bench_infer.csv.
+    #[arg(long, default_value = "results")]
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]
@@ -233,5 +233,5 @@ pub fn run(a: InferBenchArgs) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(&a.out, &doc, &rows)
+    write_outputs(&a.out, "bench_infer", &doc, &rows)
 }

@@ -185,8 +185,8 @@ pub fn run_growth(b: GrowthBench) -> CliResult<()> {
         },
     ];
     write_chart(
-        &b.out.with_extension("svg"),
-        &b.out.with_extension("png"),
+        &b.out.join("bench_slam_growth.svg"),
+        &b.out.join("bench_slam_growth.png"),
         "EKF-SLAM and the thin junction tree filter as the map grows (simulated worlds)",
         &panels,
     )?;
@@ -197,5 +197,5 @@ pub fn run_growth(b: GrowthBench) -> CliResult<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(b.out, &doc, &rows)
+    write_outputs(b.out, "bench_slam_growth", &doc, &rows)
 }

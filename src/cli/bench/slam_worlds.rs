@@ -144,7 +144,7 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
         })).collect::<Vec<_>>(),
         "results": rows,
     });
-    write_outputs(b.out, &doc, &rows)
+    write_outputs(b.out, "bench_slam_worlds", &doc, &rows)
 }
 
 /// Mean over the repeats of `value` per (world, particles) for one algorithm: one curve per
@@ -189,8 +189,8 @@ fn picture(rows: &[Row], out: &Path) -> CliResult<()> {
         panel("fastslam2", "mean pose NEES (3 when consistent)", true, &|r| r.mean_nees),
     ];
     write_chart(
-        &out.with_extension("svg"),
-        &out.with_extension("png"),
+        &out.join("bench_slam_worlds.svg"),
+        &out.join("bench_slam_worlds.png"),
         "FastSLAM on graded simulated worlds (mean over filter seeds)",
         &panels,
     )
