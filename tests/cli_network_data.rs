@@ -132,7 +132,7 @@ fn usage_errors_name_the_problem() {
         assert!(!out.status.success() && err.contains(says), "{args:?}: {err}");
     };
     fails(&["learn", &data("asia.bif"), p(&cases), "--out", p(&dir.join("x")), "--format", "csv"], "--format");
-    fails(&["learn", "water", p(&cases), "--out", p(&dir.join("x")), "--format", "json"], "learned.json");
+    fails(&["learn", "water", p(&cases), "--out", p(&dir.join("x")), "--format", "bif"], "learned.json");
     fails(&["learn", &data("asia.bif"), p(&cases), "--out", p(&dir.join("x")), "--start", "flat"], "--start flat");
     fails(&["learn", &data("clg/incinerator.json"), p(&cases), "--out", p(&dir.join("x"))], "discrete");
     fails(&["sample", &data("asia.bif"), "--missing", "1.5"], "--missing");
@@ -146,7 +146,7 @@ fn usage_errors_name_the_problem() {
         let out = bel(&args);
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         assert!(String::from_utf8_lossy(&out.stderr).contains("names a folder"), "{args:?}");
-        assert!(!dir.join("obs.csv").exists() && !dir.join("bench.json").exists());
+        assert!(["obs.csv", "learned.bif", "bench.json"].iter().all(|f| !dir.join(f).exists()));
     }
     fails(&["sample", &data("asia.bif"), "--sequences", "3"], "--cases");
     let uai = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/uai2014/Grids_12.uai");

@@ -118,6 +118,9 @@ fn learn_writes_a_model_that_tracks() {
     let online = dir.join("online");
     ok(&bel(&["learn", "water", p(&data), "--out", p(&online), "--iterations", "2", "--online"]));
     assert!(online.join("learned.json").exists());
+    // A DBN is written as JSON: --format json is its own format, bif a usage error.
+    ok(&bel(&["learn", "water", p(&data), "--out", p(&dir.join("j")), "--iterations", "1", "--format", "json"]));
+    assert!(dir.join("j/learned.json").exists());
 }
 
 #[test]

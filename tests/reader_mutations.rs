@@ -198,8 +198,17 @@ fn sequence_and_evidence_csv_and_mesh_readers_survive_mutations() {
     let ply = std::fs::read(root().join("data/registration/meshes/finger/finger0.ply")).unwrap();
     // The header and the first part of the body: the mutations then reach both.
     let ply = ply[..ply.len().min(6000)].to_vec();
-    survive("ply", &[ply], 1000, |b| {
+    // Both binary byte orders too: a small mesh written whole, so mutations reach the body.
+    let small =
+        bel::geometry::off::parse("OFF\n4 2 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 2\n3 0 2 3\n", "s.off").unwrap();
+    let binary = [bel::geometry::ply::Encoding::BinaryLittleEndian, bel::geometry::ply::Encoding::BinaryBigEndian]
+        .map(|e| bel::geometry::ply::to_bytes(&small, e));
+    survive("ply", &[ply, binary[0].clone(), binary[1].clone()], 1000, |b| {
         let _ = bel::geometry::ply::parse(b, "m.ply");
+    });
+    let stl_ascii = b"solid t\nfacet normal 0 0 1\n outer loop\n  vertex 0 0 0\n  vertex 1 0 0\n  vertex 0 1 0\n endloop\nendfacet\nendsolid t\n".to_vec();
+    survive("stl", &[bel::geometry::stl::to_bytes(&small), stl_ascii], 1500, |b| {
+        let _ = bel::geometry::stl::parse(b, "m.stl");
     });
     let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 3 4\nf 1/1 2/2 4/4\n".to_vec();
     survive("obj", &[obj], 1500, |b| {

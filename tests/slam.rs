@@ -184,4 +184,11 @@ fn a_likelihood_power_outside_zero_to_one_is_refused_by_the_filter_and_the_data_
         assert!(e.contains("likelihood power"), "{e}");
         assert!(ds.validate().unwrap_err().to_string().contains("likelihood power"));
     }
+    // FastSLAM 1.0 is untempered unless told, however its configuration was built; 2.0 takes the
+    // data set's power.
+    ds.setup.likelihood_power = 0.1;
+    let one = FastSlamConfig { version: Version::One, ..FastSlamConfig::default() };
+    assert_eq!(one.power(&ds.setup), 1.0);
+    assert_eq!(FastSlamConfig::for_version(Version::Two).power(&ds.setup), 0.1);
+    assert_eq!(FastSlamConfig { likelihood_power: Some(0.5), ..one }.power(&ds.setup), 0.5);
 }

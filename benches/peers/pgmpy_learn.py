@@ -12,7 +12,7 @@ log-likelihood of the given tables).
 import argparse
 import itertools
 import os
-import re
+import json
 import subprocess
 import tempfile
 import time
@@ -57,8 +57,11 @@ def aligned_max_difference(a, b):
 
 
 def log_likelihood(bel, net, data):
-    out, _ = run([bel, "learn", net, data, "--out", os.path.join(os.path.dirname(data), "scored.bif"), "--iterations", "0"])
-    return float(re.search(r"-> (-?[0-9.]+)", out).group(1))
+    """ln P(data) under `net`'s own tables: `bel learn --iterations 0` scores them."""
+    scored = os.path.join(os.path.dirname(data), "scored")
+    run([bel, "learn", net, data, "--out", scored, "--iterations", "0"])
+    with open(os.path.join(scored, "metrics.json")) as f:
+        return float(json.load(f)["log_likelihood"][-1])
 
 
 def main():
@@ -69,11 +72,11 @@ def main():
     ap.add_argument("--hidden", default="LVFAILURE")
     a = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="bel-pgmpy-")
-    full = os.path.join(tmp, "full.csv")
-    run([a.bel, "sample", ALARM, "--cases", str(a.cases), "--seed", "1", "--out", full])
+    run([a.bel, "sample", ALARM, "--cases", str(a.cases), "--seed", "1", "--out", os.path.join(tmp, "full")])
+    full = os.path.join(tmp, "full", "samples.csv")
 
-    ml = os.path.join(tmp, "ml.bif")
-    _, bel_ml = run([a.bel, "learn", ALARM, full, "--out", ml])
+    _, bel_ml = run([a.bel, "learn", ALARM, full, "--out", os.path.join(tmp, "ml")])
+    ml = os.path.join(tmp, "ml", "learned.bif")
     model = BIFReader(ALARM).get_model()
     model.remove_cpds(*model.get_cpds())
     frame = pd.read_csv(full, dtype=str)
@@ -85,8 +88,8 @@ def main():
 
     hidden = os.path.join(tmp, "hidden.csv")
     frame.drop(columns=[a.hidden]).iloc[: a.em_cases].to_csv(hidden, index=False)
-    bel_em = os.path.join(tmp, "bel_em.bif")
-    out, bel_t = run([a.bel, "learn", ALARM, hidden, "--out", bel_em, "--start", "random"])
+    out, bel_t = run([a.bel, "learn", ALARM, hidden, "--out", os.path.join(tmp, "bel_em"), "--start", "random"])
+    bel_em = os.path.join(tmp, "bel_em", "learned.bif")
     latent = BIFReader(ALARM).get_model()
     latent.remove_cpds(*latent.get_cpds())
     latent.latents = {a.hidden}

@@ -58,8 +58,8 @@ def main():
     a = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="bel-structure-")
     path = os.path.join(ROOT, "data", "bayesian-networks", f"{a.net}.bif")
-    data = os.path.join(tmp, "cases.csv")
-    subprocess.run([a.bel, "sample", path, "--cases", str(a.cases), "--seed", "7", "--out", data], check=True)
+    subprocess.run([a.bel, "sample", path, "--cases", str(a.cases), "--seed", "7", "--out", os.path.join(tmp, "cases")], check=True)
+    data = os.path.join(tmp, "cases", "samples.csv")
     truth = list(BIFReader(path).get_model().edges())
     frame = pd.read_csv(data, dtype=str)
 

@@ -23,13 +23,16 @@ int main(int argc, char **argv) {
     BelStatus s = bel_hybrid_open(path, &tanks);
     if (s != BEL_STATUS_OK) return fail("bel_hybrid_open", s);
 
+    /* A slice's discrete evidence is the nd variables, then the model's softmax sensors; the
+       marginals are the variables' only. */
     size_t nd = bel_hybrid_discrete(tanks), nc = bel_hybrid_continuous(tanks), per_step = 0;
+    size_t ne = nd + bel_hybrid_sensors(tanks);
     for (size_t v = 0; v < nd; v++) per_step += bel_hybrid_states(tanks, v);
     const size_t steps = 40;
     const uint64_t seed = 11;
 
     /* The whole run (the truth) and what the sensors show of it. */
-    int64_t *truth_d = malloc(steps * nd * sizeof *truth_d), *seen_d = malloc(steps * nd * sizeof *seen_d);
+    int64_t *truth_d = malloc(steps * ne * sizeof *truth_d), *seen_d = malloc(steps * ne * sizeof *seen_d);
     double *truth_c = malloc(steps * nc * sizeof *truth_c), *seen_c = malloc(steps * nc * sizeof *seen_c);
     if ((s = bel_hybrid_sample(tanks, seed, steps, false, truth_d, truth_c)) ||
         (s = bel_hybrid_sample(tanks, seed, steps, true, seen_d, seen_c)))
@@ -46,7 +49,7 @@ int main(int argc, char **argv) {
     for (size_t v = 0; v < nd; v++) {
         printf("P(%s = %s | sensors) = %.12f (true: %s)\n", bel_hybrid_discrete_name(tanks, v, SIZE_MAX),
                bel_hybrid_discrete_name(tanks, v, 1), marginals[at + 1],
-               bel_hybrid_discrete_name(tanks, v, (size_t)truth_d[last * nd + v]));
+               bel_hybrid_discrete_name(tanks, v, (size_t)truth_d[last * ne + v]));
         at += bel_hybrid_states(tanks, v);
     }
     for (size_t c = 0; c < nc; c++)
@@ -55,10 +58,10 @@ int main(int argc, char **argv) {
 
     /* A batch: 64 seeded runs, tracked in parallel in one call. */
     const size_t runs = 64;
-    int64_t *batch_d = malloc(runs * steps * nd * sizeof *batch_d);
+    int64_t *batch_d = malloc(runs * steps * ne * sizeof *batch_d);
     double *batch_c = malloc(runs * steps * nc * sizeof *batch_c);
     for (size_t r = 0; r < runs; r++)
-        if ((s = bel_hybrid_sample(tanks, 100 + r, steps, true, batch_d + r * steps * nd, batch_c + r * steps * nc)))
+        if ((s = bel_hybrid_sample(tanks, 100 + r, steps, true, batch_d + r * steps * ne, batch_c + r * steps * nc)))
             return fail("bel_hybrid_sample (batch)", s);
     double *batch_m = malloc(runs * steps * per_step * sizeof *batch_m), *logs = malloc(runs * sizeof *logs);
     double *batch_mean = malloc(runs * steps * nc * sizeof *batch_mean), *batch_var = malloc(runs * steps * nc * sizeof *batch_var);

@@ -176,7 +176,8 @@ const char *bel_hybrid_continuous_name(const struct BelHybrid *h, size_t c);
 // sees of the same run (sensors are always read).
 //
 // # Safety
-// `h` is a live handle; `discrete` and `continuous` hold `steps` rows each.
+// `h` is a live handle; `discrete` holds `steps` rows of `bel_hybrid_discrete(h) +
+// bel_hybrid_sensors(h)` entries, `continuous` `steps` rows of `bel_hybrid_continuous(h)`.
 enum BelStatus bel_hybrid_sample(const struct BelHybrid *h,
                                  uint64_t seed,
                                  size_t steps,
@@ -196,7 +197,8 @@ enum BelStatus bel_hybrid_sample(const struct BelHybrid *h,
 // filter's seed is `seed + i` for sequence `i`; `engine` may be null (the CPU).
 //
 // # Safety
-// The handles are live or null; the arrays hold the documented number of entries.
+// The handles are live or null; the arrays hold the documented number of entries (a
+// discrete row is `bel_hybrid_discrete(h) + bel_hybrid_sensors(h)` entries wide).
 enum BelStatus bel_hybrid_track(const struct BelHybrid *h,
                                 const struct BelEngine *engine,
                                 const char *method,

@@ -184,7 +184,8 @@ pub unsafe extern "C" fn bel_hybrid_continuous_name(h: *const BelHybrid, c: usiz
 /// sees of the same run (sensors are always read).
 ///
 /// # Safety
-/// `h` is a live handle; `discrete` and `continuous` hold `steps` rows each.
+/// `h` is a live handle; `discrete` holds `steps` rows of `bel_hybrid_discrete(h) +
+/// bel_hybrid_sensors(h)` entries, `continuous` `steps` rows of `bel_hybrid_continuous(h)`.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn bel_hybrid_sample(
     h: *const BelHybrid,
@@ -227,7 +228,8 @@ pub unsafe extern "C" fn bel_hybrid_sample(
 /// filter's seed is `seed + i` for sequence `i`; `engine` may be null (the CPU).
 ///
 /// # Safety
-/// The handles are live or null; the arrays hold the documented number of entries.
+/// The handles are live or null; the arrays hold the documented number of entries (a
+/// discrete row is `bel_hybrid_discrete(h) + bel_hybrid_sensors(h)` entries wide).
 #[allow(clippy::too_many_arguments)]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn bel_hybrid_track(

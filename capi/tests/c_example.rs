@@ -163,7 +163,7 @@ fn softmax_sensors_are_sampled_and_tracked_as_the_rust_api() {
         assert_eq!((name, bel_hybrid_states(h, nd)), ("HighSwitch", 2));
         assert!(bel_hybrid_discrete_name(h, nd + ns, usize::MAX).is_null());
         let steps = 30;
-        let (mut d, mut c) = (vec![0i64; steps * (nd + ns)], vec![0f64; steps * nc]);
+        let (mut d, mut c) = (vec![-7i64; steps * (nd + ns)], vec![f64::NAN; steps * nc]);
         assert_eq!(bel_hybrid_sample(h, 5, steps, true, d.as_mut_ptr(), c.as_mut_ptr()), belc::BelStatus::Ok);
         assert!(d.chunks(2).all(|r| r[0] == -1 && (0..2).contains(&r[1])), "leak hidden, switch read: {d:?}");
         let method = std::ffi::CString::new("exact").unwrap();

@@ -8,5 +8,6 @@ fuzz_target!(|data: &[u8]| {
     let _ = bel_geometry::ply::parse(data, "f.ply");
     let _ = bel_geometry::obj::parse(&text, "f.obj");
     let _ = bel_geometry::off::parse(&text, "f.off");
+    let _ = bel_geometry::stl::parse(data, "f.stl");
     let _ = bel_geometry::points::parse_csv::<3>(&text, "f.csv");
 });

@@ -1,5 +1,5 @@
 //! bel's geometry: planar rigid motions and point-set alignment; triangle meshes, their file
-//! formats (PLY, OBJ, OFF) and point sets (CSV); a flat, GPU-ready BVH (built with obvhs) with
+//! formats (PLY, OBJ, OFF, STL) and point sets (CSV); a flat, GPU-ready BVH (built with obvhs) with
 //! closest-point queries; farthest-point sampling; and geodesic distances by Dijkstra on the edge
 //! graph and by the heat method (faer sparse Cholesky), the pieces mesh registration needs; and
 //! Coherent Point Drift (rigid and non-rigid) to register point sets and mesh vertex sets.

@@ -49,7 +49,15 @@ fn binary_count(bytes: &[u8]) -> Option<usize> {
 
 pub fn parse(bytes: &[u8], file: &str) -> Result<TriMesh> {
     let bad = |what: String| GeometryError::Invalid(format!("{file}: {what}"));
-    let ascii = bytes.starts_with(b"solid ");
+    let ascii = bytes.starts_with(b"solid") && bytes.get(5).is_some_and(u8::is_ascii_whitespace);
+    // `stl_io` wants a name after "solid"; a nameless `solid` line (common) gets one.
+    let named;
+    let bytes = if ascii && !bytes.starts_with(b"solid ") && binary_count(bytes).is_none() {
+        named = [b"solid unnamed".as_slice(), &bytes[5..]].concat();
+        &named[..]
+    } else {
+        bytes
+    };
     let mesh = match binary_count(bytes) {
         // Many binary writers start their free-text header with "solid" too, which would send
         // `stl_io` down its ASCII path: a file whose size is exactly its binary layout's is
@@ -82,7 +90,10 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<TriMesh> {
         .map(|[a, b, c]| Ok([a?, b?, c?]))
         .collect::<Result<Vec<_>>>()?;
     if faces.is_empty() {
-        return Err(GeometryError::Empty("faces"));
+        return Err(bad("no triangles".into()));
+    }
+    if let Some(i) = vertices.iter().position(|v| !v.is_finite()) {
+        return Err(bad(format!("vertex {i} has a non-finite coordinate")));
     }
     TriMesh::new(vertices, faces)
 }
@@ -115,6 +126,9 @@ mod tests {
                     facet normal 0 0 1\n outer loop\n  vertex 1 0 0\n  vertex 1 1 0\n  vertex 0 1 0\n endloop\nendfacet\nendsolid t\n";
         let m = parse(text.as_bytes(), "a.stl").unwrap();
         assert_eq!((m.vertices.len(), m.faces.len()), (4, 2));
+        // A `solid` line without a name, as many writers leave it.
+        let nameless = text.replacen("solid t\n", "solid\n", 1);
+        assert_eq!(parse(nameless.as_bytes(), "c.stl").unwrap(), m);
         let mut bytes = to_bytes(&tetrahedron());
         bytes[..6].copy_from_slice(b"solid ");
         assert_eq!(parse(&bytes, "b.stl").unwrap().faces.len(), 4);
@@ -129,7 +143,8 @@ mod tests {
         assert!(err.contains("c.stl") && err.contains("4294967295 triangles"), "{err}");
         let mut bytes = to_bytes(&tetrahedron());
         bytes[HEADER + 12..HEADER + 16].copy_from_slice(&f32::NAN.to_le_bytes());
-        assert!(matches!(parse(&bytes, "n.stl"), Err(GeometryError::NonFiniteVertex(_))));
+        let err = parse(&bytes, "n.stl").unwrap_err().to_string();
+        assert!(err.contains("n.stl") && err.contains("non-finite"), "{err}");
         let text = "solid t\nfacet normal 0 0 1\n outer loop\n  vertex 0 0\n endloop\nendfacet\nendsolid t\n";
         assert!(parse(text.as_bytes(), "bad.stl").unwrap_err().to_string().contains("bad.stl"));
     }

@@ -644,8 +644,8 @@ fn learn<'py>(
     Ok(d)
 }
 
-/// Correlated-correspondence registration of the model mesh onto the scan mesh (PLY, OBJ or
-/// OFF), as `bel register` runs it with `samples` MRF nodes (default: `bel register`'s).
+/// Correlated-correspondence registration of the model mesh onto the scan mesh (PLY, OBJ, OFF
+/// or STL), as `bel register` runs it with `samples` MRF nodes (default: `bel register`'s).
 /// Returns `correspondence` `[model vertices]` (the scan vertex of each, -1 where the scan
 /// lacks it), `deformed` `[model vertices, 3]` (the model moved into the scan's pose),
 /// `completed` `[vertices, 3]` and `completed_faces` `[faces, 3]` (the scan with its missing

@@ -19,8 +19,9 @@ use super::{CliError, CliResult, io_error};
 #[derive(Args, Debug)]
 pub struct ArticulateArgs {
     /// Meshes of one object in different poses (PLY, OBJ, OFF or STL), the first the rest pose,
-    /// vertex i the same point in every one; or `sim:SEED` for a generated chain or tree of
-    /// tubes with ground truth.
+    /// vertex i the same point in every one (STL numbers vertices by first use, so its poses
+    /// need the same triangle order); or `sim:SEED` for a generated chain or tree of tubes with
+    /// ground truth.
     #[arg(required = true, num_args = 1..)]
     pub meshes: Vec<String>,
     /// Number of parts; without it, chosen by the penalised score over 1..=--max-parts.

@@ -119,6 +119,13 @@ struct Row {
 }
 
 pub fn run(a: FigureArgs) -> CliResult<()> {
+    // A bad --out fails before the figure is computed, not after.
+    super::writable_dir(match &a.what {
+        FigureWhat::Enumeration(e) => &e.out,
+        FigureWhat::Softmax(s) => &s.out,
+        FigureWhat::Registration(r) => &r.out,
+        FigureWhat::Diagnosis(d) => &d.out,
+    })?;
     match a.what {
         FigureWhat::Enumeration(e) => enumeration(e),
         FigureWhat::Softmax(s) => softmax(s),

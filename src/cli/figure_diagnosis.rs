@@ -32,7 +32,7 @@ pub struct DiagnosisFigureArgs {
     seed: u64,
     /// Folder for the figure's files.
     #[arg(long, default_value = "out/figure5")]
-    out: PathBuf,
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]

@@ -39,7 +39,7 @@ pub struct RegistrationFigureArgs {
     peer: bool,
     /// Folder for the figure's files.
     #[arg(long, default_value = "out/registration")]
-    out: PathBuf,
+    pub(super) out: PathBuf,
 }
 
 #[derive(Serialize)]

@@ -94,7 +94,13 @@ pub fn io_error(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> CliErr
 /// before) is refused rather than made into a folder of that name.
 pub fn writable_dir(dir: &std::path::Path) -> CliResult<()> {
     let ext = dir.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    if let Some(ext) = ext.filter(|e| ["csv", "json", "bif", "png", "svg", "xml", "net", "uai"].contains(&e.as_str())) {
+    if let Some(ext) = ext.filter(|e| {
+        [
+            "csv", "json", "bif", "png", "svg", "xml", "net", "uai", "ply", "obj", "off", "stl", "dot", "tum", "g2o",
+            "gz", "xdsl",
+        ]
+        .contains(&e.as_str())
+    }) {
         return Err(CliError::Usage(format!(
             "--out {}: --out names a folder, and the command writes its files in it (a .{ext} name looks like a file)",
             dir.display()

@@ -121,7 +121,7 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
     let data = read_cases(&a.data, &structure)?;
     let opts = ParameterOptions { pseudo_count: a.pseudo_count, iterations: a.iterations, start, ..Default::default() };
     let learned = learn_parameters(&structure, &data, &opts)?;
-    let net_path = write_network(&learned.net, &a.out, a.format)?;
+    let net_path = write_network(&learned.net, &a.out, a.format.unwrap_or(NetworkFormat::Bif))?;
     let metrics = serde_json::json!({
         "cases": data.len(),
         "incomplete_cases": learned.incomplete_cases,
@@ -228,7 +228,7 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     let hidden = if a.hidden { bel::pgm::learn::hidden::discover_hidden(&learned.net, &data, &opts)? } else { None };
     let mut net = hidden.as_ref().map_or_else(|| learned.net.clone(), |h| h.net.clone());
     net.name = format!("{}_learned", truth.name);
-    let bif_path = write_network(&net, &a.out, a.format)?;
+    let bif_path = write_network(&net, &a.out, a.format.unwrap_or(NetworkFormat::Bif))?;
     let dot_path = a.out.join("learned.dot");
     std::fs::write(&dot_path, compared_dot(&net, truth)).map_err(io_error(&dot_path))?;
     let arcs = |g: Vec<Vec<usize>>| g.iter().map(Vec::len).sum::<usize>();

@@ -136,9 +136,10 @@ pub struct LearnArgs {
     /// `--structure` also learned.dot.
     #[arg(long)]
     pub out: PathBuf,
-    /// Network only: the learned network's file format.
-    #[arg(long, value_enum, default_value = "bif")]
-    pub format: NetworkFormat,
+    /// The learned model's file format: bif (the default for a network) or json (a network, or
+    /// a DBN, which is always written as bel's JSON).
+    #[arg(long, value_enum)]
+    pub format: Option<NetworkFormat>,
     /// Network only: added to every CPT cell's count (0: maximum likelihood; a > 0: the
     /// posterior mean under a symmetric Dirichlet prior of a).
     #[arg(long, default_value_t = 0.0)]
@@ -274,6 +275,7 @@ impl Decimated {
 }
 
 pub fn run_track(a: TrackArgs) -> CliResult<()> {
+    super::writable_dir(&a.out)?;
     if let Some(net) = hybrid::model(&a.model)? {
         return hybrid::track(&a, &net);
     }
@@ -609,8 +611,8 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
     if let Some(model) = network_data::network(&a.model)? {
         return network_data::learn(&a, model);
     }
-    if a.format != NetworkFormat::Bif {
-        return Err(CliError::Usage("--format chooses a network's file; a DBN is written as learned.json".into()));
+    if a.format == Some(NetworkFormat::Bif) {
+        return Err(CliError::Usage("--format bif: a DBN is written as bel's JSON, learned.json".into()));
     }
     super::writable_dir(&a.out)?;
     let structure = load_model(&a.model, a.model_seed)?;

@@ -51,8 +51,8 @@ pub struct FastSlamConfig {
     /// observation would have reduced; inflating R is the usual remedy ([`Self::for_version`]
     /// uses 1.2 for 1.0, measured on Victoria Park, and 1.0 for 2.0).
     pub measurement_inflation: f64,
-    /// The power on each scan's likelihood in the weights; `None` takes the data set's
-    /// ([`Setup::likelihood_power`]).
+    /// The power on each scan's likelihood in the weights; `None` is the default of
+    /// [`Self::power`].
     pub likelihood_power: Option<f64>,
     pub existence: Existence,
 }
@@ -78,23 +78,27 @@ impl Default for FastSlamConfig {
 impl FastSlamConfig {
     /// The defaults for `version`. FastSLAM 1.0 inflates the measurement noise by 1.2 and
     /// resamples below an ESS of 30%: on Victoria Park with 100 particles that gives 1.6-1.9 m
-    /// RMS against GPS over seeds 1-3, against 3.4-5.5 m with 2.0's settings. FastSLAM 1.0
-    /// keeps its weights untempered (a likelihood power of 1 on any data): its proposal is the
-    /// motion model, so its weights do all the work of holding the particles to the map. On
-    /// Victoria Park with 10 particles and the data set's power of 0.1 it lost the track (13.7 m
-    /// mean RMS over seeds 1-8, 2.37 m untempered); with 100 it gained little (2.11 against
-    /// 2.26 m).
+    /// RMS against GPS over seeds 1-3, against 3.4-5.5 m with 2.0's settings.
     pub fn for_version(version: Version) -> FastSlamConfig {
         match version {
-            Version::One => FastSlamConfig {
-                version,
-                measurement_inflation: 1.2,
-                resample_below: 0.3,
-                likelihood_power: Some(1.0),
-                ..FastSlamConfig::default()
-            },
+            Version::One => {
+                FastSlamConfig { version, measurement_inflation: 1.2, resample_below: 0.3, ..FastSlamConfig::default() }
+            }
             Version::Two => FastSlamConfig { version, ..FastSlamConfig::default() },
         }
+    }
+
+    /// The likelihood power in force on `setup`'s data: [`Self::likelihood_power`] when set;
+    /// else the data set's ([`Setup::likelihood_power`]) for FastSLAM 2.0, and 1 for FastSLAM
+    /// 1.0. FastSLAM 1.0's proposal is the motion model, so its weights do all the work of
+    /// holding the particles to the map: on Victoria Park with 10 particles and the data set's
+    /// power of 0.1 it lost the track (13.7 m mean RMS over seeds 1-8, 2.37 m untempered), and
+    /// with 100 it gained little (2.11 against 2.26 m).
+    pub fn power(&self, setup: &Setup) -> f64 {
+        self.likelihood_power.unwrap_or(match self.version {
+            Version::One => 1.0,
+            Version::Two => setup.likelihood_power,
+        })
     }
 }
 
@@ -139,7 +143,7 @@ impl FastSlam {
         if cfg.particles > u32::MAX as usize / 2 {
             return Err(invalid(format!("FastSLAM indexes particles in 31 bits: {} are too many", cfg.particles)));
         }
-        let power = cfg.likelihood_power.unwrap_or(setup.likelihood_power);
+        let power = cfg.power(&setup);
         if !(power > 0.0 && power <= 1.0) {
             return Err(invalid(format!("FastSLAM's likelihood power is a number in (0, 1], got {power}")));
         }
@@ -335,7 +339,7 @@ impl FastSlam {
     fn reweight(&mut self, dlogw: &[f32]) -> Result<()> {
         // The likelihood power tempers each scan's evidence (see `Setup::likelihood_power`);
         // 1 on data whose errors are independent as modelled.
-        let power = self.cfg.likelihood_power.unwrap_or(self.setup.likelihood_power) as f32;
+        let power = self.cfg.power(&self.setup) as f32;
         for (l, d) in self.logw.iter_mut().zip(dlogw) {
             *l += power * d;
         }
@@ -449,10 +453,7 @@ impl SlamFilter for FastSlam {
     }
 
     fn diagnostics(&self) -> Vec<(&'static str, f64)> {
-        vec![
-            ("fastslam_likelihood_power", self.cfg.likelihood_power.unwrap_or(self.setup.likelihood_power)),
-            ("fastslam_resamples", self.resamples as f64),
-        ]
+        vec![("fastslam_likelihood_power", self.cfg.power(&self.setup)), ("fastslam_resamples", self.resamples as f64)]
     }
 
     fn landmarks(&self) -> Vec<LandmarkEstimate> {

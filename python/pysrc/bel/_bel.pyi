@@ -117,7 +117,7 @@ def learn(
 def register(
     model: str, scan: str, *, samples: Optional[int] = None, backend: Optional[str] = None
 ) -> dict[str, Any]:
-    """Correlated-correspondence registration of a model mesh onto a scan (PLY, OBJ, OFF):
+    """Correlated-correspondence registration of a model mesh onto a scan (PLY, OBJ, OFF, STL):
     ``correspondence`` ``[model vertices]`` (-1 where the scan lacks one), ``deformed``
     ``[model vertices, 3]``, ``completed`` and ``completed_faces``, ``energy``,
     ``bp_iterations``."""
