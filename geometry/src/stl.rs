@@ -3,6 +3,7 @@
 //! vertex: geodesics, the Laplacian and the registration's adjacency need a connected mesh.
 //! Normals are recomputed from the corners; the file's own are read past.
 
+use std::borrow::Cow;
 use std::io::Cursor;
 use std::path::Path;
 
@@ -47,41 +48,36 @@ fn binary_count(bytes: &[u8]) -> Option<usize> {
     (bytes.len() as u64 == HEADER as u64 + TRIANGLE as u64 * count as u64).then_some(count)
 }
 
-pub fn parse(bytes: &[u8], file: &str) -> Result<TriMesh> {
-    let bad = |what: String| GeometryError::Invalid(format!("{file}: {what}"));
-    let ascii = bytes.starts_with(b"solid") && bytes.get(5).is_some_and(u8::is_ascii_whitespace);
-    // `stl_io` wants a name after "solid"; a nameless `solid` line (common) gets one.
-    let named;
-    let bytes = if ascii && !bytes.starts_with(b"solid ") && binary_count(bytes).is_none() {
-        named = [b"solid unnamed".as_slice(), &bytes[5..]].concat();
-        &named[..]
-    } else {
-        bytes
-    };
-    let mesh = match binary_count(bytes) {
-        // Many binary writers start their free-text header with "solid" too, which would send
-        // `stl_io` down its ASCII path: a file whose size is exactly its binary layout's is
-        // binary, and its header is blanked (the header carries no data).
-        Some(_) if ascii => {
-            let mut copy = bytes.to_vec();
-            copy[..5].fill(b' ');
-            stl_io::read_stl(&mut Cursor::new(copy))
-        }
-        Some(_) => stl_io::read_stl(&mut Cursor::new(bytes)),
-        None if ascii => stl_io::read_stl(&mut Cursor::new(bytes)),
-        None => {
-            return Err(bad(match bytes.get(80..HEADER) {
-                None => format!("{} bytes: too short for a binary STL header and not ASCII STL", bytes.len()),
-                Some(c) => format!(
-                    "{} bytes, but the binary header declares {} triangles ({} bytes), and the file does not start with \"solid \"",
-                    bytes.len(),
-                    u32::from_le_bytes(c.try_into().expect("4 bytes")),
-                    HEADER as u64 + TRIANGLE as u64 * u64::from(u32::from_le_bytes(c.try_into().expect("4 bytes")))
-                ),
-            }));
+/// Why `bytes` are neither STL encoding.
+fn neither(bytes: &[u8]) -> String {
+    match bytes.get(80..HEADER) {
+        None => format!("{} bytes: too short for a binary STL header and not ASCII STL", bytes.len()),
+        Some(c) => {
+            let count = u64::from(u32::from_le_bytes(c.try_into().expect("4 bytes")));
+            format!(
+                "{} bytes, but the binary header declares {count} triangles ({} bytes), and the file does not start with \"solid \"",
+                bytes.len(),
+                HEADER as u64 + TRIANGLE as u64 * count
+            )
         }
     }
-    .map_err(|e| bad(format!("not readable as STL: {e}")))?;
+}
+
+pub fn parse(bytes: &[u8], file: &str) -> Result<TriMesh> {
+    let bad = |what: String| GeometryError::Invalid(format!("{file}: {what}"));
+    let says_solid = bytes.starts_with(b"solid") && bytes.get(5).is_some_and(u8::is_ascii_whitespace);
+    // What `stl_io` is handed. A file whose size is exactly its binary layout's is binary; many
+    // binary writers start the free-text header with "solid" too, which would send `stl_io` down
+    // its ASCII path, so that word is blanked (the header carries no data). An ASCII file needs
+    // a name after "solid" for `stl_io`; a nameless `solid` line (common) gets one.
+    let input: Cow<[u8]> = match (binary_count(bytes).is_some(), says_solid) {
+        (true, false) => Cow::Borrowed(bytes),
+        (true, true) => Cow::Owned([b"     ".as_slice(), &bytes[5..]].concat()),
+        (false, true) if bytes.starts_with(b"solid ") => Cow::Borrowed(bytes),
+        (false, true) => Cow::Owned([b"solid unnamed".as_slice(), &bytes[5..]].concat()),
+        (false, false) => return Err(bad(neither(bytes))),
+    };
+    let mesh = stl_io::read_stl(&mut Cursor::new(&input[..])).map_err(|e| bad(format!("not readable as STL: {e}")))?;
     let vertices: Vec<Vec3> = mesh.vertices.iter().map(|v| Vec3::from_array(v.0)).collect();
     let faces = mesh
         .faces

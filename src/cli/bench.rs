@@ -372,9 +372,9 @@ pub fn python_peer(script: &str, args: &[String], package: &str) -> CliResult<se
     serde_json::from_slice(&out.stdout).map_err(|e| CliError::Failed(format!("{script}: unreadable output: {e}")))
 }
 
-/// Writes `doc` as `dir/stem.json` and `rows` as `dir/stem.csv`.
+/// Writes `doc` as `dir/stem.json` and `rows` as `dir/stem.csv`, in the `--out` folder that
+/// `bel bench` and `bel figure` made and checked before their work.
 pub fn write_outputs<R: Serialize>(dir: &Path, stem: &str, doc: &serde_json::Value, rows: &[R]) -> CliResult<()> {
-    super::writable_dir(dir)?;
     let out = dir.join(format!("{stem}.json"));
     std::fs::write(&out, serde_json::to_string_pretty(doc).expect("json")).map_err(io_error(&out))?;
     let csv_path = out.with_extension("csv");

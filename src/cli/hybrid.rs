@@ -41,7 +41,6 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     let method: Method = a.method.parse().map_err(|e: bel::BelError| CliError::Usage(e.detail()))?;
     let path = a.observations.as_ref().ok_or_else(|| CliError::Usage("bel track needs an observations CSV".into()))?;
     let seqs = sequences::read(net, path)?;
-    super::writable_dir(&a.out)?;
     // The particle filter and, on a GPU, the history filters batch their Kalman steps on the engine.
     let batched = matches!(method, Method::Rbpf { .. }) || hybrid_run::is_history(&method);
     let engine = if batched { a.engine.engine()? } else { bel::Engine::cpu() };

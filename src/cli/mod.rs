@@ -88,19 +88,20 @@ pub fn io_error(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> CliErr
     move |source| CliError::Io { path: path.display().to_string(), source }
 }
 
+/// Extensions of the files bel reads and writes: an `--out` ending in one names a file, not a
+/// folder.
+const FILE_EXTENSIONS: &[&str] = &[
+    "csv", "json", "bif", "png", "svg", "xml", "net", "uai", "ply", "obj", "off", "stl", "dot", "tum", "g2o", "gz",
+    "xdsl",
+];
+
 /// Creates `dir` and checks that a file can be written in it, so that a bad `--out` fails
 /// before the work rather than after it. `--out` is a folder in every command: a name with a
 /// file's extension (`cases.csv`, `learned.bif`, `bench.json`, the files some commands took
 /// before) is refused rather than made into a folder of that name.
 pub fn writable_dir(dir: &std::path::Path) -> CliResult<()> {
     let ext = dir.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    if let Some(ext) = ext.filter(|e| {
-        [
-            "csv", "json", "bif", "png", "svg", "xml", "net", "uai", "ply", "obj", "off", "stl", "dot", "tum", "g2o",
-            "gz", "xdsl",
-        ]
-        .contains(&e.as_str())
-    }) {
+    if let Some(ext) = ext.filter(|e| FILE_EXTENSIONS.contains(&e.as_str())) {
         return Err(CliError::Usage(format!(
             "--out {}: --out names a folder, and the command writes its files in it (a .{ext} name looks like a file)",
             dir.display()
