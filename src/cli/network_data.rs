@@ -184,7 +184,7 @@ fn read_cases(path: &Path, net: &BayesNet) -> CliResult<Vec<Vec<Option<usize>>>>
     for read in CaseReader::open(path, &names)? {
         let (_, case) = read?;
         let mut row = vec![None; net.variables.len()];
-        for (name, state) in &case.hard {
+        for (name, state) in &case.discrete {
             // The reader checked both names against the network.
             let v = net.variable_index(name).expect("a checked column");
             row[v] = net.variables[v].state_index(state);

@@ -3,7 +3,7 @@ use std::sync::atomic::AtomicU32;
 use bel_kernels::BEAM_PASS;
 use bel_kernels::beam_pass::{Beam, PassParams, PassSegment, WG, beam_pass_cpu};
 
-use crate::runtime::{BelError, Binding, Engine, Result, dispatch, invalid};
+use crate::runtime::{BelError, Engine, Result, invalid};
 
 impl Engine {
     /// The free-space pass of object-map EM (see `bel_kernels::beam_pass`): for every segment,
@@ -50,35 +50,16 @@ impl Engine {
             if beams.is_empty() || segments.is_empty() || counts == 0 {
                 return Ok(vec![0; counts]);
             }
-            let limit = gpu.max_binding_bytes();
-            let count_bytes = 4 * counts as u64;
+            let (count_bytes, limit) = (4 * counts as u64, gpu.max_binding_bytes());
             if count_bytes > limit {
                 return Err(BelError::TooLarge { what: "beam-pass counts".into(), needed: count_bytes, limit });
             }
-            let segs = gpu.upload(segments);
-            let bs = gpu.upload(beams);
-            let out = gpu.upload(&vec![0u32; counts]);
-            let mut enc = gpu.encoder();
-            let per = dispatch::items_per_window(limit, 32, dispatch::GRANULE);
-            for (s, e) in dispatch::windows(beams.len(), per, dispatch::GRANULE) {
-                let (s64, m) = (s as u64, (e - s) as u64);
-                let bindings = [
-                    Binding { index: 1, buffer: &bs, offset: 32 * s64, size: 32 * m },
-                    Binding::whole(2, &segs, 32 * segments.len() as u64),
-                    Binding::whole(3, &out, count_bytes),
-                ];
-                gpu.record(
-                    &mut enc,
-                    (&BEAM_PASS, "beam_pass"),
-                    0,
-                    &params(m as usize),
-                    &bindings,
-                    (m as u32).div_ceil(WG),
-                )?;
-            }
-            let mut read = gpu.submit_and_read::<u32>(enc, &[(&out, 0, count_bytes)])?;
-            gpu.recycle([segs, bs, out]);
-            Ok(read.remove(0))
+            let zeros = vec![0u32; counts];
+            gpu.items(&BEAM_PASS, "beam_pass", beams.len())
+                .per_item(1, beams, 1)
+                .shared(2, segments)
+                .accumulator(3, &zeros)
+                .run(|s, e| params(e - s), |_, m| (m as u32).div_ceil(WG))
         })
     }
 }

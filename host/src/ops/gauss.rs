@@ -1,7 +1,7 @@
 use bel_kernels::GAUSS_LOGPDF;
 use bel_kernels::gauss_logpdf::{GaussLogPdf, GaussParams, MAX_DIM, STATUS_NONFINITE, gauss_logpdf_cpu, packed_len};
 
-use crate::runtime::{BelError, Binding, Engine, Result, dispatch, invalid};
+use crate::runtime::{Engine, Result, invalid};
 
 /// Why an item's density could not be evaluated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -46,35 +46,14 @@ impl Engine {
             Ok(out)
         };
         self.run((), cpu, |gpu, ()| {
-            if n == 0 {
-                return Ok(Vec::new());
-            }
-            if n > u32::MAX as usize {
-                return Err(BelError::TooLarge {
-                    what: "Gaussian batch".into(),
-                    needed: n as u64,
-                    limit: u32::MAX.into(),
-                });
-            }
-            let r = gpu.upload(resid);
-            let c = gpu.upload(cov);
-            let out = gpu.storage(8 * n as u64);
-            let mut enc = gpu.encoder();
-            let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4 * tri.max(2), dispatch::GRANULE);
-            for (s, e) in dispatch::windows(n, per, dispatch::GRANULE) {
-                let m = (e - s) as u64;
-                let (s64, d, t) = (s as u64, dim as u64, tri as u64);
-                let params = GaussParams { count: m as u32, dim: dim as u32, pad0: 0, pad1: 0 };
-                let bindings = [
-                    Binding { index: 1, buffer: &r, offset: 4 * s64 * d, size: 4 * m * d },
-                    Binding { index: 2, buffer: &c, offset: 4 * s64 * t, size: 4 * m * t },
-                    Binding { index: 3, buffer: &out, offset: 8 * s64, size: 8 * m },
-                ];
-                gpu.record(&mut enc, (&GAUSS_LOGPDF, "gauss_logpdf"), 0, &params, &bindings, (m as u32).div_ceil(64))?;
-            }
-            let mut read = gpu.submit_and_read::<GaussLogPdf>(enc, &[(&out, 0, 8 * n as u64)])?;
-            gpu.recycle([r, c, out]);
-            Ok(read.remove(0))
+            gpu.items(&GAUSS_LOGPDF, "gauss_logpdf", n)
+                .per_item(1, resid, dim)
+                .per_item(2, cov, tri)
+                .output::<GaussLogPdf>(3, 1)
+                .run(
+                    |s, e| GaussParams { count: (e - s) as u32, dim: dim as u32, pad0: 0, pad1: 0 },
+                    |_, m| (m as u32).div_ceil(64),
+                )
         })
     }
 }

@@ -5,7 +5,7 @@ use bel_kernels::moments::{
 };
 
 use super::moments_batch::{SoftmaxBatch, TiltedBatch};
-use crate::runtime::{BelError, Binding, Engine, Result, dispatch, invalid};
+use crate::runtime::{BelError, Engine, Result, invalid};
 
 fn validate(batch: &SoftmaxBatch<'_>, points: &[f32], weights: &[f32]) -> Result<()> {
     let (d, k) = (batch.dim, batch.classes);
@@ -105,55 +105,29 @@ impl Engine {
             Ok(TiltedBatch::from_raw(batch.dim, &raw))
         };
         self.run((), cpu, |gpu, ()| {
-            if n == 0 {
-                return Ok(TiltedBatch { dim: batch.dim, ..TiltedBatch::default() });
-            }
-            let (d, tri) = (batch.dim as u64, packed_len(batch.dim) as u64);
-            let means = gpu.upload(batch.means);
-            let chols = gpu.upload(batch.chols);
-            let comps = gpu.upload(batch.components);
-            let fams = gpu.upload(batch.families);
-            let pts = gpu.upload(points);
-            let wts = gpu.upload(weights);
-            let stride = 4 * OUT_STRIDE as u64;
-            let out = gpu.storage(stride * n as u64);
             let lanes = lanes_per_component(weights.len());
-            let per_workgroup = (WG / lanes) as u64;
-            let mut enc = gpu.encoder();
-            let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4 * OUT_STRIDE, dispatch::GRANULE);
-            for (s, e) in dispatch::windows(n, per, dispatch::GRANULE) {
-                let (s, m) = (s as u64, (e - s) as u64);
-                let params = MomentsParams {
-                    count: m as u32,
-                    dim: batch.dim as u32,
-                    classes: batch.classes as u32,
-                    points: weights.len() as u32,
-                    lanes: lanes as u32,
-                    pad0: 0,
-                    pad1: 0,
-                    pad2: 0,
-                };
-                let bindings = [
-                    Binding { index: 1, buffer: &means, offset: 4 * s * d, size: 4 * m * d },
-                    Binding { index: 2, buffer: &chols, offset: 4 * s * tri, size: 4 * m * tri },
-                    Binding { index: 3, buffer: &comps, offset: 8 * s, size: 8 * m },
-                    Binding::whole(4, &fams, 4 * batch.families.len() as u64),
-                    Binding::whole(5, &pts, 4 * points.len() as u64),
-                    Binding::whole(6, &wts, 4 * weights.len() as u64),
-                    Binding { index: 7, buffer: &out, offset: stride * s, size: stride * m },
-                ];
-                gpu.record(
-                    &mut enc,
-                    (&MOMENTS, "softmax_moments"),
-                    0,
-                    &params,
-                    &bindings,
-                    m.div_ceil(per_workgroup) as u32,
-                )?;
-            }
-            let mut read = gpu.submit_and_read::<f32>(enc, &[(&out, 0, stride * n as u64)])?;
-            gpu.recycle([means, chols, comps, fams, pts, wts, out]);
-            Ok(TiltedBatch::from_raw(batch.dim, &read.remove(0)))
+            let per_workgroup = WG / lanes;
+            let params = |s: usize, e: usize| MomentsParams {
+                count: (e - s) as u32,
+                dim: batch.dim as u32,
+                classes: batch.classes as u32,
+                points: weights.len() as u32,
+                lanes: lanes as u32,
+                pad0: 0,
+                pad1: 0,
+                pad2: 0,
+            };
+            let raw: Vec<f32> = gpu
+                .items(&MOMENTS, "softmax_moments", n)
+                .per_item(1, batch.means, batch.dim)
+                .per_item(2, batch.chols, packed_len(batch.dim))
+                .per_item(3, batch.components, 1)
+                .shared(4, batch.families)
+                .shared(5, points)
+                .shared(6, weights)
+                .output::<f32>(7, OUT_STRIDE)
+                .run(params, |_, m| m.div_ceil(per_workgroup) as u32)?;
+            Ok(TiltedBatch::from_raw(batch.dim, &raw))
         })
     }
 }

@@ -1,7 +1,7 @@
 use bel_kernels::PART_COST;
 use bel_kernels::part_cost::{PartCostParams, Rigid, WG, part_cost_cpu};
 
-use crate::runtime::{Binding, Engine, Result, dispatch, invalid};
+use crate::runtime::{Engine, Result, invalid};
 
 impl Engine {
     /// The data term of articulated-model EM (see `bel_kernels::part_cost`): for every vertex
@@ -54,39 +54,18 @@ impl Engine {
             Ok(out)
         };
         self.run((), cpu, |gpu, ()| {
-            if n == 0 {
-                return Ok(Vec::new());
-            }
-            let limit = gpu.max_binding_bytes();
-            let tr = gpu.upload(transforms);
-            let (rest_b, poses_b) = (gpu.upload(rest), gpu.upload(poses));
-            let out = gpu.storage(4 * total as u64);
-            let mut enc = gpu.encoder();
-            let per_vertex = (16 * instances).max(4 * parts).max(16);
-            let per = dispatch::items_per_window(limit, per_vertex, dispatch::GRANULE);
-            for (s, e) in dispatch::windows(n, per, dispatch::GRANULE) {
-                let (s64, m) = (s as u64, (e - s) as u64);
-                let (i64_, k64) = (instances as u64, parts as u64);
-                let params =
-                    PartCostParams { vertices: m as u32, parts: parts as u32, instances: instances as u32, pad: 0 };
-                let bindings = [
-                    Binding { index: 1, buffer: &rest_b, offset: 16 * s64, size: 16 * m },
-                    Binding { index: 2, buffer: &poses_b, offset: 16 * i64_ * s64, size: 16 * i64_ * m },
-                    Binding::whole(3, &tr, 48 * transforms.len() as u64),
-                    Binding { index: 4, buffer: &out, offset: 4 * k64 * s64, size: 4 * k64 * m },
-                ];
-                gpu.record(
-                    &mut enc,
-                    (&PART_COST, "part_cost"),
-                    0,
-                    &params,
-                    &bindings,
-                    ((m * k64) as u32).div_ceil(WG),
-                )?;
-            }
-            let mut read = gpu.submit_and_read::<f32>(enc, &[(&out, 0, 4 * total as u64)])?;
-            gpu.recycle([tr, rest_b, poses_b, out]);
-            Ok(read.remove(0))
+            let params = |s: usize, e: usize| PartCostParams {
+                vertices: (e - s) as u32,
+                parts: parts as u32,
+                instances: instances as u32,
+                pad: 0,
+            };
+            gpu.items(&PART_COST, "part_cost", n)
+                .per_item(1, rest, 1)
+                .per_item(2, poses, instances)
+                .shared(3, transforms)
+                .output::<f32>(4, parts)
+                .run(params, |_, m| ((m * parts) as u32).div_ceil(WG))
         })
     }
 }

@@ -1,7 +1,7 @@
 use bel_kernels::rng::{Distribution, RngParams, fill_cpu};
 use bel_kernels::{RNG, philox};
 
-use crate::runtime::{Binding, Engine, Result, dispatch, invalid};
+use crate::runtime::{Engine, Result, invalid};
 
 /// Outputs per window granule: 256 Philox blocks, 4 KiB, keeps binding offsets aligned.
 const GRANULE: usize = 1024;
@@ -40,20 +40,10 @@ impl Engine {
             Ok(out)
         };
         self.run((), cpu, |gpu, ()| {
-            if n == 0 {
-                return Ok(Vec::new());
-            }
-            let out = gpu.storage(4 * n as u64);
-            let mut enc = gpu.encoder();
-            let per = dispatch::items_per_window(gpu.max_binding_bytes(), 4, GRANULE);
-            for (s, e) in dispatch::windows(n, per, GRANULE) {
-                let p = params(s, e);
-                let binding = Binding { index: 1, buffer: &out, offset: 4 * s as u64, size: 4 * (e - s) as u64 };
-                gpu.record(&mut enc, (&RNG, dist.entry_point()), 0, &p, &[binding], p.blocks.div_ceil(64))?;
-            }
-            let mut read = gpu.submit_and_read::<f32>(enc, &[(&out, 0, 4 * n as u64)])?;
-            gpu.recycle([out]);
-            Ok(read.remove(0))
+            gpu.items(&RNG, dist.entry_point(), n)
+                .granule(GRANULE)
+                .output::<f32>(1, 1)
+                .run(params, |p, _| p.blocks.div_ceil(64))
         })
     }
 }

@@ -1,7 +1,7 @@
 use bel_kernels::SEGMENT_ASSIGN;
 use bel_kernels::segment_assign::{AssignParams, Assignment, Cells, WG, segment_assign_cpu};
 
-use crate::runtime::{Binding, Engine, Result, dispatch, invalid};
+use crate::runtime::{Engine, Result, invalid};
 
 impl Engine {
     /// Object-map EM's E-step (see `bel_kernels::segment_assign`): for every point `(x, y, _, _)`
@@ -46,39 +46,13 @@ impl Engine {
             Ok(out)
         };
         self.run((), cpu, |gpu, ()| {
-            if n == 0 {
-                return Ok(Vec::new());
-            }
-            let limit = gpu.max_binding_bytes();
-            let seg_bytes = 16 * segments.len().max(1) as u64;
-            let segs = if segments.is_empty() { gpu.upload(&[[0.0f32; 4]]) } else { gpu.upload(segments) };
-            let pts = gpu.upload(&packed);
-            let starts = gpu.upload(&start);
-            let lists = if listed.is_empty() { gpu.upload(&[0u32]) } else { gpu.upload(&listed) };
-            let out = gpu.storage(16 * n as u64);
-            let mut enc = gpu.encoder();
-            let per = dispatch::items_per_window(limit, 16, dispatch::GRANULE);
-            for (s, e) in dispatch::windows(n, per, dispatch::GRANULE) {
-                let (s64, m) = (s as u64, (e - s) as u64);
-                let bindings = [
-                    Binding { index: 1, buffer: &pts, offset: 16 * s64, size: 16 * m },
-                    Binding::whole(2, &segs, seg_bytes),
-                    Binding { index: 3, buffer: &out, offset: 16 * s64, size: 16 * m },
-                    Binding::whole(4, &starts, 4 * start.len() as u64),
-                    Binding::whole(5, &lists, 4 * listed.len().max(1) as u64),
-                ];
-                gpu.record(
-                    &mut enc,
-                    (&SEGMENT_ASSIGN, "segment_assign"),
-                    0,
-                    &params(m as usize),
-                    &bindings,
-                    (m as u32).div_ceil(WG),
-                )?;
-            }
-            let mut read = gpu.submit_and_read::<Assignment>(enc, &[(&out, 0, 16 * n as u64)])?;
-            gpu.recycle([segs, pts, starts, lists, out]);
-            Ok(read.remove(0))
+            gpu.items(&SEGMENT_ASSIGN, "segment_assign", n)
+                .per_item(1, &packed, 1)
+                .shared(2, segments)
+                .output::<Assignment>(3, 1)
+                .shared(4, &start)
+                .shared(5, &listed)
+                .run(|s, e| params(e - s), |_, m| (m as u32).div_ceil(WG))
         })
     }
 }

@@ -324,8 +324,9 @@ impl Gpu {
         check_slots(kernel, entry, params_binding, storage)?;
         for b in storage {
             if b.size > self.max_binding_bytes {
+                let name = kernel.slot(b.index).map_or("", |s| s.name);
                 return Err(BelError::TooLarge {
-                    what: format!("{entry} binding {}", b.index),
+                    what: format!("{}::{entry} binding {} ({name})", kernel.name, b.index),
                     needed: b.size,
                     limit: self.max_binding_bytes,
                 });

@@ -5,6 +5,7 @@ mod backend;
 pub mod dispatch;
 mod error;
 mod gpu;
+mod item_map;
 pub mod limits;
 mod pool;
 

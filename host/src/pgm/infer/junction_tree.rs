@@ -204,17 +204,10 @@ impl JunctionTree {
     /// is the same as hard evidence.
     pub fn calibrate_soft(&self, hard: &[(&str, &str)], soft: &[(&str, Vec<f64>)]) -> Result<Calibrated> {
         let case = self.likelihoods(hard, soft)?;
-        self.propagate(&Engine::cpu(), std::slice::from_ref(&case))?.pop().flatten().ok_or_else(|| {
-            if soft.is_empty() {
-                impossible(hard)
-            } else {
-                let names: Vec<&str> = soft.iter().map(|(v, _)| *v).collect();
-                invalid(format!(
-                    "evidence {hard:?} with soft evidence on {} is impossible: P(evidence) = 0",
-                    names.join(", ")
-                ))
-            }
-        })
+        self.propagate(&Engine::cpu(), std::slice::from_ref(&case))?
+            .pop()
+            .flatten()
+            .ok_or_else(|| impossible_soft(hard, soft))
     }
 
     /// Evidence given by name as likelihoods, ready for [`JunctionTree::calibrate_batch`]:
@@ -359,6 +352,15 @@ impl JunctionTree {
 }
 
 /// Hard evidence on a variable with `card` states as a likelihood.
+/// The error of a case whose hard and soft evidence together have probability 0.
+pub(crate) fn impossible_soft(hard: &[(&str, &str)], soft: &[(&str, Vec<f64>)]) -> crate::runtime::BelError {
+    if soft.is_empty() {
+        return impossible(hard);
+    }
+    let names: Vec<&str> = soft.iter().map(|(v, _)| *v).collect();
+    invalid(format!("evidence {hard:?} with soft evidence on {} is impossible: P(evidence) = 0", names.join(", ")))
+}
+
 pub(crate) fn one_hot(card: usize, state: usize) -> Vec<f64> {
     (0..card).map(|t| if t == state { 1.0 } else { 0.0 }).collect()
 }

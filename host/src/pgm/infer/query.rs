@@ -12,7 +12,7 @@ use crate::pgm::infer::augmented::AugmentedPosterior;
 use crate::pgm::infer::augmented_junction_tree::AugmentedJunctionTree;
 use crate::pgm::infer::elimination::Posteriors;
 use crate::pgm::infer::enumerate::{Enumerated, Enumerator, Stop};
-use crate::pgm::infer::junction_tree::{Calibrated, JunctionTree};
+use crate::pgm::infer::junction_tree::{Calibrated, JunctionTree, impossible_soft};
 use crate::pgm::infer::likelihood_weighting::{Weighted, likelihood_weighting, likelihood_weighting_augmented};
 use crate::pgm::infer::strong_junction_tree::{ClgJunctionTree, ClgPosterior, Component};
 use crate::pgm::model::Model;
@@ -331,6 +331,50 @@ impl<'m> Query<'m> {
             },
         }
     }
+    /// Many cases' answers, each its own `Ok` or `Err` (an impossible case, a state the
+    /// network lacks) so that one bad case does not stop the rest. An exact query on a
+    /// Bayesian network propagates all of them as one batch on `engine` (the `table_ops`
+    /// kernel on a GPU, rayon over cases on the CPU); every other query answers them one by one.
+    pub fn answer_batch(&self, engine: &Engine, cases: &[ClgEvidence]) -> Result<Vec<Result<Answer>>> {
+        let Compiled::Discrete(jt) = &self.compiled else {
+            return Ok(cases.iter().map(|c| self.answer(engine, c)).collect());
+        };
+        let mut ready = Vec::with_capacity(cases.len());
+        let refused: Vec<Option<BelError>> = cases
+            .iter()
+            .map(|c| match no_continuous(c).and_then(|()| jt.likelihoods(&c.hard_refs(), &c.soft_refs())) {
+                Ok(l) => {
+                    ready.push(l);
+                    None
+                }
+                Err(e) => Some(e),
+            })
+            .collect();
+        let mut calibrated = jt.calibrate_batch(engine, &ready)?.into_iter();
+        Ok(refused
+            .into_iter()
+            .zip(cases)
+            .map(|(refused, c)| match refused {
+                Some(e) => Err(e),
+                None => calibrated
+                    .next()
+                    .flatten()
+                    .map(|cal| Answer::from_posterior(&cal, How::Exact))
+                    .ok_or_else(|| impossible_soft(&c.hard_refs(), &c.soft_refs())),
+            })
+            .collect())
+    }
+
+    /// Whether answers run anything on the engine: the discrete batches, likelihood
+    /// weighting's random numbers and the augmented networks' quadrature. A caller may hand
+    /// any other query a CPU engine rather than open a device for nothing.
+    pub fn uses_engine(&self) -> bool {
+        match &self.compiled {
+            Compiled::Discrete(_) | Compiled::Augmented(..) => true,
+            Compiled::Clg(_) => matches!(self.method, Method::LikelihoodWeighting(_)),
+            Compiled::Markov(..) => false,
+        }
+    }
 }
 
 fn no_continuous(evidence: &ClgEvidence) -> Result<()> {
@@ -440,5 +484,40 @@ mod tests {
         assert!(Query::new(&model, Method::Enumerate(3), Options::default()).is_err());
         assert_eq!("lw:50".parse::<Method>().unwrap(), Method::LikelihoodWeighting(50));
         assert!("lw:0".parse::<Method>().is_err() && "magic".parse::<Method>().is_err());
+    }
+
+    #[test]
+    fn a_batch_answers_each_case_as_one_answer_would_and_keeps_going_past_bad_ones() {
+        let model = read_model(&data("asia.bif")).unwrap();
+        let engine = Engine::cpu();
+        let query = Query::new(&model, Method::Exact, Options::default()).unwrap();
+        let cases = [
+            evidence(&[("xray", "yes"), ("smoke", "yes")], &[]),
+            // tub=yes forces either=yes: impossible.
+            evidence(&[("tub", "yes"), ("either", "no")], &[]),
+            evidence(&[("dysp", "maybe")], &[]),
+            evidence(&[], &[("x", 1.0)]),
+            ClgEvidence { soft: vec![("smoke".into(), vec![0.2, 0.8])], ..ClgEvidence::default() },
+        ];
+        let batch = query.answer_batch(&engine, &cases).unwrap();
+        assert_eq!(batch.len(), cases.len());
+        for (got, case) in batch.iter().zip(&cases) {
+            match (got, query.answer(&engine, case)) {
+                (Ok(b), Ok(one)) => {
+                    assert!(close(&b.marginals, &one.marginals, 1e-12));
+                    assert!((b.log_prob_evidence - one.log_prob_evidence).abs() < 1e-12);
+                }
+                (Err(b), Err(one)) => assert_eq!(b.to_string(), one.to_string()),
+                (b, one) => panic!("batch {b:?} against one case {one:?}"),
+            }
+        }
+        assert!(batch[1].as_ref().unwrap_err().to_string().contains("impossible"));
+        assert!(batch[2].as_ref().unwrap_err().to_string().contains("maybe"));
+        assert!(batch[0].is_ok() && batch[4].is_ok());
+        // Only the queries that run something on the engine ask for one.
+        assert!(query.uses_engine());
+        let clg = read_model(&data("clg/incinerator.json")).unwrap();
+        assert!(!Query::new(&clg, Method::Exact, Options::default()).unwrap().uses_engine());
+        assert!(Query::new(&clg, Method::LikelihoodWeighting(10), Options::default()).unwrap().uses_engine());
     }
 }

@@ -2,7 +2,8 @@
 //! Python module returns. `log_prob_evidence`; `marginals` as `{variable: {state: p}}` for the
 //! discrete variables; for a CLG or augmented network `continuous` as `{name: {mean,
 //! variance}}` (an augmented network's nonlinear nodes included) and an augmented network's
-//! `softmax` nodes as marginals; and what an approximate method adds ([`how`]).
+//! `softmax` nodes as marginals; and what an approximate method adds ([`how`]). [`csv`] is the
+//! same answer as `variable,state,probability` rows.
 
 use serde_json::{Map, Value, json};
 
@@ -88,4 +89,29 @@ pub fn answer(model: &Model, method: Method, answer: &Answer) -> Map<String, Val
     };
     m.extend(how(&answer.how, method));
     m
+}
+
+/// A JSON number as Rust prints the f64 (`0`, not `0.0`), as the CSV always had it.
+fn number(v: &Value) -> String {
+    v.as_f64().map_or_else(|| v.to_string(), |x| x.to_string())
+}
+
+/// The CSV form of an answer's JSON ([`answer`]): a `variable,state,probability` row per state of every
+/// discrete and softmax node, and `name,mean,x` and `name,variance,y` rows per continuous and
+/// nonlinear one. Made from the JSON so that the two formats always name the same nodes.
+pub fn csv(m: &Map<String, Value>) -> String {
+    let mut out = String::from("variable,state,probability\n");
+    for key in ["marginals", "softmax"] {
+        for (var, states) in m.get(key).and_then(Value::as_object).into_iter().flatten() {
+            for (s, p) in states.as_object().into_iter().flatten() {
+                out.push_str(&format!("{var},{s},{}\n", number(p)));
+            }
+        }
+    }
+    for (var, moments) in m.get("continuous").and_then(Value::as_object).into_iter().flatten() {
+        for key in ["mean", "variance"] {
+            out.push_str(&format!("{var},{key},{}\n", number(&moments[key])));
+        }
+    }
+    out
 }

@@ -1,39 +1,14 @@
-//! Evidence cases by name, the form `bel infer` and the batch APIs take them in: `NAME=VALUE`
-//! pairs sorted against a network's [`Vocabulary`] into discrete states (by name or index),
+//! Evidence cases by name ([`ClgEvidence`]), the form `bel infer` and the batch APIs take them
+//! in: `NAME=VALUE` pairs sorted against a network's [`Vocabulary`] into discrete states (by name or index),
 //! soft evidence and continuous values, and the evidence CSV (`--evidence-file`, RFC 4180 through
 //! the `csv` crate) read one case at a time so that memory stays flat however many there are.
 
 use std::io::Read;
 use std::path::Path;
 
-use crate::pgm::AugmentedClg;
-use crate::pgm::{BayesNet, ClgNet};
+use crate::pgm::model::Model;
+use crate::pgm::{AugmentedClg, BayesNet, ClgEvidence, ClgNet};
 use crate::runtime::{Result, invalid};
-
-/// One evidence case by name.
-#[derive(Clone, Debug, Default)]
-pub struct Case {
-    pub hard: Vec<(String, String)>,
-    pub soft: Vec<(String, Vec<f64>)>,
-    pub continuous: Vec<(String, f64)>,
-}
-
-impl Case {
-    pub fn hard_refs(&self) -> Vec<(&str, &str)> {
-        self.hard.iter().map(|(v, s)| (v.as_str(), s.as_str())).collect()
-    }
-
-    pub fn soft_refs(&self) -> Vec<(&str, Vec<f64>)> {
-        self.soft.iter().map(|(v, l)| (v.as_str(), l.clone())).collect()
-    }
-
-    /// Adds `other`'s evidence to this case's (a file's case on top of the command line's).
-    pub fn extend(&mut self, other: &Case) {
-        self.hard.extend(other.hard.iter().cloned());
-        self.soft.extend(other.soft.iter().cloned());
-        self.continuous.extend(other.continuous.iter().cloned());
-    }
-}
 
 /// What evidence may name: each discrete variable (softmax nodes included) with its states,
 /// and the continuous variables (nonlinear nodes included).
@@ -61,6 +36,17 @@ impl Vocabulary {
         v
     }
 
+    /// The names evidence on `model` may use; a Markov network's variables and states are
+    /// its indices.
+    pub fn of_model(model: &Model) -> Vocabulary {
+        match model {
+            Model::Discrete(net) => Vocabulary::of_discrete(net),
+            Model::Markov(net) => Vocabulary::of_discrete(&net.index_names()),
+            Model::Clg(net) => Vocabulary::of_clg(net),
+            Model::Augmented(net) => Vocabulary::of_augmented(net),
+        }
+    }
+
     pub fn states(&self, name: &str) -> Option<&[String]> {
         self.discrete.iter().find(|(n, _)| n == name).map(|(_, s)| s.as_slice())
     }
@@ -84,8 +70,8 @@ impl Vocabulary {
     }
 
     /// Sorts `NAME=VALUE` pairs into discrete states and continuous values.
-    pub fn case(&self, items: Vec<(String, String)>) -> Result<Case> {
-        let mut case = Case::default();
+    pub fn case(&self, items: Vec<(String, String)>) -> Result<ClgEvidence> {
+        let mut case = ClgEvidence::default();
         for (name, value) in items {
             if self.is_continuous(&name) {
                 let x = value.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
@@ -94,11 +80,48 @@ impl Vocabulary {
                 case.continuous.push((name, x));
             } else {
                 let state = self.state_name(&name, &value);
-                case.hard.push((name, state));
+                case.discrete.push((name, state));
             }
         }
         Ok(case)
     }
+
+    /// The case of a command line: hard evidence as `NAME=VALUE` pairs separated by commas
+    /// (`A=a,B=1.3`) and soft evidence as one weight per state (`A=0.2:0.8,B=1:0:0`).
+    pub fn parse(&self, hard: Option<&str>, soft: Option<&str>) -> Result<ClgEvidence> {
+        let mut case = match hard {
+            Some(spec) => self.case(pairs(spec)?)?,
+            None => ClgEvidence::default(),
+        };
+        if let Some(spec) = soft {
+            case.soft = pairs(spec)?
+                .into_iter()
+                .map(|(name, weights)| {
+                    let w = weights.split(':').map(|x| x.trim().parse::<f64>()).collect::<std::result::Result<_, _>>();
+                    w.map(|w| (name.clone(), w)).map_err(|_| {
+                        invalid(format!(
+                            "soft evidence {name}={weights}: expected weights separated by ':', e.g. 0.2:0.8"
+                        ))
+                    })
+                })
+                .collect::<Result<_>>()?;
+        }
+        Ok(case)
+    }
+}
+
+/// `NAME=VALUE` items separated by commas, trimmed; empty items are skipped.
+pub fn pairs(spec: &str) -> Result<Vec<(String, String)>> {
+    spec.split(',')
+        .map(str::trim)
+        .filter(|item| !item.is_empty())
+        .map(|item| match item.split_once('=') {
+            Some((name, value)) if !name.trim().is_empty() && !value.trim().is_empty() => {
+                Ok((name.trim().to_string(), value.trim().to_string()))
+            }
+            _ => Err(invalid(format!("expected NAME=VALUE, got {item:?}"))),
+        })
+        .collect()
 }
 
 /// The cases of a CSV file (RFC 4180, through the `csv` crate), each with its line number,
@@ -143,7 +166,7 @@ impl<'a, R: Read> CaseReader<'a, R> {
 }
 
 impl<R: Read> Iterator for CaseReader<'_, R> {
-    type Item = Result<(u64, Case)>;
+    type Item = Result<(u64, ClgEvidence)>;
 
     fn next(&mut self) -> Option<Self::Item> {
         let record = self.records.next()?;
@@ -167,7 +190,7 @@ impl<R: Read> Iterator for CaseReader<'_, R> {
                 .map(|(n, v)| (n.clone(), v.to_string()))
                 .collect();
             let case = self.names.case(items).map_err(|e| invalid(format!("{}:{line}: {}", self.file, e.detail())))?;
-            for (name, state) in &case.hard {
+            for (name, state) in &case.discrete {
                 let states = self.names.states(name).unwrap_or_default();
                 if !states.contains(state) {
                     return Err(invalid(format!(
