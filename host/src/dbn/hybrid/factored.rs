@@ -10,11 +10,23 @@
 //! to `K` as the unfactored filter reduces. `K` per subsystem represents up to `K^S` joint
 //! hypotheses; the product a step expands is capped at [`PRODUCT_CAP`]. The subsystems are
 //! given by the user, or found from the 2TBN's structure ([`subsystems_from_structure`]).
+//!
+//! With a lag ([`FactoredFilter::with_lag`]) each subsystem's reduction is decided by weights
+//! smoothed over the later evidence, as [`super::smooth`] does for the unfactored filter: the
+//! reduction of step `t - L` waits until step `t`, and each projected hypothesis of a
+//! subsystem is ranked by its weight times the likelihood of the window's evidence under its
+//! descendants in a factored forward run over the window (each subsystem bounded to as many
+//! hypotheses as its projection had). A projected hypothesis has one parent in its subsystem,
+//! so its descendants are well defined through later projections.
+
+use std::collections::VecDeque;
 
 use super::HybridTracker;
 use std::collections::HashMap;
 
-use super::hypothesis::{self, Expansion, Hypothesis, Reduction, check_gaussians, expand, moment_match, reduce};
+use super::hypothesis::{
+    self, Expansion, Hypothesis, Reduction, check_gaussians, check_slice, expand, moment_match, prune, reduce,
+};
 use super::model::{HybridDbn, HybridSlice};
 use crate::runtime::{BelError, Result, invalid};
 
@@ -95,10 +107,19 @@ pub struct FactoredFilter<'n> {
     /// The subsystem of each discrete variable and of each continuous one.
     discrete_of: Vec<usize>,
     continuous_of: Vec<usize>,
-    /// Each subsystem's hypotheses, full-length with the other subsystems' entries 0.
+    /// Each subsystem's hypotheses, full-length with the other subsystems' entries 0: the
+    /// belief now.
     parts: Vec<Vec<Hypothesis>>,
     log_likelihood: f64,
     steps: usize,
+    /// Steps of later evidence each reduction waits for (0: reduce at once).
+    lag: usize,
+    /// With a lag: the reduced belief at the last step whose reductions are decided, its step
+    /// count and log-likelihood, and the evidence after it (at most `lag` slices).
+    committed: Vec<Vec<Hypothesis>>,
+    committed_steps: usize,
+    committed_log_likelihood: f64,
+    window: VecDeque<HybridSlice>,
 }
 
 impl<'n> FactoredFilter<'n> {
@@ -145,7 +166,20 @@ impl<'n> FactoredFilter<'n> {
             parts: vec![Vec::new(); subsystems.len()],
             log_likelihood: 0.0,
             steps: 0,
+            lag: 0,
+            committed: vec![Vec::new(); subsystems.len()],
+            committed_steps: 0,
+            committed_log_likelihood: 0.0,
+            window: VecDeque::new(),
         })
+    }
+
+    /// Decides each reduction with `lag` steps of later evidence (weight smoothing); 0 is the
+    /// plain factored filter. Set before the first step.
+    pub fn with_lag(mut self, lag: usize) -> Self {
+        self.lag = lag;
+        self.window = VecDeque::with_capacity(lag + 1);
+        self
     }
 
     /// Expands each joint hypothesis into at most `m` successors ([`Expansion`]); errors on 0.
@@ -162,8 +196,8 @@ impl<'n> FactoredFilter<'n> {
     /// Every combination of one hypothesis per subsystem, as a joint hypothesis with a
     /// block-diagonal Gaussian whose `root` is its combination's index, and each combination's
     /// pick (the subsystems' hypotheses it took).
-    fn product(&self) -> Result<(Vec<Hypothesis>, Vec<Vec<usize>>)> {
-        let sizes: Vec<usize> = self.parts.iter().map(Vec::len).collect();
+    fn product(&self, parts: &[Vec<Hypothesis>]) -> Result<(Vec<Hypothesis>, Vec<Vec<usize>>)> {
+        let sizes: Vec<usize> = parts.iter().map(Vec::len).collect();
         let total = sizes.iter().try_fold(1usize, |a, &b| a.checked_mul(b)).unwrap_or(usize::MAX);
         if total > PRODUCT_CAP {
             return Err(BelError::TooLarge {
@@ -178,7 +212,7 @@ impl<'n> FactoredFilter<'n> {
         let mut picks = Vec::with_capacity(total);
         let mut pick = vec![0usize; sizes.len()];
         for index in 0..total {
-            let part = |s: usize| &self.parts[s][pick[s]];
+            let part = |s: usize| &parts[s][pick[s]];
             let states = self.discrete_of.iter().enumerate().map(|(v, &s)| part(s).states[v]).collect();
             let mean = self.continuous_of.iter().enumerate().map(|(c, &s)| part(s).mean[c]).collect();
             let cov = (0..nc * nc)
@@ -203,9 +237,16 @@ impl<'n> FactoredFilter<'n> {
         Ok((out, picks))
     }
 
-    /// Subsystem `s`'s projection of the successors `next` of the combinations `picks`: each
-    /// restricted to `s`, and those with one assignment of `s` and one parent in `s` merged.
-    fn project(&self, next: &[Hypothesis], picks: &[Vec<usize>], s: usize) -> Vec<Hypothesis> {
+    /// Subsystem `s`'s projection of the successors `next` of the combinations `picks` of
+    /// `parts`: each restricted to `s`, and those with one assignment of `s` and one parent in
+    /// `s` merged; each keeps its parent's `root`.
+    fn project(
+        &self,
+        next: &[Hypothesis],
+        picks: &[Vec<usize>],
+        parts: &[Vec<Hypothesis>],
+        s: usize,
+    ) -> Vec<Hypothesis> {
         let nc = self.net.continuous.len();
         let mut groups: HashMap<(Vec<usize>, usize), Vec<usize>> = HashMap::new();
         let mut order = Vec::new();
@@ -224,11 +265,14 @@ impl<'n> FactoredFilter<'n> {
             .map(|key| {
                 let members = &groups[&key];
                 let top = members.iter().map(|&i| next[i].log_weight).fold(f64::NEG_INFINITY, f64::max);
-                let parts: Vec<(f64, &Hypothesis)> =
+                let weighted: Vec<(f64, &Hypothesis)> =
                     members.iter().map(|&i| ((next[i].log_weight - top).exp(), &next[i])).collect();
-                let (w, mean, cov) = moment_match(&parts, nc);
+                let (w, mean, cov) = moment_match(&weighted, nc);
                 let log_weight = top + w.ln();
-                self.restrict(&Hypothesis { states: key.0, log_weight, rank: log_weight, root: 0, mean, cov }, s)
+                let root = parts[s].get(key.1).map_or(0, |p| p.root);
+                let h =
+                    self.restrict(&Hypothesis { states: key.0, log_weight, rank: log_weight, root: 0, mean, cov }, s);
+                Hypothesis { root, ..h }
             })
             .collect()
     }
@@ -246,21 +290,96 @@ impl<'n> FactoredFilter<'n> {
             cov: (0..nc * nc).map(|ij| if own(ij / nc) && own(ij % nc) { h.cov[ij] } else { 0.0 }).collect(),
         }
     }
+
+    /// One step from the belief `parts` after `steps` steps: each subsystem's projection of
+    /// the successors, not yet reduced, and the log of their total weight.
+    fn advance(
+        &self,
+        parts: &[Vec<Hypothesis>],
+        steps: usize,
+        evidence: &HybridSlice,
+    ) -> Result<(Vec<Vec<Hypothesis>>, f64)> {
+        let (joint, picks) = if steps == 0 { (Vec::new(), Vec::new()) } else { self.product(parts)? };
+        let (next, log_total) = expand(self.net, &joint, steps, evidence, self.how)?;
+        Ok(((0..parts.len()).map(|s| self.project(&next, &picks, parts, s)).collect(), log_total))
+    }
+
+    /// [`FactoredFilter::advance`] with every subsystem reduced.
+    fn reduced(
+        &self,
+        parts: &[Vec<Hypothesis>],
+        steps: usize,
+        evidence: &HybridSlice,
+    ) -> Result<(Vec<Vec<Hypothesis>>, f64)> {
+        let (mut next, log_total) = self.advance(parts, steps, evidence)?;
+        let nc = self.net.continuous.len();
+        next.iter_mut().for_each(|part| reduce(part, self.reduction, nc));
+        Ok((next, log_total))
+    }
+
+    /// Decides the oldest window step's reductions with the window's later evidence.
+    fn commit(&mut self) -> Result<()> {
+        let Some(evidence) = self.window.pop_front() else { return Ok(()) };
+        let (mut projected, log_total) = self.advance(&self.committed, self.committed_steps, &evidence)?;
+        if !self.window.is_empty() {
+            for part in &mut projected {
+                part.iter_mut().enumerate().for_each(|(i, h)| h.root = i);
+            }
+            let mut ahead = projected.clone();
+            for (i, slice) in self.window.iter().enumerate() {
+                let (mut next, _) = self.advance(&ahead, self.committed_steps + 1 + i, slice)?;
+                for (part, own) in next.iter_mut().zip(&projected) {
+                    prune(part, own.len());
+                }
+                ahead = next;
+            }
+            for (part, later) in projected.iter_mut().zip(&ahead) {
+                let mut smoothed = vec![f64::NEG_INFINITY; part.len()];
+                for h in later {
+                    let s = &mut smoothed[h.root];
+                    let (hi, lo) = (s.max(h.log_weight), s.min(h.log_weight));
+                    *s = if lo == f64::NEG_INFINITY { hi } else { hi + (lo - hi).exp().ln_1p() };
+                }
+                for (h, s) in part.iter_mut().zip(smoothed) {
+                    h.rank = s;
+                }
+            }
+        }
+        let nc = self.net.continuous.len();
+        projected.iter_mut().for_each(|part| reduce(part, self.reduction, nc));
+        self.committed = projected;
+        self.committed_steps += 1;
+        self.committed_log_likelihood += log_total;
+        Ok(())
+    }
 }
 
 impl HybridTracker for FactoredFilter<'_> {
     fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
-        let (joint, picks) = if self.steps == 0 { (Vec::new(), Vec::new()) } else { self.product()? };
-        let (next, log_total) = expand(self.net, &joint, self.steps, evidence, self.how)?;
-        let nc = self.net.continuous.len();
-        for s in 0..self.parts.len() {
-            let mut part = self.project(&next, &picks, s);
-            reduce(&mut part, self.reduction, nc);
-            self.parts[s] = part;
+        if self.lag == 0 {
+            let (parts, log_total) = self.reduced(&self.parts, self.steps, evidence)?;
+            self.parts = parts;
+            self.log_likelihood += log_total;
+            self.steps += 1;
+            return Ok(log_total);
         }
-        self.log_likelihood += log_total;
+        check_slice(self.net, evidence)?;
+        self.window.push_back(evidence.clone());
+        if self.window.len() > self.lag {
+            self.commit()?;
+        }
+        let mut belief = self.committed.clone();
+        let mut log_likelihood = self.committed_log_likelihood;
+        for (i, slice) in self.window.iter().enumerate() {
+            let (next, log_total) = self.reduced(&belief, self.committed_steps + i, slice)?;
+            belief = next;
+            log_likelihood += log_total;
+        }
+        let increment = log_likelihood - self.log_likelihood;
+        self.parts = belief;
+        self.log_likelihood = log_likelihood;
         self.steps += 1;
-        Ok(log_total)
+        Ok(increment)
     }
 
     fn hypotheses(&self) -> usize {
@@ -373,5 +492,57 @@ mod tests {
         assert!(err(&[names(&["Pump", "Pump"])]).contains("Pump is in two subsystems"));
         assert!(err(&[names(&["Pmp"])]).contains("\"Pmp\" is not a variable"));
         assert!(err(&split[..1]).contains("Leak is in no subsystem"));
+    }
+
+    /// One subsystem with a lag is the smoothed unfactored filter.
+    #[test]
+    fn one_subsystem_with_a_lag_is_the_smoothed_filter() {
+        let net = two_tanks();
+        let all = names(&["Pump", "Valve", "Leak", "Bias1", "Stuck2", "Level1", "Level2", "Sensor1", "Sensor2"]);
+        for reduction in [Reduction::Prune(3), Reduction::Collapse(4)] {
+            let mut smoothed = crate::dbn::hybrid::SmoothedFilter::new(&net, reduction, 2).unwrap();
+            let mut factored = FactoredFilter::new(&net, reduction, std::slice::from_ref(&all)).unwrap().with_lag(2);
+            for slice in &leaking() {
+                assert!((smoothed.step(slice).unwrap() - factored.step(slice).unwrap()).abs() < 1e-9);
+                let (a, b) = (smoothed.discrete_marginals(), factored.discrete_marginals());
+                for (x, y) in a.iter().flatten().zip(b.iter().flatten()) {
+                    assert!((x - y).abs() < 1e-12, "{a:?} {b:?}");
+                }
+                let ((ma, va), (mb, vb)) = (smoothed.continuous_moments(), factored.continuous_moments());
+                for (x, y) in ma.iter().chain(&va).zip(mb.iter().chain(&vb)) {
+                    assert!((x - y).abs() < 1e-9 * (1.0 + x.abs()), "{x} {y}");
+                }
+            }
+        }
+    }
+
+    /// The delayed-evidence case (see `smooth`'s test) with the sensor in a subsystem of its
+    /// own: at the step the fault's signature shows, the factored filter pruned to 2 hypotheses
+    /// per subsystem has dropped the onset (P(fault) at most 0.1), and with a lag of the delay it
+    /// kept it (at least 0.9).
+    #[test]
+    fn a_lag_keeps_a_delayed_fault_in_the_factored_filter() {
+        let (delay, onset) = (3, 6);
+        let net = crate::dbn::builders::delayed_fault(delay);
+        let sensor = net.continuous_index("Sensor").unwrap();
+        let nc = net.continuous.len();
+        let slices: Vec<HybridSlice> = (0..=onset + delay)
+            .map(|t| {
+                let mut continuous = vec![None; nc];
+                continuous[sensor] = Some(if t >= onset + delay { 1.0 } else { 0.0 });
+                HybridSlice { discrete: vec![None], continuous }
+            })
+            .collect();
+        let split = [names(&["Fault", "Stage0", "Stage1", "Stage2", "Stage3"]), names(&["Sensor"])];
+        let fault_at_end = |lag: usize| {
+            let mut f = FactoredFilter::new(&net, Reduction::Prune(2), &split).unwrap().with_lag(lag);
+            for s in &slices {
+                f.step(s).unwrap();
+            }
+            f.discrete_marginals()[0][1]
+        };
+        let (plain, smoothed) = (fault_at_end(0), fault_at_end(delay));
+        assert!(plain <= 0.1, "without a lag {plain}");
+        assert!(smoothed >= 0.9, "with a lag of {delay}: {smoothed}");
     }
 }

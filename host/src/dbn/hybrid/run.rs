@@ -53,7 +53,7 @@ impl FromStr for Method {
 
     /// `exact`, `prune:K`, `collapse:K` or `hybrid:K` (the same: Lerner's tracker), each
     /// with optional `:lag=L`, `:succ=M` and `:decompose=A+B/C+D` (subsystems of variable
-    /// names, or `auto` to find them from the structure; not with a lag); `gpb2`, `imm`,
+    /// names, or `auto` to find them from the structure); `gpb2`, `imm`,
     /// `rbpf:N`.
     fn from_str(text: &str) -> Result<Method> {
         let bad = || {
@@ -83,11 +83,7 @@ impl FromStr for Method {
                         _ => return Err(bad()),
                     }
                 }
-                let lag = lag.unwrap_or(0);
-                if lag > 0 && subsystems.is_some() {
-                    return Err(invalid(format!("{text}: weight smoothing and decomposition do not combine yet")));
-                }
-                Ok(Method::Bounded { reduction, lag, successors, subsystems })
+                Ok(Method::Bounded { reduction, lag: lag.unwrap_or(0), successors, subsystems })
             }
             _ => Err(bad()),
         }
@@ -136,7 +132,7 @@ pub fn tracker<'n>(
         Method::Exact | Method::Gpb2 | Method::Bounded { lag: 0, subsystems: None, .. } => {
             Box::new(history_filter(net, method)?)
         }
-        Method::Bounded { reduction, successors, subsystems: Some(ref parts), .. } => {
+        Method::Bounded { reduction, lag, successors, subsystems: Some(ref parts) } => {
             let found;
             let parts = if *parts == [vec![AUTO.to_string()]] {
                 found = subsystems_from_structure(net);
@@ -144,7 +140,7 @@ pub fn tracker<'n>(
             } else {
                 parts
             };
-            let f = FactoredFilter::new(net, reduction, parts)?;
+            let f = FactoredFilter::new(net, reduction, parts)?.with_lag(lag);
             Box::new(match successors {
                 Some(m) => f.with_successors(m)?,
                 None => f,
@@ -431,6 +427,7 @@ mod tests {
             "hybrid:5:succ=2",
             "hybrid:5:lag=1:succ=3",
             "hybrid:4:decompose=A+B/C",
+            "hybrid:3:lag=2:decompose=auto",
         ]
         .into_iter()
         .chain(["gpb2", "imm", "rbpf:100"])
@@ -448,7 +445,6 @@ mod tests {
             "hybrid:3:lag=x",
             "hybrid:3:succ=0",
             "hybrid:3:lag=1:lag=2",
-            "hybrid:3:lag=1:decompose=A/B",
             "hybrid:3:decompose=",
             "rbpf:-1",
         ]
