@@ -132,10 +132,13 @@ fn bytes(relatives: &[&str]) -> Vec<Vec<u8>> {
 }
 
 #[test]
-fn bif_xmlbif_hugin_and_uai_readers_survive_mutations() {
+fn bif_dsc_xmlbif_hugin_and_uai_readers_survive_mutations() {
     use bel::pgm::io::{bif, hugin, uai, xmlbif};
     survive("bif", &bytes(&["data/bayesian-networks/asia.bif", "data/bayesian-networks/child.bif"]), 300, |b| {
         let _ = bif::parse(&lossy(b), "m.bif");
+    });
+    survive("dsc", &bytes(&["data/bayesian-networks/dsc/survey.dsc"]), 300, |b| {
+        let _ = bel::pgm::io::dsc::parse(&lossy(b), "m.dsc");
     });
     survive("xmlbif", &bytes(&["data/bayesian-networks/xmlbif/dog.bifxml"]), 300, |b| {
         let _ = xmlbif::parse(&lossy(b), "m.xml");

@@ -153,7 +153,7 @@ pub enum Command {
     Learn(track::LearnArgs),
     /// Reproduce a figure of the research report (enumeration: Lerner & Parr's Figure 2)
     Figure(figure::FigureArgs),
-    /// Convert a network between formats by extension: reads BIF, XMLBIF, XDSL, Hugin .net, UAI and bel's JSON; writes all but XDSL
+    /// Convert a network between formats by extension: reads BIF, XMLBIF, XDSL, DSC, Hugin .net, UAI and bel's JSON; writes all but XDSL
     Convert(convert::ConvertArgs),
     /// Print a shell completion script (e.g. `bel completions bash > ~/.local/share/bash-completion/completions/bel`)
     Completions {

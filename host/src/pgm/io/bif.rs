@@ -106,29 +106,31 @@ pub fn write(net: &BayesNet) -> Result<String> {
 
 const LEXICON: Lexicon = Lexicon { delimiters: "{}()[],;|", line_comment: "//", block_comment: Some(("/*", "*/")) };
 
-struct RawVariable<'a> {
-    name: Token<'a>,
-    states: Vec<Token<'a>>,
+pub(super) struct RawVariable<'a> {
+    pub name: Token<'a>,
+    pub states: Vec<Token<'a>>,
 }
 
 /// One `table ...;` (`states` is `None`) or `(s1, s2) ...;` line of a probability block.
-struct RawEntry<'a> {
-    line: usize,
-    states: Option<Vec<Token<'a>>>,
-    values: Vec<f64>,
+pub(super) struct RawEntry<'a> {
+    pub line: usize,
+    pub states: Option<Vec<Token<'a>>>,
+    pub values: Vec<f64>,
 }
 
-struct RawCpt<'a> {
-    line: usize,
-    child: Token<'a>,
-    parents: Vec<Token<'a>>,
-    entries: Vec<RawEntry<'a>>,
+pub(super) struct RawCpt<'a> {
+    pub line: usize,
+    pub child: Token<'a>,
+    pub parents: Vec<Token<'a>>,
+    pub entries: Vec<RawEntry<'a>>,
 }
 
-struct RawFile<'a> {
-    name: String,
-    variables: Vec<RawVariable<'a>>,
-    cpts: Vec<RawCpt<'a>>,
+pub(super) struct RawFile<'a> {
+    pub name: String,
+    pub variables: Vec<RawVariable<'a>>,
+    pub cpts: Vec<RawCpt<'a>>,
+    /// Rows name their parents' states by 0-based index (DSC) rather than by name (BIF).
+    pub by_index: bool,
 }
 
 /// The Bif grammar, as methods of the shared cursor.
@@ -136,42 +138,6 @@ struct Bif;
 type Parser<'a, 's> = Cursor<'a, 's, Bif>;
 
 impl<'a> Parser<'a, '_> {
-    /// Words up to the closing delimiter (consumed), commas between them optional.
-    fn words_until(&mut self, close: &str, expected: &str) -> Result<Vec<Token<'a>>> {
-        let mut words = Vec::new();
-        loop {
-            if Parser::is(self.peek(), close) {
-                self.pos += 1;
-                return Ok(words);
-            }
-            if Parser::is(self.peek(), ",") && !words.is_empty() {
-                self.pos += 1;
-                continue;
-            }
-            words.push(self.word(expected)?);
-        }
-    }
-
-    /// [`Parser::words_until`] `;`, each word a probability.
-    fn numbers_until_semicolon(&mut self) -> Result<Vec<f64>> {
-        let mut numbers = Vec::new();
-        loop {
-            if Parser::is(self.peek(), ";") {
-                self.pos += 1;
-                return Ok(numbers);
-            }
-            if Parser::is(self.peek(), ",") && !numbers.is_empty() {
-                self.pos += 1;
-                continue;
-            }
-            let t = self.word("a probability")?;
-            match t.text.parse::<f64>() {
-                Ok(p) if p.is_finite() && p >= 0.0 => numbers.push(p),
-                _ => return Err(self.error(t.line, format!("'{}' is not a probability", t.text))),
-            }
-        }
-    }
-
     /// Skips a `property ...;` statement whose keyword has been consumed.
     fn skip_property(&mut self) -> Result<()> {
         loop {
@@ -183,7 +149,7 @@ impl<'a> Parser<'a, '_> {
     }
 
     fn file(&mut self) -> Result<RawFile<'a>> {
-        let mut file = RawFile { name: String::new(), variables: Vec::new(), cpts: Vec::new() };
+        let mut file = RawFile { name: String::new(), variables: Vec::new(), cpts: Vec::new(), by_index: false };
         while let Some(t) = self.peek() {
             self.pos += 1;
             match (t.kind, t.text) {
@@ -300,7 +266,7 @@ impl<'a> Parser<'a, '_> {
 }
 
 /// Names to indices, with every check that needs the whole file.
-fn resolve(raw: RawFile, source: &str) -> Result<BayesNet> {
+pub(super) fn resolve(raw: RawFile, source: &str) -> Result<BayesNet> {
     let error = |line: usize, what: String| invalid(format!("{source}:{line}: {what}"));
     let mut index = HashMap::with_capacity(raw.variables.len());
     let mut variables = Vec::with_capacity(raw.variables.len());
@@ -343,7 +309,7 @@ fn resolve(raw: RawFile, source: &str) -> Result<BayesNet> {
                 ));
             }
         }
-        let table = table(c, child, &parents, &variables, &error)?;
+        let table = table(c, child, &parents, &variables, raw.by_index, &error)?;
         cpts[child] = Some((Cpt { child, parents, table }, c.line));
     }
     let mut lines = Vec::with_capacity(variables.len());
@@ -371,6 +337,7 @@ fn table(
     child: usize,
     parents: &[usize],
     variables: &[Variable],
+    by_index: bool,
     error: &impl Fn(usize, String) -> BelError,
 ) -> Result<Vec<f64>> {
     let name = &variables[child].name;
@@ -411,7 +378,12 @@ fn table(
                 let mut config = 0;
                 for (t, &p) in states.iter().zip(parents) {
                     let parent = &variables[p];
-                    let s = parent.state_index(t.text).ok_or_else(|| {
+                    let s = if by_index {
+                        t.text.parse::<usize>().ok().filter(|&s| s < parent.states.len())
+                    } else {
+                        parent.state_index(t.text)
+                    };
+                    let s = s.ok_or_else(|| {
                         error(
                             t.line,
                             format!("{} has no state {} (states: {})", parent.name, t.text, parent.states.join(", ")),

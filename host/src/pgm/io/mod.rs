@@ -5,6 +5,7 @@
 pub mod answer;
 pub mod bif;
 pub mod cases;
+pub mod dsc;
 pub mod hugin;
 pub mod json;
 pub mod source;
@@ -20,7 +21,7 @@ use crate::runtime::{Result, invalid};
 
 /// The network formats [`read_model`] tells apart by extension.
 pub const MODEL_FORMATS: &str =
-    ".bif, .xml, .xmlbif, .bifxml, .xdsl, .net, .uai, .json (each optionally followed by .gz)";
+    ".bif, .xml, .xmlbif, .bifxml, .xdsl, .dsc, .net, .uai, .json (each optionally followed by .gz)";
 
 /// Reads a network of any supported format, chosen by its extension, as the narrowest
 /// [`Model`] that holds it (a Hugin or JSON file without continuous nodes is discrete).
@@ -36,6 +37,7 @@ pub fn read_model(path: &Path) -> Result<Model> {
         "bif" => Model::Discrete(bif::read(path)?),
         "xml" | "xmlbif" | "bifxml" => Model::Discrete(xmlbif::read(path)?),
         "xdsl" => Model::Discrete(xdsl::read(path)?),
+        "dsc" => Model::Discrete(dsc::read(path)?),
         "net" => Model::from_clg(hugin::parse(&source::read_text(path)?, &name)?),
         "json" => Model::from_augmented(json::parse_augmented(&source::read_text(path)?, &name)?),
         "uai" => Model::Markov(uai::read_model(path)?),
@@ -44,7 +46,7 @@ pub fn read_model(path: &Path) -> Result<Model> {
 }
 
 /// A model from its text, the format told by how the text starts (standard input has no
-/// extension): `{` bel's JSON, `<` with `<smile` XDSL else XMLBIF, `network` BIF, `net` Hugin,
+/// extension): `{` bel's JSON, `<` with `<smile` XDSL else XMLBIF, `network` BIF, `belief` DSC, `net` Hugin,
 /// `BAYES` or `MARKOV` UAI, after any blank and comment lines (`//`, `%`, `#`).
 pub fn parse_model(text: &str, name: &str) -> Result<Model> {
     let start = text
@@ -58,6 +60,7 @@ pub fn parse_model(text: &str, name: &str) -> Result<Model> {
         _ if start.starts_with('<') && text.contains("<smile") => Model::Discrete(xdsl::parse(text, name)?),
         _ if start.starts_with('<') => Model::Discrete(xmlbif::parse(text, name)?),
         "network" => Model::Discrete(bif::parse(text, name)?),
+        "belief" => Model::Discrete(dsc::parse(text, name)?),
         "net" => Model::from_clg(hugin::parse(text, name)?),
         "BAYES" | "MARKOV" => Model::Markov(uai::parse_model(text, name)?),
         _ => {
@@ -70,7 +73,7 @@ pub fn parse_model(text: &str, name: &str) -> Result<Model> {
 }
 
 /// The formats [`write_model`] writes, by extension.
-pub const WRITE_FORMATS: &str = ".bif, .xml (.xmlbif, .bifxml), .net, .uai, .json";
+pub const WRITE_FORMATS: &str = ".bif, .xml (.xmlbif, .bifxml), .dsc, .net, .uai, .json";
 
 /// `model` as the text of the format `path`'s extension names: BIF and XMLBIF hold discrete
 /// networks, Hugin `.net` discrete and CLG ones, UAI discrete ones (`BAYES`) and Markov
@@ -93,6 +96,7 @@ pub fn write_model(model: &Model, path: &Path) -> Result<String> {
     match (ext.as_str(), model) {
         ("bif", Model::Discrete(net)) => bif::write(net),
         ("xml" | "xmlbif" | "bifxml", Model::Discrete(net)) => xmlbif::write(net),
+        ("dsc", Model::Discrete(net)) => dsc::write(net),
         ("net", Model::Discrete(net)) => hugin::write(&crate::pgm::model::clg::ClgNet {
             name: net.name.clone(),
             discrete: net.clone(),
@@ -104,7 +108,7 @@ pub fn write_model(model: &Model, path: &Path) -> Result<String> {
         ("json", Model::Discrete(net)) => json::bayes_net_to_json(net),
         ("json", Model::Clg(net)) => json::write(net),
         ("json", Model::Augmented(net)) => json::write_augmented(net),
-        ("bif" | "xml" | "xmlbif" | "bifxml" | "net" | "uai" | "json", _) => Err(refuse()),
+        ("bif" | "xml" | "xmlbif" | "bifxml" | "dsc" | "net" | "uai" | "json", _) => Err(refuse()),
         (other, _) => Err(invalid(format!("{name}: unknown network format .{other}; written: {WRITE_FORMATS}"))),
     }
 }
@@ -128,8 +132,12 @@ mod tests {
             let Model::Discrete(net) = read_model(&data(&format!("bayesian-networks/{name}.bif"))).unwrap() else {
                 panic!("{name} is discrete")
             };
-            let back: [(&str, BayesNet); 4] = [
+            let back: [(&str, BayesNet); 5] = [
                 ("bif", bif::parse(&bif::write(&net).unwrap(), name).unwrap()),
+                (
+                    "dsc",
+                    dsc::parse(&write_model(&Model::Discrete(net.clone()), Path::new("n.dsc")).unwrap(), name).unwrap(),
+                ),
                 ("xml", xmlbif::parse(&xmlbif::write(&net).unwrap(), name).unwrap()),
                 (
                     "json",

@@ -167,4 +167,40 @@ impl<'a, 's, G> Cursor<'a, 's, G> {
             Err(self.error(t.line, format!("expected {expected}, found '{}'", t.text)))
         }
     }
+
+    /// Words up to the closing delimiter (consumed), commas between them optional.
+    pub fn words_until(&mut self, close: &str, expected: &str) -> Result<Vec<Token<'a>>> {
+        let mut words = Vec::new();
+        loop {
+            if Self::is(self.peek(), close) {
+                self.pos += 1;
+                return Ok(words);
+            }
+            if Self::is(self.peek(), ",") && !words.is_empty() {
+                self.pos += 1;
+                continue;
+            }
+            words.push(self.word(expected)?);
+        }
+    }
+
+    /// [`Cursor::words_until`] `;`, each word a probability.
+    pub fn numbers_until_semicolon(&mut self) -> Result<Vec<f64>> {
+        let mut numbers = Vec::new();
+        loop {
+            if Self::is(self.peek(), ";") {
+                self.pos += 1;
+                return Ok(numbers);
+            }
+            if Self::is(self.peek(), ",") && !numbers.is_empty() {
+                self.pos += 1;
+                continue;
+            }
+            let t = self.word("a probability")?;
+            match t.text.parse::<f64>() {
+                Ok(p) if p.is_finite() && p >= 0.0 => numbers.push(p),
+                _ => return Err(self.error(t.line, format!("'{}' is not a probability", t.text))),
+            }
+        }
+    }
 }
