@@ -250,6 +250,51 @@ fn partial_scan_is_matched_and_filled_in() {
     reg.completed.check().unwrap();
 }
 
+/// A scan given as points alone (its faces dropped: a point cloud) registers through its
+/// neighbour graph nearly as well as the mesh it came from, whole and cut in half.
+#[test]
+fn a_scan_without_faces_registers_like_its_mesh() {
+    let model = finger("finger0.ply");
+    let full = finger("finger1.ply");
+    for (keep, seed) in [(1.0, 11), (0.5, 5)] {
+        let task = make_task(&full, keep, seed).unwrap();
+        let cloud = TriMesh { vertices: task.scan.vertices.clone(), faces: Vec::new() };
+        let params = CorrelatedParams::default();
+        let mesh_reg = register(&Engine::cpu(), &model, &task.scan, &params).unwrap();
+        let cloud_reg = register(&Engine::cpu(), &model, &cloud, &params).unwrap();
+        let on_mesh = score(&task, full.total_area(), &mesh_reg.correspondence, &mesh_reg.deformed.vertices).unwrap();
+        let on_cloud =
+            score(&task, full.total_area(), &cloud_reg.correspondence, &cloud_reg.deformed.vertices).unwrap();
+        println!(
+            "keep {keep}: mesh scan {:.3} / {:.3} within 0.05 / 0.1, mean {:.4}; point cloud {:.3} / {:.3}, mean {:.4}; \
+             {} / {} kept vertices missing, {} / {} cut ones matched",
+            on_mesh.share(0.05),
+            on_mesh.share(0.1),
+            on_mesh.mean_error(),
+            on_cloud.share(0.05),
+            on_cloud.share(0.1),
+            on_cloud.mean_error(),
+            on_mesh.false_missing,
+            on_cloud.false_missing,
+            on_mesh.false_present,
+            on_cloud.false_present,
+        );
+        // Measured: whole 0.838 / 0.898 within 0.05 / 0.1 (the mesh 0.998 / 1.000), mean 0.029;
+        // half 0.711 / 0.831 (0.903 / 0.977), mean 0.044.
+        let (share, mean) = if keep >= 1.0 { (0.85, 0.04) } else { (0.75, 0.06) };
+        assert!(on_cloud.share(0.1) >= share, "keep {keep}: {}", on_cloud.share(0.1));
+        assert!(on_cloud.mean_error() <= mean, "keep {keep}: {}", on_cloud.mean_error());
+        // The completed scan is the points plus the missing model vertices, with the model's
+        // faces around those.
+        let missing = cloud_reg.correspondence.iter().filter(|m| m.is_none()).count();
+        assert_eq!(cloud_reg.completed.vertices.len(), cloud.vertices.len() + missing);
+        cloud_reg.completed.check().unwrap();
+    }
+    // Too few points for a neighbour graph.
+    let few = TriMesh { vertices: full.vertices[..5].to_vec(), faces: Vec::new() };
+    assert!(register(&Engine::cpu(), &model, &few, &CorrelatedParams::default()).is_err());
+}
+
 #[test]
 fn bad_registration_inputs_are_errors() {
     let model = finger("finger0.ply");

@@ -55,14 +55,18 @@ impl PartialOrd for Frontier {
 impl EdgeGraph {
     pub fn new(mesh: &TriMesh) -> Result<Self> {
         mesh.check()?;
-        let adjacency = mesh.adjacency();
+        Ok(Self::with_lengths(mesh.adjacency(), &mesh.vertices))
+    }
+
+    /// `adjacency` over `points` (one per vertex), each edge as long as its straight line.
+    pub fn with_lengths(adjacency: VertexAdjacency, points: &[glam::Vec3]) -> Self {
         let weights = (0..adjacency.vertex_count())
             .flat_map(|v| {
-                let p = DVec3::from(mesh.vertices[v]);
-                adjacency.of(v).iter().map(move |&u| p.distance(DVec3::from(mesh.vertices[u as usize])))
+                let p = DVec3::from(points[v]);
+                adjacency.of(v).iter().map(move |&u| p.distance(DVec3::from(points[u as usize])))
             })
             .collect();
-        Ok(EdgeGraph { adjacency, weights })
+        EdgeGraph { adjacency, weights }
     }
 
     pub fn vertex_count(&self) -> usize {

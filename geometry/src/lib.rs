@@ -2,11 +2,13 @@
 //! formats (PLY, OBJ, OFF, STL) and point sets (CSV); a flat, GPU-ready BVH (built with obvhs) with
 //! closest-point queries; farthest-point sampling; and geodesic distances by Dijkstra on the edge
 //! graph and by the heat method (faer sparse Cholesky), the pieces mesh registration needs; and
-//! Coherent Point Drift (rigid and non-rigid) to register point sets and mesh vertex sets.
+//! Coherent Point Drift (rigid and non-rigid) to register point sets and mesh vertex sets;
+//! point clouds without faces as surfaces (neighbour graph, areas, boundary; kiddo's k-d tree).
 
 pub mod angle;
 pub mod bvh;
 pub mod closest;
+pub mod cloud;
 pub mod cpd;
 pub mod error;
 pub mod geodesic;

@@ -43,6 +43,31 @@ pub struct VertexAdjacency {
 }
 
 impl VertexAdjacency {
+    /// The adjacency of `n` vertices joined by the undirected edges `pairs` (each once).
+    pub fn from_pairs(n: usize, pairs: &[[u32; 2]]) -> VertexAdjacency {
+        let mut degree = vec![0u32; n + 1];
+        for &[a, b] in pairs {
+            degree[a as usize + 1] += 1;
+            degree[b as usize + 1] += 1;
+        }
+        for i in 0..n {
+            degree[i + 1] += degree[i];
+        }
+        let offsets = degree;
+        let mut fill = offsets.clone();
+        let mut neighbours = vec![0u32; offsets[n] as usize];
+        for &[a, b] in pairs {
+            neighbours[fill[a as usize] as usize] = b;
+            fill[a as usize] += 1;
+            neighbours[fill[b as usize] as usize] = a;
+            fill[b as usize] += 1;
+        }
+        for v in 0..n {
+            neighbours[offsets[v] as usize..offsets[v + 1] as usize].sort_unstable();
+        }
+        VertexAdjacency { offsets, neighbours }
+    }
+
     pub fn of(&self, v: usize) -> &[u32] {
         &self.neighbours[self.offsets[v] as usize..self.offsets[v + 1] as usize]
     }
@@ -149,29 +174,7 @@ impl TriMesh {
     }
 
     pub fn adjacency(&self) -> VertexAdjacency {
-        let pairs = self.edge_pairs();
-        let n = self.vertices.len();
-        let mut degree = vec![0u32; n + 1];
-        for &[a, b] in &pairs {
-            degree[a as usize + 1] += 1;
-            degree[b as usize + 1] += 1;
-        }
-        for i in 0..n {
-            degree[i + 1] += degree[i];
-        }
-        let offsets = degree;
-        let mut fill = offsets.clone();
-        let mut neighbours = vec![0u32; offsets[n] as usize];
-        for &[a, b] in &pairs {
-            neighbours[fill[a as usize] as usize] = b;
-            fill[a as usize] += 1;
-            neighbours[fill[b as usize] as usize] = a;
-            fill[b as usize] += 1;
-        }
-        for v in 0..n {
-            neighbours[offsets[v] as usize..offsets[v + 1] as usize].sort_unstable();
-        }
-        VertexAdjacency { offsets, neighbours }
+        VertexAdjacency::from_pairs(self.vertices.len(), &self.edge_pairs())
     }
 
     pub fn edges(&self) -> Edges {

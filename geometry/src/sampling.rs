@@ -29,7 +29,26 @@ pub struct Sample {
 /// metric, another component) are at infinite distance and are therefore picked first.
 pub fn farthest_point_sampling(mesh: &TriMesh, count: usize, start: u32, metric: Metric) -> Result<Sample> {
     mesh.check()?;
-    let n = mesh.vertices.len();
+    match metric {
+        Metric::Geodesic => farthest_point_sampling_on(&EdgeGraph::new(mesh)?, count, start),
+        Metric::Euclidean => farthest(mesh.vertices.len(), count, start, |next, dist| {
+            let p = mesh.vertices[next as usize].as_dvec3();
+            for (d, v) in dist.iter_mut().zip(&mesh.vertices) {
+                *d = d.min(p.distance(v.as_dvec3()));
+            }
+        }),
+    }
+}
+
+/// [`farthest_point_sampling`] with the geodesic metric of any edge graph (a mesh's, or a point
+/// cloud's neighbour graph: [`crate::cloud::neighbour_graph`]).
+pub fn farthest_point_sampling_on(graph: &EdgeGraph, count: usize, start: u32) -> Result<Sample> {
+    farthest(graph.vertex_count(), count, start, |next, dist| graph.relax_from(next, dist))
+}
+
+/// The sampling loop over `n` points, `relax(next, dist)` lowering `dist` to the distances from
+/// the new sample `next`.
+fn farthest(n: usize, count: usize, start: u32, mut relax: impl FnMut(u32, &mut [f64])) -> Result<Sample> {
     if start as usize >= n {
         return Err(GeometryError::VertexIndex { index: start, vertices: n });
     }
@@ -41,10 +60,6 @@ pub fn farthest_point_sampling(mesh: &TriMesh, count: usize, start: u32, metric:
     if count == 0 {
         return Ok(sample);
     }
-    let graph = match metric {
-        Metric::Geodesic => Some(EdgeGraph::new(mesh)?),
-        Metric::Euclidean => None,
-    };
     let mut next = start;
     let mut radius = f64::INFINITY;
     loop {
@@ -54,15 +69,7 @@ pub fn farthest_point_sampling(mesh: &TriMesh, count: usize, start: u32, metric:
         if sample.vertices.len() == count {
             return Ok(sample);
         }
-        match &graph {
-            Some(g) => g.relax_from(next, &mut dist),
-            None => {
-                let p = mesh.vertices[next as usize].as_dvec3();
-                for (d, v) in dist.iter_mut().zip(&mesh.vertices) {
-                    *d = d.min(p.distance(v.as_dvec3()));
-                }
-            }
-        }
+        relax(next, &mut dist);
         // First maximum wins, so ties resolve to the lowest index.
         let (best, &d) =
             dist.iter().enumerate().fold((0, &f64::NEG_INFINITY), |acc, x| if x.1 > acc.1 { x } else { acc });

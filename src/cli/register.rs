@@ -19,7 +19,8 @@ use super::{CliError, CliResult, io_error};
 pub struct RegisterArgs {
     /// Model mesh (PLY, OBJ, OFF or STL).
     pub model: PathBuf,
-    /// Scan mesh (PLY, OBJ, OFF or STL), in any pose and vertex order.
+    /// Scan mesh (PLY, OBJ, OFF or STL), in any pose and vertex order; a file without faces is
+    /// a point cloud, registered through its points' nearest neighbours.
     pub scan: PathBuf,
     /// Model points sampled as MRF nodes.
     #[arg(long, default_value_t = 300)]

@@ -1,5 +1,7 @@
 //! Correlated correspondence (Anguelov, Srinivasan, Pang, Koller, Thrun, Davis, NIPS 2004),
 //! simplified: register a model mesh to a scan mesh of the same (deformed) object in any pose.
+//! A scan without faces (a point cloud) is measured by its points, and the model then by its
+//! points too (`Surface`).
 //!
 //! 1. **Samples**: K model vertices by farthest-point sampling (geodesic metric) and a pool of
 //!    M scan vertices the same way; the pool is every model sample's label space.
@@ -40,9 +42,10 @@
 //!    is stitched to the scan's edge.
 
 use bel_geometry::bvh::MeshBvh;
+use bel_geometry::cloud::PointCloud;
 use bel_geometry::geodesic::EdgeGraph;
 use bel_geometry::mesh::TriMesh;
-use bel_geometry::sampling::{Metric, farthest_point_sampling};
+use bel_geometry::sampling::farthest_point_sampling_on;
 use bel_kernels::loopy_bp::BpEdge;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -140,19 +143,103 @@ fn geo(e: bel_geometry::GeometryError) -> crate::BelError {
     invalid(format!("registration: {e}"))
 }
 
-/// Area per vertex (a third of each incident face) divided by `total` (the model's area for
-/// both meshes, so a partial scan's histograms hold less mass instead of a stretched shape).
-fn vertex_weights(mesh: &TriMesh, total: f64) -> Vec<f64> {
+/// Area per vertex: a third of each incident face.
+fn vertex_areas(mesh: &TriMesh) -> Vec<f64> {
     let mut w = vec![0f64; mesh.vertices.len()];
     for (f, a) in mesh.faces.iter().zip(mesh.face_areas()) {
         for &v in f {
             w[v as usize] += f64::from(a) / 3.0;
         }
     }
-    if total > 0.0 {
-        w.iter_mut().for_each(|v| *v /= total);
-    }
     w
+}
+
+/// `areas` divided by `total` (the model's area for both shapes, so a partial scan's
+/// histograms hold less mass instead of a stretched shape).
+fn weights(mut areas: Vec<f64>, total: f64) -> Vec<f64> {
+    if total > 0.0 {
+        areas.iter_mut().for_each(|v| *v /= total);
+    }
+    areas
+}
+
+/// What registration needs of a shape: the graph its geodesic distances run on, each vertex's
+/// share of the area, the total, the boundary, and (for the scan) each point's nearest vertex.
+/// From the faces of a mesh, or from each point's nearest neighbours ([`PointCloud`]: the
+/// neighbour graph, areas from the neighbours' spread, points whose neighbours leave a wide
+/// gap as the boundary) when the scan is a point cloud. Then the model is measured by its
+/// points too, although it has faces: its descriptors and the scan's must come from the same
+/// estimators, or their differences (the neighbour graph's paths run a few percent shorter
+/// than the edges', the areas are estimates) read as a different shape. Measured on the
+/// finger: with the scan's graph or areas from its points and the model's from its faces, the
+/// share of matches within 0.1 sqrt(area) falls from 1.0 to 0.74 and 0.77.
+struct Surface<'a> {
+    mesh: &'a TriMesh,
+    graph: EdgeGraph,
+    areas: Vec<f64>,
+    area: f64,
+    boundary: Vec<u32>,
+    nearest: Nearest<'a>,
+}
+
+enum Nearest<'a> {
+    Faces(MeshBvh),
+    Points(PointCloud<'a>),
+}
+
+impl<'a> Surface<'a> {
+    /// `mesh` measured by its faces, or by its points alone when `by_points` (which a mesh
+    /// without faces always is).
+    fn new(mesh: &'a TriMesh, by_points: bool) -> Result<Surface<'a>> {
+        if by_points || mesh.faces.is_empty() {
+            let cloud = PointCloud::new(&mesh.vertices).map_err(geo)?;
+            let areas = cloud.areas();
+            return Ok(Surface {
+                mesh,
+                graph: cloud.graph(),
+                area: areas.iter().sum(),
+                areas,
+                boundary: cloud.boundary(),
+                nearest: Nearest::Points(cloud),
+            });
+        }
+        Ok(Surface {
+            mesh,
+            graph: EdgeGraph::new(mesh).map_err(geo)?,
+            areas: vertex_areas(mesh),
+            area: mesh.total_area(),
+            boundary: mesh.boundary_vertices(),
+            nearest: Nearest::Faces(MeshBvh::build(mesh).map_err(geo)?),
+        })
+    }
+
+    /// Each point's nearest scan vertex and its distance to the scan (to the closest face's
+    /// point on a mesh, to the vertex itself on a point cloud).
+    fn nearest_vertices(&self, points: &[Vec3]) -> Result<Vec<(u32, f32)>> {
+        let vertices = &self.mesh.vertices;
+        match &self.nearest {
+            Nearest::Points(cloud) => cloud.nearest(points).map_err(geo),
+            Nearest::Faces(bvh) => {
+                let hits = bvh.closest_points(points).map_err(geo)?;
+                Ok(hits
+                    .par_iter()
+                    .zip(points)
+                    .map(|(h, &p)| {
+                        let f = self.mesh.faces[h.face as usize];
+                        let v = f
+                            .into_iter()
+                            .min_by(|&a, &b| {
+                                vertices[a as usize]
+                                    .distance_squared(p)
+                                    .total_cmp(&vertices[b as usize].distance_squared(p))
+                            })
+                            .unwrap_or(f[0]);
+                        (v, h.dist_sq.sqrt())
+                    })
+                    .collect())
+            }
+        }
+    }
 }
 
 /// Cumulative area-weighted histogram of `dist` / scale over `bins` bins of [0, range).
@@ -183,8 +270,8 @@ fn emd(a: &[f32], b: &[f32], upto: usize) -> f32 {
 fn check(params: &CorrelatedParams, model: &TriMesh, scan: &TriMesh) -> Result<()> {
     model.check().map_err(geo)?;
     scan.check().map_err(geo)?;
-    if model.faces.is_empty() || scan.faces.is_empty() {
-        return Err(invalid("registration: the model and the scan need faces"));
+    if model.faces.is_empty() {
+        return Err(invalid("registration: the model needs faces (a scan may be a point cloud)"));
     }
     if !(2..=bel_kernels::loopy_bp::MAX_LABELS).contains(&params.labels) {
         return Err(invalid(format!("registration: {} labels outside 2..=64", params.labels)));
@@ -209,10 +296,13 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
     let k = params.samples.min(model.vertices.len());
     let m = params.pool.min(scan.vertices.len());
     let nl = params.labels.min(m + 1);
-    let model_graph = EdgeGraph::new(model).map_err(geo)?;
-    let scan_graph = EdgeGraph::new(scan).map_err(geo)?;
-    let samples = farthest_point_sampling(model, k, 0, Metric::Geodesic).map_err(geo)?.vertices;
-    let pool_sample = farthest_point_sampling(scan, m, 0, Metric::Geodesic).map_err(geo)?;
+    let by_points = scan.faces.is_empty();
+    let model_surface = Surface::new(model, by_points)?;
+    let model_graph = &model_surface.graph;
+    let surface = Surface::new(scan, by_points)?;
+    let scan_graph = &surface.graph;
+    let samples = farthest_point_sampling_on(model_graph, k, 0).map_err(geo)?.vertices;
+    let pool_sample = farthest_point_sampling_on(scan_graph, m, 0).map_err(geo)?;
     let pool = pool_sample.vertices;
     let pool_radius = pool_sample.radii.last().copied().filter(|r| r.is_finite()).unwrap_or(0.0);
     let model_geo: Vec<Vec<f64>> =
@@ -223,19 +313,19 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
     // Both meshes in the same units: the model's scale measures both, so a partial scan (less
     // area) is not mistaken for a smaller object.
     let scan_scale = model_scale;
-    if !(model_scale > 0.0 && scan.total_area() > 0.0) {
+    if !(model_scale > 0.0 && surface.area > 0.0) {
         return Err(invalid("registration: a mesh has zero area"));
     }
     let range = model_geo.iter().flatten().filter(|d| d.is_finite()).fold(0f64, |a, &d| a.max(d)) / model_scale;
     let range = if range > 0.0 { range * 1.05 } else { 1.0 };
     let model_area = model.total_area();
-    let (mw, sw) = (vertex_weights(model, model_area), vertex_weights(scan, model_area));
+    let (mw, sw) = (weights(model_surface.areas.clone(), model_area), weights(surface.areas.clone(), model_area));
     let bins = params.bins;
     let model_desc: Vec<Vec<f32>> =
         model_geo.par_iter().map(|d| cumulative_histogram(d, &mw, model_scale, range, bins)).collect();
     let scan_desc: Vec<Vec<f32>> =
         scan_geo.par_iter().map(|d| cumulative_histogram(d, &sw, scan_scale, range, bins)).collect();
-    let boundary = scan.boundary_vertices();
+    let boundary = &surface.boundary;
     let compared: Vec<usize> = scan_geo
         .iter()
         .map(|d| {
@@ -358,7 +448,8 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
         f64::from(params.consistency) * model_scale,
     );
     let sample_matches: Vec<Option<u32>> = decoded.iter().map(|d| d.map(|j| pool[j])).collect();
-    let (correspondence, deformed, completed) = densify(model, scan, &samples, &sample_matches, &model_geo, params)?;
+    let (correspondence, deformed, completed) =
+        densify(model, &surface, &samples, &sample_matches, &model_geo, params)?;
     Ok(Registration {
         correspondence,
         deformed,
@@ -421,12 +512,13 @@ fn trimmed_fit(pairs: &[(Vec3, Vec3)]) -> Result<Rigid> {
 /// Local motions, blending, nearest scan vertex and the missing surface (steps 6 and 7).
 fn densify(
     model: &TriMesh,
-    scan: &TriMesh,
+    surface: &Surface,
     samples: &[u32],
     matches: &[Option<u32>],
     model_geo: &[Vec<f64>],
     params: &CorrelatedParams,
 ) -> Result<(Vec<Option<u32>>, TriMesh, TriMesh)> {
+    let scan = surface.mesh;
     let pairs: Vec<(usize, Vec3, Vec3)> = matches
         .iter()
         .enumerate()
@@ -464,23 +556,15 @@ fn densify(
             if wsum > 0.0 { sum / wsum } else { motions[near[0].1].0.apply(model.vertices[v]) }
         })
         .collect();
-    let bvh = MeshBvh::build(scan).map_err(geo)?;
-    let hits = bvh.closest_points(&moved).map_err(geo)?;
+    let hits = surface.nearest_vertices(&moved)?;
     let far = params.fill_distance * model.total_area().sqrt() as f32;
     let correspondence: Vec<Option<u32>> = hits
         .par_iter()
-        .zip(&moved)
         .enumerate()
-        .map(|(v, (h, &p))| {
+        .map(|(v, &(vertex, dist))| {
             let nearest_sample =
                 (0..samples.len()).min_by(|&a, &b| model_geo[a][v].total_cmp(&model_geo[b][v])).unwrap_or(0);
-            if matches[nearest_sample].is_none() && h.dist_sq.sqrt() > far {
-                return None;
-            }
-            let f = scan.faces[h.face as usize];
-            f.iter().copied().min_by(|&a, &b| {
-                scan.vertices[a as usize].distance_squared(p).total_cmp(&scan.vertices[b as usize].distance_squared(p))
-            })
+            if matches[nearest_sample].is_none() && dist > far { None } else { Some(vertex) }
         })
         .collect();
     let completed = complete(scan, model, &moved, &correspondence);
