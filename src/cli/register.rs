@@ -10,7 +10,6 @@ use bel_host::registration::{CorrelatedParams, register};
 use clap::Args;
 use glam::Vec3;
 use plotters::prelude::*;
-use resvg::{tiny_skia, usvg};
 
 use super::engine::EngineArgs;
 use super::{CliError, CliResult, io_error};
@@ -71,7 +70,10 @@ pub fn run(a: RegisterArgs) -> CliResult<()> {
     let fp = a.out.join("completed.ply");
     write_mesh(&fp, &reg.completed).map_err(|e| CliError::Failed(format!("{}: {e}", fp.display())))?;
     let pp = a.out.join("correspondence.png");
-    let png = picture(&model, &scan, &reg.correspondence)?;
+    let name = |p: &std::path::Path| {
+        p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned())
+    };
+    let png = picture((&name(&a.model), &model), (&name(&a.scan), &scan), &reg.correspondence)?;
     std::fs::write(&pp, png).map_err(io_error(&pp))?;
     say!(
         "wrote correspondences.csv, metrics.json, deformed.ply, completed.ply and correspondence.png in {}",
@@ -146,8 +148,13 @@ fn draw_error(e: impl std::fmt::Display) -> CliError {
 }
 
 /// Model (left) coloured by position and scan (right) coloured through the correspondence,
-/// each projected onto its own principal plane; drawn as SVG and rasterised with resvg.
-fn picture(model: &TriMesh, scan: &TriMesh, corr: &[Option<u32>]) -> CliResult<Vec<u8>> {
+/// each projected onto its own principal plane and captioned with its file and role; drawn as
+/// SVG and rasterised as every figure is ([`super::plot::svg_to_png`]).
+fn picture(
+    (model_name, model): (&str, &TriMesh),
+    (scan_name, scan): (&str, &TriMesh),
+    corr: &[Option<u32>],
+) -> CliResult<Vec<u8>> {
     let model_colours = colours(&model.vertices);
     let mut scan_colours = vec![UNMATCHED; scan.vertices.len()];
     for (m, s) in corr.iter().enumerate() {
@@ -155,14 +162,27 @@ fn picture(model: &TriMesh, scan: &TriMesh, corr: &[Option<u32>]) -> CliResult<V
             *c = model_colours[m];
         }
     }
+    let matched = corr.iter().filter(|c| c.is_some()).count();
+    let captions = [
+        format!("model {model_name}: coloured by position"),
+        format!(
+            "scan {scan_name}: coloured through the matches ({matched} of {} model vertices; grey: none)",
+            corr.len()
+        ),
+    ];
     let panels = [(project(&model.vertices), model_colours), (project(&scan.vertices), scan_colours)];
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(draw_error)?;
-        for (area, (xy, cols)) in root.split_evenly((1, 2)).iter().zip(&panels) {
+        let root = root.titled("correlated correspondence", ("sans-serif", 30)).map_err(draw_error)?;
+        for ((area, (xy, cols)), caption) in root.split_evenly((1, 2)).iter().zip(&panels).zip(&captions) {
             let r = xy.iter().fold(1e-9f64, |m, p| m.max(p.0.abs()).max(p.1.abs())) * 1.05;
-            let mut chart = ChartBuilder::on(area).margin(20).build_cartesian_2d(-r..r, -r..r).map_err(draw_error)?;
+            let mut chart = ChartBuilder::on(area)
+                .margin(20)
+                .caption(caption, ("sans-serif", 20))
+                .build_cartesian_2d(-r..r, -r..r)
+                .map_err(draw_error)?;
             // Unmatched points first, so matched colours stay on top.
             let mut order: Vec<usize> = (0..xy.len()).collect();
             order.sort_by_key(|&i| cols[i] != UNMATCHED);
@@ -170,13 +190,5 @@ fn picture(model: &TriMesh, scan: &TriMesh, corr: &[Option<u32>]) -> CliResult<V
         }
         root.present().map_err(draw_error)?;
     }
-    let tree = usvg::Tree::from_str(&svg, &usvg::Options::default())
-        .map_err(|e| CliError::Failed(format!("rendering the correspondence picture: {e}")))?;
-    let mut pixmap = tiny_skia::Pixmap::new(WIDTH, HEIGHT)
-        .ok_or_else(|| CliError::Failed("rendering the correspondence picture: no pixmap".into()))?;
-    pixmap.fill(tiny_skia::Color::WHITE);
-    let size = tree.size();
-    let scale = tiny_skia::Transform::from_scale(WIDTH as f32 / size.width(), HEIGHT as f32 / size.height());
-    resvg::render(&tree, scale, &mut pixmap.as_mut());
-    pixmap.encode_png().map_err(|e| CliError::Failed(format!("encoding the correspondence PNG: {e}")))
+    super::plot::svg_to_png(&svg, WIDTH, HEIGHT)
 }
