@@ -42,6 +42,9 @@ pub struct HistoryFilter<'n> {
     /// assignment and its parent's index in the step before.
     lag: usize,
     past: VecDeque<Vec<(Vec<usize>, usize)>>,
+    /// The linear-Gaussian systems this filter's batches have met ([`step_batch`]), kept from
+    /// step to step as the particle filter keeps its own.
+    systems: Option<Systems>,
 }
 
 impl<'n> HistoryFilter<'n> {
@@ -68,6 +71,7 @@ impl<'n> HistoryFilter<'n> {
             steps: 0,
             lag: 0,
             past: VecDeque::new(),
+            systems: None,
         })
     }
 
@@ -182,9 +186,11 @@ pub fn step_batch(
     assert_eq!(filters.len(), evidence.len(), "one slice per filter");
     let at = |k: usize| move |e: BelError| (k, e);
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
-    let Some(mut systems) = Systems::of(net) else {
-        return Err((0, invalid("the hypotheses' Kalman batch needs a linear model without softmax sensors")));
-    };
+    for f in filters.iter_mut().filter(|f| f.systems.is_none()) {
+        f.systems = Some(Systems::of(net).ok_or_else(|| {
+            (0, invalid("the hypotheses' Kalman batch needs a linear model without softmax sensors"))
+        })?);
+    }
     let plans: Vec<Vec<Successor>> = filters
         .iter_mut()
         .zip(evidence)
@@ -196,13 +202,13 @@ pub fn step_batch(
     let mut batch = Gathered::new(slots, plans.iter().map(Vec::len).sum(), nc);
     let mut firsts = Vec::with_capacity(filters.len());
     let mut first = 0;
-    for ((f, plan), e) in filters.iter().zip(&plans).zip(evidence) {
-        let transition = f.steps > 0;
+    for ((f, plan), e) in filters.iter_mut().zip(&plans).zip(evidence) {
+        let HistoryFilter { hypotheses: h, systems, steps, .. } = &mut **f;
+        let transition = *steps > 0;
         let starts = plan.iter().map(|s| {
-            let h = &f.hypotheses;
             (s.states.as_slice(), transition.then(|| (h[s.parent].mean.as_slice(), h[s.parent].cov.as_slice())))
         });
-        batch.push(net, &mut systems, e, transition, starts);
+        batch.push(net, systems.as_mut().expect("set above"), e, transition, starts);
         firsts.push(first);
         first += plan.len();
     }
