@@ -368,13 +368,11 @@ impl HybridTracker for FactoredFilter<'_> {
         if self.window.len() > self.lag {
             self.commit()?;
         }
-        let mut belief = self.committed.clone();
-        let mut log_likelihood = self.committed_log_likelihood;
-        for (i, slice) in self.window.iter().enumerate() {
-            let (next, log_total) = self.reduced(&belief, self.committed_steps + i, slice)?;
-            belief = next;
-            log_likelihood += log_total;
-        }
+        let (belief, log_likelihood) = super::smooth::replay(
+            (&self.committed, self.committed_log_likelihood, self.committed_steps),
+            &self.window,
+            |belief, steps, slice| self.reduced(belief, steps, slice),
+        )?;
         let increment = log_likelihood - self.log_likelihood;
         self.parts = belief;
         self.log_likelihood = log_likelihood;

@@ -93,6 +93,25 @@ impl<'n> SmoothedFilter<'n> {
     }
 }
 
+/// The belief now of a filter whose reductions wait for a window of evidence: the committed
+/// belief (after `steps` slices, with its log-likelihood) carried through every slice of the
+/// window by `advance(belief, steps so far, slice)`, which returns the next belief and its
+/// log-likelihood increment.
+pub(super) fn replay<B: Clone>(
+    (committed, log_likelihood, steps): (&B, f64, usize),
+    window: &VecDeque<HybridSlice>,
+    advance: impl Fn(&B, usize, &HybridSlice) -> Result<(B, f64)>,
+) -> Result<(B, f64)> {
+    let mut belief = committed.clone();
+    let mut total = log_likelihood;
+    for (i, slice) in window.iter().enumerate() {
+        let (next, increment) = advance(&belief, steps + i, slice)?;
+        belief = next;
+        total += increment;
+    }
+    Ok((belief, total))
+}
+
 impl HybridTracker for SmoothedFilter<'_> {
     fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
         check_slice(self.net, evidence)?;
@@ -100,14 +119,15 @@ impl HybridTracker for SmoothedFilter<'_> {
         if self.window.len() > self.lag {
             self.commit()?;
         }
-        let mut belief = self.committed.clone();
-        let mut log_likelihood = self.committed_log_likelihood;
-        for (i, slice) in self.window.iter().enumerate() {
-            let (mut next, log_total) = expand(self.net, &belief, self.committed_steps + i, slice, self.how)?;
-            reduce(&mut next, self.reduction, self.net.continuous.len());
-            belief = next;
-            log_likelihood += log_total;
-        }
+        let (belief, log_likelihood) = replay(
+            (&self.committed, self.committed_log_likelihood, self.committed_steps),
+            &self.window,
+            |belief, steps, slice| {
+                let (mut next, log_total) = expand(self.net, belief, steps, slice, self.how)?;
+                reduce(&mut next, self.reduction, self.net.continuous.len());
+                Ok((next, log_total))
+            },
+        )?;
         let increment = log_likelihood - self.log_likelihood;
         self.current = belief;
         self.log_likelihood = log_likelihood;

@@ -189,33 +189,7 @@ impl<'a> Parser<'a, '_> {
                 (Kind::Delimiter, "}") => break,
                 (Kind::Word, "property") => self.skip_property()?,
                 (Kind::Word, "type") => {
-                    let kind = self.word("discrete")?;
-                    if kind.text != "discrete" {
-                        return Err(self.error(
-                            kind.line,
-                            format!("variable {}: type '{}' is not supported (only discrete)", name.text, kind.text),
-                        ));
-                    }
-                    self.expect("[")?;
-                    let count = self.word("the number of states")?;
-                    self.expect("]")?;
-                    self.expect("{")?;
-                    let list = self.words_until("}", "a state name")?;
-                    self.expect(";")?;
-                    match count.text.parse::<usize>() {
-                        Ok(k) if k == list.len() && k > 0 => {}
-                        _ => {
-                            return Err(self.error(
-                                count.line,
-                                format!(
-                                    "variable {} declares [ {} ] states but lists {}",
-                                    name.text,
-                                    count.text,
-                                    list.len()
-                                ),
-                            ));
-                        }
-                    }
+                    let list = self.discrete_states(&format!("variable {}", name.text), false)?;
                     if states.replace(list).is_some() {
                         return Err(self.error(t.line, format!("variable {} has a second type", name.text)));
                     }
@@ -228,16 +202,7 @@ impl<'a> Parser<'a, '_> {
     }
 
     fn probability(&mut self, line: usize) -> Result<RawCpt<'a>> {
-        self.expect("(")?;
-        let child = self.word("the child variable")?;
-        let parents = if Parser::is(self.peek(), "|") {
-            self.pos += 1;
-            self.words_until(")", "a parent variable")?
-        } else {
-            self.expect(")")?;
-            Vec::new()
-        };
-        self.expect("{")?;
+        let (child, parents) = self.family("variable")?;
         let mut entries = Vec::new();
         loop {
             let t = self.next("'}' closing the probability block")?;

@@ -165,34 +165,7 @@ impl<'a> Parser<'a, '_> {
                 (Kind::Delimiter, "}") => break,
                 (Kind::Word, "type") => {
                     self.expect(":")?;
-                    let kind = self.word("discrete")?;
-                    if kind.text != "discrete" {
-                        return Err(self.error(
-                            kind.line,
-                            format!("node {}: type '{}' is not supported (only discrete)", name.text, kind.text),
-                        ));
-                    }
-                    self.expect("[")?;
-                    let count = self.word("the number of states")?;
-                    self.expect("]")?;
-                    self.expect("=")?;
-                    self.expect("{")?;
-                    let list = self.words_until("}", "a state name")?;
-                    self.expect(";")?;
-                    match count.text.parse::<usize>() {
-                        Ok(k) if k == list.len() && k > 0 => {}
-                        _ => {
-                            return Err(self.error(
-                                count.line,
-                                format!(
-                                    "node {} declares [ {} ] states but lists {}",
-                                    name.text,
-                                    count.text,
-                                    list.len()
-                                ),
-                            ));
-                        }
-                    }
+                    let list = self.discrete_states(&format!("node {}", name.text), true)?;
                     if states.replace(list).is_some() {
                         return Err(self.error(t.line, format!("node {} has a second type", name.text)));
                     }
@@ -206,16 +179,7 @@ impl<'a> Parser<'a, '_> {
     }
 
     fn probability(&mut self, line: usize) -> Result<RawCpt<'a>> {
-        self.expect("(")?;
-        let child = self.word("the child node")?;
-        let parents = if Parser::is(self.peek(), "|") {
-            self.pos += 1;
-            self.words_until(")", "a parent node")?
-        } else {
-            self.expect(")")?;
-            Vec::new()
-        };
-        self.expect("{")?;
+        let (child, parents) = self.family("node")?;
         let mut entries = Vec::new();
         loop {
             let t = self.peek().ok_or_else(|| self.error(line, "unexpected end of file in a probability block"))?;

@@ -203,4 +203,46 @@ impl<'a, 's, G> Cursor<'a, 's, G> {
             }
         }
     }
+
+    /// A discrete type's states after its `type` keyword: `discrete [ k ]`, then `=` where the
+    /// language has one (DSC), then `{ s1, ..., sk } ;`. Errors on another type and on a count
+    /// that is not the list's length; `what` names the block (`variable X`, `node X`).
+    pub fn discrete_states(&mut self, what: &str, equals: bool) -> Result<Vec<Token<'a>>> {
+        let kind = self.word("discrete")?;
+        if kind.text != "discrete" {
+            return Err(self.error(kind.line, format!("{what}: type '{}' is not supported (only discrete)", kind.text)));
+        }
+        self.expect("[")?;
+        let count = self.word("the number of states")?;
+        self.expect("]")?;
+        if equals {
+            self.expect("=")?;
+        }
+        self.expect("{")?;
+        let list = self.words_until("}", "a state name")?;
+        self.expect(";")?;
+        match count.text.parse::<usize>() {
+            Ok(k) if k == list.len() && k > 0 => Ok(list),
+            _ => {
+                Err(self
+                    .error(count.line, format!("{what} declares [ {} ] states but lists {}", count.text, list.len())))
+            }
+        }
+    }
+
+    /// A probability block's head after its keyword, `( child | p1, p2 ) {` (the bar and the
+    /// parents only where there are parents); `what` names a block (`variable`, `node`).
+    pub fn family(&mut self, what: &str) -> Result<(Token<'a>, Vec<Token<'a>>)> {
+        self.expect("(")?;
+        let child = self.word(&format!("the child {what}"))?;
+        let parents = if Self::is(self.peek(), "|") {
+            self.pos += 1;
+            self.words_until(")", &format!("a parent {what}"))?
+        } else {
+            self.expect(")")?;
+            Vec::new()
+        };
+        self.expect("{")?;
+        Ok((child, parents))
+    }
 }
