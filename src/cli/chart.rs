@@ -1,5 +1,5 @@
 //! Line charts for the figures (`bel track`'s KL over time, the enumeration figure): one or
-//! more panels side by side, each with labelled curves, drawn once as SVG with plotters and
+//! more panels side by side (two to a row from four panels on), each with labelled curves, drawn once as SVG with plotters and
 //! rendered to PNG from that SVG (`plot::svg_to_png`), so the two files never disagree.
 
 use std::path::Path;
@@ -31,6 +31,8 @@ const CURVE_COLOURS: usize = 6;
 /// One panel: axis names, whether x is drawn on a log scale (positive x only), and curves as
 /// a label with `(x, y)` points. Non-finite points are left out rather than drawn to the frame.
 pub struct Panel {
+    /// The panel's own title (empty: none), for figures of several panels.
+    pub caption: String,
     pub x_desc: String,
     pub y_desc: String,
     pub log_x: bool,
@@ -54,8 +56,9 @@ fn draw_error(e: impl std::fmt::Display) -> CliError {
 
 /// Writes `panels` side by side under `title` as SVG and PNG, creating the folders.
 pub fn write_chart(svg: &Path, png: &Path, title: &str, panels: &[Panel]) -> CliResult<()> {
-    let width = PANEL_WIDTH * panels.len().max(1) as u32;
-    let text = render(title, panels, width)?;
+    let (rows, cols) = grid(panels.len());
+    let (width, height) = (PANEL_WIDTH * cols as u32, HEIGHT * rows as u32);
+    let text = render(title, panels, (width, height))?;
     for out in [svg, png] {
         if let Some(dir) = out.parent()
             && !dir.as_os_str().is_empty()
@@ -64,7 +67,14 @@ pub fn write_chart(svg: &Path, png: &Path, title: &str, panels: &[Panel]) -> Cli
         }
     }
     std::fs::write(svg, &text).map_err(io_error(svg))?;
-    std::fs::write(png, svg_to_png(&text, width, HEIGHT)?).map_err(io_error(png))
+    std::fs::write(png, svg_to_png(&text, width, height)?).map_err(io_error(png))
+}
+
+/// Rows and columns for `n` panels: side by side up to three, two to a row from four on, so
+/// that a figure stays readable at a page's width.
+fn grid(n: usize) -> (usize, usize) {
+    let cols = if n <= 3 { n.max(1) } else { 2 };
+    (n.max(1).div_ceil(cols), cols)
 }
 
 /// `bel track`'s figure: one curve of KL divergences per approximation, over time slices.
@@ -76,6 +86,7 @@ pub fn write_kl_plot(svg: &Path, png: &Path, title: &str, curves: &[(String, Vec
 /// [`write_kl_plot`] of curves given as `(slice, KL)` points.
 pub fn write_kl_curves(svg: &Path, png: &Path, title: &str, curves: &[(String, Vec<(f64, f64)>)]) -> CliResult<()> {
     let panel = Panel {
+        caption: String::new(),
         x_desc: "time slice".into(),
         y_desc: "KL(exact || approximation) (nats)".into(),
         log_x: false,
@@ -86,13 +97,13 @@ pub fn write_kl_curves(svg: &Path, png: &Path, title: &str, curves: &[(String, V
     write_chart(svg, png, title, &[panel])
 }
 
-fn render(title: &str, panels: &[Panel], width: u32) -> CliResult<String> {
+fn render(title: &str, panels: &[Panel], size: (u32, u32)) -> CliResult<String> {
     let mut text = String::new();
     {
-        let root = SVGBackend::with_string(&mut text, (width, HEIGHT)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
         root.fill(&WHITE).map_err(draw_error)?;
         let area = root.titled(title, ("sans-serif", 26)).map_err(draw_error)?;
-        for (panel, area) in panels.iter().zip(area.split_evenly((1, panels.len().max(1)))) {
+        for (panel, area) in panels.iter().zip(area.split_evenly(grid(panels.len()))) {
             draw_panel(panel, &area)?;
         }
         root.present().map_err(draw_error)?;
@@ -122,7 +133,11 @@ fn draw_panel(panel: &Panel, area: &DrawingArea<SVGBackend, plotters::coord::Shi
         let top = all.iter().map(|p| p.1).fold(0.0, f64::max);
         (0.0, if top > 0.0 { top * room } else { 1e-3 })
     };
-    let mut chart = ChartBuilder::on(area)
+    let mut builder = ChartBuilder::on(area);
+    if !panel.caption.is_empty() {
+        builder.caption(panel.caption.as_str(), ("sans-serif", 22));
+    }
+    let mut chart = builder
         .margin(20)
         .x_label_area_size(55)
         .y_label_area_size(90)

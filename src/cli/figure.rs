@@ -234,6 +234,7 @@ fn enumeration(a: EnumerationArgs) -> CliResult<()> {
     };
     let panels = [
         Panel {
+            caption: String::new(),
             x_desc: "hypotheses enumerated (likelihood weighting: the same time)".into(),
             y_desc: "mean L1 distance of the discrete marginals to exact".into(),
             log_x: true,
@@ -245,6 +246,7 @@ fn enumeration(a: EnumerationArgs) -> CliResult<()> {
             ],
         },
         Panel {
+            caption: String::new(),
             x_desc: "hypotheses enumerated (likelihood weighting: the same time)".into(),
             y_desc: "share of runs: top hypothesis among the exact top 3".into(),
             log_x: true,
@@ -321,6 +323,7 @@ fn softmax(a: SoftmaxArgs) -> CliResult<()> {
         rows.iter().filter(|r| r.method.starts_with(prefix)).map(|r| (r.seconds, f(r))).collect()
     };
     let panel = |y_desc: &str, f: &dyn Fn(&SoftmaxRow) -> f64| Panel {
+        caption: String::new(),
         x_desc: "seconds per query".into(),
         y_desc: y_desc.into(),
         log_x: true,

@@ -102,6 +102,7 @@ pub fn run(a: DiagnosisFigureArgs) -> CliResult<()> {
     let scenario = Scenario::heater_shutdown();
     let truth: Vec<f64> = (0..scenario.steps).map(|t| f64::from(u8::from(scenario.on(Fault::Heater, t)))).collect();
     let panel = |y: String, cs: &[Curve]| Panel {
+        caption: String::new(),
         x_desc: "time step".into(),
         y_desc: y,
         log_x: false,

@@ -222,8 +222,15 @@ pub fn run(a: RegistrationFigureArgs) -> CliResult<()> {
                 }
                 bar.inc(1);
             }
+            // A curve equal to a later one is drawn under it: say so in its label.
+            for i in 0..curves.len() {
+                if let Some(j) = (i + 1..curves.len()).find(|&j| curves[j].1 == curves[i].1) {
+                    curves[i].0 = format!("{} (the same as {}, under it)", curves[i].0, curves[j].0);
+                }
+            }
             panels.push(Panel {
-                x_desc: format!("{pair}, {variant} scan: geodesic error / sqrt(area)"),
+                caption: format!("{pair}, {variant} scan"),
+                x_desc: "geodesic error / sqrt(area)".into(),
                 y_desc: "share of correspondences within the error".into(),
                 log_x: false,
                 log_y: false,

@@ -171,6 +171,7 @@ fn figure(
         })
         .collect();
     let panel = |what: String, p: &dyn Fn(usize, usize, usize) -> Option<f64>| Panel {
+        caption: String::new(),
         x_desc: "step".into(),
         y_desc: what,
         log_x: false,

@@ -214,6 +214,7 @@ pub fn run(a: ArticulateBenchArgs) -> CliResult<()> {
                 }
             }
             chart::Panel {
+                caption: String::new(),
                 x_desc: format!("{name}: parts"),
                 y_desc: "reconstruction RMS / object size".into(),
                 log_x: false,

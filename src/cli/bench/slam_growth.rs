@@ -168,6 +168,7 @@ pub fn run_growth(b: GrowthBench) -> CliResult<()> {
     };
     let panels = [
         Panel {
+            caption: String::new(),
             x_desc: "landmarks mapped".into(),
             y_desc: "seconds per scan (the run's last tenth)".into(),
             log_x: true,
@@ -176,6 +177,7 @@ pub fn run_growth(b: GrowthBench) -> CliResult<()> {
             curves: curves(&|r| Some(r.seconds_per_scan)),
         },
         Panel {
+            caption: String::new(),
             x_desc: "landmarks mapped".into(),
             y_desc: "RMS against the truth (m)".into(),
             log_x: true,

@@ -176,6 +176,7 @@ fn curves(rows: &[Row], algo: &str, value: impl Fn(&Row) -> Option<f64>) -> Vec<
 
 fn picture(rows: &[Row], out: &Path) -> CliResult<()> {
     let panel = |algo: &str, y_desc: &str, log_y: bool, value: &dyn Fn(&Row) -> Option<f64>| Panel {
+        caption: String::new(),
         x_desc: format!("{algo} particles"),
         y_desc: y_desc.into(),
         log_x: true,
