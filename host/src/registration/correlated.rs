@@ -1,7 +1,7 @@
 //! Correlated correspondence (Anguelov, Srinivasan, Pang, Koller, Thrun, Davis, NIPS 2004),
 //! simplified: register a model mesh to a scan mesh of the same (deformed) object in any pose.
 //! A scan without faces (a point cloud) is measured by its points, and the model then by its
-//! points too (`Surface`).
+//! points too (`measure`).
 //!
 //! 1. **Samples**: K model vertices by farthest-point sampling (geodesic metric) and a pool of
 //!    M scan vertices the same way; the pool is every model sample's label space.
@@ -163,17 +163,28 @@ fn weights(mut areas: Vec<f64>, total: f64) -> Vec<f64> {
     areas
 }
 
-/// What registration needs of a shape: the graph its geodesic distances run on, each vertex's
-/// share of the area, the total, the boundary, and (for the scan) each point's nearest vertex.
-/// From the faces of a mesh, or from each point's nearest neighbours ([`PointCloud`]: the
-/// neighbour graph, areas from the neighbours' spread, points whose neighbours leave a wide
-/// gap as the boundary) when the scan is a point cloud. Then the model is measured by its
-/// points too, although it has faces: its descriptors and the scan's must come from the same
-/// estimators, or their differences (the neighbour graph's paths run a few percent shorter
-/// than the edges', the areas are estimates) read as a different shape. Measured on the
-/// finger: with the scan's graph or areas from its points and the model's from its faces, the
-/// share of matches within 0.1 sqrt(area) falls from 1.0 to 0.74 and 0.77.
-struct Surface<'a> {
+/// How a shape's geodesic distances and areas are measured: along the edges of its faces with
+/// a third of each face per vertex, or, `by_points`, along its points' neighbour graph with
+/// areas from their neighbours' spread ([`PointCloud`], returned for the scan's other needs).
+/// A mesh without faces is always measured by its points.
+fn measure(mesh: &TriMesh, by_points: bool) -> Result<(EdgeGraph, Vec<f64>, Option<PointCloud<'_>>)> {
+    if by_points || mesh.faces.is_empty() {
+        let cloud = PointCloud::new(&mesh.vertices).map_err(geo)?;
+        return Ok((cloud.graph(), cloud.areas(), Some(cloud)));
+    }
+    Ok((EdgeGraph::new(mesh).map_err(geo)?, vertex_areas(mesh), None))
+}
+
+/// What registration needs of the scan: its [`measure`], the total area, the boundary and each
+/// point's nearest scan vertex; from its faces, or, for a point cloud, from each point's
+/// nearest neighbours (points whose neighbours leave a wide gap as the boundary). Then the
+/// model is measured by its points too, although it has faces: its descriptors and the
+/// scan's must come from the same estimators, or their differences (the neighbour graph's
+/// paths run a few percent shorter than the edges', the areas are estimates) read as a
+/// different shape. Measured on the finger: with the scan's graph or areas from its points
+/// and the model's from its faces, the share of matches within 0.1 sqrt(area) falls from 1.0
+/// to 0.74 and 0.77. The model needs only its measure: no boundary, no nearest-point index.
+struct Scan<'a> {
     mesh: &'a TriMesh,
     graph: EdgeGraph,
     areas: Vec<f64>,
@@ -187,29 +198,26 @@ enum Nearest<'a> {
     Points(PointCloud<'a>),
 }
 
-impl<'a> Surface<'a> {
-    /// `mesh` measured by its faces, or by its points alone when `by_points` (which a mesh
-    /// without faces always is).
-    fn new(mesh: &'a TriMesh, by_points: bool) -> Result<Surface<'a>> {
-        if by_points || mesh.faces.is_empty() {
-            let cloud = PointCloud::new(&mesh.vertices).map_err(geo)?;
-            let areas = cloud.areas();
-            return Ok(Surface {
+impl<'a> Scan<'a> {
+    fn new(mesh: &'a TriMesh) -> Result<Scan<'a>> {
+        let (graph, areas, cloud) = measure(mesh, false)?;
+        Ok(match cloud {
+            Some(cloud) => Scan {
                 mesh,
-                graph: cloud.graph(),
+                graph,
                 area: areas.iter().sum(),
                 areas,
                 boundary: cloud.boundary(),
                 nearest: Nearest::Points(cloud),
-            });
-        }
-        Ok(Surface {
-            mesh,
-            graph: EdgeGraph::new(mesh).map_err(geo)?,
-            areas: vertex_areas(mesh),
-            area: mesh.total_area(),
-            boundary: mesh.boundary_vertices(),
-            nearest: Nearest::Faces(MeshBvh::build(mesh).map_err(geo)?),
+            },
+            None => Scan {
+                mesh,
+                graph,
+                areas,
+                area: mesh.total_area(),
+                boundary: mesh.boundary_vertices(),
+                nearest: Nearest::Faces(MeshBvh::build(mesh).map_err(geo)?),
+            },
         })
     }
 
@@ -297,9 +305,9 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
     let m = params.pool.min(scan.vertices.len());
     let nl = params.labels.min(m + 1);
     let by_points = scan.faces.is_empty();
-    let model_surface = Surface::new(model, by_points)?;
-    let model_graph = &model_surface.graph;
-    let surface = Surface::new(scan, by_points)?;
+    let (model_graph, model_areas, _) = measure(model, by_points)?;
+    let model_graph = &model_graph;
+    let surface = Scan::new(scan)?;
     let scan_graph = &surface.graph;
     let samples = farthest_point_sampling_on(model_graph, k, 0).map_err(geo)?.vertices;
     let pool_sample = farthest_point_sampling_on(scan_graph, m, 0).map_err(geo)?;
@@ -319,7 +327,7 @@ pub fn register(engine: &Engine, model: &TriMesh, scan: &TriMesh, params: &Corre
     let range = model_geo.iter().flatten().filter(|d| d.is_finite()).fold(0f64, |a, &d| a.max(d)) / model_scale;
     let range = if range > 0.0 { range * 1.05 } else { 1.0 };
     let model_area = model.total_area();
-    let (mw, sw) = (weights(model_surface.areas.clone(), model_area), weights(surface.areas.clone(), model_area));
+    let (mw, sw) = (weights(model_areas, model_area), weights(surface.areas.clone(), model_area));
     let bins = params.bins;
     let model_desc: Vec<Vec<f32>> =
         model_geo.par_iter().map(|d| cumulative_histogram(d, &mw, model_scale, range, bins)).collect();
@@ -512,7 +520,7 @@ fn trimmed_fit(pairs: &[(Vec3, Vec3)]) -> Result<Rigid> {
 /// Local motions, blending, nearest scan vertex and the missing surface (steps 6 and 7).
 fn densify(
     model: &TriMesh,
-    surface: &Surface,
+    surface: &Scan,
     samples: &[u32],
     matches: &[Option<u32>],
     model_geo: &[Vec<f64>],

@@ -23,7 +23,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use crate::pgm::io::tokens::{Cursor, Kind, Lexicon, Token, tokenize};
+use crate::pgm::io::tokens::{Cursor, Kind, Lexicon, Token, is_plain_word, quoted, tokenize};
 use crate::pgm::model::network::{BayesNet, Cpt, ROW_SUM_TOLERANCE, Variable};
 use crate::runtime::limits::{self, checked_product};
 use crate::runtime::{BelError, Result, invalid};
@@ -50,14 +50,10 @@ pub fn write(net: &BayesNet) -> Result<String> {
     use std::fmt::Write;
     net.validate()?;
     let name = |s: &str| -> Result<String> {
-        let plain = !s.starts_with("//")
-            && !s.starts_with("/*")
-            && !s.chars().any(|c| c == '"' || c.is_whitespace() || LEXICON.delimiters.contains(c));
         match s {
             "" => Err(invalid("BIF cannot represent an empty name")),
-            _ if plain => Ok(s.to_string()),
-            _ if !s.contains('"') => Ok(format!("\"{s}\"")),
-            _ => Err(invalid(format!("BIF cannot represent the name {s:?}, which contains a double quote"))),
+            _ if is_plain_word(s, &LEXICON) => Ok(s.to_string()),
+            _ => quoted(s, "BIF"),
         }
     };
     let names = net.variables.iter().map(|v| name(&v.name)).collect::<Result<Vec<_>>>()?;

@@ -26,7 +26,7 @@
 use std::path::Path;
 
 use crate::pgm::io::bif::{RawCpt, RawEntry, RawFile, RawVariable, resolve};
-use crate::pgm::io::tokens::{Cursor, Kind, Lexicon, tokenize};
+use crate::pgm::io::tokens::{Cursor, Kind, Lexicon, is_plain_word, quoted, tokenize};
 use crate::pgm::model::network::BayesNet;
 use crate::runtime::{Result, invalid};
 
@@ -53,23 +53,13 @@ pub fn write(net: &BayesNet) -> Result<String> {
     use std::fmt::Write;
     net.validate()?;
     fn node(s: &str) -> Result<&str> {
-        let plain = !s.is_empty()
-            && !s.starts_with("//")
-            && !s.starts_with("/*")
-            && !s.chars().any(|c| c == '"' || c.is_whitespace() || LEXICON.delimiters.contains(c));
-        if plain {
+        if is_plain_word(s, &LEXICON) {
             Ok(s)
         } else {
             Err(invalid(format!("DSC cannot represent the node name {s:?}: it is not a plain word")))
         }
     }
-    let quoted = |s: &str| -> Result<String> {
-        if s.contains('"') {
-            Err(invalid(format!("DSC cannot represent the name {s:?}, which contains a double quote")))
-        } else {
-            Ok(format!("\"{s}\""))
-        }
-    };
+    let quoted = |s: &str| quoted(s, "DSC");
     let names = net.variables.iter().map(|v| node(&v.name)).collect::<Result<Vec<_>>>()?;
     let network = if net.name.is_empty() { "unknown" } else { &net.name };
     let mut out = String::new();

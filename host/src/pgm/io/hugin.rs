@@ -25,6 +25,7 @@
 
 use std::path::Path;
 
+use crate::pgm::io::tokens::quoted;
 use crate::pgm::model::clg::{ClgNet, ContinuousNode, LinearGaussian};
 use crate::pgm::model::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{Result, invalid};
@@ -457,13 +458,7 @@ pub fn write(net: &ClgNet) -> Result<String> {
             Err(invalid(format!("Hugin node names are identifiers ([A-Za-z_][A-Za-z0-9_]*): {s:?} is not")))
         }
     }
-    let quoted = |s: &str| -> Result<String> {
-        if s.contains('"') {
-            Err(invalid(format!("Hugin cannot quote {s:?}, which contains a double quote")))
-        } else {
-            Ok(format!("\"{s}\""))
-        }
-    };
+    let quoted = |s: &str| quoted(s, "Hugin");
     let d = &net.discrete;
     let cards = d.cardinalities();
     let mut out = String::new();

@@ -112,6 +112,25 @@ pub(super) fn tokenize<'a>(text: &'a str, source: &str, lex: &Lexicon) -> Result
     Ok(tokens)
 }
 
+/// Whether `s` can be written unquoted in a language of `lex`: not empty, no white space,
+/// delimiter or double quote, and not the start of a comment.
+pub(super) fn is_plain_word(s: &str, lex: &Lexicon) -> bool {
+    !s.is_empty()
+        && !s.starts_with("//")
+        && !s.starts_with("/*")
+        && !s.chars().any(|c| c == '"' || c.is_whitespace() || lex.delimiters.contains(c))
+}
+
+/// `s` in double quotes for a writer of `format`; errors on a double quote inside, which none
+/// of the formats can escape.
+pub(super) fn quoted(s: &str, format: &str) -> Result<String> {
+    if s.contains('"') {
+        Err(invalid(format!("{format} cannot represent the name {s:?}, which contains a double quote")))
+    } else {
+        Ok(format!("\"{s}\""))
+    }
+}
+
 /// Tokens read front to back; `source` names the file in errors. `G` marks the language, so
 /// that each reader adds its grammar as inherent methods of its own `Cursor<G>`.
 pub(super) struct Cursor<'a, 's, G> {
