@@ -27,13 +27,59 @@ pub(crate) struct StepTree {
     slot_clique: Vec<usize>,
     scopes: Vec<Vec<usize>>,
     scope_sizes: Vec<usize>,
-    /// `slot_map[i][e]`: the entry of scope `i` that entry `e` of its clique projects onto.
-    slot_map: Vec<Vec<u32>>,
-    /// For a non-root clique `c`, the entries of the separator with its parent that `c`'s
-    /// entries (`up_map`) and the parent's entries (`down_map`) project onto.
-    up_map: Vec<Vec<u32>>,
-    down_map: Vec<Vec<u32>>,
+    /// `slot_map[i]`: the entry of scope `i` that each entry of its clique projects onto.
+    slot_map: Vec<Projection>,
+    /// For a non-root clique `c`, the entries of the separator with its parent that the
+    /// parent's entries project onto. A child lists the separator's variables first, so its
+    /// own entries project onto the separator in runs of `run[c]` (see [`StepTree::compile`]).
+    down_map: Vec<Projection>,
+    run: Vec<usize>,
     sep_sizes: Vec<usize>,
+}
+
+/// An index map from a table's entries onto a smaller table's, with how to sum along it.
+#[derive(Clone, Debug, Default)]
+struct Projection {
+    map: Vec<u32>,
+    /// Whether consecutive entries mostly share a target (the variables summed out are the
+    /// fastest), so that a run is best added in a register and stored once: an add per
+    /// entry into memory would chain each one behind the previous store to the same place.
+    /// Otherwise each entry is added where it goes, with no branch to mispredict.
+    runs: bool,
+}
+
+impl Projection {
+    fn new(map: Vec<u32>) -> Projection {
+        let changes = map.windows(2).filter(|w| w[0] != w[1]).count();
+        Projection { runs: 2 * changes < map.len(), map }
+    }
+
+    /// `dst[map[e]] += src[e]` for every entry.
+    fn scatter_add(&self, src: &[f64], dst: &mut [f64]) {
+        if !self.runs {
+            for (&x, &i) in src.iter().zip(&self.map) {
+                dst[i as usize] += x;
+            }
+            return;
+        }
+        let Some(&first) = self.map.first() else { return };
+        let (mut at, mut acc) = (first, 0.0);
+        for (&x, &i) in src.iter().zip(&self.map) {
+            if i != at {
+                dst[at as usize] += acc;
+                (at, acc) = (i, 0.0);
+            }
+            acc += x;
+        }
+        dst[at as usize] += acc;
+    }
+
+    /// `table[e] *= values[map[e]]` for every entry.
+    fn multiply(&self, table: &mut [f64], values: &[f64]) {
+        for (x, &i) in table.iter_mut().zip(&self.map) {
+            *x *= values[i as usize];
+        }
+    }
 }
 
 /// Buffers and results of one propagation: each clique's normalised belief and the log of the
@@ -80,23 +126,6 @@ fn index_map(vars: &[usize], cards: &[usize], target: &[usize]) -> Vec<u32> {
     out
 }
 
-/// `dst[map[e]] += src[e]` for every entry. Summing a table onto a few of its variables maps
-/// runs of consecutive entries to one target (the variables summed out are often the fastest),
-/// so a run is added in a register and stored once: an add per entry into memory would chain
-/// each one behind the previous store to the same place.
-fn scatter_add(src: &[f64], map: &[u32], dst: &mut [f64]) {
-    let Some(&first) = map.first() else { return };
-    let (mut at, mut acc) = (first, 0.0);
-    for (&x, &i) in src.iter().zip(map) {
-        if i != at {
-            dst[at as usize] += acc;
-            (at, acc) = (i, 0.0);
-        }
-        acc += x;
-    }
-    dst[at as usize] += acc;
-}
-
 impl StepTree {
     /// Compiles a tree in which each of `scopes` (sets of variable ids below `cards.len()`) lies
     /// in one clique. Errors when a clique table would exceed [`crate::pgm::model::factor::MAX_ENTRIES`].
@@ -131,17 +160,28 @@ impl StepTree {
         }
         let k = cliques.len();
         let schedule: Vec<usize> = (0..k).collect();
+        // Each child lists the variables it shares with its parent first: its table is then
+        // `run` consecutive entries per separator entry, so the message up is a sum over each
+        // run and the update down scales each run by one number, with no index map at all.
+        for c in 0..k {
+            if let Some(p) = parent[c] {
+                let (mut shared, own): (Vec<usize>, Vec<usize>) =
+                    cliques[c].iter().partition(|v| cliques[p].contains(v));
+                shared.extend(own);
+                cliques[c] = shared;
+            }
+        }
         let mut children = vec![Vec::new(); k];
-        let mut up_map = vec![Vec::new(); k];
-        let mut down_map = vec![Vec::new(); k];
+        let mut down_map = vec![Projection::default(); k];
+        let mut run = vec![1; k];
         let mut sep_sizes = vec![1; k];
         for &c in &schedule[1..] {
             if let Some(p) = parent[c] {
                 children[p].push(c);
                 let s: Vec<usize> = cliques[c].iter().copied().filter(|v| cliques[p].contains(v)).collect();
-                up_map[c] = index_map(&cliques[c], cards, &s);
-                down_map[c] = index_map(&cliques[p], cards, &s);
+                down_map[c] = Projection::new(index_map(&cliques[p], cards, &s));
                 sep_sizes[c] = s.iter().map(|&v| cards[v]).product();
+                run[c] = sizes[c] / sep_sizes[c];
             }
         }
         let slot_clique = scopes
@@ -153,7 +193,8 @@ impl StepTree {
                     .ok_or_else(|| invalid(format!("no clique holds scope {s:?}")))
             })
             .collect::<Result<Vec<_>>>()?;
-        let slot_map = scopes.iter().zip(&slot_clique).map(|(s, &c)| index_map(&cliques[c], cards, s)).collect();
+        let slot_map =
+            scopes.iter().zip(&slot_clique).map(|(s, &c)| Projection::new(index_map(&cliques[c], cards, s))).collect();
         let scope_sizes = scopes.iter().map(|s| s.iter().map(|&v| cards[v]).product()).collect();
         Ok(StepTree {
             cliques,
@@ -165,8 +206,8 @@ impl StepTree {
             scopes: scopes.to_vec(),
             scope_sizes,
             slot_map,
-            up_map,
             down_map,
+            run,
             sep_sizes,
         })
     }
@@ -211,9 +252,7 @@ impl StepTree {
                     values.len()
                 )));
             }
-            for (x, &i) in tables[self.slot_clique[slot]].iter_mut().zip(&self.slot_map[slot]) {
-                *x *= values[i as usize];
-            }
+            self.slot_map[slot].multiply(&mut tables[self.slot_clique[slot]], values);
         }
         Ok(())
     }
@@ -245,15 +284,13 @@ impl StepTree {
         for &c in self.schedule.iter().rev() {
             let (beliefs, up) = (&mut cal.beliefs, &mut cal.up);
             for &ch in &self.children[c] {
-                let m = &up[ch];
-                for (x, &i) in beliefs[c].iter_mut().zip(&self.down_map[ch]) {
-                    *x *= m[i as usize];
-                }
+                self.down_map[ch].multiply(&mut beliefs[c], &up[ch]);
             }
             if self.parent[c].is_some() {
                 let m = &mut up[c];
-                m.fill(0.0);
-                scatter_add(&beliefs[c], &self.up_map[c], m);
+                for (m, run) in m.iter_mut().zip(beliefs[c].chunks_exact(self.run[c])) {
+                    *m = run.iter().sum();
+                }
                 let scale = m.iter().copied().fold(0.0, f64::max);
                 if scale.is_nan() || scale <= 0.0 {
                     return Err(impossible());
@@ -284,14 +321,13 @@ impl StepTree {
             for &ch in &self.children[c] {
                 let r = &mut cal.ratio[ch];
                 r.fill(0.0);
-                scatter_add(&cal.beliefs[c], &self.down_map[ch], r);
+                self.down_map[ch].scatter_add(&cal.beliefs[c], r);
                 let inv = 1.0 / cal.scales[ch];
                 for (r, &u) in r.iter_mut().zip(&cal.up[ch]) {
                     *r = if u > 0.0 { *r / u * inv } else { 0.0 };
                 }
-                let b = &mut cal.beliefs[ch];
-                for (x, &i) in b.iter_mut().zip(&self.up_map[ch]) {
-                    *x *= r[i as usize];
+                for (run, &r) in cal.beliefs[ch].chunks_exact_mut(self.run[ch]).zip(r.iter()) {
+                    run.iter_mut().for_each(|x| *x *= r);
                 }
             }
         }
@@ -302,7 +338,7 @@ impl StepTree {
     pub(crate) fn marginal_into(&self, cal: &Calibration, slot: usize, out: &mut Vec<f64>) {
         out.clear();
         out.resize(self.scope_sizes[slot], 0.0);
-        scatter_add(&cal.beliefs[self.slot_clique[slot]], &self.slot_map[slot], out);
+        self.slot_map[slot].scatter_add(&cal.beliefs[self.slot_clique[slot]], out);
         let sum: f64 = out.iter().sum();
         if sum > 0.0 {
             out.iter_mut().for_each(|x| *x /= sum);

@@ -8,6 +8,8 @@
 //! clique's degree. Messages are scaled so their largest entry is 1, and the logs of the scales
 //! are summed into `log P(evidence)`, so nothing underflows and no table is kept in logs.
 
+use std::collections::HashMap;
+
 use bel_kernels::table_ops::{LOG_ZERO, NONE, Step, TableOp};
 
 use crate::pgm::model::factor::Factor;
@@ -77,7 +79,8 @@ fn append_offsets(out: &mut Vec<u32>, clique: &[usize], cards: &[usize], vars: i
     out.len() - start
 }
 
-/// The shape of a compiled tree: cliques (each ascending), their `parent` links and a
+/// The shape of a compiled tree: cliques (each in the order its table is laid out over, the
+/// first slowest; a junction tree's ascending, a filter's step tree its own), their `parent` links and a
 /// root-first `schedule` (every parent before its children).
 pub(crate) struct Shape<'a> {
     pub cards: &'a [usize],
@@ -157,7 +160,7 @@ impl Plan {
         let input_at: Vec<usize> = inputs.iter().map(|(_, s)| message(scope_len(s))).collect();
         let output_at: Vec<usize> = outputs.iter().map(|(_, s)| message(scope_len(s))).collect();
         let separator = |i: usize, j: usize| -> Vec<usize> {
-            cliques[i].iter().copied().filter(|v| cliques[j].binary_search(v).is_ok()).collect()
+            cliques[i].iter().copied().filter(|v| cliques[j].contains(v)).collect()
         };
         let separators: Vec<Vec<usize>> =
             parent.iter().enumerate().map(|(i, p)| p.map_or_else(Vec::new, |p| separator(i, p))).collect();
@@ -177,12 +180,21 @@ impl Plan {
             return Err(invalid("junction tree: its tables are too large to index in 32 bits"));
         }
 
-        let op = |plan: &mut Plan, clique: usize, vars: &[usize], message: usize| -> TableOp {
+        // Each separator is summed onto and multiplied in from both of its cliques, once each
+        // way: the offsets of a clique and a set of its variables are laid out once and shared
+        // by every op over them, which halves the index a propagation streams through.
+        let mut laid_out: HashMap<(usize, Vec<usize>), [usize; 4]> = HashMap::new();
+        let mut op = |plan: &mut Plan, clique: usize, vars: &[usize], message: usize| -> TableOp {
             let c = &cliques[clique];
-            let base_at = plan.index.len();
-            let base_len = append_offsets(&mut plan.index, c, cards, vars.iter().copied());
-            let comp_at = plan.index.len();
-            let comp_len = append_offsets(&mut plan.index, c, cards, c.iter().copied().filter(|v| !vars.contains(v)));
+            let [base_at, base_len, comp_at, comp_len] =
+                *laid_out.entry((clique, vars.to_vec())).or_insert_with(|| {
+                    let base_at = plan.index.len();
+                    let base_len = append_offsets(&mut plan.index, c, cards, vars.iter().copied());
+                    let comp_at = plan.index.len();
+                    let comp_len =
+                        append_offsets(&mut plan.index, c, cards, c.iter().copied().filter(|v| !vars.contains(v)));
+                    [base_at, base_len, comp_at, comp_len]
+                });
             TableOp {
                 clique: plan.clique_at[clique] as u32,
                 sep_len: base_len as u32,
