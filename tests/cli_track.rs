@@ -267,4 +267,33 @@ fn a_softmax_sensor_is_sampled_and_tracked() {
         let m = metrics(&out);
         assert!(m["truth"]["p_true"].as_f64().is_some_and(|p| p > 0.8), "{method}: {m}");
     }
+    // With every third reading blank, posteriors.csv predicts the switch there and repeats
+    // the reading elsewhere.
+    let blanked: Vec<String> = lines
+        .iter()
+        .enumerate()
+        .map(|(i, l)| if i > 0 && i % 3 == 0 { l.replacen(l.split(',').next().unwrap(), "", 1) } else { l.to_string() })
+        .collect();
+    let gaps = dir.join("gaps.csv");
+    std::fs::write(&gaps, blanked.join("\n") + "\n").unwrap();
+    let out = dir.join("gaps");
+    ok(&bel(&["track", model, p(&gaps), "--method", "exact", "--out", p(&out)]));
+    let posteriors = std::fs::read_to_string(out.join("posteriors.csv")).unwrap();
+    let on: Vec<(usize, f64)> = posteriors
+        .lines()
+        .filter(|l| l.contains(",HighSwitch,on,"))
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[3].parse().unwrap())
+        })
+        .collect();
+    assert_eq!(on.len(), 40, "one HighSwitch=on row per step: {posteriors}");
+    for (t, p) in on {
+        let read = lines[t + 1].split(',').next().unwrap();
+        if (t + 1) % 3 == 0 {
+            assert!((0.0..=1.0).contains(&p), "step {t}: {p}");
+        } else {
+            assert_eq!(p, if read == "on" { 1.0 } else { 0.0 }, "step {t} read {read}");
+        }
+    }
 }

@@ -414,7 +414,8 @@ fn temporal(py: Python<'_>, model: &str, model_seed: u64) -> PyResult<Temporal> 
 /// or `pf:N[:lw]`; for a hybrid DBN `exact`, `hybrid:K[..]`, `prune:K[..]`, `gpb2`, `imm` or
 /// `rbpf:N`, as `bel track` takes them. Returns one dict per sequence: `marginals`
 /// `[steps, variables, states]`, `log_likelihood`, `seconds`, and for a hybrid DBN the
-/// continuous `means` and `variances` `[steps, variables]`.
+/// continuous `means` and `variances` `[steps, variables]` and, when it has softmax sensors,
+/// their `sensors` `[steps, sensors, states]` (one-hot where read, predicted where not).
 #[pyfunction]
 #[pyo3(signature = (model, observations, *, method="exact", backend=None, seed=1, model_seed=2024))]
 fn track<'py>(
@@ -443,6 +444,9 @@ fn track<'py>(
                 d.set_item("marginals", steps_array(py, &t.marginals)?)?;
                 d.set_item("means", rows_array(py, &t.means)?)?;
                 d.set_item("variances", rows_array(py, &t.variances)?)?;
+                if !net.softmax.is_empty() {
+                    d.set_item("sensors", steps_array(py, &t.sensors)?)?;
+                }
                 d.set_item("log_likelihood", t.log_likelihood)?;
                 d.set_item("seconds", t.seconds)?;
                 out.append(d)?;

@@ -116,6 +116,10 @@ def test_a_softmax_sensor_is_sampled_and_tracked_as_the_cli_does(tmp_path):
     tracks = bel.track(str(model), str(obs), method="exact")
     assert np.abs(batch["marginals"][0] - tracks[0]["marginals"]).max() < 1e-12
     assert abs(batch["log_likelihood"][0] - tracks[0]["log_likelihood"]) < 1e-9
+    # The switch read at every step: its distribution is its reading.
+    sensors = tracks[0]["sensors"]
+    assert sensors.shape == (30, 1, 2)
+    assert (sensors[np.arange(30), 0, run["discrete"][:, 1]] == 1.0).all()
 
 
 def test_hybrid_tracking_is_the_clis(tmp_path):

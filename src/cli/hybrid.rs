@@ -103,7 +103,8 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     Ok(())
 }
 
-/// A probability row per discrete state and a mean and variance row per continuous
+/// A probability row per discrete state (the 2TBN's variables, then the softmax sensors:
+/// one-hot where read, predicted where not) and a mean and variance row per continuous
 /// variable, every step; a leading `sequence` column when there are several.
 fn write_posteriors(net: &HybridDbn, path: &Path, tracks: &[Track]) -> CliResult<()> {
     let mut out = create(path)?;
@@ -117,6 +118,11 @@ fn write_posteriors(net: &HybridDbn, path: &Path, tracks: &[Track]) -> CliResult
                 let var = &net.discrete.variables[v];
                 for (s, p) in var.states.iter().zip(p) {
                     writeln!(out, "{}{t},{},{s},{p},,", lead(i), var.name).map_err(write_error(path))?;
+                }
+            }
+            for (sensor, p) in net.softmax.iter().zip(&track.sensors[t]) {
+                for (s, p) in sensor.states.iter().zip(p) {
+                    writeln!(out, "{}{t},{},{s},{p},,", lead(i), sensor.name).map_err(write_error(path))?;
                 }
             }
             for (c, var) in net.continuous.iter().enumerate() {

@@ -396,6 +396,11 @@ impl HybridTracker for FactoredFilter<'_> {
             self.parts.iter().map(|p| hypothesis::continuous_moments(nc, p)).collect();
         self.continuous_of.iter().enumerate().map(|(c, &s)| (each[s].0[c], each[s].1[c])).unzip()
     }
+
+    fn sensor_marginals(&self, evidence: &HybridSlice) -> Result<Vec<Vec<f64>>> {
+        let parts: Vec<&[Hypothesis]> = self.parts.iter().map(Vec::as_slice).collect();
+        hypothesis::sensor_marginals(self.net, &parts, Some((&self.discrete_of, &self.continuous_of)), evidence)
+    }
 }
 
 #[cfg(test)]

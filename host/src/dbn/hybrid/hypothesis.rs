@@ -391,6 +391,164 @@ pub(crate) fn continuous_step(
     Ok((slice_mean, slice_cov, log_density))
 }
 
+/// A softmax sensor's continuous parents with the slice's readings in place (0 where a
+/// parent is in the block instead).
+fn parents_read(sensor: &SoftmaxSensor, evidence: &HybridSlice) -> Vec<f64> {
+    sensor.continuous.iter().map(|&c| evidence.continuous[c].unwrap_or(0.0)).collect()
+}
+
+/// What the quadrature of a softmax sensor integrates over: its parents in a Gaussian block
+/// (`inside`: position among the sensor's parents, position in the block), their mean `mu`
+/// and covariance `p` (with 1e-12, relative, on the diagonal, so that a parent known exactly
+/// keeps the factorisation), and the parents read from the evidence in `x`. Reading a sensor
+/// ([`tilt_by_sensor`]) and predicting an unread one ([`sensor_marginals`]) take the same
+/// integral, so that a prediction is exactly the likelihood that reading the state would add.
+struct SensorParents {
+    x: Vec<f64>,
+    inside: Vec<(usize, usize)>,
+    mu: Vec<f64>,
+    p: Vec<f64>,
+    gauss: Gaussian,
+}
+
+impl SensorParents {
+    /// `None` when no parent is in the block (every parent read).
+    fn new(
+        sensor: &SoftmaxSensor,
+        at: &[usize],
+        evidence: &HybridSlice,
+        (block_mean, block): (&[f64], &[f64]),
+    ) -> Result<Option<SensorParents>> {
+        let k = block_mean.len();
+        let inside: Vec<(usize, usize)> = sensor
+            .continuous
+            .iter()
+            .enumerate()
+            .filter(|&(_, &c)| at[c] != usize::MAX)
+            .map(|(j, &c)| (j, at[c]))
+            .collect();
+        if inside.is_empty() {
+            return Ok(None);
+        }
+        let q = inside.len();
+        let mu: Vec<f64> = inside.iter().map(|&(_, i)| block_mean[i]).collect();
+        let mut p: Vec<f64> =
+            inside.iter().flat_map(|&(_, i)| inside.iter().map(move |&(_, j)| block[i * k + j])).collect();
+        let scale = (0..q).map(|i| p[i * q + i]).fold(1.0, f64::max);
+        for i in 0..q {
+            p[i * q + i] += 1e-12 * scale;
+        }
+        let gauss = Gaussian::new(mu.clone(), &p)?;
+        Ok(Some(SensorParents { x: parents_read(sensor, evidence), inside, mu, p, gauss }))
+    }
+
+    /// The Gaussian tilted by `P(class | parents)` under row `row` (Gauss-Hermite, 7 points
+    /// per parent up to 3 parents, degree 13; a level-3 Smolyak grid above); its `log_z` is
+    /// `ln E[P(class | parents)]`.
+    fn tilt(&self, sensor: &SoftmaxSensor, row: usize, class: usize) -> Result<crate::quadrature::Tilted> {
+        let rule = if self.inside.len() <= 3 { Rule::GaussHermite { n: 7 } } else { Rule::Smolyak { level: 3 } };
+        tilt_log(&self.gauss, &rule, |y| {
+            let mut x = self.x.clone();
+            for (&(j, _), v) in self.inside.iter().zip(y) {
+                x[j] = *v;
+            }
+            sensor.log_prob(row, class, &x)
+        })
+    }
+}
+
+/// Every softmax sensor's distribution given the evidence so far, `[sensor][class]`: one-hot
+/// where `evidence` reads it, else `E[P(class | parents)]` under the mixture, each
+/// hypothesis's Gaussian integrated as reading the sensor would ([`SensorParents`]). The
+/// belief is the product of the mixtures `parts` (one for an unfactored filter); `part_of`
+/// gives the part of each discrete and each continuous variable (`None`: all in part 0).
+/// Parents in different parts are independent, as the factored belief has them.
+pub(crate) fn sensor_marginals(
+    net: &HybridDbn,
+    parts: &[&[Hypothesis]],
+    part_of: Option<(&[usize], &[usize])>,
+    evidence: &HybridSlice,
+) -> Result<Vec<Vec<f64>>> {
+    let (nd, nc) = (net.discrete.variables.len(), net.continuous.len());
+    let cards = net.discrete.cardinalities();
+    let discrete_part = |v: usize| part_of.map_or(0, |(d, _)| d[v]);
+    let continuous_part = |c: usize| part_of.map_or(0, |(_, c2)| c2[c]);
+    // Hidden continuous variables are in the hypotheses' Gaussians; read ones are values.
+    let at: Vec<usize> = (0..nc).map(|c| if evidence.continuous[c].is_some() { usize::MAX } else { c }).collect();
+    let mut out = Vec::with_capacity(net.softmax.len());
+    for (j, sensor) in net.softmax.iter().enumerate() {
+        let classes = sensor.states.len();
+        if let Some(read) = evidence.discrete.get(nd + j).copied().flatten() {
+            out.push((0..classes).map(|c| f64::from(u8::from(c == read))).collect());
+            continue;
+        }
+        let mut needed: Vec<usize> = sensor
+            .discrete
+            .iter()
+            .map(|&v| discrete_part(v))
+            .chain(sensor.continuous.iter().map(|&c| continuous_part(c)))
+            .collect();
+        needed.sort_unstable();
+        needed.dedup();
+        if needed.is_empty() {
+            needed.push(0);
+        }
+        let combinations = needed.iter().try_fold(1usize, |n, &q| n.checked_mul(parts[q].len()));
+        if combinations.is_none_or(|n| n > super::factored::PRODUCT_CAP) {
+            return Err(invalid(format!(
+                "softmax sensor {}: its parents' subsystems hold more than {} joint hypotheses",
+                sensor.name,
+                super::factored::PRODUCT_CAP
+            )));
+        }
+        let mut p = vec![0.0; classes];
+        let mut pick = vec![0usize; needed.len()];
+        'combinations: loop {
+            let chosen: Vec<&Hypothesis> = needed.iter().zip(&pick).map(|(&q, &i)| &parts[q][i]).collect();
+            let weight: f64 = chosen.iter().map(|h| h.log_weight).sum::<f64>().exp();
+            let of = |part: usize| chosen[needed.iter().position(|&q| q == part).unwrap_or(0)];
+            let mut d = vec![0usize; cards.len()];
+            for &v in &sensor.discrete {
+                d[v] = of(discrete_part(v)).states[v];
+            }
+            let row = sensor.row(&cards, &d);
+            // The parents' joint: each part's own moments, 0 across parts.
+            let mut mean = vec![0.0; nc];
+            let mut cov = vec![0.0; nc * nc];
+            for &a in &sensor.continuous {
+                let h = of(continuous_part(a));
+                mean[a] = h.mean[a];
+                for &b in sensor.continuous.iter().filter(|&&b| continuous_part(b) == continuous_part(a)) {
+                    cov[a * nc + b] = h.cov[a * nc + b];
+                }
+            }
+            match SensorParents::new(sensor, &at, evidence, (&mean, &cov))? {
+                None => {
+                    let x = parents_read(sensor, evidence);
+                    for (c, p) in p.iter_mut().enumerate() {
+                        *p += weight * sensor.log_prob(row, c, &x).exp();
+                    }
+                }
+                Some(parents) => {
+                    for (c, p) in p.iter_mut().enumerate() {
+                        *p += weight * parents.tilt(sensor, row, c)?.log_z.exp();
+                    }
+                }
+            }
+            for (i, &q) in needed.iter().enumerate() {
+                pick[i] += 1;
+                if pick[i] < parts[q].len() {
+                    continue 'combinations;
+                }
+                pick[i] = 0;
+            }
+            break;
+        }
+        out.push(p);
+    }
+    Ok(out)
+}
+
 /// Tilts the slice's Gaussian (`block_mean`, `block`: the variables `kept`, position `at[c]`
 /// of variable `c`, `usize::MAX` for a reading known from `evidence`) by softmax sensor
 /// `sensor`'s probability of its observed `class` under row `row`, and returns its log
@@ -409,32 +567,12 @@ fn tilt_by_sensor(
     (block_mean, block): (&mut [f64], &mut [f64]),
 ) -> Result<f64> {
     let k = block_mean.len();
-    let x: Vec<f64> = sensor.continuous.iter().map(|&c| evidence.continuous[c].unwrap_or(0.0)).collect();
-    // The parents in the block: (position among the sensor's parents, position in the block).
-    let inside: Vec<(usize, usize)> =
-        sensor.continuous.iter().enumerate().filter(|&(_, &c)| at[c] != usize::MAX).map(|(j, &c)| (j, at[c])).collect();
-    if inside.is_empty() {
-        return Ok(sensor.log_prob(row, class, &x));
-    }
+    let Some(parents) = SensorParents::new(sensor, at, evidence, (block_mean, block))? else {
+        return Ok(sensor.log_prob(row, class, &parents_read(sensor, evidence)));
+    };
+    let tilted = parents.tilt(sensor, row, class)?;
+    let SensorParents { inside, mu, p, .. } = parents;
     let q = inside.len();
-    let mu: Vec<f64> = inside.iter().map(|&(_, i)| block_mean[i]).collect();
-    let whole: &[f64] = block;
-    let mut p: Vec<f64> =
-        inside.iter().flat_map(|&(_, i)| inside.iter().map(move |&(_, j)| whole[i * k + j])).collect();
-    // A parent known exactly (variance 0) keeps the factorisation with a relative 1e-12.
-    let scale = (0..q).map(|i| p[i * q + i]).fold(1.0, f64::max);
-    for i in 0..q {
-        p[i * q + i] += 1e-12 * scale;
-    }
-    let gauss = Gaussian::new(mu.clone(), &p)?;
-    let rule = if q <= 3 { Rule::GaussHermite { n: 7 } } else { Rule::Smolyak { level: 3 } };
-    let tilted = tilt_log(&gauss, &rule, |y| {
-        let mut x = x.clone();
-        for (&(j, _), v) in inside.iter().zip(y) {
-            x[j] = *v;
-        }
-        sensor.log_prob(row, class, &x)
-    })?;
     let dims: Vec<usize> = (0..q).collect();
     let (l, _) =
         cholesky(&p, q, &dims).ok_or_else(|| invalid("a softmax sensor's parents have no positive covariance"))?;

@@ -7,7 +7,8 @@
 //! measures the result. Their common belief state and reductions are [`hypothesis`]'s.
 
 /// The two answers of a [`HybridTracker`] whose belief state is the one mixture of hypotheses
-/// in field `$field`: its discrete marginals and continuous moments.
+/// in field `$field`: its discrete marginals, continuous moments and softmax sensors'
+/// distributions.
 macro_rules! mixture_answers {
     ($field:ident) => {
         fn discrete_marginals(&self) -> Vec<Vec<f64>> {
@@ -16,6 +17,13 @@ macro_rules! mixture_answers {
 
         fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
             super::hypothesis::continuous_moments(self.net.continuous.len(), &self.$field)
+        }
+
+        fn sensor_marginals(
+            &self,
+            evidence: &$crate::dbn::hybrid::HybridSlice,
+        ) -> $crate::runtime::Result<Vec<Vec<f64>>> {
+            super::hypothesis::sensor_marginals(self.net, &[&self.$field], None, evidence)
         }
     };
 }
@@ -54,4 +62,8 @@ pub trait HybridTracker {
     fn discrete_marginals(&self) -> Vec<Vec<f64>>;
     /// The mean and variance of every continuous variable given the evidence so far.
     fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>);
+    /// `P(softmax sensor j = class | evidence so far)`, `[j][class]`, after a step with
+    /// `evidence`: one-hot for a sensor it read, the belief's prediction for one it did not
+    /// (by the quadrature that reading it would use).
+    fn sensor_marginals(&self, evidence: &HybridSlice) -> Result<Vec<Vec<f64>>>;
 }

@@ -188,6 +188,9 @@ fn history_filter<'n>(net: &'n HybridDbn, method: &Method) -> Result<HistoryFilt
 pub struct Track {
     /// `marginals[t][v][s]`.
     pub marginals: Vec<Vec<Vec<f64>>>,
+    /// `sensors[t][j][class]`: softmax sensor `j`'s distribution, one-hot where step `t`
+    /// read it ([`HybridTracker::sensor_marginals`]).
+    pub sensors: Vec<Vec<Vec<f64>>>,
     /// `means[t][c]` and `variances[t][c]` of every continuous variable.
     pub means: Vec<Vec<f64>>,
     pub variances: Vec<Vec<f64>>,
@@ -212,6 +215,7 @@ pub fn track(net: &HybridDbn, method: &Method, engine: &Engine, seed: u64, slice
     for (t, slice) in slices.iter().enumerate() {
         out.log_likelihood += filter.step(slice).map_err(at_step(t))?;
         out.marginals.push(filter.discrete_marginals());
+        out.sensors.push(filter.sensor_marginals(slice).map_err(at_step(t))?);
         let (mean, variance) = filter.continuous_moments();
         out.means.push(mean);
         out.variances.push(variance);
@@ -371,10 +375,11 @@ fn lockstep<F: HybridTracker>(
                 other => other,
             }
         })?;
-        for ((f, &i), log) in running.iter().zip(&active).zip(logs) {
+        for (((f, &i), log), e) in running.iter().zip(&active).zip(logs).zip(&evidence) {
             let out = &mut tracks[i];
             out.log_likelihood += log;
             out.marginals.push(f.discrete_marginals());
+            out.sensors.push(f.sensor_marginals(e).map_err(at_step(t))?);
             let (mean, variance) = f.continuous_moments();
             out.means.push(mean);
             out.variances.push(variance);
@@ -494,5 +499,56 @@ mod tests {
         let bad = [HybridSlice { discrete: vec![None], continuous: vec![None] }];
         let err = track(&net, &Method::Imm, &engine, 1, &bad).unwrap_err().to_string();
         assert!(err.contains("step 0"), "{err}");
+    }
+
+    /// An unread softmax sensor's distribution is the likelihood that reading each state would
+    /// add: `P(S_t = c | y_..t) = P(y_..t, S_t = c) / P(y_..t)`, both from the exact filter.
+    #[test]
+    fn an_unread_softmax_sensor_gets_the_distribution_reading_it_would_weigh() {
+        let net = crate::dbn::builders::float_switch();
+        let run = net.sample(4, 24).unwrap();
+        let unread = |t: usize| t % 3 == 2;
+        let slice = |t: usize, switch: Option<usize>| HybridSlice {
+            discrete: vec![None, switch],
+            continuous: vec![None, Some(run[t].1[1])],
+        };
+        let slices: Vec<HybridSlice> = (0..run.len()).map(|t| slice(t, (!unread(t)).then_some(run[t].0[1]))).collect();
+        let engine = Engine::cpu();
+        let exact = track(&net, &Method::Exact, &engine, 1, &slices).unwrap();
+        let mut moved = 0.0f64;
+        for t in 0..run.len() {
+            let p = &exact.sensors[t][0];
+            assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-9, "step {t}: {p:?}");
+            if !unread(t) {
+                assert_eq!(p[run[t].0[1]], 1.0, "step {t}: a read sensor is one-hot");
+                continue;
+            }
+            let base = track(&net, &Method::Exact, &engine, 1, &slices[..=t]).unwrap().log_likelihood;
+            for (c, &pc) in p.iter().enumerate() {
+                let mut read = slices[..=t].to_vec();
+                read[t] = slice(t, Some(c));
+                let with = track(&net, &Method::Exact, &engine, 1, &read).unwrap().log_likelihood;
+                assert!(
+                    (pc - (with - base).exp()).abs() < 1e-9,
+                    "step {t}, state {c}: {pc} vs {}",
+                    (with - base).exp()
+                );
+            }
+            moved = moved.max(p[0].min(p[1]));
+        }
+        assert!(moved > 0.05, "every unread switch was certain: the test saw no prediction");
+        // Trackers that keep every history, factored into one subsystem or not, agree with it;
+        // a particle filter is near it.
+        for method in ["hybrid:64", "hybrid:64:decompose=auto", "imm"] {
+            let t = track(&net, &method.parse().unwrap(), &engine, 1, &slices).unwrap();
+            let tol = if method == "imm" { 0.2 } else { 1e-9 };
+            for (a, b) in t.sensors.iter().zip(&exact.sensors) {
+                assert!((a[0][1] - b[0][1]).abs() < tol, "{method}: {a:?} vs {b:?}");
+            }
+        }
+        let particles = track(&net, &Method::Rbpf { particles: 4000 }, &engine, 3, &slices).unwrap();
+        for (a, b) in particles.sensors.iter().zip(&exact.sensors) {
+            assert!((a[0][1] - b[0][1]).abs() < 0.1, "rbpf: {a:?} vs {b:?}");
+        }
     }
 }

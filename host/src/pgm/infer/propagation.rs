@@ -94,9 +94,16 @@ impl Plan {
     /// its marginal, and the factors `assigned` to each clique make its table.
     pub(super) fn new(shape: &Shape, home: &[usize], assigned: &[Vec<&Factor>]) -> Result<Plan> {
         let cards = shape.cards;
-        let mut tables = Vec::with_capacity(shape.cliques.len());
-        for (c, factors) in shape.cliques.iter().zip(assigned) {
-            let mut table = vec![1.0; c.iter().map(|&v| cards[v]).product()];
+        let sizes: Vec<usize> = shape.cliques.iter().map(|c| c.iter().map(|&v| cards[v]).product()).collect();
+        // One arena, filled in place: the largest networks' tables run to gigabytes, and
+        // building them apart and then concatenating them touched every page twice more.
+        let mut potentials = vec![1.0; sizes.iter().sum()];
+        let mut clique_at = Vec::with_capacity(sizes.len());
+        let mut at = 0;
+        for ((c, factors), &size) in shape.cliques.iter().zip(assigned).zip(&sizes) {
+            clique_at.push(at);
+            let table = &mut potentials[at..at + size];
+            at += size;
             for f in factors {
                 // The factor's entries in its own order are the clique's `base` offsets, each
                 // spread over the clique's other variables, as `absorb` spreads a message.
@@ -107,10 +114,9 @@ impl Plan {
                     comp.iter().for_each(|&k| table[(b + k) as usize] *= p);
                 }
             }
-            tables.push(table);
         }
         let singles: Vec<(usize, Vec<usize>)> = home.iter().enumerate().map(|(v, &c)| (c, vec![v])).collect();
-        Self::from_tables(shape, tables, &singles, &singles)
+        Self::from_arena(shape, potentials, clique_at, &singles, &singles)
     }
 
     /// Lays out a tree whose clique tables are given (row-major over each clique), with
@@ -119,24 +125,40 @@ impl Plan {
     /// slowest) inside the clique. Errors when the arena would not be indexable in `u32`.
     pub(crate) fn from_tables(
         shape: &Shape,
-        mut tables: Vec<Vec<f64>>,
+        tables: Vec<Vec<f64>>,
+        inputs: &[(usize, Vec<usize>)],
+        outputs: &[(usize, Vec<usize>)],
+    ) -> Result<Plan> {
+        let mut clique_at = Vec::with_capacity(tables.len());
+        let mut potentials = Vec::with_capacity(tables.iter().map(Vec::len).sum());
+        for table in &tables {
+            clique_at.push(potentials.len());
+            potentials.extend_from_slice(table);
+        }
+        Self::from_arena(shape, potentials, clique_at, inputs, outputs)
+    }
+
+    /// [`Plan::from_tables`] with the tables already in one arena, clique `c`'s from
+    /// `clique_at[c]`.
+    fn from_arena(
+        shape: &Shape,
+        mut potentials: Vec<f64>,
+        clique_at: Vec<usize>,
         inputs: &[(usize, Vec<usize>)],
         outputs: &[(usize, Vec<usize>)],
     ) -> Result<Plan> {
         let Shape { cards, cliques, parent, schedule } = *shape;
-        let mut clique_at = Vec::with_capacity(cliques.len());
-        let mut potentials = Vec::new();
         let mut log_offset = 0.0;
-        for table in &mut tables {
-            clique_at.push(potentials.len());
+        let ends = clique_at.iter().skip(1).copied().chain([potentials.len()]);
+        for (start, end) in clique_at.iter().copied().zip(ends) {
             // Each table scaled to a largest entry of 1, the scale kept in `log_offset`: a
             // product of many small CPT entries is below f32's range before any evidence.
+            let table = &mut potentials[start..end];
             let top = table.iter().fold(0.0f64, |m, &p| m.max(p));
             if top > 0.0 {
                 log_offset += top.ln();
                 table.iter_mut().for_each(|p| *p /= top);
             }
-            potentials.extend_from_slice(table);
         }
         let scope_len = |s: &[usize]| s.iter().map(|&v| cards[v]).product::<usize>();
         let mut plan = Plan {
