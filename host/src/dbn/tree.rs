@@ -160,28 +160,24 @@ impl StepTree {
         }
         let k = cliques.len();
         let schedule: Vec<usize> = (0..k).collect();
-        // Each child lists the variables it shares with its parent first: its table is then
-        // `run` consecutive entries per separator entry, so the message up is a sum over each
-        // run and the update down scales each run by one number, with no index map at all.
-        for c in 0..k {
-            if let Some(p) = parent[c] {
-                let (mut shared, own): (Vec<usize>, Vec<usize>) =
-                    cliques[c].iter().partition(|v| cliques[p].contains(v));
-                shared.extend(own);
-                cliques[c] = shared;
-            }
-        }
         let mut children = vec![Vec::new(); k];
         let mut down_map = vec![Projection::default(); k];
         let mut run = vec![1; k];
         let mut sep_sizes = vec![1; k];
+        // Parents come first in the schedule, so a parent's order is final before its
+        // children's maps are made from it.
         for &c in &schedule[1..] {
             if let Some(p) = parent[c] {
                 children[p].push(c);
-                let s: Vec<usize> = cliques[c].iter().copied().filter(|v| cliques[p].contains(v)).collect();
+                // The child lists the variables it shares with its parent first: its table is
+                // then `run` consecutive entries per separator entry, so the message up is a
+                // sum over each run and the update down scales each run by one number, with
+                // no index map at all.
+                let (s, own): (Vec<usize>, Vec<usize>) = cliques[c].iter().partition(|v| cliques[p].contains(v));
                 down_map[c] = Projection::new(index_map(&cliques[p], cards, &s));
                 sep_sizes[c] = s.iter().map(|&v| cards[v]).product();
                 run[c] = sizes[c] / sep_sizes[c];
+                cliques[c] = [s, own].concat();
             }
         }
         let slot_clique = scopes

@@ -469,18 +469,28 @@ pub(crate) fn sensor_marginals(
     part_of: Option<(&[usize], &[usize])>,
     evidence: &HybridSlice,
 ) -> Result<Vec<Vec<f64>>> {
-    let (nd, nc) = (net.discrete.variables.len(), net.continuous.len());
+    if net.softmax.is_empty() {
+        return Ok(Vec::new());
+    }
+    let nd = net.discrete.variables.len();
     let cards = net.discrete.cardinalities();
     let discrete_part = |v: usize| part_of.map_or(0, |(d, _)| d[v]);
     let continuous_part = |c: usize| part_of.map_or(0, |(_, c2)| c2[c]);
-    // Hidden continuous variables are in the hypotheses' Gaussians; read ones are values.
-    let at: Vec<usize> = (0..nc).map(|c| if evidence.continuous[c].is_some() { usize::MAX } else { c }).collect();
     let mut out = Vec::with_capacity(net.softmax.len());
     for (j, sensor) in net.softmax.iter().enumerate() {
         let classes = sensor.states.len();
         if let Some(read) = evidence.discrete.get(nd + j).copied().flatten() {
             out.push((0..classes).map(|c| f64::from(u8::from(c == read))).collect());
             continue;
+        }
+        // The block is the sensor's own parents: hidden ones at their position among them,
+        // read ones values.
+        let m = sensor.continuous.len();
+        let mut at = vec![usize::MAX; net.continuous.len()];
+        for (i, &c) in sensor.continuous.iter().enumerate() {
+            if evidence.continuous[c].is_none() {
+                at[c] = i;
+            }
         }
         let mut needed: Vec<usize> = sensor
             .discrete
@@ -513,13 +523,16 @@ pub(crate) fn sensor_marginals(
             }
             let row = sensor.row(&cards, &d);
             // The parents' joint: each part's own moments, 0 across parts.
-            let mut mean = vec![0.0; nc];
-            let mut cov = vec![0.0; nc * nc];
-            for &a in &sensor.continuous {
+            let nc = net.continuous.len();
+            let mut mean = vec![0.0; m];
+            let mut cov = vec![0.0; m * m];
+            for (i, &a) in sensor.continuous.iter().enumerate() {
                 let h = of(continuous_part(a));
-                mean[a] = h.mean[a];
-                for &b in sensor.continuous.iter().filter(|&&b| continuous_part(b) == continuous_part(a)) {
-                    cov[a * nc + b] = h.cov[a * nc + b];
+                mean[i] = h.mean[a];
+                for (k, &b) in sensor.continuous.iter().enumerate() {
+                    if continuous_part(b) == continuous_part(a) {
+                        cov[i * m + k] = h.cov[a * nc + b];
+                    }
                 }
             }
             match SensorParents::new(sensor, &at, evidence, (&mean, &cov))? {

@@ -80,8 +80,8 @@ fn append_offsets(out: &mut Vec<u32>, clique: &[usize], cards: &[usize], vars: i
 }
 
 /// The shape of a compiled tree: cliques (each in the order its table is laid out over, the
-/// first slowest; a junction tree's ascending, a filter's step tree its own), their `parent` links and a
-/// root-first `schedule` (every parent before its children).
+/// first slowest: a junction tree's ascending, a filter's step tree its own), their `parent`
+/// links and a root-first `schedule` (every parent before its children).
 pub(crate) struct Shape<'a> {
     pub cards: &'a [usize],
     pub cliques: &'a [Vec<usize>],
