@@ -124,6 +124,39 @@ fn learn_writes_a_model_that_tracks() {
 }
 
 #[test]
+fn dbn_structure_learning_writes_a_model_that_tracks_and_its_distance_to_the_truth() {
+    let dir = scratch("structure");
+    let data = sample_into(
+        &dir,
+        "water",
+        &["water", "--steps", "100", "--sequences", "40", "--seed", "5", "--all", "--missing", "0.2"],
+    );
+    let out = dir.join("learned");
+    let said = ok(&bel(&["learn", "water", p(&data), "--structure", "--max-parents", "5", "--out", p(&out)]));
+    assert!(said.contains("transition arcs") && said.contains("SHD"), "{said}");
+    let m = metrics(&out);
+    assert_eq!((m["sequences"].as_u64(), m["slices"].as_u64()), (Some(40), Some(4000)), "{m}");
+    assert!((m["missing_share"].as_f64().unwrap() - 0.2).abs() < 0.01, "{m}");
+    assert_eq!((m["true_transition_arcs"].as_u64(), m["true_prior_arcs"].as_u64()), (Some(26), Some(4)), "{m}");
+    // Holed data: no true score (it would need the E-step's completions), and the learned
+    // 2TBN fits the data about as well as the one that made it.
+    assert!(m["true_score_value"].is_null(), "{m}");
+    let (ll, true_ll) = (m["log_likelihood"].as_f64().unwrap(), m["true_log_likelihood"].as_f64().unwrap());
+    assert!(ll > true_ll - 0.01 * true_ll.abs(), "{m}");
+    // The two-slice graph against WATER's: a line per arc, the SHD's arcs marked.
+    let dot = std::fs::read_to_string(out.join("learned.dot")).unwrap();
+    let marked = dot.lines().filter(|l| l.contains("color=")).count() as u64;
+    let shd = m["prior_structural_hamming_distance"].as_u64().unwrap()
+        + m["transition_structural_hamming_distance"].as_u64().unwrap();
+    assert_eq!(marked, shd, "{dot}");
+    // The learned model is a DBN bel tracks with.
+    let obs = sample_into(&dir, "obs", &["water", "--steps", "20"]);
+    ok(&bel(&["track", p(&out.join("learned.json")), p(&obs), "--method", "exact", "--out", p(&dir.join("t"))]));
+    let o = bel(&["learn", "water", p(&data), "--structure", "--hidden", "--out", p(&dir.join("h"))]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--hidden"), "{o:?}");
+}
+
+#[test]
 fn bad_input_is_an_error() {
     let dir = scratch("bad");
     let obs = sampled(&dir);

@@ -34,6 +34,7 @@ mod articulate;
 mod bench;
 mod chart;
 mod convert;
+mod dbn_learn;
 mod engine;
 mod figure;
 mod figure_diagnosis;

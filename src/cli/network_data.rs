@@ -157,7 +157,7 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
 }
 
 /// `metrics` as `dir/metrics.json`; the path written.
-fn write_metrics(dir: &Path, metrics: &Value) -> CliResult<PathBuf> {
+pub(super) fn write_metrics(dir: &Path, metrics: &Value) -> CliResult<PathBuf> {
     let path = dir.join("metrics.json");
     let text = serde_json::to_string_pretty(metrics).map_err(|e| CliError::Failed(e.to_string()))?;
     std::fs::write(&path, text).map_err(io_error(&path))?;
@@ -194,15 +194,10 @@ fn read_cases(path: &Path, net: &BayesNet) -> CliResult<Vec<Vec<Option<usize>>>>
     Ok(data)
 }
 
-/// `bel learn NETWORK DATA --structure --out DIR`: structural EM over NETWORK's variables;
-/// writes the learned network, learned.dot (its graph against NETWORK's) and metrics.json
-/// (its score, log-likelihood, seconds, and the structural Hamming distance to NETWORK's own
-/// graph).
-fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
-    super::writable_dir(&a.out)?;
-    let data = read_cases(&a.data, truth)?;
+/// The structure search `bel learn --structure` asks for (a network's or a DBN's).
+pub(super) fn structure_options(a: &LearnArgs) -> CliResult<StructureOptions> {
     let score = bel::pgm::learn::structure::Score::parse(&a.score).map_err(|e| CliError::Usage(e.detail()))?;
-    let opts = StructureOptions {
+    Ok(StructureOptions {
         score,
         max_parents: a.max_parents,
         restarts: a.restarts,
@@ -210,7 +205,18 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
         pseudo_count: a.pseudo_count,
         seed: a.seed,
         ..StructureOptions::default()
-    };
+    })
+}
+
+/// `bel learn NETWORK DATA --structure --out DIR`: structural EM over NETWORK's variables;
+/// writes the learned network, learned.dot (its graph against NETWORK's) and metrics.json
+/// (its score, log-likelihood, seconds, and the structural Hamming distance to NETWORK's own
+/// graph).
+fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
+    super::writable_dir(&a.out)?;
+    let data = read_cases(&a.data, truth)?;
+    let opts = structure_options(a)?;
+    let score = opts.score;
     let start = std::time::Instant::now();
     let learned = bel::pgm::learn_structure(&truth.variables, &data, &opts)?;
     let seconds = start.elapsed().as_secs_f64();
@@ -283,7 +289,7 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
 /// The learned graph in Graphviz DOT against NETWORK's own (`dot -Tpng learned.dot`): arcs of
 /// both solid, learned only red, reversed orange, missed dashed grey; a hidden variable found
 /// (not in NETWORK) is a dashed node.
-fn compared_dot(learned: &BayesNet, truth: &BayesNet) -> String {
+pub(super) fn compared_dot(learned: &BayesNet, truth: &BayesNet) -> String {
     let name = |n: &BayesNet, v: usize| n.variables[v].name.clone();
     let arcs = |n: &BayesNet| -> Vec<(String, String)> {
         n.cpts.iter().flat_map(|c| c.parents.iter().map(|&p| (name(n, p), name(n, c.child)))).collect()

@@ -140,7 +140,7 @@ pub struct LearnArgs {
     /// a DBN, which is always written as bel's JSON).
     #[arg(long, value_enum)]
     pub format: Option<NetworkFormat>,
-    /// Network only: added to every CPT cell's count (0: maximum likelihood; a > 0: the
+    /// A network, or a DBN with --structure: added to every CPT cell's count (0: maximum likelihood; a > 0: the
     /// posterior mean under a symmetric Dirichlet prior of a).
     #[arg(long, default_value_t = 0.0)]
     pub pseudo_count: f64,
@@ -148,9 +148,11 @@ pub struct LearnArgs {
     /// uniform, or random (from --seed).
     #[arg(long, default_value = "given")]
     pub start: String,
-    /// Network only: learn the graph too (structural EM with BIC hill climbing); the network
-    /// gives the variables and their states, and its own graph is the truth the learned one is
-    /// measured against (metrics.json says how far the learned one is).
+    /// Learn the graph too (structural EM with tabu search): the network or DBN gives the
+    /// variables and their states, and its own graph is the truth the learned one is measured
+    /// against (metrics.json says how far the learned one is). A DBN's prior graph is learned
+    /// from the sequences' first slices, its transition (intra- and inter-slice arcs) from
+    /// every pair of consecutive slices.
     #[arg(long)]
     pub structure: bool,
     /// With --structure: then look for a hidden common cause (Elidan et al.'s semi-cliques):
@@ -617,6 +619,9 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
     super::writable_dir(&a.out)?;
     let structure = load_model(&a.model, a.model_seed)?;
     let data = read_sequences(&structure, &a.data)?;
+    if a.structure {
+        return super::dbn_learn::run(&a, &structure, &data);
+    }
     let init = random_cpts(&structure, a.seed)?;
     let opts = EmOptions { iterations: a.iterations, ..EmOptions::default() };
     // One tick per iteration (batch EM may stop early, when the bar is cleared).

@@ -2,8 +2,8 @@
 //! them ([`json`]), seeded networks on the BAT and WATER structures ([`builders`]), exact
 //! filtering and smoothing over the interface ([`exact`]), the Boyen-Koller factored
 //! approximation, filtering and smoothing ([`boyen_koller`]) and for many sequences at once on
-//! a backend ([`batch`]), and one entry point that runs and
-//! times either ([`run`]).
+//! a backend ([`batch`]), one entry point that runs and times either ([`run`]), and learning:
+//! parameters by EM ([`em`]) and structure by structural EM ([`structure`]).
 //!
 //! Observations are one `Vec<Option<usize>>` per slice with an entry per variable (`None`:
 //! not observed, whether the variable is a sensor or not); marginals are
@@ -23,6 +23,7 @@ pub mod model;
 pub mod particle;
 pub mod run;
 pub mod sequences;
+pub mod structure;
 mod tree;
 
 pub use batch::BkBatch;

@@ -128,6 +128,11 @@ impl Counts {
         Counts { rows, total }
     }
 
+    /// The weighted rows, in a fixed order.
+    pub(crate) fn rows(&self) -> &[(Vec<usize>, f64)] {
+        &self.rows
+    }
+
     /// One family's score. BIC: `sum N_jk ln(N_jk / N_j) - (ln N / 2) (r - 1) q`; BDeu:
     /// `sum_j [lnG(a_j) - lnG(a_j + N_j)] + sum_jk [lnG(a_jk + N_jk) - lnG(a_jk)]` with
     /// `a_j = ess / q` and `a_jk = ess / (q r)` (lnG: libm's lgamma).
@@ -170,7 +175,19 @@ pub fn bic(cards: &[usize], parents: &[Vec<usize>], counts: &Counts) -> f64 {
 
 /// `score` of the structure given by `parents` (one parent list per variable) on `counts`.
 pub fn structure_score(cards: &[usize], parents: &[Vec<usize>], counts: &Counts, score: Score) -> f64 {
-    parents.iter().enumerate().map(|(v, p)| counts.family_score(cards, v, p, score)).sum()
+    families_score(cards, parents, counts, score, 0)
+}
+
+/// `score` of the families of variables `fixed..`: the part of a structure a search with
+/// `fixed` given roots moves (see [`search`]).
+pub(crate) fn families_score(
+    cards: &[usize],
+    parents: &[Vec<usize>],
+    counts: &Counts,
+    score: Score,
+    fixed: usize,
+) -> f64 {
+    (fixed..parents.len()).map(|v| counts.family_score(cards, v, &parents[v], score)).sum()
 }
 
 /// The structural Hamming distance between two DAGs over the same variables: the arcs one has
@@ -250,7 +267,7 @@ pub fn learn_structure_from(
         };
         let current = parents_of(&net);
         let before = structure_score(&cards, &current, &counts, opts.score);
-        let (found, after) = search(&cards, &current, &counts, opts, &mut rng);
+        let (found, after) = search(&cards, &current, &counts, opts, 0, &mut rng);
         history.push((before, after));
         score = after;
         let changed = found != current;
@@ -285,7 +302,12 @@ fn with_structure(variables: &[Variable], parents: &[Vec<usize>]) -> BayesNet {
 
 /// The tables of a structure on weighted complete rows, `pseudo_count` added to every cell
 /// (0: maximum likelihood; a row no case reaches is uniform).
-fn with_counts(variables: &[Variable], parents: &[Vec<usize>], counts: &Counts, pseudo_count: f64) -> BayesNet {
+pub(crate) fn with_counts(
+    variables: &[Variable],
+    parents: &[Vec<usize>],
+    counts: &Counts,
+    pseudo_count: f64,
+) -> BayesNet {
     let mut net = with_structure(variables, parents);
     let cards: Vec<usize> = variables.iter().map(|v| v.states.len()).collect();
     for cpt in &mut net.cpts {
@@ -306,7 +328,7 @@ fn with_counts(variables: &[Variable], parents: &[Vec<usize>], counts: &Counts, 
 
 /// The E-step: every distinct incomplete case's missing values drawn `k` times from `net`'s
 /// posterior, each completion weighing `multiplicity / k`; complete cases as they are.
-fn complete_cases(net: &BayesNet, data: &[Vec<Option<usize>>], k: usize, seed: u64) -> Result<Counts> {
+pub(crate) fn complete_cases(net: &BayesNet, data: &[Vec<Option<usize>>], k: usize, seed: u64) -> Result<Counts> {
     let jt = JunctionTree::build(net)?;
     let cards = net.cardinalities();
     let mut distinct: HashMap<&[Option<usize>], f64> = HashMap::new();
@@ -374,26 +396,30 @@ fn draw_completion(
     x.into_iter().map(|s| s.unwrap_or(0)).collect()
 }
 
-/// Hill climbing from `start` with random restarts; returns the best structure and its BIC.
-fn search(
+/// Tabu search from `start` with random restarts; returns the best structure and its score.
+/// Variables below `fixed` are given roots: they get no parents and their families are not
+/// scored, but they may be parents of the others. A 2TBN's transition is such a search over
+/// two slices, the previous slice's variables fixed (see [`crate::dbn::structure`]).
+pub(crate) fn search(
     cards: &[usize],
     start: &[Vec<usize>],
     counts: &Counts,
     opts: &StructureOptions,
+    fixed: usize,
     rng: &mut bel_kernels::philox::Sequence,
 ) -> (Vec<Vec<usize>>, f64) {
     let mut cache: HashMap<(usize, Vec<usize>), f64> = HashMap::new();
-    let mut best = climb(cards, start.to_vec(), counts, opts, &mut cache);
+    let mut best = climb(cards, start.to_vec(), counts, opts, fixed, &mut cache);
     for _ in 0..opts.restarts {
         let mut g = best.0.clone();
         for _ in 0..opts.restart_moves {
-            let moves = legal_moves(&g, opts.max_parents);
+            let moves = legal_moves(&g, opts.max_parents, fixed);
             if moves.is_empty() {
                 break;
             }
             g = apply(&g, moves[rng.below(moves.len() as u64) as usize]);
         }
-        let found = climb(cards, g, counts, opts, &mut cache);
+        let found = climb(cards, g, counts, opts, fixed, &mut cache);
         if found.1 > best.1 + 1e-9 {
             best = found;
         }
@@ -447,10 +473,12 @@ fn reaches(g: &[Vec<usize>], from: usize, to: usize) -> bool {
     false
 }
 
-fn legal_moves(g: &[Vec<usize>], max_parents: usize) -> Vec<Move> {
+/// The moves that keep `g` acyclic, within `max_parents`, and the variables below `fixed`
+/// without parents.
+fn legal_moves(g: &[Vec<usize>], max_parents: usize, fixed: usize) -> Vec<Move> {
     let n = g.len();
     let mut out = Vec::new();
-    for v in 0..n {
+    for v in fixed..n {
         for u in 0..n {
             if u == v {
                 continue;
@@ -459,7 +487,7 @@ fn legal_moves(g: &[Vec<usize>], max_parents: usize) -> Vec<Move> {
                 out.push(Move::Delete(u, v));
                 // Reversing u -> v makes a cycle when v reaches u another way.
                 let without = apply(g, Move::Delete(u, v));
-                if g[u].len() < max_parents && !reaches(&without, u, v) {
+                if u >= fixed && g[u].len() < max_parents && !reaches(&without, u, v) {
                     out.push(Move::Reverse(u, v));
                 }
             } else if !g[u].contains(&v) && g[v].len() < max_parents && !reaches(g, v, u) {
@@ -480,18 +508,19 @@ fn climb(
     mut g: Vec<Vec<usize>>,
     counts: &Counts,
     opts: &StructureOptions,
+    fixed: usize,
     cache: &mut HashMap<(usize, Vec<usize>), f64>,
 ) -> (Vec<Vec<usize>>, f64) {
     let family = |v: usize, ps: &[usize], cache: &mut HashMap<(usize, Vec<usize>), f64>| {
         *cache.entry((v, ps.to_vec())).or_insert_with(|| counts.family_score(cards, v, ps, opts.score))
     };
-    let mut score: f64 = (0..g.len()).map(|v| family(v, &g[v], cache)).sum();
+    let mut score: f64 = (fixed..g.len()).map(|v| family(v, &g[v], cache)).sum();
     let mut best = (g.clone(), score);
     let mut recent: std::collections::VecDeque<Vec<Vec<usize>>> = std::collections::VecDeque::from([g.clone()]);
     let mut stale = 0;
     while stale <= opts.tabu_patience {
         let mut pick: Option<(f64, Vec<Vec<usize>>)> = None;
-        for m in legal_moves(&g, opts.max_parents) {
+        for m in legal_moves(&g, opts.max_parents, fixed) {
             let h = apply(&g, m);
             let touched: &[usize] = match m {
                 Move::Add(_, v) | Move::Delete(_, v) => &[v],
@@ -517,7 +546,7 @@ fn climb(
         }
     }
     // The best structure's score summed afresh, free of the running sum's rounding.
-    let exact = (0..best.0.len()).map(|v| family(v, &best.0[v], cache)).sum();
+    let exact = (fixed..best.0.len()).map(|v| family(v, &best.0[v], cache)).sum();
     (best.0, exact)
 }
 
