@@ -3,7 +3,8 @@
 //! learned ones are measured against.
 
 use bel_host::dbn::Dbn;
-use bel_host::dbn::sequences::Slice;
+use bel_host::dbn::em::log_likelihood;
+use bel_host::dbn::sequences::{Slice, read_sequences};
 use bel_host::dbn::structure::{Graphs, SliceRows, learn_dbn_structure};
 
 use super::track::{LearnArgs, write};
@@ -24,7 +25,10 @@ pub fn run(a: &LearnArgs, truth: &Dbn, data: &[Vec<Slice>]) -> CliResult<()> {
     let seconds = start.elapsed().as_secs_f64();
     let (got, want) = (Graphs::of(&learned.dbn), Graphs::of(truth));
     let (prior_shd, transition_shd) = got.hamming(&want);
-    let true_ll = bel_host::dbn::em::log_likelihood(truth, data)?;
+    let true_ll = log_likelihood(truth, data)?;
+    let test = a.test.as_ref().map(|path| read_sequences(truth, path)).transpose()?;
+    let held_out =
+        |dbn: &Dbn| test.as_ref().map(|t| log_likelihood(dbn, t).map_err(|e| held_out_error(&e, dbn))).transpose();
     // DBN's own graphs scored as the search scores, on the data when it is complete (the
     // E-step's completions are not kept).
     let true_score = SliceRows::complete(data).map(|rows| rows.score(&truth.cardinalities(), &want, &opts));
@@ -55,6 +59,9 @@ pub fn run(a: &LearnArgs, truth: &Dbn, data: &[Vec<Slice>]) -> CliResult<()> {
         "true_score_value": true_score,
         "log_likelihood": learned.log_likelihood,
         "true_log_likelihood": true_ll,
+        "test_slices": test.as_ref().map(|t| t.iter().map(Vec::len).sum::<usize>()),
+        "held_out_log_likelihood": held_out(&learned.dbn)?,
+        "true_held_out_log_likelihood": held_out(truth)?,
         "iterations": learned.iterations.len(),
         "seconds": seconds,
         "model": model_path.display().to_string(),
@@ -76,4 +83,9 @@ fn missing_share(data: &[Vec<Slice>]) -> f64 {
     let cells = data.iter().flatten().map(Vec::len).sum::<usize>();
     let missing = data.iter().flatten().flatten().filter(|x| x.is_none()).count();
     missing as f64 / cells.max(1) as f64
+}
+
+/// A held-out log-likelihood's failure, naming the model it was under.
+fn held_out_error(e: &bel_host::runtime::BelError, dbn: &Dbn) -> CliError {
+    CliError::Failed(format!("--test data under {}: {}", dbn.name, e.detail()))
 }

@@ -223,6 +223,23 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     let graph = |n: &BayesNet| n.cpts.iter().map(|c| c.parents.clone()).collect::<Vec<_>>();
     let shd = structural_hamming(&graph(&learned.net), &graph(truth));
     let true_ll = bel::pgm::data_log_likelihood(truth, &data)?;
+    let test = a.test.as_ref().map(|path| read_cases(path, truth)).transpose()?;
+    // A hidden variable found is the learned network's last, missing from every test case.
+    let held_out = |net: &BayesNet| {
+        test.as_ref()
+            .map(|t| {
+                let padded: Vec<_> =
+                    t.iter().map(|r| [r.as_slice(), &vec![None; net.variables.len() - r.len()]].concat()).collect();
+                bel::pgm::data_log_likelihood(net, &padded).map_err(|e| {
+                    CliError::Failed(format!(
+                        "--test data under {}: {} (a --pseudo-count above 0 keeps every case possible)",
+                        net.name,
+                        e.detail()
+                    ))
+                })
+            })
+            .transpose()
+    };
     // NETWORK's own graph scored as the search scores: on the data when it is complete, else
     // on the last E-step's completions (not kept), so only for complete data.
     let true_score = data.iter().all(|r| r.iter().all(Option::is_some)).then(|| {
@@ -249,6 +266,9 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
         "true_score_value": true_score,
         "log_likelihood": learned.log_likelihood,
         "true_log_likelihood": true_ll,
+        "test_cases": test.as_ref().map(Vec::len),
+        "held_out_log_likelihood": held_out(&net)?,
+        "true_held_out_log_likelihood": held_out(truth)?,
         "iterations": learned.iterations.len(),
         "seconds": seconds,
         "hidden": hidden.as_ref().map(|h| {

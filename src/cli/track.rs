@@ -164,6 +164,10 @@ pub struct LearnArgs {
     /// or bdeu:ESS.
     #[arg(long, default_value = "bic", requires = "structure")]
     pub score: String,
+    /// With --structure: held-out data in DATA's layout; metrics.json adds its
+    /// log-likelihood under the learned and the given model.
+    #[arg(long, requires = "structure")]
+    pub test: Option<PathBuf>,
     /// With --structure: most parents per variable.
     #[arg(long, default_value_t = 3)]
     pub max_parents: usize,
@@ -173,9 +177,14 @@ pub struct LearnArgs {
     /// Iterations (batch) or passes over the sequences (online).
     #[arg(long, default_value_t = 100)]
     pub iterations: usize,
-    /// Stepwise online EM instead of batch EM.
+    /// Stepwise online EM instead of batch EM: the tables re-estimated after every slice
+    /// from fixed-lag smoothed statistics while the sequences are filtered.
     #[arg(long)]
     pub online: bool,
+    /// With --online: slices after each slice its statistics are smoothed over before it is
+    /// counted (0: filtered statistics).
+    #[arg(long, default_value_t = 4, requires = "online")]
+    pub lag: usize,
     /// Seed of the random starting CPTs.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -623,7 +632,7 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
         return super::dbn_learn::run(&a, &structure, &data);
     }
     let init = random_cpts(&structure, a.seed)?;
-    let opts = EmOptions { iterations: a.iterations, ..EmOptions::default() };
+    let opts = EmOptions { iterations: a.iterations, lag: a.lag, ..EmOptions::default() };
     // One tick per iteration (batch EM may stop early, when the bar is cleared).
     let bar = crate::cli::progress(a.iterations as u64)
         .with_style(ProgressStyle::with_template("{bar:30} {pos}/{len} iterations, {msg}").expect("a fixed template"));

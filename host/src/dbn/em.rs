@@ -11,15 +11,16 @@
 //! log-likelihood `log P(data) + pseudo_count * sum log theta` ([`EmResult::objective`]); with
 //! a small pseudo-count the log-likelihood itself follows it closely.
 //!
-//! Online EM is stepwise EM (Cappé & Moulines 2009; Liang & Klein 2009): after each sequence
-//! the running statistics move towards that sequence's expected counts by a step
-//! `eta_k = (k + 2)^-0.6` and the parameters are re-estimated, so a pass over the data makes as
-//! many updates as there are sequences.
+//! Online EM is stepwise EM slice by slice ([`super::online::OnlineEm`]): the filter's
+//! fixed-lag smoothed family tables of each slice move the running statistics by a step
+//! `eta_k = (k + 2)^-decay` and the parameters are re-estimated after every slice, so a pass
+//! over the data makes as many updates as it has slices.
 
 use bel_kernels::philox;
 
 use super::exact::expected_counts;
 use super::model::{Dbn, TemporalCpt};
+use super::online::OnlineEm;
 use crate::runtime::{Result, invalid, limits};
 
 /// Options of [`batch_em`] and [`online_em`].
@@ -34,11 +35,17 @@ pub struct EmOptions {
     pub pseudo_count: f64,
     /// Online EM's step exponent: `eta_k = (k + 2)^-decay`, in (0.5, 1] for convergence.
     pub decay: f64,
+    /// Online EM: the slices after a slice that its statistics are smoothed over before it is
+    /// counted (0: filtered statistics, biased where variables are hidden).
+    pub lag: usize,
+    /// Online EM: transition slices counted before the transition's tables are first
+    /// re-estimated (the first statistics are one slice's, too noisy to act on).
+    pub burn_in: usize,
 }
 
 impl Default for EmOptions {
     fn default() -> Self {
-        EmOptions { iterations: 100, tolerance: 1e-7, pseudo_count: 1e-3, decay: 0.6 }
+        EmOptions { iterations: 100, tolerance: 1e-7, pseudo_count: 1e-3, decay: 0.6, lag: 4, burn_in: 20 }
     }
 }
 
@@ -103,7 +110,7 @@ fn check(dbn: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions) -> Resul
 }
 
 /// `counts + pseudo` normalised row by row into `cpts`.
-fn m_step(cpts: &mut [TemporalCpt], counts: &[Vec<f64>], cards: &[usize], pseudo: f64) {
+pub(super) fn m_step(cpts: &mut [TemporalCpt], counts: &[Vec<f64>], cards: &[usize], pseudo: f64) {
     for ((cpt, c), &k) in cpts.iter_mut().zip(counts).zip(cards) {
         for (p, c) in cpt.table.chunks_exact_mut(k).zip(c.chunks_exact(k)) {
             let total: f64 = c.iter().sum::<f64>() + pseudo * k as f64;
@@ -187,9 +194,9 @@ pub fn batch_em_with(
     Ok(EmResult { dbn, log_likelihood: lls, objective })
 }
 
-/// Stepwise online EM: `iterations` passes over the sequences in order, one parameter update
-/// per sequence with step `(k + 2)^-decay` for the `k`-th update overall. The log-likelihood
-/// is recorded at the start and after each pass.
+/// Stepwise online EM slice by slice ([`OnlineEm`]): `iterations` passes over the sequences in
+/// order, the parameters re-estimated after every slice. The log-likelihood is recorded at the
+/// start and after each pass.
 pub fn online_em(init: &Dbn, data: &[Vec<Vec<Option<usize>>>], opts: &EmOptions) -> Result<EmResult> {
     online_em_with(init, data, opts, |_| {})
 }
@@ -202,37 +209,23 @@ pub fn online_em_with(
     mut each: impl FnMut(f64),
 ) -> Result<EmResult> {
     check(init, data, opts)?;
-    let cards = init.cardinalities();
-    let mut dbn = init.clone();
-    let mut lls = vec![log_likelihood(&dbn, data)?];
-    let mut objective = vec![lls[0] + log_prior(&dbn, opts.pseudo_count)];
-    let mut stats: Option<(Tables, Tables)> = None;
-    let mut k = 0usize;
+    let mut learner = OnlineEm::new(init, opts)?;
+    let mut lls = vec![log_likelihood(init, data)?];
+    let mut objective = vec![lls[0] + log_prior(init, opts.pseudo_count)];
     for _ in 0..opts.iterations {
         for (i, s) in data.iter().enumerate() {
-            let c = expected_counts(&dbn, s).map_err(|e| invalid(format!("sequence {i}: {e}")))?;
-            let eta = ((k + 2) as f64).powf(-opts.decay);
-            k += 1;
-            // Statistics of one sequence's size, so that the pseudo-count weighs as in batch.
-            let (prior, transition) = stats.get_or_insert_with(|| (c.prior.clone(), c.transition.clone()));
-            for (acc, x) in [(&mut *prior, &c.prior), (&mut *transition, &c.transition)] {
-                for (a, x) in acc.iter_mut().zip(x) {
-                    a.iter_mut().zip(x).for_each(|(a, x)| *a = (1.0 - eta) * *a + eta * x);
-                }
+            let with_sequence = |e: crate::runtime::BelError| invalid(format!("sequence {i}: {}", e.detail()));
+            for observation in s {
+                learner.step(observation).map_err(with_sequence)?;
             }
-            // Summed over the data set, not one sequence: the prior's weight stays that of
-            // batch EM's.
-            let scale = data.len() as f64;
-            let scaled = |t: &[Vec<f64>]| t.iter().map(|r| r.iter().map(|x| x * scale).collect()).collect::<Vec<_>>();
-            m_step(&mut dbn.prior, &scaled(prior), &cards, opts.pseudo_count);
-            m_step(&mut dbn.transition, &scaled(transition), &cards, opts.pseudo_count);
+            learner.end_sequence().map_err(with_sequence)?;
         }
-        let ll = log_likelihood(&dbn, data)?;
+        let ll = log_likelihood(learner.dbn(), data)?;
         lls.push(ll);
-        objective.push(ll + log_prior(&dbn, opts.pseudo_count));
+        objective.push(ll + log_prior(learner.dbn(), opts.pseudo_count));
         each(ll);
     }
-    Ok(EmResult { dbn, log_likelihood: lls, objective })
+    Ok(EmResult { dbn: learner.dbn().clone(), log_likelihood: lls, objective })
 }
 
 /// The mean absolute difference between the CPT entries of two networks of one structure.
@@ -317,20 +310,22 @@ mod tests {
         assert!(*r.log_likelihood.last().unwrap() >= truth_ll, "EM ends below the truth on its own training data");
     }
 
+    /// A hidden two-state chain H with two sensors.
+    const HMM2: &str = r#"{
+      "name": "hmm2",
+      "nodes_per_slice": ["H", "O1", "O2"],
+      "arity": {"H": 2, "O1": 3, "O2": 2},
+      "observed": ["O1", "O2"],
+      "intra_slice_edges": [["H", "O1"], ["H", "O2"]],
+      "inter_slice_edges_from_t_to_t_plus_1": [["H", "H"]]
+    }"#;
+
     /// With a hidden variable the states can be relabelled, so recovery is judged by the
     /// observed-data log-likelihood: EM reaches (at least) the truth's on the training data.
     /// Online EM climbs too, in fewer passes.
     #[test]
     fn with_hidden_variables_em_reaches_the_truths_likelihood_and_online_em_improves() {
-        let structure = r#"{
-          "name": "hmm2",
-          "nodes_per_slice": ["H", "O1", "O2"],
-          "arity": {"H": 2, "O1": 3, "O2": 2},
-          "observed": ["O1", "O2"],
-          "intra_slice_edges": [["H", "O1"], ["H", "O2"]],
-          "inter_slice_edges_from_t_to_t_plus_1": [["H", "H"]]
-        }"#;
-        let truth = from_structure(structure, "hmm2", 4).unwrap();
+        let truth = from_structure(HMM2, "hmm2", 4).unwrap();
         let data = sequences(&truth, 200, 50, 0.2, &[0]);
         let truth_ll = log_likelihood(&truth, &data).unwrap();
         let init = random_cpts(&truth, 8).unwrap();
@@ -351,6 +346,72 @@ mod tests {
             assert!(w[1] >= w[0] - 1e-9, "objective decreased: {w:?}");
             assert!(l[1] >= l[0] - 1e-9, "log-likelihood decreased: {l:?}");
         }
+    }
+
+    /// `d` with the states of variable `v` renamed: state `s` becomes `perm[s]`.
+    fn relabel(d: &Dbn, v: usize, perm: &[usize]) -> Dbn {
+        let cards = d.cardinalities();
+        let mut out = d.clone();
+        for (cpts, new) in [(&d.prior, &mut out.prior), (&d.transition, &mut out.transition)] {
+            for (child, (cpt, target)) in cpts.iter().zip(new.iter_mut()).enumerate() {
+                // The table's digits, the child's last; which of them are v.
+                let scope: Vec<usize> = cpt.previous.iter().chain(&cpt.current).chain([&child]).copied().collect();
+                let radix: Vec<usize> = scope.iter().map(|&u| cards[u]).collect();
+                let is_v: Vec<bool> = cpt
+                    .previous
+                    .iter()
+                    .map(|&u| u == v)
+                    .chain(cpt.current.iter().chain([&child]).map(|&u| u == v))
+                    .collect();
+                for (e, &p) in cpt.table.iter().enumerate() {
+                    let (mut rest, mut to, mut stride) = (e, 0, 1);
+                    for k in (0..scope.len()).rev() {
+                        let digit = rest % radix[k];
+                        rest /= radix[k];
+                        to += if is_v[k] { perm[digit] } else { digit } * stride;
+                        stride *= radix[k];
+                    }
+                    target.table[to] = p;
+                }
+            }
+        }
+        out
+    }
+
+    /// One long stationary sequence with a hidden state: one online pass, slice by slice, ends
+    /// near batch EM's tables (up to the naming of the hidden states, which EM does not fix);
+    /// lagged statistics get closer than filtered ones.
+    #[test]
+    fn online_em_over_a_long_sequence_converges_to_batch_em() {
+        let truth = from_structure(HMM2, "hmm2", 4).unwrap();
+        let data = sequences(&truth, 1, 20_000, 0.0, &[0]);
+        let init = random_cpts(&truth, 8).unwrap();
+        let batch = batch_em(&init, &data, &EmOptions { iterations: 500, ..EmOptions::default() }).unwrap();
+        let transition = |d: &Dbn| d.transition.iter().flat_map(|c| c.table.clone()).collect::<Vec<f64>>();
+        let gap = |d: &Dbn| {
+            [relabel(d, 0, &[0, 1]), relabel(d, 0, &[1, 0])]
+                .iter()
+                .map(|d| {
+                    let (a, b) = (transition(d), transition(&batch.dbn));
+                    a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f64>() / a.len() as f64
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let run = |passes: usize, lag: usize| {
+            online_em(&init, &data, &EmOptions { iterations: passes, lag, ..EmOptions::default() }).unwrap()
+        };
+        let (one, three, filtered) = (run(1, 4), run(3, 4), run(3, 0));
+        let (g1, g3, g0) = (gap(&one.dbn), gap(&three.dbn), gap(&filtered.dbn));
+        let (b, o) = (*batch.log_likelihood.last().unwrap(), *three.log_likelihood.last().unwrap());
+        println!(
+            "mean |online - batch| over the transition tables: start {:.4}, one pass {g1:.4}, three {g3:.4} \
+             (filtered statistics {g0:.4}); log-likelihood batch {b:.2}, online {:?}",
+            gap(&init),
+            three.log_likelihood
+        );
+        assert!(g1 < 0.01 && g3 < 0.002, "{g1} {g3}");
+        assert!(g3 < g0, "lag 4 {g3} vs lag 0 {g0}");
+        assert!(o > b - 1e-4 * b.abs(), "online {o} vs batch {b}");
     }
 
     #[test]

@@ -311,6 +311,54 @@ impl ExactFilter {
         Ok(log_z)
     }
 
+    /// `P(I_t | y_0..y_t)` laid out over the interface, `None` before the first step.
+    pub(crate) fn belief_table(&self) -> Option<&[f64]> {
+        self.belief.as_deref()
+    }
+
+    /// Starts a new sequence: the next step is a first slice.
+    pub(crate) fn restart(&mut self) {
+        self.belief = None;
+        self.log_likelihood = 0.0;
+    }
+
+    /// The same filter on `dbn`'s tables (a 2TBN of the same graphs), its belief kept: how an
+    /// online learner hands the filter parameters as they change.
+    pub(crate) fn retabulate(&mut self, dbn: &Dbn) -> Result<()> {
+        if dbn.interface() != self.interface || dbn.cardinalities() != self.cards {
+            return Err(invalid("a filter's tables can only be replaced by a network of the same graphs"));
+        }
+        let one = std::slice::from_ref(&self.interface);
+        self.first = SliceModel::new(dbn, true, &[], one)?;
+        self.step = SliceModel::new(dbn, false, one, one)?;
+        Ok(())
+    }
+
+    /// The family tables (one per variable, laid out as its CPT) of the first slice of a
+    /// window given every observation in the window: fixed-lag smoothing. `before` is the
+    /// belief before that slice (`None` when it is a sequence's first).
+    pub(crate) fn window_families<'a>(
+        &self,
+        before: Option<&[f64]>,
+        window: impl Iterator<Item = &'a [Option<usize>]>,
+    ) -> Result<Vec<Vec<f64>>> {
+        let window: Vec<&[Option<usize>]> = window.collect();
+        let Some((&first, later)) = window.split_first() else {
+            return Err(invalid("an empty window has no first slice"));
+        };
+        let mut beta: Option<Vec<f64>> = None;
+        for obs in later.iter().rev() {
+            let back: Vec<(usize, &[f64])> = beta.iter().map(|b| (0, b.as_slice())).collect();
+            beta = Some(self.step.run(&[], obs, &back, |m, cal| m.input(cal, 0))?.1);
+        }
+        let back: Vec<(usize, &[f64])> = beta.iter().map(|b| (0, b.as_slice())).collect();
+        let (model, inputs) = match before {
+            None => (&self.first, Vec::new()),
+            Some(b) => (&self.step, vec![b]),
+        };
+        Ok(model.run(&inputs, first, &back, |m, cal| (0..m.n).map(|v| m.family(cal, v, first)).collect())?.1)
+    }
+
     /// The interface variables, ascending.
     pub fn interface(&self) -> &[usize] {
         &self.interface

@@ -3,7 +3,7 @@
 //! filtering and smoothing over the interface ([`exact`]), the Boyen-Koller factored
 //! approximation, filtering and smoothing ([`boyen_koller`]) and for many sequences at once on
 //! a backend ([`batch`]), one entry point that runs and times either ([`run`]), and learning:
-//! parameters by EM ([`em`]) and structure by structural EM ([`structure`]).
+//! parameters by EM ([`em`], slice by slice while tracking in [`online`]) and structure by structural EM ([`structure`]).
 //!
 //! Observations are one `Vec<Option<usize>>` per slice with an entry per variable (`None`:
 //! not observed, whether the variable is a sensor or not); marginals are
@@ -20,6 +20,7 @@ pub mod filter;
 pub mod hybrid;
 pub mod json;
 pub mod model;
+pub mod online;
 pub mod particle;
 pub mod run;
 pub mod sequences;
@@ -31,5 +32,6 @@ pub use boyen_koller::{BkFilter, Clusters};
 pub use exact::{ExactFilter, ExpectedCounts, Filtered, Smoothed};
 pub use filter::Filter;
 pub use model::{Dbn, SliceVar, TemporalCpt};
+pub use online::OnlineEm;
 pub use particle::ParticleFilter;
 pub use run::{Method, Summary, Track, track, track_stream, track_with};

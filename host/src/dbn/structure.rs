@@ -21,8 +21,9 @@
 use super::em::{EmOptions, batch_em, log_likelihood};
 use super::model::{Dbn, SliceVar, TemporalCpt};
 use super::sequences::Slice;
+use crate::pgm::infer::junction_tree::JunctionTree;
 use crate::pgm::learn::structure::{
-    Counts, StructureOptions, complete_cases, families_score, search, structural_hamming, with_counts,
+    Counts, StructureOptions, complete_cases_on, families_score, search, structural_hamming, with_counts,
 };
 use crate::pgm::model::network::{BayesNet, Variable};
 use crate::runtime::{Result, invalid};
@@ -123,9 +124,12 @@ impl SliceRows {
         // One unrolled network, junction tree and E-step per sequence length.
         for &t in &lengths {
             let unrolled = dbn.unroll(t)?;
+            let stages: Vec<u32> = (0..t * n).map(|i| (i / n) as u32).collect();
+            let jt = JunctionTree::build_staged(&unrolled, Some(&stages))?;
             let rows: Vec<Vec<Option<usize>>> = data.iter().filter(|s| s.len() == t).map(|s| s.concat()).collect();
-            let counts = complete_cases(&unrolled, &rows, k, seed ^ (t as u64).wrapping_mul(0xD1B5_4A32_D192_ED03))
-                .map_err(|e| invalid(format!("sequences of {t} slices: {}", e.detail())))?;
+            let counts =
+                complete_cases_on(&jt, &unrolled, &rows, k, seed ^ (t as u64).wrapping_mul(0xD1B5_4A32_D192_ED03))
+                    .map_err(|e| invalid(format!("sequences of {t} slices: {}", e.detail())))?;
             drawn.extend(counts.rows().iter().map(|(x, w)| (x.chunks_exact(n).map(<[usize]>::to_vec).collect(), *w)));
         }
         Ok(SliceRows::split(drawn.iter().map(|(s, w)| (s.as_slice(), *w))))
@@ -187,7 +191,7 @@ pub fn learn_dbn_structure_from(start: Dbn, data: &[Vec<Slice>], opts: &Structur
         history.push((before, prior_score + transition_score));
         score = prior_score + transition_score;
         let changed = found != current;
-        dbn = fitted(&dbn, &found, &rows, opts.pseudo_count);
+        dbn = fitted(&dbn, &found, &rows, em_options(opts, 0).pseudo_count);
         if complete.is_some() || !changed {
             break;
         }
@@ -196,8 +200,10 @@ pub fn learn_dbn_structure_from(start: Dbn, data: &[Vec<Slice>], opts: &Structur
     Ok(LearnedDbn { dbn, score, iterations: history, log_likelihood })
 }
 
-/// Parametric EM's options inside structural EM: EM needs a positive pseudo-count (a table
-/// entry at 0 could never leave it), so 0 becomes EM's default.
+/// Parametric EM's options inside structural EM. EM needs a positive pseudo-count (a table
+/// entry at 0 could never leave it), so 0 becomes EM's default; the learned tables use the
+/// same, so that a 2TBN learned from complete data gives held-out sequences a probability
+/// as one learned by [`super::em`] does.
 fn em_options(opts: &StructureOptions, iterations: usize) -> EmOptions {
     let pseudo_count = if opts.pseudo_count > 0.0 { opts.pseudo_count } else { EmOptions::default().pseudo_count };
     EmOptions { iterations, pseudo_count, ..EmOptions::default() }

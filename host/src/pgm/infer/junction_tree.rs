@@ -9,9 +9,9 @@
 
 use rayon::prelude::*;
 
-use crate::pgm::infer::elimination::{Heuristic, greedy_elimination, impossible, resolve_evidence};
+use crate::pgm::infer::elimination::{Heuristic, impossible, resolve_evidence};
 use crate::pgm::infer::propagation::{Likelihoods, Outcome, Plan, Shape};
-use crate::pgm::infer::triangulation::{CliqueTree, clique_tree};
+use crate::pgm::infer::triangulation::{self, CliqueTree, clique_tree};
 use crate::pgm::model::factor::{Factor, MAX_ENTRIES};
 use crate::pgm::model::network::BayesNet;
 use crate::runtime::{Engine, Result, invalid};
@@ -68,8 +68,25 @@ impl JunctionTree {
             let which = if net.name.is_empty() { "the network".to_string() } else { format!("network {}", net.name) };
             return Err(invalid(format!("{which} declares no variables, so there is nothing to infer")));
         }
+        Self::build_staged(net, None)
+    }
+
+    /// [`JunctionTree::build`] with one more elimination order among those tried: every
+    /// variable after those of lower `stages` (one per variable), min-fill within a stage. A
+    /// DBN unrolled over many slices, staged by slice, is triangulated like its filter's
+    /// interface; the greedy orders alone left a 21-variable clique on a 12-variable 2TBN
+    /// whose filter's largest clique holds 14.
+    pub fn build_staged(net: &BayesNet, stages: Option<&[u32]>) -> Result<JunctionTree> {
+        net.validate()?;
+        if net.variables.is_empty() {
+            let which = if net.name.is_empty() { "the network".to_string() } else { format!("network {}", net.name) };
+            return Err(invalid(format!("{which} declares no variables, so there is nothing to infer")));
+        }
+        if stages.is_some_and(|s| s.len() != net.variables.len()) {
+            return Err(invalid(format!("junction tree: stages must name one per variable of {}", net.name)));
+        }
         let names: Vec<&str> = net.variables.iter().map(|v| v.name.as_str()).collect();
-        let mut tree = Self::compile(&net.name, &names, net.cardinalities(), &net.factors()?)?;
+        let mut tree = Self::compile(&net.name, &names, net.cardinalities(), &net.factors()?, stages)?;
         tree.net = Some(net.clone());
         Ok(tree)
     }
@@ -94,11 +111,17 @@ impl JunctionTree {
         }
         let names: Vec<String> = (0..cards.len()).map(|v| v.to_string()).collect();
         let names: Vec<&str> = names.iter().map(String::as_str).collect();
-        Self::compile("factors", &names, cards, factors)
+        Self::compile("factors", &names, cards, factors, None)
     }
 
     /// The compilation behind both constructors; `names` label variables in errors only.
-    fn compile(name: &str, names: &[&str], cards: Vec<usize>, families: &[Factor]) -> Result<JunctionTree> {
+    fn compile(
+        name: &str,
+        names: &[&str],
+        cards: Vec<usize>,
+        families: &[Factor],
+        stages: Option<&[u32]>,
+    ) -> Result<JunctionTree> {
         let n = cards.len();
         let all: Vec<usize> = (0..n).collect();
         // The elimination cliques' total size is what propagation costs; keep the order with the
@@ -106,10 +129,17 @@ impl JunctionTree {
         let total = |e: &[(usize, Vec<usize>)]| -> f64 {
             e.iter().map(|(v, around)| around.iter().chain([v]).map(|&u| cards[u] as f64).product::<f64>()).sum()
         };
-        // The three searches are independent: one per core.
-        let eliminated = [Heuristic::MinFill, Heuristic::WeightedMinFill, Heuristic::MinWeight]
+        // The searches are independent: one per core.
+        let staged = stages.map(|s| (Heuristic::MinFill, Some(s)));
+        let searches: Vec<(Heuristic, Option<&[u32]>)> =
+            [Heuristic::MinFill, Heuristic::WeightedMinFill, Heuristic::MinWeight]
+                .map(|h| (h, None))
+                .into_iter()
+                .chain(staged)
+                .collect();
+        let eliminated = searches
             .into_par_iter()
-            .map(|h| greedy_elimination(families, &all, &cards, h))
+            .map(|(h, s)| triangulation::greedy(families.iter().map(Factor::vars), &all, &cards, h, s))
             .collect::<Vec<_>>()
             .into_iter()
             .min_by(|a, b| total(a).total_cmp(&total(b)))

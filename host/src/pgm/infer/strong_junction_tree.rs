@@ -124,7 +124,7 @@ impl ClgJunctionTree {
         }
         // Min-fill, continuous variables first; every variable counts as binary, so that ties go
         // to the fewest neighbours, then to the lower id.
-        let continuous: Vec<bool> = (0..n).map(|v| v >= nd).collect();
+        let continuous: Vec<u32> = (0..n).map(|v| u32::from(v < nd)).collect();
         let all: Vec<usize> = (0..n).collect();
         let eliminated =
             greedy(families.iter().map(Vec::as_slice), &all, &vec![2; n], Heuristic::MinFill, Some(&continuous));

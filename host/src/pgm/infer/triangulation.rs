@@ -165,15 +165,16 @@ impl Stats {
 /// vertex with its neighbours at that moment, ascending: variable elimination needs only the
 /// order, a junction tree builds its cliques from these sets (with every vertex eliminated
 /// they triangulate the graph). Vertices not in `eliminate` stay in the graph and are never
-/// chosen. With `first`, every vertex `v` with `first[v]` is eliminated before any other (a
-/// strong elimination order, continuous before discrete). Ties go to the smaller table (the
+/// chosen. With `stages`, every vertex is eliminated after every vertex of a lower stage (a
+/// strong elimination order: continuous before discrete; a DBN unrolled: slice by slice).
+/// Ties go to the smaller table (the
 /// product of the cardinalities of the vertex and its neighbours), then to the lower index.
 pub(crate) fn greedy<'a>(
     scopes: impl IntoIterator<Item = &'a [usize]>,
     eliminate: &[usize],
     cards: &[usize],
     heuristic: Heuristic,
-    first: Option<&[bool]>,
+    stages: Option<&[u32]>,
 ) -> Vec<(usize, Vec<usize>)> {
     let n = cards.len();
     let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); n];
@@ -221,16 +222,17 @@ pub(crate) fn greedy<'a>(
             Heuristic::WeightedMinFill => (stats.s1 * stats.s1 - stats.s2) / 2 - stats.edge_weight,
             Heuristic::MinWeight => 0,
         };
-        let later = if first.is_some_and(|group| !group[u]) { 1 << 63 } else { 0 };
-        (later | u64::try_from(f).unwrap_or(u64::MAX).min((1 << 63) - 1), g.weight(u, stats))
+        // The stage in the top 24 bits, the fill (saturated) below.
+        let stage = stages.map_or(0, |s| u64::from(s[u].min((1 << 24) - 1))) << 40;
+        (stage | u64::try_from(f).unwrap_or(u64::MAX).min((1 << 40) - 1), g.weight(u, stats))
     };
 
     let mut wanted = vec![false; n];
     for &v in eliminate {
         wanted[v] = true;
     }
-    // The queue: vertices by key (`rank`: the top bit for the vertices that go after the
-    // constrained group, then fill, saturated; then the table size), the keys in a map (there
+    // The queue: vertices by key (`rank`: the stage in the top bits, then fill, saturated;
+    // then the table size), the keys in a map (there
     // are few distinct ones) and each key's vertices in a heap by index, with a stamp so that an
     // entry left behind by a re-keyed vertex is skipped.
     let mut version = vec![0u32; n];
@@ -513,7 +515,7 @@ mod tests {
     fn a_constrained_group_goes_first() {
         // A chain 0 - 1 - 2 - 3 with 2 and 3 constrained: they go first, 3 (a leaf) before 2.
         let scopes = [vec![0, 1], vec![1, 2], vec![2, 3]];
-        let first = [false, false, true, true];
+        let first = [1, 1, 0, 0];
         let order: Vec<usize> =
             greedy(scopes.iter().map(Vec::as_slice), &[0, 1, 2, 3], &[2; 4], Heuristic::MinFill, Some(&first))
                 .into_iter()

@@ -329,7 +329,17 @@ pub(crate) fn with_counts(
 /// The E-step: every distinct incomplete case's missing values drawn `k` times from `net`'s
 /// posterior, each completion weighing `multiplicity / k`; complete cases as they are.
 pub(crate) fn complete_cases(net: &BayesNet, data: &[Vec<Option<usize>>], k: usize, seed: u64) -> Result<Counts> {
-    let jt = JunctionTree::build(net)?;
+    complete_cases_on(&JunctionTree::build(net)?, net, data, k, seed)
+}
+
+/// [`complete_cases`] on `net`'s junction tree `jt`.
+pub(crate) fn complete_cases_on(
+    jt: &JunctionTree,
+    net: &BayesNet,
+    data: &[Vec<Option<usize>>],
+    k: usize,
+    seed: u64,
+) -> Result<Counts> {
     let cards = net.cardinalities();
     let mut distinct: HashMap<&[Option<usize>], f64> = HashMap::new();
     for r in data {
@@ -349,14 +359,17 @@ pub(crate) fn complete_cases(net: &BayesNet, data: &[Vec<Option<usize>>], k: usi
                 .clique_tables(&evidence)?
                 .ok_or_else(|| invalid(format!("distinct case {i} has probability 0 under the current network")))?;
             let mut rng = bel_kernels::philox::Sequence::new(seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            Ok((0..k).map(|_| (draw_completion(&jt, &cards, &tables, &mut rng), n / k as f64)).collect())
+            Ok((0..k).map(|_| (draw_completion(jt, &cards, &tables, &mut rng), n / k as f64)).collect())
         })
         .collect::<Result<_>>()?;
     Ok(Counts::from_rows(rows.into_iter().flatten()))
 }
 
 /// One joint draw of every variable from calibrated clique tables: cliques root first, each
-/// entry chosen among those agreeing with the variables already drawn.
+/// entry chosen among those agreeing with the variables already drawn. Those entries are one
+/// strided block of the clique's table (the drawn variables' states fix their digits), so a
+/// clique costs the states of its new variables, not its whole table: on a DBN unrolled over
+/// 100 slices the whole-table scan was all of the E-step's time.
 fn draw_completion(
     jt: &JunctionTree,
     cards: &[usize],
@@ -364,33 +377,53 @@ fn draw_completion(
     rng: &mut bel_kernels::philox::Sequence,
 ) -> Vec<usize> {
     let mut x: Vec<Option<usize>> = vec![None; cards.len()];
-    let mut states = vec![0usize; cards.len()];
+    let mut weights = Vec::new();
     for &c in jt.schedule() {
         let vars = &jt.cliques()[c];
-        let agrees = |mut e: usize, states: &mut [usize]| {
-            for &v in vars.iter().rev() {
-                states[v] = e % cards[v];
-                e /= cards[v];
+        // Row-major, the last variable fastest.
+        let mut strides = vec![1usize; vars.len()];
+        for i in (0..vars.len().saturating_sub(1)).rev() {
+            strides[i] = strides[i + 1] * cards[vars[i + 1]];
+        }
+        let base: usize = vars.iter().zip(&strides).filter_map(|(&v, &s)| x[v].map(|state| state * s)).sum();
+        let free: Vec<usize> = (0..vars.len()).filter(|&i| x[vars[i]].is_none()).collect();
+        if free.is_empty() {
+            continue;
+        }
+        // The block's entries in mixed-radix order over the free variables, the last fastest.
+        let block: usize = free.iter().map(|&i| cards[vars[i]]).product();
+        weights.clear();
+        let mut digits = vec![0usize; free.len()];
+        let mut offset = base;
+        for _ in 0..block {
+            weights.push(tables[c][offset]);
+            for (d, &i) in free.iter().enumerate().rev() {
+                digits[d] += 1;
+                offset += strides[i];
+                if digits[d] < cards[vars[i]] {
+                    break;
+                }
+                offset -= digits[d] * strides[i];
+                digits[d] = 0;
             }
-            vars.iter().all(|&v| x[v].is_none_or(|s| s == states[v]))
-        };
-        let total: f64 = tables[c].iter().enumerate().filter(|&(e, _)| agrees(e, &mut states)).map(|(_, p)| p).sum();
+        }
+        let total: f64 = weights.iter().sum();
         let mut u = rng.uniform() * total;
-        let mut chosen = None;
-        for (e, &p) in tables[c].iter().enumerate() {
-            if p > 0.0 && agrees(e, &mut states) {
-                chosen = Some(e);
-                u -= p;
+        // The last entry of positive weight, if rounding leaves u above the total.
+        let mut chosen = weights.iter().rposition(|&w| w > 0.0).unwrap_or(0);
+        for (k, &w) in weights.iter().enumerate() {
+            if w > 0.0 {
+                u -= w;
                 if u <= 0.0 {
+                    chosen = k;
                     break;
                 }
             }
         }
-        // The agreeing entries have positive total: the evidence is possible.
-        let e = chosen.expect("a clique entry agrees with the variables drawn so far");
-        agrees(e, &mut states);
-        for &v in vars {
-            x[v] = Some(states[v]);
+        for &i in free.iter().rev() {
+            let k = cards[vars[i]];
+            x[vars[i]] = Some(chosen % k);
+            chosen /= k;
         }
     }
     x.into_iter().map(|s| s.unwrap_or(0)).collect()
