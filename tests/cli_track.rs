@@ -121,6 +121,13 @@ fn learn_writes_a_model_that_tracks() {
     // A DBN is written as JSON: --format json is its own format, bif a usage error.
     ok(&bel(&["learn", "water", p(&data), "--out", p(&dir.join("j")), "--iterations", "1", "--format", "json"]));
     assert!(dir.join("j/learned.json").exists());
+    // Boyen-Koller E-steps: the same climb; a particle filter is no E-step.
+    let bk = dir.join("bk");
+    ok(&bel(&["learn", "water", p(&data), "--out", p(&bk), "--iterations", "5", "--e-step", "bk:ff"]));
+    let ll: Vec<f64> = metrics(&bk)["log_likelihood"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert!(ll.last().unwrap() > &(ll[0] + 100.0), "{ll:?}");
+    let o = bel(&["learn", "water", p(&data), "--out", p(&dir.join("pf")), "--e-step", "pf:10"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--e-step pf:10"), "{o:?}");
 }
 
 #[test]

@@ -19,6 +19,12 @@ pub fn run(a: &LearnArgs, truth: &Dbn, data: &[Vec<Slice>]) -> CliResult<()> {
             "--hidden searches a Bayesian network; a DBN's structure is learned without hidden variables".into(),
         ));
     }
+    if a.e_step != "exact" {
+        return Err(CliError::Usage(format!(
+            "--e-step {}: structural EM draws completions from the exact posterior",
+            a.e_step
+        )));
+    }
     let opts = network_data::structure_options(a)?;
     let start = std::time::Instant::now();
     let learned = learn_dbn_structure(truth, data, &opts)?;

@@ -105,6 +105,12 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
             )));
         }
     };
+    if a.e_step != "exact" {
+        return Err(CliError::Usage(format!(
+            "--e-step {}: a network's E-step is its junction tree; Boyen-Koller E-steps are for DBNs",
+            a.e_step
+        )));
+    }
     if a.structure {
         return learn_structure(a, &structure);
     }

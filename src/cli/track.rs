@@ -177,6 +177,11 @@ pub struct LearnArgs {
     /// Iterations (batch) or passes over the sequences (online).
     #[arg(long, default_value_t = 100)]
     pub iterations: usize,
+    /// A DBN's batch E-step: exact (forward-backward over the interface) or bk[:ff|auto|
+    /// auto:N|A+B,C+D] (Boyen-Koller smoothing on those clusters, for DBNs whose exact belief
+    /// state is too large; the log-likelihoods recorded are then its approximation).
+    #[arg(long, default_value = "exact")]
+    pub e_step: String,
     /// Stepwise online EM instead of batch EM: the tables re-estimated after every slice
     /// from fixed-lag smoothed statistics while the sequences are filtered.
     #[arg(long)]
@@ -632,7 +637,17 @@ pub fn run_learn(a: LearnArgs) -> CliResult<()> {
         return super::dbn_learn::run(&a, &structure, &data);
     }
     let init = random_cpts(&structure, a.seed)?;
-    let opts = EmOptions { iterations: a.iterations, lag: a.lag, ..EmOptions::default() };
+    let clusters = match parse_method(&structure, &a.e_step)? {
+        Method::Exact => Clusters::Whole,
+        Method::Bk(clusters) if !a.online => clusters,
+        _ => {
+            return Err(CliError::Usage(format!(
+                "--e-step {}: batch EM's E-step is exact or bk[:...]; online EM's is exact",
+                a.e_step
+            )));
+        }
+    };
+    let opts = EmOptions { iterations: a.iterations, lag: a.lag, clusters, ..EmOptions::default() };
     // One tick per iteration (batch EM may stop early, when the bar is cleared).
     let bar = crate::cli::progress(a.iterations as u64)
         .with_style(ProgressStyle::with_template("{bar:30} {pos}/{len} iterations, {msg}").expect("a fixed template"));

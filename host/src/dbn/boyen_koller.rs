@@ -306,6 +306,34 @@ impl BkFilter {
 /// observation and the backward clusters of `t`. With [`Clusters::Whole`] this is exact
 /// forward-backward smoothing. Errors as [`BkFilter::step`] does.
 pub fn smooth(dbn: &Dbn, observations: &[Vec<Option<usize>>], clusters: &Clusters) -> Result<super::Smoothed> {
+    let (marginals, log_likelihood) = smooth_with(dbn, observations, clusters, |m, cal, obs| m.marginals(cal, obs))?;
+    Ok(super::Smoothed { marginals, log_likelihood })
+}
+
+/// Boyen-Koller's expected counts, the approximate E-step of EM for a DBN too large for the
+/// exact one: each CPT's family posterior at every slice from the same propagations as
+/// [`smooth`]'s marginals, summed over the slices (with [`Clusters::Whole`], exact
+/// [`super::exact::expected_counts`]). The log-likelihood is the forward pass's
+/// approximation.
+pub fn expected_counts(
+    dbn: &Dbn,
+    observations: &[Vec<Option<usize>>],
+    clusters: &Clusters,
+) -> Result<super::ExpectedCounts> {
+    let (families, log_likelihood) = smooth_with(dbn, observations, clusters, |m, cal, obs| {
+        (0..m.variables()).map(|v| m.family(cal, v, obs)).collect::<Vec<_>>()
+    })?;
+    Ok(super::exact::summed_counts(dbn, families, log_likelihood))
+}
+
+/// The passes of [`smooth`], each slice's calibrated tree handed to `read` with its
+/// observation; what `read` gave per slice and the forward log-likelihood.
+fn smooth_with<T>(
+    dbn: &Dbn,
+    observations: &[Vec<Option<usize>>],
+    clusters: &Clusters,
+    read: impl Fn(&SliceModel, &Calibration, &[Option<usize>]) -> T,
+) -> Result<(Vec<T>, f64)> {
     let steps = dbn.check_observations(observations)?;
     let mut f = BkFilter::new(dbn, clusters)?;
     let mut forward = Vec::with_capacity(steps);
@@ -314,20 +342,20 @@ pub fn smooth(dbn: &Dbn, observations: &[Vec<Option<usize>>], clusters: &Cluster
         forward.push(f.beliefs.clone().unwrap_or_default());
     }
     let k = f.clusters.len();
-    let mut marginals = vec![Vec::new(); steps];
+    let mut out: Vec<Option<T>> = (0..steps).map(|_| None).collect();
     let mut beta: Option<Vec<Vec<f64>>> = None;
     for t in (0..steps).rev() {
         let model = if t == 0 { &f.first } else { &f.step };
         let inputs: Vec<&[f64]> = if t == 0 { vec![] } else { forward[t - 1].iter().map(Vec::as_slice).collect() };
         let back: Vec<(usize, &[f64])> =
             beta.iter().flat_map(|b| b.iter().enumerate().map(|(c, x)| (c, x.as_slice()))).collect();
-        marginals[t] = model.run(&inputs, &observations[t], &back, |m, cal| m.marginals(cal, &observations[t]))?.1;
+        out[t] = Some(model.run(&inputs, &observations[t], &back, |m, cal| read(m, cal, &observations[t]))?.1);
         if t > 0 {
-            let read = |m: &SliceModel, cal: &Calibration| (0..k).map(|c| m.input(cal, c)).collect();
-            beta = Some(model.run(&[], &observations[t], &back, read)?.1);
+            let inputs = |m: &SliceModel, cal: &Calibration| (0..k).map(|c| m.input(cal, c)).collect();
+            beta = Some(model.run(&[], &observations[t], &back, inputs)?.1);
         }
     }
-    Ok(super::Smoothed { marginals, log_likelihood: f.log_likelihood })
+    Ok((out.into_iter().flatten().collect(), f.log_likelihood))
 }
 
 #[cfg(test)]
@@ -463,6 +491,25 @@ mod tests {
         );
         // The factored smoother is nearer the exact smoother than exact filtering is.
         assert!(ff_err > 1e-6 && ff_err < filter_err, "{ff_err} vs {filter_err}");
+    }
+
+    /// The approximate E-step: with the whole interface as one cluster it is the exact one;
+    /// factored, each family table still sums to one per slice.
+    #[test]
+    fn expected_counts_with_the_whole_interface_are_exact() {
+        let dbn = water(4).unwrap();
+        let mut obs = dbn.observations(&dbn.sample(6, 40).unwrap());
+        obs[5] = vec![None; 12];
+        let exact = crate::dbn::exact::expected_counts(&dbn, &obs).unwrap();
+        let whole = expected_counts(&dbn, &obs, &Clusters::Whole).unwrap();
+        for (a, b) in exact.transition.iter().chain(&exact.prior).zip(whole.transition.iter().chain(&whole.prior)) {
+            assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9), "{a:?} vs {b:?}");
+        }
+        assert!((exact.log_likelihood - whole.log_likelihood).abs() < 1e-9);
+        let ff = expected_counts(&dbn, &obs, &Clusters::FullyFactored).unwrap();
+        for t in &ff.transition {
+            assert!((t.iter().sum::<f64>() - 39.0).abs() < 1e-9);
+        }
     }
 
     /// Boyen & Koller's claim on BAT: with every interface variable its own cluster the error

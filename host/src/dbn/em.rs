@@ -18,6 +18,7 @@
 
 use bel_kernels::philox;
 
+use super::boyen_koller::{self, BkFilter, Clusters};
 use super::exact::expected_counts;
 use super::model::{Dbn, TemporalCpt};
 use super::online::OnlineEm;
@@ -41,11 +42,24 @@ pub struct EmOptions {
     /// Online EM: transition slices counted before the transition's tables are first
     /// re-estimated (the first statistics are one slice's, too noisy to act on).
     pub burn_in: usize,
+    /// Batch EM's E-step: [`Clusters::Whole`] is exact forward-backward; any other split is
+    /// Boyen-Koller smoothing on those clusters ([`boyen_koller::expected_counts`]), for
+    /// networks whose exact belief state is too large, and then the log-likelihoods recorded
+    /// are Boyen-Koller's approximation and the objective need not rise every iteration.
+    pub clusters: Clusters,
 }
 
 impl Default for EmOptions {
     fn default() -> Self {
-        EmOptions { iterations: 100, tolerance: 1e-7, pseudo_count: 1e-3, decay: 0.6, lag: 4, burn_in: 20 }
+        EmOptions {
+            iterations: 100,
+            tolerance: 1e-7,
+            pseudo_count: 1e-3,
+            decay: 0.6,
+            lag: 4,
+            burn_in: 20,
+            clusters: Clusters::Whole,
+        }
     }
 }
 
@@ -126,11 +140,16 @@ fn log_prior(dbn: &Dbn, pseudo: f64) -> f64 {
 /// Count tables laid out as a network's CPTs, one per variable.
 type Tables = Vec<Vec<f64>>;
 
-/// Summed expected counts (prior, transition) and log-likelihood of every sequence.
-fn e_step(dbn: &Dbn, data: &[Vec<Vec<Option<usize>>>]) -> Result<(Tables, Tables, f64)> {
+/// Summed expected counts (prior, transition) and log-likelihood of every sequence, exact or
+/// by Boyen-Koller on `clusters`.
+fn e_step(dbn: &Dbn, data: &[Vec<Vec<Option<usize>>>], clusters: &Clusters) -> Result<(Tables, Tables, f64)> {
     let mut total: Option<(Tables, Tables, f64)> = None;
     for (i, s) in data.iter().enumerate() {
-        let c = expected_counts(dbn, s).map_err(|e| invalid(format!("sequence {i}: {e}")))?;
+        let c = match clusters {
+            Clusters::Whole => expected_counts(dbn, s),
+            split => boyen_koller::expected_counts(dbn, s, split),
+        }
+        .map_err(|e| invalid(format!("sequence {i}: {e}")))?;
         match &mut total {
             None => total = Some((c.prior, c.transition, c.log_likelihood)),
             Some((p, t, ll)) => {
@@ -155,6 +174,22 @@ pub fn log_likelihood(dbn: &Dbn, data: &[Vec<Vec<Option<usize>>>]) -> Result<f64
     data.iter().map(|s| super::exact::filter(dbn, s).map(|f| f.log_likelihood)).sum()
 }
 
+/// [`log_likelihood`], or Boyen-Koller's approximation of it on `clusters`.
+fn log_likelihood_on(dbn: &Dbn, data: &[Vec<Vec<Option<usize>>>], clusters: &Clusters) -> Result<f64> {
+    if *clusters == Clusters::Whole {
+        return log_likelihood(dbn, data);
+    }
+    let mut total = 0.0;
+    for s in data {
+        let mut f = BkFilter::new(dbn, clusters)?;
+        for obs in s {
+            f.step(obs)?;
+        }
+        total += f.log_likelihood();
+    }
+    Ok(total)
+}
+
 /// Batch EM from `init` (its CPTs are the starting point; [`random_cpts`] gives a random one)
 /// until an iteration gains less than `tolerance` per observed value or `iterations` run out.
 /// Errors on bad data (naming the sequence) and on a network too large for exact inference.
@@ -176,7 +211,7 @@ pub fn batch_em_with(
     let mut lls = Vec::new();
     let mut objective = Vec::new();
     for _ in 0..opts.iterations {
-        let (prior, transition, ll) = e_step(&dbn, data)?;
+        let (prior, transition, ll) = e_step(&dbn, data, &opts.clusters)?;
         let obj = ll + log_prior(&dbn, opts.pseudo_count);
         let converged = objective.last().is_some_and(|&last: &f64| obj - last < opts.tolerance * observed);
         lls.push(ll);
@@ -188,7 +223,7 @@ pub fn batch_em_with(
         m_step(&mut dbn.prior, &prior, &cards, opts.pseudo_count);
         m_step(&mut dbn.transition, &transition, &cards, opts.pseudo_count);
     }
-    let ll = log_likelihood(&dbn, data)?;
+    let ll = log_likelihood_on(&dbn, data, &opts.clusters)?;
     lls.push(ll);
     objective.push(ll + log_prior(&dbn, opts.pseudo_count));
     Ok(EmResult { dbn, log_likelihood: lls, objective })
@@ -412,6 +447,26 @@ mod tests {
         assert!(g1 < 0.01 && g3 < 0.002, "{g1} {g3}");
         assert!(g3 < g0, "lag 4 {g3} vs lag 0 {g0}");
         assert!(o > b - 1e-4 * b.abs(), "online {o} vs batch {b}");
+    }
+
+    /// EM on BAT with Boyen-Koller E-steps (fully factored: 10 one-variable clusters instead
+    /// of the 1,024-entry joint) ends as near the data as exact EM does.
+    #[test]
+    fn boyen_koller_e_steps_learn_bat_about_as_well_as_exact_ones() {
+        let truth = crate::dbn::builders::bat(2024).unwrap();
+        let data = sequences(&truth, 20, 50, 0.3, &[]);
+        let init = random_cpts(&truth, 3).unwrap();
+        let run = |clusters: Clusters| {
+            let r = batch_em(&init, &data, &EmOptions { iterations: 15, clusters, ..EmOptions::default() }).unwrap();
+            log_likelihood(&r.dbn, &data).unwrap()
+        };
+        let (exact, factored) = (run(Clusters::Whole), run(Clusters::FullyFactored));
+        let start = log_likelihood(&init, &data).unwrap();
+        println!(
+            "BAT EM, 15 iterations: exact log-likelihood start {start:.1}, exact E-steps {exact:.1}, BK {factored:.1}"
+        );
+        assert!(factored > start + 0.9 * (exact - start), "{factored} vs exact {exact} from {start}");
+        assert!(factored > exact - 0.01 * exact.abs(), "{factored} vs exact {exact}");
     }
 
     #[test]

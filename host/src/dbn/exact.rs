@@ -424,6 +424,12 @@ pub struct ExpectedCounts {
 pub fn expected_counts(dbn: &Dbn, observations: &[Vec<Option<usize>>]) -> Result<ExpectedCounts> {
     let (families, log_likelihood) =
         forward_backward(dbn, observations, |m, cal, obs| (0..m.n).map(|v| m.family(cal, v, obs)).collect::<Vec<_>>())?;
+    Ok(summed_counts(dbn, families, log_likelihood))
+}
+
+/// Per-slice family tables summed into count tables: slice 0 the prior's, the rest the
+/// transition's.
+pub(crate) fn summed_counts(dbn: &Dbn, families: Vec<Vec<Vec<f64>>>, log_likelihood: f64) -> ExpectedCounts {
     let zeros = |cpts: &[super::model::TemporalCpt]| cpts.iter().map(|c| vec![0.0; c.table.len()]).collect::<Vec<_>>();
     let mut prior = zeros(&dbn.prior);
     let mut transition = zeros(&dbn.transition);
@@ -433,7 +439,7 @@ pub fn expected_counts(dbn: &Dbn, observations: &[Vec<Option<usize>>]) -> Result
             acc.iter_mut().zip(f).for_each(|(a, x)| *a += x);
         }
     }
-    Ok(ExpectedCounts { prior, transition, log_likelihood })
+    ExpectedCounts { prior, transition, log_likelihood }
 }
 
 /// The backward pass of [`smooth`] with the calibrated tree of each slice handed to `read`
