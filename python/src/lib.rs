@@ -614,11 +614,16 @@ fn sample<'py>(
 
 /// EM from partially observed sequences (an observations CSV, a `sequence` column separating
 /// several) on a DBN's structure (as [`track`] names it), from CPTs drawn with `seed`: batch
-/// EM, or stepwise online EM with `online`. Returns `model` (the learned DBN as bel's JSON, what
-/// `bel learn` writes; `bel.track` reads it back from a file), `log_likelihood` (one entry per
-/// iteration and one after the last) and `sequences`.
+/// EM (its E-step `e_step`: `exact` or `bk[:...]`, as `bel learn --e-step`), or online EM
+/// slice by slice with `online`. Returns `model` (the learned DBN as bel's JSON, what `bel
+/// learn` writes; `bel.track` reads it back from a file), `log_likelihood` (one entry per
+/// iteration and one after the last) and `sequences`. With `structure`, the graphs too, by
+/// structural EM as `bel learn --structure` runs it (at most `max_parents` parents): then
+/// `log_likelihood` has one entry, and `score`, `prior_shd` and `transition_shd` (the
+/// structural Hamming distances to `model`'s own graphs) are added.
 #[pyfunction]
-#[pyo3(signature = (model, observations, *, iterations=100, online=false, seed=1, model_seed=2024))]
+#[pyo3(signature = (model, observations, *, iterations=100, online=false, seed=1, model_seed=2024, e_step="exact", structure=false, max_parents=3))]
+#[allow(clippy::too_many_arguments)]
 fn learn<'py>(
     py: Python<'py>,
     model: &str,
@@ -627,24 +632,53 @@ fn learn<'py>(
     online: bool,
     seed: u64,
     model_seed: u64,
+    e_step: &str,
+    structure: bool,
+    max_parents: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     use bel::dbn::em::{EmOptions, batch_em, online_em, random_cpts};
-    let Temporal::Discrete(structure) = temporal(py, model, model_seed)? else {
+    use bel::dbn::structure::{Graphs, learn_dbn_structure};
+    let Temporal::Discrete(given) = temporal(py, model, model_seed)? else {
         return Err(usage(format!("{model}: EM learns a discrete DBN's CPTs, not a hybrid DBN's")));
     };
-    let (text, logs, count) = py
+    let clusters = match bel::dbn::Method::parse(&given, e_step).map_err(fail)? {
+        bel::dbn::Method::Exact => bel::dbn::Clusters::Whole,
+        bel::dbn::Method::Bk(clusters) if !online && !structure => clusters,
+        _ => {
+            return Err(usage(format!(
+                "e_step {e_step:?}: batch EM's is exact or bk[:...], online and structural EM's exact"
+            )));
+        }
+    };
+    let d = PyDict::new(py);
+    let data = py.detach(|| bel::dbn::sequences::read_sequences(&given, Path::new(observations))).map_err(fail)?;
+    d.set_item("sequences", data.len())?;
+    if structure {
+        let opts = bel::pgm::learn::StructureOptions {
+            max_parents,
+            iterations: iterations.min(50),
+            seed,
+            ..bel::pgm::learn::StructureOptions::default()
+        };
+        let learned = py.detach(|| learn_dbn_structure(&given, &data, &opts)).map_err(fail)?;
+        let (prior, transition) = Graphs::of(&learned.dbn).hamming(&Graphs::of(&given));
+        d.set_item("model", bel::dbn::json::write(&learned.dbn, None).map_err(fail)?)?;
+        d.set_item("log_likelihood", PyArray1::from_vec(py, vec![learned.log_likelihood]))?;
+        d.set_item("score", learned.score)?;
+        d.set_item("prior_shd", prior)?;
+        d.set_item("transition_shd", transition)?;
+        return Ok(d);
+    }
+    let (text, logs) = py
         .detach(|| {
-            let data = bel::dbn::sequences::read_sequences(&structure, Path::new(observations))?;
-            let init = random_cpts(&structure, seed)?;
-            let opts = EmOptions { iterations, ..EmOptions::default() };
+            let init = random_cpts(&given, seed)?;
+            let opts = EmOptions { iterations, clusters, ..EmOptions::default() };
             let r = if online { online_em(&init, &data, &opts)? } else { batch_em(&init, &data, &opts)? };
-            Ok::<_, bel::BelError>((bel::dbn::json::write(&r.dbn, None)?, r.log_likelihood, data.len()))
+            Ok::<_, bel::BelError>((bel::dbn::json::write(&r.dbn, None)?, r.log_likelihood))
         })
         .map_err(fail)?;
-    let d = PyDict::new(py);
     d.set_item("model", text)?;
     d.set_item("log_likelihood", PyArray1::from_vec(py, logs))?;
-    d.set_item("sequences", count)?;
     Ok(d)
 }
 

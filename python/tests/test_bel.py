@@ -181,6 +181,22 @@ def test_learning_is_the_clis(tmp_path):
     assert json.loads(mine["model"])["variables"] == json.loads((learned / "learned.json").read_text())["variables"]
     with pytest.raises(bel.BelError, match="hybrid"):
         bel.learn(str(NETS / "dbn" / "two_tanks.json"), str(obs))
+    # Boyen-Koller E-steps and structural EM, each as the CLI runs them.
+    bk = tmp_path / "bk"
+    run_cli("learn", "water", obs, "--out", bk, "--iterations", "5", "--e-step", "bk:ff")
+    mine = bel.learn("water", str(obs), iterations=5, e_step="bk:ff")
+    assert np.allclose(mine["log_likelihood"], json.loads((bk / "metrics.json").read_text())["log_likelihood"], rtol=0, atol=1e-9)
+    full = tmp_path / "full.csv"
+    full.write_text(run_cli("sample", "water", "--all", "--steps", "60", "--sequences", "5", "--seed", "5", "--missing", "0.2"))
+    structure = tmp_path / "structure"
+    run_cli("learn", "water", full, "--structure", "--max-parents", "5", "--out", structure)
+    cli = json.loads((structure / "metrics.json").read_text())
+    mine = bel.learn("water", str(full), structure=True, max_parents=5)
+    assert abs(mine["score"] - cli["score_value"]) <= 1e-9 * abs(cli["score_value"])
+    assert (mine["prior_shd"], mine["transition_shd"]) == (cli["prior_structural_hamming_distance"], cli["transition_structural_hamming_distance"])
+    assert json.loads(mine["model"])["variables"] == json.loads((structure / "learned.json").read_text())["variables"]
+    with pytest.raises(bel.BelError, match="e_step"):
+        bel.learn("water", str(obs), online=True, e_step="bk")
 
 
 def test_registration_is_the_clis(tmp_path):
