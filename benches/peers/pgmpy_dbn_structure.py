@@ -17,41 +17,22 @@ structure table comes from this script.
 
 import argparse
 import json
-import math
 import os
 import subprocess
 import tempfile
 import time
 import warnings
-from collections import Counter
 
 warnings.filterwarnings("ignore")
 
 import pandas as pd
 from pgmpy.estimators import ExpertKnowledge, HillClimbSearch
 
-# The network script's structural Hamming distance, so that both tables count alike.
-from pgmpy_structure import shd
+# The network script's structural Hamming distance and BIC, so that both tables count alike.
+from pgmpy_structure import bic, shd
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 STRUCTURES = {"water": "water_2tbn_structure.json", "bat": "bat_structure.json"}
-
-
-def bic(frame, edges, children):
-    """BIC of the families of `children` on `frame` with the parents `edges` give them."""
-    parents = {v: [] for v in children}
-    for u, v in edges:
-        parents[v].append(u)
-    n = len(frame)
-    total = 0.0
-    for v, ps in parents.items():
-        r = frame[v].nunique()
-        q = math.prod(frame[p].nunique() for p in ps) if ps else 1
-        joint = Counter(map(tuple, frame[ps + [v]].values.tolist()))
-        marg = Counter(map(tuple, frame[ps].values.tolist())) if ps else {(): n}
-        total += sum(c * math.log(c / marg[k[:-1]]) for k, c in joint.items())
-        total -= 0.5 * math.log(n) * (r - 1) * q
-    return total
 
 
 def prev(v):

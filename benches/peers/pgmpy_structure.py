@@ -33,8 +33,10 @@ def shd(a, b):
     return sum(1 for e in a if e not in b) + sum(1 for e in b if not linked(e, a))
 
 
-def bic(frame, edges):
-    parents = {v: [] for v in frame.columns}
+def bic(frame, edges, children=None):
+    """BIC of the families of `children` (every column by default) with the parents `edges`
+    give them."""
+    parents = {v: [] for v in (frame.columns if children is None else children)}
     for u, v in edges:
         parents[v].append(u)
     n = len(frame)
