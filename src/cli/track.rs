@@ -177,9 +177,10 @@ pub struct LearnArgs {
     /// Iterations (batch) or passes over the sequences (online).
     #[arg(long, default_value_t = 100)]
     pub iterations: usize,
-    /// A DBN's batch E-step: exact (forward-backward over the interface) or bk[:ff|auto|
-    /// auto:N|A+B,C+D] (Boyen-Koller smoothing on those clusters, for DBNs whose exact belief
-    /// state is too large; the log-likelihoods recorded are then its approximation).
+    /// A DBN's batch E-step: exact (forward-backward over the interface), or Boyen-Koller
+    /// smoothing on the clusters --method names (bk, bk:ff, bk:auto:N, bk:A+B,C+D), for DBNs
+    /// whose exact belief state is too large; the log-likelihoods recorded are then its
+    /// approximation.
     #[arg(long, default_value = "exact")]
     pub e_step: String,
     /// Stepwise online EM instead of batch EM: the tables re-estimated after every slice
