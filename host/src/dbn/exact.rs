@@ -10,7 +10,7 @@
 
 use std::cell::RefCell;
 
-use super::model::Dbn;
+use super::model::{Dbn, TemporalCpt};
 use super::tree::{Calibration, StepTree, to_factor};
 use crate::pgm::Factor;
 use crate::runtime::{Result, invalid};
@@ -75,34 +75,48 @@ impl SliceModel {
         scopes.extend((0..n).map(|v| if leaf[v].is_some() { parents[v].clone() } else { vec![n + v] }));
         scopes.extend(outputs.iter().map(|o| o.iter().map(|&v| n + v).collect()));
         let tree = StepTree::compile(&cards, &scopes)?;
+        let mut model = SliceModel {
+            tree,
+            cards,
+            n,
+            n_in: inputs.len(),
+            base: Vec::new(),
+            evidence: Vec::new(),
+            leaf,
+            scratch: RefCell::new(Calibration::default()),
+        };
+        model.fill(cpts)?;
+        Ok(model)
+    }
+
+    /// The potentials, evidence tables and leaf sensors' CPTs from `cpts`, which have the
+    /// graphs this model was compiled for: how new parameters reach a compiled tree without
+    /// compiling it again.
+    pub(crate) fn fill(&mut self, cpts: &[TemporalCpt]) -> Result<()> {
+        for (leaf, cpt) in self.leaf.iter_mut().zip(cpts) {
+            if let Some(table) = leaf {
+                table.clone_from(&cpt.table);
+            }
+        }
         let tables: Vec<(usize, &[f64])> = cpts
             .iter()
             .enumerate()
-            .filter(|&(v, _)| leaf[v].is_none())
-            .map(|(v, c)| (inputs.len() + v, c.table.as_slice()))
+            .filter(|&(v, _)| self.leaf[v].is_none())
+            .map(|(v, c)| (self.n_in + v, c.table.as_slice()))
             .collect();
-        let base = tree.potentials(&tables)?;
-        let evidence = (0..n)
+        self.base = self.tree.potentials(&tables)?;
+        self.evidence = (0..self.n)
             .map(|v| {
-                let k = slice[v];
+                let k = self.cards[v];
                 (0..k)
-                    .map(|s| match &leaf[v] {
+                    .map(|s| match &self.leaf[v] {
                         Some(table) => table.iter().skip(s).step_by(k).copied().collect(),
                         None => (0..k).map(|j| f64::from(u8::from(j == s))).collect(),
                     })
                     .collect()
             })
             .collect();
-        Ok(SliceModel {
-            tree,
-            cards,
-            n,
-            n_in: inputs.len(),
-            base,
-            evidence,
-            leaf,
-            scratch: RefCell::new(Calibration::default()),
-        })
+        Ok(())
     }
 
     /// Propagates `inputs` (one table per input scope, or none at all for all-ones) times the
@@ -322,16 +336,14 @@ impl ExactFilter {
         self.log_likelihood = 0.0;
     }
 
-    /// The same filter on `dbn`'s tables (a 2TBN of the same graphs), its belief kept: how an
-    /// online learner hands the filter parameters as they change.
+    /// The same filter on `dbn`'s tables (a 2TBN of the same graphs), its trees and belief
+    /// kept: how an online learner hands the filter parameters as they change.
     pub(crate) fn retabulate(&mut self, dbn: &Dbn) -> Result<()> {
         if dbn.interface() != self.interface || dbn.cardinalities() != self.cards {
             return Err(invalid("a filter's tables can only be replaced by a network of the same graphs"));
         }
-        let one = std::slice::from_ref(&self.interface);
-        self.first = SliceModel::new(dbn, true, &[], one)?;
-        self.step = SliceModel::new(dbn, false, one, one)?;
-        Ok(())
+        self.first.fill(&dbn.prior)?;
+        self.step.fill(&dbn.transition)
     }
 
     /// The family tables (one per variable, laid out as its CPT) of the first slice of a

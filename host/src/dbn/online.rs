@@ -103,10 +103,11 @@ impl OnlineEm {
     /// them; counts the slice `lag` back and re-estimates. Errors on a bad observation (see
     /// [`Dbn::check_observations`]) and on evidence the current tables make impossible.
     pub fn step(&mut self, observation: &[Option<usize>]) -> Result<f64> {
-        self.dbn.check_observations(std::slice::from_ref(&observation.to_vec()))?;
+        let observation = observation.to_vec();
+        self.dbn.check_observations(std::slice::from_ref(&observation))?;
         let before = self.filter.belief_table().map(<[f64]>::to_vec);
-        let log_z = self.filter.step(observation)?;
-        self.window.push_back((before, observation.to_vec()));
+        let log_z = self.filter.step(&observation)?;
+        self.window.push_back((before, observation));
         if self.window.len() > self.opts.lag {
             self.count_oldest()?;
         }

@@ -14,9 +14,11 @@
 //! calibrated on the observed values, then one joint draw clique by clique (the distribution
 //! forward filtering, backward sampling draws from). Each completion is split into its first
 //! slice and its pairs of slices, which become the weighted rows of the two searches. The
-//! structure found is fitted on those rows, then by exact parametric EM
-//! ([`super::em::batch_em`]), and is the next E-step's model, until an iteration keeps both
-//! structures. With complete data there is no E-step and the searches run once.
+//! structure found is fitted on those rows (stochastic EM's M-step) and is the next E-step's
+//! model, until an iteration keeps both structures. Unlike the network version there is no
+//! parametric EM in between: exact forward-backward on the dense structures met along the
+//! way took minutes on WATER where the whole search takes seconds. With complete data there
+//! is no E-step and the searches run once.
 
 use super::em::{EmOptions, batch_em, log_likelihood};
 use super::model::{Dbn, SliceVar, TemporalCpt};
@@ -161,7 +163,10 @@ pub fn learn_dbn_structure(template: &Dbn, data: &[Vec<Slice>], opts: &Structure
     check(&empty, data, opts)?;
     let start = match SliceRows::complete(data) {
         Some(_) => empty,
-        None => batch_em(&empty, data, &em_options(opts, 10))?.dbn,
+        None => {
+            let em = EmOptions { iterations: 10, pseudo_count: pseudo_count(opts), ..EmOptions::default() };
+            batch_em(&empty, data, &em)?.dbn
+        }
     };
     learn_dbn_structure_from(start, data, opts)
 }
@@ -191,7 +196,7 @@ pub fn learn_dbn_structure_from(start: Dbn, data: &[Vec<Slice>], opts: &Structur
         history.push((before, prior_score + transition_score));
         score = prior_score + transition_score;
         let changed = found != current;
-        dbn = fitted(&dbn, &found, &rows, em_options(opts, 0).pseudo_count);
+        dbn = fitted(&dbn, &found, &rows, pseudo_count(opts));
         if complete.is_some() || !changed {
             break;
         }
@@ -200,13 +205,12 @@ pub fn learn_dbn_structure_from(start: Dbn, data: &[Vec<Slice>], opts: &Structur
     Ok(LearnedDbn { dbn, score, iterations: history, log_likelihood })
 }
 
-/// Parametric EM's options inside structural EM. EM needs a positive pseudo-count (a table
-/// entry at 0 could never leave it), so 0 becomes EM's default; the learned tables use the
-/// same, so that a 2TBN learned from complete data gives held-out sequences a probability
+/// The pseudo-count of the learned tables and of the first EM. EM needs a positive one (a
+/// table entry at 0 could never leave it), so 0 becomes EM's default; the learned tables use
+/// the same, so that a 2TBN learned from complete data gives held-out sequences a probability
 /// as one learned by [`super::em`] does.
-fn em_options(opts: &StructureOptions, iterations: usize) -> EmOptions {
-    let pseudo_count = if opts.pseudo_count > 0.0 { opts.pseudo_count } else { EmOptions::default().pseudo_count };
-    EmOptions { iterations, pseudo_count, ..EmOptions::default() }
+fn pseudo_count(opts: &StructureOptions) -> f64 {
+    if opts.pseudo_count > 0.0 { opts.pseudo_count } else { EmOptions::default().pseudo_count }
 }
 
 fn check(dbn: &Dbn, data: &[Vec<Slice>], opts: &StructureOptions) -> Result<()> {
