@@ -37,7 +37,7 @@ fn step(c: &mut Criterion) {
                 controls.push((*u, *dt));
                 warm.push(e.clone());
             }
-            Event::Gps { .. } => {}
+            Event::Gps { .. } | Event::Robot { .. } => {}
         }
     }
     let Some(Event::Scan { t, obs }) = next_scan else { panic!("the simulated run is too short") };
@@ -52,7 +52,7 @@ fn step(c: &mut Criterion) {
                 match e {
                     Event::Odometry { u, dt, .. } => f.odometry(*u, *dt).unwrap(),
                     Event::Scan { t, obs } => f.scan(*t, obs).unwrap(),
-                    Event::Gps { .. } => {}
+                    Event::Gps { .. } | Event::Robot { .. } => {}
                 }
             }
             for (u, dt) in &controls {

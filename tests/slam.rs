@@ -32,7 +32,7 @@ fn drive(f: &mut FastSlam, ds: &Dataset) {
         match e {
             Event::Odometry { u, dt, .. } => f.odometry(*u, *dt).unwrap(),
             Event::Scan { t, obs } => f.scan(*t, obs).unwrap(),
-            Event::Gps { .. } => {}
+            Event::Gps { .. } | Event::Robot { .. } => {}
         }
     }
 }

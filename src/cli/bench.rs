@@ -25,6 +25,7 @@ mod geodesic;
 mod hybrid;
 mod infer;
 mod slam_growth;
+mod slam_robots;
 mod slam_worlds;
 
 #[derive(Args, Debug)]
@@ -39,7 +40,8 @@ enum BenchWhat {
     Kernels(KernelArgs),
     /// FastSLAM step throughput: a particle sweep and a map-size sweep on simulated worlds;
     /// with `--worlds N`, accuracy instead: EKF and FastSLAM 1.0 and 2.0 on N graded worlds;
-    /// with `--growth N,...`, EKF-SLAM against the thin junction tree filter as the map grows.
+    /// with `--growth N,...`, EKF-SLAM against the thin junction tree filter as the map grows;
+    /// with `--robots R,...`, both mapping one field with R robots.
     Slam(SlamBenchArgs),
     /// Junction-tree compile and propagation per network, batches of evidence cases per
     /// backend, and pyAgrum beside it (`--peer`).
@@ -102,11 +104,16 @@ struct SlamBenchArgs {
     /// worlds of these many landmarks, written as bench_slam_growth.{json,csv,png} in `--out`.
     #[arg(long, value_delimiter = ',')]
     growth: Option<Vec<usize>>,
+    /// Multi-robot mapping instead: these many robots (1 to 16) with known relative starts
+    /// mapping the default simulated field together on EKF-SLAM and the thin junction tree
+    /// filter (seed `--world-seed`), written as bench_slam_robots.{json,csv,png} in `--out`.
+    #[arg(long, value_delimiter = ',')]
+    robots: Option<Vec<usize>>,
     /// Worlds of the growth bench above this many landmarks run the thin filter only (the EKF's
     /// dense covariance grows as the square of the map).
     #[arg(long, default_value_t = 2_000)]
     ekf_max: usize,
-    /// Widths of the thin junction tree filter in the growth and accuracy benches.
+    /// Widths of the thin junction tree filter in the growth, multi-robot and accuracy benches.
     #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8, 16])]
     tjtf_widths: Vec<usize>,
     /// Seed of the first world (world k is seeded with this + k).
@@ -119,7 +126,7 @@ struct SlamBenchArgs {
     #[arg(long, default_value_t = 1)]
     repeats: usize,
     /// Folder for bench_slam.json and bench_slam.csv (bench_slam_worlds.* with `--worlds`,
-    /// bench_slam_growth.* with `--growth`).
+    /// bench_slam_growth.* with `--growth`, bench_slam_robots.* with `--robots`).
     #[arg(long, default_value = "results")]
     out: PathBuf,
 }
@@ -422,7 +429,8 @@ fn time_scans(mut filter: FastSlam, ds: &Dataset, warmup: usize, min_seconds: f6
                     }
                 }
             }
-            Event::Gps { .. } => {}
+            // The timed streams are one robot's, simulated.
+            Event::Gps { .. } | Event::Robot { .. } => {}
         }
     }
     if timed == 0 {
@@ -449,6 +457,14 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
             widths: &a.tjtf_widths,
             repeats: a.repeats,
             engine,
+            out: &a.out,
+        });
+    }
+    if let Some(robots) = &a.robots {
+        return slam_robots::run_robots(slam_robots::RobotsBench {
+            robots,
+            seed: a.world_seed,
+            widths: &a.tjtf_widths,
             out: &a.out,
         });
     }

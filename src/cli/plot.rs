@@ -39,12 +39,12 @@ pub struct LandmarkDraw {
 
 pub struct MapPicture<'a> {
     pub title: &'a str,
-    /// Estimated trajectory.
-    pub path: &'a [[f64; 2]],
+    /// Estimated trajectories, one per robot.
+    pub paths: &'a [Vec<[f64; 2]>],
     /// GPS fixes, already aligned into the map frame.
     pub gps: &'a [[f64; 2]],
-    /// Simulator ground truth, when the run was simulated.
-    pub truth_path: Option<&'a [[f64; 2]]>,
+    /// Simulator ground truth per robot, when the run was simulated (else empty).
+    pub truth_paths: &'a [Vec<[f64; 2]>],
     pub landmarks: &'a [LandmarkDraw],
     /// Simulator truth for the landmarks.
     pub true_landmarks: &'a [[f64; 2]],
@@ -83,14 +83,16 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
         .map(|e| e.into_iter().map(|p| (p[0], p[1])).collect())
         .collect();
     let landmark_xy: Vec<[f64; 2]> = pic.landmarks.iter().map(|l| l.xy).collect();
-    let truth = pic.truth_path.unwrap_or(&[]);
+    let path_points = pic.paths.iter().flat_map(|p| finite(p));
+    let truth_points = pic.truth_paths.iter().flat_map(|p| finite(p));
 
     // Ellipses count towards the extent: plotters clamps what falls outside onto the frame,
     // which would draw a wrong ellipse rather than a cut one.
     let extent = bounds(
-        finite(pic.path)
+        path_points
+            .clone()
             .chain(finite(pic.gps))
-            .chain(finite(truth))
+            .chain(truth_points.clone())
             .chain(finite(&landmark_xy))
             .chain(finite(pic.true_landmarks))
             .chain(ellipses.iter().flatten().copied()),
@@ -138,9 +140,14 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
 
         // The legend's entries, drawn in the strip right of the map.
         let mut legend: Vec<(&str, Legend)> = Vec::new();
-        if finite(truth).next().is_some() {
-            chart.draw_series(DashedLineSeries::new(finite(truth), 8, 6, BLACK.stroke_width(1))).map_err(draw_error)?;
-            legend.push(("true trajectory", Legend::Dashed));
+        let several = pic.paths.len() > 1;
+        if truth_points.clone().next().is_some() {
+            for truth in pic.truth_paths {
+                chart
+                    .draw_series(DashedLineSeries::new(finite(truth), 8, 6, BLACK.stroke_width(1)))
+                    .map_err(draw_error)?;
+            }
+            legend.push((if several { "true trajectories" } else { "true trajectory" }, Legend::Dashed));
         }
         if finite(pic.gps).next().is_some() {
             chart
@@ -148,9 +155,14 @@ fn render_svg(pic: &MapPicture) -> CliResult<String> {
                 .map_err(draw_error)?;
             legend.push(("GPS", Legend::Dot));
         }
-        if finite(pic.path).next().is_some() {
-            chart.draw_series(LineSeries::new(finite(pic.path), PATH_COLOR.stroke_width(2))).map_err(draw_error)?;
-            legend.push(("estimated trajectory", Legend::Line));
+        if path_points.clone().next().is_some() {
+            for path in pic.paths {
+                chart.draw_series(LineSeries::new(finite(path), PATH_COLOR.stroke_width(2))).map_err(draw_error)?;
+            }
+            legend.push((
+                if several { "estimated trajectories (one per robot)" } else { "estimated trajectory" },
+                Legend::Line,
+            ));
         }
         if finite(pic.true_landmarks).next().is_some() {
             chart
@@ -335,8 +347,8 @@ mod tests {
     fn writes_svg_and_png_into_new_folders() {
         let dir = scratch("full");
         let (svg, png) = (dir.join("a/map.svg"), dir.join("b/map.png"));
-        let path = [[0.0, 0.0], [1.0, 0.5], [2.0, 1.5], [f64::NAN, 1.0], [3.0, 3.0]];
-        let truth = [[0.0, 0.1], [1.1, 0.4], [2.1, 1.6], [3.1, 2.9]];
+        let path = vec![[0.0, 0.0], [1.0, 0.5], [2.0, 1.5], [f64::NAN, 1.0], [3.0, 3.0]];
+        let truth = vec![[0.0, 0.1], [1.1, 0.4], [2.1, 1.6], [3.1, 2.9]];
         let gps = [[0.1, -0.1], [2.2, 1.4]];
         let landmarks = [
             LandmarkDraw { xy: [1.0, 2.0], cov: [0.04, 0.01, 0.09] },
@@ -345,9 +357,9 @@ mod tests {
         let title = "bel map test";
         let pic = MapPicture {
             title,
-            path: &path,
+            paths: &[path],
             gps: &gps,
-            truth_path: Some(&truth),
+            truth_paths: &[truth],
             landmarks: &landmarks,
             true_landmarks: &[[1.05, 1.95], [2.4, 0.1]],
         };
@@ -366,9 +378,9 @@ mod tests {
         let (svg, png) = (dir.join("map.svg"), dir.join("map.png"));
         let pic = MapPicture {
             title: "nothing yet",
-            path: &[],
+            paths: &[],
             gps: &[],
-            truth_path: None,
+            truth_paths: &[],
             landmarks: &[],
             true_landmarks: &[],
         };
@@ -381,9 +393,9 @@ mod tests {
     fn png_is_written_without_any_font() {
         let pic = MapPicture {
             title: "no fonts",
-            path: &[[0.0, 0.0], [1.0, 1.0]],
+            paths: &[vec![[0.0, 0.0], [1.0, 1.0]]],
             gps: &[],
-            truth_path: None,
+            truth_paths: &[],
             landmarks: &[],
             true_landmarks: &[],
         };

@@ -82,6 +82,13 @@ pub struct SlamArgs {
 
 /// The data set's events and truth as CSV files in `dir` (see [`SlamArgs::measurements`]).
 fn write_measurements(ds: &Dataset, dir: &Path) -> CliResult<()> {
+    if ds.robot_count() > 1 {
+        return Err(CliError::Usage(format!(
+            "--measurements writes one robot's stream; {} has {} robots",
+            ds.name,
+            ds.robot_count()
+        )));
+    }
     let (mut odo, mut det) = (String::from("t,u1,u2,dt\n"), String::from("scan,t,range,bearing,source\n"));
     let mut scan = 0;
     for e in &ds.events {
@@ -96,7 +103,7 @@ fn write_measurements(ds: &Dataset, dir: &Path) -> CliResult<()> {
                 }
                 scan += 1;
             }
-            Event::Gps { .. } => {}
+            Event::Gps { .. } | Event::Robot { .. } => {}
         }
     }
     let mut files = vec![("odometry.csv", odo), ("detections.csv", det)];
@@ -263,7 +270,16 @@ pub fn metrics_json(r: &RunResult, engine: &Engine, ds: &Dataset, laser_a: Optio
 }
 
 fn picture(r: &RunResult, ds: &Dataset, out: &Path) -> CliResult<()> {
-    let path: Vec<[f64; 2]> = r.trajectory.iter().map(|(_, p)| [p[0], p[1]]).collect();
+    // One line per robot: a multi-robot trajectory interleaves the robots' scans.
+    let robots = ds.scan_robots();
+    let per_robot = |poses: &[(f64, [f64; 3])]| -> Vec<Vec<[f64; 2]>> {
+        let mut paths = vec![Vec::new(); ds.robot_count()];
+        for ((_, p), &k) in poses.iter().zip(&robots) {
+            paths[k].push([p[0], p[1]]);
+        }
+        paths
+    };
+    let paths = per_robot(&r.trajectory);
     // GPS drawn in the map frame: the inverse of the fitted map-to-GPS transform.
     let gps: Vec<[f64; 2]> = match &r.gps_fit {
         Some(f) => bel::slam::metrics::gps_inliers(&r.gps)
@@ -276,8 +292,7 @@ fn picture(r: &RunResult, ds: &Dataset, out: &Path) -> CliResult<()> {
         None => Vec::new(),
     };
     let landmarks: Vec<LandmarkDraw> = r.landmarks.iter().map(|l| LandmarkDraw { xy: l.xy, cov: l.cov }).collect();
-    let truth_path: Option<Vec<[f64; 2]>> =
-        ds.truth.as_ref().map(|t| t.poses.iter().map(|(_, p)| [p[0], p[1]]).collect());
+    let truth_paths = ds.truth.as_ref().map(|t| per_robot(&t.poses)).unwrap_or_default();
     let true_landmarks: Vec<[f64; 2]> =
         ds.truth.as_ref().map(|t| t.landmarks.iter().map(|l| [l.x, l.y]).collect()).unwrap_or_default();
     let particles = match (r.algorithm, r.particles) {
@@ -294,9 +309,9 @@ fn picture(r: &RunResult, ds: &Dataset, out: &Path) -> CliResult<()> {
     let title = format!("{} {}{particles}: {error}", ds.name, r.algorithm.name());
     let pic = MapPicture {
         title: &title,
-        path: &path,
+        paths: &paths,
         gps: &gps,
-        truth_path: truth_path.as_deref(),
+        truth_paths: &truth_paths,
         landmarks: &landmarks,
         true_landmarks: &true_landmarks,
     };

@@ -25,12 +25,16 @@ pub enum Event {
     Scan { t: f64, obs: Vec<Observation> },
     /// A GPS fix (metres, local frame).
     Gps { t: f64, xy: DVec2 },
+    /// The odometry and scans that follow are robot `robot`'s (0 is the first robot, the one
+    /// whose start is [`Setup::start_pose`]), until the next such record. Only data sets of
+    /// several robots ([`Dataset::robots`]) have them.
+    Robot { t: f64, robot: usize },
 }
 
 impl Event {
     pub fn time(&self) -> f64 {
         match self {
-            Event::Odometry { t, .. } | Event::Scan { t, .. } | Event::Gps { t, .. } => *t,
+            Event::Odometry { t, .. } | Event::Scan { t, .. } | Event::Gps { t, .. } | Event::Robot { t, .. } => *t,
         }
     }
 }
@@ -38,7 +42,8 @@ impl Event {
 /// What a simulator knows and a filter is scored against.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Truth {
-    /// The true pose at each scan, in scan order: (time, [x, y, theta]).
+    /// The true pose at each scan, in scan order: (time, [x, y, theta]); with several robots,
+    /// the pose of the robot that made the scan.
     pub poses: Vec<(f64, [f64; 3])>,
     pub landmarks: Vec<DVec2>,
     /// Per scan, where each detection came from: the landmark's index, `None` for clutter.
@@ -87,6 +92,10 @@ pub struct Dataset {
     /// Sorted by time.
     pub events: Vec<Event>,
     pub truth: Option<Truth>,
+    /// The start poses of the robots after the first, in the map frame and known exactly (the
+    /// known relative starts of multi-robot mapping): robot `r >= 1` starts at `robots[r - 1]`.
+    /// Empty for one robot.
+    pub robots: Vec<[f64; 3]>,
 }
 
 impl Dataset {
@@ -127,6 +136,9 @@ impl Dataset {
         if s.start_pose.iter().any(|v| !v.is_finite()) {
             return Err(invalid(format!("{name}: the start pose {:?} is not finite", s.start_pose)));
         }
+        if let Some((r, p)) = self.robots.iter().enumerate().find(|(_, p)| p.iter().any(|v| !v.is_finite())) {
+            return Err(invalid(format!("{name}: robot {}'s start pose {p:?} is not finite", r + 1)));
+        }
         let mut last = f64::NEG_INFINITY;
         for (i, e) in self.events.iter().enumerate() {
             let t = e.time();
@@ -163,9 +175,39 @@ impl Dataset {
                         return Err(bad(format!("the GPS fix ({}, {}) is not finite", xy.x, xy.y)));
                     }
                 }
+                Event::Robot { robot, .. } => {
+                    if *robot > self.robots.len() {
+                        return Err(bad(format!(
+                            "robot {robot} is not one of the data set's {} robots (0 to {})",
+                            self.robots.len() + 1,
+                            self.robots.len()
+                        )));
+                    }
+                }
             }
         }
         Ok(())
+    }
+
+    /// The number of robots: one, plus one per entry of [`Dataset::robots`].
+    pub fn robot_count(&self) -> usize {
+        1 + self.robots.len()
+    }
+
+    /// The robot that makes each scan, in scan order (all 0 with one robot).
+    pub fn scan_robots(&self) -> Vec<usize> {
+        let mut robot = 0;
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Robot { robot: r, .. } => {
+                    robot = *r;
+                    None
+                }
+                Event::Scan { .. } => Some(robot),
+                Event::Odometry { .. } | Event::Gps { .. } => None,
+            })
+            .collect()
     }
 
     pub fn scans(&self) -> usize {

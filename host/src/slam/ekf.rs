@@ -25,42 +25,61 @@ impl Ekf {
         GaussianSlam::with_map(setup, cfg, Dense::new(setup.start_pose))
     }
 
-    /// The mean and the row-major covariance of (pose, landmarks in order).
+    /// The mean and the row-major covariance of (the robots' poses, landmarks in order).
     pub fn joint(&self) -> (Vec<f64>, Vec<f64>) {
         (self.map.x.clone(), self.map.p.clone())
     }
 }
 
-/// The pose (x, y, theta) followed by two entries per landmark, with a dense row-major
-/// covariance.
+/// The poses (x, y, theta) of the robots, then two entries per landmark, with a dense
+/// row-major covariance.
 #[derive(Clone, Debug)]
 pub struct Dense {
     pub(super) x: Vec<f64>,
     /// n x n, row-major, kept exactly symmetric (see [`Dense::update`]).
     pub(super) p: Vec<f64>,
+    /// Robots, whose poses are the first `3 * robots` entries.
+    robots: usize,
+    /// The robot whose pose moves and observes.
+    active: usize,
 }
 
 impl Dense {
     /// The pose `pose`, known exactly, and no landmarks.
     pub fn new(pose: [f64; 3]) -> Dense {
-        Dense { x: pose.to_vec(), p: vec![0.0; 9] }
+        Dense { x: pose.to_vec(), p: vec![0.0; 9], robots: 1, active: 0 }
     }
 
     pub(super) fn dim(&self) -> usize {
         self.x.len()
     }
 
+    /// The first entry of the active robot's pose.
+    fn at(&self) -> usize {
+        3 * self.active
+    }
+
     fn pose3(&self) -> [f64; 3] {
-        [self.x[0], self.x[1], self.x[2]]
+        let a = self.at();
+        [self.x[a], self.x[a + 1], self.x[a + 2]]
     }
 
     fn landmark(&self, j: usize) -> [f64; 2] {
-        [self.x[3 + 2 * j], self.x[4 + 2 * j]]
+        let i = 3 * self.robots + 2 * j;
+        [self.x[i], self.x[i + 1]]
     }
 
-    /// The state entries an observation of landmark `j` depends on.
-    fn columns(j: usize) -> [usize; 5] {
-        [0, 1, 2, 3 + 2 * j, 4 + 2 * j]
+    /// The state entries an observation of landmark `j` by the active robot depends on.
+    fn columns(&self, j: usize) -> [usize; 5] {
+        let (a, i) = (self.at(), 3 * self.robots + 2 * j);
+        [a, a + 1, a + 2, i, i + 1]
+    }
+
+    /// Keeps the state rows `rows` in that order (marginalising the others out, or reordering).
+    fn keep_rows(&mut self, rows: &[usize]) {
+        let n = self.dim();
+        self.x = rows.iter().map(|&i| self.x[i]).collect();
+        self.p = rows.iter().flat_map(|&i| rows.iter().map(move |&j| i * n + j)).map(|k| self.p[k]).collect();
     }
 }
 
@@ -70,7 +89,7 @@ impl GaussianMap for Dense {
     }
 
     fn landmark_count(&self) -> usize {
-        (self.dim() - 3) / 2
+        (self.dim() - 3 * self.robots) / 2
     }
 
     fn landmark_hint(&self, j: usize) -> [f64; 2] {
@@ -79,7 +98,7 @@ impl GaussianMap for Dense {
 
     fn block(&mut self, j: usize) -> ([f64; 2], [[f64; 5]; 5]) {
         let n = self.dim();
-        let cols = Self::columns(j);
+        let cols = self.columns(j);
         let mut b = [[0.0; 5]; 5];
         for (row, &ca) in b.iter_mut().zip(&cols) {
             for (v, &cb) in row.iter_mut().zip(&cols) {
@@ -93,28 +112,52 @@ impl GaussianMap for Dense {
         Dense::landmark(self, j)
     }
 
+    /// The new robot's pose goes after the others' and before the landmarks, uncorrelated with
+    /// everything (known exactly).
+    fn add_robot(&mut self, start: [f64; 3]) -> Result<usize> {
+        let (n, r) = (self.dim(), 3 * self.robots);
+        let mut x = self.x[..r].to_vec();
+        x.extend_from_slice(&start);
+        x.extend_from_slice(&self.x[r..]);
+        let n2 = n + 3;
+        let to = |i: usize| if i < r { i } else { i + 3 };
+        let mut p = vec![0.0; n2 * n2];
+        for i in 0..n {
+            for j in 0..n {
+                p[to(i) * n2 + to(j)] = self.p[i * n + j];
+            }
+        }
+        (self.x, self.p) = (x, p);
+        self.robots += 1;
+        Ok(self.robots - 1)
+    }
+
+    fn select(&mut self, robot: usize) {
+        self.active = robot;
+    }
+
     fn predict(&mut self, pose: [f64; 3], f: &[[f64; 3]; 3], g: &[[f64; 2]; 3], q: [f64; 2]) -> bool {
-        joint::predict(&mut self.x, &mut self.p, pose, f, g, q)
+        let at = self.at();
+        joint::predict(&mut self.x, &mut self.p, at, pose, f, g, q)
     }
 
     fn update(&mut self, landmark: usize, h: &[[f64; 5]; 2], nu: [f64; 2], s_inv: Sym2<f64>) -> Result<()> {
-        joint::update(&mut self.x, &mut self.p, &Self::columns(landmark), h, nu, s_inv, || {
-            format!("EKF update with landmark {landmark}")
-        })
+        let cols = self.columns(landmark);
+        joint::update(&mut self.x, &mut self.p, &cols, h, nu, s_inv, || format!("EKF update with landmark {landmark}"))
     }
 
     fn augment(&mut self, z: [f64; 2], r: [f64; 2]) {
-        joint::augment(&mut self.x, &mut self.p, z, r);
+        let at = self.at();
+        joint::augment(&mut self.x, &mut self.p, at, z, r);
     }
 
     /// Marginalising a Gaussian is deleting its rows and columns.
     fn retain(&mut self, keep: &[bool]) {
-        let n = self.dim();
-        let rows: Vec<usize> = (0..3)
-            .chain(keep.iter().enumerate().filter(|(_, k)| **k).flat_map(|(j, _)| [3 + 2 * j, 4 + 2 * j]))
+        let r = 3 * self.robots;
+        let rows: Vec<usize> = (0..r)
+            .chain(keep.iter().enumerate().filter(|(_, k)| **k).flat_map(|(j, _)| [r + 2 * j, r + 2 * j + 1]))
             .collect();
-        self.x = rows.iter().map(|&i| self.x[i]).collect();
-        self.p = rows.iter().flat_map(|&i| rows.iter().map(move |&j| i * n + j)).map(|k| self.p[k]).collect();
+        self.keep_rows(&rows);
     }
 
     fn end_scan(&mut self) -> Result<()> {
@@ -122,10 +165,10 @@ impl GaussianMap for Dense {
     }
 
     fn pose_marginal(&self) -> ([f64; 3], [[f64; 3]; 3]) {
-        let n = self.dim();
+        let (n, a) = (self.dim(), self.at());
         let mut cov = [[0.0; 3]; 3];
         for (i, row) in cov.iter_mut().enumerate() {
-            row.copy_from_slice(&self.p[i * n..i * n + 3]);
+            row.copy_from_slice(&self.p[(a + i) * n + a..(a + i) * n + a + 3]);
         }
         (self.pose3(), cov)
     }
@@ -134,7 +177,7 @@ impl GaussianMap for Dense {
         let n = self.dim();
         (0..self.landmark_count())
             .map(|j| {
-                let i = 3 + 2 * j;
+                let i = 3 * self.robots + 2 * j;
                 LandmarkEstimate {
                     xy: self.landmark(j),
                     cov: [self.p[i * n + i], self.p[i * n + i + 1], self.p[(i + 1) * n + i + 1]],
@@ -452,7 +495,7 @@ mod tests {
         let c = ekf.candidate(pose, j, [zh[0] + 0.3, zh[1] + 0.02]).unwrap();
         ekf.map.update(c.landmark, &c.h, c.nu, c.s_inv).unwrap();
         let mut h = vec![[0.0; 2]; n];
-        for (b, &col) in Dense::columns(j).iter().enumerate() {
+        for (b, &col) in ekf.map.columns(j).iter().enumerate() {
             h[col] = [c.h[0][b], c.h[1][b]];
         }
         let pht: Vec<[f64; 2]> =

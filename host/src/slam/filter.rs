@@ -2,7 +2,7 @@
 
 use super::data::Observation;
 pub use super::data::Setup;
-use crate::runtime::Result;
+use crate::runtime::{Result, invalid};
 
 /// Landmark existence counting, which removes spurious landmarks (clutter, detector
 /// artefacts): a landmark gains `hit` when an observation is associated with it and loses `miss`
@@ -65,10 +65,22 @@ pub struct LandmarkEstimate {
 pub trait SlamFilter {
     fn odometry(&mut self, u: [f64; 2], dt: f64) -> Result<()>;
     fn scan(&mut self, t: f64, obs: &[Observation]) -> Result<()>;
+    /// Adds a robot that starts at `start`, known exactly in the map frame (multi-robot mapping
+    /// with known relative starts), and returns its index. Filters that map with one robot
+    /// refuse.
+    fn add_robot(&mut self, _start: [f64; 3]) -> Result<usize> {
+        Err(invalid("this filter maps with one robot; multi-robot data runs on --algo ekf or tjtf"))
+    }
+    /// Makes `robot` the one whose odometry and scans follow (and whose pose [`SlamFilter::pose`]
+    /// and the trajectory report).
+    fn select_robot(&mut self, robot: usize) -> Result<()> {
+        if robot == 0 { Ok(()) } else { Err(invalid(format!("robot {robot}: this filter maps with one robot"))) }
+    }
     /// Current pose estimate and its covariance (row-major 3x3).
     fn pose(&self) -> ([f64; 3], [[f64; 3]; 3]);
-    /// The estimated trajectory at each scan so far: (time, pose). For particle filters this is
-    /// the history of the best particle, which resampling has kept consistent with its map.
+    /// The estimated trajectory at each scan so far: (time, pose), the pose of the robot that
+    /// made the scan. For particle filters this is the history of the best particle, which
+    /// resampling has kept consistent with its map.
     fn trajectory(&self) -> Vec<(f64, [f64; 3])>;
     fn landmarks(&self) -> Vec<LandmarkEstimate>;
     /// Figures particular to the filter, for metrics.json (the thin junction tree filter's

@@ -13,9 +13,14 @@ use super::data::Observation;
 use super::filter::{Existence, LandmarkEstimate, Setup, SlamFilter};
 use crate::runtime::{Result, invalid};
 
-/// The belief of a Gaussian SLAM filter: pose (x, y, theta) and landmarks indexed 0..n in the
-/// order they were added (removals keep the order of the rest).
+/// The belief of a Gaussian SLAM filter: the poses (x, y, theta) of one or more robots and
+/// landmarks indexed 0..n in the order they were added (removals keep the order of the rest).
+/// "The pose" below is the selected robot's ([`GaussianMap::select`]; robot 0 at first).
 pub trait GaussianMap {
+    /// Adds a robot at `start`, known exactly and uncorrelated with the rest; returns its index.
+    fn add_robot(&mut self, start: [f64; 3]) -> Result<usize>;
+    /// Makes `robot` (an index [`GaussianMap::add_robot`] returned, or 0) the selected robot.
+    fn select(&mut self, robot: usize);
     /// The current pose mean.
     fn pose(&mut self) -> [f64; 3];
     fn landmark_count(&self) -> usize;
@@ -98,12 +103,25 @@ pub struct GaussianSlam<M> {
     pub(super) map: M,
     /// Existence count per landmark.
     pub(super) counts: Vec<i32>,
+    /// The robot that mapped each landmark.
+    founders: Vec<usize>,
     trajectory: Vec<(f64, [f64; 3])>,
+    robots: usize,
+    active: usize,
 }
 
 impl<M: GaussianMap> GaussianSlam<M> {
     pub(super) fn with_map(setup: Setup, cfg: EkfConfig, map: M) -> Self {
-        GaussianSlam { setup, cfg, map, counts: Vec::new(), trajectory: Vec::new() }
+        GaussianSlam {
+            setup,
+            cfg,
+            map,
+            counts: Vec::new(),
+            founders: Vec::new(),
+            trajectory: Vec::new(),
+            robots: 1,
+            active: 0,
+        }
     }
 
     pub fn landmark_count(&self) -> usize {
@@ -142,6 +160,26 @@ fn dist2(a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 impl<M: GaussianMap> SlamFilter for GaussianSlam<M> {
+    /// Robots share the landmarks; each pose gets its own entries (the EKF) or variable (the
+    /// thin tree), and correlations between robots arise only through the landmarks both see.
+    fn add_robot(&mut self, start: [f64; 3]) -> Result<usize> {
+        if !start.iter().all(|v| v.is_finite()) {
+            return Err(invalid(format!("a robot's start pose {start:?} is not finite")));
+        }
+        let r = self.map.add_robot(start)?;
+        self.robots += 1;
+        Ok(r)
+    }
+
+    fn select_robot(&mut self, robot: usize) -> Result<()> {
+        if robot >= self.robots {
+            return Err(invalid(format!("robot {robot}: the filter has {} robots", self.robots)));
+        }
+        self.map.select(robot);
+        self.active = robot;
+        Ok(())
+    }
+
     /// Only the pose moves, so only the pose block and the pose-landmark cross block change:
     /// P_pp = F P_pp F^T + G Q G^T, P_pm = F P_pm.
     fn odometry(&mut self, u: [f64; 2], dt: f64) -> Result<()> {
@@ -200,6 +238,7 @@ impl<M: GaussianMap> SlamFilter for GaussianSlam<M> {
                 _ if min_d2 > self.cfg.new_landmark_chi2 => {
                     self.map.augment(z, self.setup.measurement_noise);
                     self.counts.push(self.cfg.existence.initial);
+                    self.founders.push(self.active);
                     seen.push(true);
                 }
                 _ => {}
@@ -215,12 +254,18 @@ impl<M: GaussianMap> SlamFilter for GaussianSlam<M> {
             // Far beyond the view, a landmark's exact place cannot bring it into view.
             let m = if dist2(hint, [pose[0], pose[1]]) > view * view { hint } else { self.map.landmark(j) };
             if let Some((z, _, _)) = range_bearing(pose, m) {
-                self.counts[j] = self.cfg.existence.unseen(&self.setup, z[0], z[1], self.counts[j]);
+                // Out of view, a provisional landmark is dropped by the robot that mapped it
+                // only: to another robot, far away, it is simply not in sight.
+                if self.founders[j] == self.active || self.cfg.existence.in_view(&self.setup, z[0], z[1]) {
+                    self.counts[j] = self.cfg.existence.unseen(&self.setup, z[0], z[1], self.counts[j]);
+                }
             }
         }
         if self.counts.iter().any(|c| *c < 0) {
             let keep: Vec<bool> = self.counts.iter().map(|c| *c >= 0).collect();
             self.map.retain(&keep);
+            let mut k = keep.iter();
+            self.founders.retain(|_| *k.next().expect("one flag per landmark"));
             self.counts.retain(|c| *c >= 0);
         }
         self.map.end_scan()?;

@@ -60,24 +60,53 @@ pub fn fit_gps(traj: &[(f64, [f64; 3])], gps: &[(f64, DVec2)]) -> Result<GpsFit>
     Ok(GpsFit { rms_m: a.rms, used: est.len(), rejected: gps.len() - kept.len(), transform: a.transform })
 }
 
+/// The relative pivot below which [`pose_nees`] calls a covariance singular.
+pub const SINGULAR_PIVOT: f64 = 1e-10;
+
 /// RMS position error against ground-truth poses at the same times (same frame, no alignment).
 pub fn rms_truth(traj: &[(f64, [f64; 3])], truth: &[(f64, [f64; 3])]) -> Option<f64> {
-    let errs: Vec<f64> = truth
+    rms(&squared_errors(traj, truth))
+}
+
+/// [`rms_truth`] over several robots' scans, `robots[k]` the robot of scan k of both the
+/// trajectory and the truth (one entry per scan each): each robot's path is compared with its
+/// own truth, and the squared errors of all of them pooled.
+pub fn rms_truth_of_robots(traj: &[(f64, [f64; 3])], truth: &[(f64, [f64; 3])], robots: &[usize]) -> Option<f64> {
+    let count = robots.iter().max().map_or(1, |r| r + 1);
+    if count == 1 {
+        return rms_truth(traj, truth);
+    }
+    let of = |r: usize, v: &[(f64, [f64; 3])]| -> Vec<(f64, [f64; 3])> {
+        v.iter().zip(robots).filter(|(_, q)| **q == r).map(|(x, _)| *x).collect()
+    };
+    let errs: Vec<f64> = (0..count).flat_map(|r| squared_errors(&of(r, traj), &of(r, truth))).collect();
+    rms(&errs)
+}
+
+fn squared_errors(traj: &[(f64, [f64; 3])], truth: &[(f64, [f64; 3])]) -> Vec<f64> {
+    truth
         .iter()
         .filter_map(|&(t, p)| position_at(traj, t).map(|e| e.distance_squared(DVec2::new(p[0], p[1]))))
-        .collect();
-    (!errs.is_empty()).then(|| (errs.iter().sum::<f64>() / errs.len() as f64).sqrt())
+        .collect()
+}
+
+fn rms(squares: &[f64]) -> Option<f64> {
+    (!squares.is_empty()).then(|| (squares.iter().sum::<f64>() / squares.len() as f64).sqrt())
 }
 
 /// Normalised estimation error squared e^T P^-1 e of a pose (3 dof; its mean is 3 for a
-/// consistent filter). `None` when P is not positive definite.
+/// consistent filter). `None` when P is not positive definite, numerically included: a pivot
+/// below [`SINGULAR_PIVOT`] of P's largest variance (right after a start known exactly, one
+/// odometry step's noise has rank 2, and rounding decides whether the third pivot is 0 or
+/// 1e-20, which turned one scan's NEES into 10^16).
 pub fn pose_nees(est: [f64; 3], cov: [[f64; 3]; 3], truth: [f64; 3]) -> Option<f64> {
     let e = [est[0] - truth[0], est[1] - truth[1], bel_geometry::angle::wrap(est[2] - truth[2])];
+    let largest = cov[0][0].max(cov[1][1]).max(cov[2][2]);
     // Cholesky of the 3x3 covariance, then |L^-1 e|^2.
     let mut l = [[0.0f64; 3]; 3];
     for j in 0..3 {
         let s = cov[j][j] - (0..j).map(|k| l[j][k] * l[j][k]).sum::<f64>();
-        if s.is_nan() || s <= 0.0 {
+        if s.is_nan() || s <= SINGULAR_PIVOT * largest {
             return None;
         }
         l[j][j] = s.sqrt();
@@ -126,5 +155,10 @@ mod tests {
         let p = [[4.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.01]];
         assert!((pose_nees([2.0, 0.0, 0.1], p, [0.0; 3]).unwrap() - 2.0).abs() < 1e-9);
         assert!(pose_nees([0.0; 3], [[0.0; 3]; 3], [0.0; 3]).is_none());
+        // Rank 2 up to rounding: the third pivot is 1e-20 of the variances, no information.
+        // (P = A A^T, A = [[1, 0], [0, 1], [0.5, 0.2]].)
+        let nearly = [[1.0, 0.0, 0.5], [0.0, 1.0, 0.2], [0.5, 0.2, 0.29 + 1e-20]];
+        let nees = pose_nees([0.0, 0.0, 0.01], nearly, [0.0; 3]);
+        assert!(nees.is_none(), "{nees:?}");
     }
 }

@@ -9,7 +9,7 @@ use super::data::{Dataset, Event};
 use super::ekf::{Ekf, EkfConfig};
 use super::fastslam::{FastSlam, FastSlamConfig, Version};
 use super::filter::{LandmarkEstimate, SlamFilter};
-use super::metrics::{GpsFit, fit_gps, pose_nees, rms_truth};
+use super::metrics::{GpsFit, fit_gps, pose_nees, rms_truth_of_robots};
 use super::tjtf::Tjtf;
 use crate::runtime::{BelError, Engine, Result, invalid};
 
@@ -108,6 +108,30 @@ fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
     (n > 0).then(|| sum / n as f64)
 }
 
+/// Adds the data set's robots after the first to `filter`, at their known starts: what a
+/// filter needs before it replays a multi-robot stream (nothing with one robot).
+pub fn add_robots(filter: &mut (impl SlamFilter + ?Sized), ds: &Dataset) -> Result<()> {
+    for &start in &ds.robots {
+        filter.add_robot(start)?;
+    }
+    Ok(())
+}
+
+/// Replays one record into `filter`: odometry, a scan, or which robot the next ones are
+/// (GPS fixes score a run; filters do not see them). Returns whether the record was a scan.
+pub fn apply(filter: &mut (impl SlamFilter + ?Sized), e: &Event) -> Result<bool> {
+    match e {
+        Event::Odometry { u, dt, .. } => filter.odometry(*u, *dt)?,
+        Event::Scan { t, obs } => {
+            filter.scan(*t, obs)?;
+            return Ok(true);
+        }
+        Event::Robot { robot, .. } => filter.select_robot(*robot)?,
+        Event::Gps { .. } => {}
+    }
+    Ok(false)
+}
+
 /// Runs the configured filter over `ds`, calling `progress(scans_done, scans_total)`.
 pub fn run(
     engine: &Engine,
@@ -125,6 +149,7 @@ pub fn run(
             Box::new(FastSlam::new(engine.clone(), setup, FastSlamConfig { version, ..cfg.fastslam })?)
         }
     };
+    add_robots(filter.as_mut(), ds)?;
     let total = ds.scans();
     let truth = ds.truth.as_ref();
     let mut gps = Vec::new();
@@ -132,28 +157,27 @@ pub fn run(
     let mut scans = 0;
     let start = Instant::now();
     for e in &ds.events {
-        match e {
-            Event::Odometry { u, dt, .. } => filter.odometry(*u, *dt)?,
-            Event::Gps { t, xy } => gps.push((*t, *xy)),
-            Event::Scan { t, obs } => {
-                filter.scan(*t, obs)?;
-                let (est, cov) = filter.pose();
-                // Never a silent NaN: a filter that has diverged stops with the scan it broke at.
-                if est.iter().chain(cov.iter().flatten()).any(|v| !v.is_finite()) {
-                    return Err(invalid(format!(
-                        "{}: {} diverged at scan {} (t = {t}): its pose estimate is no longer finite",
-                        ds.name,
-                        cfg.algorithm.name(),
-                        scans + 1
-                    )));
-                }
-                if let Some(tp) = truth.and_then(|tr| tr.poses.get(scans)) {
-                    let error = DVec2::new(est[0] - tp.1[0], est[1] - tp.1[1]).length();
-                    consistency.push((*t, error, pose_nees(est, cov, tp.1)));
-                }
-                scans += 1;
-                progress(scans, total);
+        if let Event::Gps { t, xy } = e {
+            gps.push((*t, *xy));
+        }
+        if apply(filter.as_mut(), e)? {
+            let t = e.time();
+            let (est, cov) = filter.pose();
+            // Never a silent NaN: a filter that has diverged stops with the scan it broke at.
+            if est.iter().chain(cov.iter().flatten()).any(|v| !v.is_finite()) {
+                return Err(invalid(format!(
+                    "{}: {} diverged at scan {} (t = {t}): its pose estimate is no longer finite",
+                    ds.name,
+                    cfg.algorithm.name(),
+                    scans + 1
+                )));
             }
+            if let Some(tp) = truth.and_then(|tr| tr.poses.get(scans)) {
+                let error = DVec2::new(est[0] - tp.1[0], est[1] - tp.1[1]).length();
+                consistency.push((t, error, pose_nees(est, cov, tp.1)));
+            }
+            scans += 1;
+            progress(scans, total);
         }
     }
     let seconds = start.elapsed().as_secs_f64();
@@ -166,7 +190,7 @@ pub fn run(
             cfg.fastslam.particles
         },
         gps_fit: fit_gps(&trajectory, &gps).ok(),
-        rms_truth_m: truth.and_then(|tr| rms_truth(&trajectory, &tr.poses)),
+        rms_truth_m: truth.and_then(|tr| rms_truth_of_robots(&trajectory, &tr.poses, &ds.scan_robots())),
         mean_nees: mean(consistency.iter().filter_map(|c| c.2)),
         consistency,
         landmarks: filter.landmarks(),

@@ -1,5 +1,6 @@
 //! Simulated planar range-bearing SLAM: a unicycle driving a closed circuit through a field of
-//! point landmarks, with noisy odometry, a noisy sensor that misses and hallucinates, and GPS.
+//! point landmarks, with noisy odometry, a noisy sensor that misses and hallucinates, and GPS;
+//! or several robots driving the circuit from evenly spaced starts and mapping it together.
 //!
 //! Why a simulator next to Victoria Park: it has ground truth (poses, the map, which landmark
 //! each detection came from), so filters can be scored exactly, and it scales to maps far larger
@@ -83,7 +84,17 @@ pub struct SimConfig {
     /// Mean number of false detections per scan (Poisson), uniform over the field of view and
     /// the sensor's range.
     pub clutter_rate: f64,
+    /// Robots driving the circuit at once (at most [`MAX_ROBOTS`]), from starts spaced evenly
+    /// along it and known exactly; each makes `scans` scans. Several robots have no GPS.
+    pub robots: usize,
 }
+
+/// The most scans a robot makes: the detection noise's counter holds the robot above 26 bits
+/// of scan number and 32 of landmark.
+pub const MAX_SCANS: usize = (1 << 26) - 1;
+
+/// The most robots a simulation drives (the thin junction tree filter's limit).
+pub const MAX_ROBOTS: usize = super::tjtf::MAX_ROBOTS;
 
 impl Default for SimConfig {
     /// A problem of Victoria Park's scale: about five landmarks in view per scan and 1.7 laps of
@@ -103,6 +114,7 @@ impl Default for SimConfig {
             field_of_view: std::f64::consts::PI,
             detection_probability: 0.9,
             clutter_rate: 0.5,
+            robots: 1,
         }
     }
 }
@@ -120,45 +132,55 @@ impl SimConfig {
 }
 
 /// The simulated data set of `cfg`: velocity-model odometry every `odometry_dt`, a scan every
-/// `scan_period`, a GPS fix (0.5 m noise) every second, and the truth.
+/// `scan_period`, a GPS fix (0.5 m noise) every second with one robot, and the truth.
 /// The truth records which landmark each detection came from, so filters and the sensor can
-/// be scored against it.
+/// be scored against it. With several robots each odometry step is one record per robot, each
+/// after an [`Event::Robot`] naming it; robot 0's noise is that of the one-robot run, so
+/// adding robots does not change what the first one sees.
 pub fn simulate(cfg: &SimConfig) -> Result<Dataset> {
     validate(cfg)?;
     let k = key(cfg.seed);
     let mut grid = Grid::new(cfg.area, cfg.max_range);
     let landmarks = place_landmarks(cfg, k, &mut grid)?;
     let geometry = Circuit::new(cfg);
-    let mut driver = PurePursuit::new(&geometry, cfg.speed);
-    let start = geometry.start_pose();
+    let (mut drivers, starts): (Vec<PurePursuit>, Vec<[f64; 3]>) =
+        (0..cfg.robots).map(|r| PurePursuit::new(&geometry, cfg.speed, r as f64 / cfg.robots as f64)).unzip();
+    let several = cfg.robots > 1;
 
     let dt = cfg.odometry_dt;
     let tick = |period: f64, i: usize| (i as f64 * period / dt).round() as u64;
     let last = tick(cfg.scan_period, cfg.scans - 1);
-    let fixes = (last as f64 * dt / GPS_PERIOD) as usize + 1;
-    let mut events = Vec::with_capacity(last as usize + 1 + cfg.scans + fixes);
-    let mut poses = Vec::with_capacity(cfg.scans);
-    let mut sources = Vec::with_capacity(cfg.scans);
-    let (mut scan, mut fix) = (0, 0);
-    let mut pose = start;
+    let fixes = if several { 0 } else { (last as f64 * dt / GPS_PERIOD) as usize + 1 };
+    let records = (last as usize + 1) * cfg.robots * (1 + usize::from(several)) + cfg.scans * cfg.robots + fixes;
+    let mut events = Vec::with_capacity(records);
+    let mut poses = Vec::with_capacity(cfg.scans * cfg.robots);
+    let mut sources = Vec::with_capacity(cfg.scans * cfg.robots);
+    let (mut scans, mut fix) = (vec![0; cfg.robots], 0);
+    let mut pose = starts.clone();
     for step in 0..=last {
         let t = step as f64 * dt;
-        let u = driver.control(pose);
-        let mut rng = Rng::new(k, STREAM_CONTROL, step);
-        let reported = [u[0] + cfg.control_noise[0] * rng.normal(), u[1] + cfg.control_noise[1] * rng.normal()];
-        events.push(Event::Odometry { t, u: reported, dt });
-        pose = motion_step(&Motion::Velocity, pose, u, dt).0;
-        while scan < cfg.scans && tick(cfg.scan_period, scan) <= step {
-            let (obs, from): (Vec<_>, Vec<_>) = sense(cfg, k, scan, pose, &landmarks, &grid).into_iter().unzip();
-            events.push(Event::Scan { t, obs });
-            poses.push((t, pose));
-            sources.push(from);
-            scan += 1;
+        for (r, driver) in drivers.iter_mut().enumerate() {
+            if several {
+                events.push(Event::Robot { t, robot: r });
+            }
+            let u = driver.control(pose[r]);
+            let mut rng = Rng::new(k, STREAM_CONTROL, (r as u64) << 48 | step);
+            let reported = [u[0] + cfg.control_noise[0] * rng.normal(), u[1] + cfg.control_noise[1] * rng.normal()];
+            events.push(Event::Odometry { t, u: reported, dt });
+            pose[r] = motion_step(&Motion::Velocity, pose[r], u, dt).0;
+            while scans[r] < cfg.scans && tick(cfg.scan_period, scans[r]) <= step {
+                let (obs, from): (Vec<_>, Vec<_>) =
+                    sense(cfg, k, [r, scans[r]], pose[r], &landmarks, &grid).into_iter().unzip();
+                events.push(Event::Scan { t, obs });
+                poses.push((t, pose[r]));
+                sources.push(from);
+                scans[r] += 1;
+            }
         }
-        while tick(GPS_PERIOD, fix) <= step {
+        while !several && tick(GPS_PERIOD, fix) <= step {
             let mut rng = Rng::new(k, STREAM_GPS, fix as u64);
             let noise = DVec2::new(rng.normal(), rng.normal()) * GPS_NOISE;
-            events.push(Event::Gps { t, xy: DVec2::new(pose[0], pose[1]) + noise });
+            events.push(Event::Gps { t, xy: DVec2::new(pose[0][0], pose[0][1]) + noise });
             fix += 1;
         }
     }
@@ -170,11 +192,12 @@ pub fn simulate(cfg: &SimConfig) -> Result<Dataset> {
             measurement_noise: cfg.measurement_noise,
             max_range: cfg.max_range,
             field_of_view: cfg.field_of_view,
-            start_pose: start,
+            start_pose: starts[0],
             likelihood_power: 1.0,
         },
         events,
         truth: Some(Truth { poses, landmarks, sources }),
+        robots: starts[1..].to_vec(),
     };
     Ok(data)
 }
@@ -211,8 +234,11 @@ fn validate(cfg: &SimConfig) -> Result<()> {
     if !(cfg.clutter_rate.is_finite() && cfg.clutter_rate >= 0.0) {
         return Err(invalid(format!("sim: clutter_rate must be finite and non-negative, got {}", cfg.clutter_rate)));
     }
-    if cfg.scans == 0 {
-        return Err(invalid("sim: scans must be at least 1"));
+    if cfg.scans == 0 || cfg.scans > MAX_SCANS {
+        return Err(invalid(format!("sim: scans must be 1 to {MAX_SCANS}, got {}", cfg.scans)));
+    }
+    if !(1..=MAX_ROBOTS).contains(&cfg.robots) {
+        return Err(invalid(format!("sim: robots must be 1 to {MAX_ROBOTS}, got {}", cfg.robots)));
     }
     if cfg.scan_period < cfg.odometry_dt {
         return Err(invalid(format!(
@@ -263,12 +289,13 @@ fn place_landmarks(cfg: &SimConfig, k: [u32; 2], grid: &mut Grid) -> Result<Vec<
     Ok(out)
 }
 
-/// One sweep from `pose`, in bearing order as a scanning sensor reports it (which also hides
-/// where clutter was added).
+/// One sweep from `pose`, robot `scan[0]`'s sweep number `scan[1]`, in bearing order as a
+/// scanning sensor reports it (which also hides where clutter was added). Its noise is
+/// addressed by (robot, sweep), so a robot sees the same whatever other robots drive.
 fn sense(
     cfg: &SimConfig,
     k: [u32; 2],
-    scan: usize,
+    [robot, scan]: [usize; 2],
     pose: [f64; 3],
     landmarks: &[DVec2],
     grid: &Grid,
@@ -281,7 +308,7 @@ fn sense(
         if !(MIN_RANGE..=cfg.max_range).contains(&range) || bearing.abs() > cfg.field_of_view / 2.0 {
             continue;
         }
-        let mut rng = Rng::new(k, STREAM_DETECTIONS, (scan as u64) << 32 | u64::from(j));
+        let mut rng = Rng::new(k, STREAM_DETECTIONS, (robot as u64) << 58 | (scan as u64) << 32 | u64::from(j));
         if rng.uniform() >= cfg.detection_probability {
             continue;
         }
@@ -292,7 +319,7 @@ fn sense(
             seen.push((Observation { range, bearing }, Some(j)));
         }
     }
-    let mut rng = Rng::new(k, STREAM_CLUTTER, scan as u64);
+    let mut rng = Rng::new(k, STREAM_CLUTTER, (robot as u64) << 48 | scan as u64);
     for _ in 0..rng.poisson(cfg.clutter_rate) {
         let range = MIN_RANGE + (cfg.max_range - MIN_RANGE) * rng.uniform();
         let bearing = (rng.uniform() - 0.5) * cfg.field_of_view;
@@ -314,10 +341,6 @@ impl Circuit {
         let half = LOOP_FRACTION * cfg.area / 2.0;
         let radius = (CORNER_FRACTION * cfg.area).max(TURN_MARGIN * cfg.speed / OMEGA_MAX).min(half);
         Circuit { half, radius }
-    }
-
-    fn start_pose(&self) -> [f64; 3] {
-        [0.0, -self.half, 0.0]
     }
 
     /// Points along the track at most `step` apart, in driving order.
@@ -355,9 +378,15 @@ struct PurePursuit {
 }
 
 impl PurePursuit {
-    fn new(track: &Circuit, speed: f64) -> PurePursuit {
+    /// The controller for a robot that starts `fraction` of the way round the track (0: the
+    /// middle of the bottom side), and its start pose: on the track, heading along it.
+    fn new(track: &Circuit, speed: f64, fraction: f64) -> (PurePursuit, [f64; 3]) {
         let lookahead = LOOKAHEAD_FRACTION * track.radius;
-        PurePursuit { path: track.waypoints(lookahead / 4.0), next: 0, lookahead, speed }
+        let path = track.waypoints(lookahead / 4.0);
+        let next = ((fraction * path.len() as f64) as usize).min(path.len() - 1);
+        let (at, ahead) = (path[next], path[(next + 1) % path.len()]);
+        let heading = (ahead - at).y.atan2((ahead - at).x);
+        (PurePursuit { path, next, lookahead, speed }, [at.x, at.y, heading])
     }
 
     /// The true controls [v, omega] from `pose`.
@@ -607,7 +636,7 @@ mod tests {
             match e {
                 Event::Odometry { u, dt, .. } => pose = motion_step(&data.setup.motion, pose, *u, *dt).0,
                 Event::Scan { .. } => out.push(pose),
-                Event::Gps { .. } => {}
+                Event::Gps { .. } | Event::Robot { .. } => {}
             }
         }
         out
@@ -671,6 +700,59 @@ mod tests {
         assert!(simulate(&crowded).is_err());
     }
 
+    /// Robot `r`'s records of a multi-robot stream, without the robot switches.
+    fn robot_records(data: &Dataset, robot: usize) -> Vec<Event> {
+        let mut current = 0;
+        data.events
+            .iter()
+            .filter(|e| {
+                if let Event::Robot { robot: r, .. } = e {
+                    current = *r;
+                }
+                current == robot && !matches!(e, Event::Robot { .. })
+            })
+            .cloned()
+            .collect()
+    }
+
+    #[test]
+    fn robots_start_spread_round_the_circuit_and_the_first_sees_what_it_saw_alone() {
+        let alone = simulate(&SimConfig { seed: 4, scans: 300, ..SimConfig::default() }).unwrap();
+        let cfg = SimConfig { seed: 4, scans: 300, robots: 3, ..SimConfig::default() };
+        let three = simulate(&cfg).unwrap();
+        three.validate().unwrap();
+        assert_eq!(three.robot_count(), 3);
+        assert_eq!(three.setup.start_pose, alone.setup.start_pose);
+        let without_gps: Vec<Event> =
+            alone.events.iter().filter(|e| !matches!(e, Event::Gps { .. })).cloned().collect();
+        assert_eq!(robot_records(&three, 0), without_gps, "robot 0's odometry and scans are the lone robot's");
+        assert!(!three.events.iter().any(|e| matches!(e, Event::Gps { .. })), "several robots have no GPS");
+        // Each starts on the track, a third of the way round from the one before, and each makes
+        // its own scans of its own noise.
+        let truth = three.truth.as_ref().unwrap();
+        assert_eq!(truth.poses.len(), 3 * 300);
+        let track = Circuit::new(&cfg);
+        let starts: Vec<[f64; 3]> = std::iter::once(three.setup.start_pose).chain(three.robots.clone()).collect();
+        for s in &starts {
+            let (x, y) = (s[0].abs(), s[1].abs());
+            assert!(
+                x.max(y) <= track.half + 1e-9 && x.max(y) >= track.half - track.radius,
+                "start {s:?} off the track"
+            );
+        }
+        let perimeter = 4.0 * (2.0 * (track.half - track.radius)) + TAU * track.radius;
+        for w in starts.windows(2) {
+            let gap = DVec2::new(w[0][0] - w[1][0], w[0][1] - w[1][1]).length();
+            assert!(gap > 0.2 * perimeter, "starts {:?} and {:?} are {gap} m apart", w[0], w[1]);
+        }
+        let scans = |r| robot_records(&three, r).into_iter().filter(|e| matches!(e, Event::Scan { .. })).count();
+        assert_eq!([scans(0), scans(1), scans(2)], [300, 300, 300]);
+        assert_ne!(robot_records(&three, 1), robot_records(&three, 2));
+        // The truth of each scan is its robot's pose: robot 1's first scan sees from its start.
+        let first_of_1 = truth.poses[1].1;
+        assert!(DVec2::new(first_of_1[0] - starts[1][0], first_of_1[1] - starts[1][1]).length() < 1.0);
+    }
+
     #[test]
     fn invalid_configs_are_errors() {
         let d = SimConfig::default;
@@ -691,7 +773,10 @@ mod tests {
             SimConfig { field_of_view: 0.0, ..d() },
             SimConfig { field_of_view: 7.0, ..d() },
             SimConfig { scans: 0, ..d() },
+            SimConfig { scans: MAX_SCANS + 1, ..d() },
             SimConfig { speed: 100.0, ..d() },
+            SimConfig { robots: 0, ..d() },
+            SimConfig { robots: MAX_ROBOTS + 1, ..d() },
         ];
         for cfg in bad {
             let Err(err) = simulate(&cfg) else {

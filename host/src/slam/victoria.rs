@@ -138,6 +138,7 @@ pub fn parse(files: &Files, name: &str, vehicle: Ackermann<f64>) -> Result<Datas
             likelihood_power: LIKELIHOOD_POWER,
         },
         events,
+        robots: Vec::new(),
         truth: None,
     })
 }

@@ -11,10 +11,11 @@ use std::time::Instant;
 use indicatif::ProgressStyle;
 use serde::Serialize;
 
-use bel::slam::data::{Dataset, Event};
+use bel::slam::data::Dataset;
 use bel::slam::ekf::{Ekf, EkfConfig};
 use bel::slam::filter::SlamFilter;
-use bel::slam::metrics::{pose_nees, rms_truth};
+use bel::slam::metrics::{pose_nees, rms_truth_of_robots};
+use bel::slam::run::{add_robots, apply};
 use bel::slam::sim::{SimConfig, simulate};
 use bel::slam::tjtf::{Tjtf, linalg::kl_divergence};
 
@@ -45,33 +46,31 @@ struct Row {
     kl_from_ekf: Option<f64>,
 }
 
-struct Outcome {
-    seconds: f64,
-    seconds_per_scan: f64,
-    rms: Option<f64>,
-    nees: Option<f64>,
-    landmarks: usize,
+/// What [`drive`] measured of one run.
+pub(super) struct Outcome {
+    pub seconds: f64,
+    /// The mean over the run's last tenth of scans.
+    pub seconds_per_scan: f64,
+    pub rms: Option<f64>,
+    pub nees: Option<f64>,
+    pub landmarks: usize,
 }
 
-/// Runs `filter` over `ds`, timing every scan.
-fn drive(filter: &mut dyn SlamFilter, ds: &Dataset) -> CliResult<Outcome> {
+/// Runs `filter` over `ds` (its robots added first), timing every scan.
+pub(super) fn drive(filter: &mut dyn SlamFilter, ds: &Dataset) -> CliResult<Outcome> {
     let truth = ds.truth.as_ref().ok_or_else(|| CliError::Failed("a simulated world carries its truth".into()))?;
     let mut per_scan = Vec::new();
     let mut nees = Vec::new();
     let start = Instant::now();
+    add_robots(filter, ds)?;
     for e in &ds.events {
-        match e {
-            Event::Odometry { u, dt, .. } => filter.odometry(*u, *dt)?,
-            Event::Scan { t, obs } => {
-                let t0 = Instant::now();
-                filter.scan(*t, obs)?;
-                per_scan.push(t0.elapsed().as_secs_f64());
-                let (est, cov) = filter.pose();
-                if let Some(v) = truth.poses.get(per_scan.len() - 1).and_then(|tp| pose_nees(est, cov, tp.1)) {
-                    nees.push(v);
-                }
+        let t0 = Instant::now();
+        if apply(filter, e)? {
+            per_scan.push(t0.elapsed().as_secs_f64());
+            let (est, cov) = filter.pose();
+            if let Some(v) = truth.poses.get(per_scan.len() - 1).and_then(|tp| pose_nees(est, cov, tp.1)) {
+                nees.push(v);
             }
-            Event::Gps { .. } => {}
         }
     }
     let seconds = start.elapsed().as_secs_f64();
@@ -79,7 +78,7 @@ fn drive(filter: &mut dyn SlamFilter, ds: &Dataset) -> CliResult<Outcome> {
     Ok(Outcome {
         seconds,
         seconds_per_scan: tail.iter().sum::<f64>() / tail.len() as f64,
-        rms: rms_truth(&filter.trajectory(), &truth.poses),
+        rms: rms_truth_of_robots(&filter.trajectory(), &truth.poses, &ds.scan_robots()),
         nees: (!nees.is_empty()).then(|| nees.iter().sum::<f64>() / nees.len() as f64),
         landmarks: filter.landmarks().len(),
     })
@@ -153,19 +152,8 @@ pub fn run_growth(b: GrowthBench) -> CliResult<()> {
             r.kl_from_ekf.unwrap_or(f64::NAN)
         );
     }
-    let mut algos: Vec<&str> = rows.iter().map(|r| r.algo.as_str()).collect();
-    algos.sort_unstable();
-    algos.dedup();
-    let curves = |value: &dyn Fn(&Row) -> Option<f64>| -> Vec<(String, Vec<(f64, f64)>)> {
-        algos
-            .iter()
-            .map(|a| {
-                let pts =
-                    rows.iter().filter(|r| r.algo == *a).filter_map(|r| value(r).map(|v| (r.landmarks as f64, v)));
-                (a.to_string(), pts.collect())
-            })
-            .collect()
-    };
+    let curves =
+        |value: &dyn Fn(&Row) -> Option<f64>| curves_by_algo(&rows, |r| &r.algo, |r| r.landmarks as f64, value);
     let panels = [
         Panel {
             caption: String::new(),
@@ -186,18 +174,48 @@ pub fn run_growth(b: GrowthBench) -> CliResult<()> {
             curves: curves(&|r| r.rms_truth_m),
         },
     ];
-    write_chart(
-        &b.out.join("bench_slam_growth.svg"),
-        &b.out.join("bench_slam_growth.png"),
-        "EKF-SLAM and the thin junction tree filter as the map grows (simulated worlds)",
-        &panels,
-    )?;
+    let title = "EKF-SLAM and the thin junction tree filter as the map grows (simulated worlds)";
+    let note = "simulated worlds of the default density (SimConfig::with_landmarks, seed 1); seconds_per_scan is the mean over the run's last tenth, when the map is largest; kl_from_ekf is KL(EKF || thin) of the final joint Gaussians where both mapped the same landmarks";
+    write_bench(b.out, "bench_slam_growth", title, &panels, note, &rows)
+}
+
+/// One curve per algorithm (sorted by name) through `(x(row), value(row))` of its rows, rows
+/// without a value skipped.
+pub(super) fn curves_by_algo<R>(
+    rows: &[R],
+    algo: impl Fn(&R) -> &String,
+    x: impl Fn(&R) -> f64,
+    value: &dyn Fn(&R) -> Option<f64>,
+) -> Vec<(String, Vec<(f64, f64)>)> {
+    let mut algos: Vec<&String> = rows.iter().map(&algo).collect();
+    algos.sort_unstable();
+    algos.dedup();
+    algos
+        .into_iter()
+        .map(|a| {
+            let pts = rows.iter().filter(|r| algo(r) == a).filter_map(|r| value(r).map(|v| (x(r), v)));
+            (a.clone(), pts.collect())
+        })
+        .collect()
+}
+
+/// Writes `name`.{svg,png} (the panels under `title`) and `name`.{json,csv} (the rows, with the
+/// machine, the command and `note`) in `out`.
+pub(super) fn write_bench<R: Serialize>(
+    out: &Path,
+    name: &str,
+    title: &str,
+    panels: &[Panel],
+    note: &str,
+    rows: &[R],
+) -> CliResult<()> {
+    write_chart(&out.join(format!("{name}.svg")), &out.join(format!("{name}.png")), title, panels)?;
     let doc = serde_json::json!({
-        "bench": "slam-growth",
-        "note": "simulated worlds of the default density (SimConfig::with_landmarks, seed 1); seconds_per_scan is the mean over the run's last tenth, when the map is largest; kl_from_ekf is KL(EKF || thin) of the final joint Gaussians where both mapped the same landmarks",
+        "bench": name.trim_start_matches("bench_").replace('_', "-"),
+        "note": note,
         "machine": machine(),
         "command": std::env::args().collect::<Vec<_>>().join(" "),
         "results": rows,
     });
-    write_outputs(b.out, "bench_slam_growth", &doc, &rows)
+    write_outputs(out, name, &doc, rows)
 }

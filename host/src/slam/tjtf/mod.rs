@@ -53,16 +53,27 @@ impl Tjtf {
 }
 
 type Var = usize;
-/// The pose's variable; landmarks are numbered from 1 in the order they are added.
-const POSE: Var = 0;
+/// Robot `r`'s pose is variable `r`; landmarks are numbered from `MAX_ROBOTS` in the order
+/// they are added, so in every cluster the poses come first.
+pub const MAX_ROBOTS: usize = 16;
+
+fn is_pose(v: Var) -> bool {
+    v < MAX_ROBOTS
+}
 
 fn dim(v: Var) -> usize {
-    if v == POSE { 3 } else { 2 }
+    if is_pose(v) { 3 } else { 2 }
+}
+
+/// The positions of the headings among the scalar rows of `vars` (ascending): each pose's
+/// third entry. Headings are angles, so differences of them are wrapped.
+fn heading_rows(vars: &[Var]) -> Vec<usize> {
+    vars.iter().take_while(|&&v| is_pose(v)).enumerate().map(|(k, _)| 3 * k + 2).collect()
 }
 
 #[derive(Clone, Debug)]
 struct Cluster {
-    /// Ascending, so the pose comes first where present and two clusters list their common
+    /// Ascending, so the poses come first where present and two clusters list their common
     /// variables in the same order.
     vars: Vec<Var>,
     mean: Vec<f64>,
@@ -142,8 +153,10 @@ pub struct ThinTree {
     /// Where the last message or update was: every cluster's information is contained in its
     /// neighbour's towards it.
     root: usize,
-    /// The cluster the pose is kept in between scans.
-    home: usize,
+    /// Per robot, the cluster its pose is kept in between scans.
+    homes: Vec<usize>,
+    /// The robot (and its pose's variable) that moves and observes.
+    active: Var,
     /// Landmark index -> variable.
     landmarks: Vec<Var>,
     /// Variable -> the clusters holding it (a subtree).
@@ -162,15 +175,18 @@ impl ThinTree {
         if width < 3 {
             return Err(invalid(format!("the thin junction tree filter needs a width of at least 3, got {width}")));
         }
-        let c = Cluster { vars: vec![POSE], mean: pose.to_vec(), cov: vec![0.0; 9], nbrs: Vec::new(), stale: false };
+        let c = Cluster { vars: vec![0], mean: pose.to_vec(), cov: vec![0.0; 9], nbrs: Vec::new(), stale: false };
+        let mut holders = vec![Vec::new(); MAX_ROBOTS];
+        holders[0].push(0);
         Ok(ThinTree {
             width,
             clusters: vec![Some(c)],
             root: 0,
-            home: 0,
+            homes: vec![0],
+            active: 0,
             landmarks: Vec::new(),
-            holders: vec![vec![0]],
-            hints: vec![[0.0; 2]],
+            holders,
+            hints: vec![[0.0; 2]; MAX_ROBOTS],
             grown: Vec::new(),
             kl: 0.0,
         })
@@ -235,7 +251,7 @@ impl ThinTree {
         let c = self.c(i);
         let mut updates = Vec::new();
         for &v in &c.vars {
-            if v != POSE {
+            if !is_pose(v) {
                 let o = c.offset(v).expect("own variable");
                 updates.push((v, [c.mean[o], c.mean[o + 1]]));
             }
@@ -266,11 +282,11 @@ impl ThinTree {
                 let red = mul(&b, &pick(&c.cov, n, &s, &r), dr, ds, dr);
                 pick(&c.cov, n, &r, &r).iter().zip(&red).map(|(x, y)| x - y).collect()
             };
-            let theta = sep.first().is_some_and(|&v| v == POSE).then_some(2);
+            let headings = heading_rows(&sep);
             let delta: Vec<f64> = (0..ds)
                 .map(|k| {
                     let d = mu_new[k] - c.mean[s[k]];
-                    if Some(k) == theta { wrap(d) } else { d }
+                    if headings.contains(&k) { wrap(d) } else { d }
                 })
                 .collect();
             let shift = mul(&b, &delta, dr, ds, 1);
@@ -297,7 +313,7 @@ impl ThinTree {
             // Rounding makes the regression's blocks asymmetric by an ulp, and repeated passes
             // amplify an asymmetric part until the covariance is no longer one.
             linalg::symmetrize(&mut cov, n);
-            if let Some(t) = c.offset(POSE).map(|o| o + 2).filter(|t| r.contains(t)) {
+            for t in heading_rows(&c.vars).into_iter().filter(|t| r.contains(t)) {
                 mean[t] = wrap(mean[t]);
             }
             let c = self.cm(to);
@@ -336,16 +352,17 @@ impl ThinTree {
         }
     }
 
-    /// The path from the pose's nearest holder to `v`'s nearest holder, every cluster on it
-    /// current.
+    /// The path from the active pose's nearest holder to `v`'s nearest holder, every cluster on
+    /// it current.
     fn pose_path(&mut self, v: Var) -> Vec<usize> {
-        let start = self.path_to(self.root, |i| self.holds(i, POSE));
+        let pose = self.active;
+        let start = self.path_to(self.root, |i| self.holds(i, pose));
         let start = *start.last().expect("non-empty");
         self.sync(start);
         let path = self.path_to(start, |i| self.holds(i, v));
         self.sync(*path.last().expect("non-empty"));
         // The last cluster on the path that holds the pose, so no interior cluster does.
-        let from = path.iter().rposition(|&i| self.holds(i, POSE)).expect("the path starts at a pose holder");
+        let from = path.iter().rposition(|&i| self.holds(i, pose)).expect("the path starts at a pose holder");
         path[from..].to_vec()
     }
 
@@ -360,7 +377,7 @@ impl ThinTree {
             let next = a.common(b);
             let rows_next = a.rows(&next);
             cross = if k == 0 {
-                let p = first.rows(&[POSE]);
+                let p = first.rows(&[self.active]);
                 pick(&first.cov, first.n(), &rows_next, &p)
             } else if sep.is_empty() || next.is_empty() {
                 vec![0.0; rows_next.len() * 3]
@@ -377,7 +394,7 @@ impl ThinTree {
     fn pose_cross(&self, path: &[usize], v: Var) -> Vec<f64> {
         let last = self.c(*path.last().expect("non-empty"));
         if path.len() == 1 {
-            return pick(&last.cov, last.n(), &last.rows(&[v]), &last.rows(&[POSE]));
+            return pick(&last.cov, last.n(), &last.rows(&[v]), &last.rows(&[self.active]));
         }
         let (sep, cross) = self.cross_along(path);
         if sep.is_empty() {
@@ -387,13 +404,14 @@ impl ThinTree {
         mul(&last.regression(&rv, &rs), &cross, rv.len(), rs.len(), 3)
     }
 
-    /// Adds the pose to every cluster of `path` after the first (the regression of the pose on
-    /// each separator, exact given the tree's independences); returns the last.
+    /// Adds the active pose to every cluster of `path` after the first (the regression of the
+    /// pose on each separator, exact given the tree's independences); returns the last.
     fn extend_pose(&mut self, path: &[usize]) -> usize {
+        let pose = self.active;
         for w in path.windows(2) {
             let (a, b) = (self.c(w[0]), self.c(w[1]));
             let sep = a.common(b);
-            let pa = a.rows(&[POSE]);
+            let pa = a.rows(&[pose]);
             let pose_mean: Vec<f64> = pa.iter().map(|&i| a.mean[i]).collect();
             let pose_cov = pick(&a.cov, a.n(), &pa, &pa);
             let nb = b.n();
@@ -409,8 +427,9 @@ impl ThinTree {
                 let g = mul(&ps, &pinv(&pick(&b.cov, nb, &sb, &sb), ds), 3, ds, ds);
                 mul(&g, &pick(&b.cov, nb, &sb, &all), 3, ds, nb)
             };
-            let mut vars = b.vars.clone();
-            vars.insert(0, POSE);
+            // Built in the order (pose, b's variables), then sorted (a no-op with one robot).
+            let mut order = b.vars.clone();
+            order.insert(0, pose);
             let n = nb + 3;
             let mut mean = pose_mean.clone();
             mean.extend_from_slice(&b.mean);
@@ -429,9 +448,12 @@ impl ThinTree {
                     cov[(3 + i) * n + 3 + j] = b.cov[i * nb + j];
                 }
             }
+            let mut vars = order.clone();
+            vars.sort_unstable();
+            let sorted = Cluster::from_parts(vars, &order, &mean, &cov);
             let c = self.cm(w[1]);
-            (c.vars, c.mean, c.cov) = (vars, mean, cov);
-            self.holders[POSE].push(w[1]);
+            (c.vars, c.mean, c.cov) = (sorted.vars, sorted.mean, sorted.cov);
+            self.holders[pose].push(w[1]);
             self.grown.push(w[1]);
         }
         *path.last().expect("non-empty")
@@ -505,9 +527,7 @@ impl ThinTree {
         self.clusters[b] = Some(merged);
         self.clusters[a] = None;
         self.grown.push(b);
-        if self.home == a {
-            self.home = b;
-        }
+        self.rehome(a, b);
         self.root = b;
     }
 
@@ -545,8 +565,9 @@ impl ThinTree {
     fn split_partners(&self, c: &Cluster, v: Var, required: Vec<Var>, size: usize) -> (Vec<Var>, f64) {
         let rv = c.rows(&[v]);
         let mut chosen = required;
-        // Not the pose: it is contracted back into its home cluster at the next odometry step.
-        let others: Vec<Var> = c.vars.iter().copied().filter(|&u| u != v && u != POSE).collect();
+        // Not the active pose: it is contracted back into its home cluster at the next odometry
+        // step. (Another robot's pose may go: it is collapsed when that robot moves next.)
+        let others: Vec<Var> = c.vars.iter().copied().filter(|&u| u != v && u != self.active).collect();
         while chosen.len() < size {
             let best = others
                 .iter()
@@ -575,7 +596,7 @@ impl ThinTree {
             let c = self.c(i);
             let mut best: Option<(f64, Var, Option<Vec<Var>>)> = None;
             for &v in &c.vars {
-                if v == POSE {
+                if v == self.active {
                     continue;
                 }
                 let sharing: Vec<usize> = c.nbrs.iter().copied().filter(|&n| self.holds(n, v)).collect();
@@ -587,7 +608,7 @@ impl ThinTree {
                 if sharing.len() == 1 {
                     options.push((self.contraction_cost(v, i), v, None));
                 }
-                if required.len() < self.width && !required.contains(&POSE) {
+                if required.len() < self.width && !required.contains(&self.active) {
                     let (b, cost) = self.split_partners(c, v, required, partners);
                     options.push((cost, v, Some(b)));
                 }
@@ -663,9 +684,7 @@ impl ThinTree {
         for &v in &c.vars {
             self.holders[v].retain(|&x| x != i);
         }
-        if self.home == i {
-            self.home = into;
-        }
+        self.rehome(i, into);
         if self.root == i {
             self.root = into;
         }
@@ -686,17 +705,25 @@ impl ThinTree {
             let union = self.c(l).vars.iter().chain(&self.c(nb).vars).collect::<std::collections::BTreeSet<_>>().len();
             if union <= self.width {
                 self.merge(l, nb);
-                if self.home == l {
-                    self.home = nb;
-                }
             } else {
                 self.contract(v, l);
             }
         }
     }
 
-    fn pose_home(&self) -> &Cluster {
-        self.c(self.home)
+    /// Points the robots kept in cluster `from` (gone) to `to`.
+    fn rehome(&mut self, from: usize, to: usize) {
+        for h in self.homes.iter_mut().filter(|h| **h == from) {
+            *h = to;
+        }
+    }
+
+    /// The active robot's home, made a holder of its pose if it no longer is one.
+    fn active_home(&mut self) -> usize {
+        let (pose, home) = (self.active, self.homes[self.active]);
+        let home = if self.holds(home, pose) { home } else { self.holders[pose][0] };
+        self.homes[pose] = home;
+        home
     }
 
     /// The joint of every variable as one Gaussian (every cluster merged, exact), in variable
@@ -737,12 +764,35 @@ impl ThinTree {
 }
 
 impl GaussianMap for ThinTree {
+    /// A cluster of its own, linked to the tree by an empty separator: the new pose is known
+    /// exactly and independent of everything.
+    fn add_robot(&mut self, start: [f64; 3]) -> Result<usize> {
+        let r = self.homes.len();
+        if r >= MAX_ROBOTS {
+            return Err(invalid(format!("the thin junction tree filter maps with at most {MAX_ROBOTS} robots")));
+        }
+        let at = self.clusters.len();
+        let link = self.root;
+        let c = Cluster { vars: vec![r], mean: start.to_vec(), cov: vec![0.0; 9], nbrs: vec![link], stale: false };
+        self.clusters.push(Some(c));
+        self.cm(link).nbrs.push(at);
+        self.holders[r].push(at);
+        self.homes.push(at);
+        Ok(r)
+    }
+
+    fn select(&mut self, robot: usize) {
+        self.active = robot;
+    }
+
     fn pose(&mut self) -> [f64; 3] {
-        let path = self.path_to(self.root, |i| self.holds(i, POSE));
+        let pose = self.active;
+        let path = self.path_to(self.root, |i| self.holds(i, pose));
         let at = *path.last().expect("non-empty");
         self.sync(at);
         let c = self.c(at);
-        [c.mean[0], c.mean[1], c.mean[2]]
+        let o = c.offset(pose).expect("a holder");
+        [c.mean[o], c.mean[o + 1], c.mean[o + 2]]
     }
 
     fn landmark_count(&self) -> usize {
@@ -759,7 +809,7 @@ impl GaussianMap for ThinTree {
         let cross = self.pose_cross(&path, v);
         let first = self.c(path[0]);
         let last = self.c(*path.last().expect("non-empty"));
-        let rp = first.rows(&[POSE]);
+        let rp = first.rows(&[self.active]);
         let rv = last.rows(&[v]);
         let mut b = [[0.0; 5]; 5];
         for i in 0..3 {
@@ -794,46 +844,48 @@ impl GaussianMap for ThinTree {
     }
 
     fn predict(&mut self, pose: [f64; 3], f: &[[f64; 3]; 3], g: &[[f64; 2]; 3], q: [f64; 2]) -> bool {
-        if self.holders[POSE].len() > 1 {
-            let home = self.home;
-            self.collapse(POSE, home);
+        let v = self.active;
+        if self.holders[v].len() > 1 {
+            let home = self.homes[v];
+            self.collapse(v, home);
         }
-        let home = self.holders[POSE][0];
-        self.home = home;
+        let home = self.holders[v][0];
+        self.homes[v] = home;
         self.sync(home);
-        // The pose is the cluster's first variable, so the EKF's step applies as it is.
         let c = self.cm(home);
-        joint::predict(&mut c.mean, &mut c.cov, pose, f, g, q)
+        let at = c.offset(v).expect("the pose's home holds it");
+        joint::predict(&mut c.mean, &mut c.cov, at, pose, f, g, q)
     }
 
     fn update(&mut self, j: usize, h: &[[f64; 5]; 2], nu: [f64; 2], s_inv: Sym2<f64>) -> Result<()> {
-        let v = self.landmarks[j];
+        let (v, pose) = (self.landmarks[j], self.active);
         let path = self.pose_path(v);
         let at = self.extend_pose(&path);
         self.sync(at);
         let c = self.cm(at);
-        let cols: Vec<usize> = c.rows(&[POSE]).into_iter().chain(c.rows(&[v])).collect();
+        let cols: Vec<usize> = c.rows(&[pose]).into_iter().chain(c.rows(&[v])).collect();
         joint::update(&mut c.mean, &mut c.cov, &cols, h, nu, s_inv, || {
             format!("thin junction tree update with landmark {j}")
         })?;
         self.mark_neighbours_stale(at, usize::MAX);
         self.refresh_hints(at);
-        self.home = at;
+        self.homes[pose] = at;
         Ok(())
     }
 
     fn augment(&mut self, z: [f64; 2], r: [f64; 2]) {
-        let home = if self.holds(self.home, POSE) { self.home } else { self.holders[POSE][0] };
+        let home = self.active_home();
         self.sync(home);
         let v = self.holders.len();
+        let pose = self.active;
         let c = self.cm(home);
+        let at = c.offset(pose).expect("the pose's home holds it");
         // The new variable has the largest number, so it goes last, where the EKF puts it.
-        let m = joint::augment(&mut c.mean, &mut c.cov, z, r);
+        let m = joint::augment(&mut c.mean, &mut c.cov, at, z, r);
         c.vars.push(v);
         self.holders.push(vec![home]);
         self.hints.push(m);
         self.landmarks.push(v);
-        self.home = home;
         self.grown.push(home);
     }
 
@@ -854,11 +906,10 @@ impl GaussianMap for ThinTree {
     }
 
     fn end_scan(&mut self) -> Result<()> {
-        let home = if self.holds(self.home, POSE) { self.home } else { self.holders[POSE][0] };
-        self.home = home;
-        self.collapse(POSE, home);
-        let home = self.holders[POSE][0];
-        self.home = home;
+        let pose = self.active;
+        let home = self.active_home();
+        self.collapse(pose, home);
+        self.homes[pose] = self.holders[pose][0];
         let mut grown = std::mem::take(&mut self.grown);
         grown.sort_unstable();
         grown.dedup();
@@ -868,8 +919,8 @@ impl GaussianMap for ThinTree {
             }
         }
         self.grown.clear();
-        let home = self.holders[POSE][0];
-        self.home = home;
+        let home = self.holders[pose][0];
+        self.homes[pose] = home;
         self.sync(home);
         if let Some(c) = self.clusters.iter().flatten().find(|c| c.vars.len() > self.width) {
             return Err(invalid(format!(
@@ -882,13 +933,13 @@ impl GaussianMap for ThinTree {
     }
 
     fn pose_marginal(&self) -> ([f64; 3], [[f64; 3]; 3]) {
-        let c = self.pose_home();
-        let n = c.n();
+        let c = self.c(self.homes[self.active]);
+        let (n, o) = (c.n(), c.offset(self.active).expect("the pose's home holds it"));
         let mut cov = [[0.0; 3]; 3];
         for (i, row) in cov.iter_mut().enumerate() {
-            row.copy_from_slice(&c.cov[i * n..i * n + 3]);
+            row.copy_from_slice(&c.cov[(o + i) * n + o..(o + i) * n + o + 3]);
         }
-        ([c.mean[0], c.mean[1], c.mean[2]], cov)
+        ([c.mean[o], c.mean[o + 1], c.mean[o + 2]], cov)
     }
 
     fn diagnostics(&self) -> Vec<(&'static str, f64)> {
@@ -920,8 +971,9 @@ impl GaussianMap for ThinTree {
 
 #[cfg(test)]
 mod tests {
-    use super::super::data::{Dataset, Event};
+    use super::super::data::Dataset;
     use super::super::filter::SlamFilter;
+    use super::super::run::{add_robots, apply};
     use super::super::sim::{SimConfig, simulate};
     use super::*;
 
@@ -929,39 +981,48 @@ mod tests {
         simulate(&SimConfig { seed: 1, scans, ..SimConfig::default() }).unwrap()
     }
 
-    /// Runs `filter` over `ds`, calling `check` after every scan.
+    /// The default field mapped by `robots` robots, `scans` scans each.
+    fn robots(robots: usize, scans: usize) -> Dataset {
+        simulate(&SimConfig { seed: 1, scans, robots, ..SimConfig::default() }).unwrap()
+    }
+
+    /// Runs `filter` over `ds` (its robots added first), calling `check` after every scan.
     fn drive<F: SlamFilter>(ds: &Dataset, filter: &mut F, mut check: impl FnMut(usize, &F)) {
+        add_robots(filter, ds).unwrap();
         let mut scan = 0;
         for e in &ds.events {
-            match e {
-                Event::Odometry { u, dt, .. } => filter.odometry(*u, *dt).unwrap(),
-                Event::Scan { t, obs } => {
-                    filter.scan(*t, obs).unwrap();
-                    check(scan, filter);
-                    scan += 1;
-                }
-                Event::Gps { .. } => {}
+            if apply(filter, e).unwrap() {
+                check(scan, filter);
+                scan += 1;
             }
         }
     }
 
     #[test]
     fn with_an_unbounded_width_the_thin_filter_is_the_ekf() {
-        let ds = world(300);
-        let mut ekf = super::super::ekf::Ekf::new(ds.setup, EkfConfig::default());
-        let mut thin = Tjtf::new(ds.setup, EkfConfig::default(), usize::MAX).unwrap();
-        drive(&ds, &mut ekf, |_, _| {});
-        drive(&ds, &mut thin, |_, _| {});
-        assert_eq!(thin.map.cluster_sizes().len(), 1, "nothing is thinned");
-        for ((ta, a), (tb, b)) in ekf.trajectory().iter().zip(&thin.trajectory()) {
-            assert_eq!(ta, tb);
-            assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-9), "t = {ta}: {a:?} vs {b:?}");
-        }
-        let (le, lt) = (ekf.landmarks(), thin.landmarks());
-        assert_eq!(le.len(), lt.len());
-        assert!(le.len() > 30, "{} landmarks", le.len());
-        for (a, b) in le.iter().zip(&lt) {
-            assert!(a.xy.iter().chain(&a.cov).zip(b.xy.iter().chain(&b.cov)).all(|(x, y)| (x - y).abs() <= 1e-9));
+        for ds in [world(300), robots(2, 150)] {
+            let mut ekf = super::super::ekf::Ekf::new(ds.setup, EkfConfig::default());
+            let mut thin = Tjtf::new(ds.setup, EkfConfig::default(), usize::MAX).unwrap();
+            drive(&ds, &mut ekf, |_, _| {});
+            drive(&ds, &mut thin, |_, _| {});
+            // Nothing is thinned; one robot's tree is one cluster (a second robot starts in a
+            // cluster of its own, merged only as far as its observations link the two).
+            assert_eq!(thin.map.thinning_kl(), 0.0, "{} robots: nothing is thinned", ds.robot_count());
+            assert!(ds.robot_count() > 1 || thin.map.cluster_sizes().len() == 1);
+            for ((ta, a), (tb, b)) in ekf.trajectory().iter().zip(&thin.trajectory()) {
+                assert_eq!(ta, tb);
+                assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-9), "t = {ta}: {a:?} vs {b:?}");
+            }
+            let (le, lt) = (ekf.landmarks(), thin.landmarks());
+            assert_eq!(le.len(), lt.len());
+            assert!(le.len() > 30, "{}: {} landmarks", ds.name, le.len());
+            for (a, b) in le.iter().zip(&lt) {
+                assert!(a.xy.iter().chain(&a.cov).zip(b.xy.iter().chain(&b.cov)).all(|(x, y)| (x - y).abs() <= 1e-9));
+            }
+            // The whole Gaussian, every robot's pose included, in the same order.
+            let (je, jt) = (ekf.joint(), thin.joint());
+            assert_eq!(je.0.len(), 3 * ds.robot_count() + 2 * le.len());
+            assert!(je.0.iter().chain(&je.1).zip(jt.0.iter().chain(&jt.1)).all(|(x, y)| (x - y).abs() <= 1e-9));
         }
     }
 
@@ -993,13 +1054,24 @@ mod tests {
 
     #[test]
     fn thin_trees_stay_calibrated_and_positive_definite() {
-        let ds = world(400);
-        for width in [4, 6] {
+        for (ds, width) in [(world(400), 4), (world(400), 6), (robots(3, 150), 6)] {
             let mut f = Tjtf::new(ds.setup, EkfConfig::default(), width).unwrap();
             drive(&ds, &mut f, |scan, f| {
                 assert!(f.map.is_calibrated(1e-7), "width {width}, scan {scan}: {:?}", f.map.cluster_sizes());
                 assert!(f.map.cluster_sizes().iter().all(|&s| s <= width), "width {width}, scan {scan}");
             });
         }
+    }
+
+    #[test]
+    fn robots_beyond_the_limit_are_an_error() {
+        let mut f = Tjtf::new(world(1).setup, EkfConfig::default(), 8).unwrap();
+        for r in 1..MAX_ROBOTS {
+            assert_eq!(f.add_robot([r as f64, 0.0, 0.0]).unwrap(), r);
+        }
+        let err = f.add_robot([0.0; 3]).unwrap_err().to_string();
+        assert!(err.contains("at most 16 robots"), "{err}");
+        assert!(f.select_robot(MAX_ROBOTS).is_err());
+        assert!(f.add_robot([f64::NAN, 0.0, 0.0]).is_err());
     }
 }
