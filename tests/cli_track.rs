@@ -159,8 +159,44 @@ fn dbn_structure_learning_writes_a_model_that_tracks_and_its_distance_to_the_tru
     // The learned model is a DBN bel tracks with.
     let obs = sample_into(&dir, "obs", &["water", "--steps", "20"]);
     ok(&bel(&["track", p(&out.join("learned.json")), p(&obs), "--method", "exact", "--out", p(&dir.join("t"))]));
-    let o = bel(&["learn", "water", p(&data), "--structure", "--hidden", "--out", p(&dir.join("h"))]);
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--hidden"), "{o:?}");
+}
+
+/// `data/dbn/planted_hidden.json`'s H is never written by `bel sample`: learned over A-E, the
+/// 2TBN gains a persistent hidden parent of A-D, which fits held-out sequences almost as well
+/// as the true model and better than the 2TBN without it.
+#[test]
+fn dbn_structure_learning_finds_a_planted_hidden_process() {
+    let dir = scratch("hidden");
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/dbn/planted_hidden.json");
+    let sample = |name: &str, count: &str, seed: &str| {
+        sample_into(&dir, name, &[p(&model), "--steps", "60", "--sequences", count, "--seed", seed])
+    };
+    let (data, test) = (sample("train", "60", "100"), sample("test", "30", "500"));
+    let learn = |name: &str, hidden: &[&str]| {
+        let out = dir.join(name);
+        let args =
+            [&["learn", p(&model), p(&data), "--structure", "--test", p(&test), "--out", p(&out)], hidden].concat();
+        (ok(&bel(&args)), metrics(&out), out)
+    };
+    let (said, m, out) = learn("with", &["--hidden"]);
+    assert!(said.contains("a hidden variable over A, B, C, D"), "{said}");
+    assert_eq!(m["left_out"], serde_json::json!(["H"]), "{m}");
+    assert_eq!(m["hidden"]["children"], serde_json::json!(["A", "B", "C", "D"]), "{m}");
+    assert!(m["hidden"]["observed_bic_with"].as_f64() > m["hidden"]["observed_bic_without"].as_f64(), "{m}");
+    // The graphs' distances need the same variables on both sides.
+    assert!(m["transition_structural_hamming_distance"].is_null(), "{m}");
+    let (with, truth) =
+        (m["held_out_log_likelihood"].as_f64().unwrap(), m["true_held_out_log_likelihood"].as_f64().unwrap());
+    assert!(with > truth - 0.01 * truth.abs(), "held out: {with} with the hidden variable, {truth} under the truth");
+    let (_, m0, _) = learn("without", &[]);
+    let without = m0["held_out_log_likelihood"].as_f64().unwrap();
+    assert!(with > without + 50.0, "held out: {with} with the hidden variable, {without} without");
+    // The learned model reads back and tracks a sensors' sequence, its hidden variable too.
+    let obs = sample_into(&dir, "obs", &[p(&model), "--steps", "30"]);
+    let t = dir.join("t");
+    ok(&bel(&["track", p(&out.join("learned.json")), p(&obs), "--method", "exact", "--out", p(&t)]));
+    let posteriors = std::fs::read_to_string(t.join("posteriors.csv")).unwrap();
+    assert!(posteriors.contains("Hidden0"), "{}", &posteriors[..200.min(posteriors.len())]);
 }
 
 #[test]

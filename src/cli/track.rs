@@ -157,7 +157,8 @@ pub struct LearnArgs {
     pub structure: bool,
     /// With --structure: then look for a hidden common cause (Elidan et al.'s semi-cliques):
     /// the best candidate is added to the learned network when it raises the observed data's BIC, and
-    /// metrics.json says what was found.
+    /// metrics.json says what was found. For a DBN the structure is learned over the variables
+    /// DATA observes, and the candidate is a persistent hidden variable of each slice.
     #[arg(long, requires = "structure")]
     pub hidden: bool,
     /// With --structure: the score the search maximises: bic, bdeu (equivalent sample size 1)

@@ -17,6 +17,7 @@ pub mod builders;
 pub mod em;
 pub mod exact;
 pub mod filter;
+pub mod hidden;
 pub mod hybrid;
 pub mod json;
 pub mod model;

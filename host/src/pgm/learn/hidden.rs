@@ -27,12 +27,22 @@ pub struct Discovered {
 /// adding the outside neighbour linked to most members while every member stays linked to at
 /// least half of the others.
 pub fn semi_cliques(net: &BayesNet) -> Vec<Vec<usize>> {
-    let n = net.variables.len();
-    let mut adj = vec![vec![false; n]; n];
+    let mut parents = vec![Vec::new(); net.variables.len()];
     for c in &net.cpts {
-        for &p in &c.parents {
-            adj[p][c.child] = true;
-            adj[c.child][p] = true;
+        parents[c.child].clone_from(&c.parents);
+    }
+    semi_cliques_of(&parents)
+}
+
+/// [`semi_cliques`] of the graph whose variable `v` has the parents `parents[v]` (a 2TBN's
+/// intra-slice graph, say).
+pub fn semi_cliques_of(parents: &[Vec<usize>]) -> Vec<Vec<usize>> {
+    let n = parents.len();
+    let mut adj = vec![vec![false; n]; n];
+    for (child, ps) in parents.iter().enumerate() {
+        for &p in ps {
+            adj[p][child] = true;
+            adj[child][p] = true;
         }
     }
     let semi = |s: &[usize]| s.iter().all(|&a| 2 * s.iter().filter(|&&b| adj[a][b]).count() >= s.len() - 1);
