@@ -109,6 +109,10 @@ struct SlamBenchArgs {
     /// filter (seed `--world-seed`), written as bench_slam_robots.{json,csv,png} in `--out`.
     #[arg(long, value_delimiter = ',')]
     robots: Option<Vec<usize>>,
+    /// The growth bench's landmarks per square metre, as a multiple of the default field's:
+    /// denser worlds map more landmarks in a shorter run.
+    #[arg(long, default_value_t = 1.0)]
+    density: f64,
     /// Worlds of the growth bench above this many landmarks run the thin filter only (the EKF's
     /// dense covariance grows as the square of the map).
     #[arg(long, default_value_t = 2_000)]
@@ -471,6 +475,7 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
     if let Some(sizes) = &a.growth {
         return slam_growth::run_growth(slam_growth::GrowthBench {
             sizes,
+            density: a.density,
             ekf_max: a.ekf_max,
             widths: &a.tjtf_widths,
             out: &a.out,

@@ -125,8 +125,15 @@ impl SimConfig {
     /// (larger) circuit. What gets mapped is the band within sensor range of the circuit, which
     /// grows as sqrt(n) too; set `scans` for shorter or longer runs.
     pub fn with_landmarks(n: usize) -> SimConfig {
+        SimConfig::with_landmarks_at(n, 1.0)
+    }
+
+    /// [`SimConfig::with_landmarks`] at `density` times the default landmarks per square
+    /// metre: a smaller field for the same `n`, and a run as much shorter, so a denser world
+    /// maps more landmarks for its length (at 10, about 10,000 for a 4 km circuit).
+    pub fn with_landmarks_at(n: usize, density: f64) -> SimConfig {
         let d = SimConfig::default();
-        let scale = (n.max(1) as f64 / d.landmarks as f64).sqrt();
+        let scale = (n.max(1) as f64 / (d.landmarks as f64 * density)).sqrt();
         SimConfig { landmarks: n, area: d.area * scale, scans: ((d.scans as f64 * scale).round() as usize).max(1), ..d }
     }
 }
@@ -682,6 +689,12 @@ mod tests {
         let density = |c: &SimConfig| c.landmarks as f64 / (c.area * c.area);
         assert!((density(&big) / density(&d) - 1.0).abs() < 1e-12);
         assert!((big.area / d.area - (10_000.0f64 / 150.0).sqrt()).abs() < 1e-9);
+        let dense = SimConfig::with_landmarks_at(10_000, 10.0);
+        assert!((density(&dense) / density(&d) - 10.0).abs() < 1e-9);
+        assert!(
+            (dense.scans as f64 / big.scans as f64 - 10f64.sqrt().recip()).abs() < 1e-3,
+            "the run shortens with the field"
+        );
         let data = simulate(&big).unwrap();
         let mut m = data.truth.unwrap().landmarks;
         assert_eq!(m.len(), 10_000);

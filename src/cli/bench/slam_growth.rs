@@ -26,6 +26,8 @@ use super::{machine, write_outputs};
 /// The flags of `bel bench slam` the growth bench reads.
 pub struct GrowthBench<'a> {
     pub sizes: &'a [usize],
+    /// Landmarks per square metre as a multiple of the default field's.
+    pub density: f64,
     /// Worlds above this many landmarks run the thin filter only.
     pub ekf_max: usize,
     pub widths: &'a [usize],
@@ -35,6 +37,7 @@ pub struct GrowthBench<'a> {
 #[derive(Serialize)]
 struct Row {
     world_landmarks: usize,
+    density: f64,
     scans: usize,
     algo: String,
     width: Option<usize>,
@@ -85,16 +88,24 @@ pub(super) fn drive(filter: &mut dyn SlamFilter, ds: &Dataset) -> CliResult<Outc
 }
 
 pub fn run_growth(b: GrowthBench) -> CliResult<()> {
-    if b.sizes.is_empty() || b.sizes.contains(&0) || b.widths.iter().any(|&w| w < 3) {
-        return Err(CliError::Usage("--growth sizes must be at least 1 and --tjtf-widths at least 3".into()));
+    if b.sizes.is_empty()
+        || b.sizes.contains(&0)
+        || b.widths.iter().any(|&w| w < 3)
+        || !b.density.is_finite()
+        || b.density <= 0.0
+    {
+        return Err(CliError::Usage(
+            "--growth sizes must be at least 1, --tjtf-widths at least 3 and --density above 0".into(),
+        ));
     }
     let bar = crate::cli::progress((b.sizes.len() * (1 + b.widths.len())) as u64)
         .with_style(ProgressStyle::with_template("{bar:40} {pos}/{len} {elapsed} {msg}").expect("template"));
     let mut rows = Vec::new();
     for &n in b.sizes {
-        let ds = simulate(&SimConfig { seed: 1, ..SimConfig::with_landmarks(n) })?;
+        let ds = simulate(&SimConfig { seed: 1, ..SimConfig::with_landmarks_at(n, b.density) })?;
         let row = |algo: String, width, o: &Outcome, kl| Row {
             world_landmarks: n,
+            density: b.density,
             scans: ds.scans(),
             algo,
             width,
@@ -175,7 +186,7 @@ pub fn run_growth(b: GrowthBench) -> CliResult<()> {
         },
     ];
     let title = "EKF-SLAM and the thin junction tree filter as the map grows (simulated worlds)";
-    let note = "simulated worlds of the default density (SimConfig::with_landmarks, seed 1); seconds_per_scan is the mean over the run's last tenth, when the map is largest; kl_from_ekf is KL(EKF || thin) of the final joint Gaussians where both mapped the same landmarks";
+    let note = "simulated worlds of `density` times the default landmarks per square metre (SimConfig::with_landmarks_at, seed 1); seconds_per_scan is the mean over the run's last tenth, when the map is largest; kl_from_ekf is KL(EKF || thin) of the final joint Gaussians where both mapped the same landmarks";
     write_bench(b.out, "bench_slam_growth", title, &panels, note, &rows)
 }
 
