@@ -842,10 +842,12 @@ fn object_map<'py>(
 }
 
 /// A SLAM run: `dataset` is `victoria-park` (the bundled data), `sim:SEED`,
-/// `world:DIFFICULTY:SEED` or a folder in the Victoria Park CSV layout; `algo` `fastslam2`,
-/// `fastslam1` or `ekf`. Returns `trajectory` `[poses, 4]` (t, x, y, heading), `landmarks`
-/// `[landmarks, 2]`, `rms_gps_m`, `rms_truth_m` and `mean_nees` (None where the data set has
-/// no GPS or truth), `scans` and `seconds`.
+/// `robots:R:SEED` (R robots mapping the simulated field together), `world:DIFFICULTY:SEED` or
+/// a folder in the Victoria Park CSV layout; `algo` `fastslam2`, `fastslam1`, `ekf` or
+/// `tjtf[:width=W]`. Returns `trajectory` `[poses, 4]` (t, x, y, heading; one pose per scan,
+/// of the robot that made it), `robots` `[poses]` (that robot), `landmarks` `[landmarks, 2]`,
+/// `rms_gps_m`, `rms_truth_m` and `mean_nees` (None where the data set has no GPS or truth),
+/// `scans` and `seconds`.
 #[pyfunction]
 #[pyo3(signature = (dataset="victoria-park", *, algo="fastslam2", particles=1, seed=1, backend=None, scans=None))]
 fn slam<'py>(
@@ -867,12 +869,15 @@ fn slam<'py>(
             if let Some(n) = scans {
                 ds = ds.first_scans(n);
             }
-            bel::slam::run::run(&engine, &ds, &RunConfig::new(algorithm, particles, seed), |_, _| {})
+            let r = bel::slam::run::run(&engine, &ds, &RunConfig::new(algorithm, particles, seed), |_, _| {})?;
+            Ok::<_, bel::BelError>((r, ds.scan_robots()))
         })
         .map_err(fail)?;
+    let (r, robots) = r;
     let d = PyDict::new(py);
     let traj: Vec<Vec<f64>> = r.trajectory.iter().map(|(t, p)| vec![*t, p[0], p[1], p[2]]).collect();
     d.set_item("trajectory", rows_array(py, &traj)?)?;
+    d.set_item("robots", robots)?;
     let lms: Vec<Vec<f64>> = r.landmarks.iter().map(|l| l.xy.to_vec()).collect();
     d.set_item("landmarks", rows_array(py, &lms)?)?;
     d.set_item("rms_gps_m", r.gps_fit.as_ref().map(|f| f.rms_m))?;

@@ -221,6 +221,17 @@ def test_slam_returns_arrays_and_the_clis_error():
         bel.slam("sim:x")
 
 
+def test_robots_map_one_field_together_and_fastslam_refuses_them():
+    r = bel.slam("robots:2:1", algo="ekf", scans=300, backend="cpu")
+    assert r["trajectory"].shape == (300, 4) and r["scans"] == 300
+    assert list(r["robots"][:4]) == [0, 1, 0, 1] and sum(r["robots"]) == 150
+    assert r["rms_truth_m"] is not None and r["rms_truth_m"] < 0.5
+    thin = bel.slam("robots:2:1", algo="tjtf", scans=300, backend="cpu")
+    assert thin["rms_truth_m"] < 1.0
+    with pytest.raises(bel.BelError, match="one robot"):
+        bel.slam("robots:2:1", algo="fastslam2", scans=10)
+
+
 def test_the_thin_junction_tree_filter_with_a_wide_width_is_the_ekf():
     ekf = bel.slam("sim:1", algo="ekf", scans=150, backend="cpu")
     wide = bel.slam("sim:1", algo="tjtf:width=100000", scans=150, backend="cpu")
