@@ -12,7 +12,7 @@
 use super::em::{EmOptions, batch_em, log_likelihood, random_cpts};
 use super::model::{Dbn, SliceVar, TemporalCpt};
 use super::sequences::Slice;
-use super::structure::learn_dbn_structure_from;
+use super::structure::{learn_dbn_structure_from, pseudo_count};
 use crate::pgm::learn::hidden::semi_cliques_of;
 use crate::pgm::learn::structure::StructureOptions;
 use crate::runtime::Result;
@@ -71,11 +71,6 @@ pub fn discover_hidden_dbn(base: &Dbn, data: &[Vec<Slice>], opts: &StructureOpti
         }
     }
     Ok(best)
-}
-
-/// EM needs a positive pseudo-count (an entry at 0 never leaves it): structural EM's rule.
-fn pseudo_count(opts: &StructureOptions) -> f64 {
-    if opts.pseudo_count > 0.0 { opts.pseudo_count } else { EmOptions::default().pseudo_count }
 }
 
 /// `base` with a hidden variable of `k` states (last, persistent) as the only intra-slice

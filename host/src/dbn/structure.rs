@@ -209,7 +209,7 @@ pub fn learn_dbn_structure_from(start: Dbn, data: &[Vec<Slice>], opts: &Structur
 /// table entry at 0 could never leave it), so 0 becomes EM's default; the learned tables use
 /// the same, so that a 2TBN learned from complete data gives held-out sequences a probability
 /// as one learned by [`super::em`] does.
-fn pseudo_count(opts: &StructureOptions) -> f64 {
+pub(crate) fn pseudo_count(opts: &StructureOptions) -> f64 {
     if opts.pseudo_count > 0.0 { opts.pseudo_count } else { EmOptions::default().pseudo_count }
 }
 
