@@ -235,10 +235,16 @@ impl BkFilter {
         let k = self.clusters.len();
         let (marginals, spare) = (&mut self.marginals, &mut self.spare);
         spare.resize_with(k, Vec::new);
+        let clusters = &self.clusters;
         let read = |m: &SliceModel, cal: &Calibration| {
             m.marginals_into(cal, observation, marginals);
             for (c, out) in spare.iter_mut().enumerate() {
-                m.output_into(cal, c, out);
+                // A cluster of one variable is that variable's marginal, already read: a
+                // fully factored step would otherwise project every interface variable twice.
+                match clusters[c].as_slice() {
+                    &[v] => out.clone_from(&marginals[v]),
+                    _ => m.output_into(cal, c, out),
+                }
             }
         };
         let (log_z, log_prior_total) = match &self.beliefs {

@@ -41,37 +41,67 @@ pub(crate) struct StepTree {
 #[derive(Clone, Debug, Default)]
 struct Projection {
     map: Vec<u32>,
-    /// Whether consecutive entries mostly share a target (the variables summed out are the
-    /// fastest), so that a run is best added in a register and stored once: an add per
-    /// entry into memory would chain each one behind the previous store to the same place.
-    /// Otherwise each entry is added where it goes, with no branch to mispredict.
-    runs: bool,
+    /// How [`Projection::project`] sums: in runs when consecutive entries mostly share a
+    /// target (the variables summed out are the fastest), else gathering each target's
+    /// entries. Adding each entry where it goes instead would chain every add behind the
+    /// store of the last one to the same target, a few entries back; summing one target at a
+    /// time in a register keeps the targets' sums independent of each other.
+    sum: Sum,
+}
+
+#[derive(Clone, Debug, Default)]
+enum Sum {
+    #[default]
+    Runs,
+    /// The entries grouped by target (`order`); target `t`'s end in `order` is `ends[t]`.
+    Gather { order: Vec<u32>, ends: Vec<u32> },
 }
 
 impl Projection {
     fn new(map: Vec<u32>) -> Projection {
         let changes = map.windows(2).filter(|w| w[0] != w[1]).count();
-        Projection { runs: 2 * changes < map.len(), map }
+        if 2 * changes < map.len() {
+            return Projection { map, sum: Sum::Runs };
+        }
+        let targets = map.iter().map(|&t| t as usize + 1).max().unwrap_or(0);
+        let mut ends = vec![0u32; targets];
+        for &t in &map {
+            ends[t as usize] += 1;
+        }
+        let mut next: Vec<u32> = ends.iter().scan(0, |at, &n| Some(std::mem::replace(at, *at + n))).collect();
+        ends.iter_mut().zip(&next).for_each(|(e, &start)| *e += start);
+        let mut order = vec![0u32; map.len()];
+        for (e, &t) in map.iter().enumerate() {
+            order[next[t as usize] as usize] = e as u32;
+            next[t as usize] += 1;
+        }
+        Projection { map, sum: Sum::Gather { order, ends } }
     }
 
-    /// `dst[map[e]] += src[e]` for every entry.
-    fn scatter_add(&self, src: &[f64], dst: &mut [f64]) {
-        if !self.runs {
-            for (&x, &i) in src.iter().zip(&self.map) {
-                dst[i as usize] += x;
+    /// `dst[t] = sum of src[e] over the entries e with map[e] = t`.
+    fn project(&self, src: &[f64], dst: &mut [f64]) {
+        match &self.sum {
+            Sum::Gather { order, ends } => {
+                let mut start = 0;
+                for (d, &end) in dst.iter_mut().zip(ends) {
+                    *d = order[start..end as usize].iter().map(|&e| src[e as usize]).sum::<f64>();
+                    start = end as usize;
+                }
             }
-            return;
-        }
-        let Some(&first) = self.map.first() else { return };
-        let (mut at, mut acc) = (first, 0.0);
-        for (&x, &i) in src.iter().zip(&self.map) {
-            if i != at {
+            Sum::Runs => {
+                dst.fill(0.0);
+                let Some(&first) = self.map.first() else { return };
+                let (mut at, mut acc) = (first, 0.0);
+                for (&x, &i) in src.iter().zip(&self.map) {
+                    if i != at {
+                        dst[at as usize] += acc;
+                        (at, acc) = (i, 0.0);
+                    }
+                    acc += x;
+                }
                 dst[at as usize] += acc;
-                (at, acc) = (i, 0.0);
             }
-            acc += x;
         }
-        dst[at as usize] += acc;
     }
 
     /// `table[e] *= values[map[e]]` for every entry.
@@ -316,8 +346,7 @@ impl StepTree {
         for &c in &self.schedule {
             for &ch in &self.children[c] {
                 let r = &mut cal.ratio[ch];
-                r.fill(0.0);
-                self.down_map[ch].scatter_add(&cal.beliefs[c], r);
+                self.down_map[ch].project(&cal.beliefs[c], r);
                 let inv = 1.0 / cal.scales[ch];
                 for (r, &u) in r.iter_mut().zip(&cal.up[ch]) {
                     *r = if u > 0.0 { *r / u * inv } else { 0.0 };
@@ -334,7 +363,7 @@ impl StepTree {
     pub(crate) fn marginal_into(&self, cal: &Calibration, slot: usize, out: &mut Vec<f64>) {
         out.clear();
         out.resize(self.scope_sizes[slot], 0.0);
-        self.slot_map[slot].scatter_add(&cal.beliefs[self.slot_clique[slot]], out);
+        self.slot_map[slot].project(&cal.beliefs[self.slot_clique[slot]], out);
         let sum: f64 = out.iter().sum();
         if sum > 0.0 {
             out.iter_mut().for_each(|x| *x /= sum);
