@@ -58,8 +58,56 @@ fn threshold(values: &[f64]) -> f64 {
     RELATIVE_TOLERANCE * values.iter().fold(0.0f64, |m, v| m.max(v.abs()))
 }
 
+/// The inverse of the symmetric `a` by Cholesky, when that is certainly what [`pinv`] would
+/// give: `1 / tr(a^-1) <= λ_min` and `λ_max <= tr(a)`, so `1 / tr(a^-1) > tol tr(a)` means no
+/// eigenvalue is below the pseudo-inverse's cut. `None` otherwise (singular or nearly so).
+/// Written out because the blocks are a few dozen rows at most, where the factorisation is a
+/// fraction of a microsecond and faer's general machinery would cost more than it does; the
+/// thin filter's regressions are mostly on well-conditioned separators.
+fn cholesky_inverse(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    // L (row-major, lower) with a = L L^T.
+    let mut l = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let dot: f64 = (0..j).map(|k| l[i * n + k] * l[j * n + k]).sum();
+            let v = 0.5 * (a[i * n + j] + a[j * n + i]) - dot;
+            if i == j {
+                if v.is_nan() || v <= 0.0 {
+                    return None;
+                }
+                l[i * n + i] = v.sqrt();
+            } else {
+                l[i * n + j] = v / l[j * n + j];
+            }
+        }
+    }
+    // M = L^-1 (lower), then a^-1 = M^T M.
+    let mut m = vec![0.0; n * n];
+    for c in 0..n {
+        m[c * n + c] = 1.0 / l[c * n + c];
+        for i in c + 1..n {
+            let dot: f64 = (c..i).map(|k| l[i * n + k] * m[k * n + c]).sum();
+            m[i * n + c] = -dot / l[i * n + i];
+        }
+    }
+    let mut inv = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let v: f64 = (i..n).map(|k| m[k * n + i] * m[k * n + j]).sum();
+            inv[i * n + j] = v;
+            inv[j * n + i] = v;
+        }
+    }
+    let trace: f64 = (0..n).map(|i| a[i * n + i]).sum();
+    let trace_inv: f64 = (0..n).map(|i| inv[i * n + i]).sum();
+    (trace_inv.is_finite() && 1.0 / trace_inv > RELATIVE_TOLERANCE * trace).then_some(inv)
+}
+
 /// Moore-Penrose pseudo-inverse of the symmetric positive semi-definite n x n `a`.
 pub fn pinv(a: &[f64], n: usize) -> Vec<f64> {
+    if let Some(inv) = cholesky_inverse(a, n) {
+        return inv;
+    }
     let (s, u) = eigen(a, n);
     let tol = threshold(&s);
     let mut out = vec![0.0; n * n];
@@ -149,6 +197,20 @@ mod tests {
         let id = mul(&p, &[4.0, 1.0, 1.0, 3.0], 2, 2, 2);
         assert!((id[0] - 1.0).abs() < 1e-12 && id[1].abs() < 1e-12 && (id[3] - 1.0).abs() < 1e-12);
         assert_eq!(log_det(&[1.0, 2.0, 2.0, 4.0], 2).1, 1);
+    }
+
+    #[test]
+    fn the_cholesky_path_cuts_what_the_eigendecomposition_cuts() {
+        // Eigenvalues 1 and 1e-9 along (1, 1) / sqrt 2 and (1, -1) / sqrt 2: positive definite,
+        // so Cholesky succeeds, but the small one is below the cut and must be dropped.
+        let (big, small) = (1.0, 1e-9);
+        let a = [(big + small) / 2.0, (big - small) / 2.0, (big - small) / 2.0, (big + small) / 2.0];
+        let p = pinv(&a, 2);
+        assert!(p.iter().all(|x| (x - 0.5).abs() < 1e-6), "{p:?}");
+        // Well conditioned: the inverse.
+        let b = [2.0, 0.5, 0.1, 0.5, 1.0, 0.2, 0.1, 0.2, 3.0];
+        let id = mul(&pinv(&b, 3), &b, 3, 3, 3);
+        assert!(id.iter().enumerate().all(|(k, x)| (x - f64::from(u8::from(k % 4 == 0))).abs() < 1e-12), "{id:?}");
     }
 
     #[test]
