@@ -58,17 +58,40 @@ fn measurements_are_written_for_peers_with_the_simulators_sources() {
     assert!(bel().args(args).arg(&out).status().unwrap().success());
     let read = |f: &str| std::fs::read_to_string(out.join(f)).unwrap();
     let truth = read("truth.csv");
-    assert!(truth.starts_with("scan,t,x,y,theta\n"));
+    assert!(truth.starts_with("scan,t,x,y,theta,robot\n"));
     assert_eq!(truth.lines().count(), 51, "one true pose per scan");
     let det = read("detections.csv");
-    assert!(det.starts_with("scan,t,range,bearing,source\n"));
-    let sources: Vec<&str> = det.lines().skip(1).map(|l| l.rsplit(',').next().unwrap()).collect();
+    assert!(det.starts_with("scan,t,range,bearing,source,robot\n"));
+    let sources: Vec<&str> = det.lines().skip(1).map(|l| l.split(',').nth(4).unwrap()).collect();
     assert!(sources.iter().filter(|s| !s.is_empty()).count() > 100, "detections of true landmarks");
     assert!(sources.iter().all(|s| s.is_empty() || s.parse::<u32>().is_ok()));
     let odometry = read("odometry.csv");
-    assert!(odometry.starts_with("t,u1,u2,dt\n") && odometry.lines().count() > 50 * 8);
+    assert!(odometry.starts_with("t,u1,u2,dt,robot\n") && odometry.lines().count() > 50 * 8);
     let setup: serde_json::Value = serde_json::from_str(&read("setup.json")).unwrap();
     assert_eq!(setup["motion"], "velocity");
+    assert_eq!(setup["robot_starts"].as_array().unwrap().len(), 1);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn measurements_of_several_robots_name_each_rows_robot() {
+    let out = std::env::temp_dir().join(format!("bel-cli-measurements-robots-{}", std::process::id()));
+    let args = ["slam", "--dataset", "robots:3:1", "--algo", "ekf", "--scans", "60", "--measurements", "--out"];
+    assert!(bel().args(args).arg(&out).status().unwrap().success());
+    let read = |f: &str| std::fs::read_to_string(out.join(f)).unwrap();
+    let robots = |f: &str| -> Vec<usize> {
+        read(f).lines().skip(1).map(|l| l.rsplit(',').next().unwrap().parse().unwrap()).collect()
+    };
+    let setup: serde_json::Value = serde_json::from_str(&read("setup.json")).unwrap();
+    let starts = setup["robot_starts"].as_array().unwrap();
+    assert_eq!(starts.len(), 3);
+    assert_eq!(starts[0], setup["start_pose"]);
+    // Every robot drives, scans and has its truth; the scans alternate between them.
+    for f in ["odometry.csv", "detections.csv", "truth.csv"] {
+        let r = robots(f);
+        assert!((0..3).all(|k| r.contains(&k)) && r.iter().all(|&k| k < 3), "{f}");
+    }
+    assert_eq!(read("truth.csv").lines().count(), 61, "one true pose per scan of any robot");
     std::fs::remove_dir_all(&out).ok();
 }
 

@@ -1,10 +1,12 @@
 """GTSAM on the measurements bel's SLAM filters see: the offline smoothing reference of #19.
 
 Reads the files `bel slam --dataset sim:<seed> --measurements --out DIR` writes (setup.json,
-odometry.csv, detections.csv, truth.csv) and solves the whole trajectory and map as a factor
-graph: a prior on the start pose, one BetweenFactorPose2 per pair of consecutive scans (the
-odometry between them composed through the same velocity model, with its covariance propagated
-from the per-step control noise), and one BearingRangeFactor2D per detection. GTSAM is given the
+odometry.csv, detections.csv, truth.csv; `robots:R:SEED` for several robots, each row naming
+its robot) and solves the whole trajectory and map as a factor graph: a prior on each robot's
+first pose (its known start moved by the odometry before its first scan), one BetweenFactorPose2
+per pair of one robot's consecutive scans (the odometry between them composed through the same
+velocity model, with its covariance propagated from the per-step control noise), and one
+BearingRangeFactor2D per detection; the robots share the landmarks. GTSAM is given the
 simulator's true data association (clutter left out), which the filters must find themselves,
 so it is a reference, not a like-for-like competitor.
 
@@ -29,6 +31,11 @@ import numpy as np
 def read(path):
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def robot(row):
+    """The row's robot: 0 where the files have no robot column (one robot)."""
+    return int(row.get("robot") or 0)
 
 
 def velocity_step(pose, u, dt):
@@ -57,9 +64,11 @@ def main(folder):
         sys.exit("the GTSAM reference is written for the simulator's velocity model")
     q = np.diag(np.square(setup["control_noise"]))
     sr, sb = setup["measurement_noise"]
-    odometry = [(float(r["t"]), (float(r["u1"]), float(r["u2"])), float(r["dt"])) for r in read(f"{folder}/odometry.csv")]
+    odometry = [(float(r["t"]), (float(r["u1"]), float(r["u2"])), float(r["dt"]), robot(r))
+                for r in read(f"{folder}/odometry.csv")]
     truth = read(f"{folder}/truth.csv")
-    scans = [(int(r["scan"]), float(r["t"])) for r in truth]
+    scans = [(int(r["scan"]), float(r["t"]), robot(r)) for r in truth]
+    starts = setup.get("robot_starts", [setup["start_pose"]])
     detections = {}
     for r in read(f"{folder}/detections.csv"):
         if r["source"] != "":
@@ -69,38 +78,44 @@ def main(folder):
     L = gtsam.symbol_shorthand.L
     bearing_range = gtsam.noiseModel.Diagonal.Sigmas(np.array([sb, sr]))
 
-    # The odometry of each scan: the steps stamped after the previous scan, up to its own time
-    # (a scan stamped t sees the pose after the step stamped t).
-    graph_steps, k = [], 0
-    last_t = -math.inf
-    for _, t in scans:
-        steps = []
-        while k < len(odometry) and odometry[k][0] <= t + 1e-9:
-            if odometry[k][0] > last_t + 1e-9:
-                steps.append((odometry[k][1], odometry[k][2]))
+    # The odometry of each scan: its robot's steps stamped after that robot's previous scan,
+    # up to the scan's own time (a scan stamped t sees the pose after the step stamped t).
+    by_robot = {}
+    for t, u, dt, r in odometry:
+        by_robot.setdefault(r, []).append((t, u, dt))
+    next_step = {r: 0 for r in by_robot}
+    last_t = {}
+    graph_steps = []
+    for _, t, r in scans:
+        steps, k, own = [], next_step.get(r, 0), by_robot.get(r, [])
+        while k < len(own) and own[k][0] <= t + 1e-9:
+            if own[k][0] > last_t.get(r, -math.inf) + 1e-9:
+                steps.append((own[k][1], own[k][2]))
             k += 1
+        next_step[r] = k
         graph_steps.append(steps)
-        last_t = t
+        last_t[r] = t
 
-    start = gtsam.Pose2(*setup["start_pose"])
     graph = gtsam.NonlinearFactorGraph()
     initial = gtsam.Values()
     isam = gtsam.ISAM2(gtsam.ISAM2Params())
     online = []
     seen = set()
-    pose = start
+    # Per robot: the index of its last scan and its pose there.
+    last, poses = {}, {}
     isam_seconds = 0.0
-    for i, (scan, _) in enumerate(scans):
+    for i, (scan, _, r) in enumerate(scans):
         new_graph = gtsam.NonlinearFactorGraph()
         new_values = gtsam.Values()
         rel, cov = relative(graph_steps[i], q)
-        if i == 0:
+        if r not in last:
             # The start pose is known; the steps before the first scan move it.
-            pose = start.compose(rel)
-            new_graph.add(gtsam.PriorFactorPose2(X(0), pose, gtsam.noiseModel.Gaussian.Covariance(cov)))
+            poses[r] = gtsam.Pose2(*starts[r]).compose(rel)
+            new_graph.add(gtsam.PriorFactorPose2(X(i), poses[r], gtsam.noiseModel.Gaussian.Covariance(cov)))
         else:
-            new_graph.add(gtsam.BetweenFactorPose2(X(i - 1), X(i), rel, gtsam.noiseModel.Gaussian.Covariance(cov)))
-            pose = pose.compose(rel)
+            new_graph.add(gtsam.BetweenFactorPose2(X(last[r]), X(i), rel, gtsam.noiseModel.Gaussian.Covariance(cov)))
+            poses[r] = poses[r].compose(rel)
+        pose = poses[r]
         new_values.insert(X(i), pose)
         for rng, brg, j in detections.get(scan, []):
             new_graph.add(gtsam.BearingRangeFactor2D(X(i), L(j), gtsam.Rot2(brg), rng, bearing_range))
@@ -115,7 +130,7 @@ def main(folder):
         estimate = isam.calculateEstimatePose2(X(i))
         isam_seconds += time.perf_counter() - t0
         online.append((estimate.x(), estimate.y()))
-        pose = estimate
+        poses[r], last[r] = estimate, i
 
     t0 = time.perf_counter()
     batch = gtsam.LevenbergMarquardtOptimizer(graph, initial).optimize()
@@ -131,6 +146,7 @@ def main(folder):
         "peer": "gtsam",
         "version": importlib.metadata.version("gtsam"),
         "scans": len(scans),
+        "robots": len(last),
         "landmarks": len(seen),
         "batch_lm_rms_truth_m": rms(smoothed),
         "batch_lm_seconds": batch_seconds,

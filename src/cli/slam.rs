@@ -69,8 +69,8 @@ pub struct SlamArgs {
     #[arg(long)]
     pub resample_below: Option<f64>,
     /// Also write the measurements the filter saw: odometry.csv, detections.csv (with each
-    /// detection's true source on simulated data), truth.csv and setup.json, for peers such as
-    /// benches/peers/gtsam_slam.py.
+    /// detection's true source on simulated data), truth.csv and setup.json (with every
+    /// robot's start), each row with its robot, for peers such as benches/peers/gtsam_slam.py.
     #[arg(long)]
     pub measurements: bool,
     /// Folder for trajectory.csv (and as trajectory.tum and trajectory.g2o, with the map's
@@ -82,35 +82,31 @@ pub struct SlamArgs {
 
 /// The data set's events and truth as CSV files in `dir` (see [`SlamArgs::measurements`]).
 fn write_measurements(ds: &Dataset, dir: &Path) -> CliResult<()> {
-    if ds.robot_count() > 1 {
-        return Err(CliError::Usage(format!(
-            "--measurements writes one robot's stream; {} has {} robots",
-            ds.name,
-            ds.robot_count()
-        )));
-    }
-    let (mut odo, mut det) = (String::from("t,u1,u2,dt\n"), String::from("scan,t,range,bearing,source\n"));
-    let mut scan = 0;
+    // Each row names the robot it belongs to (0 with one robot): the odometry steps and scans
+    // of several robots are interleaved in time.
+    let (mut odo, mut det) = (String::from("t,u1,u2,dt,robot\n"), String::from("scan,t,range,bearing,source,robot\n"));
+    let (mut scan, mut robot) = (0, 0);
     for e in &ds.events {
         match e {
-            Event::Odometry { t, u, dt } => odo.push_str(&format!("{t},{},{},{dt}\n", u[0], u[1])),
+            Event::Odometry { t, u, dt } => odo.push_str(&format!("{t},{},{},{dt},{robot}\n", u[0], u[1])),
             Event::Scan { t, obs } => {
                 let sources = ds.truth.as_ref().and_then(|tr| tr.sources.get(scan));
                 for (k, o) in obs.iter().enumerate() {
                     let src =
                         sources.and_then(|s| s.get(k).copied().flatten()).map_or(String::new(), |j| j.to_string());
-                    det.push_str(&format!("{scan},{t},{},{},{src}\n", o.range, o.bearing));
+                    det.push_str(&format!("{scan},{t},{},{},{src},{robot}\n", o.range, o.bearing));
                 }
                 scan += 1;
             }
-            Event::Gps { .. } | Event::Robot { .. } => {}
+            Event::Robot { robot: r, .. } => robot = *r,
+            Event::Gps { .. } => {}
         }
     }
     let mut files = vec![("odometry.csv", odo), ("detections.csv", det)];
     if let Some(tr) = &ds.truth {
-        let mut truth = String::from("scan,t,x,y,theta\n");
-        for (k, (t, p)) in tr.poses.iter().enumerate() {
-            truth.push_str(&format!("{k},{t},{},{},{}\n", p[0], p[1], p[2]));
+        let mut truth = String::from("scan,t,x,y,theta,robot\n");
+        for (k, ((t, p), r)) in tr.poses.iter().zip(ds.scan_robots()).enumerate() {
+            truth.push_str(&format!("{k},{t},{},{},{},{r}\n", p[0], p[1], p[2]));
         }
         files.push(("truth.csv", truth));
     }
@@ -120,6 +116,7 @@ fn write_measurements(ds: &Dataset, dir: &Path) -> CliResult<()> {
         "control_noise": ds.setup.control_noise,
         "measurement_noise": ds.setup.measurement_noise,
         "start_pose": ds.setup.start_pose,
+        "robot_starts": std::iter::once(ds.setup.start_pose).chain(ds.robots.iter().copied()).collect::<Vec<_>>(),
         "max_range": ds.setup.max_range,
         "field_of_view": ds.setup.field_of_view,
         "likelihood_power": ds.setup.likelihood_power,
