@@ -68,9 +68,18 @@ pub fn marginalize<T: Float + Send + Sync>(op: &TableOp, index: &[u32], arena: &
             return comp.iter().fold(T::zero(), |v, &k| v + clique[(b + k) as usize]);
         }
         // The long gather's order on the GPU: lane sums over strides of WG, then halving.
+        // Lane l adds entries l, l + WG, l + 2 WG, ... in that order, as each GPU lane does;
+        // all the lanes advance together, so the gather is one pass over its entries (a pass
+        // per lane read each cache line 8 times once a gather outgrew the cache).
         let mut lanes = [T::zero(); WG];
-        for (l, lane) in lanes.iter_mut().enumerate() {
-            *lane = comp[l..].iter().step_by(WG).fold(T::zero(), |v, &k| v + clique[(b + k) as usize]);
+        let mut rows = comp.chunks_exact(WG);
+        for row in &mut rows {
+            for (lane, &k) in lanes.iter_mut().zip(row) {
+                *lane = *lane + clique[(b + k) as usize];
+            }
+        }
+        for (lane, &k) in lanes.iter_mut().zip(rows.remainder()) {
+            *lane = *lane + clique[(b + k) as usize];
         }
         let mut half = WG / 2;
         while half > 0 {
@@ -158,5 +167,40 @@ pub fn run_plan<T: Float + Send + Sync>(
     } else {
         let mut arena = Vec::new();
         messages.chunks_mut(m).zip(logs.chunks_mut(l)).for_each(|case| run(&mut arena, case));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A long gather sums in the GPU's order bit for bit: lane `l` over entries `l + WG j` in
+    /// increasing `j`, then the lanes folded by halving.
+    #[test]
+    fn a_long_gather_sums_in_the_gpus_order() {
+        let n = 1000u32;
+        // Offsets in a scrambled order, and values whose f32 sums depend on the order.
+        let comp: Vec<u32> = (0..n).map(|i| (i * 389) % n).collect();
+        let arena: Vec<f32> = (0..n).map(|i| 1.0 + ((i * 7919) % 1000) as f32 * 1e-3 + (i % 3) as f32 * 1e4).collect();
+        let mut index = vec![0u32];
+        index.extend(&comp);
+        let op = TableOp { sep_len: 1, comp_len: n, base_at: 0, comp_at: 1, message: 1, ..TableOp::default() };
+        let mut messages = vec![0.0f32; 2];
+        marginalize(&op, &index, &arena, &mut messages).unwrap();
+        let mut lanes = [0.0f32; WG];
+        for (l, lane) in lanes.iter_mut().enumerate() {
+            for &k in comp[l..].iter().step_by(WG) {
+                *lane += arena[k as usize];
+            }
+        }
+        let mut half = WG / 2;
+        while half > 0 {
+            for l in 0..half {
+                lanes[l] += lanes[l + half];
+            }
+            half /= 2;
+        }
+        // The message is the sum over the largest sum: 1 here; the scale holds the sum.
+        assert_eq!(messages[SCRATCH].to_bits(), lanes[0].to_bits());
     }
 }
