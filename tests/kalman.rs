@@ -205,8 +205,8 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
     use bel::dbn::hybrid::exact::step_batch;
     use bel::dbn::hybrid::{HistoryFilter, HybridTracker, Reduction};
     for (net, steps, methods) in [
-        (manoeuvring_target(), 6, ["exact", "prune:5", "hybrid:5"]),
-        (two_tanks(), 8, ["prune:20", "hybrid:5", "gpb2"]),
+        (manoeuvring_target(), 6, ["exact", "prune:5", "hybrid:5", "imm"]),
+        (two_tanks(), 8, ["prune:20", "hybrid:5", "gpb2", "imm"]),
     ] {
         let mut runs = observed_runs(&net, 3, steps);
         runs[1].evidence.truncate(steps - 2);
@@ -251,8 +251,11 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
         }
     }
     let switch = bel::dbn::builders::float_switch();
-    let mut f = HistoryFilter::new(&switch, 10).unwrap();
     let slice = HybridSlice { discrete: vec![None, Some(1)], continuous: vec![None, Some(1.0)] };
+    let mut imm = bel::dbn::hybrid::Imm::new(&switch).unwrap();
+    let (_, err) = bel::dbn::hybrid::imm::step_batch(&Engine::cpu(), &mut [&mut imm], &[&slice]).unwrap_err();
+    assert!(err.to_string().contains("needs a linear model without softmax sensors"), "{err}");
+    let mut f = HistoryFilter::new(&switch, 10).unwrap();
     let (_, err) = step_batch(&Engine::cpu(), &mut [&mut f], &[&slice]).unwrap_err();
     assert!(err.to_string().contains("needs a linear model without softmax sensors"), "{err}");
 }

@@ -5,42 +5,44 @@
 //! square of the number of assignments, against GPB2's expansion of every pair followed by a
 //! collapse to one per assignment (`collapse:K` with `K` the number of assignments).
 
+//!
+//! [`step_batch`] advances many filters at once with every mode's Kalman step in one batch on
+//! the engine (the `kalman` kernel on a GPU), as the history filters' [`super::exact::step_batch`]
+//! does; the mixing stays on the host in f64.
+
 use super::HybridTracker;
 use super::hypothesis::{
-    Expansion, Hypothesis, assignment_log_p, assignments, check_slice, continuous_step, expand, moment_match,
-    renormalise,
+    Expansion, Hypothesis, Successor, assemble, assignment_log_p, assignments, check_slice, continuous_step, expand,
+    moment_match, renormalise, successors,
 };
+use super::kalman_batch::{Gathered, unpack};
 use super::model::{HybridDbn, HybridSlice};
-use crate::runtime::{Result, invalid};
+use super::systems::Systems;
+use crate::runtime::{BelError, Engine, Result, invalid};
 
 pub struct Imm<'n> {
     net: &'n HybridDbn,
     modes: Vec<Hypothesis>,
     steps: usize,
+    /// The linear-Gaussian systems this filter's batches have met ([`step_batch`]).
+    systems: Option<Systems>,
 }
 
 impl<'n> Imm<'n> {
     pub fn new(net: &'n HybridDbn) -> Result<Imm<'n>> {
         net.validate()?;
-        Ok(Imm { net, modes: Vec::new(), steps: 0 })
+        Ok(Imm { net, modes: Vec::new(), steps: 0, systems: None })
     }
 }
 
-impl HybridTracker for Imm<'_> {
-    fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
-        check_slice(self.net, evidence)?;
-        if self.steps == 0 {
-            // Slice 0 has one history per assignment: the exact filter's first step.
-            let (modes, log_total) = expand(self.net, &[], 0, evidence, Expansion::default())?;
-            self.modes = modes;
-            self.steps = 1;
-            return Ok(log_total);
-        }
+impl Imm<'_> {
+    /// One Gaussian per mode `j` allowed by `evidence`: the previous modes mixed by
+    /// `P(j | i) P(i)` (moment matching), before `j`'s Kalman step. Slice 0 has none to mix.
+    fn mix(&self, evidence: &HybridSlice) -> Vec<Hypothesis> {
         let net = self.net;
         let cards = net.discrete.cardinalities();
-        let order = net.continuous_order(true);
         let nc = net.continuous.len();
-        let mut next = Vec::new();
+        let mut mixed = Vec::new();
         for j in assignments(&cards, &evidence.discrete[..cards.len()]) {
             // The mixing weights in log space, taken relative to the largest before exp.
             let logs: Vec<f64> = self
@@ -56,12 +58,24 @@ impl HybridTracker for Imm<'_> {
                 logs.iter().zip(&self.modes).map(|(l, h)| ((l - top).exp(), h)).filter(|p| p.0 > 0.0).collect();
             let (w, mean, cov) = moment_match(&parts, nc);
             let log_w = top + w.ln();
-            let mixed = Hypothesis { states: j.clone(), log_weight: log_w, rank: log_w, root: 0, mean, cov };
-            let (mean, cov, log_density) = continuous_step(net, &mixed, &j, &order, evidence, true)?;
-            let log_weight = mixed.log_weight + log_density;
-            next.push(Hypothesis { states: j, log_weight, rank: log_weight, root: 0, mean, cov });
+            mixed.push(Hypothesis { states: j, log_weight: log_w, rank: log_w, root: 0, mean, cov });
         }
-        next.retain(|h| h.log_weight > f64::NEG_INFINITY);
+        mixed
+    }
+
+    /// The mixed modes after their Kalman steps (`conditioned[i]`: mean, covariance and the
+    /// evidence's log-density for `mixed[i]`) become the belief state; returns the step's
+    /// `ln P(slice | earlier evidence)`.
+    fn commit(&mut self, mixed: Vec<Hypothesis>, conditioned: Vec<(Vec<f64>, Vec<f64>, f64)>) -> Result<f64> {
+        let mut next: Vec<Hypothesis> = mixed
+            .into_iter()
+            .zip(conditioned)
+            .map(|(h, (mean, cov, log_density))| {
+                let log_weight = h.log_weight + log_density;
+                Hypothesis { states: h.states, log_weight, rank: log_weight, root: 0, mean, cov }
+            })
+            .filter(|h| h.log_weight > f64::NEG_INFINITY)
+            .collect();
         if next.is_empty() {
             return Err(invalid(format!("slice {}: the evidence is impossible under every mode", self.steps)));
         }
@@ -70,12 +84,119 @@ impl HybridTracker for Imm<'_> {
         self.steps += 1;
         Ok(log_total)
     }
+}
+
+impl HybridTracker for Imm<'_> {
+    fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
+        check_slice(self.net, evidence)?;
+        if self.steps == 0 {
+            // Slice 0 has one history per assignment: the exact filter's first step.
+            let (modes, log_total) = expand(self.net, &[], 0, evidence, Expansion::default())?;
+            self.modes = modes;
+            self.steps = 1;
+            return Ok(log_total);
+        }
+        let order = self.net.continuous_order(true);
+        let mixed = self.mix(evidence);
+        let conditioned = mixed
+            .iter()
+            .map(|h| continuous_step(self.net, h, &h.states, &order, evidence, true))
+            .collect::<Result<Vec<_>>>()?;
+        self.commit(mixed, conditioned)
+    }
 
     fn hypotheses(&self) -> usize {
         self.modes.len()
     }
 
     mixture_answers!(modes);
+}
+
+/// What one filter's step conditions in a batch: slice 0's successors (the exact filter's
+/// first step) or the mixed modes.
+enum Planned {
+    First(Vec<Successor>),
+    Mixed(Vec<Hypothesis>),
+}
+
+/// Advances every filter by one slice, `evidence[i]` for `filters[i]` (all of one linear
+/// model), with the Kalman step of every mode of every filter as one batch on `engine`
+/// ([`Engine::kalman_step`]: f32, the kernel on a GPU, its twin on the CPU). Returns each
+/// filter's `ln P(slice | earlier evidence)`; an error comes with the position of the filter
+/// whose input caused it (0 for the engine's own). Errors on a model without a fixed linear
+/// system (nonlinear terms, softmax sensors).
+pub fn step_batch(
+    engine: &Engine,
+    filters: &mut [&mut Imm<'_>],
+    evidence: &[&HybridSlice],
+) -> std::result::Result<Vec<f64>, (usize, BelError)> {
+    assert_eq!(filters.len(), evidence.len(), "one slice per filter");
+    let at = |k: usize| move |e: BelError| (k, e);
+    let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
+    for f in filters.iter_mut().filter(|f| f.systems.is_none()) {
+        f.systems = Some(
+            Systems::of(net)
+                .ok_or_else(|| (0, invalid("the IMM Kalman batch needs a linear model without softmax sensors")))?,
+        );
+    }
+    let plans: Vec<Planned> = filters
+        .iter()
+        .zip(evidence)
+        .enumerate()
+        .map(|(k, (f, e))| {
+            check_slice(net, e).map_err(at(k))?;
+            Ok(if f.steps == 0 {
+                Planned::First(successors(net, &[], 0, e, Expansion::default()).map_err(at(k))?)
+            } else {
+                Planned::Mixed(f.mix(e))
+            })
+        })
+        .collect::<std::result::Result<_, _>>()?;
+    let items = |p: &Planned| match p {
+        Planned::First(s) => s.len(),
+        Planned::Mixed(m) => m.len(),
+    };
+    let slots = Gathered::slots_for(evidence);
+    let nc = net.continuous.len();
+    let mut batch = Gathered::new(slots, plans.iter().map(items).sum(), nc);
+    let mut firsts = Vec::with_capacity(filters.len());
+    let mut first = 0;
+    for ((f, plan), e) in filters.iter_mut().zip(&plans).zip(evidence) {
+        let systems = f.systems.as_mut().expect("set above");
+        match plan {
+            Planned::First(s) => batch.push(net, systems, e, false, s.iter().map(|s| (s.states.as_slice(), None))),
+            Planned::Mixed(m) => batch.push(
+                net,
+                systems,
+                e,
+                true,
+                m.iter().map(|h| (h.states.as_slice(), Some((h.mean.as_slice(), h.cov.as_slice())))),
+            ),
+        }
+        firsts.push(first);
+        first += items(plan);
+    }
+    let out = batch.run(engine, nc).map_err(at(0))?;
+    let mut logs = Vec::with_capacity(filters.len());
+    for (k, (((f, plan), e), first)) in filters.iter_mut().zip(plans).zip(evidence).zip(firsts).enumerate() {
+        let n = items(&plan);
+        let conditioned: Vec<_> = unpack(net, &vec![true; n], e, (&out, first, slots))
+            .map_err(at(k))?
+            .into_iter()
+            .map(|c| c.expect("every item is live"))
+            .collect();
+        let log = match plan {
+            Planned::First(s) => {
+                let (modes, log_total) = assemble(&[], 0, s, conditioned).map_err(at(k))?;
+                f.modes = modes;
+                f.steps = 1;
+                log_total
+            }
+            Planned::Mixed(m) => f.commit(m, conditioned).map_err(at(k))?,
+        };
+        logs.push(log);
+    }
+    Ok(logs)
 }
 
 #[cfg(test)]
@@ -114,5 +235,42 @@ mod tests {
         }
         let (i, g) = (l1_imm / n as f64, l1_gpb2 / n as f64);
         assert!(i < 0.1 && g < 0.1, "mean L1: IMM {i}, GPB2 {g}");
+    }
+
+    /// Two filters in one Kalman batch (the kernel's f32 twin) follow the f64 host filter to
+    /// 1e-4 in the marginals and in `ln P(slice)`, with as many modes.
+    #[test]
+    fn the_batch_follows_the_host_filter() {
+        let net = crate::dbn::builders::two_tanks();
+        let engine = crate::runtime::Engine::cpu();
+        let runs: Vec<Vec<HybridSlice>> = [3, 4]
+            .iter()
+            .map(|&seed| {
+                net.sample(seed, 8)
+                    .unwrap()
+                    .into_iter()
+                    .map(|(_, x)| HybridSlice {
+                        discrete: vec![None; net.discrete.variables.len()],
+                        continuous: net.continuous.iter().zip(&x).map(|(c, &v)| c.observed.then_some(v)).collect(),
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut batch = [Imm::new(&net).unwrap(), Imm::new(&net).unwrap()];
+        let mut host = [Imm::new(&net).unwrap(), Imm::new(&net).unwrap()];
+        for (t, (a, b)) in runs[0].iter().zip(&runs[1]).enumerate() {
+            let e = [a, b];
+            let logs = {
+                let mut refs: Vec<&mut Imm> = batch.iter_mut().collect();
+                step_batch(&engine, &mut refs, &e).unwrap()
+            };
+            for k in 0..2 {
+                let l = host[k].step(e[k]).unwrap();
+                assert!((logs[k] - l).abs() < 1e-4 * l.abs().max(1.0), "t {t}: {} vs {l}", logs[k]);
+                let (a, b) = (batch[k].discrete_marginals().concat(), host[k].discrete_marginals().concat());
+                assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-4), "t {t}: {a:?} vs {b:?}");
+            }
+            assert_eq!(batch[0].hypotheses(), host[0].hypotheses());
+        }
     }
 }

@@ -315,8 +315,9 @@ pub fn accuracy(track: &Track, truth: &[HybridSlice]) -> Accuracy {
 /// Runs `method` on every sequence, in parallel (the particle filter's seed is `seed + i` for
 /// sequence `i`); errors name the sequence when there are several. The particle filter runs
 /// the sequences in lockstep, one Kalman batch per step on `engine`; so do the history filters
-/// (exact, `prune:K`, `hybrid:K`, GPB2, without a lag or subsystems) on a GPU engine and a
-/// linear model, where on the CPU they stay in f64 on the host, the reference's precision.
+/// (exact, `prune:K`, `hybrid:K`, GPB2, without a lag or subsystems) and IMM on a GPU engine
+/// and a linear model, where on the CPU they stay in f64 on the host, the reference's
+/// precision.
 pub fn track_many(
     net: &HybridDbn,
     method: &Method,
@@ -335,6 +336,10 @@ pub fn track_many(
         let filters = (0..sequences.len()).map(|_| history_filter(net, method)).collect::<Result<Vec<_>>>()?;
         return lockstep(filters, sequences, |fs, e| super::exact::step_batch(engine, fs, e));
     }
+    if batched && *method == Method::Imm {
+        let filters = (0..sequences.len()).map(|_| Imm::new(net)).collect::<Result<Vec<_>>>()?;
+        return lockstep(filters, sequences, |fs, e| super::imm::step_batch(engine, fs, e));
+    }
     sequences
         .par_iter()
         .enumerate()
@@ -352,7 +357,8 @@ pub fn track_many(
 /// Every sequence through its own filter (`filters[i]` for sequence `i`) in lockstep: at each
 /// step the filters of every sequence still running advance together through `step` (one
 /// Kalman batch on the engine: [`super::rbpf::step_batch`] for the particle filter, on any
-/// engine; [`super::exact::step_batch`] for the hypothesis trackers on a GPU). The answers are
+/// engine; [`super::exact::step_batch`] and [`super::imm::step_batch`] for the hypothesis
+/// trackers and IMM on a GPU). The answers are
 /// each filter's own, as [`track`] gives them; each track's seconds are its share of the wall
 /// time.
 fn lockstep<F: HybridTracker>(
