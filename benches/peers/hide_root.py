@@ -7,7 +7,8 @@ dependence ROOT caused among its children is in the data and not in this graph.
 
     python benches/peers/hide_root.py data/bayesian-networks/alarm.bif INTUBATION out.bif
 
-Needs pyAgrum (`pip install pyagrum`), used here only to read and write BIF.
+Needs pyAgrum (`pip install pyagrum`), used here only to read and write the network. Name OUT
+`.bifxml` where pyAgrum's BIF writer rejects the labels (water's `15_MG_L`).
 """
 
 import sys
