@@ -195,8 +195,9 @@ fn gap(a: &bel::dbn::hybrid::run::Track, b: &bel::dbn::hybrid::run::Track) -> (f
     (most, (a.log_likelihood - b.log_likelihood).abs() / a.log_likelihood.abs().max(1.0))
 }
 
-/// The hypothesis trackers' successors of every sequence as one Kalman batch: on lavapipe
-/// (`track_many` on a GPU engine) and through the twin (`exact::step_batch` on the CPU) they
+/// The hypothesis trackers' successors (IMM's modes, the factored filter's joint successors)
+/// of every sequence as one Kalman batch: on lavapipe (`track_many` on a GPU engine) and
+/// through the twin (`exact::step_batch` on the CPU) they
 /// follow the f64 host filter to 1e-4 in the marginals and 1e-4 relative in `ln P(evidence)`;
 /// a batch of several filters answers each as a batch of one does, bit for bit; a model
 /// without a fixed system is an error.
@@ -205,12 +206,12 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
     use bel::dbn::hybrid::exact::step_batch;
     use bel::dbn::hybrid::{HistoryFilter, HybridTracker, Reduction};
     for (net, steps, methods) in [
-        (manoeuvring_target(), 6, ["exact", "prune:5", "hybrid:5", "imm"]),
-        (two_tanks(), 8, ["prune:20", "hybrid:5", "gpb2", "imm"]),
+        (manoeuvring_target(), 6, &["exact", "prune:5", "hybrid:5", "imm"][..]),
+        (two_tanks(), 8, &["prune:20", "hybrid:5", "gpb2", "imm", "hybrid:5:decompose=auto", "prune:3:decompose=auto"]),
     ] {
         let mut runs = observed_runs(&net, 3, steps);
         runs[1].evidence.truncate(steps - 2);
-        for method in methods {
+        for &method in methods {
             let m: Method = method.parse().unwrap();
             let host = track_many(&net, &m, &Engine::cpu(), 1, &runs).unwrap();
             let gpu = track_many(&net, &m, common::gpu(), 1, &runs).unwrap();
@@ -255,6 +256,13 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
     let mut imm = bel::dbn::hybrid::Imm::new(&switch).unwrap();
     let (_, err) = bel::dbn::hybrid::imm::step_batch(&Engine::cpu(), &mut [&mut imm], &[&slice]).unwrap_err();
     assert!(err.to_string().contains("needs a linear model without softmax sensors"), "{err}");
+    let tanks = two_tanks();
+    let parts = bel::dbn::hybrid::factored::subsystems_from_structure(&tanks);
+    let mut lagged = bel::dbn::hybrid::FactoredFilter::new(&tanks, Reduction::Prune(2), &parts).unwrap().with_lag(2);
+    let tank_slice = &observed_runs(&tanks, 1, 1)[0].evidence[0];
+    let (_, err) =
+        bel::dbn::hybrid::factored::step_batch(&Engine::cpu(), &mut [&mut lagged], &[tank_slice]).unwrap_err();
+    assert!(err.to_string().contains("with a lag has no Kalman batch"), "{err}");
     let mut f = HistoryFilter::new(&switch, 10).unwrap();
     let (_, err) = step_batch(&Engine::cpu(), &mut [&mut f], &[&slice]).unwrap_err();
     assert!(err.to_string().contains("needs a linear model without softmax sensors"), "{err}");

@@ -34,9 +34,9 @@ pub struct HybridBenchArgs {
     #[arg(long, default_value_t = 100)]
     sequences: usize,
     /// Engines the particle filter runs on (its Kalman updates are one batch per step over
-    /// every sequence's particles), and the history filters (prune:K, hybrid:K, gpb2) and
-    /// IMM (one batch of every sequence's successors or modes on a GPU, f64 on the host on
-    /// the CPU); the
+    /// every sequence's particles), and the history filters (prune:K, hybrid:K, gpb2), the
+    /// factored filter without a lag and IMM (one batch of every sequence's successors or
+    /// modes on a GPU, f64 on the host on the CPU); the
     /// other trackers run on the host once, on the CPU row.
     #[arg(long, value_enum, default_value = "cpu")]
     backend: Which,
@@ -120,8 +120,7 @@ pub fn run(a: HybridBenchArgs) -> CliResult<()> {
         let runs = std::iter::once(&exact_name).chain(&a.methods).zip(std::iter::once(&Method::Exact).chain(&methods));
         for (text, method) in runs {
             // The exact reference runs once, on the host.
-            let batched = matches!(method, Method::Rbpf { .. } | Method::Imm)
-                || (hybrid_run::is_history(method) && *method != Method::Exact);
+            let batched = hybrid_run::batches_on_engine(method) && *method != Method::Exact;
             let on: Vec<&bel::Engine> = if batched { engines.iter().map(|(e, _)| e).collect() } else { vec![&engine] };
             for engine in on {
                 let (tracks, seconds) = if *method == Method::Exact {

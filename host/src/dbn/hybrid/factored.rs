@@ -25,10 +25,13 @@ use super::HybridTracker;
 use std::collections::HashMap;
 
 use super::hypothesis::{
-    self, Expansion, Hypothesis, Reduction, check_gaussians, check_slice, expand, moment_match, prune, reduce,
+    self, Expansion, Hypothesis, Reduction, Successor, assemble, check_gaussians, check_slice, expand, moment_match,
+    prune, reduce, successors,
 };
+use super::kalman_batch::{Gathered, unpack};
 use super::model::{HybridDbn, HybridSlice};
-use crate::runtime::{BelError, Result, invalid};
+use super::systems::Systems;
+use crate::runtime::{BelError, Engine, Result, invalid};
 
 /// The most joint hypotheses a step multiplies out of the subsystems' mixtures.
 pub const PRODUCT_CAP: usize = 1 << 16;
@@ -120,6 +123,8 @@ pub struct FactoredFilter<'n> {
     committed_steps: usize,
     committed_log_likelihood: f64,
     window: VecDeque<HybridSlice>,
+    /// The linear-Gaussian systems this filter's batches have met ([`step_batch`]).
+    systems: Option<Systems>,
 }
 
 impl<'n> FactoredFilter<'n> {
@@ -171,6 +176,7 @@ impl<'n> FactoredFilter<'n> {
             committed_steps: 0,
             committed_log_likelihood: 0.0,
             window: VecDeque::new(),
+            systems: None,
         })
     }
 
@@ -401,6 +407,78 @@ impl HybridTracker for FactoredFilter<'_> {
         let parts: Vec<&[Hypothesis]> = self.parts.iter().map(Vec::as_slice).collect();
         hypothesis::sensor_marginals(self.net, &parts, Some((&self.discrete_of, &self.continuous_of)), evidence)
     }
+}
+
+/// One filter's step as a batch sees it: the joint hypotheses (the subsystems' product; none at
+/// slice 0), which subsystem hypotheses each combines, and the successors to condition.
+type Planned = (Vec<Hypothesis>, Vec<Vec<usize>>, Vec<Successor>);
+
+/// Advances every filter (each without a lag, all of one linear model) by one slice,
+/// `evidence[i]` for `filters[i]`, with the Kalman steps of every joint successor of every
+/// filter as one batch on `engine` ([`Engine::kalman_step`]: f32, the kernel on a GPU, its twin
+/// on the CPU); the product, the projection onto the subsystems and the reductions stay on the
+/// host in f64. Returns each filter's `ln P(slice | earlier evidence)`; an error comes with
+/// the position of the filter whose input caused it (0 for the engine's own). Errors on a
+/// filter with a lag and on a model without a fixed linear system.
+pub fn step_batch(
+    engine: &Engine,
+    filters: &mut [&mut FactoredFilter<'_>],
+    evidence: &[&HybridSlice],
+) -> std::result::Result<Vec<f64>, (usize, BelError)> {
+    assert_eq!(filters.len(), evidence.len(), "one slice per filter");
+    let at = |k: usize| move |e: BelError| (k, e);
+    let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
+    for f in filters.iter_mut().filter(|f| f.systems.is_none()) {
+        f.systems = Some(Systems::of(net).ok_or_else(|| {
+            (0, invalid("the factored filter's Kalman batch needs a linear model without softmax sensors"))
+        })?);
+    }
+    let plans: Vec<Planned> = filters
+        .iter()
+        .zip(evidence)
+        .enumerate()
+        .map(|(k, (f, e))| {
+            if f.lag > 0 {
+                return Err((k, invalid("a factored filter with a lag has no Kalman batch")));
+            }
+            let (joint, picks) =
+                if f.steps == 0 { (Vec::new(), Vec::new()) } else { f.product(&f.parts).map_err(at(k))? };
+            let next = successors(net, &joint, f.steps, e, f.how).map_err(at(k))?;
+            Ok((joint, picks, next))
+        })
+        .collect::<std::result::Result<_, _>>()?;
+    let slots = Gathered::slots_for(evidence);
+    let nc = net.continuous.len();
+    let mut batch = Gathered::new(slots, plans.iter().map(|p| p.2.len()).sum(), nc);
+    let mut firsts = Vec::with_capacity(filters.len());
+    let mut first = 0;
+    for ((f, (joint, _, next)), e) in filters.iter_mut().zip(&plans).zip(evidence) {
+        let transition = f.steps > 0;
+        let starts = next.iter().map(|s| {
+            let h = transition.then(|| &joint[s.parent]);
+            (s.states.as_slice(), h.map(|h| (h.mean.as_slice(), h.cov.as_slice())))
+        });
+        batch.push(net, f.systems.as_mut().expect("set above"), e, transition, starts);
+        firsts.push(first);
+        first += next.len();
+    }
+    let out = batch.run(engine, nc).map_err(at(0))?;
+    let mut logs = Vec::with_capacity(filters.len());
+    for (k, (((f, (joint, picks, next)), e), first)) in
+        filters.iter_mut().zip(plans).zip(evidence).zip(firsts).enumerate()
+    {
+        let conditioned = unpack(net, &vec![true; next.len()], e, (&out, first, slots)).map_err(at(k))?;
+        let conditioned = conditioned.into_iter().map(|c| c.expect("every item is live")).collect();
+        let (next, log_total) = assemble(&joint, f.steps, next, conditioned).map_err(at(k))?;
+        let mut parts: Vec<Vec<Hypothesis>> =
+            (0..f.parts.len()).map(|s| f.project(&next, &picks, &f.parts, s)).collect();
+        parts.iter_mut().for_each(|part| reduce(part, f.reduction, nc));
+        f.parts = parts;
+        f.log_likelihood += log_total;
+        f.steps += 1;
+        logs.push(log_total);
+    }
+    Ok(logs)
 }
 
 #[cfg(test)]
