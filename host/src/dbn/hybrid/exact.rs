@@ -24,7 +24,7 @@
 
 use super::HybridTracker;
 use super::hypothesis::{Expansion, Hypothesis, Reduction, Successor, assemble, expand, reduce, successors};
-use super::kalman_batch::{Gathered, unpack};
+use super::kalman_batch::{Group, condition};
 use super::systems::Systems;
 use std::collections::VecDeque;
 
@@ -186,37 +186,31 @@ pub fn step_batch(
     assert_eq!(filters.len(), evidence.len(), "one slice per filter");
     let at = |k: usize| move |e: BelError| (k, e);
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
-    for f in filters.iter_mut().filter(|f| f.systems.is_none()) {
-        f.systems = Some(Systems::of(net).ok_or_else(|| {
-            (0, invalid("the hypotheses' Kalman batch needs a linear model without softmax sensors"))
-        })?);
-    }
     let plans: Vec<Vec<Successor>> = filters
         .iter_mut()
         .zip(evidence)
         .enumerate()
         .map(|(k, (f, e))| f.plan(e).map_err(at(k)))
         .collect::<std::result::Result<_, _>>()?;
-    let slots = Gathered::slots_for(evidence);
-    let nc = net.continuous.len();
-    let mut batch = Gathered::new(slots, plans.iter().map(Vec::len).sum(), nc);
-    let mut firsts = Vec::with_capacity(filters.len());
-    let mut first = 0;
-    for ((f, plan), e) in filters.iter_mut().zip(&plans).zip(evidence) {
-        let HistoryFilter { hypotheses: h, systems, steps, .. } = &mut **f;
-        let transition = *steps > 0;
-        let starts = plan.iter().map(|s| {
-            (s.states.as_slice(), transition.then(|| (h[s.parent].mean.as_slice(), h[s.parent].cov.as_slice())))
-        });
-        batch.push(net, systems.as_mut().expect("set above"), e, transition, starts);
-        firsts.push(first);
-        first += plan.len();
-    }
-    let out = batch.run(engine, nc).map_err(at(0))?;
+    let groups = filters
+        .iter_mut()
+        .zip(&plans)
+        .map(|(f, plan)| {
+            let HistoryFilter { hypotheses: h, systems, steps, .. } = &mut **f;
+            let transition = *steps > 0;
+            let items = plan
+                .iter()
+                .map(|s| {
+                    let start = transition.then(|| (h[s.parent].mean.as_slice(), h[s.parent].cov.as_slice()));
+                    (s.states.as_slice(), start)
+                })
+                .collect();
+            Group { systems, transition, items }
+        })
+        .collect();
+    let conditioned = condition(engine, net, "the hypotheses' Kalman batch", evidence, groups)?;
     let mut logs = Vec::with_capacity(filters.len());
-    for (k, (((f, plan), e), first)) in filters.iter_mut().zip(plans).zip(evidence).zip(firsts).enumerate() {
-        let conditioned = unpack(net, &vec![true; plan.len()], e, (&out, first, slots)).map_err(at(k))?;
-        let conditioned = conditioned.into_iter().map(|c| c.expect("every item is live")).collect();
+    for (k, ((f, plan), conditioned)) in filters.iter_mut().zip(plans).zip(conditioned).enumerate() {
         let (next, log_total) = assemble(&f.hypotheses, f.steps, plan, conditioned).map_err(at(k))?;
         logs.push(f.commit(next, log_total));
     }

@@ -28,7 +28,7 @@ use super::hypothesis::{
     self, Expansion, Hypothesis, Reduction, Successor, assemble, check_gaussians, check_slice, expand, moment_match,
     prune, reduce, successors,
 };
-use super::kalman_batch::{Gathered, unpack};
+use super::kalman_batch::{Group, condition};
 use super::model::{HybridDbn, HybridSlice};
 use super::systems::Systems;
 use crate::runtime::{BelError, Engine, Result, invalid};
@@ -428,11 +428,6 @@ pub fn step_batch(
     assert_eq!(filters.len(), evidence.len(), "one slice per filter");
     let at = |k: usize| move |e: BelError| (k, e);
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
-    for f in filters.iter_mut().filter(|f| f.systems.is_none()) {
-        f.systems = Some(Systems::of(net).ok_or_else(|| {
-            (0, invalid("the factored filter's Kalman batch needs a linear model without softmax sensors"))
-        })?);
-    }
     let plans: Vec<Planned> = filters
         .iter()
         .zip(evidence)
@@ -447,28 +442,25 @@ pub fn step_batch(
             Ok((joint, picks, next))
         })
         .collect::<std::result::Result<_, _>>()?;
-    let slots = Gathered::slots_for(evidence);
+    let groups = filters
+        .iter_mut()
+        .zip(&plans)
+        .map(|(f, (joint, _, next))| {
+            let transition = f.steps > 0;
+            let items = next
+                .iter()
+                .map(|s| {
+                    let start = transition.then(|| (joint[s.parent].mean.as_slice(), joint[s.parent].cov.as_slice()));
+                    (s.states.as_slice(), start)
+                })
+                .collect();
+            Group { systems: &mut f.systems, transition, items }
+        })
+        .collect();
+    let conditioned = condition(engine, net, "the factored filter's Kalman batch", evidence, groups)?;
     let nc = net.continuous.len();
-    let mut batch = Gathered::new(slots, plans.iter().map(|p| p.2.len()).sum(), nc);
-    let mut firsts = Vec::with_capacity(filters.len());
-    let mut first = 0;
-    for ((f, (joint, _, next)), e) in filters.iter_mut().zip(&plans).zip(evidence) {
-        let transition = f.steps > 0;
-        let starts = next.iter().map(|s| {
-            let h = transition.then(|| &joint[s.parent]);
-            (s.states.as_slice(), h.map(|h| (h.mean.as_slice(), h.cov.as_slice())))
-        });
-        batch.push(net, f.systems.as_mut().expect("set above"), e, transition, starts);
-        firsts.push(first);
-        first += next.len();
-    }
-    let out = batch.run(engine, nc).map_err(at(0))?;
     let mut logs = Vec::with_capacity(filters.len());
-    for (k, (((f, (joint, picks, next)), e), first)) in
-        filters.iter_mut().zip(plans).zip(evidence).zip(firsts).enumerate()
-    {
-        let conditioned = unpack(net, &vec![true; next.len()], e, (&out, first, slots)).map_err(at(k))?;
-        let conditioned = conditioned.into_iter().map(|c| c.expect("every item is live")).collect();
+    for (k, ((f, (joint, picks, next)), conditioned)) in filters.iter_mut().zip(plans).zip(conditioned).enumerate() {
         let (next, log_total) = assemble(&joint, f.steps, next, conditioned).map_err(at(k))?;
         let mut parts: Vec<Vec<Hypothesis>> =
             (0..f.parts.len()).map(|s| f.project(&next, &picks, &f.parts, s)).collect();

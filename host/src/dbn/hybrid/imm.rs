@@ -15,7 +15,7 @@ use super::hypothesis::{
     Expansion, Hypothesis, Successor, assemble, assignment_log_p, assignments, check_slice, continuous_step, expand,
     moment_match, renormalise, successors,
 };
-use super::kalman_batch::{Gathered, unpack};
+use super::kalman_batch::{Group, condition};
 use super::model::{HybridDbn, HybridSlice};
 use super::systems::Systems;
 use crate::runtime::{BelError, Engine, Result, invalid};
@@ -133,12 +133,6 @@ pub fn step_batch(
     assert_eq!(filters.len(), evidence.len(), "one slice per filter");
     let at = |k: usize| move |e: BelError| (k, e);
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
-    for f in filters.iter_mut().filter(|f| f.systems.is_none()) {
-        f.systems = Some(
-            Systems::of(net)
-                .ok_or_else(|| (0, invalid("the IMM Kalman batch needs a linear model without softmax sensors")))?,
-        );
-    }
     let plans: Vec<Planned> = filters
         .iter()
         .zip(evidence)
@@ -152,39 +146,25 @@ pub fn step_batch(
             })
         })
         .collect::<std::result::Result<_, _>>()?;
-    let items = |p: &Planned| match p {
-        Planned::First(s) => s.len(),
-        Planned::Mixed(m) => m.len(),
-    };
-    let slots = Gathered::slots_for(evidence);
-    let nc = net.continuous.len();
-    let mut batch = Gathered::new(slots, plans.iter().map(items).sum(), nc);
-    let mut firsts = Vec::with_capacity(filters.len());
-    let mut first = 0;
-    for ((f, plan), e) in filters.iter_mut().zip(&plans).zip(evidence) {
-        let systems = f.systems.as_mut().expect("set above");
-        match plan {
-            Planned::First(s) => batch.push(net, systems, e, false, s.iter().map(|s| (s.states.as_slice(), None))),
-            Planned::Mixed(m) => batch.push(
-                net,
-                systems,
-                e,
-                true,
-                m.iter().map(|h| (h.states.as_slice(), Some((h.mean.as_slice(), h.cov.as_slice())))),
-            ),
-        }
-        firsts.push(first);
-        first += items(plan);
-    }
-    let out = batch.run(engine, nc).map_err(at(0))?;
+    let groups = filters
+        .iter_mut()
+        .zip(&plans)
+        .map(|(f, plan)| match plan {
+            Planned::First(s) => Group {
+                systems: &mut f.systems,
+                transition: false,
+                items: s.iter().map(|s| (s.states.as_slice(), None)).collect(),
+            },
+            Planned::Mixed(m) => Group {
+                systems: &mut f.systems,
+                transition: true,
+                items: m.iter().map(|h| (h.states.as_slice(), Some((h.mean.as_slice(), h.cov.as_slice())))).collect(),
+            },
+        })
+        .collect();
+    let conditioned = condition(engine, net, "the IMM Kalman batch", evidence, groups)?;
     let mut logs = Vec::with_capacity(filters.len());
-    for (k, (((f, plan), e), first)) in filters.iter_mut().zip(plans).zip(evidence).zip(firsts).enumerate() {
-        let n = items(&plan);
-        let conditioned: Vec<_> = unpack(net, &vec![true; n], e, (&out, first, slots))
-            .map_err(at(k))?
-            .into_iter()
-            .map(|c| c.expect("every item is live"))
-            .collect();
+    for (k, ((f, plan), conditioned)) in filters.iter_mut().zip(plans).zip(conditioned).enumerate() {
         let log = match plan {
             Planned::First(s) => {
                 let (modes, log_total) = assemble(&[], 0, s, conditioned).map_err(at(k))?;

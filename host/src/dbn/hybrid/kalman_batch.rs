@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use super::model::{HybridDbn, HybridSlice};
 use super::systems::Systems;
 use crate::ops::{KalmanBatch, KalmanOut};
-use crate::runtime::{Engine, Result, invalid};
+use crate::runtime::{BelError, Engine, Result, invalid};
 
 /// One item's Gaussian after the step (mean, covariance row-major) and its evidence's
 /// log-density.
@@ -55,7 +55,7 @@ impl Gathered {
         systems: &mut Systems,
         evidence: &HybridSlice,
         transition: bool,
-        items: impl Iterator<Item = (&'a [usize], Option<(&'a [f64], &'a [f64])>)>,
+        items: impl Iterator<Item = Item<'a>>,
     ) {
         let nc = net.continuous.len();
         let offset = (self.systems.len() / system_len(nc)) as u32;
@@ -124,6 +124,54 @@ pub(crate) fn unpack(
             let mean = state[..nc].iter().map(|&x| f64::from(x)).collect();
             let cov = state[nc..].iter().map(|&x| f64::from(x)).collect();
             Ok(Some((mean, cov, log_density)))
+        })
+        .collect()
+}
+
+/// One item of a batch: the discrete states whose system it runs and the Gaussian (mean,
+/// covariance) it starts from, `None` at slice 0.
+pub(crate) type Item<'a> = (&'a [usize], Option<(&'a [f64], &'a [f64])>);
+
+/// One hypothesis tracker's part of a [`condition`] batch: its table of systems (made on
+/// first use), whether this step is a transition, and its items.
+pub(crate) struct Group<'a> {
+    pub systems: &'a mut Option<Systems>,
+    pub transition: bool,
+    pub items: Vec<Item<'a>>,
+}
+
+/// Every group's items, group `k` observing `evidence[k]`, as one Kalman batch on `engine`:
+/// each group's conditioned items in order. An error comes with the position of the group whose
+/// input caused it (0 for the engine's own and for a model without a fixed linear system,
+/// which `tracker` names).
+pub(crate) fn condition(
+    engine: &Engine,
+    net: &HybridDbn,
+    tracker: &str,
+    evidence: &[&HybridSlice],
+    groups: Vec<Group<'_>>,
+) -> std::result::Result<Vec<Vec<Conditioned>>, (usize, BelError)> {
+    let slots = Gathered::slots_for(evidence);
+    let nc = net.continuous.len();
+    let mut batch = Gathered::new(slots, groups.iter().map(|g| g.items.len()).sum(), nc);
+    let mut spans = Vec::with_capacity(groups.len());
+    for (g, e) in groups.into_iter().zip(evidence) {
+        if g.systems.is_none() {
+            let missing = || (0, invalid(format!("{tracker} needs a linear model without softmax sensors")));
+            *g.systems = Some(Systems::of(net).ok_or_else(missing)?);
+        }
+        let systems = g.systems.as_mut().expect("set above");
+        spans.push((batch.system_of.len(), g.items.len()));
+        batch.push(net, systems, e, g.transition, g.items.into_iter());
+    }
+    let out = batch.run(engine, nc).map_err(|e| (0, e))?;
+    spans
+        .into_iter()
+        .zip(evidence)
+        .enumerate()
+        .map(|(k, ((first, n), e))| {
+            let conditioned = unpack(net, &vec![true; n], e, (&out, first, slots)).map_err(|e| (k, e))?;
+            Ok(conditioned.into_iter().map(|c| c.expect("every item is live")).collect())
         })
         .collect()
 }
