@@ -62,9 +62,12 @@ struct InferRow {
     error: Option<String>,
 }
 
-/// The last result and the median milliseconds of `reps` runs.
+/// The last result and the median milliseconds of `reps` runs after one untimed run, as the
+/// pyAgrum script times its own. A first run pays for faulting its memory in: on the 2-core
+/// VM, pigs' first compile after the machine idled took 30-43 ms where the next ones took
+/// 5-7 ms, and a median of 5 kept such a start about one run in three.
 fn timed<T>(reps: usize, f: impl FnMut() -> bel::Result<T>) -> bel::Result<(T, f64)> {
-    median_timed(reps, false, f).map(|(out, s)| (out, s * 1e3))
+    median_timed(reps, true, f).map(|(out, s)| (out, s * 1e3))
 }
 
 /// A network to bench: its file and how to compile it.
