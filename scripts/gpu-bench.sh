@@ -106,7 +106,7 @@ run() {
             --networks alarm,hailfinder,insurance,water,win95pts,andes,pigs,pathfinder --out "$OUT"
         step bench_dbn "${b[@]}" dbn --out "$OUT"
         step bench_hybrid "${b[@]}" hybrid --models manoeuvring_target:10,two_tanks:8 \
-            --methods prune:20,hybrid:5,hybrid:20,gpb2,imm,hybrid:5:decompose=auto,rbpf:1000,rbpf:10000 --backend all --out "$OUT"
+            --methods prune:20,hybrid:5,hybrid:20,gpb2,imm,hybrid:5:decompose=auto,hybrid:20:lag=3,rbpf:1000,rbpf:10000 --backend all --out "$OUT"
         step bench_closest "${b[@]}" closest --threads "1,$(nproc)" --out "$OUT"
         step bench_geodesic "${b[@]}" geodesic --out "$OUT"
         step bench_bp "${b[@]}" bp --out "$OUT"

@@ -195,8 +195,8 @@ fn gap(a: &bel::dbn::hybrid::run::Track, b: &bel::dbn::hybrid::run::Track) -> (f
     (most, (a.log_likelihood - b.log_likelihood).abs() / a.log_likelihood.abs().max(1.0))
 }
 
-/// The hypothesis trackers' successors (IMM's modes, the factored filter's joint successors)
-/// of every sequence as one Kalman batch: on lavapipe (`track_many` on a GPU engine) and
+/// The hypothesis trackers' successors (IMM's modes, the factored filter's joint successors,
+/// every round of the smoothed filter's window) of every sequence as one Kalman batch: on lavapipe (`track_many` on a GPU engine) and
 /// through the twin (`exact::step_batch` on the CPU) they
 /// follow the f64 host filter to 1e-4 in the marginals and 1e-4 relative in `ln P(evidence)`;
 /// a batch of several filters answers each as a batch of one does, bit for bit; a model
@@ -206,8 +206,20 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
     use bel::dbn::hybrid::exact::step_batch;
     use bel::dbn::hybrid::{HistoryFilter, HybridTracker, Reduction};
     for (net, steps, methods) in [
-        (manoeuvring_target(), 6, &["exact", "prune:5", "hybrid:5", "imm"][..]),
-        (two_tanks(), 8, &["prune:20", "hybrid:5", "gpb2", "imm", "hybrid:5:decompose=auto", "prune:3:decompose=auto"]),
+        (manoeuvring_target(), 6, &["exact", "prune:5", "hybrid:5", "imm", "hybrid:3:lag=2"][..]),
+        (
+            two_tanks(),
+            8,
+            &[
+                "prune:20",
+                "hybrid:5",
+                "gpb2",
+                "imm",
+                "hybrid:5:decompose=auto",
+                "prune:3:decompose=auto",
+                "prune:2:lag=3",
+            ],
+        ),
     ] {
         let mut runs = observed_runs(&net, 3, steps);
         runs[1].evidence.truncate(steps - 2);

@@ -41,8 +41,8 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     let method: Method = a.method.parse().map_err(|e: bel::BelError| CliError::Usage(e.detail()))?;
     let path = a.observations.as_ref().ok_or_else(|| CliError::Usage("bel track needs an observations CSV".into()))?;
     let seqs = sequences::read(net, path)?;
-    // The particle filter and, on a GPU, the history filters, the factored filter and IMM batch
-    // their Kalman steps on the engine.
+    // The particle filter and, on a GPU, the hypothesis trackers but the lagged factored one
+    // batch their Kalman steps on the engine.
     let batched = hybrid_run::batches_on_engine(&method);
     let engine = if batched { a.engine.engine()? } else { bel::Engine::cpu() };
     let located = |e: bel::BelError| CliError::Failed(format!("{}: {}", path.display(), e.detail()));

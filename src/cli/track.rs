@@ -47,8 +47,8 @@ pub struct TrackArgs {
     /// A particle filter's weights and resampling, and Boyen-Koller over a file of several
     /// sequences (as one batch), run on this backend; on a hybrid DBN, the particle filter's
     /// Kalman updates and, on a GPU, those of the history filters (exact, prune:K, hybrid:K,
-    /// gpb2), the factored filter without a lag and IMM (f32), one batch per step over every
-    /// sequence.
+    /// gpb2, with or without a lag), the factored filter without a lag and IMM (f32), one
+    /// batch per step over every sequence.
     #[command(flatten)]
     pub engine: EngineArgs,
     /// Particle filter seed; with --figure, the seed of the sampled sequence.

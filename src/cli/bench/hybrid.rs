@@ -34,9 +34,9 @@ pub struct HybridBenchArgs {
     #[arg(long, default_value_t = 100)]
     sequences: usize,
     /// Engines the particle filter runs on (its Kalman updates are one batch per step over
-    /// every sequence's particles), and the history filters (prune:K, hybrid:K, gpb2), the
-    /// factored filter without a lag and IMM (one batch of every sequence's successors or
-    /// modes on a GPU, f64 on the host on the CPU); the
+    /// every sequence's particles), and the history filters (prune:K, hybrid:K, gpb2, with
+    /// or without a lag), the factored filter without a lag and IMM (one batch of every
+    /// sequence's successors or modes on a GPU, f64 on the host on the CPU); the
     /// other trackers run on the host once, on the CPU row.
     #[arg(long, value_enum, default_value = "cpu")]
     backend: Which,

@@ -8,6 +8,7 @@
 use bel_kernels::kalman::{EMPTY, state_len, system_len};
 use rayon::prelude::*;
 
+use super::hypothesis::{Expansion, Hypothesis, assemble, successors};
 use super::model::{HybridDbn, HybridSlice};
 use super::systems::Systems;
 use crate::ops::{KalmanBatch, KalmanOut};
@@ -128,6 +129,9 @@ pub(crate) fn unpack(
         .collect()
 }
 
+/// A result whose error names the position of the filter (or request) whose input caused it.
+pub(crate) type Positioned<T> = std::result::Result<T, (usize, BelError)>;
+
 /// One item of a batch: the discrete states whose system it runs and the Gaussian (mean,
 /// covariance) it starts from, `None` at slice 0.
 pub(crate) type Item<'a> = (&'a [usize], Option<(&'a [f64], &'a [f64])>);
@@ -150,7 +154,7 @@ pub(crate) fn condition(
     tracker: &str,
     evidence: &[&HybridSlice],
     groups: Vec<Group<'_>>,
-) -> std::result::Result<Vec<Vec<Conditioned>>, (usize, BelError)> {
+) -> Positioned<Vec<Vec<Conditioned>>> {
     let slots = Gathered::slots_for(evidence);
     let nc = net.continuous.len();
     let mut batch = Gathered::new(slots, groups.iter().map(|g| g.items.len()).sum(), nc);
@@ -173,5 +177,56 @@ pub(crate) fn condition(
             let conditioned = unpack(net, &vec![true; n], e, (&out, first, slots)).map_err(|e| (k, e))?;
             Ok(conditioned.into_iter().map(|c| c.expect("every item is live")).collect())
         })
+        .collect()
+}
+
+/// One [`expand_all`] request: `expand(net, previous, slice, evidence, how)` for a filter whose
+/// table of systems is `systems`.
+pub(crate) struct Expand<'a> {
+    pub systems: &'a mut Option<Systems>,
+    pub previous: &'a [Hypothesis],
+    pub slice: usize,
+    pub evidence: &'a HybridSlice,
+    pub how: Expansion,
+}
+
+/// `expand` for every request, the Kalman steps of all their successors in one batch on
+/// `engine` ([`condition`]): each request's successors and the log of their total weight. An
+/// error comes with the position of the request whose input caused it.
+pub(crate) fn expand_all(
+    engine: &Engine,
+    net: &HybridDbn,
+    tracker: &str,
+    requests: Vec<Expand<'_>>,
+) -> Positioned<Vec<(Vec<Hypothesis>, f64)>> {
+    let plans = requests
+        .iter()
+        .enumerate()
+        .map(|(k, r)| successors(net, r.previous, r.slice, r.evidence, r.how).map_err(|e| (k, e)))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    let evidence: Vec<&HybridSlice> = requests.iter().map(|r| r.evidence).collect();
+    let starts: Vec<(&[Hypothesis], usize)> = requests.iter().map(|r| (r.previous, r.slice)).collect();
+    let groups = requests
+        .into_iter()
+        .zip(&plans)
+        .map(|(r, plan)| {
+            let transition = r.slice > 0;
+            let items = plan
+                .iter()
+                .map(|s| {
+                    let h = transition.then(|| &r.previous[s.parent]);
+                    (s.states.as_slice(), h.map(|h| (h.mean.as_slice(), h.cov.as_slice())))
+                })
+                .collect();
+            Group { systems: r.systems, transition, items }
+        })
+        .collect();
+    let conditioned = condition(engine, net, tracker, &evidence, groups)?;
+    plans
+        .into_iter()
+        .zip(conditioned)
+        .zip(starts)
+        .enumerate()
+        .map(|(k, ((plan, c), (previous, slice)))| assemble(previous, slice, plan, c).map_err(|e| (k, e)))
         .collect()
 }

@@ -133,13 +133,7 @@ pub fn tracker<'n>(
             Box::new(history_filter(net, method)?)
         }
         Method::Bounded { subsystems: Some(_), .. } => Box::new(factored_filter(net, method)?),
-        Method::Bounded { reduction, lag, successors, .. } => {
-            let f = SmoothedFilter::new(net, reduction, lag)?;
-            Box::new(match successors {
-                Some(m) => f.with_successors(m)?,
-                None => f,
-            })
-        }
+        Method::Bounded { .. } => Box::new(smoothed_filter(net, method)?),
         Method::Imm => Box::new(Imm::new(net)?),
         Method::Rbpf { particles } => Box::new(Rbpf::new(net, engine.clone(), particles, seed)?),
     })
@@ -152,10 +146,13 @@ pub fn is_history(method: &Method) -> bool {
 }
 
 /// Whether [`track_many`] runs `method`'s Kalman steps as batches on its engine: the particle
-/// filter on any engine; the history filters, the factored filter without a lag and IMM on a
-/// GPU (on a linear model). The others run on the host in f64 whatever the engine.
+/// filter on any engine; the history filters, the smoothed ones, the factored filter without
+/// a lag and IMM on a GPU (on a linear model). The others run on the host in f64 whatever the engine.
 pub fn batches_on_engine(method: &Method) -> bool {
-    matches!(method, Method::Rbpf { .. } | Method::Imm | Method::Bounded { lag: 0, .. }) || is_history(method)
+    matches!(
+        method,
+        Method::Rbpf { .. } | Method::Imm | Method::Bounded { lag: 0, .. } | Method::Bounded { subsystems: None, .. }
+    ) || is_history(method)
 }
 
 /// The [`HistoryFilter`] `method` names; errors on a method of another tracker.
@@ -191,6 +188,19 @@ fn factored_filter<'n>(net: &'n HybridDbn, method: &Method) -> Result<FactoredFi
         parts
     };
     let f = FactoredFilter::new(net, reduction, parts)?.with_lag(lag);
+    match successors {
+        Some(m) => f.with_successors(m),
+        None => Ok(f),
+    }
+}
+
+/// The [`SmoothedFilter`] `method` names (bounded with a lag, no subsystems); errors on a
+/// method of another tracker.
+fn smoothed_filter<'n>(net: &'n HybridDbn, method: &Method) -> Result<SmoothedFilter<'n>> {
+    let Method::Bounded { reduction, lag, successors, subsystems: None } = *method else {
+        return Err(invalid(format!("{method} is not a smoothed filter")));
+    };
+    let f = SmoothedFilter::new(net, reduction, lag)?;
     match successors {
         Some(m) => f.with_successors(m),
         None => Ok(f),
@@ -329,8 +339,8 @@ pub fn accuracy(track: &Track, truth: &[HybridSlice]) -> Accuracy {
 /// Runs `method` on every sequence, in parallel (the particle filter's seed is `seed + i` for
 /// sequence `i`); errors name the sequence when there are several. The particle filter runs
 /// the sequences in lockstep, one Kalman batch per step on `engine`; so do the history filters
-/// (exact, `prune:K`, `hybrid:K`, GPB2, without a lag), the factored filter without a lag and
-/// IMM on a GPU engine and a linear model, where on the CPU they stay in f64 on the host, the
+/// (exact, `prune:K`, `hybrid:K`, GPB2), the smoothed ones (`:lag=L`), the factored filter
+/// without a lag and IMM on a GPU engine and a linear model, where on the CPU they stay in f64 on the host, the
 /// reference's precision.
 pub fn track_many(
     net: &HybridDbn,
@@ -349,6 +359,10 @@ pub fn track_many(
     if batched && is_history(method) {
         let filters = (0..sequences.len()).map(|_| history_filter(net, method)).collect::<Result<Vec<_>>>()?;
         return lockstep(filters, sequences, |fs, e| super::exact::step_batch(engine, fs, e));
+    }
+    if batched && matches!(method, Method::Bounded { subsystems: None, .. }) {
+        let filters = (0..sequences.len()).map(|_| smoothed_filter(net, method)).collect::<Result<Vec<_>>>()?;
+        return lockstep(filters, sequences, |fs, e| super::smooth::step_batch(engine, fs, e));
     }
     if batched && matches!(method, Method::Bounded { lag: 0, subsystems: Some(_), .. }) {
         let filters = (0..sequences.len()).map(|_| factored_filter(net, method)).collect::<Result<Vec<_>>>()?;
@@ -375,8 +389,9 @@ pub fn track_many(
 /// Every sequence through its own filter (`filters[i]` for sequence `i`) in lockstep: at each
 /// step the filters of every sequence still running advance together through `step` (one
 /// Kalman batch on the engine: [`super::rbpf::step_batch`] for the particle filter, on any
-/// engine; [`super::exact::step_batch`], [`super::factored::step_batch`] and
-/// [`super::imm::step_batch`] for the hypothesis trackers on a GPU). The answers are
+/// engine; [`super::exact::step_batch`], [`super::smooth::step_batch`],
+/// [`super::factored::step_batch`] and [`super::imm::step_batch`] for the hypothesis trackers
+/// on a GPU). The answers are
 /// each filter's own, as [`track`] gives them; each track's seconds are its share of the wall
 /// time.
 fn lockstep<F: HybridTracker>(

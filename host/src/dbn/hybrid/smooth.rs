@@ -16,8 +16,10 @@ use std::collections::VecDeque;
 
 use super::HybridTracker;
 use super::hypothesis::{Expansion, Hypothesis, Reduction, check_slice, expand, prune, reduce};
+use super::kalman_batch::{Expand, Positioned, expand_all};
 use super::model::{HybridDbn, HybridSlice};
-use crate::runtime::Result;
+use super::systems::Systems;
+use crate::runtime::{BelError, Engine, Result};
 
 pub struct SmoothedFilter<'n> {
     net: &'n HybridDbn,
@@ -33,6 +35,8 @@ pub struct SmoothedFilter<'n> {
     /// The belief now: the committed set carried through the window.
     current: Vec<Hypothesis>,
     log_likelihood: f64,
+    /// The linear-Gaussian systems this filter's batches have met ([`step_batch`]).
+    systems: Option<Systems>,
 }
 
 impl<'n> SmoothedFilter<'n> {
@@ -52,6 +56,7 @@ impl<'n> SmoothedFilter<'n> {
             window: VecDeque::with_capacity(lag + 1),
             current: Vec::new(),
             log_likelihood: 0.0,
+            systems: None,
         })
     }
 
@@ -75,15 +80,7 @@ impl<'n> SmoothedFilter<'n> {
                 prune(&mut next, expanded.len());
                 ahead = next;
             }
-            let mut smoothed = vec![f64::NEG_INFINITY; expanded.len()];
-            for h in &ahead {
-                let s = &mut smoothed[h.root];
-                let (hi, lo) = (s.max(h.log_weight), s.min(h.log_weight));
-                *s = if lo == f64::NEG_INFINITY { hi } else { hi + (lo - hi).exp().ln_1p() };
-            }
-            for (h, s) in expanded.iter_mut().zip(smoothed) {
-                h.rank = s;
-            }
+            rank_by_descendants(&mut expanded, &ahead);
         }
         reduce(&mut expanded, self.reduction, self.net.continuous.len());
         self.committed = expanded;
@@ -91,6 +88,193 @@ impl<'n> SmoothedFilter<'n> {
         self.committed_log_likelihood += log_total;
         Ok(())
     }
+}
+
+/// Ranks each of `expanded` (whose `root`s are their own positions) by the total weight its
+/// descendants in `ahead` reach: its weight given the later evidence.
+fn rank_by_descendants(expanded: &mut [Hypothesis], ahead: &[Hypothesis]) {
+    let mut smoothed = vec![f64::NEG_INFINITY; expanded.len()];
+    for h in ahead {
+        let s = &mut smoothed[h.root];
+        let (hi, lo) = (s.max(h.log_weight), s.min(h.log_weight));
+        *s = if lo == f64::NEG_INFINITY { hi } else { hi + (lo - hi).exp().ln_1p() };
+    }
+    for (h, s) in expanded.iter_mut().zip(smoothed) {
+        h.rank = s;
+    }
+}
+
+/// What a batched run does to each expansion.
+#[derive(Clone, Copy)]
+enum After {
+    Keep,
+    Prune(usize),
+    Reduce(Reduction),
+}
+
+/// One filter's belief carried through `slices` in a batch ([`run_all`]), from `steps` slices
+/// on, with the log-likelihood increments added to `total`.
+struct Run<'a> {
+    systems: &'a mut Option<Systems>,
+    belief: Vec<Hypothesis>,
+    steps: usize,
+    slices: Vec<&'a HybridSlice>,
+    how: Expansion,
+    after: After,
+    total: f64,
+}
+
+/// Every run carried through its slices in lockstep, each round's expansions of every run as
+/// one Kalman batch ([`expand_all`]). An error comes with the position of the run.
+fn run_all(engine: &Engine, net: &HybridDbn, runs: &mut [Run<'_>]) -> Positioned<()> {
+    let nc = net.continuous.len();
+    let rounds = runs.iter().map(|r| r.slices.len()).max().unwrap_or(0);
+    for i in 0..rounds {
+        let live: Vec<usize> = (0..runs.len()).filter(|&k| i < runs[k].slices.len()).collect();
+        let requests = runs
+            .iter_mut()
+            .filter(|r| i < r.slices.len())
+            .map(|r| Expand {
+                systems: &mut *r.systems,
+                previous: &r.belief,
+                slice: r.steps + i,
+                evidence: r.slices[i],
+                how: r.how,
+            })
+            .collect();
+        let out =
+            expand_all(engine, net, "the smoothed filter's Kalman batch", requests).map_err(|(j, e)| (live[j], e))?;
+        for (&k, (mut next, increment)) in live.iter().zip(out) {
+            let r = &mut runs[k];
+            match r.after {
+                After::Keep => {}
+                After::Prune(n) => prune(&mut next, n),
+                After::Reduce(reduction) => reduce(&mut next, reduction, nc),
+            }
+            r.belief = next;
+            r.total += increment;
+        }
+    }
+    Ok(())
+}
+
+/// Advances every filter by one slice, `evidence[i]` for `filters[i]` (all of one linear
+/// model), as [`HybridTracker::step`] does: the oldest window step's expansion, its look-ahead
+/// over the window and the replay of the window, each a lockstep run over the filters whose
+/// expansions of a round are one Kalman batch on `engine` (f32, the kernel on a GPU, its twin
+/// on the CPU); the ranking and reductions stay on the host in f64. Returns each filter's
+/// `ln P(slice | earlier evidence)`; an error comes with the position of the filter whose input
+/// caused it (0 for the engine's own). Errors on a model without a fixed linear system.
+pub fn step_batch(
+    engine: &Engine,
+    filters: &mut [&mut SmoothedFilter<'_>],
+    evidence: &[&HybridSlice],
+) -> std::result::Result<Vec<f64>, (usize, BelError)> {
+    assert_eq!(filters.len(), evidence.len(), "one slice per filter");
+    let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
+    for (k, (f, e)) in filters.iter_mut().zip(evidence).enumerate() {
+        check_slice(net, e).map_err(|e| (k, e))?;
+        f.window.push_back((*e).clone());
+    }
+    // The oldest window step of every filter whose window is full: expanded, not yet reduced.
+    let popped: Vec<Option<HybridSlice>> =
+        filters.iter_mut().map(|f| if f.window.len() > f.lag { f.window.pop_front() } else { None }).collect();
+    let committing: Vec<usize> = (0..filters.len()).filter(|&k| popped[k].is_some()).collect();
+    let mut expanded: Vec<(Vec<Hypothesis>, f64)> = {
+        let mut runs: Vec<Run> = filters
+            .iter_mut()
+            .zip(&popped)
+            .filter_map(|(f, p)| {
+                let e = p.as_ref()?;
+                let belief = f.committed.clone();
+                Some(Run {
+                    systems: &mut f.systems,
+                    belief,
+                    steps: f.committed_steps,
+                    slices: vec![e],
+                    how: f.how,
+                    after: After::Keep,
+                    total: 0.0,
+                })
+            })
+            .collect();
+        run_all(engine, net, &mut runs).map_err(|(j, e)| (committing[j], e))?;
+        runs.into_iter().map(|r| (r.belief, r.total)).collect()
+    };
+    // Their look-ahead over the rest of the window ranks them by their smoothed weights.
+    for (e, _) in &mut expanded {
+        e.iter_mut().enumerate().for_each(|(i, h)| h.root = i);
+    }
+    let ahead: Vec<Vec<Hypothesis>> = {
+        let mut runs: Vec<Run> = filters
+            .iter_mut()
+            .zip(&popped)
+            .filter(|(_, p)| p.is_some())
+            .zip(&expanded)
+            .map(|((f, _), (e, _))| {
+                let SmoothedFilter { systems, window, committed_steps, how, .. } = &mut **f;
+                Run {
+                    systems,
+                    belief: e.clone(),
+                    steps: *committed_steps + 1,
+                    slices: window.iter().collect(),
+                    how: *how,
+                    after: After::Prune(e.len()),
+                    total: 0.0,
+                }
+            })
+            .collect();
+        run_all(engine, net, &mut runs).map_err(|(j, e)| (committing[j], e))?;
+        runs.into_iter().map(|r| r.belief).collect()
+    };
+    let nc = net.continuous.len();
+    for ((&k, (mut e, log_total)), later) in committing.iter().zip(expanded).zip(ahead) {
+        let f = &mut *filters[k];
+        if !f.window.is_empty() {
+            rank_by_descendants(&mut e, &later);
+        }
+        reduce(&mut e, f.reduction, nc);
+        f.committed = e;
+        f.committed_steps += 1;
+        f.committed_log_likelihood += log_total;
+    }
+    // Every filter's belief now: the committed belief replayed through its window.
+    let mut runs: Vec<Run> = filters
+        .iter_mut()
+        .map(|f| {
+            let SmoothedFilter {
+                systems,
+                window,
+                committed,
+                committed_steps,
+                committed_log_likelihood,
+                how,
+                reduction,
+                ..
+            } = &mut **f;
+            Run {
+                systems,
+                belief: committed.clone(),
+                steps: *committed_steps,
+                slices: window.iter().collect(),
+                how: *how,
+                after: After::Reduce(*reduction),
+                total: *committed_log_likelihood,
+            }
+        })
+        .collect();
+    run_all(engine, net, &mut runs)?;
+    let done: Vec<(Vec<Hypothesis>, f64)> = runs.into_iter().map(|r| (r.belief, r.total)).collect();
+    Ok(filters
+        .iter_mut()
+        .zip(done)
+        .map(|(f, (belief, log_likelihood))| {
+            let increment = log_likelihood - f.log_likelihood;
+            f.current = belief;
+            f.log_likelihood = log_likelihood;
+            increment
+        })
+        .collect())
 }
 
 /// The belief now of a filter whose reductions wait for a window of evidence: the committed
