@@ -340,15 +340,7 @@ impl<'n> FactoredFilter<'n> {
                 ahead = next;
             }
             for (part, later) in projected.iter_mut().zip(&ahead) {
-                let mut smoothed = vec![f64::NEG_INFINITY; part.len()];
-                for h in later {
-                    let s = &mut smoothed[h.root];
-                    let (hi, lo) = (s.max(h.log_weight), s.min(h.log_weight));
-                    *s = if lo == f64::NEG_INFINITY { hi } else { hi + (lo - hi).exp().ln_1p() };
-                }
-                for (h, s) in part.iter_mut().zip(smoothed) {
-                    h.rank = s;
-                }
+                super::smooth::rank_by_descendants(part, later);
             }
         }
         let nc = self.net.continuous.len();

@@ -91,8 +91,9 @@ impl<'n> SmoothedFilter<'n> {
 }
 
 /// Ranks each of `expanded` (whose `root`s are their own positions) by the total weight its
-/// descendants in `ahead` reach: its weight given the later evidence.
-fn rank_by_descendants(expanded: &mut [Hypothesis], ahead: &[Hypothesis]) {
+/// descendants in `ahead` reach: its weight given the later evidence. The factored filter
+/// ranks each subsystem's hypotheses so too.
+pub(super) fn rank_by_descendants(expanded: &mut [Hypothesis], ahead: &[Hypothesis]) {
     let mut smoothed = vec![f64::NEG_INFINITY; expanded.len()];
     for h in ahead {
         let s = &mut smoothed[h.root];
