@@ -23,8 +23,8 @@
 //! a bounded one.
 
 use super::HybridTracker;
-use super::hypothesis::{Expansion, Hypothesis, Reduction, Successor, assemble, expand, reduce, successors};
-use super::kalman_batch::{Group, condition};
+use super::hypothesis::{Expansion, Hypothesis, Reduction, expand, reduce};
+use super::kalman_batch::{Expand, expand_all};
 use super::systems::Systems;
 use std::collections::VecDeque;
 
@@ -130,9 +130,7 @@ impl HybridTracker for HistoryFilter<'_> {
     /// Errors on evidence of the wrong shape or out of range, on impossible evidence, on an
     /// observed continuous variable whose variance is 0 under a history, and past the cap.
     fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
-        for (i, h) in self.hypotheses.iter_mut().enumerate() {
-            h.root = i;
-        }
+        self.number_roots();
         let (next, log_total) = expand(self.net, &self.hypotheses, self.steps, evidence, self.how)?;
         Ok(self.commit(next, log_total))
     }
@@ -145,13 +143,12 @@ impl HybridTracker for HistoryFilter<'_> {
 }
 
 impl HistoryFilter<'_> {
-    /// The successors this step would condition ([`HybridTracker::step`]'s first half, for a
-    /// batch of filters that conditions them on an engine: [`step_batch`]).
-    fn plan(&mut self, evidence: &HybridSlice) -> Result<Vec<Successor>> {
+    /// Each hypothesis' `root` its own position, so that its successors name it (the ancestry
+    /// a smoothing lag reads).
+    fn number_roots(&mut self) {
         for (i, h) in self.hypotheses.iter_mut().enumerate() {
             h.root = i;
         }
-        successors(self.net, &self.hypotheses, self.steps, evidence, self.how)
     }
 
     /// Reduces the expanded hypotheses `next` and makes them the belief state; returns
@@ -184,36 +181,18 @@ pub fn step_batch(
     evidence: &[&HybridSlice],
 ) -> std::result::Result<Vec<f64>, (usize, BelError)> {
     assert_eq!(filters.len(), evidence.len(), "one slice per filter");
-    let at = |k: usize| move |e: BelError| (k, e);
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
-    let plans: Vec<Vec<Successor>> = filters
+    let requests = filters
         .iter_mut()
         .zip(evidence)
-        .enumerate()
-        .map(|(k, (f, e))| f.plan(e).map_err(at(k)))
-        .collect::<std::result::Result<_, _>>()?;
-    let groups = filters
-        .iter_mut()
-        .zip(&plans)
-        .map(|(f, plan)| {
-            let HistoryFilter { hypotheses: h, systems, steps, .. } = &mut **f;
-            let transition = *steps > 0;
-            let items = plan
-                .iter()
-                .map(|s| {
-                    let start = transition.then(|| (h[s.parent].mean.as_slice(), h[s.parent].cov.as_slice()));
-                    (s.states.as_slice(), start)
-                })
-                .collect();
-            Group { systems, transition, items }
+        .map(|(f, e)| {
+            f.number_roots();
+            let HistoryFilter { hypotheses, systems, steps, how, .. } = &mut **f;
+            Expand { systems, previous: hypotheses, slice: *steps, evidence: e, how: *how }
         })
         .collect();
-    let conditioned = condition(engine, net, "the hypotheses' Kalman batch", evidence, groups)?;
-    let mut logs = Vec::with_capacity(filters.len());
-    for (k, ((f, plan), conditioned)) in filters.iter_mut().zip(plans).zip(conditioned).enumerate() {
-        let (next, log_total) = assemble(&f.hypotheses, f.steps, plan, conditioned).map_err(at(k))?;
-        logs.push(f.commit(next, log_total));
-    }
+    let expanded = expand_all(engine, net, "the hypotheses' Kalman batch", requests)?;
+    let logs = filters.iter_mut().zip(expanded).map(|(f, (next, log_total))| f.commit(next, log_total)).collect();
     Ok(logs)
 }
 

@@ -25,10 +25,9 @@ use super::HybridTracker;
 use std::collections::HashMap;
 
 use super::hypothesis::{
-    self, Expansion, Hypothesis, Reduction, Successor, assemble, check_gaussians, check_slice, expand, moment_match,
-    prune, reduce, successors,
+    self, Expansion, Hypothesis, Reduction, check_gaussians, check_slice, expand, moment_match, prune, reduce,
 };
-use super::kalman_batch::{Group, condition};
+use super::kalman_batch::{Expand, expand_all};
 use super::model::{HybridDbn, HybridSlice};
 use super::systems::Systems;
 use crate::runtime::{BelError, Engine, Result, invalid};
@@ -401,10 +400,6 @@ impl HybridTracker for FactoredFilter<'_> {
     }
 }
 
-/// One filter's step as a batch sees it: the joint hypotheses (the subsystems' product; none at
-/// slice 0), which subsystem hypotheses each combines, and the successors to condition.
-type Planned = (Vec<Hypothesis>, Vec<Vec<usize>>, Vec<Successor>);
-
 /// Advances every filter (each without a lag, all of one linear model) by one slice,
 /// `evidence[i]` for `filters[i]`, with the Kalman steps of every joint successor of every
 /// filter as one batch on `engine` ([`Engine::kalman_step`]: f32, the kernel on a GPU, its twin
@@ -420,40 +415,34 @@ pub fn step_batch(
     assert_eq!(filters.len(), evidence.len(), "one slice per filter");
     let at = |k: usize| move |e: BelError| (k, e);
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
-    let plans: Vec<Planned> = filters
+    // Each filter's joint hypotheses (the subsystems' product; none at slice 0) and which
+    // subsystem hypotheses each combines.
+    let joints: Vec<(Vec<Hypothesis>, Vec<Vec<usize>>)> = filters
         .iter()
-        .zip(evidence)
         .enumerate()
-        .map(|(k, (f, e))| {
+        .map(|(k, f)| {
             if f.lag > 0 {
                 return Err((k, invalid("a factored filter with a lag has no Kalman batch")));
             }
-            let (joint, picks) =
-                if f.steps == 0 { (Vec::new(), Vec::new()) } else { f.product(&f.parts).map_err(at(k))? };
-            let next = successors(net, &joint, f.steps, e, f.how).map_err(at(k))?;
-            Ok((joint, picks, next))
+            if f.steps == 0 { Ok((Vec::new(), Vec::new())) } else { f.product(&f.parts).map_err(at(k)) }
         })
         .collect::<std::result::Result<_, _>>()?;
-    let groups = filters
+    let requests = filters
         .iter_mut()
-        .zip(&plans)
-        .map(|(f, (joint, _, next))| {
-            let transition = f.steps > 0;
-            let items = next
-                .iter()
-                .map(|s| {
-                    let start = transition.then(|| (joint[s.parent].mean.as_slice(), joint[s.parent].cov.as_slice()));
-                    (s.states.as_slice(), start)
-                })
-                .collect();
-            Group { systems: &mut f.systems, transition, items }
+        .zip(&joints)
+        .zip(evidence)
+        .map(|((f, (joint, _)), e)| Expand {
+            systems: &mut f.systems,
+            previous: joint,
+            slice: f.steps,
+            evidence: e,
+            how: f.how,
         })
         .collect();
-    let conditioned = condition(engine, net, "the factored filter's Kalman batch", evidence, groups)?;
+    let expanded = expand_all(engine, net, "the factored filter's Kalman batch", requests)?;
     let nc = net.continuous.len();
     let mut logs = Vec::with_capacity(filters.len());
-    for (k, ((f, (joint, picks, next)), conditioned)) in filters.iter_mut().zip(plans).zip(conditioned).enumerate() {
-        let (next, log_total) = assemble(&joint, f.steps, next, conditioned).map_err(at(k))?;
+    for ((f, (_, picks)), (next, log_total)) in filters.iter_mut().zip(joints).zip(expanded) {
         let mut parts: Vec<Vec<Hypothesis>> =
             (0..f.parts.len()).map(|s| f.project(&next, &picks, &f.parts, s)).collect();
         parts.iter_mut().for_each(|part| reduce(part, f.reduction, nc));

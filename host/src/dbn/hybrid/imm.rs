@@ -4,7 +4,6 @@
 //! matching), then predicts and updates that mixture under `j`'s regressions. The cost is the
 //! square of the number of assignments, against GPB2's expansion of every pair followed by a
 //! collapse to one per assignment (`collapse:K` with `K` the number of assignments).
-
 //!
 //! [`step_batch`] advances many filters at once with every mode's Kalman step in one batch on
 //! the engine (the `kalman` kernel on a GPU), as the history filters' [`super::exact::step_batch`]

@@ -146,13 +146,10 @@ pub fn is_history(method: &Method) -> bool {
 }
 
 /// Whether [`track_many`] runs `method`'s Kalman steps as batches on its engine: the particle
-/// filter on any engine; the history filters, the smoothed ones, the factored filter without
-/// a lag and IMM on a GPU (on a linear model). The others run on the host in f64 whatever the engine.
+/// filter on any engine, every other tracker on a GPU (on a linear model) but the factored
+/// filter with a lag, which runs on the host in f64 whatever the engine.
 pub fn batches_on_engine(method: &Method) -> bool {
-    matches!(
-        method,
-        Method::Rbpf { .. } | Method::Imm | Method::Bounded { lag: 0, .. } | Method::Bounded { subsystems: None, .. }
-    ) || is_history(method)
+    !matches!(method, Method::Bounded { lag: 1.., subsystems: Some(_), .. })
 }
 
 /// The [`HistoryFilter`] `method` names; errors on a method of another tracker.
@@ -340,8 +337,8 @@ pub fn accuracy(track: &Track, truth: &[HybridSlice]) -> Accuracy {
 /// sequence `i`); errors name the sequence when there are several. The particle filter runs
 /// the sequences in lockstep, one Kalman batch per step on `engine`; so do the history filters
 /// (exact, `prune:K`, `hybrid:K`, GPB2), the smoothed ones (`:lag=L`), the factored filter
-/// without a lag and IMM on a GPU engine and a linear model, where on the CPU they stay in f64 on the host, the
-/// reference's precision.
+/// without a lag and IMM on a GPU engine and a linear model, where on the CPU they stay in f64
+/// on the host, the reference's precision.
 pub fn track_many(
     net: &HybridDbn,
     method: &Method,
