@@ -65,29 +65,6 @@ impl<'n> SmoothedFilter<'n> {
         self.how = self.how.with_successors(m)?;
         Ok(self)
     }
-
-    /// Decides the oldest window step's reduction with the window's later evidence.
-    fn commit(&mut self) -> Result<()> {
-        let Some(evidence) = self.window.pop_front() else { return Ok(()) };
-        let (mut expanded, log_total) = expand(self.net, &self.committed, self.committed_steps, &evidence, self.how)?;
-        if !self.window.is_empty() {
-            for (i, h) in expanded.iter_mut().enumerate() {
-                h.root = i;
-            }
-            let mut ahead = expanded.clone();
-            for (i, slice) in self.window.iter().enumerate() {
-                let (mut next, _) = expand(self.net, &ahead, self.committed_steps + 1 + i, slice, self.how)?;
-                prune(&mut next, expanded.len());
-                ahead = next;
-            }
-            rank_by_descendants(&mut expanded, &ahead);
-        }
-        reduce(&mut expanded, self.reduction, self.net.continuous.len());
-        self.committed = expanded;
-        self.committed_steps += 1;
-        self.committed_log_likelihood += log_total;
-        Ok(())
-    }
 }
 
 /// Ranks each of `expanded` (whose `root`s are their own positions) by the total weight its
@@ -125,9 +102,13 @@ struct Run<'a> {
     total: f64,
 }
 
-/// Every run carried through its slices in lockstep, each round's expansions of every run as
-/// one Kalman batch ([`expand_all`]). An error comes with the position of the run.
-fn run_all(engine: &Engine, net: &HybridDbn, runs: &mut [Run<'_>]) -> Positioned<()> {
+/// Expands every request of a round: on the host in f64, or as one Kalman batch
+/// ([`expand_all`]).
+type Expander<'e> = dyn FnMut(Vec<Expand<'_>>) -> Positioned<Vec<(Vec<Hypothesis>, f64)>> + 'e;
+
+/// Every run carried through its slices in lockstep, each round's expansions of every run
+/// made by `expander`. An error comes with the position of the run.
+fn run_all(net: &HybridDbn, expander: &mut Expander<'_>, runs: &mut [Run<'_>]) -> Positioned<()> {
     let nc = net.continuous.len();
     let rounds = runs.iter().map(|r| r.slices.len()).max().unwrap_or(0);
     for i in 0..rounds {
@@ -143,8 +124,7 @@ fn run_all(engine: &Engine, net: &HybridDbn, runs: &mut [Run<'_>]) -> Positioned
                 how: r.how,
             })
             .collect();
-        let out =
-            expand_all(engine, net, "the smoothed filter's Kalman batch", requests).map_err(|(j, e)| (live[j], e))?;
+        let out = expander(requests).map_err(|(j, e)| (live[j], e))?;
         for (&k, (mut next, increment)) in live.iter().zip(out) {
             let r = &mut runs[k];
             match r.after {
@@ -171,6 +151,17 @@ pub fn step_batch(
     filters: &mut [&mut SmoothedFilter<'_>],
     evidence: &[&HybridSlice],
 ) -> std::result::Result<Vec<f64>, (usize, BelError)> {
+    let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
+    step_all(filters, evidence, &mut |requests| expand_all(engine, net, "the smoothed filter's Kalman batch", requests))
+}
+
+/// [`step_batch`] with each round's expansions made by `expander`: the one step of the host
+/// filter (in f64, [`HybridTracker::step`]) and of the batch.
+fn step_all(
+    filters: &mut [&mut SmoothedFilter<'_>],
+    evidence: &[&HybridSlice],
+    expander: &mut Expander<'_>,
+) -> Positioned<Vec<f64>> {
     assert_eq!(filters.len(), evidence.len(), "one slice per filter");
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
     for (k, (f, e)) in filters.iter_mut().zip(evidence).enumerate() {
@@ -199,12 +190,15 @@ pub fn step_batch(
                 })
             })
             .collect();
-        run_all(engine, net, &mut runs).map_err(|(j, e)| (committing[j], e))?;
+        run_all(net, expander, &mut runs).map_err(|(j, e)| (committing[j], e))?;
         runs.into_iter().map(|r| (r.belief, r.total)).collect()
     };
     // Their look-ahead over the rest of the window ranks them by their smoothed weights.
-    for (e, _) in &mut expanded {
-        e.iter_mut().enumerate().for_each(|(i, h)| h.root = i);
+    let rest = filters.iter().zip(&popped).filter(|(_, p)| p.is_some()).map(|(f, _)| !f.window.is_empty());
+    for ((e, _), more) in expanded.iter_mut().zip(rest) {
+        if more {
+            e.iter_mut().enumerate().for_each(|(i, h)| h.root = i);
+        }
     }
     let ahead: Vec<Vec<Hypothesis>> = {
         let mut runs: Vec<Run> = filters
@@ -225,7 +219,7 @@ pub fn step_batch(
                 }
             })
             .collect();
-        run_all(engine, net, &mut runs).map_err(|(j, e)| (committing[j], e))?;
+        run_all(net, expander, &mut runs).map_err(|(j, e)| (committing[j], e))?;
         runs.into_iter().map(|r| r.belief).collect()
     };
     let nc = net.continuous.len();
@@ -264,7 +258,7 @@ pub fn step_batch(
             }
         })
         .collect();
-    run_all(engine, net, &mut runs)?;
+    run_all(net, expander, &mut runs)?;
     let done: Vec<(Vec<Hypothesis>, f64)> = runs.into_iter().map(|r| (r.belief, r.total)).collect();
     Ok(filters
         .iter_mut()
@@ -299,24 +293,12 @@ pub(super) fn replay<B: Clone>(
 
 impl HybridTracker for SmoothedFilter<'_> {
     fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
-        check_slice(self.net, evidence)?;
-        self.window.push_back(evidence.clone());
-        if self.window.len() > self.lag {
-            self.commit()?;
-        }
-        let (belief, log_likelihood) = replay(
-            (&self.committed, self.committed_log_likelihood, self.committed_steps),
-            &self.window,
-            |belief, steps, slice| {
-                let (mut next, log_total) = expand(self.net, belief, steps, slice, self.how)?;
-                reduce(&mut next, self.reduction, self.net.continuous.len());
-                Ok((next, log_total))
-            },
-        )?;
-        let increment = log_likelihood - self.log_likelihood;
-        self.current = belief;
-        self.log_likelihood = log_likelihood;
-        Ok(increment)
+        let net = self.net;
+        let mut on_host = |requests: Vec<Expand<'_>>| {
+            let each = requests.iter().enumerate();
+            each.map(|(k, r)| expand(net, r.previous, r.slice, r.evidence, r.how).map_err(|e| (k, e))).collect()
+        };
+        step_all(&mut [self], &[evidence], &mut on_host).map(|logs| logs[0]).map_err(|(_, e)| e)
     }
 
     fn hypotheses(&self) -> usize {
