@@ -22,9 +22,7 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 
 use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
-use crate::pgm::learn::parameters::{
-    ParameterOptions, Start, data_log_likelihood as log_likelihood, family_index, learn_parameters,
-};
+use crate::pgm::learn::parameters::{ParameterOptions, Start, data_log_likelihood as log_likelihood, learn_parameters};
 use crate::pgm::model::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{Result, invalid};
 
@@ -108,9 +106,15 @@ pub struct LearnedStructure {
 }
 
 /// Weighted complete cases: the data, or an E-step's completions of it, identical rows merged.
+/// The rows are also held by column, which is how a family's counts read them: a structure
+/// search scores thousands of families, and each pass down a few columns of small integers
+/// is several times faster than one through every row's whole vector.
 #[derive(Clone, Debug, Default)]
 pub struct Counts {
     rows: Vec<(Vec<usize>, f64)>,
+    /// `columns[v][i]`: variable v's state in row i.
+    columns: Vec<Vec<u32>>,
+    weights: Vec<f64>,
     total: f64,
 }
 
@@ -125,12 +129,34 @@ impl Counts {
         // A fixed order, so that sums do not depend on the hash map's.
         rows.sort_by(|a, b| a.0.cmp(&b.0));
         let total = rows.iter().map(|r| r.1).sum();
-        Counts { rows, total }
+        let width = rows.first().map_or(0, |r| r.0.len());
+        let columns = (0..width).map(|v| rows.iter().map(|(x, _)| x[v] as u32).collect()).collect();
+        let weights = rows.iter().map(|r| r.1).collect();
+        Counts { rows, columns, weights, total }
     }
 
     /// The weighted rows, in a fixed order.
     pub(crate) fn rows(&self) -> &[(Vec<usize>, f64)] {
         &self.rows
+    }
+
+    /// One family's counts, `n[row_of(parents) * r + child state]`, each cell summed over the
+    /// rows in their order (as the parameter learner's `family_index` on every row would).
+    fn family_counts(&self, cards: &[usize], child: usize, parents: &[usize]) -> Vec<f64> {
+        let q: usize = parents.iter().map(|&p| cards[p]).product();
+        let mut n = vec![0.0; q * cards[child]];
+        if self.weights.is_empty() {
+            return n;
+        }
+        let mut index = vec![0usize; self.weights.len()];
+        for &v in parents.iter().chain([&child]) {
+            let k = cards[v];
+            index.iter_mut().zip(&self.columns[v]).for_each(|(i, &s)| *i = *i * k + s as usize);
+        }
+        for (&i, w) in index.iter().zip(&self.weights) {
+            n[i] += w;
+        }
+        n
     }
 
     /// One family's score. BIC: `sum N_jk ln(N_jk / N_j) - (ln N / 2) (r - 1) q`; BDeu:
@@ -139,10 +165,7 @@ impl Counts {
     fn family_score(&self, cards: &[usize], child: usize, parents: &[usize], score: Score) -> f64 {
         let r = cards[child];
         let q: usize = parents.iter().map(|&p| cards[p]).product();
-        let mut n = vec![0.0; q * r];
-        for (x, w) in &self.rows {
-            n[family_index(parents, child, cards, x)] += w;
-        }
+        let n = self.family_counts(cards, child, parents);
         match score {
             Score::Bic => {
                 let fit: f64 = n
@@ -312,10 +335,7 @@ pub(crate) fn with_counts(
     let cards: Vec<usize> = variables.iter().map(|v| v.states.len()).collect();
     for cpt in &mut net.cpts {
         let r = cards[cpt.child];
-        let mut n = vec![0.0; cpt.table.len()];
-        for (x, w) in &counts.rows {
-            n[family_index(&cpt.parents, cpt.child, &cards, x)] += w;
-        }
+        let n = counts.family_counts(&cards, cpt.child, &cpt.parents);
         for (row, c) in cpt.table.chunks_exact_mut(r).zip(n.chunks_exact(r)) {
             let total: f64 = c.iter().map(|x| x + pseudo_count).sum();
             if total > 0.0 {
@@ -441,8 +461,8 @@ pub(crate) fn search(
     fixed: usize,
     rng: &mut bel_kernels::philox::Sequence,
 ) -> (Vec<Vec<usize>>, f64) {
-    let mut cache: HashMap<(usize, Vec<usize>), f64> = HashMap::new();
-    let mut best = climb(cards, start.to_vec(), counts, opts, fixed, &mut cache);
+    let mut cache = FamilyCache { scores: vec![HashMap::new(); cards.len()], counts, cards, score: opts.score };
+    let mut best = climb(start.to_vec(), opts, fixed, &mut cache);
     for _ in 0..opts.restarts {
         let mut g = best.0.clone();
         for _ in 0..opts.restart_moves {
@@ -452,7 +472,7 @@ pub(crate) fn search(
             }
             g = apply(&g, moves[rng.below(moves.len() as u64) as usize]);
         }
-        let found = climb(cards, g, counts, opts, fixed, &mut cache);
+        let found = climb(g, opts, fixed, &mut cache);
         if found.1 > best.1 + 1e-9 {
             best = found;
         }
@@ -484,8 +504,10 @@ fn apply(g: &[Vec<usize>], m: Move) -> Vec<Vec<usize>> {
     g
 }
 
-/// Whether `to` is reachable from `from` along arcs of `g` (parent lists).
-fn reaches(g: &[Vec<usize>], from: usize, to: usize) -> bool {
+/// `reach[a][b]`: whether `b` is reachable from `a` along one or more arcs of `g` (parent
+/// lists); one depth-first search per variable, so that the legality of all of a graph's
+/// moves costs one pass instead of one search per move.
+fn reachability(g: &[Vec<usize>]) -> Vec<Vec<bool>> {
     let n = g.len();
     let mut children = vec![Vec::new(); n];
     for (v, ps) in g.iter().enumerate() {
@@ -493,23 +515,25 @@ fn reaches(g: &[Vec<usize>], from: usize, to: usize) -> bool {
             children[p].push(v);
         }
     }
-    let mut seen = vec![false; n];
-    let mut stack = vec![from];
-    while let Some(a) = stack.pop() {
-        if a == to {
-            return true;
-        }
-        if !std::mem::replace(&mut seen[a], true) {
-            stack.extend(&children[a]);
-        }
-    }
-    false
+    (0..n)
+        .map(|from| {
+            let mut seen = vec![false; n];
+            let mut stack = children[from].clone();
+            while let Some(a) = stack.pop() {
+                if !std::mem::replace(&mut seen[a], true) {
+                    stack.extend(&children[a]);
+                }
+            }
+            seen
+        })
+        .collect()
 }
 
 /// The moves that keep `g` acyclic, within `max_parents`, and the variables below `fixed`
 /// without parents.
 fn legal_moves(g: &[Vec<usize>], max_parents: usize, fixed: usize) -> Vec<Move> {
     let n = g.len();
+    let reach = reachability(g);
     let mut out = Vec::new();
     for v in fixed..n {
         for u in 0..n {
@@ -518,12 +542,13 @@ fn legal_moves(g: &[Vec<usize>], max_parents: usize, fixed: usize) -> Vec<Move> 
             }
             if g[v].contains(&u) {
                 out.push(Move::Delete(u, v));
-                // Reversing u -> v makes a cycle when v reaches u another way.
-                let without = apply(g, Move::Delete(u, v));
-                if u >= fixed && g[u].len() < max_parents && !reaches(&without, u, v) {
+                // Reversing u -> v makes a cycle when u reaches v another way: through another
+                // child of u (in a DAG no path from a child of u comes back through u -> v).
+                let around = (0..n).any(|c| c != v && g[c].contains(&u) && reach[c][v]);
+                if u >= fixed && g[u].len() < max_parents && !around {
                     out.push(Move::Reverse(u, v));
                 }
-            } else if !g[u].contains(&v) && g[v].len() < max_parents && !reaches(g, v, u) {
+            } else if !g[u].contains(&v) && g[v].len() < max_parents && !reach[v][u] {
                 out.push(Move::Add(u, v));
             }
         }
@@ -531,39 +556,83 @@ fn legal_moves(g: &[Vec<usize>], max_parents: usize, fixed: usize) -> Vec<Move> 
     out
 }
 
+/// A search's family scores, by child and parent set (sorted), on one set of counts.
+struct FamilyCache<'a> {
+    scores: Vec<HashMap<Vec<usize>, f64>>,
+    counts: &'a Counts,
+    cards: &'a [usize],
+    score: Score,
+}
+
+impl FamilyCache<'_> {
+    /// Scores the families not yet cached, in parallel.
+    fn fill<'f>(&mut self, families: impl IntoIterator<Item = (usize, &'f [usize])>) {
+        let mut missing: Vec<(usize, &[usize])> =
+            families.into_iter().filter(|(v, ps)| !self.scores[*v].contains_key(*ps)).collect();
+        missing.sort_unstable();
+        missing.dedup();
+        let (counts, cards, score) = (self.counts, self.cards, self.score);
+        let scored: Vec<f64> = missing.par_iter().map(|&(v, ps)| counts.family_score(cards, v, ps, score)).collect();
+        for ((v, ps), x) in missing.into_iter().zip(scored) {
+            self.scores[v].insert(ps.to_vec(), x);
+        }
+    }
+
+    fn get(&mut self, v: usize, ps: &[usize]) -> f64 {
+        if let Some(&x) = self.scores[v].get(ps) {
+            return x;
+        }
+        let x = self.counts.family_score(self.cards, v, ps, self.score);
+        self.scores[v].insert(ps.to_vec(), x);
+        x
+    }
+}
+
+/// The families a move gives new parents: (child, its parents after the move), the reversed
+/// arc's parent first.
+fn moved_families(g: &[Vec<usize>], m: Move) -> Vec<(usize, Vec<usize>)> {
+    let with = |v: usize, u: usize| {
+        let mut ps = g[v].clone();
+        ps.push(u);
+        ps.sort_unstable();
+        ps
+    };
+    let without = |v: usize, u: usize| g[v].iter().copied().filter(|&p| p != u).collect();
+    match m {
+        Move::Add(u, v) => vec![(v, with(v, u))],
+        Move::Delete(u, v) => vec![(v, without(v, u))],
+        Move::Reverse(u, v) => vec![(u, with(u, v)), (v, without(v, u))],
+    }
+}
+
 /// Tabu search (the hill climbing of bnlearn's `tabu`): the best-scoring legal move whose
 /// result is not among the last [`TABU_LENGTH`] structures visited, taken even when it lowers
 /// the BIC, until `tabu_patience` moves in a row have not beaten the best structure seen,
 /// which is returned. Plain greedy ascent stops at the first local optimum; on ALARM it left
-/// the BIC 580 below the true graph's.
+/// the BIC 580 below the true graph's. Each step scores the families its moves make in
+/// parallel first; the choice then reads the cache in the moves' order.
 fn climb(
-    cards: &[usize],
     mut g: Vec<Vec<usize>>,
-    counts: &Counts,
     opts: &StructureOptions,
     fixed: usize,
-    cache: &mut HashMap<(usize, Vec<usize>), f64>,
+    cache: &mut FamilyCache<'_>,
 ) -> (Vec<Vec<usize>>, f64) {
-    let family = |v: usize, ps: &[usize], cache: &mut HashMap<(usize, Vec<usize>), f64>| {
-        *cache.entry((v, ps.to_vec())).or_insert_with(|| counts.family_score(cards, v, ps, opts.score))
-    };
-    let mut score: f64 = (fixed..g.len()).map(|v| family(v, &g[v], cache)).sum();
+    let mut score: f64 = (fixed..g.len()).map(|v| cache.get(v, &g[v])).sum();
     let mut best = (g.clone(), score);
     let mut recent: std::collections::VecDeque<Vec<Vec<usize>>> = std::collections::VecDeque::from([g.clone()]);
     let mut stale = 0;
     while stale <= opts.tabu_patience {
-        let mut pick: Option<(f64, Vec<Vec<usize>>)> = None;
-        for m in legal_moves(&g, opts.max_parents, fixed) {
-            let h = apply(&g, m);
-            let touched: &[usize] = match m {
-                Move::Add(_, v) | Move::Delete(_, v) => &[v],
-                Move::Reverse(u, v) => &[u, v],
-            };
-            let delta: f64 = touched.iter().map(|&v| family(v, &h[v], cache) - family(v, &g[v], cache)).sum();
-            if pick.as_ref().is_none_or(|p| delta > p.0) && !recent.contains(&h) {
-                pick = Some((delta, h));
-            }
-        }
+        let moves = legal_moves(&g, opts.max_parents, fixed);
+        let made: Vec<Vec<(usize, Vec<usize>)>> = moves.iter().map(|&m| moved_families(&g, m)).collect();
+        cache.fill(made.iter().flatten().map(|(v, ps)| (*v, ps.as_slice())));
+        let mut ranked: Vec<(f64, usize)> = made
+            .iter()
+            .enumerate()
+            .map(|(i, families)| (families.iter().map(|(v, ps)| cache.get(*v, ps) - cache.get(*v, &g[*v])).sum(), i))
+            .collect();
+        // The best move first, the earliest of equals; the first not tabu is taken.
+        ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let pick = ranked.into_iter().map(|(delta, i)| (delta, apply(&g, moves[i]))).find(|(_, h)| !recent.contains(h));
         let Some((delta, h)) = pick else { break };
         g = h;
         score += delta;
@@ -579,7 +648,7 @@ fn climb(
         }
     }
     // The best structure's score summed afresh, free of the running sum's rounding.
-    let exact = (fixed..best.0.len()).map(|v| family(v, &best.0[v], cache)).sum();
+    let exact = (fixed..best.0.len()).map(|v| cache.get(v, &best.0[v])).sum();
     (best.0, exact)
 }
 
@@ -708,5 +777,93 @@ mod tests {
         assert_eq!(structural_hamming(&a, &[vec![], vec![0], vec![]]), 1);
         assert_eq!(structural_hamming(&a, &[vec![1], vec![], vec![1]]), 1);
         assert_eq!(structural_hamming(&a, &[vec![], vec![0], vec![0, 1]]), 1);
+    }
+
+    fn acyclic(g: &[Vec<usize>]) -> bool {
+        // Kahn's algorithm: every variable leaves once its parents have.
+        let mut left: Vec<usize> = g.iter().map(Vec::len).collect();
+        let mut ready: Vec<usize> = (0..g.len()).filter(|&v| left[v] == 0).collect();
+        let mut done = 0;
+        while let Some(u) = ready.pop() {
+            done += 1;
+            for (v, ps) in g.iter().enumerate() {
+                if ps.contains(&u) {
+                    left[v] -= 1;
+                    if left[v] == 0 {
+                        ready.push(v);
+                    }
+                }
+            }
+        }
+        done == g.len()
+    }
+
+    /// The one-pass legality (a reachability table instead of a search per move) against its
+    /// definition on random DAGs: every add, delete and reverse whose result is acyclic, within
+    /// the parent bound and leaves the fixed variables without parents, in the search's order.
+    #[test]
+    fn legal_moves_are_exactly_the_acyclic_bounded_ones() {
+        let mut rng = bel_kernels::philox::Sequence::new(5);
+        for trial in 0..200 {
+            let n = 3 + trial % 7;
+            let fixed = trial % 3;
+            let max_parents = 1 + trial % 3;
+            // Arcs from lower to higher in a random order: a DAG.
+            let mut order: Vec<usize> = (0..n).collect();
+            for i in (1..n).rev() {
+                order.swap(i, rng.below(i as u64 + 1) as usize);
+            }
+            let mut g = vec![Vec::new(); n];
+            for j in 0..n {
+                for i in 0..j {
+                    let (u, v) = (order[i], order[j]);
+                    if v >= fixed && g[v].len() < max_parents && rng.uniform() < 0.4 {
+                        g[v].push(u);
+                        g[v].sort_unstable();
+                    }
+                }
+            }
+            let mut want = Vec::new();
+            for v in fixed..n {
+                for u in (0..n).filter(|&u| u != v) {
+                    let candidates = if g[v].contains(&u) {
+                        vec![Move::Delete(u, v), Move::Reverse(u, v)]
+                    } else if g[u].contains(&v) {
+                        vec![]
+                    } else {
+                        vec![Move::Add(u, v)]
+                    };
+                    for m in candidates {
+                        let h = apply(&g, m);
+                        let fixed_roots = h[..fixed].iter().all(Vec::is_empty);
+                        if acyclic(&h) && fixed_roots && h.iter().all(|ps| ps.len() <= max_parents) {
+                            want.push(m);
+                        }
+                    }
+                }
+            }
+            assert_eq!(legal_moves(&g, max_parents, fixed), want, "{g:?}, fixed {fixed}, at most {max_parents}");
+        }
+    }
+
+    /// The column-wise counts equal the row-wise definition to the bit (one sum per cell, in
+    /// the rows' order), so a search scores the same families as before the columns.
+    #[test]
+    fn family_counts_by_column_equal_the_counts_by_row() {
+        let alarm = net("alarm.bif");
+        let cards = alarm.cardinalities();
+        let mut rng = bel_kernels::philox::Sequence::new(3);
+        let counts = Counts::from_rows(
+            alarm.sample(11, 400).unwrap().into_iter().map(|x| (x, 0.25 + rng.uniform())).collect::<Vec<_>>(),
+        );
+        for cpt in &alarm.cpts {
+            let mut by_row = vec![0.0; cpt.table.len()];
+            for (x, w) in counts.rows() {
+                by_row[crate::pgm::learn::parameters::family_index(&cpt.parents, cpt.child, &cards, x)] += w;
+            }
+            let by_column = counts.family_counts(&cards, cpt.child, &cpt.parents);
+            assert!(by_row.iter().zip(&by_column).all(|(a, b)| a.to_bits() == b.to_bits()), "{}", cpt.child);
+        }
+        assert!(Counts::default().family_counts(&cards, 0, &[1]).iter().all(|&c| c == 0.0));
     }
 }
