@@ -185,24 +185,40 @@ impl Cases {
             .sum()
     }
 
-    /// The E-step under `net`: expected family counts and `ln P(data)`.
+    /// The E-step under `net`: expected family counts and `ln P(data)`. A case missing one
+    /// value gets that variable's posterior from its Markov blanket ([`Blanket`]); the others
+    /// one propagation each on a junction tree, built only when some case needs it.
     fn expected_counts(&self, net: &BayesNet) -> Result<(Vec<Vec<f64>>, f64)> {
-        let jt = JunctionTree::build(net)?;
+        let blanket = Blanket::of(net);
+        let jt = match self.incomplete.iter().any(|(row, _)| Blanket::single_missing(row).is_none()) {
+            true => Some(JunctionTree::build(net)?),
+            false => None,
+        };
         let cards = net.cardinalities();
-        let projections = Projection::all(net, &jt);
+        let projections = jt.as_ref().map(|jt| Projection::all(net, jt));
+        let impossible = |i: usize| {
+            invalid(format!(
+                "distinct incomplete case {i} has probability 0 under the current tables: \
+                 start from uniform or random tables"
+            ))
+        };
         let zero = || (zero_counts(net), 0.0);
         let (mut counts, ll) = self
             .incomplete
             .par_iter()
             .enumerate()
             .try_fold(zero, |(mut counts, ll), (i, (row, n))| {
+                if let Some(h) = Blanket::single_missing(row) {
+                    let (posterior, log_prob) = blanket.posterior(net, row, h).ok_or_else(|| impossible(i))?;
+                    blanket.add_counts(net, row, h, &posterior, *n, &mut counts);
+                    return Ok((counts, ll + n * log_prob));
+                }
+                let (jt, projections) = (
+                    jt.as_ref().expect("built when a case misses two values or more"),
+                    projections.as_ref().expect("built with the junction tree"),
+                );
                 let case = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
-                let (tables, log_prob) = jt.clique_tables(&case)?.ok_or_else(|| {
-                    invalid(format!(
-                        "distinct incomplete case {i} has probability 0 under the current tables: \
-                         start from uniform or random tables"
-                    ))
-                })?;
+                let (tables, log_prob) = jt.clique_tables(&case)?.ok_or_else(|| impossible(i))?;
                 for (p, c) in projections.iter().zip(&mut counts) {
                     for (&to, &q) in p.family_of.iter().zip(&tables[p.clique]) {
                         c[to] += n * q;
@@ -223,6 +239,84 @@ impl Cases {
             ));
         }
         Ok((counts, ll + complete_ll))
+    }
+}
+
+/// The CPTs each variable appears in: its own and its children's. When a case misses one
+/// value only, every other variable (its Markov blanket with them) is observed, so its
+/// posterior is the product of those CPTs' entries over its states, normalised: a few table
+/// reads instead of a junction-tree propagation. That is every case of a search for a hidden
+/// variable in complete data, where propagating each case was nearly all of the time.
+pub(crate) struct Blanket {
+    touching: Vec<Vec<usize>>,
+    cards: Vec<usize>,
+}
+
+impl Blanket {
+    pub(crate) fn of(net: &BayesNet) -> Blanket {
+        let mut touching = vec![Vec::new(); net.variables.len()];
+        for (i, cpt) in net.cpts.iter().enumerate() {
+            for &v in cpt.parents.iter().chain([&cpt.child]) {
+                touching[v].push(i);
+            }
+        }
+        Blanket { touching, cards: net.cardinalities() }
+    }
+
+    /// The variable a row does not give, when it is the only one.
+    pub(crate) fn single_missing(row: &[Option<usize>]) -> Option<usize> {
+        let mut missing = row.iter().enumerate().filter(|(_, s)| s.is_none()).map(|(v, _)| v);
+        match (missing.next(), missing.next()) {
+            (Some(h), None) => Some(h),
+            _ => None,
+        }
+    }
+
+    /// The posterior of `h`, the one variable `row` does not give, and `ln P` of the values
+    /// it gives; `None` when that probability is 0.
+    pub(crate) fn posterior(&self, net: &BayesNet, row: &[Option<usize>], h: usize) -> Option<(Vec<f64>, f64)> {
+        let mut x: Vec<usize> = row.iter().map(|s| s.unwrap_or(0)).collect();
+        let entry = |c: usize, x: &[usize]| {
+            let cpt = &net.cpts[c];
+            cpt.table[family_index(&cpt.parents, cpt.child, &self.cards, x)].ln()
+        };
+        let rest: f64 = (0..net.cpts.len()).filter(|c| !self.touching[h].contains(c)).map(|c| entry(c, &x)).sum();
+        let logs: Vec<f64> = (0..self.cards[h])
+            .map(|s| {
+                x[h] = s;
+                self.touching[h].iter().map(|&c| entry(c, &x)).sum()
+            })
+            .collect();
+        let top = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if rest == f64::NEG_INFINITY || top == f64::NEG_INFINITY {
+            return None;
+        }
+        let weights: Vec<f64> = logs.iter().map(|l| (l - top).exp()).collect();
+        let total: f64 = weights.iter().sum();
+        Some((weights.iter().map(|w| w / total).collect(), rest + top + total.ln()))
+    }
+
+    /// Adds `n` cases like `row` to `counts`, `h`'s states weighed by `posterior`.
+    fn add_counts(
+        &self,
+        net: &BayesNet,
+        row: &[Option<usize>],
+        h: usize,
+        posterior: &[f64],
+        n: f64,
+        counts: &mut [Vec<f64>],
+    ) {
+        let mut x: Vec<usize> = row.iter().map(|s| s.unwrap_or(0)).collect();
+        for (c, (cpt, count)) in net.cpts.iter().zip(counts.iter_mut()).enumerate() {
+            if !self.touching[h].contains(&c) {
+                count[family_index(&cpt.parents, cpt.child, &self.cards, &x)] += n;
+                continue;
+            }
+            for (s, &p) in posterior.iter().enumerate() {
+                x[h] = s;
+                count[family_index(&cpt.parents, cpt.child, &self.cards, &x)] += n * p;
+            }
+        }
     }
 }
 
@@ -444,6 +538,36 @@ mod tests {
             assert!((c - w).abs() < 1e-12, "{c} vs {w}");
         }
         assert!((ll - want_ll).abs() < 1e-10, "{ll} vs {want_ll}");
+    }
+
+    /// A case missing one value: its Markov blanket's posterior and `ln P` equal the
+    /// junction tree's on ALARM, for every variable of 30 sampled cases.
+    #[test]
+    fn one_missing_value_is_its_markov_blankets_posterior() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks/alarm.bif");
+        let net = crate::pgm::io::bif::read(&path).unwrap();
+        let jt = JunctionTree::build(&net).unwrap();
+        let blanket = Blanket::of(&net);
+        for x in net.sample(9, 30).unwrap() {
+            for h in 0..x.len() {
+                let row: Vec<Option<usize>> = x.iter().enumerate().map(|(v, &s)| (v != h).then_some(s)).collect();
+                assert_eq!(Blanket::single_missing(&row), Some(h));
+                let (posterior, log_prob) = blanket.posterior(&net, &row, h).unwrap();
+                let given: Vec<(usize, usize)> =
+                    row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, s))).collect();
+                let want = jt.calibrate_states(&given).unwrap();
+                assert!(
+                    (log_prob - want.log_prob_evidence).abs() < 1e-9,
+                    "{h}: {log_prob} vs {}",
+                    want.log_prob_evidence
+                );
+                for (p, q) in posterior.iter().zip(&want.marginals[h]) {
+                    assert!((p - q).abs() < 1e-12, "{h}: {posterior:?} vs {:?}", want.marginals[h]);
+                }
+            }
+        }
+        assert_eq!(Blanket::single_missing(&[None, Some(0), None]), None);
+        assert_eq!(Blanket::single_missing(&[Some(1), Some(0)]), None);
     }
 
     #[test]

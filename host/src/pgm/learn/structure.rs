@@ -22,7 +22,9 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 
 use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
-use crate::pgm::learn::parameters::{ParameterOptions, Start, data_log_likelihood as log_likelihood, learn_parameters};
+use crate::pgm::learn::parameters::{
+    Blanket, ParameterOptions, Start, data_log_likelihood as log_likelihood, learn_parameters,
+};
 use crate::pgm::model::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{Result, invalid};
 
@@ -347,26 +349,33 @@ pub(crate) fn with_counts(
 }
 
 /// The E-step: every distinct incomplete case's missing values drawn `k` times from `net`'s
-/// posterior, each completion weighing `multiplicity / k`; complete cases as they are.
+/// posterior, each completion weighing `multiplicity / k`; complete cases as they are. The
+/// junction tree is built only when some case misses two values or more.
 pub(crate) fn complete_cases(net: &BayesNet, data: &[Vec<Option<usize>>], k: usize, seed: u64) -> Result<Counts> {
-    complete_cases_on(&JunctionTree::build(net)?, net, data, k, seed)
+    let needs_tree = data.iter().any(|r| r.iter().any(Option::is_none) && Blanket::single_missing(r).is_none());
+    let jt = if needs_tree { Some(JunctionTree::build(net)?) } else { None };
+    complete_cases_on(jt.as_ref(), net, data, k, seed)
 }
 
-/// [`complete_cases`] on `net`'s junction tree `jt`.
+/// [`complete_cases`] on `net`'s junction tree `jt`, which a case missing two values or more
+/// needs; a case missing one draws it from its Markov blanket ([`Blanket`]), the same draw
+/// the tree's clique would give up to rounding.
 pub(crate) fn complete_cases_on(
-    jt: &JunctionTree,
+    jt: Option<&JunctionTree>,
     net: &BayesNet,
     data: &[Vec<Option<usize>>],
     k: usize,
     seed: u64,
 ) -> Result<Counts> {
     let cards = net.cardinalities();
+    let blanket = Blanket::of(net);
     let mut distinct: HashMap<&[Option<usize>], f64> = HashMap::new();
     for r in data {
         *distinct.entry(r.as_slice()).or_insert(0.0) += 1.0;
     }
     let mut cases: Vec<(&[Option<usize>], f64)> = distinct.into_iter().collect();
     cases.sort_by(|a, b| a.0.cmp(b.0));
+    let impossible = |i: usize| invalid(format!("distinct case {i} has probability 0 under the current network"));
     let rows: Vec<Vec<(Vec<usize>, f64)>> = cases
         .par_iter()
         .enumerate()
@@ -374,15 +383,44 @@ pub(crate) fn complete_cases_on(
             if let Some(full) = row.iter().copied().collect::<Option<Vec<usize>>>() {
                 return Ok(vec![(full, n)]);
             }
-            let evidence = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
-            let (tables, _) = jt
-                .clique_tables(&evidence)?
-                .ok_or_else(|| invalid(format!("distinct case {i} has probability 0 under the current network")))?;
             let mut rng = bel_kernels::philox::Sequence::new(seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            if let Some(h) = Blanket::single_missing(row) {
+                let (posterior, _) = blanket.posterior(net, row, h).ok_or_else(|| impossible(i))?;
+                let x: Vec<usize> = row.iter().map(|s| s.unwrap_or(0)).collect();
+                return Ok((0..k)
+                    .map(|_| {
+                        let mut x = x.clone();
+                        x[h] = pick(&posterior, &mut rng);
+                        (x, n / k as f64)
+                    })
+                    .collect());
+            }
+            let jt =
+                jt.ok_or_else(|| invalid("a case missing two values or more needs the network's junction tree"))?;
+            let evidence = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
+            let (tables, _) = jt.clique_tables(&evidence)?.ok_or_else(|| impossible(i))?;
             Ok((0..k).map(|_| (draw_completion(jt, &cards, &tables, &mut rng), n / k as f64)).collect())
         })
         .collect::<Result<_>>()?;
     Ok(Counts::from_rows(rows.into_iter().flatten()))
+}
+
+/// An index drawn with probability proportional to `weights` (not all zero) from one uniform.
+fn pick(weights: &[f64], rng: &mut bel_kernels::philox::Sequence) -> usize {
+    let total: f64 = weights.iter().sum();
+    let mut u = rng.uniform() * total;
+    // The last entry of positive weight, if rounding leaves u above the total.
+    let mut chosen = weights.iter().rposition(|&w| w > 0.0).unwrap_or(0);
+    for (k, &w) in weights.iter().enumerate() {
+        if w > 0.0 {
+            u -= w;
+            if u <= 0.0 {
+                chosen = k;
+                break;
+            }
+        }
+    }
+    chosen
 }
 
 /// One joint draw of every variable from calibrated clique tables: cliques root first, each
@@ -427,19 +465,7 @@ fn draw_completion(
                 digits[d] = 0;
             }
         }
-        let total: f64 = weights.iter().sum();
-        let mut u = rng.uniform() * total;
-        // The last entry of positive weight, if rounding leaves u above the total.
-        let mut chosen = weights.iter().rposition(|&w| w > 0.0).unwrap_or(0);
-        for (k, &w) in weights.iter().enumerate() {
-            if w > 0.0 {
-                u -= w;
-                if u <= 0.0 {
-                    chosen = k;
-                    break;
-                }
-            }
-        }
+        let mut chosen = pick(&weights, rng);
         for &i in free.iter().rev() {
             let k = cards[vars[i]];
             x[vars[i]] = Some(chosen % k);
