@@ -9,6 +9,7 @@
 
 pub mod hidden;
 pub mod parameters;
+mod restricted;
 pub mod structure;
 
 pub use hidden::{Discovered, discover_hidden, semi_cliques};

@@ -8,12 +8,14 @@
 //! Bayesian networks): the E-step propagates each distinct case once on a junction tree of the
 //! current tables and adds its clique posteriors, projected onto each CPT's family, to the
 //! expected counts; the M-step normalises them as above. Without pseudo-counts the
-//! log-likelihood never decreases from one iteration to the next.
+//! log-likelihood never decreases from one iteration to the next; with them the log posterior
+//! does not, and EM stops on its gain.
 
 use std::collections::HashMap;
 
 use rayon::prelude::*;
 
+use super::restricted::{self, Restricted};
 use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
 use crate::pgm::model::factor::row_of;
 use crate::pgm::model::network::BayesNet;
@@ -107,10 +109,17 @@ pub fn learn_parameters(structure: &BayesNet, data: &[Vec<Option<usize>>], opts:
     }
     let incomplete_cases = cases.incomplete.iter().map(|(_, n)| n).sum::<f64>() as usize;
     let per_case = opts.tolerance * data.len() as f64;
+    let mut objective = f64::NEG_INFINITY;
     for iteration in 0..=opts.iterations {
         let (counts, ll) = cases.expected_counts(&net)?;
-        let gain = log_likelihoods.last().map(|prev| ll - prev);
         log_likelihoods.push(ll);
+        // With a pseudo-count `a` the M-step is the posterior mode under Dirichlet(1 + a)
+        // priors, and what EM climbs is the log posterior, `ln P(data) + a sum ln theta`;
+        // `ln P(data)` alone may fall (on ALARM with a of 1 it fell at the second iteration,
+        // and stopping there left EM far from its fixed point).
+        let climbed = if opts.pseudo_count > 0.0 { ll + opts.pseudo_count * log_prior(&net) } else { ll };
+        let gain = (iteration > 0).then_some(climbed - objective);
+        objective = climbed;
         let converged = gain.is_some_and(|g| g < per_case);
         if converged || iteration == opts.iterations {
             return Ok(Learned { net, log_likelihoods, iterations: iteration, converged, incomplete_cases });
@@ -118,6 +127,12 @@ pub fn learn_parameters(structure: &BayesNet, data: &[Vec<Option<usize>>], opts:
         net = maximize(&net, &counts, opts.pseudo_count);
     }
     unreachable!("the loop returns at its last iteration")
+}
+
+/// `sum ln theta` over every CPT entry: times `a`, the log of a Dirichlet(1 + a) prior's
+/// density up to a constant (`-inf` when an entry is 0, as the first tables' may be).
+fn log_prior(net: &BayesNet) -> f64 {
+    net.cpts.iter().flat_map(|c| &c.table).map(|p| p.ln()).sum()
 }
 
 /// `ln P(data)` under `net`: complete cases by their CPT entries, incomplete ones by one
@@ -187,7 +202,9 @@ impl Cases {
 
     /// The E-step under `net`: expected family counts and `ln P(data)`. A case missing one
     /// value gets that variable's posterior from its Markov blanket ([`Blanket`]); the others
-    /// one propagation each on a junction tree, built only when some case needs it.
+    /// one propagation each, on the network's junction tree (built only when some case needs
+    /// it) or, where that tree is large, on one over the case's missing variables alone
+    /// ([`Restricted`]).
     fn expected_counts(&self, net: &BayesNet) -> Result<(Vec<Vec<f64>>, f64)> {
         let blanket = Blanket::of(net);
         let jt = match self.incomplete.iter().any(|(row, _)| Blanket::single_missing(row).is_none()) {
@@ -217,6 +234,12 @@ impl Cases {
                     jt.as_ref().expect("built when a case misses two values or more"),
                     projections.as_ref().expect("built with the junction tree"),
                 );
+                if restricted::worth_it(jt, &cards, row.iter().filter(|s| s.is_none()).count()) {
+                    let r = Restricted::of(net, row)?;
+                    let (tables, log_prob) = r.calibrate()?.ok_or_else(|| impossible(i))?;
+                    r.add_counts(&tables, *n, &mut counts);
+                    return Ok((counts, ll + n * log_prob));
+                }
                 let case = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
                 let (tables, log_prob) = jt.clique_tables(&case)?.ok_or_else(|| impossible(i))?;
                 for (p, c) in projections.iter().zip(&mut counts) {
@@ -568,6 +591,32 @@ mod tests {
         }
         assert_eq!(Blanket::single_missing(&[None, Some(0), None]), None);
         assert_eq!(Blanket::single_missing(&[Some(1), Some(0)]), None);
+    }
+
+    /// With a pseudo-count EM climbs the log posterior to its fixed point: one more iteration
+    /// from the learned tables gains less than the tolerance. It stopped at the second
+    /// iteration on ALARM before, where `ln P(data)` first fell.
+    #[test]
+    fn with_a_pseudo_count_em_runs_to_the_posteriors_fixed_point() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks/alarm.bif");
+        let net = crate::pgm::io::bif::read(&path).unwrap();
+        let mut rng = bel_kernels::philox::Sequence::new(4);
+        let mut data = full(&net, 8, 2000);
+        for row in &mut data {
+            for s in row.iter_mut() {
+                if rng.uniform() < 0.2 {
+                    *s = None;
+                }
+            }
+        }
+        let opts = ParameterOptions { pseudo_count: 1.0, ..ParameterOptions::default() };
+        let learned = learn_parameters(&net, &data, &opts).unwrap();
+        assert!(learned.converged);
+        let objective = |n: &BayesNet| data_log_likelihood(n, &data).unwrap() + log_prior(n);
+        let once_more = learn_parameters(&learned.net, &data, &ParameterOptions { iterations: 1, ..opts }).unwrap().net;
+        let gain = objective(&once_more) - objective(&learned.net);
+        assert!((0.0..opts.tolerance * data.len() as f64).contains(&gain), "one more iteration gains {gain}");
+        assert!(learned.iterations > 5, "{} iterations", learned.iterations);
     }
 
     #[test]

@@ -21,6 +21,7 @@ use std::collections::HashMap;
 
 use rayon::prelude::*;
 
+use super::restricted::{self, Restricted};
 use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
 use crate::pgm::learn::parameters::{
     Blanket, ParameterOptions, Start, data_log_likelihood as log_likelihood, learn_parameters,
@@ -397,6 +398,19 @@ pub(crate) fn complete_cases_on(
             }
             let jt =
                 jt.ok_or_else(|| invalid("a case missing two values or more needs the network's junction tree"))?;
+            let missing = row.iter().filter(|s| s.is_none()).count();
+            if restricted::worth_it(jt, &cards, missing) {
+                let r = Restricted::of(net, row)?;
+                let (tables, _) = r.calibrate()?.ok_or_else(|| impossible(i))?;
+                return Ok((0..k)
+                    .map(|_| {
+                        let drawn = draw_completion(&r.jt, &r.cards, &tables, &mut rng);
+                        let mut x: Vec<usize> = row.iter().map(|s| s.unwrap_or(0)).collect();
+                        r.missing.iter().zip(drawn).for_each(|(&v, s)| x[v] = s);
+                        (x, n / k as f64)
+                    })
+                    .collect());
+            }
             let evidence = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
             let (tables, _) = jt.clique_tables(&evidence)?.ok_or_else(|| impossible(i))?;
             Ok((0..k).map(|_| (draw_completion(jt, &cards, &tables, &mut rng), n / k as f64)).collect())
