@@ -619,6 +619,42 @@ mod tests {
         assert!(learned.iterations > 5, "{} iterations", learned.iterations);
     }
 
+    /// Cases missing several values on a junction tree over those values alone: the same
+    /// expected counts and `ln P` as ALARM's own tree (which ALARM's cases use, its tree being
+    /// small), and WATER's large tree is where the restricted ones are used.
+    #[test]
+    fn restricted_trees_give_the_networks_expected_counts() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks");
+        let alarm = crate::pgm::io::bif::read(&dir.join("alarm.bif")).unwrap();
+        let mut rng = bel_kernels::philox::Sequence::new(6);
+        let mut data = full(&alarm, 12, 40);
+        for row in &mut data {
+            let holes = 2 + rng.below(7) as usize;
+            for _ in 0..holes {
+                let v = rng.below(row.len() as u64) as usize;
+                row[v] = None;
+            }
+        }
+        let cards = alarm.cardinalities();
+        let jt = JunctionTree::build(&alarm).unwrap();
+        assert!(!restricted::worth_it(&jt, &cards, 3));
+        let (want, want_ll) = Cases::group(&data).expected_counts(&alarm).unwrap();
+        let mut counts = zero_counts(&alarm);
+        let mut ll = 0.0;
+        for row in &data {
+            let r = Restricted::of(&alarm, row).unwrap();
+            let (tables, log_prob) = r.calibrate().unwrap().unwrap();
+            r.add_counts(&tables, 1.0, &mut counts);
+            ll += log_prob;
+        }
+        for (c, w) in counts.iter().flatten().zip(want.iter().flatten()) {
+            assert!((c - w).abs() < 1e-9, "{c} vs {w}");
+        }
+        assert!((ll - want_ll).abs() < 1e-9 * want_ll.abs(), "{ll} vs {want_ll}");
+        let water = crate::pgm::io::bif::read(&dir.join("water.bif")).unwrap();
+        assert!(restricted::worth_it(&JunctionTree::build(&water).unwrap(), &water.cardinalities(), 5));
+    }
+
     #[test]
     fn em_climbs_and_recovers_the_tables_from_data_with_holes() {
         let net = triangle();

@@ -806,6 +806,27 @@ mod tests {
         assert!(counts.rows.iter().all(|(x, _)| x[dysp] == row_state(&truth, "dysp", "yes")));
     }
 
+    /// On WATER, whose tree is large, a case missing three values draws them from a tree over
+    /// those three alone: each one's frequencies against the network's tree's marginals, and
+    /// the observed values kept.
+    #[test]
+    fn completions_on_a_restricted_tree_follow_the_posterior() {
+        let water = net("water.bif");
+        let x = water.sample(21, 1).unwrap().remove(0);
+        let hidden = [3, 11, 17];
+        let row: Vec<Option<usize>> = x.iter().enumerate().map(|(v, &s)| (!hidden.contains(&v)).then_some(s)).collect();
+        let counts = complete_cases(&water, std::slice::from_ref(&row), 20_000, 5).unwrap();
+        let given: Vec<(usize, usize)> = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, s))).collect();
+        let want = JunctionTree::build(&water).unwrap().calibrate_states(&given).unwrap();
+        for &h in &hidden {
+            for (s, p) in want.marginals[h].iter().enumerate() {
+                let got: f64 = counts.rows.iter().filter(|(x, _)| x[h] == s).map(|(_, w)| w).sum();
+                assert!((got - p).abs() < 0.015, "variable {h} state {s}: {got} vs {p}");
+            }
+        }
+        assert!(counts.rows.iter().all(|(y, _)| given.iter().all(|&(v, s)| y[v] == s)));
+    }
+
     fn row_state(net: &BayesNet, v: &str, s: &str) -> usize {
         net.variables[net.variable_index(v).unwrap()].state_index(s).unwrap()
     }
