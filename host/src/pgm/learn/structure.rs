@@ -151,6 +151,20 @@ impl Counts {
         if self.weights.is_empty() {
             return n;
         }
+        // 32-bit indices where the table allows (every family a search meets): the
+        // multiply-adds then run eight to a vector register instead of four.
+        if let Ok(cells) = u32::try_from(n.len()) {
+            let mut index = vec![0u32; self.weights.len()];
+            for &v in parents.iter().chain([&child]) {
+                let k = cards[v] as u32;
+                index.iter_mut().zip(&self.columns[v]).for_each(|(i, &s)| *i = *i * k + s);
+            }
+            debug_assert!(index.iter().all(|&i| i < cells));
+            for (&i, w) in index.iter().zip(&self.weights) {
+                n[i as usize] += w;
+            }
+            return n;
+        }
         let mut index = vec![0usize; self.weights.len()];
         for &v in parents.iter().chain([&child]) {
             let k = cards[v];
@@ -596,36 +610,67 @@ fn legal_moves(g: &[Vec<usize>], max_parents: usize, fixed: usize) -> Vec<Move> 
     out
 }
 
-/// A search's family scores, by child and parent set (sorted), on one set of counts.
+/// A search's family scores, by child and parent set, on one set of counts.
 struct FamilyCache<'a> {
-    scores: Vec<HashMap<Vec<usize>, f64>>,
+    scores: Vec<HashMap<ParentSet, f64>>,
     counts: &'a Counts,
     cards: &'a [usize],
     score: Score,
 }
 
+/// A parent set as a cache key: a bit mask where the network has at most 64 variables (no
+/// allocation, and hashing and comparing one word instead of a list: comparing lists was a
+/// tenth of a BAT search's time), else the sorted list.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+enum ParentSet {
+    Mask(u64),
+    List(Vec<usize>),
+}
+
+impl ParentSet {
+    fn of(ps: &[usize], variables: usize) -> ParentSet {
+        if variables <= 64 {
+            ParentSet::Mask(ps.iter().fold(0, |m, &p| m | 1 << p))
+        } else {
+            ParentSet::List(ps.to_vec())
+        }
+    }
+}
+
 impl FamilyCache<'_> {
+    fn key(&self, ps: &[usize]) -> ParentSet {
+        ParentSet::of(ps, self.cards.len())
+    }
+
     /// Scores the families not yet cached, in parallel.
     fn fill<'f>(&mut self, families: impl IntoIterator<Item = (usize, &'f [usize])>) {
         let mut missing: Vec<(usize, &[usize])> =
-            families.into_iter().filter(|(v, ps)| !self.scores[*v].contains_key(*ps)).collect();
+            families.into_iter().filter(|(v, ps)| !self.scores[*v].contains_key(&self.key(ps))).collect();
         missing.sort_unstable();
         missing.dedup();
         let (counts, cards, score) = (self.counts, self.cards, self.score);
         let scored: Vec<f64> = missing.par_iter().map(|&(v, ps)| counts.family_score(cards, v, ps, score)).collect();
         for ((v, ps), x) in missing.into_iter().zip(scored) {
-            self.scores[v].insert(ps.to_vec(), x);
+            let key = self.key(ps);
+            self.scores[v].insert(key, x);
         }
     }
 
     fn get(&mut self, v: usize, ps: &[usize]) -> f64 {
-        if let Some(&x) = self.scores[v].get(ps) {
+        let key = self.key(ps);
+        if let Some(&x) = self.scores[v].get(&key) {
             return x;
         }
         let x = self.counts.family_score(self.cards, v, ps, self.score);
-        self.scores[v].insert(ps.to_vec(), x);
+        self.scores[v].insert(key, x);
         x
     }
+}
+
+/// A structure's hash, so that the tabu list compares one word before whole graphs.
+fn fingerprint(g: &[Vec<usize>]) -> u64 {
+    use std::hash::{BuildHasher, BuildHasherDefault, DefaultHasher};
+    BuildHasherDefault::<DefaultHasher>::default().hash_one(g)
 }
 
 /// The families a move gives new parents: (child, its parents after the move), the reversed
@@ -659,7 +704,8 @@ fn climb(
 ) -> (Vec<Vec<usize>>, f64) {
     let mut score: f64 = (fixed..g.len()).map(|v| cache.get(v, &g[v])).sum();
     let mut best = (g.clone(), score);
-    let mut recent: std::collections::VecDeque<Vec<Vec<usize>>> = std::collections::VecDeque::from([g.clone()]);
+    let mut recent: std::collections::VecDeque<(u64, Vec<Vec<usize>>)> =
+        std::collections::VecDeque::from([(fingerprint(&g), g.clone())]);
     let mut stale = 0;
     while stale <= opts.tabu_patience {
         let moves = legal_moves(&g, opts.max_parents, fixed);
@@ -672,11 +718,14 @@ fn climb(
             .collect();
         // The best move first, the earliest of equals; the first not tabu is taken.
         ranked.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-        let pick = ranked.into_iter().map(|(delta, i)| (delta, apply(&g, moves[i]))).find(|(_, h)| !recent.contains(h));
+        let pick = ranked.into_iter().map(|(delta, i)| (delta, apply(&g, moves[i]))).find(|(_, h)| {
+            let f = fingerprint(h);
+            !recent.iter().any(|(rf, r)| *rf == f && r == h)
+        });
         let Some((delta, h)) = pick else { break };
         g = h;
         score += delta;
-        recent.push_back(g.clone());
+        recent.push_back((fingerprint(&g), g.clone()));
         if recent.len() > TABU_LENGTH {
             recent.pop_front();
         }
