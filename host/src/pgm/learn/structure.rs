@@ -160,9 +160,7 @@ impl Counts {
                 index.iter_mut().zip(&self.columns[v]).for_each(|(i, &s)| *i = *i * k + s);
             }
             debug_assert!(index.iter().all(|&i| i < cells));
-            for (&i, w) in index.iter().zip(&self.weights) {
-                n[i as usize] += w;
-            }
+            add_weights(&mut n, &index, &self.weights, |i| i as usize);
             return n;
         }
         let mut index = vec![0usize; self.weights.len()];
@@ -170,9 +168,7 @@ impl Counts {
             let k = cards[v];
             index.iter_mut().zip(&self.columns[v]).for_each(|(i, &s)| *i = *i * k + s as usize);
         }
-        for (&i, w) in index.iter().zip(&self.weights) {
-            n[i] += w;
-        }
+        add_weights(&mut n, &index, &self.weights, |i| i);
         n
     }
 
@@ -205,6 +201,31 @@ impl Counts {
                     .sum()
             }
         }
+    }
+}
+
+/// `n[index[i]] += weights[i]` for every row i, in four interleaved partial tables summed at
+/// the end. The rows are sorted, so runs of them land in one cell, and one table made each add
+/// wait for the one before (a chain of dependent adds was half of a BAT search's time); four
+/// independent chains keep the adder busy. The order is fixed, so the sums are deterministic.
+fn add_weights<T: Copy>(n: &mut [f64], index: &[T], weights: &[f64], at: impl Fn(T) -> usize) {
+    let cells = n.len();
+    let mut part = vec![0.0; 4 * cells];
+    let (a, rest) = part.split_at_mut(cells);
+    let (b, rest) = rest.split_at_mut(cells);
+    let (c, d) = rest.split_at_mut(cells);
+    let (rows, tail) = index.split_at(index.len() / 4 * 4);
+    for (i, w) in rows.chunks_exact(4).zip(weights.chunks_exact(4)) {
+        a[at(i[0])] += w[0];
+        b[at(i[1])] += w[1];
+        c[at(i[2])] += w[2];
+        d[at(i[3])] += w[3];
+    }
+    for (&i, &w) in tail.iter().zip(&weights[rows.len()..]) {
+        a[at(i)] += w;
+    }
+    for (k, x) in n.iter_mut().enumerate() {
+        *x += (a[k] + b[k]) + (c[k] + d[k]);
     }
 }
 
@@ -956,15 +977,15 @@ mod tests {
         }
     }
 
-    /// The column-wise counts equal the row-wise definition to the bit (one sum per cell, in
-    /// the rows' order), so a search scores the same families as before the columns.
+    /// The column-wise counts equal the row-wise definition (to rounding: the column-wise sum
+    /// runs in four interleaved parts), on more rows than the parts' stride and a tail.
     #[test]
     fn family_counts_by_column_equal_the_counts_by_row() {
         let alarm = net("alarm.bif");
         let cards = alarm.cardinalities();
         let mut rng = bel_kernels::philox::Sequence::new(3);
         let counts = Counts::from_rows(
-            alarm.sample(11, 400).unwrap().into_iter().map(|x| (x, 0.25 + rng.uniform())).collect::<Vec<_>>(),
+            alarm.sample(11, 403).unwrap().into_iter().map(|x| (x, 0.25 + rng.uniform())).collect::<Vec<_>>(),
         );
         for cpt in &alarm.cpts {
             let mut by_row = vec![0.0; cpt.table.len()];
@@ -972,7 +993,7 @@ mod tests {
                 by_row[crate::pgm::learn::parameters::family_index(&cpt.parents, cpt.child, &cards, x)] += w;
             }
             let by_column = counts.family_counts(&cards, cpt.child, &cpt.parents);
-            assert!(by_row.iter().zip(&by_column).all(|(a, b)| a.to_bits() == b.to_bits()), "{}", cpt.child);
+            assert!(by_row.iter().zip(&by_column).all(|(a, b)| (a - b).abs() <= 1e-12 * a.abs()), "{}", cpt.child);
         }
         assert!(Counts::default().family_counts(&cards, 0, &[1]).iter().all(|&c| c == 0.0));
     }
