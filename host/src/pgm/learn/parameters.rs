@@ -273,6 +273,9 @@ impl Cases {
 pub(crate) struct Blanket {
     touching: Vec<Vec<usize>>,
     cards: Vec<usize>,
+    /// Every CPT entry's log, taken once: a case reads every CPT, and taking the logs per case
+    /// was the largest cost of a hidden-variable search.
+    logs: Vec<Vec<f64>>,
 }
 
 impl Blanket {
@@ -283,7 +286,8 @@ impl Blanket {
                 touching[v].push(i);
             }
         }
-        Blanket { touching, cards: net.cardinalities() }
+        let logs = net.cpts.iter().map(|c| c.table.iter().map(|p| p.ln()).collect()).collect();
+        Blanket { touching, cards: net.cardinalities(), logs }
     }
 
     /// The variable a row does not give, when it is the only one.
@@ -301,7 +305,7 @@ impl Blanket {
         let mut x: Vec<usize> = row.iter().map(|s| s.unwrap_or(0)).collect();
         let entry = |c: usize, x: &[usize]| {
             let cpt = &net.cpts[c];
-            cpt.table[family_index(&cpt.parents, cpt.child, &self.cards, x)].ln()
+            self.logs[c][family_index(&cpt.parents, cpt.child, &self.cards, x)]
         };
         let rest: f64 = (0..net.cpts.len()).filter(|c| !self.touching[h].contains(c)).map(|c| entry(c, &x)).sum();
         let logs: Vec<f64> = (0..self.cards[h])

@@ -124,13 +124,17 @@ pub struct Counts {
 impl Counts {
     /// Weighted complete rows (state indices in the variables' order), identical ones merged.
     pub fn from_rows(rows: impl IntoIterator<Item = (Vec<usize>, f64)>) -> Counts {
-        let mut merged: HashMap<Vec<usize>, f64> = HashMap::new();
-        for (r, w) in rows {
-            *merged.entry(r).or_insert(0.0) += w;
+        // Sorted (stably, so equal rows keep their order and their weights add up as they
+        // came), then equal neighbours merged: a fixed order, and no hashing of whole rows.
+        let mut sorted: Vec<(Vec<usize>, f64)> = rows.into_iter().collect();
+        sorted.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut rows: Vec<(Vec<usize>, f64)> = Vec::with_capacity(sorted.len());
+        for (r, w) in sorted {
+            match rows.last_mut() {
+                Some(last) if last.0 == r => last.1 += w,
+                _ => rows.push((r, w)),
+            }
         }
-        let mut rows: Vec<(Vec<usize>, f64)> = merged.into_iter().collect();
-        // A fixed order, so that sums do not depend on the hash map's.
-        rows.sort_by(|a, b| a.0.cmp(&b.0));
         let total = rows.iter().map(|r| r.1).sum();
         let width = rows.first().map_or(0, |r| r.0.len());
         let columns = (0..width).map(|v| rows.iter().map(|(x, _)| x[v] as u32).collect()).collect();
