@@ -24,6 +24,7 @@ use super::em::{EmOptions, batch_em, log_likelihood};
 use super::model::{Dbn, SliceVar, TemporalCpt};
 use super::sequences::Slice;
 use crate::pgm::infer::junction_tree::JunctionTree;
+use crate::pgm::learn::parameters::Propagation;
 use crate::pgm::learn::structure::{
     Counts, StructureOptions, complete_cases_on, families_score, search, structural_hamming, with_counts,
 };
@@ -129,14 +130,10 @@ impl SliceRows {
             let stages: Vec<u32> = (0..t * n).map(|i| (i / n) as u32).collect();
             let jt = JunctionTree::build_staged(&unrolled, Some(&stages))?;
             let rows: Vec<Vec<Option<usize>>> = data.iter().filter(|s| s.len() == t).map(|s| s.concat()).collect();
-            let counts = complete_cases_on(
-                Some(&jt),
-                &unrolled,
-                &rows,
-                k,
-                seed ^ (t as u64).wrapping_mul(0xD1B5_4A32_D192_ED03),
-            )
-            .map_err(|e| invalid(format!("sequences of {t} slices: {}", e.detail())))?;
+            let propagation = Propagation::new(&unrolled, rows.iter().map(Vec::as_slice), Some(jt))?;
+            let counts =
+                complete_cases_on(&propagation, &rows, k, seed ^ (t as u64).wrapping_mul(0xD1B5_4A32_D192_ED03))
+                    .map_err(|e| invalid(format!("sequences of {t} slices: {}", e.detail())))?;
             drawn.extend(counts.rows().iter().map(|(x, w)| (x.chunks_exact(n).map(<[usize]>::to_vec).collect(), *w)));
         }
         Ok(SliceRows::split(drawn.iter().map(|(s, w)| (s.as_slice(), *w))))

@@ -206,45 +206,32 @@ impl Cases {
     /// it) or, where that tree is large, on one over the case's missing variables alone
     /// ([`Restricted`]).
     fn expected_counts(&self, net: &BayesNet) -> Result<(Vec<Vec<f64>>, f64)> {
-        let blanket = Blanket::of(net);
-        let jt = match self.incomplete.iter().any(|(row, _)| Blanket::single_missing(row).is_none()) {
-            true => Some(JunctionTree::build(net)?),
-            false => None,
-        };
-        let cards = net.cardinalities();
-        let projections = jt.as_ref().map(|jt| Projection::all(net, jt));
-        let impossible = |i: usize| {
-            invalid(format!(
-                "distinct incomplete case {i} has probability 0 under the current tables: \
-                 start from uniform or random tables"
-            ))
-        };
+        let propagation = Propagation::new(net, self.incomplete.iter().map(|(row, _)| row.as_slice()), None)?;
+        let projections = propagation.tree().map(|jt| Projection::all(net, jt));
         let zero = || (zero_counts(net), 0.0);
         let (mut counts, ll) = self
             .incomplete
             .par_iter()
             .enumerate()
             .try_fold(zero, |(mut counts, ll), (i, (row, n))| {
-                if let Some(h) = Blanket::single_missing(row) {
-                    let (posterior, log_prob) = blanket.posterior(net, row, h).ok_or_else(|| impossible(i))?;
-                    blanket.add_counts(net, row, h, &posterior, *n, &mut counts);
-                    return Ok((counts, ll + n * log_prob));
-                }
-                let (jt, projections) = (
-                    jt.as_ref().expect("built when a case misses two values or more"),
-                    projections.as_ref().expect("built with the junction tree"),
-                );
-                if restricted::worth_it(jt, &cards, row.iter().filter(|s| s.is_none()).count()) {
-                    let r = Restricted::of(net, row)?;
-                    let (tables, log_prob) = r.calibrate()?.ok_or_else(|| impossible(i))?;
-                    r.add_counts(&tables, *n, &mut counts);
-                    return Ok((counts, ll + n * log_prob));
-                }
-                let case = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
-                let (tables, log_prob) = jt.clique_tables(&case)?.ok_or_else(|| impossible(i))?;
-                for (p, c) in projections.iter().zip(&mut counts) {
-                    for (&to, &q) in p.family_of.iter().zip(&tables[p.clique]) {
-                        c[to] += n * q;
+                let (posterior, log_prob) = propagation.case(row)?.ok_or_else(|| {
+                    invalid(format!(
+                        "distinct incomplete case {i} has probability 0 under the current tables: \
+                         start from uniform or random tables"
+                    ))
+                })?;
+                match posterior {
+                    CasePosterior::Blanket { h, posterior } => {
+                        propagation.blanket.add_counts(net, row, h, &posterior, *n, &mut counts)
+                    }
+                    CasePosterior::Restricted { tree, tables } => tree.add_counts(&tables, *n, &mut counts),
+                    CasePosterior::Tree { tables } => {
+                        let projections = projections.as_ref().expect("built with the tree a posterior came from");
+                        for (p, c) in projections.iter().zip(&mut counts) {
+                            for (&to, &q) in p.family_of.iter().zip(&tables[p.clique]) {
+                                c[to] += n * q;
+                            }
+                        }
                     }
                 }
                 Ok::<_, crate::runtime::BelError>((counts, ll + n * log_prob))
@@ -344,6 +331,74 @@ impl Blanket {
                 count[family_index(&cpt.parents, cpt.child, &self.cards, &x)] += n * p;
             }
         }
+    }
+}
+
+/// How the cases of one E-step are propagated, the rule EM's expected counts and structural
+/// EM's completions share: a case missing one value by its Markov blanket ([`Blanket`]); one
+/// missing more on the network's junction tree, built only when some case needs it, or, when
+/// that tree is large, on a tree over its missing values alone ([`Restricted`]).
+pub(crate) struct Propagation<'n> {
+    pub(crate) net: &'n BayesNet,
+    pub(crate) blanket: Blanket,
+    tree: Option<JunctionTree>,
+    /// Whether the tree is large enough that restricted trees pay (decided once per E-step).
+    large: bool,
+}
+
+/// One case's posterior, in the form its propagation gives it.
+pub(crate) enum CasePosterior {
+    /// The one missing variable and its posterior.
+    Blanket { h: usize, posterior: Vec<f64> },
+    /// The case's restricted tree and its calibrated clique tables.
+    Restricted { tree: Box<Restricted>, tables: Vec<Vec<f64>> },
+    /// The network's tree's calibrated clique tables.
+    Tree { tables: Vec<Vec<f64>> },
+}
+
+impl<'n> Propagation<'n> {
+    /// For cases like `rows` under `net`; `tree` is the network's junction tree when the caller
+    /// has built it (a DBN's, triangulated slice by slice), else it is built here if needed.
+    pub(crate) fn new<'r>(
+        net: &'n BayesNet,
+        rows: impl IntoIterator<Item = &'r [Option<usize>]>,
+        tree: Option<JunctionTree>,
+    ) -> Result<Propagation<'n>> {
+        let needs_tree = || rows.into_iter().any(|r| r.contains(&None) && Blanket::single_missing(r).is_none());
+        let tree = match tree {
+            Some(jt) => Some(jt),
+            None if needs_tree() => Some(JunctionTree::build(net)?),
+            None => None,
+        };
+        let large = tree.as_ref().is_some_and(|jt| restricted::large(jt, &net.cardinalities()));
+        Ok(Propagation { net, blanket: Blanket::of(net), tree, large })
+    }
+
+    /// The network's junction tree, where some case needs it.
+    pub(crate) fn tree(&self) -> Option<&JunctionTree> {
+        self.tree.as_ref()
+    }
+
+    /// The posterior of an incomplete case and `ln P` of its observed values; `None` when that
+    /// probability is 0.
+    pub(crate) fn case(&self, row: &[Option<usize>]) -> Result<Option<(CasePosterior, f64)>> {
+        if let Some(h) = Blanket::single_missing(row) {
+            return Ok(self
+                .blanket
+                .posterior(self.net, row, h)
+                .map(|(posterior, l)| (CasePosterior::Blanket { h, posterior }, l)));
+        }
+        let jt = self
+            .tree
+            .as_ref()
+            .ok_or_else(|| invalid("a case missing two values or more needs the network's junction tree"))?;
+        if self.large && restricted::few(row.iter().filter(|s| s.is_none()).count()) {
+            let tree = Box::new(Restricted::of(self.net, row)?);
+            return Ok(tree.calibrate()?.map(|(tables, l)| (CasePosterior::Restricted { tree, tables }, l)));
+        }
+        let cards = self.net.cardinalities();
+        let case = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
+        Ok(jt.clique_tables(&case)?.map(|(tables, l)| (CasePosterior::Tree { tables }, l)))
     }
 }
 
@@ -641,7 +696,7 @@ mod tests {
         }
         let cards = alarm.cardinalities();
         let jt = JunctionTree::build(&alarm).unwrap();
-        assert!(!restricted::worth_it(&jt, &cards, 3));
+        assert!(!restricted::large(&jt, &cards) && restricted::few(3));
         let (want, want_ll) = Cases::group(&data).expected_counts(&alarm).unwrap();
         let mut counts = zero_counts(&alarm);
         let mut ll = 0.0;
@@ -656,7 +711,7 @@ mod tests {
         }
         assert!((ll - want_ll).abs() < 1e-9 * want_ll.abs(), "{ll} vs {want_ll}");
         let water = crate::pgm::io::bif::read(&dir.join("water.bif")).unwrap();
-        assert!(restricted::worth_it(&JunctionTree::build(&water).unwrap(), &water.cardinalities(), 5));
+        assert!(restricted::large(&JunctionTree::build(&water).unwrap(), &water.cardinalities()));
     }
 
     #[test]

@@ -6,7 +6,7 @@
 //! network whose cliques are large (WATER's largest holds 1.7 million entries) and a case that
 //! misses a few values, that is millions of entries per case where the restricted tree holds a
 //! few hundred; on small networks compiling a tree per case costs more than propagating the
-//! shared one, hence [`worth_it`].
+//! shared one, hence [`large`] and [`few`].
 
 use crate::pgm::infer::junction_tree::JunctionTree;
 use crate::pgm::model::factor::Factor;
@@ -20,11 +20,16 @@ const SHARED_TREE_ENTRIES: f64 = (1u64 << 15) as f64;
 /// over its sequence, whose holes make a tree nearly the network's own).
 const MAX_MISSING: usize = 64;
 
-/// Whether a case missing `missing` values is better propagated on its own restricted tree than
-/// on `jt`, the network's.
-pub(crate) fn worth_it(jt: &JunctionTree, cards: &[usize], missing: usize) -> bool {
+/// Whether `jt`, a network's junction tree, is large enough that a case missing a
+/// [`few`] values is better propagated on its own restricted tree.
+pub(crate) fn large(jt: &JunctionTree, cards: &[usize]) -> bool {
     let entries: f64 = jt.cliques().iter().map(|c| c.iter().map(|&v| cards[v] as f64).product::<f64>()).sum();
-    missing < MAX_MISSING && entries > SHARED_TREE_ENTRIES
+    entries > SHARED_TREE_ENTRIES
+}
+
+/// Whether a case missing `missing` values is one a restricted tree serves.
+pub(crate) fn few(missing: usize) -> bool {
+    missing < MAX_MISSING
 }
 
 /// A case's restricted model: the tree over its missing variables (renumbered `0..`), the

@@ -21,10 +21,9 @@ use std::collections::HashMap;
 
 use rayon::prelude::*;
 
-use super::restricted::{self, Restricted};
-use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
+use crate::pgm::infer::junction_tree::JunctionTree;
 use crate::pgm::learn::parameters::{
-    Blanket, ParameterOptions, Start, data_log_likelihood as log_likelihood, learn_parameters,
+    CasePosterior, ParameterOptions, Propagation, Start, data_log_likelihood as log_likelihood, learn_parameters,
 };
 use crate::pgm::model::network::{BayesNet, Cpt, Variable};
 use crate::runtime::{Result, invalid};
@@ -389,33 +388,27 @@ pub(crate) fn with_counts(
 }
 
 /// The E-step: every distinct incomplete case's missing values drawn `k` times from `net`'s
-/// posterior, each completion weighing `multiplicity / k`; complete cases as they are. The
-/// junction tree is built only when some case misses two values or more.
+/// posterior, each completion weighing `multiplicity / k`; complete cases as they are.
 pub(crate) fn complete_cases(net: &BayesNet, data: &[Vec<Option<usize>>], k: usize, seed: u64) -> Result<Counts> {
-    let needs_tree = data.iter().any(|r| r.iter().any(Option::is_none) && Blanket::single_missing(r).is_none());
-    let jt = if needs_tree { Some(JunctionTree::build(net)?) } else { None };
-    complete_cases_on(jt.as_ref(), net, data, k, seed)
+    complete_cases_on(&Propagation::new(net, data.iter().map(Vec::as_slice), None)?, data, k, seed)
 }
 
-/// [`complete_cases`] on `net`'s junction tree `jt`, which a case missing two values or more
-/// needs; a case missing one draws it from its Markov blanket ([`Blanket`]), the same draw
-/// the tree's clique would give up to rounding.
+/// [`complete_cases`] with the cases propagated by `propagation`: one missing value drawn from
+/// its Markov blanket (the draw the tree's clique would give, up to rounding), several from a
+/// restricted tree or the network's, clique by clique.
 pub(crate) fn complete_cases_on(
-    jt: Option<&JunctionTree>,
-    net: &BayesNet,
+    propagation: &Propagation,
     data: &[Vec<Option<usize>>],
     k: usize,
     seed: u64,
 ) -> Result<Counts> {
-    let cards = net.cardinalities();
-    let blanket = Blanket::of(net);
+    let cards = propagation.net.cardinalities();
     let mut distinct: HashMap<&[Option<usize>], f64> = HashMap::new();
     for r in data {
         *distinct.entry(r.as_slice()).or_insert(0.0) += 1.0;
     }
     let mut cases: Vec<(&[Option<usize>], f64)> = distinct.into_iter().collect();
     cases.sort_by(|a, b| a.0.cmp(b.0));
-    let impossible = |i: usize| invalid(format!("distinct case {i} has probability 0 under the current network"));
     let rows: Vec<Vec<(Vec<usize>, f64)>> = cases
         .par_iter()
         .enumerate()
@@ -424,35 +417,30 @@ pub(crate) fn complete_cases_on(
                 return Ok(vec![(full, n)]);
             }
             let mut rng = bel_kernels::philox::Sequence::new(seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            if let Some(h) = Blanket::single_missing(row) {
-                let (posterior, _) = blanket.posterior(net, row, h).ok_or_else(|| impossible(i))?;
-                let x: Vec<usize> = row.iter().map(|s| s.unwrap_or(0)).collect();
-                return Ok((0..k)
-                    .map(|_| {
-                        let mut x = x.clone();
-                        x[h] = pick(&posterior, &mut rng);
-                        (x, n / k as f64)
-                    })
-                    .collect());
-            }
-            let jt =
-                jt.ok_or_else(|| invalid("a case missing two values or more needs the network's junction tree"))?;
-            let missing = row.iter().filter(|s| s.is_none()).count();
-            if restricted::worth_it(jt, &cards, missing) {
-                let r = Restricted::of(net, row)?;
-                let (tables, _) = r.calibrate()?.ok_or_else(|| impossible(i))?;
-                return Ok((0..k)
-                    .map(|_| {
-                        let drawn = draw_completion(&r.jt, &r.cards, &tables, &mut rng);
-                        let mut x: Vec<usize> = row.iter().map(|s| s.unwrap_or(0)).collect();
-                        r.missing.iter().zip(drawn).for_each(|(&v, s)| x[v] = s);
-                        (x, n / k as f64)
-                    })
-                    .collect());
-            }
-            let evidence = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
-            let (tables, _) = jt.clique_tables(&evidence)?.ok_or_else(|| impossible(i))?;
-            Ok((0..k).map(|_| (draw_completion(jt, &cards, &tables, &mut rng), n / k as f64)).collect())
+            let (posterior, _) = propagation
+                .case(row)?
+                .ok_or_else(|| invalid(format!("distinct case {i} has probability 0 under the current network")))?;
+            let given: Vec<usize> = row.iter().map(|s| s.unwrap_or(0)).collect();
+            let mut draw = || match &posterior {
+                CasePosterior::Blanket { h, posterior } => {
+                    let mut x = given.clone();
+                    x[*h] = pick(posterior, &mut rng);
+                    x
+                }
+                CasePosterior::Restricted { tree, tables } => {
+                    let mut x = given.clone();
+                    let drawn = draw_completion(&tree.jt, &tree.cards, tables, &mut rng);
+                    tree.missing.iter().zip(drawn).for_each(|(&v, s)| x[v] = s);
+                    x
+                }
+                CasePosterior::Tree { tables } => draw_completion(
+                    propagation.tree().expect("the tree a posterior came from"),
+                    &cards,
+                    tables,
+                    &mut rng,
+                ),
+            };
+            Ok((0..k).map(|_| (draw(), n / k as f64)).collect())
         })
         .collect::<Result<_>>()?;
     Ok(Counts::from_rows(rows.into_iter().flatten()))
