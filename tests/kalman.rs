@@ -196,7 +196,8 @@ fn gap(a: &bel::dbn::hybrid::run::Track, b: &bel::dbn::hybrid::run::Track) -> (f
 }
 
 /// The hypothesis trackers' successors (IMM's modes, the factored filter's joint successors,
-/// every round of the smoothed filter's window) of every sequence as one Kalman batch: on lavapipe (`track_many` on a GPU engine) and
+/// every round of the smoothed and the lagged factored filters' windows) of every sequence as
+/// one Kalman batch: on lavapipe (`track_many` on a GPU engine) and
 /// through the twin (`exact::step_batch` on the CPU) they
 /// follow the f64 host filter to 1e-4 in the marginals and 1e-4 relative in `ln P(evidence)`;
 /// a batch of several filters answers each as a batch of one does, bit for bit; a model
@@ -218,6 +219,8 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
                 "hybrid:5:decompose=auto",
                 "prune:3:decompose=auto",
                 "prune:2:lag=3",
+                "prune:2:lag=3:decompose=auto",
+                "hybrid:3:lag=2:decompose=auto",
             ],
         ),
     ] {
@@ -268,13 +271,30 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
     let mut imm = bel::dbn::hybrid::Imm::new(&switch).unwrap();
     let (_, err) = bel::dbn::hybrid::imm::step_batch(&Engine::cpu(), &mut [&mut imm], &[&slice]).unwrap_err();
     assert!(err.to_string().contains("needs a linear model without softmax sensors"), "{err}");
+    // The lagged factored filter's batch through the twin: several filters as each alone,
+    // and near the f64 host filter.
     let tanks = two_tanks();
     let parts = bel::dbn::hybrid::factored::subsystems_from_structure(&tanks);
-    let mut lagged = bel::dbn::hybrid::FactoredFilter::new(&tanks, Reduction::Prune(2), &parts).unwrap().with_lag(2);
-    let tank_slice = &observed_runs(&tanks, 1, 1)[0].evidence[0];
-    let (_, err) =
-        bel::dbn::hybrid::factored::step_batch(&Engine::cpu(), &mut [&mut lagged], &[tank_slice]).unwrap_err();
-    assert!(err.to_string().contains("with a lag has no Kalman batch"), "{err}");
+    let make = || bel::dbn::hybrid::FactoredFilter::new(&tanks, Reduction::Prune(2), &parts).unwrap().with_lag(2);
+    let runs = observed_runs(&tanks, 2, 6);
+    let (mut together, mut alone, mut host) = ([make(), make()], [make(), make()], make());
+    for t in 0..6 {
+        let (e0, e1) = (&runs[0].evidence[t], &runs[1].evidence[t]);
+        let [a, b] = &mut together;
+        let both = bel::dbn::hybrid::factored::step_batch(&Engine::cpu(), &mut [a, b], &[e0, e1]).unwrap();
+        let [c, d] = &mut alone;
+        let one = [
+            bel::dbn::hybrid::factored::step_batch(&Engine::cpu(), &mut [c], &[e0]).unwrap()[0],
+            bel::dbn::hybrid::factored::step_batch(&Engine::cpu(), &mut [d], &[e1]).unwrap()[0],
+        ];
+        assert_eq!(both, one);
+        assert_eq!(together[1].discrete_marginals(), alone[1].discrete_marginals());
+        let f64s = host.step(e0).unwrap();
+        assert!((both[0] - f64s).abs() < 1e-4 * f64s.abs().max(1.0), "step {t}: {} vs {f64s}", both[0]);
+        for (x, y) in together[0].discrete_marginals().concat().iter().zip(host.discrete_marginals().concat()) {
+            assert!((x - y).abs() < 1e-4, "step {t}");
+        }
+    }
     let mut f = HistoryFilter::new(&switch, 10).unwrap();
     let (_, err) = step_batch(&Engine::cpu(), &mut [&mut f], &[&slice]).unwrap_err();
     assert!(err.to_string().contains("needs a linear model without softmax sensors"), "{err}");

@@ -41,10 +41,9 @@ pub fn track(a: &TrackArgs, net: &HybridDbn) -> CliResult<()> {
     let method: Method = a.method.parse().map_err(|e: bel::BelError| CliError::Usage(e.detail()))?;
     let path = a.observations.as_ref().ok_or_else(|| CliError::Usage("bel track needs an observations CSV".into()))?;
     let seqs = sequences::read(net, path)?;
-    // The particle filter and, on a GPU, the hypothesis trackers but the lagged factored one
-    // batch their Kalman steps on the engine.
-    let batched = hybrid_run::batches_on_engine(&method);
-    let engine = if batched { a.engine.engine()? } else { bel::Engine::cpu() };
+    // The particle filter and, on a GPU, the hypothesis trackers batch their Kalman steps on
+    // the engine.
+    let engine = a.engine.engine()?;
     let located = |e: bel::BelError| CliError::Failed(format!("{}: {}", path.display(), e.detail()));
     let start = std::time::Instant::now();
     let tracks = hybrid_run::track_many(net, &method, &engine, a.seed, &seqs).map_err(located)?;

@@ -120,8 +120,8 @@ pub fn run(a: HybridBenchArgs) -> CliResult<()> {
         let runs = std::iter::once(&exact_name).chain(&a.methods).zip(std::iter::once(&Method::Exact).chain(&methods));
         for (text, method) in runs {
             // The exact reference runs once, on the host.
-            let batched = hybrid_run::batches_on_engine(method) && *method != Method::Exact;
-            let on: Vec<&bel::Engine> = if batched { engines.iter().map(|(e, _)| e).collect() } else { vec![&engine] };
+            let on: Vec<&bel::Engine> =
+                if *method != Method::Exact { engines.iter().map(|(e, _)| e).collect() } else { vec![&engine] };
             for engine in on {
                 let (tracks, seconds) = if *method == Method::Exact {
                     (exact.clone(), exact_seconds)

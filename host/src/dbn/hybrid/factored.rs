@@ -19,16 +19,14 @@
 //! hypotheses as its projection had). A projected hypothesis has one parent in its subsystem,
 //! so its descendants are well defined through later projections.
 
-use std::collections::VecDeque;
-
-use super::HybridTracker;
+use std::borrow::Cow;
 use std::collections::HashMap;
 
-use super::hypothesis::{
-    self, Expansion, Hypothesis, Reduction, check_gaussians, check_slice, expand, moment_match, prune, reduce,
-};
+use super::HybridTracker;
+use super::hypothesis::{self, Expansion, Hypothesis, Reduction, check_gaussians, expand, moment_match};
 use super::kalman_batch::{Expand, expand_all};
 use super::model::{HybridDbn, HybridSlice};
+use super::smooth::{Joint, Mixture, Window, Windowed, on_host, step_all};
 use super::systems::Systems;
 use crate::runtime::{BelError, Engine, Result, invalid};
 
@@ -106,24 +104,20 @@ pub struct FactoredFilter<'n> {
     net: &'n HybridDbn,
     reduction: Reduction,
     how: Expansion,
-    /// The subsystem of each discrete variable and of each continuous one.
-    discrete_of: Vec<usize>,
-    continuous_of: Vec<usize>,
-    /// Each subsystem's hypotheses, full-length with the other subsystems' entries 0: the
-    /// belief now.
-    parts: Vec<Vec<Hypothesis>>,
-    log_likelihood: f64,
+    layout: Layout,
     steps: usize,
-    /// Steps of later evidence each reduction waits for (0: reduce at once).
-    lag: usize,
-    /// With a lag: the reduced belief at the last step whose reductions are decided, its step
-    /// count and log-likelihood, and the evidence after it (at most `lag` slices).
-    committed: Vec<Vec<Hypothesis>>,
-    committed_steps: usize,
-    committed_log_likelihood: f64,
-    window: VecDeque<HybridSlice>,
+    /// Each subsystem's hypotheses, full-length with the other subsystems' entries 0: the
+    /// belief now (`window.current`), and with a lag the steps whose reductions wait.
+    window: Window<Vec<Vec<Hypothesis>>>,
     /// The linear-Gaussian systems this filter's batches have met ([`step_batch`]).
     systems: Option<Systems>,
+}
+
+/// The subsystem of each discrete variable and of each continuous one.
+#[derive(Clone, Debug)]
+pub(super) struct Layout {
+    discrete_of: Vec<usize>,
+    continuous_of: Vec<usize>,
 }
 
 impl<'n> FactoredFilter<'n> {
@@ -165,16 +159,9 @@ impl<'n> FactoredFilter<'n> {
             net,
             reduction,
             how: Expansion::default(),
-            discrete_of,
-            continuous_of,
-            parts: vec![Vec::new(); subsystems.len()],
-            log_likelihood: 0.0,
+            layout: Layout { discrete_of, continuous_of },
             steps: 0,
-            lag: 0,
-            committed: vec![Vec::new(); subsystems.len()],
-            committed_steps: 0,
-            committed_log_likelihood: 0.0,
-            window: VecDeque::new(),
+            window: Window::new(0, vec![Vec::new(); subsystems.len()]),
             systems: None,
         })
     }
@@ -182,8 +169,7 @@ impl<'n> FactoredFilter<'n> {
     /// Decides each reduction with `lag` steps of later evidence (weight smoothing); 0 is the
     /// plain factored filter. Set before the first step.
     pub fn with_lag(mut self, lag: usize) -> Self {
-        self.lag = lag;
-        self.window = VecDeque::with_capacity(lag + 1);
+        self.window = Window::new(lag, self.window.current.clone());
         self
     }
 
@@ -195,9 +181,32 @@ impl<'n> FactoredFilter<'n> {
 
     /// `ln P(evidence so far)` as the factored filter estimates it.
     pub fn log_likelihood(&self) -> f64 {
-        self.log_likelihood
+        self.window.log_likelihood
     }
 
+    fn windowed(&mut self) -> Windowed<'_, Vec<Vec<Hypothesis>>> {
+        Windowed {
+            cx: &self.layout,
+            window: &mut self.window,
+            systems: &mut self.systems,
+            how: self.how,
+            reduction: self.reduction,
+        }
+    }
+
+    /// Each subsystem's mixture after one more step without a lag, reduced, and the log of
+    /// the successors' total weight.
+    fn reduced(&self, evidence: &HybridSlice) -> Result<(Vec<Vec<Hypothesis>>, f64)> {
+        let parts = &self.window.current;
+        let (joint, picks) = parts.joint(&self.layout, self.steps)?;
+        let (next, log_total) = expand(self.net, &joint, self.steps, evidence, self.how)?;
+        let mut next = parts.project(&self.layout, next, &picks);
+        next.reduce(self.reduction, self.net.continuous.len());
+        Ok((next, log_total))
+    }
+}
+
+impl Layout {
     /// Every combination of one hypothesis per subsystem, as a joint hypothesis with a
     /// block-diagonal Gaussian whose `root` is its combination's index, and each combination's
     /// pick (the subsystems' hypotheses it took).
@@ -211,7 +220,7 @@ impl<'n> FactoredFilter<'n> {
                 limit: PRODUCT_CAP as u64,
             });
         }
-        let nc = self.net.continuous.len();
+        let nc = self.continuous_of.len();
         check_gaussians(total, nc, "the factored filter's joint hypotheses")?;
         let mut out = Vec::with_capacity(total);
         let mut picks = Vec::with_capacity(total);
@@ -252,7 +261,7 @@ impl<'n> FactoredFilter<'n> {
         parts: &[Vec<Hypothesis>],
         s: usize,
     ) -> Vec<Hypothesis> {
-        let nc = self.net.continuous.len();
+        let nc = self.continuous_of.len();
         let mut groups: HashMap<(Vec<usize>, usize), Vec<usize>> = HashMap::new();
         let mut order = Vec::new();
         for (i, h) in next.iter().enumerate() {
@@ -284,7 +293,7 @@ impl<'n> FactoredFilter<'n> {
 
     /// `h` restricted to subsystem `s`: the other subsystems' states, means and covariances 0.
     fn restrict(&self, h: &Hypothesis, s: usize) -> Hypothesis {
-        let nc = self.net.continuous.len();
+        let nc = self.continuous_of.len();
         let own = |c: usize| self.continuous_of[c] == s;
         Hypothesis {
             states: h.states.iter().zip(&self.discrete_of).map(|(&x, &o)| if o == s { x } else { 0 }).collect(),
@@ -295,118 +304,94 @@ impl<'n> FactoredFilter<'n> {
             cov: (0..nc * nc).map(|ij| if own(ij / nc) && own(ij % nc) { h.cov[ij] } else { 0.0 }).collect(),
         }
     }
+}
 
-    /// One step from the belief `parts` after `steps` steps: each subsystem's projection of
-    /// the successors, not yet reduced, and the log of their total weight.
-    fn advance(
-        &self,
-        parts: &[Vec<Hypothesis>],
-        steps: usize,
-        evidence: &HybridSlice,
-    ) -> Result<(Vec<Vec<Hypothesis>>, f64)> {
-        let (joint, picks) = if steps == 0 { (Vec::new(), Vec::new()) } else { self.product(parts)? };
-        let (next, log_total) = expand(self.net, &joint, steps, evidence, self.how)?;
-        Ok(((0..parts.len()).map(|s| self.project(&next, &picks, parts, s)).collect(), log_total))
-    }
+/// The factored belief: one mixture per subsystem. A step multiplies them out, and each
+/// subsystem's projection of the successors is its next mixture; pruning, reducing, numbering
+/// and ranking act on each subsystem's mixture alone (a projected hypothesis has one parent in
+/// its subsystem, so its descendants are well defined through later projections).
+impl Mixture for Vec<Vec<Hypothesis>> {
+    type Context = Layout;
 
-    /// [`FactoredFilter::advance`] with every subsystem reduced.
-    fn reduced(
-        &self,
-        parts: &[Vec<Hypothesis>],
-        steps: usize,
-        evidence: &HybridSlice,
-    ) -> Result<(Vec<Vec<Hypothesis>>, f64)> {
-        let (mut next, log_total) = self.advance(parts, steps, evidence)?;
-        let nc = self.net.continuous.len();
-        next.iter_mut().for_each(|part| reduce(part, self.reduction, nc));
-        Ok((next, log_total))
-    }
-
-    /// Decides the oldest window step's reductions with the window's later evidence.
-    fn commit(&mut self) -> Result<()> {
-        let Some(evidence) = self.window.pop_front() else { return Ok(()) };
-        let (mut projected, log_total) = self.advance(&self.committed, self.committed_steps, &evidence)?;
-        if !self.window.is_empty() {
-            for part in &mut projected {
-                part.iter_mut().enumerate().for_each(|(i, h)| h.root = i);
-            }
-            let mut ahead = projected.clone();
-            for (i, slice) in self.window.iter().enumerate() {
-                let (mut next, _) = self.advance(&ahead, self.committed_steps + 1 + i, slice)?;
-                for (part, own) in next.iter_mut().zip(&projected) {
-                    prune(part, own.len());
-                }
-                ahead = next;
-            }
-            for (part, later) in projected.iter_mut().zip(&ahead) {
-                super::smooth::rank_by_descendants(part, later);
-            }
+    fn joint(&self, layout: &Layout, steps: usize) -> Result<Joint<'_>> {
+        if steps == 0 {
+            return Ok((Cow::Owned(Vec::new()), Vec::new()));
         }
-        let nc = self.net.continuous.len();
-        projected.iter_mut().for_each(|part| reduce(part, self.reduction, nc));
-        self.committed = projected;
-        self.committed_steps += 1;
-        self.committed_log_likelihood += log_total;
-        Ok(())
+        let (joint, picks) = layout.product(self)?;
+        Ok((Cow::Owned(joint), picks))
+    }
+
+    fn project(&self, layout: &Layout, next: Vec<Hypothesis>, picks: &[Vec<usize>]) -> Self {
+        (0..self.len()).map(|s| layout.project(&next, picks, self, s)).collect()
+    }
+
+    fn prune_like(&mut self, like: &Self) {
+        self.iter_mut().zip(like).for_each(|(part, own)| part.prune_like(own));
+    }
+
+    fn reduce(&mut self, reduction: Reduction, nc: usize) {
+        self.iter_mut().for_each(|part| part.reduce(reduction, nc));
+    }
+
+    fn number(&mut self) {
+        self.iter_mut().for_each(Mixture::number);
+    }
+
+    fn rank(&mut self, ahead: &Self) {
+        self.iter_mut().zip(ahead).for_each(|(part, later)| part.rank(later));
     }
 }
 
 impl HybridTracker for FactoredFilter<'_> {
     fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
-        if self.lag == 0 {
-            let (parts, log_total) = self.reduced(&self.parts, self.steps, evidence)?;
-            self.parts = parts;
-            self.log_likelihood += log_total;
+        if self.window.lag() == 0 {
+            let (parts, log_total) = self.reduced(evidence)?;
+            self.window.current = parts;
+            self.window.log_likelihood += log_total;
             self.steps += 1;
             return Ok(log_total);
         }
-        check_slice(self.net, evidence)?;
-        self.window.push_back(evidence.clone());
-        if self.window.len() > self.lag {
-            self.commit()?;
-        }
-        let (belief, log_likelihood) = super::smooth::replay(
-            (&self.committed, self.committed_log_likelihood, self.committed_steps),
-            &self.window,
-            |belief, steps, slice| self.reduced(belief, steps, slice),
-        )?;
-        let increment = log_likelihood - self.log_likelihood;
-        self.parts = belief;
-        self.log_likelihood = log_likelihood;
+        let net = self.net;
+        let mut host = |requests: Vec<Expand<'_>>| on_host(net, requests);
+        let logs = step_all(net, &mut [self.windowed()], &[evidence], &mut host).map_err(|(_, e)| e)?;
         self.steps += 1;
-        Ok(increment)
+        Ok(logs[0])
     }
 
     fn hypotheses(&self) -> usize {
-        self.parts.iter().map(Vec::len).sum()
+        self.window.current.iter().map(Vec::len).sum()
     }
 
     fn discrete_marginals(&self) -> Vec<Vec<f64>> {
         let cards = self.net.discrete.cardinalities();
-        let each: Vec<Vec<Vec<f64>>> = self.parts.iter().map(|p| hypothesis::discrete_marginals(&cards, p)).collect();
-        self.discrete_of.iter().enumerate().map(|(v, &s)| each[s][v].clone()).collect()
+        let each: Vec<Vec<Vec<f64>>> =
+            self.window.current.iter().map(|p| hypothesis::discrete_marginals(&cards, p)).collect();
+        self.layout.discrete_of.iter().enumerate().map(|(v, &s)| each[s][v].clone()).collect()
     }
 
     fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
         let nc = self.net.continuous.len();
         let each: Vec<(Vec<f64>, Vec<f64>)> =
-            self.parts.iter().map(|p| hypothesis::continuous_moments(nc, p)).collect();
-        self.continuous_of.iter().enumerate().map(|(c, &s)| (each[s].0[c], each[s].1[c])).unzip()
+            self.window.current.iter().map(|p| hypothesis::continuous_moments(nc, p)).collect();
+        self.layout.continuous_of.iter().enumerate().map(|(c, &s)| (each[s].0[c], each[s].1[c])).unzip()
     }
 
     fn sensor_marginals(&self, evidence: &HybridSlice) -> Result<Vec<Vec<f64>>> {
-        let parts: Vec<&[Hypothesis]> = self.parts.iter().map(Vec::as_slice).collect();
-        hypothesis::sensor_marginals(self.net, &parts, Some((&self.discrete_of, &self.continuous_of)), evidence)
+        let parts: Vec<&[Hypothesis]> = self.window.current.iter().map(Vec::as_slice).collect();
+        let layout = Some((&self.layout.discrete_of[..], &self.layout.continuous_of[..]));
+        hypothesis::sensor_marginals(self.net, &parts, layout, evidence)
     }
 }
 
-/// Advances every filter (each without a lag, all of one linear model) by one slice,
-/// `evidence[i]` for `filters[i]`, with the Kalman steps of every joint successor of every
-/// filter as one batch on `engine` ([`Engine::kalman_step`]: f32, the kernel on a GPU, its twin
-/// on the CPU); the product, the projection onto the subsystems and the reductions stay on the
-/// host in f64. Returns each filter's `ln P(slice | earlier evidence)`; an error comes with
-/// the position of the filter whose input caused it (0 for the engine's own). Errors on a
-/// filter with a lag and on a model without a fixed linear system.
+/// Advances every filter (all of one linear model) by one slice, `evidence[i]` for
+/// `filters[i]`, with the Kalman steps of every joint successor of every filter as one batch
+/// on `engine` ([`Engine::kalman_step`]: f32, the kernel on a GPU, its twin on the CPU); the
+/// product, the projection onto the subsystems and the reductions stay on the host in f64.
+/// When any filter has a lag, every filter steps as the lagged filter does
+/// ([`super::smooth::step_all`]: each round of the window's runs one batch; a lag of 0 gives
+/// the same belief there). Returns each filter's `ln P(slice | earlier evidence)`; an error
+/// comes with the position of the filter whose input caused it (0 for the engine's own).
+/// Errors on a model without a fixed linear system.
 pub fn step_batch(
     engine: &Engine,
     filters: &mut [&mut FactoredFilter<'_>],
@@ -415,16 +400,21 @@ pub fn step_batch(
     assert_eq!(filters.len(), evidence.len(), "one slice per filter");
     let at = |k: usize| move |e: BelError| (k, e);
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
+    let what = "the factored filter's Kalman batch";
+    if filters.iter().any(|f| f.window.lag() > 0) {
+        let mut windows: Vec<Windowed<'_, _>> = filters.iter_mut().map(|f| f.windowed()).collect();
+        let logs = step_all(net, &mut windows, evidence, &mut |requests| expand_all(engine, net, what, requests))?;
+        filters.iter_mut().for_each(|f| f.steps += 1);
+        return Ok(logs);
+    }
     // Each filter's joint hypotheses (the subsystems' product; none at slice 0) and which
     // subsystem hypotheses each combines.
     let joints: Vec<(Vec<Hypothesis>, Vec<Vec<usize>>)> = filters
         .iter()
         .enumerate()
         .map(|(k, f)| {
-            if f.lag > 0 {
-                return Err((k, invalid("a factored filter with a lag has no Kalman batch")));
-            }
-            if f.steps == 0 { Ok((Vec::new(), Vec::new())) } else { f.product(&f.parts).map_err(at(k)) }
+            let (joint, picks) = f.window.current.joint(&f.layout, f.steps).map_err(at(k))?;
+            Ok((joint.into_owned(), picks))
         })
         .collect::<std::result::Result<_, _>>()?;
     let requests = filters
@@ -439,15 +429,14 @@ pub fn step_batch(
             how: f.how,
         })
         .collect();
-    let expanded = expand_all(engine, net, "the factored filter's Kalman batch", requests)?;
+    let expanded = expand_all(engine, net, what, requests)?;
     let nc = net.continuous.len();
     let mut logs = Vec::with_capacity(filters.len());
     for ((f, (_, picks)), (next, log_total)) in filters.iter_mut().zip(joints).zip(expanded) {
-        let mut parts: Vec<Vec<Hypothesis>> =
-            (0..f.parts.len()).map(|s| f.project(&next, &picks, &f.parts, s)).collect();
-        parts.iter_mut().for_each(|part| reduce(part, f.reduction, nc));
-        f.parts = parts;
-        f.log_likelihood += log_total;
+        let mut parts = f.window.current.project(&f.layout, next, &picks);
+        parts.reduce(f.reduction, nc);
+        f.window.current = parts;
+        f.window.log_likelihood += log_total;
         f.steps += 1;
         logs.push(log_total);
     }

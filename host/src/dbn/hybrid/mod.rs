@@ -7,23 +7,23 @@
 //! measures the result. Their common belief state and reductions are [`hypothesis`]'s.
 
 /// The two answers of a [`HybridTracker`] whose belief state is the one mixture of hypotheses
-/// in field `$field`: its discrete marginals, continuous moments and softmax sensors'
+/// at the field path `$field`: its discrete marginals, continuous moments and softmax sensors'
 /// distributions.
 macro_rules! mixture_answers {
-    ($field:ident) => {
+    ($($field:ident).+) => {
         fn discrete_marginals(&self) -> Vec<Vec<f64>> {
-            super::hypothesis::discrete_marginals(&self.net.discrete.cardinalities(), &self.$field)
+            super::hypothesis::discrete_marginals(&self.net.discrete.cardinalities(), &self.$($field).+)
         }
 
         fn continuous_moments(&self) -> (Vec<f64>, Vec<f64>) {
-            super::hypothesis::continuous_moments(self.net.continuous.len(), &self.$field)
+            super::hypothesis::continuous_moments(self.net.continuous.len(), &self.$($field).+)
         }
 
         fn sensor_marginals(
             &self,
             evidence: &$crate::dbn::hybrid::HybridSlice,
         ) -> $crate::runtime::Result<Vec<Vec<f64>>> {
-            super::hypothesis::sensor_marginals(self.net, &[&self.$field], None, evidence)
+            super::hypothesis::sensor_marginals(self.net, &[&self.$($field).+], None, evidence)
         }
     };
 }

@@ -145,13 +145,6 @@ pub fn is_history(method: &Method) -> bool {
     matches!(method, Method::Exact | Method::Gpb2 | Method::Bounded { lag: 0, subsystems: None, .. })
 }
 
-/// Whether [`track_many`] runs `method`'s Kalman steps as batches on its engine: the particle
-/// filter on any engine, every other tracker on a GPU (on a linear model) but the factored
-/// filter with a lag, which runs on the host in f64 whatever the engine.
-pub fn batches_on_engine(method: &Method) -> bool {
-    !matches!(method, Method::Bounded { lag: 1.., subsystems: Some(_), .. })
-}
-
 /// The [`HistoryFilter`] `method` names; errors on a method of another tracker.
 fn history_filter<'n>(net: &'n HybridDbn, method: &Method) -> Result<HistoryFilter<'n>> {
     Ok(match *method {
@@ -337,8 +330,8 @@ pub fn accuracy(track: &Track, truth: &[HybridSlice]) -> Accuracy {
 /// sequence `i`); errors name the sequence when there are several. The particle filter runs
 /// the sequences in lockstep, one Kalman batch per step on `engine`; so do the history filters
 /// (exact, `prune:K`, `hybrid:K`, GPB2), the smoothed ones (`:lag=L`), the factored filter
-/// without a lag and IMM on a GPU engine and a linear model, where on the CPU they stay in f64
-/// on the host, the reference's precision.
+/// (with a lag or without) and IMM on a GPU engine and a linear model, where on the CPU they
+/// stay in f64 on the host, the reference's precision.
 pub fn track_many(
     net: &HybridDbn,
     method: &Method,
@@ -361,7 +354,7 @@ pub fn track_many(
         let filters = (0..sequences.len()).map(|_| smoothed_filter(net, method)).collect::<Result<Vec<_>>>()?;
         return lockstep(filters, sequences, |fs, e| super::smooth::step_batch(engine, fs, e));
     }
-    if batched && matches!(method, Method::Bounded { lag: 0, subsystems: Some(_), .. }) {
+    if batched && matches!(method, Method::Bounded { subsystems: Some(_), .. }) {
         let filters = (0..sequences.len()).map(|_| factored_filter(net, method)).collect::<Result<Vec<_>>>()?;
         return lockstep(filters, sequences, |fs, e| super::factored::step_batch(engine, fs, e));
     }

@@ -11,7 +11,13 @@
 //!
 //! A step costs the window's forward run twice (once from the expanded set to rank it, once
 //! from the committed set to give the belief now), `L` times a plain bounded step.
+//!
+//! The window's bookkeeping ([`Window`], [`step_all`]) is written once over any [`Mixture`]:
+//! the unfactored mixture here and the factored filter's mixture per subsystem
+//! ([`super::factored`]), on the host one filter at a time or for many filters in lockstep,
+//! each round of every window's runs one Kalman batch.
 
+use std::borrow::Cow;
 use std::collections::VecDeque;
 
 use super::HybridTracker;
@@ -25,16 +31,7 @@ pub struct SmoothedFilter<'n> {
     net: &'n HybridDbn,
     reduction: Reduction,
     how: Expansion,
-    lag: usize,
-    /// The reduced belief at the last step whose reduction is decided.
-    committed: Vec<Hypothesis>,
-    committed_steps: usize,
-    committed_log_likelihood: f64,
-    /// The evidence of the steps after the committed one, oldest first (at most `lag`).
-    window: VecDeque<HybridSlice>,
-    /// The belief now: the committed set carried through the window.
-    current: Vec<Hypothesis>,
-    log_likelihood: f64,
+    window: Window<Vec<Hypothesis>>,
     /// The linear-Gaussian systems this filter's batches have met ([`step_batch`]).
     systems: Option<Systems>,
 }
@@ -49,13 +46,7 @@ impl<'n> SmoothedFilter<'n> {
             net,
             reduction,
             how: Expansion::default(),
-            lag,
-            committed: Vec::new(),
-            committed_steps: 0,
-            committed_log_likelihood: 0.0,
-            window: VecDeque::with_capacity(lag + 1),
-            current: Vec::new(),
-            log_likelihood: 0.0,
+            window: Window::new(lag, Vec::new()),
             systems: None,
         })
     }
@@ -65,12 +56,21 @@ impl<'n> SmoothedFilter<'n> {
         self.how = self.how.with_successors(m)?;
         Ok(self)
     }
+
+    fn windowed(&mut self) -> Windowed<'_, Vec<Hypothesis>> {
+        Windowed {
+            cx: &(),
+            window: &mut self.window,
+            systems: &mut self.systems,
+            how: self.how,
+            reduction: self.reduction,
+        }
+    }
 }
 
 /// Ranks each of `expanded` (whose `root`s are their own positions) by the total weight its
-/// descendants in `ahead` reach: its weight given the later evidence. The factored filter
-/// ranks each subsystem's hypotheses so too.
-pub(super) fn rank_by_descendants(expanded: &mut [Hypothesis], ahead: &[Hypothesis]) {
+/// descendants in `ahead` reach: its weight given the later evidence.
+fn rank_by_descendants(expanded: &mut [Hypothesis], ahead: &[Hypothesis]) {
     let mut smoothed = vec![f64::NEG_INFINITY; expanded.len()];
     for h in ahead {
         let s = &mut smoothed[h.root];
@@ -82,57 +82,192 @@ pub(super) fn rank_by_descendants(expanded: &mut [Hypothesis], ahead: &[Hypothes
     }
 }
 
-/// What a batched run does to each expansion.
+/// The hypotheses a step expands and, for each, the hypotheses of the belief it combines.
+pub(super) type Joint<'a> = (Cow<'a, [Hypothesis]>, Vec<Vec<usize>>);
+
+/// A belief that a window of evidence carries: the unfactored filter's mixture, or the
+/// factored filter's mixture per subsystem ([`super::factored`]). `Context` is what its steps
+/// need besides the hypotheses (the factored filter's subsystems).
+pub(super) trait Mixture: Clone {
+    type Context;
+    /// The hypotheses a step after `steps` slices expands, and for each the positions of the
+    /// hypotheses of this belief it combines (none for an unfactored mixture).
+    fn joint(&self, cx: &Self::Context, steps: usize) -> Result<Joint<'_>>;
+    /// The belief that `next`, the successors of [`Mixture::joint`]'s hypotheses, make.
+    fn project(&self, cx: &Self::Context, next: Vec<Hypothesis>, picks: &[Vec<usize>]) -> Self;
+    /// Pruned to as many hypotheses as `like` holds (per mixture).
+    fn prune_like(&mut self, like: &Self);
+    fn reduce(&mut self, reduction: Reduction, nc: usize);
+    /// Each hypothesis' `root` set to its own position, so that its descendants name it.
+    fn number(&mut self);
+    /// Each hypothesis (numbered) ranked by the total weight its descendants in `ahead` reach.
+    fn rank(&mut self, ahead: &Self);
+}
+
+impl Mixture for Vec<Hypothesis> {
+    type Context = ();
+
+    fn joint(&self, _: &(), _: usize) -> Result<Joint<'_>> {
+        Ok((Cow::Borrowed(self), Vec::new()))
+    }
+
+    fn project(&self, _: &(), next: Vec<Hypothesis>, _: &[Vec<usize>]) -> Self {
+        next
+    }
+
+    fn prune_like(&mut self, like: &Self) {
+        prune(self, like.len());
+    }
+
+    fn reduce(&mut self, reduction: Reduction, nc: usize) {
+        reduce(self, reduction, nc);
+    }
+
+    fn number(&mut self) {
+        self.iter_mut().enumerate().for_each(|(i, h)| h.root = i);
+    }
+
+    fn rank(&mut self, ahead: &Self) {
+        rank_by_descendants(self, ahead);
+    }
+}
+
+/// A belief whose reductions wait for a window of later evidence: the reduced belief at the
+/// last step whose reductions are decided, the evidence after it, and the belief now (that
+/// belief carried through the window).
+#[derive(Clone, Debug)]
+pub(super) struct Window<B> {
+    lag: usize,
+    committed: B,
+    committed_steps: usize,
+    committed_log_likelihood: f64,
+    /// The evidence of the steps after the committed one, oldest first (at most `lag`).
+    slices: VecDeque<HybridSlice>,
+    pub current: B,
+    pub log_likelihood: f64,
+}
+
+impl<B: Clone> Window<B> {
+    /// An empty window of `lag` slices before any evidence, `empty` the belief then.
+    pub fn new(lag: usize, empty: B) -> Window<B> {
+        Window {
+            lag,
+            committed: empty.clone(),
+            committed_steps: 0,
+            committed_log_likelihood: 0.0,
+            slices: VecDeque::with_capacity(lag + 1),
+            current: empty,
+            log_likelihood: 0.0,
+        }
+    }
+
+    pub fn lag(&self) -> usize {
+        self.lag
+    }
+}
+
+/// One filter's share of a lockstep step ([`step_all`]).
+pub(super) struct Windowed<'a, B: Mixture> {
+    pub cx: &'a B::Context,
+    pub window: &'a mut Window<B>,
+    pub systems: &'a mut Option<Systems>,
+    pub how: Expansion,
+    pub reduction: Reduction,
+}
+
+/// What a batched run does to each step's belief.
 #[derive(Clone, Copy)]
-enum After {
+enum After<'a, B> {
     Keep,
-    Prune(usize),
+    PruneLike(&'a B),
     Reduce(Reduction),
 }
 
 /// One filter's belief carried through `slices` in a batch ([`run_all`]), from `steps` slices
 /// on, with the log-likelihood increments added to `total`.
-struct Run<'a> {
+struct Run<'a, B: Mixture> {
+    cx: &'a B::Context,
     systems: &'a mut Option<Systems>,
-    belief: Vec<Hypothesis>,
+    belief: B,
     steps: usize,
     slices: Vec<&'a HybridSlice>,
     how: Expansion,
-    after: After,
+    after: After<'a, B>,
     total: f64,
 }
 
-/// Expands every request of a round: on the host in f64, or as one Kalman batch
+/// Expands every request of a round: on the host in f64 ([`on_host`]), or as one Kalman batch
 /// ([`expand_all`]).
-type Expander<'e> = dyn FnMut(Vec<Expand<'_>>) -> Positioned<Vec<(Vec<Hypothesis>, f64)>> + 'e;
+pub(super) type Expander<'e> = dyn FnMut(Vec<Expand<'_>>) -> Positioned<Vec<(Vec<Hypothesis>, f64)>> + 'e;
+
+/// Every request expanded on the host in f64, one at a time: a filter's own step.
+pub(super) fn on_host(net: &HybridDbn, requests: Vec<Expand<'_>>) -> Positioned<Vec<(Vec<Hypothesis>, f64)>> {
+    let each = requests.iter().enumerate();
+    each.map(|(k, r)| expand(net, r.previous, r.slice, r.evidence, r.how).map_err(|e| (k, e))).collect()
+}
+
+/// A live run's fields for one round, borrowed apart: its systems (lent to the batch) and
+/// its belief (read).
+struct Member<'r, B: Mixture> {
+    systems: &'r mut Option<Systems>,
+    belief: &'r B,
+    cx: &'r B::Context,
+    slice: usize,
+    evidence: &'r HybridSlice,
+    how: Expansion,
+}
 
 /// Every run carried through its slices in lockstep, each round's expansions of every run
 /// made by `expander`. An error comes with the position of the run.
-fn run_all(net: &HybridDbn, expander: &mut Expander<'_>, runs: &mut [Run<'_>]) -> Positioned<()> {
+fn run_all<B: Mixture>(net: &HybridDbn, expander: &mut Expander<'_>, runs: &mut [Run<'_, B>]) -> Positioned<()> {
     let nc = net.continuous.len();
     let rounds = runs.iter().map(|r| r.slices.len()).max().unwrap_or(0);
     for i in 0..rounds {
         let live: Vec<usize> = (0..runs.len()).filter(|&k| i < runs[k].slices.len()).collect();
-        let requests = runs
+        let mut members: Vec<Member<'_, B>> = runs
             .iter_mut()
             .filter(|r| i < r.slices.len())
-            .map(|r| Expand {
+            .map(|r| Member {
                 systems: &mut *r.systems,
-                previous: &r.belief,
+                belief: &r.belief,
+                cx: r.cx,
                 slice: r.steps + i,
                 evidence: r.slices[i],
                 how: r.how,
             })
             .collect();
+        let joints = members
+            .iter()
+            .zip(&live)
+            .map(|(m, &k)| m.belief.joint(m.cx, m.slice).map_err(|e| (k, e)))
+            .collect::<Positioned<Vec<_>>>()?;
+        let requests = members
+            .iter_mut()
+            .zip(&joints)
+            .map(|(m, (joint, _))| Expand {
+                systems: m.systems,
+                previous: joint,
+                slice: m.slice,
+                evidence: m.evidence,
+                how: m.how,
+            })
+            .collect();
         let out = expander(requests).map_err(|(j, e)| (live[j], e))?;
-        for (&k, (mut next, increment)) in live.iter().zip(out) {
+        let next: Vec<(B, f64)> = members
+            .iter()
+            .zip(&joints)
+            .zip(out)
+            .map(|((m, (_, picks)), (successors, increment))| (m.belief.project(m.cx, successors, picks), increment))
+            .collect();
+        drop(joints);
+        for (&k, (mut belief, increment)) in live.iter().zip(next) {
             let r = &mut runs[k];
             match r.after {
                 After::Keep => {}
-                After::Prune(n) => prune(&mut next, n),
-                After::Reduce(reduction) => reduce(&mut next, reduction, nc),
+                After::PruneLike(like) => belief.prune_like(like),
+                After::Reduce(reduction) => belief.reduce(reduction, nc),
             }
-            r.belief = next;
+            r.belief = belief;
             r.total += increment;
         }
     }
@@ -152,37 +287,43 @@ pub fn step_batch(
     evidence: &[&HybridSlice],
 ) -> std::result::Result<Vec<f64>, (usize, BelError)> {
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
-    step_all(filters, evidence, &mut |requests| expand_all(engine, net, "the smoothed filter's Kalman batch", requests))
+    let mut windows: Vec<Windowed<'_, _>> = filters.iter_mut().map(|f| f.windowed()).collect();
+    step_all(net, &mut windows, evidence, &mut |requests| {
+        expand_all(engine, net, "the smoothed filter's Kalman batch", requests)
+    })
 }
 
-/// [`step_batch`] with each round's expansions made by `expander`: the one step of the host
-/// filter (in f64, [`HybridTracker::step`]) and of the batch.
-fn step_all(
-    filters: &mut [&mut SmoothedFilter<'_>],
+/// [`step_batch`] with each round's expansions made by `expander`, for any [`Mixture`]: the
+/// one step of the host filters (in f64, [`on_host`]) and of the batches. Each window's belief
+/// now and log-likelihood move; returns the increments.
+pub(super) fn step_all<B: Mixture>(
+    net: &HybridDbn,
+    filters: &mut [Windowed<'_, B>],
     evidence: &[&HybridSlice],
     expander: &mut Expander<'_>,
 ) -> Positioned<Vec<f64>> {
     assert_eq!(filters.len(), evidence.len(), "one slice per filter");
-    let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
     for (k, (f, e)) in filters.iter_mut().zip(evidence).enumerate() {
         check_slice(net, e).map_err(|e| (k, e))?;
-        f.window.push_back((*e).clone());
+        f.window.slices.push_back((*e).clone());
     }
     // The oldest window step of every filter whose window is full: expanded, not yet reduced.
-    let popped: Vec<Option<HybridSlice>> =
-        filters.iter_mut().map(|f| if f.window.len() > f.lag { f.window.pop_front() } else { None }).collect();
+    let popped: Vec<Option<HybridSlice>> = filters
+        .iter_mut()
+        .map(|f| if f.window.slices.len() > f.window.lag { f.window.slices.pop_front() } else { None })
+        .collect();
     let committing: Vec<usize> = (0..filters.len()).filter(|&k| popped[k].is_some()).collect();
-    let mut expanded: Vec<(Vec<Hypothesis>, f64)> = {
-        let mut runs: Vec<Run> = filters
+    let mut expanded: Vec<(B, f64)> = {
+        let mut runs: Vec<Run<'_, B>> = filters
             .iter_mut()
             .zip(&popped)
             .filter_map(|(f, p)| {
                 let e = p.as_ref()?;
-                let belief = f.committed.clone();
                 Some(Run {
-                    systems: &mut f.systems,
-                    belief,
-                    steps: f.committed_steps,
+                    cx: f.cx,
+                    systems: &mut *f.systems,
+                    belief: f.window.committed.clone(),
+                    steps: f.window.committed_steps,
                     slices: vec![e],
                     how: f.how,
                     after: After::Keep,
@@ -194,29 +335,27 @@ fn step_all(
         runs.into_iter().map(|r| (r.belief, r.total)).collect()
     };
     // Their look-ahead over the rest of the window ranks them by their smoothed weights.
-    let rest = filters.iter().zip(&popped).filter(|(_, p)| p.is_some()).map(|(f, _)| !f.window.is_empty());
+    let rest = committing.iter().map(|&k| !filters[k].window.slices.is_empty());
     for ((e, _), more) in expanded.iter_mut().zip(rest) {
         if more {
-            e.iter_mut().enumerate().for_each(|(i, h)| h.root = i);
+            e.number();
         }
     }
-    let ahead: Vec<Vec<Hypothesis>> = {
-        let mut runs: Vec<Run> = filters
+    let ahead: Vec<B> = {
+        let mut runs: Vec<Run<'_, B>> = filters
             .iter_mut()
             .zip(&popped)
             .filter(|(_, p)| p.is_some())
             .zip(&expanded)
-            .map(|((f, _), (e, _))| {
-                let SmoothedFilter { systems, window, committed_steps, how, .. } = &mut **f;
-                Run {
-                    systems,
-                    belief: e.clone(),
-                    steps: *committed_steps + 1,
-                    slices: window.iter().collect(),
-                    how: *how,
-                    after: After::Prune(e.len()),
-                    total: 0.0,
-                }
+            .map(|((f, _), (e, _))| Run {
+                cx: f.cx,
+                systems: &mut *f.systems,
+                belief: e.clone(),
+                steps: f.window.committed_steps + 1,
+                slices: f.window.slices.iter().collect(),
+                how: f.how,
+                after: After::PruneLike(e),
+                total: 0.0,
             })
             .collect();
         run_all(net, expander, &mut runs).map_err(|(j, e)| (committing[j], e))?;
@@ -224,88 +363,57 @@ fn step_all(
     };
     let nc = net.continuous.len();
     for ((&k, (mut e, log_total)), later) in committing.iter().zip(expanded).zip(ahead) {
-        let f = &mut *filters[k];
-        if !f.window.is_empty() {
-            rank_by_descendants(&mut e, &later);
+        let f = &mut filters[k];
+        if !f.window.slices.is_empty() {
+            e.rank(&later);
         }
-        reduce(&mut e, f.reduction, nc);
-        f.committed = e;
-        f.committed_steps += 1;
-        f.committed_log_likelihood += log_total;
+        e.reduce(f.reduction, nc);
+        let w = &mut *f.window;
+        w.committed = e;
+        w.committed_steps += 1;
+        w.committed_log_likelihood += log_total;
     }
     // Every filter's belief now: the committed belief replayed through its window.
-    let mut runs: Vec<Run> = filters
+    let mut runs: Vec<Run<'_, B>> = filters
         .iter_mut()
-        .map(|f| {
-            let SmoothedFilter {
-                systems,
-                window,
-                committed,
-                committed_steps,
-                committed_log_likelihood,
-                how,
-                reduction,
-                ..
-            } = &mut **f;
-            Run {
-                systems,
-                belief: committed.clone(),
-                steps: *committed_steps,
-                slices: window.iter().collect(),
-                how: *how,
-                after: After::Reduce(*reduction),
-                total: *committed_log_likelihood,
-            }
+        .map(|f| Run {
+            cx: f.cx,
+            systems: &mut *f.systems,
+            belief: f.window.committed.clone(),
+            steps: f.window.committed_steps,
+            slices: f.window.slices.iter().collect(),
+            how: f.how,
+            after: After::Reduce(f.reduction),
+            total: f.window.committed_log_likelihood,
         })
         .collect();
     run_all(net, expander, &mut runs)?;
-    let done: Vec<(Vec<Hypothesis>, f64)> = runs.into_iter().map(|r| (r.belief, r.total)).collect();
+    let done: Vec<(B, f64)> = runs.into_iter().map(|r| (r.belief, r.total)).collect();
     Ok(filters
         .iter_mut()
         .zip(done)
         .map(|(f, (belief, log_likelihood))| {
-            let increment = log_likelihood - f.log_likelihood;
-            f.current = belief;
-            f.log_likelihood = log_likelihood;
+            let w = &mut *f.window;
+            let increment = log_likelihood - w.log_likelihood;
+            w.current = belief;
+            w.log_likelihood = log_likelihood;
             increment
         })
         .collect())
 }
 
-/// The belief now of a filter whose reductions wait for a window of evidence: the committed
-/// belief (after `steps` slices, with its log-likelihood) carried through every slice of the
-/// window by `advance(belief, steps so far, slice)`, which returns the next belief and its
-/// log-likelihood increment.
-pub(super) fn replay<B: Clone>(
-    (committed, log_likelihood, steps): (&B, f64, usize),
-    window: &VecDeque<HybridSlice>,
-    advance: impl Fn(&B, usize, &HybridSlice) -> Result<(B, f64)>,
-) -> Result<(B, f64)> {
-    let mut belief = committed.clone();
-    let mut total = log_likelihood;
-    for (i, slice) in window.iter().enumerate() {
-        let (next, increment) = advance(&belief, steps + i, slice)?;
-        belief = next;
-        total += increment;
-    }
-    Ok((belief, total))
-}
-
 impl HybridTracker for SmoothedFilter<'_> {
     fn step(&mut self, evidence: &HybridSlice) -> Result<f64> {
         let net = self.net;
-        let mut on_host = |requests: Vec<Expand<'_>>| {
-            let each = requests.iter().enumerate();
-            each.map(|(k, r)| expand(net, r.previous, r.slice, r.evidence, r.how).map_err(|e| (k, e))).collect()
-        };
-        step_all(&mut [self], &[evidence], &mut on_host).map(|logs| logs[0]).map_err(|(_, e)| e)
+        let mut host = |requests: Vec<Expand<'_>>| on_host(net, requests);
+        step_all(net, &mut [self.windowed()], &[evidence], &mut host).map(|logs| logs[0]).map_err(|(_, e)| e)
     }
 
     fn hypotheses(&self) -> usize {
-        self.current.len()
+        self.window.current.len()
     }
 
-    mixture_answers!(current);
+    mixture_answers!(window.current);
 }
 
 #[cfg(test)]
