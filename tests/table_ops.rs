@@ -111,3 +111,34 @@ fn batch_cases_match_single_calibration_and_report_impossible_evidence() {
     let err = jt.calibrate_batch(&Engine::cpu(), &[vec![(99, vec![1.0])]]).unwrap_err().to_string();
     assert!(err.contains("variable 99"), "{err}");
 }
+
+/// EM's E-step on a GPU: the cases that need ALARM's whole tree go through the table kernels
+/// (f32) as batches, and the learned tables and log-likelihoods follow the host's f64 EM
+/// (tables to 1e-4, `ln P(data)` to 1e-6 relative), not bit for bit, since the kernels ran.
+#[test]
+fn em_on_a_gpu_follows_the_host() {
+    use bel::pgm::{ParameterOptions, learn_parameters, learn_parameters_on};
+    let net = network("alarm.bif");
+    let mut data: Vec<Vec<Option<usize>>> =
+        net.sample(3, 400).unwrap().into_iter().map(|x| x.into_iter().map(Some).collect()).collect();
+    for (i, row) in data.iter_mut().enumerate() {
+        for (v, s) in row.iter_mut().enumerate() {
+            if (i * 7 + v * 3) % 10 == 0 {
+                *s = None;
+            }
+        }
+    }
+    let opts = ParameterOptions { pseudo_count: 1.0, iterations: 4, ..Default::default() };
+    let host = learn_parameters(&net, &data, &opts).unwrap();
+    let gpu = learn_parameters_on(common::gpu(), &net, &data, &opts).unwrap();
+    assert_eq!(host.log_likelihoods.len(), gpu.log_likelihoods.len());
+    for (a, b) in host.log_likelihoods.iter().zip(&gpu.log_likelihoods) {
+        assert!((a - b).abs() < 1e-6 * a.abs(), "{a} vs {b}");
+    }
+    assert_ne!(host.log_likelihoods, gpu.log_likelihoods, "the GPU run did not go through the kernels");
+    for (a, b) in host.net.cpts.iter().zip(&gpu.net.cpts) {
+        for (p, q) in a.table.iter().zip(&b.table) {
+            assert!((p - q).abs() < 1e-4, "{p} vs {q}");
+        }
+    }
+}

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use bel::pgm::io::cases::{CaseReader, Vocabulary};
 use bel::pgm::io::{bif, json, source};
 use bel::pgm::learn::{StructureOptions, structural_hamming};
-use bel::pgm::{AugmentedClg, BayesNet, ClgNet, Model, ParameterOptions, Start, forward_samples, learn_parameters};
+use bel::pgm::{AugmentedClg, BayesNet, ClgNet, Model, ParameterOptions, Start, forward_samples, learn_parameters_on};
 use serde_json::Value;
 
 use super::track::{LearnArgs, NetworkFormat, SampleArgs, create, write_error};
@@ -126,7 +126,7 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
     super::writable_dir(&a.out)?;
     let data = read_cases(&a.data, &structure)?;
     let opts = ParameterOptions { pseudo_count: a.pseudo_count, iterations: a.iterations, start, ..Default::default() };
-    let learned = learn_parameters(&structure, &data, &opts)?;
+    let learned = learn_parameters_on(&a.engine.engine()?, &structure, &data, &opts)?;
     let net_path = write_network(&learned.net, &a.out, a.format.unwrap_or(NetworkFormat::Bif))?;
     let metrics = serde_json::json!({
         "cases": data.len(),

@@ -47,8 +47,8 @@ pub struct TrackArgs {
     /// A particle filter's weights and resampling, and Boyen-Koller over a file of several
     /// sequences (as one batch), run on this backend; on a hybrid DBN, the particle filter's
     /// Kalman updates and, on a GPU, those of the history filters (exact, prune:K, hybrid:K,
-    /// gpb2, with or without a lag), the factored filter without a lag and IMM (f32), one
-    /// batch per step over every sequence.
+    /// gpb2, with or without a lag), the factored filter (with or without a lag) and IMM
+    /// (f32), one batch per step over every sequence.
     #[command(flatten)]
     pub engine: EngineArgs,
     /// Particle filter seed; with --figure, the seed of the sampled sequence.
@@ -199,6 +199,11 @@ pub struct LearnArgs {
     /// Seed of the built-in networks' tables.
     #[arg(long, default_value_t = MODEL_SEED)]
     pub model_seed: u64,
+    /// Where parameter EM's E-step on a network (not --structure; a DBN's runs on the CPU)
+    /// propagates the cases that need the network's whole junction tree: on a GPU as batches
+    /// through the table kernels (f32), on the CPU one by one in f64.
+    #[command(flatten)]
+    pub engine: EngineArgs,
 }
 
 /// The network a command names: a built-in or a JSON file.

@@ -37,7 +37,7 @@ pub use infer::strong_junction_tree::{ClgJunctionTree, ClgPosterior, Component};
 pub use io::read_model;
 pub use learn::{
     Learned, LearnedStructure, ParameterOptions, Start, StructureOptions, data_log_likelihood, learn_parameters,
-    learn_structure,
+    learn_parameters_on, learn_structure,
 };
 pub use model::Model;
 pub use model::augmented::{AugmentedClg, NonlinearCpd, NonlinearFn, NonlinearNode, Softmax, SoftmaxNode, crop};

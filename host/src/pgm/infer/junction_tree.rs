@@ -364,6 +364,41 @@ impl JunctionTree {
         Ok(out.map(|(t, l)| (t, if case.is_empty() && self.net.is_some() { 0.0 } else { l })))
     }
 
+    /// Every case's posterior over each of `scopes` (each inside some clique, laid out with
+    /// the first of its variables slowest) and `ln P(evidence)`, `None` for a case of
+    /// probability 0: the cases propagated in batches on `engine` (the table kernels in f32 on
+    /// a GPU, their f64 twin on the CPU), as many per batch as keep its messages near
+    /// [`BATCH_ENTRIES`]. Errors on a scope no clique holds.
+    pub(crate) fn scope_posteriors(
+        &self,
+        engine: &Engine,
+        scopes: &[Vec<usize>],
+        cases: &[Likelihoods],
+    ) -> Result<Vec<Option<Outcome>>> {
+        let holding = |vars: &[usize]| {
+            (0..self.cliques.len())
+                .filter(|&c| vars.iter().all(|v| self.cliques[c].binary_search(v).is_ok()))
+                .min_by_key(|&c| self.sizes[c])
+        };
+        let inputs = (0..self.cards.len())
+            .map(|v| holding(&[v]).map(|c| (c, vec![v])))
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| invalid("junction tree: a variable is in no clique"))?;
+        let outputs = scopes
+            .iter()
+            .map(|s| holding(s).map(|c| (c, s.clone())).ok_or_else(|| invalid(format!("no clique holds {s:?}"))))
+            .collect::<Result<Vec<_>>>()?;
+        let shape =
+            Shape { cards: &self.cards, cliques: &self.cliques, parent: &self.parent, schedule: &self.schedule };
+        let plan = self.plan.reading(&shape, &inputs, &outputs)?;
+        let per_batch = (BATCH_ENTRIES / plan.case_len().max(1)).max(1);
+        let mut out = Vec::with_capacity(cases.len());
+        for batch in cases.chunks(per_batch) {
+            out.extend(plan.run(engine, batch)?);
+        }
+        Ok(out)
+    }
+
     fn propagate(&self, engine: &Engine, cases: &[Likelihoods]) -> Result<Vec<Option<Calibrated>>> {
         let outcomes = self.plan.run(engine, cases)?;
         Ok(outcomes
@@ -380,6 +415,11 @@ impl JunctionTree {
             .collect())
     }
 }
+
+/// Message entries a batch of [`JunctionTree::scope_posteriors`] holds at most (one case more
+/// when a single case is larger): 2^24, 128 MB of f64 on the host and half that in f32 on a
+/// GPU.
+pub(crate) const BATCH_ENTRIES: usize = 1 << 24;
 
 /// Hard evidence on a variable with `card` states as a likelihood.
 /// The error of a case whose hard and soft evidence together have probability 0.

@@ -138,6 +138,26 @@ impl Plan {
         Self::from_arena(shape, potentials, clique_at, inputs, outputs)
     }
 
+    /// This plan's tree and tables with `outputs` read instead of its own, `inputs` the same
+    /// evidence slots its own were (for batches that read more than single marginals: EM's
+    /// family posteriors).
+    pub(crate) fn reading(
+        &self,
+        shape: &Shape,
+        inputs: &[(usize, Vec<usize>)],
+        outputs: &[(usize, Vec<usize>)],
+    ) -> Result<Plan> {
+        let mut plan = Self::from_arena(shape, self.potentials.clone(), self.clique_at.clone(), inputs, outputs)?;
+        // The tables were scaled already: the first scaling's offset is what they lack.
+        plan.log_offset += self.log_offset;
+        Ok(plan)
+    }
+
+    /// Entries of one case's messages: what a batch of cases holds per case.
+    pub(crate) fn case_len(&self) -> usize {
+        self.message_len
+    }
+
     /// [`Plan::from_tables`] with the tables already in one arena, clique `c`'s from
     /// `clique_at[c]`.
     fn from_arena(

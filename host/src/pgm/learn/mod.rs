@@ -13,5 +13,5 @@ mod restricted;
 pub mod structure;
 
 pub use hidden::{Discovered, discover_hidden, semi_cliques};
-pub use parameters::{Learned, ParameterOptions, Start, data_log_likelihood, learn_parameters};
+pub use parameters::{Learned, ParameterOptions, Start, data_log_likelihood, learn_parameters, learn_parameters_on};
 pub use structure::{LearnedStructure, StructureOptions, learn_structure, learn_structure_from, structural_hamming};

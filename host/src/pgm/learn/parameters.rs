@@ -17,9 +17,10 @@ use rayon::prelude::*;
 
 use super::restricted::{self, Restricted};
 use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
+use crate::pgm::infer::propagation::Likelihoods;
 use crate::pgm::model::factor::row_of;
 use crate::pgm::model::network::BayesNet;
-use crate::runtime::{Result, invalid};
+use crate::runtime::{Backend, Engine, Result, invalid};
 
 /// Where EM starts.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -73,6 +74,21 @@ pub struct Learned {
 /// the wrong length, a state out of range, a pseudo-count that is negative or not finite, and
 /// a case that the starting tables make impossible.
 pub fn learn_parameters(structure: &BayesNet, data: &[Vec<Option<usize>>], opts: &ParameterOptions) -> Result<Learned> {
+    learn_parameters_on(&Engine::cpu(), structure, data, opts)
+}
+
+/// [`learn_parameters`] with the E-step's junction-tree propagations on `engine`: on a GPU the
+/// cases that need the network's whole tree go as batches through the table kernels (f32; the
+/// expected counts then agree with the host's f64 ones to about 1e-5 relative), the cases that
+/// a Markov blanket or a restricted tree serves stay on the host; on the CPU every case is
+/// propagated on the host in f64.
+pub fn learn_parameters_on(
+    engine: &Engine,
+    structure: &BayesNet,
+    data: &[Vec<Option<usize>>],
+    opts: &ParameterOptions,
+) -> Result<Learned> {
+    let batch = (engine.backend() == Backend::Gpu).then_some(engine);
     structure.validate()?;
     if !(opts.pseudo_count.is_finite() && opts.pseudo_count >= 0.0) {
         return Err(invalid(format!("the pseudo-count must be finite and >= 0, got {}", opts.pseudo_count)));
@@ -111,7 +127,7 @@ pub fn learn_parameters(structure: &BayesNet, data: &[Vec<Option<usize>>], opts:
     let per_case = opts.tolerance * data.len() as f64;
     let mut objective = f64::NEG_INFINITY;
     for iteration in 0..=opts.iterations {
-        let (counts, ll) = cases.expected_counts(&net)?;
+        let (counts, ll) = cases.expected_counts(&net, batch)?;
         log_likelihoods.push(ll);
         // With a pseudo-count `a` the M-step is the posterior mode under Dirichlet(1 + a)
         // priors, and what EM climbs is the log posterior, `ln P(data) + a sum ln theta`;
@@ -147,7 +163,11 @@ pub fn data_log_likelihood(net: &BayesNet, data: &[Vec<Option<usize>>]) -> Resul
         return Err(invalid(format!("case {i} does not fit the network's {} variables and their states", cards.len())));
     }
     let cases = Cases::group(data);
-    if cases.incomplete.is_empty() { Ok(cases.complete_log_likelihood(net)) } else { Ok(cases.expected_counts(net)?.1) }
+    if cases.incomplete.is_empty() {
+        Ok(cases.complete_log_likelihood(net))
+    } else {
+        Ok(cases.expected_counts(net, None)?.1)
+    }
 }
 
 /// The data with identical cases merged: the distinct complete ones and the distinct
@@ -204,22 +224,49 @@ impl Cases {
     /// value gets that variable's posterior from its Markov blanket ([`Blanket`]); the others
     /// one propagation each, on the network's junction tree (built only when some case needs
     /// it) or, where that tree is large, on one over the case's missing variables alone
-    /// ([`Restricted`]).
-    fn expected_counts(&self, net: &BayesNet) -> Result<(Vec<Vec<f64>>, f64)> {
+    /// ([`Restricted`]). With `batch`, the cases for the network's tree are propagated as
+    /// batches on that engine ([`JunctionTree::scope_posteriors`], reading each family).
+    fn expected_counts(&self, net: &BayesNet, batch: Option<&Engine>) -> Result<(Vec<Vec<f64>>, f64)> {
         let propagation = Propagation::new(net, self.incomplete.iter().map(|(row, _)| row.as_slice()), None)?;
-        let projections = propagation.tree().map(|jt| Projection::all(net, jt));
+        let impossible = |i: usize| {
+            invalid(format!(
+                "distinct incomplete case {i} has probability 0 under the current tables: \
+                 start from uniform or random tables"
+            ))
+        };
+        let (on_engine, on_host): (Vec<usize>, Vec<usize>) = match (batch, propagation.tree()) {
+            (Some(_), Some(_)) => (0..self.incomplete.len()).partition(|&i| propagation.on_tree(&self.incomplete[i].0)),
+            _ => (Vec::new(), (0..self.incomplete.len()).collect()),
+        };
+        let mut batched = (zero_counts(net), 0.0);
+        if let (Some(engine), Some(jt), false) = (batch, propagation.tree(), on_engine.is_empty()) {
+            let cards = net.cardinalities();
+            let families: Vec<Vec<usize>> =
+                net.cpts.iter().map(|c| c.parents.iter().copied().chain([c.child]).collect()).collect();
+            let cases: Vec<Likelihoods> = on_engine
+                .iter()
+                .map(|&i| {
+                    let row = &self.incomplete[i].0;
+                    row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect()
+                })
+                .collect();
+            for (&i, posterior) in on_engine.iter().zip(jt.scope_posteriors(engine, &families, &cases)?) {
+                let outcome = posterior.ok_or_else(|| impossible(i))?;
+                let n = self.incomplete[i].1;
+                for (c, t) in batched.0.iter_mut().zip(&outcome.marginals) {
+                    c.iter_mut().zip(t).for_each(|(c, q)| *c += n * q);
+                }
+                batched.1 += n * outcome.log_prob_evidence;
+            }
+        }
+        let projections =
+            propagation.tree().filter(|_| on_engine.len() < self.incomplete.len()).map(|jt| Projection::all(net, jt));
         let zero = || (zero_counts(net), 0.0);
-        let (mut counts, ll) = self
-            .incomplete
+        let (mut counts, ll) = on_host
             .par_iter()
-            .enumerate()
-            .try_fold(zero, |(mut counts, ll), (i, (row, n))| {
-                let (posterior, log_prob) = propagation.case(row)?.ok_or_else(|| {
-                    invalid(format!(
-                        "distinct incomplete case {i} has probability 0 under the current tables: \
-                         start from uniform or random tables"
-                    ))
-                })?;
+            .try_fold(zero, |(mut counts, ll), &i| {
+                let (row, n) = &self.incomplete[i];
+                let (posterior, log_prob) = propagation.case(row)?.ok_or_else(|| impossible(i))?;
                 match posterior {
                     CasePosterior::Blanket { h, posterior } => {
                         propagation.blanket.add_counts(net, row, h, &posterior, *n, &mut counts)
@@ -241,7 +288,9 @@ impl Cases {
                 Ok((a, la + lb))
             })?;
         let complete = self.complete_counts(net);
-        counts.iter_mut().flatten().zip(complete.iter().flatten()).for_each(|(x, y)| *x += y);
+        let others = complete.iter().flatten().zip(batched.0.iter().flatten());
+        counts.iter_mut().flatten().zip(others).for_each(|(x, (y, z))| *x += y + z);
+        let ll = ll + batched.1;
         let complete_ll = self.complete_log_likelihood(net);
         if complete_ll == f64::NEG_INFINITY {
             return Err(invalid(
@@ -379,6 +428,13 @@ impl<'n> Propagation<'n> {
         self.tree.as_ref()
     }
 
+    /// Whether [`Propagation::case`] propagates `row` on the network's tree: it misses two
+    /// values or more, and the tree is small or the case misses too many for a restricted one.
+    pub(crate) fn on_tree(&self, row: &[Option<usize>]) -> bool {
+        let missing = row.iter().filter(|s| s.is_none()).count();
+        missing >= 2 && !(self.large && restricted::few(missing))
+    }
+
     /// The posterior of an incomplete case and `ln P` of its observed values; `None` when that
     /// probability is 0.
     pub(crate) fn case(&self, row: &[Option<usize>]) -> Result<Option<(CasePosterior, f64)>> {
@@ -392,7 +448,7 @@ impl<'n> Propagation<'n> {
             .tree
             .as_ref()
             .ok_or_else(|| invalid("a case missing two values or more needs the network's junction tree"))?;
-        if self.large && restricted::few(row.iter().filter(|s| s.is_none()).count()) {
+        if !self.on_tree(row) {
             let tree = Box::new(Restricted::of(self.net, row)?);
             return Ok(tree.calibrate()?.map(|(tables, l)| (CasePosterior::Restricted { tree, tables }, l)));
         }
@@ -588,7 +644,7 @@ mod tests {
                 row[(i + 1) % 3] = None;
             }
         }
-        let (counts, ll) = Cases::group(&data).expected_counts(&net).unwrap();
+        let (counts, ll) = Cases::group(&data).expected_counts(&net, None).unwrap();
         let mut want = zero_counts(&net);
         let mut want_ll = 0.0;
         for row in &data {
@@ -697,7 +753,7 @@ mod tests {
         let cards = alarm.cardinalities();
         let jt = JunctionTree::build(&alarm).unwrap();
         assert!(!restricted::large(&jt, &cards) && restricted::few(3));
-        let (want, want_ll) = Cases::group(&data).expected_counts(&alarm).unwrap();
+        let (want, want_ll) = Cases::group(&data).expected_counts(&alarm, None).unwrap();
         let mut counts = zero_counts(&alarm);
         let mut ll = 0.0;
         for row in &data {
@@ -712,6 +768,34 @@ mod tests {
         assert!((ll - want_ll).abs() < 1e-9 * want_ll.abs(), "{ll} vs {want_ll}");
         let water = crate::pgm::io::bif::read(&dir.join("water.bif")).unwrap();
         assert!(restricted::large(&JunctionTree::build(&water).unwrap(), &water.cardinalities()));
+    }
+
+    /// The E-step's cases for the network's tree as one batch on the engine's plan (here its
+    /// f64 twin, on ALARM, a mix of cases missing one value and several): the same expected
+    /// counts and `ln P(data)` as propagating each on the host.
+    #[test]
+    fn batched_cases_give_the_hosts_expected_counts() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks");
+        let alarm = crate::pgm::io::bif::read(&dir.join("alarm.bif")).unwrap();
+        let mut rng = bel_kernels::philox::Sequence::new(9);
+        let mut data = full(&alarm, 13, 300);
+        for row in &mut data {
+            for s in row.iter_mut() {
+                if rng.uniform() < 0.1 {
+                    *s = None;
+                }
+            }
+        }
+        let cases = Cases::group(&data);
+        let propagation = Propagation::new(&alarm, cases.incomplete.iter().map(|(r, _)| r.as_slice()), None).unwrap();
+        let batched = cases.incomplete.iter().filter(|(r, _)| propagation.on_tree(r)).count();
+        assert!(batched > 50 && batched < cases.incomplete.len(), "{batched} of {}", cases.incomplete.len());
+        let (want, want_ll) = cases.expected_counts(&alarm, None).unwrap();
+        let (got, ll) = cases.expected_counts(&alarm, Some(&Engine::cpu())).unwrap();
+        for (c, w) in got.iter().flatten().zip(want.iter().flatten()) {
+            assert!((c - w).abs() < 1e-9, "{c} vs {w}");
+        }
+        assert!((ll - want_ll).abs() < 1e-9 * want_ll.abs(), "{ll} vs {want_ll}");
     }
 
     #[test]
