@@ -206,6 +206,15 @@ fn structure_learning_writes_the_network_and_its_distance_to_the_truth() {
     assert!(dot.starts_with("digraph") && dot.trim_end().ends_with('}'), "{dot}");
     let marked = dot.lines().filter(|l| l.contains("color=")).count() as u64;
     assert_eq!(marked, m["structural_hamming_distance"].as_u64().unwrap(), "{dot}");
+    // The same comparison drawn: the legend's reversed, extra and missed arcs are the SHD.
+    let svg = std::fs::read_to_string(out.join("learned.svg")).unwrap();
+    let count = |what: &str| -> u64 {
+        let at = svg.find(what).unwrap_or_else(|| panic!("{what} not in the picture")) + what.len();
+        svg[at..].split(')').next().unwrap().parse().unwrap()
+    };
+    let drawn = count("reversed (") + count("not in the truth (") + count("missed (");
+    assert_eq!(drawn, m["structural_hamming_distance"].as_u64().unwrap());
+    assert!(std::fs::read(out.join("learned.png")).unwrap().starts_with(b"\x89PNG"));
 }
 
 /// H (two states) -> A, B, C, D, and D -> E; `with_h` false gives the observed variables alone

@@ -11,8 +11,9 @@ use bel_host::dbn::{Dbn, TemporalCpt};
 use super::track::{LearnArgs, write};
 use super::{CliError, CliResult, network_data};
 
-/// Writes learned.json (bel's DBN JSON), learned.dot (the two-slice graph, the prior's arcs
-/// in slice 0 and the transition's into slice 1, against DBN's) and metrics.json (scores,
+/// Writes learned.json (bel's DBN JSON), learned.dot and learned.svg/.png (the two-slice
+/// graph, the prior's arcs in slice 0 and the transition's into slice 1, against DBN's) and
+/// metrics.json (scores,
 /// log-likelihoods, seconds and the structural Hamming distances of both graphs). With
 /// `--hidden` the graphs are learned over the variables the data observes (a variable of DBN
 /// that no slice gives a value is left out, as the hidden variable it is), then a hidden
@@ -62,7 +63,10 @@ pub fn run(a: &LearnArgs, truth: &Dbn, data: &[Vec<Slice>]) -> CliResult<()> {
     );
     write(&model_path, &bel_host::dbn::json::write(model, Some(&description))?)?;
     let dot_path = a.out.join("learned.dot");
-    write(&dot_path, &network_data::compared_dot(&model.unroll(2)?, &truth.unroll(2)?))?;
+    let (unrolled, true_unrolled) = (model.unroll(2)?, truth.unroll(2)?);
+    write(&dot_path, &network_data::compared_dot(&unrolled, &true_unrolled))?;
+    let (svg_path, png_path) = (a.out.join("learned.svg"), a.out.join("learned.png"));
+    super::graph_picture::write_compared_graph(&svg_path, &png_path, &unrolled, &true_unrolled)?;
     let ((prior_arcs, transition_arcs), (true_prior_arcs, true_transition_arcs)) = (got.arcs(), want.arcs());
     let metrics = serde_json::json!({
         "sequences": data.len(),

@@ -39,6 +39,7 @@ mod engine;
 mod figure;
 mod figure_diagnosis;
 mod figure_registration;
+mod graph_picture;
 mod hybrid;
 mod infer;
 mod info;

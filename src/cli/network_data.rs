@@ -215,9 +215,9 @@ pub(super) fn structure_options(a: &LearnArgs) -> CliResult<StructureOptions> {
 }
 
 /// `bel learn NETWORK DATA --structure --out DIR`: structural EM over NETWORK's variables;
-/// writes the learned network, learned.dot (its graph against NETWORK's) and metrics.json
-/// (its score, log-likelihood, seconds, and the structural Hamming distance to NETWORK's own
-/// graph).
+/// writes the learned network, its graph against NETWORK's (learned.dot, and drawn as
+/// learned.svg and learned.png) and metrics.json (its score, log-likelihood, seconds, and the
+/// structural Hamming distance to NETWORK's own graph).
 fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     super::writable_dir(&a.out)?;
     let data = read_cases(&a.data, truth)?;
@@ -260,6 +260,8 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     let bif_path = write_network(&net, &a.out, a.format.unwrap_or(NetworkFormat::Bif))?;
     let dot_path = a.out.join("learned.dot");
     std::fs::write(&dot_path, compared_dot(&net, truth)).map_err(io_error(&dot_path))?;
+    let (svg_path, png_path) = (a.out.join("learned.svg"), a.out.join("learned.png"));
+    super::graph_picture::write_compared_graph(&svg_path, &png_path, &net, truth)?;
     let arcs = |g: Vec<Vec<usize>>| g.iter().map(Vec::len).sum::<usize>();
     let metrics = serde_json::json!({
         "cases": data.len(),

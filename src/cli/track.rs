@@ -134,7 +134,8 @@ pub struct LearnArgs {
     pub data: PathBuf,
     /// Folder for the learned model and metrics.json (the log-likelihood of every iteration): a
     /// DBN as learned.json, a network as learned.bif or learned.json (`--format`), with
-    /// `--structure` also learned.dot.
+    /// `--structure` also its graph against the given one as learned.dot, learned.svg and
+    /// learned.png.
     #[arg(long)]
     pub out: PathBuf,
     /// The learned model's file format: bif (the default for a network) or json (a network, or
