@@ -6,7 +6,7 @@
 mod common;
 
 use bel::Engine;
-use bel::dbn::builders::{manoeuvring_target, two_tanks};
+use bel::dbn::builders::{float_switch, manoeuvring_target, two_tanks};
 use bel::dbn::hybrid::run::{Method, track, track_many};
 use bel::dbn::hybrid::sequences::HybridSequence;
 use bel::dbn::hybrid::{HybridDbn, HybridSlice};
@@ -138,9 +138,14 @@ fn observed_runs(net: &HybridDbn, runs: u64, steps: usize) -> Vec<HybridSequence
                 .sample(40 + r, steps)
                 .unwrap()
                 .into_iter()
-                .map(|(d, x)| HybridSlice {
-                    discrete: net.discrete.variables.iter().zip(&d).map(|(v, &s)| v.observed.then_some(s)).collect(),
-                    continuous: net.continuous.iter().zip(&x).map(|(c, &v)| c.observed.then_some(v)).collect(),
+                .map(|(d, x)| {
+                    // The 2TBN's observed variables, then every softmax sensor's reading.
+                    let nd = net.discrete.variables.len();
+                    let own = net.discrete.variables.iter().zip(&d).map(|(v, &s)| v.observed.then_some(s));
+                    HybridSlice {
+                        discrete: own.chain(d[nd..].iter().map(|&s| Some(s))).collect(),
+                        continuous: net.continuous.iter().zip(&x).map(|(c, &v)| c.observed.then_some(v)).collect(),
+                    }
                 })
                 .collect();
             HybridSequence { evidence, truth: Vec::new() }
@@ -223,6 +228,8 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
                 "hybrid:3:lag=2:decompose=auto",
             ],
         ),
+        // Softmax sensors: the kernel's Gaussians tilted on the host after the batch.
+        (float_switch(), 8, &["exact", "prune:3", "hybrid:3", "imm", "hybrid:2:lag=2"][..]),
     ] {
         let mut runs = observed_runs(&net, 3, steps);
         runs[1].evidence.truncate(steps - 2);
@@ -266,11 +273,17 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
             }
         }
     }
-    let switch = bel::dbn::builders::float_switch();
-    let slice = HybridSlice { discrete: vec![None, Some(1)], continuous: vec![None, Some(1.0)] };
-    let mut imm = bel::dbn::hybrid::Imm::new(&switch).unwrap();
-    let (_, err) = bel::dbn::hybrid::imm::step_batch(&Engine::cpu(), &mut [&mut imm], &[&slice]).unwrap_err();
-    assert!(err.to_string().contains("needs a linear model without softmax sensors"), "{err}");
+    // A nonlinear term: no fixed system, so no batch.
+    let nonlinear = {
+        let text = bel::dbn::json::write_hybrid(&manoeuvring_target(), None).unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        v["continuous"][1]["transition"]["table"][0]["f"] = "0.1 * prev_Velocity^2".into();
+        bel::dbn::json::parse_hybrid(&v.to_string(), "nonlinear.json").unwrap()
+    };
+    let slice = &observed_runs(&nonlinear, 1, 1)[0].evidence[0];
+    let mut imm = bel::dbn::hybrid::Imm::new(&nonlinear).unwrap();
+    let (_, err) = bel::dbn::hybrid::imm::step_batch(&Engine::cpu(), &mut [&mut imm], &[slice]).unwrap_err();
+    assert!(err.to_string().contains("needs a model without nonlinear terms"), "{err}");
     // The lagged factored filter's batch through the twin: several filters as each alone,
     // and near the f64 host filter.
     let tanks = two_tanks();
@@ -295,7 +308,7 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
             assert!((x - y).abs() < 1e-4, "step {t}");
         }
     }
-    let mut f = HistoryFilter::new(&switch, 10).unwrap();
-    let (_, err) = step_batch(&Engine::cpu(), &mut [&mut f], &[&slice]).unwrap_err();
-    assert!(err.to_string().contains("needs a linear model without softmax sensors"), "{err}");
+    let mut f = HistoryFilter::new(&nonlinear, 10).unwrap();
+    let (_, err) = step_batch(&Engine::cpu(), &mut [&mut f], &[slice]).unwrap_err();
+    assert!(err.to_string().contains("needs a model without nonlinear terms"), "{err}");
 }

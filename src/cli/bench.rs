@@ -129,6 +129,10 @@ struct SlamBenchArgs {
     /// FastSLAM runs per (world, particle count), with filter seeds 1, 2, ...
     #[arg(long, default_value_t = 1)]
     repeats: usize,
+    /// FastSLAM 2.0's power on each scan's likelihood in the accuracy bench (default: the
+    /// data set's, 1 on the simulated worlds).
+    #[arg(long)]
+    likelihood_power: Option<f64>,
     /// Folder for bench_slam.json and bench_slam.csv (bench_slam_worlds.* with `--worlds`,
     /// bench_slam_growth.* with `--growth`, bench_slam_robots.* with `--robots`).
     #[arg(long, default_value = "results")]
@@ -460,6 +464,7 @@ fn slam(a: SlamBenchArgs) -> CliResult<()> {
             particles: &a.world_particles,
             widths: &a.tjtf_widths,
             repeats: a.repeats,
+            likelihood_power: a.likelihood_power,
             engine,
             out: &a.out,
         });

@@ -29,6 +29,8 @@ pub struct WorldsBench<'a> {
     /// Widths of the thin junction tree filter run beside the EKF.
     pub widths: &'a [usize],
     pub repeats: usize,
+    /// FastSLAM 2.0's likelihood power, where not the data set's (1 on these worlds).
+    pub likelihood_power: Option<f64>,
     pub engine: Engine,
     pub out: &'a Path,
 }
@@ -49,6 +51,11 @@ struct Row {
     rms_truth_m: Option<f64>,
     rms_ratio_to_ekf: Option<f64>,
     mean_nees: Option<f64>,
+    /// The median over the scans: a few scans' huge NEES after a lost loop closure set the
+    /// mean, the median says how the filter did most of the time.
+    median_nees: Option<f64>,
+    /// FastSLAM's power on each scan's likelihood in its weights.
+    likelihood_power: Option<f64>,
     landmarks: usize,
     landmark_count_error: f64,
     seconds: f64,
@@ -77,7 +84,14 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
         let mut ekf_rms = None;
         for (algorithm, m, seed) in cases {
             bar.set_message(format!("{}: {} x {m} (seed {seed})", w.name, algorithm.name()));
-            let r = run(&b.engine, &ds, &RunConfig::new(algorithm, m, seed), |_, _| {})?;
+            let mut cfg = RunConfig::new(algorithm, m, seed);
+            if algorithm == Algorithm::FastSlam2 {
+                cfg.fastslam.likelihood_power = b.likelihood_power;
+            }
+            let fastslam = matches!(algorithm, Algorithm::FastSlam1 | Algorithm::FastSlam2);
+            let r = run(&b.engine, &ds, &cfg, |_, _| {})?;
+            let mut nees: Vec<f64> = r.consistency.iter().filter_map(|c| c.2).collect();
+            nees.sort_by(f64::total_cmp);
             if algorithm == Algorithm::Ekf {
                 ekf_rms = r.rms_truth_m;
             }
@@ -98,6 +112,8 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
                 rms_truth_m: r.rms_truth_m,
                 rms_ratio_to_ekf: r.rms_truth_m.zip(ekf_rms).map(|(a, e)| a / e),
                 mean_nees: r.mean_nees,
+                median_nees: (!nees.is_empty()).then(|| nees[nees.len() / 2]),
+                likelihood_power: fastslam.then(|| cfg.fastslam.power(&ds.setup)),
                 landmarks: r.landmarks.len(),
                 landmark_count_error: (r.landmarks.len() as f64 - true_landmarks as f64) / true_landmarks.max(1) as f64,
                 seconds: r.seconds,
@@ -107,25 +123,27 @@ pub fn run_worlds(b: WorldsBench) -> CliResult<()> {
     }
     bar.finish_and_clear();
     say!(
-        "{:<12} {:<10} {:>6} {:>9} {:>8} {:>10} {:>12} {:>8}",
+        "{:<12} {:<10} {:>6} {:>9} {:>8} {:>10} {:>10} {:>12} {:>8}",
         "world",
         "algo",
         "M or W",
         "RMS m",
         "x EKF",
         "NEES",
+        "med NEES",
         "landmarks",
         "s"
     );
     for r in &rows {
         say!(
-            "{:<12} {:<10} {:>6} {:>9.3} {:>8.2} {:>10.1} {:>5}/{:<6} {:>8.2}",
+            "{:<12} {:<10} {:>6} {:>9.3} {:>8.2} {:>10.1} {:>10.1} {:>5}/{:<6} {:>8.2}",
             r.world,
             r.algo,
             r.width.unwrap_or(r.particles),
             r.rms_truth_m.unwrap_or(f64::NAN),
             r.rms_ratio_to_ekf.unwrap_or(f64::NAN),
             r.mean_nees.unwrap_or(f64::NAN),
+            r.median_nees.unwrap_or(f64::NAN),
             r.landmarks,
             r.true_landmarks,
             r.seconds

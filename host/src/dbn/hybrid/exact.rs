@@ -173,8 +173,9 @@ impl HistoryFilter<'_> {
 /// ([`Engine::kalman_step`]: f32, the kernel on a GPU, its twin on the CPU), where
 /// [`HybridTracker::step`] takes them one by one on the host in f64. Returns each filter's
 /// `ln P(slice | earlier evidence)`; an error comes with the position of the filter whose input
-/// caused it (0 for the engine's own). Errors on a model without a fixed linear system
-/// ([`Systems::of`]: nonlinear terms, softmax sensors).
+/// caused it (0 for the engine's own). Softmax sensors tilt each successor on the host after
+/// the batch. Errors on a model without a fixed linear system ([`Systems::of`]: nonlinear
+/// terms).
 pub fn step_batch(
     engine: &Engine,
     filters: &mut [&mut HistoryFilter<'_>],

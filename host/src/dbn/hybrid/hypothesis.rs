@@ -257,15 +257,8 @@ pub(crate) fn continuous_step(
         let var = &net.continuous[c];
         if transition { &var.transition } else { &var.prior }
     };
-    let mut is_parent = vec![false; nc];
-    for c in 0..nc {
-        for &p in &cpd_of(c).current {
-            is_parent[p] = true;
-        }
-    }
-    let reading = |c: usize| {
-        net.continuous[c].observed && evidence.continuous[c].is_some() && !is_parent[c] && cpd_of(c).previous.is_empty()
-    };
+    let readings_mask = readings(net, evidence, transition);
+    let reading = |c: usize| readings_mask[c];
     // The joint over (previous slice, this slice's variables but the readings): previous first.
     let m = 2 * nc;
     let mut mean = vec![0.0; m];
@@ -371,13 +364,7 @@ pub(crate) fn continuous_step(
         }
         update(&mut block_mean, &mut block, &gain_row, s, value - predicted);
     }
-    let nd = cards.len();
-    for (s, sensor) in net.softmax.iter().enumerate() {
-        let Some(class) = evidence.discrete[nd + s] else { continue };
-        let row = sensor.row(&cards, d);
-        log_density += tilt_by_sensor(sensor, (row, class), &at, evidence, (&mut block_mean, &mut block))
-            .map_err(|e| invalid(format!("softmax sensor {}: {}", sensor.name, e.detail())))?;
-    }
+    log_density += tilt_by_sensors(net, d, &at, evidence, (&mut block_mean, &mut block))?;
     let mut slice_mean = vec![0.0; nc];
     let mut slice_cov = vec![0.0; nc * nc];
     for c in 0..nc {
@@ -389,6 +376,91 @@ pub(crate) fn continuous_step(
         }
     }
     Ok((slice_mean, slice_cov, log_density))
+}
+
+/// Which continuous variables [`continuous_step`] applies as plain readings rather than
+/// predicting them into the joint: observed in `evidence`, no variable's current parent, and
+/// no previous-slice parent (the prior's CPDs unless `transition`).
+fn readings(net: &HybridDbn, evidence: &HybridSlice, transition: bool) -> Vec<bool> {
+    let nc = net.continuous.len();
+    let cpd_of = |c: usize| -> &GaussianCpd {
+        let var = &net.continuous[c];
+        if transition { &var.transition } else { &var.prior }
+    };
+    let mut is_parent = vec![false; nc];
+    for c in 0..nc {
+        for &p in &cpd_of(c).current {
+            is_parent[p] = true;
+        }
+    }
+    (0..nc)
+        .map(|c| {
+            net.continuous[c].observed
+                && evidence.continuous[c].is_some()
+                && !is_parent[c]
+                && cpd_of(c).previous.is_empty()
+        })
+        .collect()
+}
+
+/// Every softmax sensor `evidence` reads, under the slice's discrete states `d`, tilting the
+/// block (`at[c]`: variable `c`'s position, `usize::MAX` for a reading) in turn
+/// ([`tilt_by_sensor`]); the log-likelihood they add.
+fn tilt_by_sensors(
+    net: &HybridDbn,
+    d: &[usize],
+    at: &[usize],
+    evidence: &HybridSlice,
+    (block_mean, block): (&mut [f64], &mut [f64]),
+) -> Result<f64> {
+    let cards = net.discrete.cardinalities();
+    let nd = cards.len();
+    let mut log_likelihood = 0.0;
+    for (s, sensor) in net.softmax.iter().enumerate() {
+        let Some(class) = evidence.discrete[nd + s] else { continue };
+        let row = sensor.row(&cards, d);
+        log_likelihood += tilt_by_sensor(sensor, (row, class), at, evidence, (&mut *block_mean, &mut *block))
+            .map_err(|e| invalid(format!("softmax sensor {}: {}", sensor.name, e.detail())))?;
+    }
+    Ok(log_likelihood)
+}
+
+/// The softmax sensors `evidence` reads applied to a slice's Gaussian that is already
+/// conditioned on the slice's continuous readings (`mean`, `cov` over every continuous
+/// variable, as a Kalman batch gives it back; `d` the slice's discrete states): the tilt
+/// [`continuous_step`] makes after its updates, over the same block (the readings left out),
+/// written back into `mean` and `cov`. Returns the log-likelihood the sensors add (0 without
+/// any).
+pub(crate) fn tilt_slice(
+    net: &HybridDbn,
+    d: &[usize],
+    evidence: &HybridSlice,
+    transition: bool,
+    (mean, cov): (&mut [f64], &mut [f64]),
+) -> Result<f64> {
+    let nd = net.discrete.variables.len();
+    if evidence.discrete[nd..].iter().all(Option::is_none) {
+        return Ok(0.0);
+    }
+    let nc = net.continuous.len();
+    let reading = readings(net, evidence, transition);
+    let kept: Vec<usize> = (0..nc).filter(|&c| !reading[c]).collect();
+    let k = kept.len();
+    let mut at = vec![usize::MAX; nc];
+    for (i, &c) in kept.iter().enumerate() {
+        at[c] = i;
+    }
+    let mut block_mean: Vec<f64> = kept.iter().map(|&c| mean[c]).collect();
+    let full: &[f64] = cov;
+    let mut block: Vec<f64> = kept.iter().flat_map(|&i| kept.iter().map(move |&j| full[i * nc + j])).collect();
+    let log_likelihood = tilt_by_sensors(net, d, &at, evidence, (&mut block_mean, &mut block))?;
+    for (i, &a) in kept.iter().enumerate() {
+        mean[a] = block_mean[i];
+        for (j, &b) in kept.iter().enumerate() {
+            cov[a * nc + b] = block[i * k + j];
+        }
+    }
+    Ok(log_likelihood)
 }
 
 /// A softmax sensor's continuous parents with the slice's readings in place (0 where a

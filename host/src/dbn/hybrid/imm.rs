@@ -122,8 +122,8 @@ enum Planned {
 /// model), with the Kalman step of every mode of every filter as one batch on `engine`
 /// ([`Engine::kalman_step`]: f32, the kernel on a GPU, its twin on the CPU). Returns each
 /// filter's `ln P(slice | earlier evidence)`; an error comes with the position of the filter
-/// whose input caused it (0 for the engine's own). Errors on a model without a fixed linear
-/// system (nonlinear terms, softmax sensors).
+/// whose input caused it (0 for the engine's own). Softmax sensors tilt each mode on the host
+/// after the batch. Errors on a model without a fixed linear system (nonlinear terms).
 pub fn step_batch(
     engine: &Engine,
     filters: &mut [&mut Imm<'_>],

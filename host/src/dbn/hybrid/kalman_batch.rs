@@ -8,7 +8,7 @@
 use bel_kernels::kalman::{EMPTY, state_len, system_len};
 use rayon::prelude::*;
 
-use super::hypothesis::{Expansion, Hypothesis, assemble, successors};
+use super::hypothesis::{Expansion, Hypothesis, assemble, successors, tilt_slice};
 use super::model::{HybridDbn, HybridSlice};
 use super::systems::Systems;
 use crate::ops::{KalmanBatch, KalmanOut};
@@ -91,11 +91,14 @@ impl Gathered {
 }
 
 /// One group's items out of a batch's output, items `first..first + live.len()` with
-/// `slots` slots each; `None` for an item not `live` (whose result is not wanted). Errors on an
-/// observed variable whose predicted variance is not positive.
+/// `slots` slots each; `None` for an item not `live` (whose result is not wanted). A slice
+/// that reads softmax sensors then tilts each item's Gaussian on the host in f64
+/// ([`tilt_slice`]; item `i`'s discrete states are `states[i]`, under the transition's CPDs
+/// when `transition`), as the host's step does after its updates. Errors on an observed
+/// variable whose predicted variance is not positive.
 pub(crate) fn unpack(
     net: &HybridDbn,
-    live: &[bool],
+    (live, states, transition): (&[bool], &[&[usize]], bool),
     evidence: &HybridSlice,
     (out, first, slots): (&KalmanOut, usize, usize),
 ) -> Result<Vec<Option<Conditioned>>> {
@@ -122,8 +125,11 @@ pub(crate) fn unpack(
                 }
                 log_density += -0.5 * (r * r / s + s.ln() + ln_2pi);
             }
-            let mean = state[..nc].iter().map(|&x| f64::from(x)).collect();
-            let cov = state[nc..].iter().map(|&x| f64::from(x)).collect();
+            let mut mean: Vec<f64> = state[..nc].iter().map(|&x| f64::from(x)).collect();
+            let mut cov: Vec<f64> = state[nc..].iter().map(|&x| f64::from(x)).collect();
+            if !net.softmax.is_empty() {
+                log_density += tilt_slice(net, states[i], evidence, transition, (&mut mean, &mut cov))?;
+            }
             Ok(Some((mean, cov, log_density)))
         })
         .collect()
@@ -159,22 +165,26 @@ pub(crate) fn condition(
     let nc = net.continuous.len();
     let mut batch = Gathered::new(slots, groups.iter().map(|g| g.items.len()).sum(), nc);
     let mut spans = Vec::with_capacity(groups.len());
+    let mut tilts = Vec::with_capacity(groups.len());
     for (g, e) in groups.into_iter().zip(evidence) {
         if g.systems.is_none() {
-            let missing = || (0, invalid(format!("{tracker} needs a linear model without softmax sensors")));
+            let missing = || (0, invalid(format!("{tracker} needs a model without nonlinear terms")));
             *g.systems = Some(Systems::of(net).ok_or_else(missing)?);
         }
         let systems = g.systems.as_mut().expect("set above");
         spans.push((batch.system_of.len(), g.items.len()));
+        tilts.push((g.items.iter().map(|i| i.0).collect::<Vec<&[usize]>>(), g.transition));
         batch.push(net, systems, e, g.transition, g.items.into_iter());
     }
     let out = batch.run(engine, nc).map_err(|e| (0, e))?;
     spans
         .into_iter()
         .zip(evidence)
+        .zip(tilts)
         .enumerate()
-        .map(|(k, ((first, n), e))| {
-            let conditioned = unpack(net, &vec![true; n], e, (&out, first, slots)).map_err(|e| (k, e))?;
+        .map(|(k, (((first, n), e), (states, transition)))| {
+            let each = (&vec![true; n][..], &states[..], transition);
+            let conditioned = unpack(net, each, e, (&out, first, slots)).map_err(|e| (k, e))?;
             Ok(conditioned.into_iter().map(|c| c.expect("every item is live")).collect())
         })
         .collect()

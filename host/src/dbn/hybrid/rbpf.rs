@@ -14,9 +14,10 @@
 //! On a linear model every particle's Kalman prediction and update is one item of the engine's
 //! Kalman batch ([`Engine::kalman_step`], f32 on either backend, the same arithmetic), against
 //! the linear-Gaussian system of its drawn discrete slice ([`super::systems`]);
-//! [`step_batch`] puts the particles of many filters, one per sequence, into one batch. A
-//! model with nonlinear terms is predicted on the host in f64, each particle linearised at its
-//! own moments, and so is a model with softmax sensors, each particle tilted by their readings.
+//! [`step_batch`] puts the particles of many filters, one per sequence, into one batch; a
+//! slice that reads softmax sensors then tilts each particle's Gaussian by their readings on
+//! the host in f64. A model with nonlinear terms is predicted on the host in f64, each
+//! particle linearised at its own moments.
 
 use bel_kernels::philox;
 use bel_kernels::resample::Scheme;
@@ -42,8 +43,7 @@ pub struct Rbpf<'n> {
     particles: Vec<Hypothesis>,
     steps: usize,
     resamples: usize,
-    /// The linear-Gaussian systems met so far; `None` for a model with nonlinear terms or
-    /// softmax sensors.
+    /// The linear-Gaussian systems met so far; `None` for a model with nonlinear terms.
     systems: Option<Systems>,
 }
 
@@ -240,7 +240,8 @@ pub fn step_batch(
         parts
             .map(|(k, ((d, e), first))| {
                 let live: Vec<bool> = d.iter().map(|(_, log_p)| *log_p > f64::NEG_INFINITY).collect();
-                unpack(net, &live, e, (&out, first, slots)).map_err(at(k))
+                let states: Vec<&[usize]> = d.iter().map(|(s, _)| s.as_slice()).collect();
+                unpack(net, (&live, &states, filters[k].steps > 0), e, (&out, first, slots)).map_err(at(k))
             })
             .collect::<std::result::Result<_, _>>()?
     } else {

@@ -9,6 +9,8 @@
 //!
 //! A model with a nonlinear term has no fixed system: its linearisation depends on each
 //! hypothesis's moments, so [`Systems::of`] declines it and the filters take the host path.
+//! Softmax sensors do not change the system: they tilt each item's conditioned Gaussian
+//! afterwards, on the host ([`super::hypothesis::tilt_slice`]).
 
 use std::collections::HashMap;
 
@@ -32,11 +34,10 @@ pub(crate) struct Systems {
 }
 
 impl Systems {
-    /// `None` when a CPD of `net` has a nonlinear term or `net` has softmax sensors (whose
-    /// tilts the kernel does not take).
+    /// `None` when a CPD of `net` has a nonlinear term.
     pub fn of(net: &HybridDbn) -> Option<Systems> {
         let linear = |c: &GaussianCpd| c.nonlinear.iter().all(Option::is_none);
-        if !net.softmax.is_empty() || !net.continuous.iter().all(|v| linear(&v.prior) && linear(&v.transition)) {
+        if !net.continuous.iter().all(|v| linear(&v.prior) && linear(&v.transition)) {
             return None;
         }
         Some(Systems {
