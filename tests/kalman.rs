@@ -308,6 +308,15 @@ fn the_hypothesis_trackers_run_on_the_kalman_batch() {
             assert!((x - y).abs() < 1e-4, "step {t}");
         }
     }
+    // One batch takes lagged filters or unlagged ones, not both.
+    let mut plain = bel::dbn::hybrid::FactoredFilter::new(&tanks, Reduction::Prune(2), &parts).unwrap();
+    let (k, err) = bel::dbn::hybrid::factored::step_batch(
+        &Engine::cpu(),
+        &mut [&mut plain, &mut together[0]],
+        &[&runs[0].evidence[0], &runs[0].evidence[0]],
+    )
+    .unwrap_err();
+    assert!(k == 1 && err.to_string().contains("with a lag or filters without"), "{k} {err}");
     let mut f = HistoryFilter::new(&nonlinear, 10).unwrap();
     let (_, err) = step_batch(&Engine::cpu(), &mut [&mut f], &[slice]).unwrap_err();
     assert!(err.to_string().contains("needs a model without nonlinear terms"), "{err}");

@@ -65,8 +65,6 @@ pub fn run(a: &LearnArgs, truth: &Dbn, data: &[Vec<Slice>]) -> CliResult<()> {
     let dot_path = a.out.join("learned.dot");
     let (unrolled, true_unrolled) = (model.unroll(2)?, truth.unroll(2)?);
     write(&dot_path, &network_data::compared_dot(&unrolled, &true_unrolled))?;
-    let (svg_path, png_path) = (a.out.join("learned.svg"), a.out.join("learned.png"));
-    super::graph_picture::write_compared_graph(&svg_path, &png_path, &unrolled, &true_unrolled)?;
     let ((prior_arcs, transition_arcs), (true_prior_arcs, true_transition_arcs)) = (got.arcs(), want.arcs());
     let metrics = serde_json::json!({
         "sequences": data.len(),
@@ -103,6 +101,8 @@ pub fn run(a: &LearnArgs, truth: &Dbn, data: &[Vec<Slice>]) -> CliResult<()> {
         }),
     });
     let metrics_path = network_data::write_metrics(&a.out, &metrics)?;
+    let (svg_path, png_path) = (a.out.join("learned.svg"), a.out.join("learned.png"));
+    super::graph_picture::write_compared_graph(&svg_path, &png_path, &unrolled, &true_unrolled)?;
     let shd_of = |d: Option<usize>| d.map_or("-".to_string(), |d| d.to_string());
     let found = match (&hidden, a.hidden) {
         (Some(h), _) => format!(

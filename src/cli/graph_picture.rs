@@ -21,6 +21,10 @@ use super::{CliError, CliResult, io_error};
 
 const PANEL_W: u32 = 900;
 const ROW_H: u32 = 80;
+/// Tallest picture: a deeper graph gets thinner rows (at least [`MIN_ROW_H`]) so that its PNG
+/// stays a bitmap of reasonable size.
+const MAX_H: u32 = 6000;
+const MIN_ROW_H: u32 = 24;
 const TOP: u32 = 60;
 const BOTTOM: u32 = 70;
 const RADIUS: i32 = 6;
@@ -208,11 +212,12 @@ fn render(learned: &BayesNet, truth: &BayesNet) -> CliResult<(String, (u32, u32)
     let g = Graphs::of(learned, truth);
     let layout = g.layout();
     let rows = layout.iter().map(|&(_, r, _)| r + 1).max().unwrap_or(1) as u32;
-    let size = (2 * PANEL_W, TOP + rows * ROW_H + BOTTOM);
+    let row_h = ((MAX_H - TOP - BOTTOM) / rows).clamp(MIN_ROW_H, ROW_H);
+    let size = (2 * PANEL_W, TOP + rows * row_h + BOTTOM);
     let places: Vec<Place> = layout
         .iter()
         .map(|&(x, r, i)| {
-            (((30.0 + x * (PANEL_W - 60) as f64) as i32, (TOP + r as u32 * ROW_H + ROW_H / 2) as i32), i % 2 == 0)
+            (((30.0 + x * (PANEL_W - 60) as f64) as i32, (TOP + r as u32 * row_h + row_h / 2) as i32), i % 2 == 0)
         })
         .collect();
     let has = |arcs: &[(usize, usize)], a: (usize, usize)| arcs.contains(&a);

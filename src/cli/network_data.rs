@@ -126,7 +126,8 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
     super::writable_dir(&a.out)?;
     let data = read_cases(&a.data, &structure)?;
     let opts = ParameterOptions { pseudo_count: a.pseudo_count, iterations: a.iterations, start, ..Default::default() };
-    let learned = learn_parameters_on(&a.engine.engine()?, &structure, &data, &opts)?;
+    let engine = a.engine.engine()?;
+    let learned = learn_parameters_on(&engine, &structure, &data, &opts)?;
     let net_path = write_network(&learned.net, &a.out, a.format.unwrap_or(NetworkFormat::Bif))?;
     let metrics = serde_json::json!({
         "cases": data.len(),
@@ -136,6 +137,7 @@ pub fn learn(a: &LearnArgs, model: Model) -> CliResult<()> {
         "log_likelihood": learned.log_likelihoods,
         "pseudo_count": a.pseudo_count,
         "start": a.start,
+        "backend": engine.describe(),
     });
     let metrics_path = write_metrics(&a.out, &metrics)?;
     let first = learned.log_likelihoods.first().copied().unwrap_or(f64::NAN);
@@ -260,8 +262,6 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
     let bif_path = write_network(&net, &a.out, a.format.unwrap_or(NetworkFormat::Bif))?;
     let dot_path = a.out.join("learned.dot");
     std::fs::write(&dot_path, compared_dot(&net, truth)).map_err(io_error(&dot_path))?;
-    let (svg_path, png_path) = (a.out.join("learned.svg"), a.out.join("learned.png"));
-    super::graph_picture::write_compared_graph(&svg_path, &png_path, &net, truth)?;
     let arcs = |g: Vec<Vec<usize>>| g.iter().map(Vec::len).sum::<usize>();
     let metrics = serde_json::json!({
         "cases": data.len(),
@@ -292,6 +292,8 @@ fn learn_structure(a: &LearnArgs, truth: &BayesNet) -> CliResult<()> {
         "hidden_searched": a.hidden,
     });
     let metrics_path = write_metrics(&a.out, &metrics)?;
+    let (svg_path, png_path) = (a.out.join("learned.svg"), a.out.join("learned.png"));
+    super::graph_picture::write_compared_graph(&svg_path, &png_path, &net, truth)?;
     let found = match (&hidden, a.hidden) {
         (Some(h), _) => format!(
             "; a hidden parent of {} ({} states) raises the BIC from {:.1} to {:.1}",

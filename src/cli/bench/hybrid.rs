@@ -34,10 +34,10 @@ pub struct HybridBenchArgs {
     #[arg(long, default_value_t = 100)]
     sequences: usize,
     /// Engines the particle filter runs on (its Kalman updates are one batch per step over
-    /// every sequence's particles), and the history filters (prune:K, hybrid:K, gpb2, with
-    /// or without a lag), the factored filter without a lag and IMM (one batch of every
-    /// sequence's successors or modes on a GPU, f64 on the host on the CPU); the
-    /// other trackers run on the host once, on the CPU row.
+    /// every sequence's particles), and the hypothesis trackers (exact, prune:K, hybrid:K,
+    /// gpb2, with or without a lag or subsystems, and IMM: one batch of every sequence's
+    /// successors or modes on a GPU, f64 on the host on the CPU); on a model with nonlinear
+    /// terms they run on the host.
     #[arg(long, value_enum, default_value = "cpu")]
     backend: Which,
     /// Folder for bench_hybrid.json and bench_hybrid.csv.

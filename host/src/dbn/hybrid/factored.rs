@@ -387,11 +387,12 @@ impl HybridTracker for FactoredFilter<'_> {
 /// `filters[i]`, with the Kalman steps of every joint successor of every filter as one batch
 /// on `engine` ([`Engine::kalman_step`]: f32, the kernel on a GPU, its twin on the CPU); the
 /// product, the projection onto the subsystems and the reductions stay on the host in f64.
-/// When any filter has a lag, every filter steps as the lagged filter does
-/// ([`super::smooth::step_all`]: each round of the window's runs one batch; a lag of 0 gives
-/// the same belief there). Returns each filter's `ln P(slice | earlier evidence)`; an error
-/// comes with the position of the filter whose input caused it (0 for the engine's own).
-/// Errors on a model without a fixed linear system.
+/// Filters with a lag step as the lagged filter does ([`super::smooth::step_all`]: each round
+/// of the window's runs one batch); one call takes filters with a lag or filters without,
+/// not both (a filter keeps its window's committed belief only on the lagged path). Returns
+/// each filter's `ln P(slice | earlier evidence)`; an error comes with the position of the
+/// filter whose input caused it (0 for the engine's own). Errors on a model without a fixed
+/// linear system and on a call that mixes lags.
 pub fn step_batch(
     engine: &Engine,
     filters: &mut [&mut FactoredFilter<'_>],
@@ -401,7 +402,10 @@ pub fn step_batch(
     let at = |k: usize| move |e: BelError| (k, e);
     let Some(net) = filters.first().map(|f| f.net) else { return Ok(Vec::new()) };
     let what = "the factored filter's Kalman batch";
-    if filters.iter().any(|f| f.window.lag() > 0) {
+    if let Some(k) = filters.iter().position(|f| (f.window.lag() > 0) != (filters[0].window.lag() > 0)) {
+        return Err((k, invalid("one factored batch takes filters with a lag or filters without one, not both")));
+    }
+    if filters[0].window.lag() > 0 {
         let mut windows: Vec<Windowed<'_, _>> = filters.iter_mut().map(|f| f.windowed()).collect();
         let logs = step_all(net, &mut windows, evidence, &mut |requests| expand_all(engine, net, what, requests))?;
         filters.iter_mut().for_each(|f| f.steps += 1);

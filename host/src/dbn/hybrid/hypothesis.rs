@@ -453,6 +453,22 @@ pub(crate) fn tilt_slice(
     let mut block_mean: Vec<f64> = kept.iter().map(|&c| mean[c]).collect();
     let full: &[f64] = cov;
     let mut block: Vec<f64> = kept.iter().flat_map(|&i| kept.iter().map(move |&j| full[i * nc + j])).collect();
+    // A batch's Gaussian is f32 arithmetic: an observed variable kept in the block has a
+    // variance of a few 1e-7 of either sign where the host's update leaves 0 (which the
+    // sensor's quadrature can take), and the block is symmetric only to rounding. Both as the
+    // host has them.
+    for (i, &c) in kept.iter().enumerate() {
+        if let Some(v) = evidence.continuous[c] {
+            block_mean[i] = v;
+            (0..k).for_each(|j| (block[i * k + j], block[j * k + i]) = (0.0, 0.0));
+        }
+    }
+    for i in 0..k {
+        for j in 0..i {
+            let m = 0.5 * (block[i * k + j] + block[j * k + i]);
+            (block[i * k + j], block[j * k + i]) = (m, m);
+        }
+    }
     let log_likelihood = tilt_by_sensors(net, d, &at, evidence, (&mut block_mean, &mut block))?;
     for (i, &a) in kept.iter().enumerate() {
         mean[a] = block_mean[i];

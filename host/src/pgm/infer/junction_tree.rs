@@ -394,7 +394,14 @@ impl JunctionTree {
         let per_batch = (BATCH_ENTRIES / plan.case_len().max(1)).max(1);
         let mut out = Vec::with_capacity(cases.len());
         for batch in cases.chunks(per_batch) {
-            out.extend(plan.run(engine, batch)?);
+            let outcomes = plan.run(engine, batch)?.into_iter().zip(batch);
+            // Without evidence P = 1, as `propagate` and `clique_tables` have it.
+            out.extend(outcomes.map(|(o, case)| {
+                o.map(|o| Outcome {
+                    log_prob_evidence: if case.is_empty() && self.net.is_some() { 0.0 } else { o.log_prob_evidence },
+                    ..o
+                })
+            }));
         }
         Ok(out)
     }

@@ -20,7 +20,7 @@ use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
 use crate::pgm::infer::propagation::Likelihoods;
 use crate::pgm::model::factor::row_of;
 use crate::pgm::model::network::BayesNet;
-use crate::runtime::{Backend, Engine, Result, invalid};
+use crate::runtime::{Backend, BelError, Engine, Result, invalid};
 
 /// Where EM starts.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -234,7 +234,7 @@ impl Cases {
                  start from uniform or random tables"
             ))
         };
-        let (on_engine, on_host): (Vec<usize>, Vec<usize>) = match (batch, propagation.tree()) {
+        let (on_engine, mut on_host): (Vec<usize>, Vec<usize>) = match (batch, propagation.tree()) {
             (Some(_), Some(_)) => (0..self.incomplete.len()).partition(|&i| propagation.on_tree(&self.incomplete[i].0)),
             _ => (Vec::new(), (0..self.incomplete.len()).collect()),
         };
@@ -250,17 +250,29 @@ impl Cases {
                     row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect()
                 })
                 .collect();
-            for (&i, posterior) in on_engine.iter().zip(jt.scope_posteriors(engine, &families, &cases)?) {
-                let outcome = posterior.ok_or_else(|| impossible(i))?;
-                let n = self.incomplete[i].1;
-                for (c, t) in batched.0.iter_mut().zip(&outcome.marginals) {
-                    c.iter_mut().zip(t).for_each(|(c, q)| *c += n * q);
+            // The host takes back what the engine cannot: a batch past its binding limits, and
+            // a case whose f32 propagation underflowed to probability 0 (the host's f64 says
+            // whether it is impossible).
+            match jt.scope_posteriors(engine, &families, &cases) {
+                Err(BelError::TooLarge { .. }) => on_host.extend(&on_engine),
+                Err(e) => return Err(e),
+                Ok(posteriors) => {
+                    for (&i, posterior) in on_engine.iter().zip(posteriors) {
+                        let Some(outcome) = posterior else {
+                            on_host.push(i);
+                            continue;
+                        };
+                        let n = self.incomplete[i].1;
+                        for (c, t) in batched.0.iter_mut().zip(&outcome.marginals) {
+                            c.iter_mut().zip(t).for_each(|(c, q)| *c += n * q);
+                        }
+                        batched.1 += n * outcome.log_prob_evidence;
+                    }
                 }
-                batched.1 += n * outcome.log_prob_evidence;
             }
         }
-        let projections =
-            propagation.tree().filter(|_| on_engine.len() < self.incomplete.len()).map(|jt| Projection::all(net, jt));
+        let tree_on_host = on_host.iter().any(|&i| propagation.on_tree(&self.incomplete[i].0));
+        let projections = propagation.tree().filter(|_| tree_on_host).map(|jt| Projection::all(net, jt));
         let zero = || (zero_counts(net), 0.0);
         let (mut counts, ll) = on_host
             .par_iter()
