@@ -588,6 +588,25 @@ mod tests {
         net.sample(seed, n).unwrap().into_iter().map(|x| x.into_iter().map(Some).collect()).collect()
     }
 
+    /// The bundled ALARM network.
+    fn alarm() -> BayesNet {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks/alarm.bif");
+        crate::pgm::io::bif::read(&path).unwrap()
+    }
+
+    /// `n` cases sampled from `net` with seed `seed`, each cell missing with probability
+    /// `rate` (draws from `holes`).
+    fn holed(net: &BayesNet, seed: u64, n: usize, holes: u64, rate: f64) -> Vec<Vec<Option<usize>>> {
+        let mut rng = bel_kernels::philox::Sequence::new(holes);
+        let mut data = full(net, seed, n);
+        for s in data.iter_mut().flatten() {
+            if rng.uniform() < rate {
+                *s = None;
+            }
+        }
+        data
+    }
+
     #[test]
     fn complete_data_gives_the_normalised_counts() {
         let net = triangle();
@@ -725,17 +744,8 @@ mod tests {
     /// iteration on ALARM before, where `ln P(data)` first fell.
     #[test]
     fn with_a_pseudo_count_em_runs_to_the_posteriors_fixed_point() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks/alarm.bif");
-        let net = crate::pgm::io::bif::read(&path).unwrap();
-        let mut rng = bel_kernels::philox::Sequence::new(4);
-        let mut data = full(&net, 8, 2000);
-        for row in &mut data {
-            for s in row.iter_mut() {
-                if rng.uniform() < 0.2 {
-                    *s = None;
-                }
-            }
-        }
+        let net = alarm();
+        let data = holed(&net, 8, 2000, 4, 0.2);
         let opts = ParameterOptions { pseudo_count: 1.0, ..ParameterOptions::default() };
         let learned = learn_parameters(&net, &data, &opts).unwrap();
         assert!(learned.converged);
@@ -787,18 +797,8 @@ mod tests {
     /// counts and `ln P(data)` as propagating each on the host.
     #[test]
     fn batched_cases_give_the_hosts_expected_counts() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/bayesian-networks");
-        let alarm = crate::pgm::io::bif::read(&dir.join("alarm.bif")).unwrap();
-        let mut rng = bel_kernels::philox::Sequence::new(9);
-        let mut data = full(&alarm, 13, 300);
-        for row in &mut data {
-            for s in row.iter_mut() {
-                if rng.uniform() < 0.1 {
-                    *s = None;
-                }
-            }
-        }
-        let cases = Cases::group(&data);
+        let alarm = alarm();
+        let cases = Cases::group(&holed(&alarm, 13, 300, 9, 0.1));
         let propagation = Propagation::new(&alarm, cases.incomplete.iter().map(|(r, _)| r.as_slice()), None).unwrap();
         let batched = cases.incomplete.iter().filter(|(r, _)| propagation.on_tree(r)).count();
         assert!(batched > 50 && batched < cases.incomplete.len(), "{batched} of {}", cases.incomplete.len());
