@@ -3,7 +3,7 @@
 //! and the evidence; one step's exact expansion of a set of them under a slice's evidence
 //! ([`expand`]); and the reductions that bound the set ([`Reduction`], [`reduce`]).
 
-use super::model::{GaussianCpd, HybridDbn, HybridSlice, SoftmaxSensor};
+use super::model::{HybridDbn, HybridSlice, SoftmaxSensor};
 use crate::dbn::model::TemporalCpt;
 use crate::pgm::model::clg::LinearGaussian;
 use crate::pgm::model::expression::Expr;
@@ -253,10 +253,7 @@ pub(crate) fn continuous_step(
 ) -> Result<(Vec<f64>, Vec<f64>, f64)> {
     let cards = net.discrete.cardinalities();
     let nc = net.continuous.len();
-    let cpd_of = |c: usize| -> &GaussianCpd {
-        let var = &net.continuous[c];
-        if transition { &var.transition } else { &var.prior }
-    };
+    let cpd_of = |c: usize| net.continuous[c].cpd(transition);
     let readings_mask = readings(net, evidence, transition);
     let reading = |c: usize| readings_mask[c];
     // The joint over (previous slice, this slice's variables but the readings): previous first.
@@ -307,12 +304,8 @@ pub(crate) fn continuous_step(
         .map(|&c| regression(c, &mean, &cov).map(|(lg, parents)| (c, lg, parents.iter().map(|p| p - nc).collect())))
         .collect::<Result<_>>()?;
     // The evidence is on this slice only: condition the block of the variables kept.
-    let kept: Vec<usize> = (0..nc).filter(|&c| !reading(c)).collect();
+    let (kept, at) = block_of(&readings_mask);
     let k = kept.len();
-    let mut at = vec![usize::MAX; nc];
-    for (i, &c) in kept.iter().enumerate() {
-        at[c] = i;
-    }
     let mut block_mean: Vec<f64> = kept.iter().map(|&c| mean[nc + c]).collect();
     let mut block: Vec<f64> =
         kept.iter().flat_map(|&i| kept.iter().map(move |&j| (i, j))).map(|(i, j)| cov[(nc + i) * m + nc + j]).collect();
@@ -383,10 +376,7 @@ pub(crate) fn continuous_step(
 /// no previous-slice parent (the prior's CPDs unless `transition`).
 fn readings(net: &HybridDbn, evidence: &HybridSlice, transition: bool) -> Vec<bool> {
     let nc = net.continuous.len();
-    let cpd_of = |c: usize| -> &GaussianCpd {
-        let var = &net.continuous[c];
-        if transition { &var.transition } else { &var.prior }
-    };
+    let cpd_of = |c: usize| net.continuous[c].cpd(transition);
     let mut is_parent = vec![false; nc];
     for c in 0..nc {
         for &p in &cpd_of(c).current {
@@ -401,6 +391,17 @@ fn readings(net: &HybridDbn, evidence: &HybridSlice, transition: bool) -> Vec<bo
                 && cpd_of(c).previous.is_empty()
         })
         .collect()
+}
+
+/// The block of a slice's conditioning: the variables that are not `reading`, and each
+/// variable's position among them (`usize::MAX` for a reading).
+fn block_of(reading: &[bool]) -> (Vec<usize>, Vec<usize>) {
+    let kept: Vec<usize> = (0..reading.len()).filter(|&c| !reading[c]).collect();
+    let mut at = vec![usize::MAX; reading.len()];
+    for (i, &c) in kept.iter().enumerate() {
+        at[c] = i;
+    }
+    (kept, at)
 }
 
 /// Every softmax sensor `evidence` reads, under the slice's discrete states `d`, tilting the
@@ -443,13 +444,8 @@ pub(crate) fn tilt_slice(
         return Ok(0.0);
     }
     let nc = net.continuous.len();
-    let reading = readings(net, evidence, transition);
-    let kept: Vec<usize> = (0..nc).filter(|&c| !reading[c]).collect();
+    let (kept, at) = block_of(&readings(net, evidence, transition));
     let k = kept.len();
-    let mut at = vec![usize::MAX; nc];
-    for (i, &c) in kept.iter().enumerate() {
-        at[c] = i;
-    }
     let mut block_mean: Vec<f64> = kept.iter().map(|&c| mean[c]).collect();
     let full: &[f64] = cov;
     let mut block: Vec<f64> = kept.iter().flat_map(|&i| kept.iter().map(move |&j| full[i * nc + j])).collect();
@@ -1066,6 +1062,7 @@ mod tests {
     /// `Y` a sensor of `X` (noise 0.04); one discrete variable that nothing depends on.
     fn squared(f: &str) -> HybridDbn {
         use crate::dbn::hybrid::ContinuousVar;
+        use crate::dbn::hybrid::model::GaussianCpd;
         use crate::dbn::{Dbn, SliceVar, TemporalCpt};
         let lg = |intercept: f64, coefficients: Vec<f64>, variance: f64| LinearGaussian {
             intercept,

@@ -89,6 +89,13 @@ pub struct ContinuousVar {
     pub transition: GaussianCpd,
 }
 
+impl ContinuousVar {
+    /// The CPD of a later slice when `transition`, else of slice 0.
+    pub fn cpd(&self, transition: bool) -> &GaussianCpd {
+        if transition { &self.transition } else { &self.prior }
+    }
+}
+
 /// A discrete sensor of continuous variables, the augmented CLG network's softmax node in a
 /// slice: `P(S = k | x) = softmax_k(W x + b)` over continuous parents of its slice, `W` and
 /// `b` chosen by the slice's discrete parents (a float switch on a level, an over-temperature

@@ -99,8 +99,7 @@ pub(crate) fn build(net: &HybridDbn, rows: &[usize], order: &[usize], transition
     let (mut a, mut b, mut l) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; n * n]);
     let mut v = vec![0.0; n];
     for &c in order {
-        let var = &net.continuous[c];
-        let cpd = if transition { &var.transition } else { &var.prior };
+        let cpd = net.continuous[c].cpd(transition);
         let lg = &cpd.table[rows[c]];
         let (alpha, beta) = lg.coefficients.split_at(cpd.previous.len());
         l[c * n + c] = 1.0;

@@ -249,8 +249,7 @@ impl JunctionTree {
         })?;
         let cards = &self.cards;
         let observed = resolve_evidence(net, hard)?;
-        let mut likelihoods: Likelihoods =
-            observed.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
+        let mut likelihoods = hard_evidence(cards, &observed);
         for (name, likelihood) in soft {
             let v = net
                 .variable_index(name)
@@ -440,6 +439,11 @@ pub(crate) fn impossible_soft(hard: &[(&str, &str)], soft: &[(&str, Vec<f64>)]) 
 
 pub(crate) fn one_hot(card: usize, state: usize) -> Vec<f64> {
     (0..card).map(|t| if t == state { 1.0 } else { 0.0 }).collect()
+}
+
+/// A row of states (`None` where a variable is not observed) as one-hot likelihoods.
+pub(crate) fn hard_evidence(cards: &[usize], row: &[Option<usize>]) -> Likelihoods {
+    row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect()
 }
 
 #[cfg(test)]

@@ -16,7 +16,7 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 
 use super::restricted::{self, Restricted};
-use crate::pgm::infer::junction_tree::{JunctionTree, one_hot};
+use crate::pgm::infer::junction_tree::{JunctionTree, hard_evidence};
 use crate::pgm::infer::propagation::Likelihoods;
 use crate::pgm::model::factor::row_of;
 use crate::pgm::model::network::BayesNet;
@@ -243,13 +243,8 @@ impl Cases {
             let cards = net.cardinalities();
             let families: Vec<Vec<usize>> =
                 net.cpts.iter().map(|c| c.parents.iter().copied().chain([c.child]).collect()).collect();
-            let cases: Vec<Likelihoods> = on_engine
-                .iter()
-                .map(|&i| {
-                    let row = &self.incomplete[i].0;
-                    row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect()
-                })
-                .collect();
+            let cases: Vec<Likelihoods> =
+                on_engine.iter().map(|&i| hard_evidence(&cards, &self.incomplete[i].0)).collect();
             // The host takes back what the engine cannot: a batch past its binding limits, and
             // a case whose f32 propagation underflowed to probability 0 (the host's f64 says
             // whether it is impossible).
@@ -465,7 +460,7 @@ impl<'n> Propagation<'n> {
             return Ok(tree.calibrate()?.map(|(tables, l)| (CasePosterior::Restricted { tree, tables }, l)));
         }
         let cards = self.net.cardinalities();
-        let case = row.iter().enumerate().filter_map(|(v, s)| s.map(|s| (v, one_hot(cards[v], s)))).collect();
+        let case = hard_evidence(&cards, row);
         Ok(jt.clique_tables(&case)?.map(|(tables, l)| (CasePosterior::Tree { tables }, l)))
     }
 }
